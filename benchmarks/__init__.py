@@ -1,21 +1,20 @@
 """Benchmarks: each times our code beside a baseline measured in the same run and prints
 the ratio. They are run by hand or with ``fgai bench NAME``; tests never time anything."""
+
 from __future__ import annotations
 
-import importlib
+from . import bench_core, bench_panda, bench_table1
 
-# name -> module; each module has HELP, add_arguments(parser) and run(args)
-_BENCHMARKS = {"core": "bench_core", "table1": "bench_table1", "panda": "bench_panda"}
+#: name -> module; each module has HELP, add_arguments(parser) and run(args)
+BENCHMARKS = {"core": bench_core, "table1": bench_table1, "panda": bench_panda}
 
 
-def registry() -> dict:
-    found = {}
-    for name, module in _BENCHMARKS.items():
-        try:
-            mod = importlib.import_module(f"{__name__}.{module}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"{__name__}.{module}":
-                continue  # that benchmark has not landed yet
-            raise
-        found[name] = (mod.HELP, mod.add_arguments, mod.run)
-    return found
+def register_cli(sub) -> None:
+    """Add ``fgai bench NAME`` for every benchmark to the ``fgai`` parser's subcommands."""
+    p = sub.add_parser("bench", help="benchmarks that print ratios against a baseline run alongside")
+    bsub = p.add_subparsers(dest="bench", required=True)
+    for name, mod in BENCHMARKS.items():
+        bp = bsub.add_parser(name, help=mod.HELP)
+        bp.add_argument("--json", help="write the figures to this JSON file")
+        mod.add_arguments(bp)
+        bp.set_defaults(func=mod.run)

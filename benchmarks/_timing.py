@@ -1,9 +1,9 @@
 """Timing helpers shared by the benchmarks."""
 from __future__ import annotations
 
-import json
 import time
-from pathlib import Path
+
+from factorgraph_ai.files import write_json as write_json_file
 
 
 def best_per_call_us(fn, repeat: int = 7, number: int | None = None) -> float:
@@ -27,6 +27,5 @@ def best_per_call_us(fn, repeat: int = 7, number: int | None = None) -> float:
 
 def write_json(path, payload: dict) -> None:
     if path:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(json.dumps(payload, indent=2) + "\n")
+        write_json_file(path, payload)
         print(f"wrote {path}")

@@ -8,21 +8,23 @@ the target for simulation + u-AIC is 50x. ``--no-monitor`` leaves out the per-ti
 of the controller's free energy and SPE (computed on demand by the active-inference
 controllers).
 
-``--controller uaic`` (and ``aic``) use the paper's Panda tuning from
-``factorgraph_ai.models`` (``UAIC(preset="paper-panda")``), imported only when asked for.
+Controllers come from the registry (:func:`factorgraph_ai.models.make_controller`) with
+their Panda tunings, e.g. ``--controller uaic`` is ``UAIC(preset="paper-panda")``.
 """
 from __future__ import annotations
 
 import time
 
+from factorgraph_ai.models import controller_names
+from factorgraph_ai.sims import panda
+
 from ._timing import write_json
 
 HELP = "real-time factor of the 1 kHz MuJoCo Panda with a controller, beside a zero-command run"
-CONTROLLERS = ("pid", "zero", "uaic", "aic", "impedance")
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--controller", choices=CONTROLLERS, default="pid",
+    parser.add_argument("--controller", choices=controller_names("panda"), default="pid",
                         help="controller in the loop (default: pid, the u-AIC's control law on raw sensors)")
     parser.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per run (default 10)")
     parser.add_argument("--repeat", type=int, default=3, help="runs per measurement; the best counts (default 3)")
@@ -31,38 +33,14 @@ def add_arguments(parser) -> None:
                              "them on demand)")
 
 
-def make_controller(name: str):
-    from factorgraph_ai.sims.panda_baselines import PID, Impedance, ZeroTorque
-
-    if name == "pid":
-        return PID()
-    if name == "zero":
-        return ZeroTorque()
-    if name == "impedance":
-        return Impedance()
-    try:
-        import factorgraph_ai.models as models
-    except ImportError as exc:
-        raise SystemExit(f"fgai bench panda: --controller {name} needs factorgraph_ai.models, which does not "
-                         f"import here ({exc}); use --controller pid") from exc
-    cls = getattr(models, name.upper(), None)
-    if cls is None:
-        raise SystemExit(f"fgai bench panda: factorgraph_ai.models has no {name.upper()} controller yet; "
-                         "use --controller pid")
-    return cls(preset="paper-panda")
-
-
 def realtime_factor(controller_name: str, seconds: float, repeat: int, monitor: bool = True) -> float:
-    from factorgraph_ai.sims.panda import PandaSim, load_panda, run
-    from factorgraph_ai.sims.panda_experiments import tracking_experiment
-
-    exp = tracking_experiment((1,), T=seconds)
-    sim = PandaSim(load_panda("builtin"))  # built once: the timing is the loop, not the compile
+    exp = panda.tracking_experiment((1,), T=seconds)
+    sim = panda.PandaSim(panda.load_panda("builtin"))  # built once: the timing is the loop, not the compile
     best = float("inf")
     for r in range(max(1, repeat)):
-        controller = make_controller(controller_name)
+        controller = panda.panda_controller(controller_name)
         start = time.perf_counter()
-        run(controller, exp, seed=r, sim=sim, monitor=monitor)
+        panda.run(controller, exp, seed=r, sim=sim, monitor=monitor)
         best = min(best, time.perf_counter() - start)
     return seconds / best
 

@@ -11,6 +11,10 @@ import time
 
 import numpy as np
 
+from factorgraph_ai.sims.arm2dof import load_trials, run_table1, simulate
+from factorgraph_ai.sims.arm2dof.table1 import DT, T_RUN, table1_controller
+from factorgraph_ai.sims.metrics import MetricAccumulator
+
 from ._timing import write_json
 
 HELP = "time Table I batched against one trial at a time"
@@ -23,11 +27,6 @@ def add_arguments(parser) -> None:
 
 def sequential_seconds(n_trials: int) -> float:
     """Run n_trials trials of each controller one at a time; seconds per trial pair."""
-    from factorgraph_ai.sims.metrics import MetricAccumulator
-    from factorgraph_ai.sims.simulate import simulate
-    from factorgraph_ai.sims.table1 import DT, T_RUN, make_controller
-    from factorgraph_ai.sims.trials import load_trials
-
     trials = load_trials(collision=True)
     start = time.perf_counter()
     for kind in ("AIC", "u-AIC"):
@@ -35,14 +34,12 @@ def sequential_seconds(n_trials: int) -> float:
             goal = trials["goal"][i]
             collision = (trials["collision_start"][i], trials["collision_duration"][i])
             acc = MetricAccumulator(goal[None, :], np.array([collision[0]]), T=T_RUN)
-            simulate(make_controller(kind, "matlab"), goal=goal, T=T_RUN, dt=DT, collision=collision,
+            simulate(table1_controller(kind, "matlab"), goal=goal, T=T_RUN, dt=DT, collision=collision,
                      record=False, accumulators=acc, trial_ids=[i])
     return time.perf_counter() - start
 
 
 def run(args) -> int:
-    from factorgraph_ai.sims.table1 import run_table1
-
     start = time.perf_counter()
     run_table1(100)
     batched = time.perf_counter() - start

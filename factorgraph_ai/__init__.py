@@ -29,6 +29,13 @@ def gtsam_check(graph, data, **kwargs):
     return _check(graph, data, **kwargs)
 
 
+def save_drawing(fig, path):
+    """Save a drawing's matplotlib figure to a .png or .svg file through the atomic writer."""
+    from ._draw import save_drawing as _save
+
+    return _save(fig, path)
+
+
 def draw_side_by_side(graphs, path=None, titles=None):
     """Draw several graphs in one figure, left to right."""
     from ._draw import draw_side_by_side as _draw
@@ -38,7 +45,7 @@ def draw_side_by_side(graphs, path=None, titles=None):
 
 __all__ = [
     "FactorGraph", "Node", "Factor", "Expr", "Nonlinear", "stack", "constant", "FreeEnergy",
-    "GradientMaps", "AffineStep", "gtsam_check", "draw_side_by_side", "ModelError", "DataError",
+    "GradientMaps", "AffineStep", "gtsam_check", "draw_side_by_side", "save_drawing", "ModelError", "DataError",
     "DimensionError", "DivergenceError", "DuplicateNameError", "ForeignNodeError",
     "IndeterminateError", "NoiseError", "UnknownNodeError",
 ]

@@ -125,14 +125,15 @@ class FreeEnergy:
     def term_quadratic(self, name: str, z: np.ndarray, w: np.ndarray) -> np.ndarray:
         """r' Pi r of one factor on packed arrays, e.g. the sensory prediction error eps' Pi eps."""
         if self.is_affine:
-            wz, ww, wc = self._whitened(name)
+            wz, ww, wc = self.whitened_maps(name)
             rw = z @ wz + w @ ww + wc
             return np.sum(rw * rw, axis=-1)
-        sl = self._term_rows(name)
+        sl = self.term_rows(name)
         r = self.residual(z, w)[..., sl]
         return np.sum((r @ self.P[sl, sl]) * r, axis=-1)
 
-    def _term_rows(self, name: str) -> slice:
+    def term_rows(self, name: str) -> slice:
+        """The rows of the stacked residual that belong to factor ``name`` (its term of F)."""
         for factor, sl in self.terms:
             if factor.name == name:
                 return sl
@@ -146,7 +147,7 @@ class FreeEnergy:
 
     def _value(self, z, w):
         if self.is_affine:  # whitened once: r' P r = |z A'L + w B'L + c L|^2 with P = L L'
-            wz, ww, wc = self._whitened(None)
+            wz, ww, wc = self.whitened_maps(None)
             rw = z @ wz + w @ ww + wc
             f = 0.5 * np.sum(rw * rw, axis=-1) + self.log_norm
         else:
@@ -154,10 +155,15 @@ class FreeEnergy:
             f = 0.5 * np.sum((r @ self.P) * r, axis=-1) + self.log_norm
         return float(f) if np.ndim(f) == 0 else f
 
-    def _whitened(self, name):
-        """(A'L, B'L, cL) of all terms (name None) or of one factor, cached: one product per read-out."""
+    def whitened_maps(self, name: str | None = None):
+        """The whitened residual maps ``(A'L, B'L, cL)`` of all terms (``name=None``) or of one factor.
+
+        With P = L L' (Cholesky of the precision), the whitened residual of packed beliefs ``z``
+        [.., nz] and inputs ``w`` [.., nw] is ``rw = z @ A'L + w @ B'L + cL``, and
+        F = 1/2 |rw|^2 + log_norm. Controllers read F and each factor's prediction error from
+        one product per tick. Cached; affine graphs only."""
         if name not in self._term_cache:
-            sl = slice(None) if name is None else self._term_rows(name)
+            sl = slice(None) if name is None else self.term_rows(name)
             chol = np.linalg.cholesky(self.P[sl, sl])
             self._term_cache[name] = (np.ascontiguousarray(self.A[sl].T @ chol),
                                       np.ascontiguousarray(self.B[sl].T @ chol), self.c[sl] @ chol)
@@ -291,7 +297,7 @@ class FreeEnergy:
             raise DataError(f"graph '{self.graph.name}' has nonlinear means; its gradient is not a fixed map")
         if terms is None:
             return self.maps
-        return self._maps_of_rows(np.concatenate([np.arange(self.m)[self._term_rows(t)] for t in terms]))
+        return self._maps_of_rows(np.concatenate([np.arange(self.m)[self.term_rows(t)] for t in terms]))
 
     def _maps_of_rows(self, rows) -> GradientMaps:
         a, b, c = self.A[rows], self.B[rows], self.c[rows]

@@ -13,6 +13,7 @@ import networkx as nx
 import numpy as np
 
 from ._errors import ModelError
+from .files import save_figure
 
 _FACTOR = "factor:"  # prefix keeps factor ids apart from node names (identifiers have no ':')
 
@@ -148,13 +149,12 @@ def _figure(n_panels: int, graphs):
     return Figure(figsize=(4.2 * n_panels, 1.6 + 1.1 * max(heights)), dpi=120)
 
 
-def _save(fig, path):
+def save_drawing(fig, path):
+    """Save a drawing's figure to a .png or .svg file, atomically (the toolkit's one writer)."""
     path = Path(path)
     if path.suffix.lower() not in (".png", ".svg"):
         raise ModelError(f"cannot draw to '{path}': use a .png or .svg file name")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, bbox_inches="tight")
-    return path
+    return save_figure(fig, path, bbox_inches="tight")
 
 
 def draw(graph, path=None, ax=None, title=None):
@@ -162,12 +162,12 @@ def draw(graph, path=None, ax=None, title=None):
     if ax is not None:
         _render(graph, ax, title)
         if path is not None:
-            _save(ax.figure, path)
+            save_drawing(ax.figure, path)
         return ax
     fig = _figure(1, [graph])
     _render(graph, fig.add_subplot(1, 1, 1), title)
     if path is not None:
-        _save(fig, path)
+        save_drawing(fig, path)
     return fig
 
 
@@ -179,5 +179,5 @@ def draw_side_by_side(graphs, path=None, titles=None):
     for i, g in enumerate(graphs):
         _render(g, fig.add_subplot(1, len(graphs), i + 1), None if titles is None else titles[i])
     if path is not None:
-        _save(fig, path)
+        save_drawing(fig, path)
     return fig

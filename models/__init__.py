@@ -4,9 +4,33 @@
 - ``UAIC``: the unbiased AIC (prediction prior on the state, the goal in p(u|x)), with the
   optional feed-forward, control-cost and smoothing priors, in the paper's or the authors'
   MATLAB variant.
+- ``PID``, ``Impedance``, ``ZeroTorque``: classical baselines on the raw sensors.
+- ``CONTROLLERS`` / ``make_controller``: the one registry every command builds controllers from.
 """
+
 from .aic import AIC, aic_graph
+from .baselines import PID, Impedance, ZeroTorque
+from .blocks import block_diagram, blocks_to_dot, draw_blocks
 from .presets import PRESETS, load_preset
+from .registry import CONTROLLERS, PLANTS, ControllerEntry, controller_names, make_controller
 from .uaic import UAIC, uaic_graph
 
-__all__ = ["AIC", "UAIC", "aic_graph", "uaic_graph", "PRESETS", "load_preset"]
+__all__ = [
+    "AIC",
+    "UAIC",
+    "PID",
+    "Impedance",
+    "ZeroTorque",
+    "aic_graph",
+    "uaic_graph",
+    "PRESETS",
+    "load_preset",
+    "CONTROLLERS",
+    "PLANTS",
+    "ControllerEntry",
+    "controller_names",
+    "make_controller",
+    "block_diagram",
+    "blocks_to_dot",
+    "draw_blocks",
+]

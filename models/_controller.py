@@ -41,7 +41,7 @@ class Controller:
         self.n = int(n_joints)
         self.dt = float(dt)
         self._sensor_factor = sensor_factor
-        self._sensor_rows = self.fe._term_rows(sensor_factor)
+        self._sensor_rows = self.fe.term_rows(sensor_factor)
         lay = self.fe.layout
         self._nz, self._nw = lay.nz, lay.nw
         self._w = {name: slice(lay.nz + sl.start, lay.nz + sl.stop) for name, sl in lay.w_slices.items()}
@@ -169,7 +169,7 @@ class Controller:
         """This tick's whitened residuals L'r (F = 1/2 |L'r|^2 + const), computed once per tick
         and shared by the read-outs: P is block-diagonal, so a factor's rows are its own term."""
         if self._readout_tick != self._ticks:
-            wz, ww, wc = self.fe._whitened(None)
+            wz, ww, wc = self.fe.whitened_maps(None)
             self._rw = self._z @ wz + self._tick_inputs() @ ww + wc
             self._readout_tick = self._ticks
         return self._rw

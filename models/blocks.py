@@ -22,7 +22,6 @@ import networkx as nx
 
 import factorgraph_ai as fgai
 from factorgraph_ai import ModelError
-from factorgraph_ai._draw import _save as save_drawing
 
 ESTIMATION, CONTROL = "estimation", "control"
 SENSORS = "y"  # the observed inputs, grouped into one arrow as in the paper
@@ -233,5 +232,5 @@ def draw_blocks(obj, path=None, ax=None, title=None):
         fig = ax.figure
     _render(diagram, ax, title)
     if path is not None:
-        save_drawing(fig, path)
+        fgai.save_drawing(fig, path)
     return fig

@@ -14,7 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
+import factorgraph_ai as fgai
 from factorgraph_ai import ModelError
+from factorgraph_ai.files import write_text
+
+from .aic import AIC
+from .blocks import block_diagram, blocks_to_dot, draw_blocks
+from .uaic import UAIC
 
 
 def _no_feedforward(mu, mu_p, goal, goal_velocity):
@@ -40,9 +46,6 @@ def _suffix(args) -> str:
 
 
 def _controllers(args):
-    from .aic import AIC
-    from .uaic import UAIC
-
     if args.joints < 1:
         raise ModelError(f"--joints must be at least 1, got {args.joints}")
     ext = _extensions(args)
@@ -59,18 +62,8 @@ def _controllers(args):
     return made
 
 
-def _write_text(path: Path, text: str) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text)
-    return path
-
-
 def draw_files(args) -> list[Path]:
     """Write the requested drawing and its DOT text; return the paths written."""
-    import factorgraph_ai as fgai
-
-    from .blocks import block_diagram, blocks_to_dot, draw_blocks
-
     out = Path(args.out)
     ctrls = _controllers(args)
     titles = {"uaic": "u-AIC" if args.variant == "paper" else "u-AIC (MATLAB variant)", "aic": "AIC"}
@@ -90,9 +83,8 @@ def draw_files(args) -> list[Path]:
             fig = Figure(figsize=(8.0 * len(diagrams), 3.4), dpi=120)
             for i, (k, d) in enumerate(zip(order, diagrams)):
                 draw_blocks(d, ax=fig.add_subplot(1, len(diagrams), i + 1), title=titles[k])
-            png.parent.mkdir(parents=True, exist_ok=True)
-            fig.savefig(png, bbox_inches="tight")
-        written += [png, _write_text(out / f"{stem}_blocks.dot", "\n".join(blocks_to_dot(d) for d in diagrams))]
+            fgai.save_drawing(fig, png)
+        written += [png, write_text(out / f"{stem}_blocks.dot", "\n".join(blocks_to_dot(d) for d in diagrams))]
     else:
         graphs = [ctrls[k].graph for k in order]
         png = out / f"{stem}.png"
@@ -100,7 +92,7 @@ def draw_files(args) -> list[Path]:
             graphs[0].draw(png, title=titles[order[0]])
         else:
             fgai.draw_side_by_side(graphs, png, titles=[titles[k] for k in order])
-        written += [png, _write_text(out / f"{stem}.dot", "\n".join(g.to_dot() for g in graphs))]
+        written += [png, write_text(out / f"{stem}.dot", "\n".join(g.to_dot() for g in graphs))]
     return written
 
 
@@ -110,7 +102,44 @@ def _draw(args) -> int:
     return 0
 
 
+def scalar_uaic_graph() -> fgai.FactorGraph:
+    """The scalar u-AIC of the README: p(y|x), p(x) and p(u|x)."""
+    g = fgai.FactorGraph("scalar u-AIC")
+    x = g.latent("x", 1)
+    u = g.latent("u", 1)
+    y = g.observed("y", 1)
+    x_hat = g.given("x_hat", 1)
+    goal = g.given("goal", 1)
+    g.gaussian(y, mean=x, variance=1.0, name="p(y|x)")
+    g.gaussian(x, mean=x_hat, variance=0.5, name="p(x)")
+    g.gaussian(u, mean=2.0 * (goal - x), variance=0.1, name="p(u|x)")
+    return g
+
+
+def _demo(args) -> int:
+    g = scalar_uaic_graph()
+    fe = g.compile()
+    print(fe)
+    data = {"y": [0.3], "x_hat": [0.1], "goal": [1.0]}
+    print(f"\ndata: {data}")
+    mode = fe.mode(data)
+    print("mode:", {k: v.round(6).tolist() for k, v in mode.items()})
+    b = fe.descend({"x": [0.0], "u": [0.0]}, data, rate=10.0, dt=1e-3, steps=5000)
+    print("descend (rate 10, dt 1e-3, 5000 steps):", {k: v.round(6).tolist() for k, v in b.items()})
+    print()
+    print(fgai.gtsam_check(g, data))
+    path = Path(args.out) / "scalar_uaic.png"
+    g.draw(path)
+    print(f"\ndrawing written to {path}")
+    return 0
+
+
 def register_cli(sub) -> None:
+    """Add ``fgai demo`` and ``fgai draw`` to the ``fgai`` parser's subcommands."""
+    p = sub.add_parser("demo", help="declare, compile, solve, cross-check and draw the scalar u-AIC")
+    p.add_argument("--out", default="results", help="folder for the drawing (default: results/)")
+    p.set_defaults(func=_demo)
+
     p = sub.add_parser("draw", help="draw the AIC, the u-AIC or the paper's figure of both (factor graph or blocks)")
     p.add_argument("model", choices=["aic", "uaic", "paper"],
                    help="aic, uaic, or paper (u-AIC on the left, AIC on the right)")

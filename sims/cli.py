@@ -3,7 +3,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .io import write_json_atomic
+from factorgraph_ai.files import write_json
+
+from .arm2dof.figure import PAPER_BELIEF_AT_4S, belief_at, draw_collision_figure, run_figure_case
+from .arm2dof.table1 import format_claims, format_table, run_table1, write_csv
+from .panda.cli import register_panda_cli
+from .reproduce import reproduce
 
 
 def _trials(text: str) -> int:
@@ -20,27 +25,23 @@ def _trials(text: str) -> int:
 
 
 def _table1(args) -> int:
-    from .table1 import format_claims, format_table, run_table1, write_csv
-
     result = run_table1(args.trials, args.variant, args.plant, args.seed, progress=not args.no_progress,
                         carry_integral=not args.reset_integral, settling_band=args.settling_band)
     print(format_table(result))
     print("the paper's claims:")
     print(format_claims(result))
     if args.json:
-        write_json_atomic(args.json, result)
+        write_json(args.json, result)
         print(f"wrote {args.json}")
     if args.out:
         out = Path(args.out)
-        write_json_atomic(out / "table1.json", result)
+        write_json(out / "table1.json", result)
         write_csv(result, out / "table1.csv")
         print(f"wrote {out / 'table1.json'} and {out / 'table1.csv'}")
     return 0
 
 
 def _figure(args) -> int:
-    from .figure import PAPER_BELIEF_AT_4S, belief_at, draw_collision_figure, run_figure_case
-
     runs = run_figure_case(args.variant, args.plant, args.seed)
     path = draw_collision_figure(runs, Path(args.out) / "collision.png")
     print(f"AIC belief mu_1 at t = 4 s: {belief_at(runs['AIC'], 4.0):.4f} rad (paper: {PAPER_BELIEF_AT_4S})")
@@ -51,8 +52,6 @@ def _figure(args) -> int:
 
 
 def _reproduce(args) -> int:
-    from .reproduce import reproduce
-
     reproduce(Path(args.out), quick=args.quick)
     return 0
 
@@ -88,10 +87,4 @@ def register_cli(sub) -> None:
     p.add_argument("--quick", action="store_true", help="10 trials per Table I row (for CI)")
     p.set_defaults(func=_reproduce)
 
-    try:
-        from .panda_cli import register_panda_cli
-    except ImportError as exc:  # the Panda needs its own module; without it the 2-DOF commands still work
-        if not (exc.name or "").startswith("factorgraph_ai.sims"):
-            raise
-    else:
-        register_panda_cli(sub)
+    register_panda_cli(sub)

@@ -17,7 +17,7 @@ Definitions (reference settings, "Table I protocol"), per trial b:
 
 - ``t_s`` = settling time - t_c (t_c = collision start, 0 without collision); a trial that
   never settles counts as T - t_c.
-- ``rmse`` = mean over both joints of the root mean square of (q - mu) over the whole run.
+- ``rmse_belief`` (``rmse`` in Table I) = mean over both joints of the root mean square of (q - mu) over the whole run.
 
 Which settling band. Current MATLAB documentation defines the settling time as the time
 for the error |y(t) - y_final| to fall below ST x |y_final - y_init| and stay there: the
@@ -52,6 +52,8 @@ on the RMSE (a running sum against numpy's pairwise sum).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 __all__ = [
@@ -60,7 +62,39 @@ __all__ = [
     "table_row",
     "MetricAccumulator",
     "step_response_info",
+    "Metric",
+    "METRICS",
 ]
+
+
+@dataclass(frozen=True)
+class Metric:
+    """One metric of the vocabulary: its unit, what it measures, and older keys kept for it."""
+
+    unit: str
+    meaning: str
+    aliases: tuple[str, ...] = ()
+
+
+#: The metric vocabulary, one name per quantity and unit, shared by the 2-DOF arm and the Panda.
+#: Aliases are keys that published JSON files keep (Table I's ``os`` and ``rmse``).
+METRICS = {
+    "e_ss": Metric("rad", "steady-state error: mean over joints of |q_goal - q(T)|"),
+    "settling_time_s": Metric("s", "stepinfo settling time (0.5 % band) from t = 0; NaN if never settled"),
+    "t_s": Metric("s", "settling time after the disturbance starts (T - t_c if never settled)"),
+    "overshoot_pct": Metric("%", "stepinfo overshoot of the most-moved joint", aliases=("os",)),
+    "overshoot_rad": Metric("rad", "largest excursion past the set point after an interaction's release"),
+    "rmse_belief": Metric("rad", "RMS of q - mu over the run: the belief's error", aliases=("rmse",)),
+    "rmse_after_4s": Metric("rad", "RMS of q - q_ref over t >= 4 s: the tracking error the paper plots"),
+    "tracking_rmse": Metric("rad", "rmse_after_4s averaged over the moving joints"),
+    "peak_torque": Metric("N m", "max |commanded torque| over the run (compare: during the hold)"),
+    "peak_torque_hold": Metric("N m", "max |commanded torque| from the hold's start to the release"),
+    "rms_jerk": Metric("N m/s", "RMS of the commanded torque's rate (u_k - u_{k-1}) / h"),
+    "effort": Metric("N^2 m^2", "mean of u^2 over ticks and joints"),
+    "time_at_limit_s": Metric("s", "time the command was beyond the torque limit"),
+    "contact_time_s": Metric("s", "time in contact with the obstacle"),
+    "realtime_factor": Metric("", "simulated seconds per wall-clock second"),
+}
 
 #: MATLAB ``stepinfo`` SettlingTimeThreshold used for Table I.
 SETTLING_THRESHOLD = 0.005
@@ -68,7 +102,7 @@ SETTLING_THRESHOLD = 0.005
 #: settings) or the peak error max |y - y_final| (MATLAB R2021a and older pages)
 BANDS = ("step", "peak")
 
-_KEYS = ("e_ss", "overshoot", "settling_time", "t_s", "rmse", "settled")
+_KEYS = ("e_ss", "overshoot_pct", "settling_time_s", "t_s", "rmse_belief", "settled")
 
 
 def _as_batch(x, name, ndim):
@@ -138,8 +172,8 @@ def trial_metrics(t, q, mu, goal, collision_start=None, T=None, threshold=SETTLI
     or None (= 0); T the run length (default t[-1] + (t[1] - t[0]), i.e. N dt).
 
     Returns a dict of arrays [B] (scalars for unbatched input): ``e_ss`` (rad),
-    ``overshoot`` (%), ``settling_time`` (s from t = 0, NaN if never settled),
-    ``t_s`` (s, settling time - t_c, T - t_c if never settled), ``rmse`` (rad) and
+    ``overshoot_pct`` (%), ``settling_time_s`` (s from t = 0, NaN if never settled),
+    ``t_s`` (s, settling time - t_c, T - t_c if never settled), ``rmse_belief`` (rad) and
     ``settled`` (bool).
     """
     q, batched = _as_batch(q, "q", 3)
@@ -163,7 +197,7 @@ def trial_metrics(t, q, mu, goal, collision_start=None, T=None, threshold=SETTLI
     settled = np.isfinite(settle)
     t_s = np.where(settled, settle - tc, T - tc)
     rmse = np.mean(np.sqrt(np.mean((q - mu) ** 2, axis=1)), axis=1)
-    out = {"e_ss": e_ss, "overshoot": overshoot, "settling_time": settle, "t_s": t_s, "rmse": rmse, "settled": settled}
+    out = {"e_ss": e_ss, "overshoot_pct": overshoot, "settling_time_s": settle, "t_s": t_s, "rmse_belief": rmse, "settled": settled}
     if not batched:
         out = {k: v[0] for k, v in out.items()}
     return out
@@ -174,8 +208,8 @@ def table_row(metrics: dict) -> dict:
     return {
         "e_ss": float(np.mean(metrics["e_ss"])),
         "t_s": float(np.mean(metrics["t_s"])),
-        "os": float(np.mean(metrics["overshoot"])),
-        "rmse": float(np.mean(metrics["rmse"])),
+        "os": float(np.mean(metrics["overshoot_pct"])),
+        "rmse": float(np.mean(metrics["rmse_belief"])),
         "n": int(np.size(metrics["e_ss"])),
         "n_settled": int(np.sum(metrics["settled"])),
     }
@@ -268,7 +302,7 @@ class MetricAccumulator:
         t_s = np.where(settled, settle - self.tc, T - self.tc)
         rmse = np.mean(np.sqrt(self._sq / self.n), axis=1)
         e_ss = np.mean(np.abs(self.goal - self._q_last), axis=1)
-        out = {"e_ss": e_ss, "overshoot": overshoot, "settling_time": settle, "t_s": t_s, "rmse": rmse, "settled": settled}
+        out = {"e_ss": e_ss, "overshoot_pct": overshoot, "settling_time_s": settle, "t_s": t_s, "rmse_belief": rmse, "settled": settled}
         if not self._batched:
             out = {k: v[0] for k, v in out.items()}
         return out

@@ -8,7 +8,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .io import write_json_atomic, write_text_atomic
+import factorgraph_ai as fgai
+from factorgraph_ai.files import write_json, write_text
+from factorgraph_ai.models import AIC, UAIC, aic_graph, draw_blocks, uaic_graph
+
+from .arm2dof import belief_at, draw_collision_figure, run_figure_case, run_table1, simulate
+from .arm2dof.figure import COLLISION, GOAL, PAPER_BELIEF_AT_4S
+from .arm2dof.table1 import claims, format_table, table1_table, write_csv
+from .panda.report import panda_sections
 
 
 def _progress(step: str, total_start: float) -> None:
@@ -16,9 +23,6 @@ def _progress(step: str, total_start: float) -> None:
 
 
 def _drawings(out: Path) -> list[tuple[str, str]]:
-    import factorgraph_ai as fgai
-    from factorgraph_ai.models import aic_graph, uaic_graph
-
     aic, uaic = aic_graph(1), uaic_graph(1, variant="paper", Kp=2.0, Kd=1.0, Ki=0.1)
     ext = uaic_graph(1, variant="paper", Kp=2.0, Kd=1.0, Ki=0.1, feedforward=(lambda *a: 0.0, 1.0),
                      control_cost=1.0, smoothing=1.0, name="u-AIC with its three extension priors")
@@ -26,11 +30,6 @@ def _drawings(out: Path) -> list[tuple[str, str]]:
     ext.draw(out / "factor_graph_uaic_extensions.png")
     made = [("The paper's factor-graph figure: u-AIC (left) and AIC (right), one joint", "factor_graphs_paper.png"),
             ("The u-AIC with the feed-forward, control-cost and smoothing priors", "factor_graph_uaic_extensions.png")]
-    try:
-        from factorgraph_ai.models.blocks import draw_blocks
-        from factorgraph_ai.models import AIC, UAIC
-    except ImportError:
-        return made
     draw_blocks(AIC(1), out / "blocks_aic.png")
     draw_blocks(UAIC(1), out / "blocks_uaic.png")
     made += [("Control diagram of the AIC (derived from its graph)", "blocks_aic.png"),
@@ -40,12 +39,6 @@ def _drawings(out: Path) -> list[tuple[str, str]]:
 
 def _gtsam_checks(ticks=(500, 2500, 4000)) -> list[tuple[str, int, float, float]]:
     """gtsam_check on each model's graph at a few ticks of the figure's closed-loop run."""
-    import factorgraph_ai as fgai
-    from factorgraph_ai.models import AIC, UAIC
-
-    from .figure import COLLISION, GOAL
-    from .simulate import simulate
-
     found = []
     for name, ctrl in (("AIC", AIC(preset="paper-2dof")), ("u-AIC (MATLAB variant)", UAIC(preset="paper-2dof")),
                        ("u-AIC (paper, three extension priors)",
@@ -62,9 +55,6 @@ def _gtsam_checks(ticks=(500, 2500, 4000)) -> list[tuple[str, int, float, float]
 
 
 def reproduce(out: Path, quick: bool = False) -> Path:
-    from .figure import PAPER_BELIEF_AT_4S, belief_at, draw_collision_figure, run_figure_case
-    from .table1 import ROWS, METRICS, UNITS, claims, format_table, relative_difference, run_table1, write_csv
-
     start = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     sections = ["# factorgraph-ai: reproduction report", "",
@@ -83,15 +73,9 @@ def reproduce(out: Path, quick: bool = False) -> Path:
     trials = 10 if quick else 100
     _progress(f"Table I ({trials} trials per row, 20 s each)", start)
     table = run_table1(trials, progress=True)
-    write_json_atomic(out / "table1.json", table)
+    write_json(out / "table1.json", table)
     write_csv(table, out / "table1.csv")
-    head = "| row | " + " | ".join(f"{m} [{UNITS[m]}] ours / paper (diff)" for m in METRICS) + " |"
-    lines = [head, "|" + " --- |" * (len(METRICS) + 1)]
-    for name in ROWS:
-        cells = [f"{table['rows'][name][m]:.4g} / {table['paper'][name][m]:.4g} "
-                 f"({100 * relative_difference(table['rows'][name][m], table['paper'][name][m]):+.1f} %)"
-                 for m in METRICS]
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines = table1_table(table).markdown().splitlines()
     sections += [f"## Table I ({table['trials']} trials per row, u-AIC variant {table['variant']}, "
                  f"{table['seconds']:.1f} s)", "", *lines, "",
                  "Files: [table1.csv](table1.csv), [table1.json](table1.json).", "", "The paper's claims, measured:", ""]
@@ -109,18 +93,12 @@ def reproduce(out: Path, quick: bool = False) -> Path:
                  "solved by GTSAM beside our exact mode:", "",
                  "| model | tick | max abs mode difference | max abs covariance difference |", "| --- | --- | --- | --- |"]
     sections += [f"| {m} | {i} | {dm:.2e} | {dc:.2e} |" for m, i, dm, dc in checks] + [""]
-    write_json_atomic(out / "gtsam_check.json", [dict(model=m, tick=i, mode=dm, covariance=dc) for m, i, dm, dc in checks])
+    write_json(out / "gtsam_check.json", [dict(model=m, tick=i, mode=dm, covariance=dc) for m, i, dm, dc in checks])
 
-    try:
-        from .panda_report import panda_sections
-    except ImportError as exc:
-        if not (exc.name or "").startswith("factorgraph_ai.sims"):
-            raise
-    else:
-        _progress("Panda experiments", start)
-        sections += panda_sections(out, quick=quick)
+    _progress("Panda experiments", start)
+    sections += panda_sections(out, quick=quick)
 
     sections += [f"Total time: {time.perf_counter() - start:.1f} s.", ""]
-    report = write_text_atomic(out / "report.md", "\n".join(sections))
+    report = write_text(out / "report.md", "\n".join(sections))
     _progress(f"wrote {report}", start)
     return report

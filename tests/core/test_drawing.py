@@ -1,5 +1,5 @@
 """Drawing returns data before pixels: a pinned DOT text, a bipartite networkx graph."""
-from factorgraph_ai.cli import scalar_uaic_graph
+from factorgraph_ai.models.cli import scalar_uaic_graph
 import factorgraph_ai as fgai
 
 PINNED_DOT = '''graph "scalar u-AIC" {

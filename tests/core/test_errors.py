@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 import factorgraph_ai as fgai
-from factorgraph_ai.cli import scalar_uaic_graph
+from factorgraph_ai.models.cli import scalar_uaic_graph
 
 DATA = {"y": [0.3], "x_hat": [0.1], "goal": [1.0]}
 

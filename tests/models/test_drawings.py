@@ -6,7 +6,7 @@ import pytest
 
 from factorgraph_ai.cli import main
 from factorgraph_ai.models import AIC, UAIC, aic_graph, uaic_graph
-from factorgraph_ai.models.blocks import block_diagram, blocks_to_dot, draw_blocks
+from factorgraph_ai.models import block_diagram, blocks_to_dot, draw_blocks
 
 AIC_DOT = '''graph "AIC" {
   rankdir=LR;

@@ -5,7 +5,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from factorgraph_ai.sims.arm2dof import (
+from factorgraph_ai.sims.arm2dof.plant import (
     Q0,
     Arm2Dof,
     Arm2DofParams,
@@ -16,7 +16,7 @@ from factorgraph_ai.sims.arm2dof import (
     gravity_torque,
     mass_matrix,
 )
-from factorgraph_ai.sims.arm2dof_mujoco import MujocoArm2Dof, build_model
+from factorgraph_ai.sims.arm2dof.mujoco_plant import MujocoArm2Dof, build_model
 
 P = Arm2DofParams()
 

@@ -45,14 +45,14 @@ def test_first_order_response(step):
     goal = np.array([[Q10 + step, 0.3]])
     t, q, mu = build(y[None], goal)
     m = trial_metrics(t, q, mu, goal)
-    assert m["overshoot"][0] == 0.0
+    assert m["overshoot_pct"][0] == 0.0
     # |y - yf| = |step| e^{-t/tau} <= 0.005 |step|  <=>  t >= tau ln 200; first such sample.
     t_exact = tau * np.log(1 / SETTLING_THRESHOLD)
-    assert t_exact <= m["settling_time"][0] < t_exact + DT + 1e-12
-    assert m["t_s"][0] == m["settling_time"][0]  # no collision: t_c = 0
+    assert t_exact <= m["settling_time_s"][0] < t_exact + DT + 1e-12
+    assert m["t_s"][0] == m["settling_time_s"][0]  # no collision: t_c = 0
     assert m["settled"][0]
     np.testing.assert_allclose(m["e_ss"][0], 0.5 * abs(step) * np.exp(-t[-1] / tau), rtol=1e-6, atol=1e-15)
-    assert m["rmse"][0] == 0.0
+    assert m["rmse_belief"][0] == 0.0
 
 
 @pytest.mark.parametrize("zeta", [0.2, 0.5])
@@ -66,13 +66,13 @@ def test_underdamped_second_order_response(zeta, step):
     _, q, mu = build(y[None], goal)
     m = trial_metrics(t, q, mu, goal)
     os_exact = 100 * np.exp(-zeta * np.pi / np.sqrt(1 - zeta**2))
-    np.testing.assert_allclose(m["overshoot"][0], os_exact, rtol=1e-5)  # peak at t = pi/wd, sampled
-    assert m["settling_time"][0] == reference_settling(t, y, step)
+    np.testing.assert_allclose(m["overshoot_pct"][0], os_exact, rtol=1e-5)  # peak at t = pi/wd, sampled
+    assert m["settling_time_s"][0] == reference_settling(t, y, step)
     # The envelope bound: settled no later than the envelope enters the band.
     envelope = -np.log(SETTLING_THRESHOLD * np.sqrt(1 - zeta**2)) / (zeta * wn)
-    assert m["settling_time"][0] <= envelope + DT
+    assert m["settling_time_s"][0] <= envelope + DT
     # and not before the peak.
-    assert m["settling_time"][0] > np.pi / wd
+    assert m["settling_time_s"][0] > np.pi / wd
 
 
 def test_overshoot_is_zero_when_never_passing_and_never_settling_counts_T_minus_tc():
@@ -81,8 +81,8 @@ def test_overshoot_is_zero_when_never_passing_and_never_settling_counts_T_minus_
     goal = np.array([[Q10 + 1.0, 0.0]])
     _, q, mu = build(y[None], goal)
     m = trial_metrics(t, q, mu, goal, collision_start=1.5, T=5.0)
-    assert m["overshoot"][0] == 0.0
-    assert not m["settled"][0] and np.isnan(m["settling_time"][0])
+    assert m["overshoot_pct"][0] == 0.0
+    assert not m["settled"][0] and np.isnan(m["settling_time_s"][0])
     assert m["t_s"][0] == pytest.approx(5.0 - 1.5)
 
 
@@ -93,9 +93,9 @@ def test_settling_time_minus_collision_start_and_unbatched_input():
     _, q, mu = build(y[None], goal[None])
     m = trial_metrics(t, q[0], mu[0], goal, collision_start=1.2)
     assert np.ndim(m["t_s"]) == 0
-    assert m["settling_time"] == pytest.approx(2.0)
+    assert m["settling_time_s"] == pytest.approx(2.0)
     assert m["t_s"] == pytest.approx(0.8)
-    assert m["overshoot"] == 0.0
+    assert m["overshoot_pct"] == 0.0
 
 
 def test_band_is_relative_to_the_step_size():
@@ -108,8 +108,8 @@ def test_band_is_relative_to_the_step_size():
     goal = np.array([[Q10 + yf, 0.0]])
     _, q, mu = build(y[None], goal)
     m = trial_metrics(t, q, mu, goal)
-    assert m["settling_time"][0] == pytest.approx(t[2001])
-    np.testing.assert_allclose(m["overshoot"][0], 100 * 0.0099 / 2.0)
+    assert m["settling_time_s"][0] == pytest.approx(t[2001])
+    np.testing.assert_allclose(m["overshoot_pct"][0], 100 * 0.0099 / 2.0)
 
 
 def test_e_ss_and_rmse_on_known_offsets():
@@ -122,19 +122,19 @@ def test_e_ss_and_rmse_on_known_offsets():
     mu = q + np.array([0.1, -0.3])[None, None, :]  # constant belief error per joint
     m = trial_metrics(t, q, mu, goal)
     np.testing.assert_allclose(m["e_ss"], [0.02, 0.1])
-    np.testing.assert_allclose(m["rmse"], [0.2, 0.2])
+    np.testing.assert_allclose(m["rmse_belief"], [0.2, 0.2])
     # A sinusoidal belief error of amplitude A has RMS A / sqrt(2) (whole periods).
     mu2 = q.copy()
     mu2[:, :, 0] += 0.4 * np.sin(2 * np.pi * 5 * t)
-    np.testing.assert_allclose(trial_metrics(t, q, mu2, goal)["rmse"], 0.5 * 0.4 / np.sqrt(2), rtol=1e-9)
+    np.testing.assert_allclose(trial_metrics(t, q, mu2, goal)["rmse_belief"], 0.5 * 0.4 / np.sqrt(2), rtol=1e-9)
 
 
 def test_table_row_means():
     m = {
         "e_ss": np.array([1.0, 3.0]),
         "t_s": np.array([2.0, 4.0]),
-        "overshoot": np.array([0.0, 10.0]),
-        "rmse": np.array([0.1, 0.3]),
+        "overshoot_pct": np.array([0.0, 10.0]),
+        "rmse_belief": np.array([0.1, 0.3]),
         "settled": np.array([True, False]),
     }
     r = table_row(m)
@@ -178,9 +178,9 @@ def test_accumulator_equals_batch_metrics(seed, B, N):
     T = N * DT
     batch = trial_metrics(t, q, mu, goal, tc, T=T)
     stream = _stream(t, q, mu, goal, tc, T)
-    for k in ("e_ss", "overshoot", "settling_time", "t_s", "settled"):
+    for k in ("e_ss", "overshoot_pct", "settling_time_s", "t_s", "settled"):
         np.testing.assert_array_equal(stream[k], batch[k], err_msg=k)
-    np.testing.assert_allclose(stream["rmse"], batch["rmse"], rtol=1e-12, atol=0)
+    np.testing.assert_allclose(stream["rmse_belief"], batch["rmse_belief"], rtol=1e-12, atol=0)
 
 
 def test_accumulator_default_T_and_errors():

@@ -8,12 +8,12 @@ import types
 import numpy as np
 import pytest
 
-from factorgraph_ai.sims import panda as P
+from factorgraph_ai.sims.panda import model as P
 from factorgraph_ai.sims.panda import (
     JOINT_RANGES, TORQUE_LIMITS, TRACKING_BASE_POSE, Experiment, PandaModelError, PandaSim, load_panda, run,
 )
-from factorgraph_ai.sims.panda_baselines import PID, Impedance, ZeroTorque
-from factorgraph_ai.sims import panda_experiments as E
+from factorgraph_ai.models.baselines import PID, Impedance, ZeroTorque
+from factorgraph_ai.sims.panda import experiments as E
 
 import mujoco  # noqa: E402  (after the sims import, which picks the GL backend)
 
@@ -282,7 +282,7 @@ def test_tracking_metric_definitions():
 def test_render_video_writes_a_gif(tmp_path):
     from PIL import Image
 
-    from factorgraph_ai.sims.panda_video import render_video
+    from factorgraph_ai.sims.panda.video import render_video
 
     traj, _ = E.interaction(PID(), T=0.6, push=(0.0, 0.6), hold=(5, 6))
     try:
@@ -300,9 +300,9 @@ def test_render_video_writes_a_gif(tmp_path):
 
 _FALLBACK_SCRIPT = """
 import mujoco  # imported before the sims: no MUJOCO_GL, so MuJoCo picks GLFW, which needs a display
-from factorgraph_ai.sims import panda_experiments as E
-from factorgraph_ai.sims.panda_baselines import PID
-from factorgraph_ai.sims.panda_video import render_video
+from factorgraph_ai.sims.panda import experiments as E
+from factorgraph_ai.models.baselines import PID
+from factorgraph_ai.sims.panda.video import render_video
 traj, _ = E.interaction(PID(), T=0.2, push=(0.0, 0.2))
 print(render_video(traj, "builtin", {path!r}, fps=10, seconds=0.2, width=80, height=60))
 """

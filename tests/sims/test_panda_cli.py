@@ -4,7 +4,7 @@ import json
 import pytest
 
 from factorgraph_ai.cli import main
-from factorgraph_ai.sims.panda_cli import compare
+from factorgraph_ai.sims.panda import compare
 
 
 def test_tracking_and_interaction_json(tmp_path):
@@ -26,11 +26,11 @@ def table():
 def test_compare_rows_and_the_papers_claims(table):
     assert set(table) == {"aic", "uaic", "uaic-ff", "uaic-smooth", "uaic-cc", "pid", "impedance"}
     for row in table.values():
-        assert set(row) == {"tracking_rmse", "rms_jerk", "effort", "overshoot", "peak_torque"}
+        assert set(row) == {"tracking_rmse", "rms_jerk", "effort", "overshoot_rad", "peak_torque"}
     # the AIC does not converge to the reference; the u-AIC tracks it
     assert table["aic"]["tracking_rmse"] >= 10 * table["uaic"]["tracking_rmse"]
     # the AIC overshoots much more after the interaction
-    assert table["aic"]["overshoot"] >= 5 * table["uaic"]["overshoot"]
+    assert table["aic"]["overshoot_rad"] >= 5 * table["uaic"]["overshoot_rad"]
     # the smoothing prior lowers the jerk; the control cost lowers the effort
     assert table["uaic-smooth"]["rms_jerk"] < table["uaic"]["rms_jerk"]
     assert table["uaic-cc"]["effort"] < table["uaic"]["effort"]

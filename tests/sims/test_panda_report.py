@@ -5,8 +5,8 @@ import re
 import numpy as np
 import pytest
 
-from factorgraph_ai.sims.panda_figures import interaction_windows
-from factorgraph_ai.sims.panda_report import (CLAIM_RATIO, extension_claims, interaction_claim, panda_sections,
+from factorgraph_ai.sims.panda.figures import interaction_windows
+from factorgraph_ai.sims.panda.report import (CLAIM_RATIO, extension_claims, interaction_claim, panda_sections,
                                               tracking_claim)
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -107,7 +107,7 @@ def test_every_claim_is_reported_with_a_verdict(quick_report):
 def test_the_paper_claims_hold_with_the_default_settings():
     """The experiments' defaults (not the quick script): AIC >= 5x the u-AIC on both claims."""
     from factorgraph_ai.models import AIC, UAIC
-    from factorgraph_ai.sims.panda_experiments import interaction, tracking
+    from factorgraph_ai.sims.panda.experiments import interaction, tracking
 
     track, inter = {}, {}
     for name, cls in (("AIC", AIC), ("u-AIC", UAIC)):
@@ -120,7 +120,7 @@ def test_the_paper_claims_hold_with_the_default_settings():
 
 
 def test_extension_claims_read_the_rows():
-    base = dict(tracking_rmse=1.0, rms_jerk=2.0, effort=4.0, overshoot=0.1, peak_torque=10.0)
+    base = dict(tracking_rmse=1.0, rms_jerk=2.0, effort=4.0, overshoot_rad=0.1, peak_torque=10.0)
     rows = {"uaic": base, "uaic-ff": dict(base, tracking_rmse=2.0), "uaic-smooth": dict(base, rms_jerk=1.0)}
     ff, smooth, cc = extension_claims(rows)
     assert ff["measured"] and ff["ratio"] == 2.0 and ff["holds"] is False

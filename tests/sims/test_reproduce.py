@@ -18,7 +18,7 @@ def test_reproduce_quick_writes_a_complete_report(tmp_path):
 
 
 def test_interrupted_reproduce_leaves_no_report(tmp_path, monkeypatch):
-    import factorgraph_ai.sims.table1 as table1
+    import factorgraph_ai.sims.reproduce as table1  # reproduce holds its own reference to run_table1
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt

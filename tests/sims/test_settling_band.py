@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from factorgraph_ai.sims.metrics import MetricAccumulator, step_response_info, trial_metrics
-from factorgraph_ai.sims.table1 import PAPER, ROWS, run_table1
+from factorgraph_ai.sims.arm2dof.table1 import PAPER, ROWS, run_table1
 
 
 def away_first_response(t):
@@ -40,7 +40,7 @@ def test_streaming_accumulator_equals_the_batch_metrics(band):
     for k in range(len(t)):
         acc.update(t[k], q[:, k], mu=mu[:, k])
     stream = acc.result()
-    for key in ("overshoot", "settling_time", "t_s", "e_ss"):
+    for key in ("overshoot_pct", "settling_time_s", "t_s", "e_ss"):
         assert np.allclose(stream[key], batch[key], equal_nan=True), key
 
 

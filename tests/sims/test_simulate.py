@@ -4,10 +4,10 @@ import os
 import numpy as np
 import pytest
 
-from factorgraph_ai.sims.arm2dof import Q0, Arm2Dof
+from factorgraph_ai.sims.arm2dof.plant import Q0, Arm2Dof
 from factorgraph_ai.sims.metrics import MetricAccumulator, trial_metrics
-from factorgraph_ai.sims.simulate import Trajectory, TrajectoryFileError, simulate
-from factorgraph_ai.sims.trials import load_trials
+from factorgraph_ai.sims.arm2dof.simulate import Trajectory, TrajectoryFileError, simulate
+from factorgraph_ai.sims.arm2dof.trials import load_trials
 
 FIGURE_GOAL = np.array([-0.2, 0.3])
 
@@ -140,9 +140,9 @@ def test_record_false_with_accumulator_gives_the_recorded_metrics():
     np.testing.assert_array_equal(lean.q_final, full.q_final)
     want = full.metrics()
     got = acc.result()
-    for k in ("e_ss", "overshoot", "settling_time", "t_s", "settled"):
+    for k in ("e_ss", "overshoot_pct", "settling_time_s", "t_s", "settled"):
         np.testing.assert_array_equal(got[k], want[k], err_msg=k)
-    np.testing.assert_allclose(got["rmse"], want["rmse"], rtol=1e-12)
+    np.testing.assert_allclose(got["rmse_belief"], want["rmse_belief"], rtol=1e-12)
     with pytest.raises(ValueError, match="record=False"):
         lean.metrics()
 

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from factorgraph_ai.cli import main
-from factorgraph_ai.sims.figure import belief_at, run_figure_case
-from factorgraph_ai.sims.table1 import PAPER, ROWS, claims, run_table1
+from factorgraph_ai.sims.arm2dof.figure import belief_at, run_figure_case
+from factorgraph_ai.sims.arm2dof.table1 import PAPER, ROWS, claims, run_table1
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +66,7 @@ def test_table1_cli_writes_the_json_shape(tmp_path, capsys):
 def test_integral_carried_between_trials_is_what_matches_the_paper():
     """The authors' script never resets the u-AIC integral between trials; with a reset the
     no-collision overshoot falls from about 8.4 % to 7.2 % (paper: 8.44 %)."""
-    from factorgraph_ai.sims.table1 import run_controller
+    from factorgraph_ai.sims.arm2dof.table1 import run_controller
 
     carried, _, _ = run_controller("u-AIC", 100)
     reset, _, _ = run_controller("u-AIC", 100, carry_integral=False)

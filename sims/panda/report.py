@@ -37,7 +37,24 @@ from pathlib import Path
 
 import numpy as np
 
-from .io import write_json_atomic, write_text_atomic
+from factorgraph_ai.files import write_json, write_text
+from factorgraph_ai.models import CONTROLLERS, make_controller
+
+from .compare import compare
+from .experiments import (
+    NOISE_DQ,
+    NOISE_Q,
+    collision_experiment,
+    collision_metrics,
+    interaction_experiment,
+    interaction_metrics,
+    tracking_experiment,
+    tracking_metrics,
+)
+from .figures import draw_collision_figure, draw_interaction_figure, draw_tracking_figure, interaction_windows
+from .model import TORQUE_LIMITS, TRACKING_BASE_POSE, load_panda
+from .run import run
+from .video import render_video
 
 __all__ = ["panda_sections", "CLAIM_RATIO", "FULL", "QUICK", "tracking_claim", "interaction_claim",
            "extension_claims"]
@@ -45,8 +62,8 @@ __all__ = ["panda_sections", "CLAIM_RATIO", "FULL", "QUICK", "tracking_claim", "
 #: The AIC/u-AIC ratio at which "much more" / "does not converge, tracks it" count as holding.
 CLAIM_RATIO = 5.0
 #: The column order of the comparison table (keys of compare()'s rows).
-COMPARE_COLUMNS = ("tracking_rmse", "rms_jerk", "effort", "overshoot", "peak_torque")
-COMPARE_UNITS = {"tracking_rmse": "rad", "rms_jerk": "N m/s", "effort": "N^2 m^2", "overshoot": "rad",
+COMPARE_COLUMNS = ("tracking_rmse", "rms_jerk", "effort", "overshoot_rad", "peak_torque")
+COMPARE_UNITS = {"tracking_rmse": "rad", "rms_jerk": "N m/s", "effort": "N^2 m^2", "overshoot_rad": "rad",
                  "peak_torque": "N m"}
 QUICK_COMPARE_CONTROLLERS = ("uaic", "uaic-smooth", "uaic-cc")
 
@@ -135,16 +152,13 @@ def _g(x, digits: int = 4) -> str:
 
 def _run_each(makers: dict, experiment, metrics):
     """Run every controller through one experiment: (trajectories, metrics) by title."""
-    from .panda import run
-
     runs = {title: run(make(), experiment, seed=0) for title, make in makers.items()}
     return runs, {title: metrics(traj) for title, traj in runs.items()}
 
 
 def _controllers():
-    from factorgraph_ai.models import AIC, UAIC
-
-    return {"AIC": lambda: AIC(preset="paper-panda"), "u-AIC": lambda: UAIC(preset="paper-panda")}
+    """The report's two controllers by their table titles, with the paper's Panda tunings."""
+    return {CONTROLLERS[name].title: (lambda name=name: make_controller(name, "panda")) for name in ("aic", "uaic")}
 
 
 # --------------------------------------------------------------------------- the sections
@@ -152,14 +166,6 @@ def _controllers():
 
 def panda_sections(out: Path, quick: bool = False) -> list[str]:
     """Run the Panda experiments, write their files into ``out`` and return markdown lines."""
-    from .panda_experiments import (NOISE_DQ, NOISE_Q, collision_experiment, collision_metrics,
-                                    interaction_experiment, interaction_metrics, tracking_experiment,
-                                    tracking_metrics)
-    from .panda import TRACKING_BASE_POSE, load_panda
-    from .panda_cli import compare
-    from .panda_figures import (draw_collision_figure, draw_interaction_figure, draw_tracking_figure,
-                                interaction_windows)
-    from .panda_video import render_video
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -190,7 +196,7 @@ def panda_sections(out: Path, quick: bool = False) -> list[str]:
     track, track_m = _run_each(makers, exp, lambda traj: tracking_metrics(traj))
     draw_tracking_figure(track, out / "panda_tracking.png")
     claim_t = tracking_claim(track_m)
-    write_json_atomic(out / "panda_tracking.json", _jsonable(dict(
+    write_json(out / "panda_tracking.json", _jsonable(dict(
         experiment=dict(joints=list(exp.info["joints"]), T=exp.T, amplitude=exp.info["amplitude"],
                         frequency=exp.info["frequency"], base_pose=TRACKING_BASE_POSE,
                         noise_q=NOISE_Q, noise_dq=NOISE_DQ, seed=0, quick=quick),
@@ -213,7 +219,7 @@ def panda_sections(out: Path, quick: bool = False) -> list[str]:
     draw_interaction_figure(inter, out / "panda_interaction.png")
     claim_i = interaction_claim(inter_m)
     info = exp_i.info
-    write_json_atomic(out / "panda_interaction.json", _jsonable(dict(
+    write_json(out / "panda_interaction.json", _jsonable(dict(
         experiment=dict(T=exp_i.T, q_set=exp_i.q0, link=info["link"], force_N=info["force"], push=info["push"],
                         pull=info["pull"], hold=info["hold"], hold_offset=info["hold_offset"],
                         windows=interaction_windows(inter["AIC"]), noise_q=NOISE_Q, noise_dq=NOISE_DQ, seed=0,
@@ -252,7 +258,7 @@ def panda_sections(out: Path, quick: bool = False) -> list[str]:
     coll, coll_m = _run_each(makers, exp_c, lambda traj: collision_metrics(traj, exp_c))
     draw_collision_figure(coll, out / "panda_collision.png")
     ci = exp_c.info
-    write_json_atomic(out / "panda_collision.json", _jsonable(dict(
+    write_json(out / "panda_collision.json", _jsonable(dict(
         experiment=dict(T=exp_c.T, q_start=exp_c.q0, goal=ci["goal"], obstacle_window=ci["obstacle_window"],
                         obstacle_pos=ci["obstacle_pos"], obstacle_size=ci["obstacle_size"], noise_q=NOISE_Q,
                         noise_dq=NOISE_DQ, seed=0, quick=quick),
@@ -278,11 +284,11 @@ def panda_sections(out: Path, quick: bool = False) -> list[str]:
     result = compare(seed=0) if names is None else compare(seed=0, controllers=tuple(names))
     rows = result["rows"]
     ext = extension_claims(rows)
-    write_json_atomic(out / "panda_compare.json", _jsonable(dict(result, controllers=list(rows), quick=quick,
+    write_json(out / "panda_compare.json", _jsonable(dict(result, controllers=list(rows), quick=quick,
                                                                   units=COMPARE_UNITS, claims=ext)))
     csv = ["controller," + ",".join(COMPARE_COLUMNS)]
     csv += [f"{name}," + ",".join(repr(float(row[c])) for c in COMPARE_COLUMNS) for name, row in rows.items()]
-    write_text_atomic(out / "panda_compare.csv", "\n".join(csv) + "\n")
+    write_text(out / "panda_compare.csv", "\n".join(csv) + "\n")
     lines += ["### Controller comparison", "",
               "`compare()` of `fgai panda compare`: each controller on the default tracking and interaction runs. "
               "tracking_rmse: joint-1 RMSE over t >= 4 s; rms_jerk: joint-1 RMS of the commanded torque's rate "

@@ -39,6 +39,8 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from factorgraph_ai.files import atomic_path
+
 __all__ = ["Trajectory", "TrajectoryFileError", "simulate", "make_plant", "PLANTS"]
 
 PLANTS = ("analytic", "mujoco")
@@ -90,7 +92,7 @@ class Trajectory:
 
     def metrics(self, threshold=None) -> dict:
         """Table I metrics of the recorded run (see :func:`factorgraph_ai.sims.metrics.trial_metrics`)."""
-        from .metrics import SETTLING_THRESHOLD, trial_metrics
+        from ..metrics import SETTLING_THRESHOLD, trial_metrics
 
         if self.t.size == 0:
             raise ValueError("this trajectory was simulated with record=False; use accumulators for metrics")
@@ -105,18 +107,8 @@ class Trajectory:
         arrays = {f.name: np.asarray(getattr(self, f.name)) for f in fields(self) if f.name != "extra"}
         for k, v in self.extra.items():
             arrays[f"extra__{k}"] = np.asarray(v)
-        folder = os.path.dirname(os.path.abspath(path))
-        fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".npz", dir=folder)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, **arrays)
-            os.replace(tmp, path)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-            raise
+        with atomic_path(path) as tmp, open(tmp, "wb") as handle:
+            np.savez(handle, **arrays)
         return path
 
     @classmethod
@@ -145,11 +137,11 @@ class Trajectory:
 def make_plant(plant, batch, *, dt=1e-3, noise_std=1e-3, seed=0, trial_ids=None, params=None, q0=None, mujoco_mode="path"):
     """A plant object from its name ("analytic" or "mujoco")."""
     if plant == "analytic":
-        from .arm2dof import Arm2Dof
+        from .plant import Arm2Dof
 
         return Arm2Dof(batch, params=params, q0=q0, dt=dt, noise_std=noise_std, seed=seed, trial_ids=trial_ids)
     if plant == "mujoco":
-        from .arm2dof_mujoco import MujocoArm2Dof
+        from .mujoco_plant import MujocoArm2Dof
 
         return MujocoArm2Dof(
             batch, params=params, q0=q0, dt=dt, noise_std=noise_std, seed=seed, trial_ids=trial_ids, mode=mujoco_mode

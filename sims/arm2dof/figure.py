@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .io import save_figure_atomic
+from factorgraph_ai.files import save_figure
 from .simulate import simulate
 
 GOAL = np.array([-0.2, 0.3])
@@ -59,4 +59,4 @@ def draw_collision_figure(runs: dict, path):
             row.grid(alpha=0.3)
     fig.suptitle("2-DOF arm blocked from 2 s to 5 s (orange): joint 1")
     fig.tight_layout()
-    return save_figure_atomic(fig, path)
+    return save_figure(fig, path, dpi=fig.dpi)

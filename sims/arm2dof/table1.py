@@ -11,7 +11,11 @@ import time
 
 import numpy as np
 
-from .metrics import MetricAccumulator, table_row
+from factorgraph_ai.files import write_text
+from factorgraph_ai.models import CONTROLLERS, make_controller
+
+from ..metrics import MetricAccumulator, table_row
+from ..table import Column, Table
 from .simulate import simulate
 from .trials import load_trials
 
@@ -30,12 +34,14 @@ PAPER = {
 T_RUN, DT = 20.0, 1e-3
 
 
-def make_controller(kind: str, variant: str):
-    from factorgraph_ai.models import AIC, UAIC
+#: Table I's row labels -> registry names of the controllers.
+_REGISTRY_NAME = {CONTROLLERS[name].title: name for name in ("aic", "uaic")}
 
-    if kind == "AIC":
-        return AIC(preset="paper-2dof")
-    return UAIC(preset="paper-2dof", variant=variant)
+
+def table1_controller(kind: str, variant: str):
+    """The controller of a Table I row label ("AIC", "u-AIC"), tuned for the 2-DOF arm."""
+    name = _REGISTRY_NAME[kind]
+    return make_controller(name, "arm2dof", **({"variant": variant} if name == "uaic" else {}))
 
 
 def run_controller(kind: str, trials: int, variant: str = "matlab", plant: str = "analytic", seed: int = 0,
@@ -56,7 +62,7 @@ def run_controller(kind: str, trials: int, variant: str = "matlab", plant: str =
     duration = np.concatenate([np.zeros(n), coll["collision_duration"][:n]])
     if carry_integral is None:
         carry_integral = kind == "u-AIC"
-    controller = make_controller(kind, variant)
+    controller = table1_controller(kind, variant)
     if carry_integral:
         simulate(controller, plant=plant, goal=goal, T=T, dt=DT, collision=(start, duration), seed=seed,
                  record=False, progress=progress)
@@ -95,18 +101,26 @@ def relative_difference(ours: float, paper: float) -> float:
     return (ours - paper) / abs(paper)
 
 
-def format_table(result: dict) -> str:
-    lines = [f"Table I: {result['trials']} trials per row, variant {result['variant']}, plant {result['plant']}, "
-             f"{result['seconds']:.1f} s",
-             f"{'row':<15}" + "".join(f"{m + ' [' + UNITS[m] + ']':>32}" for m in METRICS),
-             f"{'':<15}" + "".join(f"{'ours':>11}{'paper':>11}{'diff':>10}" for _ in METRICS)]
+def table1_table(result: dict) -> Table:
+    """Table I as a :class:`Table`: per metric our value, the paper's and the difference in percent."""
+    columns = [Column("row")]
+    for m in METRICS:
+        columns += [Column(m, unit=UNITS[m]), Column(f"{m}_paper", f"{m} paper", UNITS[m]),
+                    Column(f"{m}_diff", f"{m} diff", "%", format=lambda v: f"{v:+.1f}")]
+    rows = []
     for name in ROWS:
-        cells = ""
+        row = {"row": name}
         for m in METRICS:
             ours, paper = result["rows"][name][m], result["paper"][name][m]
-            cells += f"{ours:>11.4g}{paper:>11.4g}{100 * relative_difference(ours, paper):>9.1f}%"
-        lines.append(f"{name:<15}{cells}")
-    return "\n".join(lines)
+            row.update({m: ours, f"{m}_paper": paper, f"{m}_diff": 100 * relative_difference(ours, paper)})
+        rows.append(row)
+    title = (f"Table I: {result['trials']} trials per row, variant {result['variant']}, plant {result['plant']}, "
+             f"{result['seconds']:.1f} s")
+    return Table(columns, rows, title)
+
+
+def format_table(result: dict) -> str:
+    return table1_table(result).text()
 
 
 def claims(result: dict) -> list[tuple[str, float, bool]]:
@@ -129,11 +143,4 @@ def format_claims(result: dict) -> str:
 
 
 def write_csv(result: dict, path) -> None:
-    rows = ["row,metric,unit,ours,paper,relative_difference"]
-    for name in ROWS:
-        for m in METRICS:
-            ours, paper = result["rows"][name][m], result["paper"][name][m]
-            rows.append(f"{name},{m},{UNITS[m]},{ours:.6g},{paper:.6g},{relative_difference(ours, paper):.4f}")
-    from .io import write_text_atomic
-
-    write_text_atomic(path, "\n".join(rows) + "\n")
+    write_text(path, table1_table(result).csv())

@@ -44,7 +44,7 @@ def load_trials(collision: bool) -> dict[str, np.ndarray]:
     name = trials_filename(bool(collision))
     where = f"factorgraph_ai.sims/data/{name}"
     try:
-        text = resources.files("factorgraph_ai.sims").joinpath("data", name).read_text(encoding="utf-8")
+        text = resources.files("factorgraph_ai.sims.arm2dof").joinpath("data", name).read_text(encoding="utf-8")
     except (OSError, ModuleNotFoundError) as exc:
         raise TrialsFileError(f"cannot read the packaged trial file {where}: {exc}") from exc
     reader = csv.reader(io.StringIO(text))

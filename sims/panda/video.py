@@ -26,13 +26,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-if "mujoco" not in sys.modules and not os.environ.get("MUJOCO_GL") and not (
-    os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
-):
-    os.environ["MUJOCO_GL"] = "egl"
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
+import mujoco
+import numpy as np
 
 __all__ = ["render_video", "render_frames", "gl_backend"]
 
@@ -65,7 +61,8 @@ def _has_display() -> bool:
 
 
 def _panda(model):
-    from .panda import PandaModel, PandaSim, load_panda
+    from .model import PandaModel, load_panda
+    from .sim import PandaSim
 
     if isinstance(model, PandaSim):
         return model.panda
@@ -247,7 +244,7 @@ def _render_in_child(backend, model, arrays, width, height, camera, show_referen
         mujoco.mj_saveModel(model, str(mjb), None)
         np.savez(npz, **arrays)
         env = dict(os.environ, MUJOCO_GL=backend, PYOPENGL_PLATFORM=backend)
-        cmd = [sys.executable, "-m", "factorgraph_ai.sims.panda_video", str(mjb), str(npz), str(out), str(width),
+        cmd = [sys.executable, "-m", "factorgraph_ai.sims.panda.video", str(mjb), str(npz), str(out), str(width),
                str(height), str(camera), "1" if show_reference else "0", "1" if fast else "0"]
         res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
         if res.returncode != 0:

@@ -39,8 +39,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .metrics import SETTLING_THRESHOLD, step_response_info
-from .panda import TRACKING_BASE_POSE, Experiment, PandaSim, load_panda, run
+from ..metrics import SETTLING_THRESHOLD, step_response_info
+from .model import TRACKING_BASE_POSE, load_panda
+from .run import Experiment, run
+from .sim import PandaSim
 
 __all__ = [
     "NOISE_Q",

@@ -61,7 +61,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .arm2dof import Q0, Arm2DofParams, SensorNoise
+from .plant import Q0, Arm2DofParams, SensorNoise
 
 try:  # MuJoCo is a declared dependency; fail with a clear message if it is broken.
     import mujoco

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .io import save_figure_atomic
+from factorgraph_ai.files import save_figure
 
 __all__ = ["draw_tracking_figure", "draw_interaction_figure", "draw_collision_figure", "interaction_windows", "PAPER_PLOT_START"]
 
@@ -104,7 +104,7 @@ def draw_tracking_figure(runs: dict, path, joint: int = 1, plot_start: float = P
                         va="bottom", fontsize=8, color="0.3")
     fig.suptitle(f"Panda reference tracking: joint {joint} follows 0.3 cos(t) (the other joints hold the base pose)")
     fig.tight_layout()
-    return save_figure_atomic(fig, path)
+    return save_figure(fig, path, dpi=fig.dpi)
 
 
 def draw_interaction_figure(runs: dict, path, joint: int = 3, windows=None) -> Path:
@@ -135,7 +135,7 @@ def draw_interaction_figure(runs: dict, path, joint: int = 3, windows=None) -> P
             row.grid(alpha=0.3)
     fig.suptitle(f"Panda interaction: push, pull and hold away from the set point (orange), joint {joint}")
     fig.tight_layout()
-    return save_figure_atomic(fig, path)
+    return save_figure(fig, path, dpi=fig.dpi)
 
 
 def _state_and_torque_rows(column, name, traj, joint: int, reference_label: str, legend_loc: str):
@@ -176,4 +176,4 @@ def draw_collision_figure(runs: dict, path, joint: int = 1) -> Path:
             row.grid(alpha=0.3)
     fig.suptitle(f"Panda step reach with an obstacle in the way (orange: present), joint {joint}")
     fig.tight_layout()
-    return save_figure_atomic(fig, path)
+    return save_figure(fig, path, dpi=fig.dpi)

@@ -1,0 +1,90 @@
+"""The one writer every file of the toolkit goes through: all or nothing, never half-written.
+
+A file is written under a temporary name beside its target, unique to the process and the
+call (so two runs writing one folder never share a temporary file), flushed and fsynced,
+given the permissions the user's umask grants (0644 under umask 022, not mkstemp's 0600),
+and only then renamed over the target with ``os.replace``, which is atomic on POSIX. An
+error or Ctrl-C at any point removes the temporary file and leaves the old target intact.
+
+Every format goes through :func:`atomic_path`: the text and JSON helpers here, matplotlib's
+``savefig`` (PNG, SVG), GIF and MP4 writers, ``numpy.savez`` and DOT text alike.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+__all__ = ["atomic_path", "write_text", "write_bytes", "write_json", "save_figure"]
+
+
+def _umask() -> int:
+    # os.umask can only be read by setting it; set it straight back
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _fsync(path: Path) -> None:
+    with open(path, "rb") as handle:
+        os.fsync(handle.fileno())
+
+
+def _fsync_folder(folder: Path) -> None:
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+@contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path to write; on success it replaces ``path`` atomically.
+
+    The temporary name keeps the target's suffix, so writers that pick the format from the
+    name (matplotlib, imageio, numpy) write the right one. The folder is created if needed.
+    """
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(f".{target.stem}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp{target.suffix}")
+    try:
+        yield tmp
+        if not tmp.exists():
+            raise OSError(f"nothing was written for {target} (the writer produced no file)")
+        _fsync(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, target)
+        _fsync_folder(target.parent)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically; returns the path."""
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+    return Path(path)
+
+
+def write_text(path: str | os.PathLike, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically; returns the path."""
+    return write_bytes(path, text.encode("utf-8"))
+
+
+def write_json(path: str | os.PathLike, payload: Any) -> Path:
+    """Write ``payload`` as indented, strict JSON (floats for numpy scalars) atomically."""
+    return write_text(path, json.dumps(payload, indent=2, default=float) + "\n")
+
+
+def save_figure(fig: Any, path: str | os.PathLike, **savefig_kwargs: Any) -> Path:
+    """``fig.savefig`` to ``path`` atomically; the format comes from the suffix."""
+    fmt = Path(path).suffix.lstrip(".") or None
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format=fmt, **savefig_kwargs)
+    return Path(path)

@@ -1,0 +1,159 @@
+"""``fgai panda tracking | interaction | collision | compare``: the Panda experiments from the command line.
+
+The three experiment commands are one table (:data:`EXPERIMENTS`): each row says how to run
+the experiment and which metrics to print and write; one handler serves them all.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from factorgraph_ai.files import write_json
+from factorgraph_ai.models import controller_names
+
+from .compare import compare, format_compare
+from .controllers import panda_controller
+from .experiments import collision, interaction, tracking
+from .model import load_panda
+
+MODEL_HELP = (
+    "builtin (default), menagerie (needs the mujoco-menagerie package and network), "
+    "or a path to an MJCF whose position servos become torque motors"
+)
+
+
+def _joints(args: argparse.Namespace) -> tuple[int, ...]:
+    return (1, 2, 3) if getattr(args, "joints", "1") == "1-3" else (1,)
+
+
+def _run_tracking(controller, args):
+    return tracking(controller, joints=_joints(args), seed=args.seed, model=args.model)
+
+
+def _run_interaction(controller, args):
+    return interaction(controller, seed=args.seed, model=args.model)
+
+
+def _run_collision(controller, args):
+    return collision(controller, seed=args.seed, model=args.model)
+
+
+@dataclass(frozen=True)
+class ExperimentCommand:
+    """One ``fgai panda`` experiment command: how to run it and what it reports."""
+
+    help: str
+    run: Callable
+    keys: tuple[str, ...]
+    per_joint: bool
+    header: Callable[[argparse.Namespace, dict], str]
+    json_extra: tuple[str, ...] = ()
+
+
+EXPERIMENTS = {
+    "tracking": ExperimentCommand(
+        "joint 1 (or 1-3) follows 0.3 cos(t)", _run_tracking, ("rmse_after_4s", "peak_torque", "rms_jerk"), True,
+        lambda a, m: f"tracking, controller {a.controller}, joints {a.joints} (per joint 1..7)",
+    ),
+    "interaction": ExperimentCommand(
+        "a scripted person pushes, pulls and holds the arm", _run_interaction,
+        ("overshoot_rad", "peak_torque_hold", "time_at_limit_s"), True,
+        lambda a, m: f"interaction, controller {a.controller} (per joint 1..7)",
+    ),
+    "collision": ExperimentCommand(
+        "a reach blocked by an obstacle for a while (Table I's metrics)", _run_collision,
+        ("e_ss", "t_s", "overshoot_pct", "rmse_belief", "contact_time_s"), False,
+        lambda a, m: f"collision with an obstacle, controller {a.controller} (joint {m['joint']} for stepinfo)",
+        json_extra=("joint", "settled"),
+    ),
+}
+
+
+def _print_metrics(spec: ExperimentCommand, args, metrics: dict) -> None:
+    print(spec.header(args, metrics))
+    for key in spec.keys:
+        if spec.per_joint:
+            print(f"  {key:<18}" + " ".join(f"{v:9.4g}" for v in np.asarray(metrics[key])))
+        else:
+            print(f"  {key:<16}{metrics[key]:10.4g}")
+
+
+def _json_payload(spec: ExperimentCommand, args, metrics: dict) -> dict:
+    values = {k: np.asarray(metrics[k]).tolist() if spec.per_joint else float(metrics[k]) for k in spec.keys}
+    return {"controller": args.controller, **{k: metrics[k] for k in spec.json_extra}, **values}
+
+
+def _view(traj: dict, model: str) -> None:
+    """Replay a run in MuJoCo's passive viewer at real time (needs a display)."""
+    if not os.environ.get("DISPLAY"):
+        raise SystemExit("fgai: --view needs a display (DISPLAY is not set); use --video PATH.gif instead")
+    import mujoco.viewer  # only here: the viewer module wants a display
+
+    m = load_panda(model).model
+    data = mujoco.MjData(m)
+    with mujoco.viewer.launch_passive(m, data) as viewer:
+        for q in traj["q"][::10]:
+            data.qpos[:7] = q
+            mujoco.mj_forward(m, data)
+            viewer.sync()
+            time.sleep(0.01)
+
+
+def _pictures(args, traj: dict) -> None:
+    """--video PATH (GIF, or MP4 where ffmpeg exists) offscreen; --view the passive viewer."""
+    if args.video:
+        from .video import render_video  # needs an offscreen GL context: only when asked
+
+        seconds = min(4.0, float(traj["t"][-1]))
+        print(f"wrote {render_video(traj, args.model, args.video, fps=30, seconds=seconds)}")
+    if args.view:
+        _view(traj, args.model)
+
+
+def _experiment(args) -> int:
+    spec = EXPERIMENTS[args.experiment]
+    controller = panda_controller(args.controller, model=args.model, joints=_joints(args))
+    traj, metrics = spec.run(controller, args)
+    _pictures(args, traj)
+    _print_metrics(spec, args, metrics)
+    if args.json:
+        write_json(args.json, _json_payload(spec, args, metrics))
+    return 0
+
+
+def _compare(args) -> int:
+    result = compare(args.seed)
+    print(format_compare(result))
+    if args.json:
+        write_json(args.json, result)
+    return 0
+
+
+def _add_experiment(psub, name: str, spec: ExperimentCommand) -> argparse.ArgumentParser:
+    q = psub.add_parser(name, help=spec.help)
+    q.add_argument("--controller", choices=controller_names("panda"), default="uaic")
+    if name == "tracking":
+        q.add_argument("--joints", choices=["1", "1-3"], default="1")
+    q.add_argument("--model", default="builtin", help=MODEL_HELP)
+    q.add_argument("--video", help="render the run offscreen to this .gif (or .mp4 with ffmpeg)")
+    q.add_argument("--view", action="store_true", help="replay the run in MuJoCo's viewer (needs a display)")
+    q.set_defaults(func=_experiment)
+    return q
+
+
+def register_panda_cli(sub) -> None:
+    """Add ``fgai panda ...`` to the ``fgai`` parser's subcommands."""
+    p = sub.add_parser("panda", help="Franka Panda experiments in MuJoCo")
+    psub = p.add_subparsers(dest="experiment", required=True)
+    parsers = [_add_experiment(psub, name, spec) for name, spec in EXPERIMENTS.items()]
+    c = psub.add_parser("compare", help="every controller on tracking and interaction, one table")
+    c.set_defaults(func=_compare)
+    for q in (*parsers, c):
+        q.add_argument("--json", help="write the metrics here")
+        q.add_argument("--seed", type=int, default=0)

@@ -1,0 +1,183 @@
+"""The Panda run loop: one controller tick per millisecond of physics, recorded as arrays.
+
+The tick (same protocol as the 2-DOF runs): at t_k = k h the true state (q_k, q'_k) is
+recorded, the sensors are read, y = (q_k, q'_k) + noise; the disturbance script acts
+(forces, hold, obstacle); ``u_k = controller.step(y_q, y_dq, goal(t_k), goal_velocity(t_k))``;
+the command is clipped to the torque limits and held over the next 1 ms of physics.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from typing import Callable
+
+import mujoco
+import numpy as np
+
+from .model import N_JOINTS, PandaModel
+from .sim import PandaSim
+
+__all__ = ["Experiment", "run"]
+
+@dataclass
+class Experiment:
+    """What :func:`run` simulates.
+
+    ``reference(t)`` takes an array of times [N] and returns ``(goal [N, 7], goal_velocity
+    [N, 7] or None)``; a plain array [7] is a constant set point with zero goal velocity.
+    ``disturbance(sim, t)`` is called every tick before the physics step (pushes, holds,
+    obstacles); ``setup(sim)`` once after the reset. Noise standard deviations are per joint
+    or scalar [rad, rad/s].
+    """
+
+    q0: np.ndarray
+    reference: Callable | np.ndarray
+    T: float = 10.0
+    name: str = "panda"
+    dq0: np.ndarray | None = None
+    model: PandaModel | str | os.PathLike = "builtin"
+    noise_q: float | np.ndarray = 0.0
+    noise_dq: float | np.ndarray = 0.0
+    disturbance: Callable | None = None
+    setup: Callable | None = None
+    info: dict = field(default_factory=dict)
+
+    def references(self, t: np.ndarray):
+        if callable(self.reference):
+            goal, goal_v = self.reference(t)
+            goal = np.broadcast_to(np.asarray(goal, float), (len(t), N_JOINTS))
+            goal_v = None if goal_v is None else np.broadcast_to(np.asarray(goal_v, float), (len(t), N_JOINTS))
+            return goal, goal_v
+        goal = np.broadcast_to(np.asarray(self.reference, float), (len(t), N_JOINTS))
+        return goal, np.zeros_like(goal)
+
+
+def run(controller, experiment: Experiment, T: float | None = None, seed=0, *, sim: PandaSim | None = None,
+        monitor: bool = True) -> dict:
+    """Drive ``controller`` through ``experiment`` for ``T`` seconds (default ``experiment.T``).
+
+    The controller follows the interface ``reset(q0, dq0)``, ``u = step(y_q, y_dq, goal,
+    goal_velocity=None)``, attributes ``mu``, ``mu_p``, ``free_energy``, ``spe``; a controller
+    with ``uses_velocity_reference = False`` gets ``goal_velocity=None``. ``monitor=False`` skips
+    reading ``free_energy`` and ``spe`` each tick (they are NaN in the result): for controllers
+    that compute them on demand this is most of the cost of recording. ``sim`` reuses a
+    simulator (it is reset; the experiment's model is then ignored).
+
+    Returns a dict of arrays, one row per tick: ``t`` [N], ``q``, ``dq`` (true state at t_k),
+    ``y_q``, ``y_dq`` (readings), ``u`` (commanded), ``tau`` (applied after clipping),
+    ``clipped`` (bool), ``mu``, ``mu_p``, ``reference``, ``reference_velocity``,
+    ``free_energy``, ``spe`` [N], ``force`` [N, 6] and ``force_body`` [N] (-1: none),
+    ``hold_active`` [N, 7], ``hold_target`` [N, 7], ``obstacle_enabled`` [N],
+    ``obstacle_pos`` [N, 3], ``obstacle_size`` [N, 3]; plus ``time_at_limit_s`` [7],
+    ``dt``, ``joint_names``, ``torque_limits``, ``name``, ``seed``.
+    """
+    exp = experiment
+    T = exp.T if T is None else float(T)
+    if sim is None:
+        sim = PandaSim(exp.model, noise_q=exp.noise_q, noise_dq=exp.noise_dq, seed=seed)
+    else:
+        sim.noise_q[:] = exp.noise_q
+        sim.noise_dq[:] = exp.noise_dq
+        sim.rng = np.random.default_rng(seed)
+    n, dt = sim.n, sim.dt
+    N = int(round(T / dt))
+    q0 = np.asarray(exp.q0, float)
+    dq0 = np.zeros(n) if exp.dq0 is None else np.asarray(exp.dq0, float)
+    sim.reset(q0, dq0)
+    if exp.setup is not None:
+        exp.setup(sim)
+    controller.reset(q0.copy(), dq0.copy())
+
+    t = np.arange(N) * dt
+    goal, goal_v = exp.references(t)
+    pass_velocity = bool(getattr(controller, "uses_velocity_reference", True))
+    noise = sim.rng.standard_normal((N, 2, n))
+    noise[:, 0] *= sim.noise_q
+    noise[:, 1] *= sim.noise_dq
+
+    # The loop is the hot path (the benchmark's subject): preallocated rows, views of MuJoCo's
+    # qpos/qvel/ctrl, and no per-tick clipping in Python. MuJoCo clamps ctrl to ctrlrange (set
+    # to the torque limits at load), which is exactly PandaSim.step's clip; the applied torque
+    # and the time at the limit are computed from the commands after the loop.
+    S = np.empty((2, N, n))  # true (q, dq) at t_k
+    Y = np.empty((2, N, n))  # readings
+    U, MU, MUP = np.empty((N, n)), np.empty((N, n)), np.empty((N, n))
+    FE, SPE = np.full(N, np.nan), np.full(N, np.nan)
+    m, d = sim.model, sim.data
+    views = isinstance(sim._qsl, slice) and isinstance(sim._dsl, slice) and isinstance(sim._asl, slice)
+    qv, dv = d.qpos[sim._qsl], d.qvel[sim._dsl]  # views of MuJoCo's memory (contiguous addresses)
+    ctrl_view = d.ctrl[sim._asl]
+    nsub, mj_step, add = sim._nsub, mujoco.mj_step, np.add
+    disturb = exp.disturbance
+    ctrl_step = controller.step
+    # per-tick row views, built once (indexing a list is cheaper than indexing an array)
+    q_rows, dq_rows, yq_rows, ydq_rows = list(S[0]), list(S[1]), list(Y[0]), list(Y[1])
+    nq_rows, ndq_rows = list(noise[:, 0]), list(noise[:, 1])
+    goal_rows = list(goal)
+    gv_rows = [None] * N if (goal_v is None or not pass_velocity) else list(goal_v)
+    for k in range(N):
+        if views:
+            q_k, dq_k = q_rows[k], dq_rows[k]
+            q_k[:] = qv
+            dq_k[:] = dv
+        else:
+            q_k, dq_k = d.qpos[sim._qadr], d.qvel[sim._dadr]
+            q_rows[k][:], dq_rows[k][:] = q_k, dq_k
+        y_q, y_dq = yq_rows[k], ydq_rows[k]
+        add(q_k, nq_rows[k], out=y_q)
+        add(dq_k, ndq_rows[k], out=y_dq)
+        if disturb is not None:
+            sim.tick = k
+            disturb(sim, k * dt)
+        u = ctrl_step(y_q, y_dq, goal_rows[k], gv_rows[k])
+        U[k] = u
+        if views:
+            ctrl_view[:] = u
+        else:
+            d.ctrl[sim._asl] = u
+        mj_step(m, d, nsub)
+        MU[k] = controller.mu
+        MUP[k] = controller.mu_p
+        if monitor:
+            FE[k] = controller.free_energy
+            SPE[k] = controller.spe
+    sim.tick = N
+    if not np.all(np.isfinite(U)):
+        bad = int(np.argmax(~np.isfinite(U).all(axis=1)))
+        raise FloatingPointError(f"{exp.name}: the controller returned a non-finite torque at tick {bad} "
+                                 f"(t = {bad * dt:.3f} s): {U[bad]}")
+
+    lim = sim.torque_limits
+    TAU = np.clip(U, -lim, lim)
+    clipped = np.abs(U) > lim
+    sim.time_at_limit += clipped.sum(axis=0) * dt
+    Q, DQ, YQ, YDQ = S[0], S[1], Y[0], Y[1]
+    traj = {
+        "name": exp.name, "seed": seed, "dt": dt, "t": t, "q": Q, "dq": DQ, "y_q": YQ, "y_dq": YDQ,
+        "u": U, "tau": TAU, "clipped": clipped, "mu": MU, "mu_p": MUP,
+        "reference": np.array(goal), "reference_velocity": np.zeros((N, n)) if goal_v is None else np.array(goal_v),
+        "free_energy": FE, "spe": SPE, "time_at_limit_s": sim.time_at_limit.copy(),
+        "joint_names": list(sim.panda.joint_names), "torque_limits": lim.copy(),
+    }
+    traj.update(_expand_events(sim, N))
+    return traj
+
+
+def _expand_events(sim: PandaSim, N: int) -> dict:
+    """Per-tick arrays from the simulator's event log (an event at tick k holds until the next
+    event of its kind)."""
+    n = sim.n
+    out = {"force": np.zeros((N, 6)), "force_body": np.full(N, -1), "hold_active": np.zeros((N, n), bool),
+           "hold_target": np.full((N, n), np.nan), "obstacle_enabled": np.zeros(N, bool),
+           "obstacle_pos": np.zeros((N, 3)), "obstacle_size": np.zeros((N, 3))}
+    fields = {"force": ("force_body", "force"), "hold": ("hold_active", "hold_target"),
+              "obstacle": ("obstacle_enabled", "obstacle_pos", "obstacle_size")}
+    for kind, names in fields.items():
+        evs = [(min(max(k, 0), N), payload) for k, knd, payload in sim.events if knd == kind]
+        for j, (k, payload) in enumerate(evs):
+            end = evs[j + 1][0] if j + 1 < len(evs) else N
+            if end > k:
+                for name, value in zip(names, payload):
+                    out[name][k:end] = value
+    return out
