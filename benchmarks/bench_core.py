@@ -5,6 +5,7 @@ PID mean of u from the goal, the goal velocity and the integral state. A tick is
 descend step on x, then the action's exact mode given x. The hand-written tick is the
 paper's equations as a user would type them in numpy.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -36,7 +37,9 @@ def build_graph():
     sigma_x = np.concatenate([np.full(N, 10.0), np.full(N, 20.0)])
     g.gaussian(y, mean=x, variance=sigma_y, name="p(y|x)")
     g.gaussian(x, mean=x_hat, variance=sigma_x, name="p(x)")
-    g.gaussian(u, mean=kp * (goal - x[:N]) + kd * (goal_v - x[N:]) + ki * integral, variance=1.0, name="p(u|x)")
+    g.gaussian(
+        u, mean=kp * (goal - x[:N]) + kd * (goal_v - x[N:]) + ki * integral, variance=1.0, name="p(u|x)"
+    )
     return g, dict(kp=kp, kd=kd, ki=ki, pi_y=1.0 / sigma_y, pi_x=1.0 / sigma_x)
 
 
@@ -78,8 +81,12 @@ def run(args) -> int:
     batched = measure(args.batch)
     print("one 7-joint u-AIC tick (descend step on x + exact mode of u), best of 7")
     print(f"{'':>12}{'compiled':>12}{'hand-written':>15}{'ratio':>8}")
-    print(f"{'single':>12}{single['compiled_us']:>10.2f}us{single['handwritten_us']:>13.2f}us{single['ratio']:>8.2f}")
-    print(f"{'batch ' + str(args.batch):>12}{batched['compiled_us']:>10.2f}us{batched['handwritten_us']:>13.2f}us"
-          f"{batched['ratio']:>8.2f}")
+    print(
+        f"{'single':>12}{single['compiled_us']:>10.2f}us{single['handwritten_us']:>13.2f}us{single['ratio']:>8.2f}"
+    )
+    print(
+        f"{'batch ' + str(args.batch):>12}{batched['compiled_us']:>10.2f}us{batched['handwritten_us']:>13.2f}us"
+        f"{batched['ratio']:>8.2f}"
+    )
     write_json(args.json, {**single, f"batch{args.batch}": batched})
     return 0

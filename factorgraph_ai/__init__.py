@@ -3,6 +3,7 @@
 Declare a generative model as a FactorGraph, compile it to a FreeEnergy, then infer
 beliefs and actions by gradient descent or exactly; cross-check with GTSAM; draw it.
 """
+
 from ._compile import FreeEnergy, GradientMaps
 from ._descent import AffineStep
 from ._errors import (
@@ -44,8 +45,26 @@ def draw_side_by_side(graphs, path=None, titles=None):
 
 
 __all__ = [
-    "FactorGraph", "Node", "Factor", "Expr", "Nonlinear", "stack", "constant", "FreeEnergy",
-    "GradientMaps", "AffineStep", "gtsam_check", "draw_side_by_side", "save_drawing", "ModelError", "DataError",
-    "DimensionError", "DivergenceError", "DuplicateNameError", "ForeignNodeError",
-    "IndeterminateError", "NoiseError", "UnknownNodeError",
+    "FactorGraph",
+    "Node",
+    "Factor",
+    "Expr",
+    "Nonlinear",
+    "stack",
+    "constant",
+    "FreeEnergy",
+    "GradientMaps",
+    "AffineStep",
+    "gtsam_check",
+    "draw_side_by_side",
+    "save_drawing",
+    "ModelError",
+    "DataError",
+    "DimensionError",
+    "DivergenceError",
+    "DuplicateNameError",
+    "ForeignNodeError",
+    "IndeterminateError",
+    "NoiseError",
+    "UnknownNodeError",
 ]

@@ -6,6 +6,7 @@ constant, so the gradient, the Hessian and the exact mode are fixed affine maps 
 (z, w), built once here. Nonlinear parts add C fn(inputs) to r and are linearised
 where needed (Gauss-Newton).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -56,7 +57,7 @@ class FreeEnergy:
             self.terms.append((factor, slice(m, m + factor.dim)))
             for coef, part in res.nonlinear:
                 placed = np.zeros((sum(f.dim for f in graph.factors), part.dim))
-                placed[m:m + factor.dim] = coef  # already negated: r = target - mean
+                placed[m : m + factor.dim] = coef  # already negated: r = target - mean
                 nonlinear.append(_NonlinearTerm(placed, part, [layout.expr_matrices(i) for i in part.inputs]))
             m += factor.dim
         self.m = m
@@ -92,7 +93,9 @@ class FreeEnergy:
         z, bz = self.pack_beliefs(beliefs)
         w, bw = self.pack_data(data)
         if bz is not None and bw is not None and bz != bw:
-            raise DataError(f"beliefs have batch size {bz} but data have {bw}; use the same B, or no batch axis")
+            raise DataError(
+                f"beliefs have batch size {bz} but data have {bw}; use the same B, or no batch axis"
+            )
         return z, w
 
     # -- residuals and Jacobians ---------------------------------------------------------------
@@ -137,7 +140,9 @@ class FreeEnergy:
         for factor, sl in self.terms:
             if factor.name == name:
                 return sl
-        raise DataError(f"graph '{self.graph.name}' has no factor '{name}'; factors: {[f.name for f, _ in self.terms]}")
+        raise DataError(
+            f"graph '{self.graph.name}' has no factor '{name}'; factors: {[f.name for f, _ in self.terms]}"
+        )
 
     # -- the free energy and its derivatives ---------------------------------------------------
     def value(self, beliefs: dict, data: dict):
@@ -165,8 +170,11 @@ class FreeEnergy:
         if name not in self._term_cache:
             sl = slice(None) if name is None else self.term_rows(name)
             chol = np.linalg.cholesky(self.P[sl, sl])
-            self._term_cache[name] = (np.ascontiguousarray(self.A[sl].T @ chol),
-                                      np.ascontiguousarray(self.B[sl].T @ chol), self.c[sl] @ chol)
+            self._term_cache[name] = (
+                np.ascontiguousarray(self.A[sl].T @ chol),
+                np.ascontiguousarray(self.B[sl].T @ chol),
+                self.c[sl] @ chol,
+            )
         return self._term_cache[name]
 
     def gradient(self, beliefs: dict, data: dict, wrt=None) -> dict:
@@ -206,8 +214,14 @@ class FreeEnergy:
         return np.swapaxes(jz, -1, -2) @ self.P @ jz
 
     # -- inference -------------------------------------------------------------------------------
-    def mode(self, data: dict, init: dict | None = None, tol: float = 1e-12, max_iter: int = 100,
-             fixed: dict | None = None) -> dict:
+    def mode(
+        self,
+        data: dict,
+        init: dict | None = None,
+        tol: float = 1e-12,
+        max_iter: int = 100,
+        fixed: dict | None = None,
+    ) -> dict:
         """The exact minimiser over the latents: closed form if affine, Gauss-Newton otherwise.
 
         ``fixed`` holds some latents at given values and minimises over the others
@@ -308,11 +322,14 @@ class FreeEnergy:
     # -- printing --------------------------------------------------------------------------------
     def __str__(self):
         lay = self.layout
-        lat = ", ".join(f"{n.name}[{n.dim}{'x' + str(n.orders) + ' orders' if n.orders > 1 else ''}]"
-                        for n in lay.latents)
+        lat = ", ".join(
+            f"{n.name}[{n.dim}{'x' + str(n.orders) + ' orders' if n.orders > 1 else ''}]" for n in lay.latents
+        )
         inp = ", ".join(f"{n.name}[{n.dim}] ({n.kind})" for n in lay.inputs)
         kind = "affine" if self.is_affine else "nonlinear"
-        lines = [f"FreeEnergy '{self.graph.name}' ({kind}, {len(self.terms)} terms); latents: {lat}; inputs: {inp or 'none'}"]
+        lines = [
+            f"FreeEnergy '{self.graph.name}' ({kind}, {len(self.terms)} terms); latents: {lat}; inputs: {inp or 'none'}"
+        ]
         width = max((len(f.name) for f, _ in self.terms), default=0)
         for factor, _ in self.terms:
             eps = _paren(factor.target, factor.mean)
@@ -338,7 +355,7 @@ def _block_diag(blocks, m):
     out = np.zeros((m, m))
     i = 0
     for b in blocks:
-        out[i:i + b.shape[0], i:i + b.shape[0]] = b
+        out[i : i + b.shape[0], i : i + b.shape[0]] = b
         i += b.shape[0]
     return out
 
@@ -349,8 +366,10 @@ def _input_jacobians(term, inputs):
     if part.jacobian is not None:
         jac = part.jacobian(*inputs)
         jacs = [jac] if len(inputs) == 1 and not isinstance(jac, (list, tuple)) else list(jac)
-        return [np.asarray(j, dtype=float).reshape(np.shape(x)[:-1] + (part.dim, np.shape(x)[-1]))
-                for j, x in zip(jacs, inputs)]
+        return [
+            np.asarray(j, dtype=float).reshape(np.shape(x)[:-1] + (part.dim, np.shape(x)[-1]))
+            for j, x in zip(jacs, inputs)
+        ]
     out = []
     for k, x in enumerate(inputs):
         cols = []

@@ -1,5 +1,6 @@
 """Gradient flow on the free energy, mu <- mu + dt (D mu - rate dF/dmu), and the affine
 steps a controller composes into one tick (a descent step, then a conditional mode)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -29,12 +30,12 @@ class AffineStep:
         """(T, n0) with z_new = concat([z, w]) @ T + n0: the whole step as one product."""
         return np.vstack([self.MT, self.NT]), self.n0
 
-    def alongside(self, other: "AffineStep") -> "AffineStep":
+    def alongside(self, other: AffineStep) -> AffineStep:
         """Both steps' changes, taken from the same (z, w): z + (self(z) - z) + (other(z) - z)."""
         eye = np.eye(self.MT.shape[0])
         return AffineStep(self.MT + other.MT - eye, self.NT + other.NT, self.n0 + other.n0)
 
-    def then(self, other: "AffineStep") -> "AffineStep":
+    def then(self, other: AffineStep) -> AffineStep:
         """The step that applies self, then other (with the same inputs w)."""
         return AffineStep(self.MT @ other.MT, self.NT @ other.MT + other.NT, self.n0 @ other.MT + other.n0)
 
@@ -54,7 +55,9 @@ def conditional_mode(fe, free) -> AffineStep:
     lay = fe.layout
     for name in free:
         if name not in lay.z_slices:
-            raise DataError(f"conditional_mode: '{name}' is not a latent of graph '{fe.graph.name}' ({lay.latent_names})")
+            raise DataError(
+                f"conditional_mode: '{name}' is not a latent of graph '{fe.graph.name}' ({lay.latent_names})"
+            )
     idx = np.concatenate([np.arange(lay.nz)[lay.z_slices[n]] for n in free])
     rest = np.setdiff1d(np.arange(lay.nz), idx)
     h_ff = fe.maps.zz[np.ix_(idx, idx)]
@@ -108,8 +111,10 @@ def _check_dt(dt):
 
 def _require_affine(fe, what):
     if not fe.is_affine:
-        raise DataError(f"{what}: graph '{fe.graph.name}' has nonlinear means, so its steps are not fixed maps; "
-                        "use descend() or mode(), which relinearise")
+        raise DataError(
+            f"{what}: graph '{fe.graph.name}' has nonlinear means, so its steps are not fixed maps; "
+            "use descend() or mode(), which relinearise"
+        )
 
 
 def check_bounded(fe, z, bound, rate, dt, step):

@@ -1,4 +1,5 @@
 """Which latents the factors leave undetermined, found before GTSAM or a solve would fail."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -13,8 +14,11 @@ def undetermined_latents(fe) -> list[str]:
     used = set()
     for factor, _ in fe.terms:
         used |= factor.residual.slots()
-    labels = [order_label(name, k) for (name, k) in lay.slot_slices
-              if name in lay.z_slices and (name, k) not in used]
+    labels = [
+        order_label(name, k)
+        for (name, k) in lay.slot_slices
+        if name in lay.z_slices and (name, k) not in used
+    ]
     if fe.is_affine and lay.nz:
         hess = fe.A.T @ fe.P @ fe.A
         eigval, eigvec = np.linalg.eigh(0.5 * (hess + hess.T))

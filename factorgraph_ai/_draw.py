@@ -5,6 +5,7 @@ grey), a diamond for given inputs, small black squares for factors, labelled wit
 names. Columns run left to right: given inputs, the factors they feed, the latents, the
 sensor factors, the observed inputs.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -26,10 +27,19 @@ def to_networkx(graph) -> nx.Graph:
     """Bipartite graph: variables (kind, dim, label) and factors (name, noise)."""
     g = nx.Graph(name=graph.name)
     for node in graph.nodes.values():
-        g.add_node(node.name, bipartite=0, kind=node.kind, dim=node.dim, orders=node.orders, label=_label(node))
+        g.add_node(
+            node.name, bipartite=0, kind=node.kind, dim=node.dim, orders=node.orders, label=_label(node)
+        )
     for factor in graph.factors:
         fid = _FACTOR + factor.name
-        g.add_node(fid, bipartite=1, kind="factor", name=factor.name, noise=factor.noise.describe(), label=factor.name)
+        g.add_node(
+            fid,
+            bipartite=1,
+            kind="factor",
+            name=factor.name,
+            noise=factor.noise.describe(),
+            label=factor.name,
+        )
         for name in factor.node_names():
             g.add_edge(fid, name)
     return g
@@ -43,15 +53,17 @@ def to_dot(graph) -> str:
     """DOT text of the graph (graphviz's undirected 'graph'), stable for a given declaration."""
     lines = [f"graph {_quote(graph.name)} {{", "  rankdir=LR;", '  node [fontname="Helvetica"];']
     style = {
-        "latent": 'shape=circle, style=solid',
+        "latent": "shape=circle, style=solid",
         "observed": 'shape=circle, style=filled, fillcolor="gray75"',
-        "given": 'shape=diamond, style=solid',
+        "given": "shape=diamond, style=solid",
     }
     for node in graph.nodes.values():
         lines.append(f"  {_quote(node.name)} [{style[node.kind]}, label={_quote(_label(node))}];")
     for factor in graph.factors:
-        lines.append(f"  {_quote(_FACTOR + factor.name)} [shape=square, style=filled, fillcolor=black, "
-                     f"width=0.15, label=\"\", xlabel={_quote(factor.name)}, tooltip={_quote(factor.noise.describe())}];")
+        lines.append(
+            f"  {_quote(_FACTOR + factor.name)} [shape=square, style=filled, fillcolor=black, "
+            f'width=0.15, label="", xlabel={_quote(factor.name)}, tooltip={_quote(factor.noise.describe())}];'
+        )
     for factor in graph.factors:
         for name in factor.node_names():
             lines.append(f"  {_quote(_FACTOR + factor.name)} -- {_quote(name)};")
@@ -118,19 +130,41 @@ def _render(graph, ax, title=None):
             ax.add_patch(Rectangle((x - s / 2, y - s / 2), s, s, color="black", zorder=3))
             # label on the outer side, away from the edges that converge on the latents
             above = y >= centre
-            ax.text(x, y + (0.16 if above else -0.16), g.nodes[name]["name"], ha="center",
-                    va="bottom" if above else "top", fontsize=7.5, zorder=4)
+            ax.text(
+                x,
+                y + (0.16 if above else -0.16),
+                g.nodes[name]["name"],
+                ha="center",
+                va="bottom" if above else "top",
+                fontsize=7.5,
+                zorder=4,
+            )
             continue
         if kind == "given":
             r = radius * 1.25
-            ax.add_patch(Polygon([(x - r, y), (x, y + r), (x + r, y), (x, y - r)], closed=True,
-                                 facecolor="white", edgecolor="black", lw=1.2, zorder=2))
+            ax.add_patch(
+                Polygon(
+                    [(x - r, y), (x, y + r), (x + r, y), (x, y - r)],
+                    closed=True,
+                    facecolor="white",
+                    edgecolor="black",
+                    lw=1.2,
+                    zorder=2,
+                )
+            )
         else:
             face = "0.75" if kind == "observed" else "white"
             ax.add_patch(Circle((x, y), radius, facecolor=face, edgecolor="black", lw=1.2, zorder=2))
         node = graph.nodes[name]
-        ax.text(x, y, name, ha="center", va="center", fontsize=9 if len(name) <= 3 else (7 if len(name) <= 5 else 5.5),
-                zorder=4)
+        ax.text(
+            x,
+            y,
+            name,
+            ha="center",
+            va="center",
+            fontsize=9 if len(name) <= 3 else (7 if len(name) <= 5 else 5.5),
+            zorder=4,
+        )
         detail = f"{node.dim}" + (f"x{node.orders}" if node.orders > 1 else "")
         ax.text(x, y - radius - 0.08, detail, ha="center", va="top", fontsize=6, color="0.35", zorder=4)
     xs = [p[0] for p in pos.values()] or [0.0]

@@ -5,11 +5,12 @@ and a constant vector, plus (rarely) nonlinear parts ``C @ fn(inputs)``. Keeping
 coefficients explicit is what lets ``compile()`` stack every factor into fixed matrices.
 A slot is ``(node name, order)``; inputs only have order 0.
 """
+
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from numbers import Number
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -55,7 +56,7 @@ class Expr:
     def _wrapped_label(self) -> str:
         return self.label if self._atomic else f"({self.label})"
 
-    def _coerce(self, other, op: str) -> "Expr":
+    def _coerce(self, other, op: str) -> Expr:
         if isinstance(other, Expr):
             if other.dim != self.dim:
                 raise DimensionError(
@@ -74,7 +75,7 @@ class Expr:
         return constant(value)
 
     @staticmethod
-    def _merge_graph(*exprs: "Expr"):
+    def _merge_graph(*exprs: Expr):
         """The one graph the expressions' nodes belong to (None for constants only)."""
         owner = None
         for e in exprs:
@@ -88,7 +89,7 @@ class Expr:
             owner = owner or e
         return None if owner is None else owner.graph
 
-    def _linear_map(self, matrix: np.ndarray, label: str, atomic=True) -> "Expr":
+    def _linear_map(self, matrix: np.ndarray, label: str, atomic=True) -> Expr:
         """matrix @ self, applied to every coefficient."""
         terms = {slot: matrix @ coef for slot, coef in self.terms.items()}
         nonlinear = tuple((matrix @ c, part) for c, part in self.nonlinear)
@@ -102,7 +103,9 @@ class Expr:
         for slot, coef in other.terms.items():
             terms[slot] = terms[slot] + coef if slot in terms else coef
         label = f"{self.label} + {other.label}" if other.label != "0" else self.label
-        return Expr(graph, self.dim, terms, self.const + other.const, self.nonlinear + other.nonlinear, label, False)
+        return Expr(
+            graph, self.dim, terms, self.const + other.const, self.nonlinear + other.nonlinear, label, False
+        )
 
     def __radd__(self, other):
         return self._coerce(other, "add") + self
@@ -127,7 +130,9 @@ class Expr:
             )
         value = np.asarray(other, dtype=float)
         if value.ndim == 0:
-            return self._linear_map(float(value) * np.eye(self.dim), f"{_fmt(float(value))}*{self._wrapped_label()}")
+            return self._linear_map(
+                float(value) * np.eye(self.dim), f"{_fmt(float(value))}*{self._wrapped_label()}"
+            )
         if value.ndim == 1 and value.shape[0] == self.dim:
             text = _fmt(float(value[0])) if np.all(value == value[0]) else f"diag({_fmt_vec(value)})"
             return self._linear_map(np.diag(value), f"{text}*{self._wrapped_label()}")
@@ -206,7 +211,9 @@ def as_expr(value, dim: int | None = None, what: str = "expression") -> Expr:
         if arr.ndim > 1:
             raise DimensionError(f"{what} must be a vector, not an array of shape {arr.shape}")
         return constant(arr)
-    raise ModelError(f"{what} must be a node, an affine expression of nodes or a constant, not {type(value).__name__}")
+    raise ModelError(
+        f"{what} must be a node, an affine expression of nodes or a constant, not {type(value).__name__}"
+    )
 
 
 def stack(exprs: Sequence) -> Expr:
@@ -222,7 +229,7 @@ def stack(exprs: Sequence) -> Expr:
     row = 0
     for e in exprs:
         place = np.zeros((dim, e.dim))
-        place[row:row + e.dim] = np.eye(e.dim)
+        place[row : row + e.dim] = np.eye(e.dim)
         for slot, coef in e.terms.items():
             terms[slot] = terms[slot] + place @ coef if slot in terms else place @ coef
         nonlinear += [(place @ c, part) for c, part in e.nonlinear]
@@ -243,8 +250,14 @@ class Nonlinear(Expr):
     printout says so.
     """
 
-    def __init__(self, fn: Callable, inputs: Sequence, jacobian: Callable | None = None,
-                 name: str | None = None, dim: int | None = None):
+    def __init__(
+        self,
+        fn: Callable,
+        inputs: Sequence,
+        jacobian: Callable | None = None,
+        name: str | None = None,
+        dim: int | None = None,
+    ):
         if not callable(fn):
             raise ModelError(f"Nonlinear needs a callable, got {type(fn).__name__}")
         inputs = tuple(as_expr(i, what="Nonlinear input") for i in inputs)
@@ -252,7 +265,9 @@ class Nonlinear(Expr):
             raise ModelError("Nonlinear needs at least one input node")
         for inp in inputs:
             if not inp.is_affine:
-                raise ModelError(f"Nonlinear input '{inp.label}' is itself nonlinear; fold it into one function")
+                raise ModelError(
+                    f"Nonlinear input '{inp.label}' is itself nonlinear; fold it into one function"
+                )
         graph = Expr._merge_graph(*inputs)
         fname = name or getattr(fn, "__name__", "f")
         if fname == "<lambda>":
@@ -262,7 +277,9 @@ class Nonlinear(Expr):
             try:
                 out = np.asarray(fn(*[np.zeros(i.dim) for i in inputs]), dtype=float)
             except Exception as exc:  # the user's function; report it in their terms
-                raise ModelError(f"calling {label} on zeros to find its output size failed ({exc}); pass dim=") from exc
+                raise ModelError(
+                    f"calling {label} on zeros to find its output size failed ({exc}); pass dim="
+                ) from exc
             dim = int(np.atleast_1d(out).shape[-1])
         part = NonlinearPart(fn, inputs, jacobian, int(dim), label)
         super().__init__(graph, dim, {}, np.zeros(dim), ((np.eye(dim), part),), label, True)

@@ -1,4 +1,5 @@
 """Declaring a generative model: nodes and Gaussian factors, structure only, no numbers."""
+
 from __future__ import annotations
 
 import re
@@ -17,7 +18,7 @@ _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 class Node(Expr):
     """A variable of the graph. Used in an expression, it stands for its order 0."""
 
-    def __init__(self, graph: "FactorGraph", name: str, kind: str, dim: int, orders: int = 1):
+    def __init__(self, graph: FactorGraph, name: str, kind: str, dim: int, orders: int = 1):
         self.name = name
         self.kind = kind
         self.orders = orders
@@ -28,12 +29,23 @@ class Node(Expr):
         if not isinstance(k, (int, np.integer)) or k < 0:
             raise ModelError(f"node '{self.name}': d() takes an order 0, 1, 2, ..., not {k!r}")
         if k >= self.orders:
-            what = "an input has only order 0" if self.kind != "latent" else f"it was declared with orders={self.orders}"
+            what = (
+                "an input has only order 0"
+                if self.kind != "latent"
+                else f"it was declared with orders={self.orders}"
+            )
             raise DimensionError(f"node '{self.name}' has no order {k}: {what}")
         if k == 0:
             return self
-        return Expr(self.graph, self.dim, {(self.name, k): np.eye(self.dim)}, np.zeros(self.dim), (),
-                    order_label(self.name, k), True)
+        return Expr(
+            self.graph,
+            self.dim,
+            {(self.name, k): np.eye(self.dim)},
+            np.zeros(self.dim),
+            (),
+            order_label(self.name, k),
+            True,
+        )
 
     @property
     def size(self) -> int:
@@ -83,7 +95,9 @@ class FactorGraph:
         if not isinstance(name, str) or not _NAME.match(name):
             raise ModelError(f"node name {name!r} must be an identifier (letters, digits, underscore)")
         if name in self.nodes:
-            raise DuplicateNameError(f"graph '{self.name}' already has a node named '{name}'; pick another name")
+            raise DuplicateNameError(
+                f"graph '{self.name}' already has a node named '{name}'; pick another name"
+            )
         if name in {f.name for f in self.factors}:
             raise DuplicateNameError(f"graph '{self.name}' already has a factor named '{name}'")
         if not isinstance(dim, (int, np.integer)) or dim < 1:
@@ -124,7 +138,9 @@ class FactorGraph:
         return [n for n in self.nodes.values() if n.kind != "latent"]
 
     # -- factors -----------------------------------------------------------------------------
-    def gaussian(self, target, mean=0.0, variance=None, precision=None, covariance=None, name: str | None = None) -> Factor:
+    def gaussian(
+        self, target, mean=0.0, variance=None, precision=None, covariance=None, name: str | None = None
+    ) -> Factor:
         """Add N(target; mean, Sigma); give one of variance=, precision= or covariance=."""
         if name is None:
             name = f"f{len(self.factors)}"
@@ -134,7 +150,9 @@ class FactorGraph:
             target = self.node(target)
         target = as_expr(target, what=f"factor '{name}': target")
         if not target.is_affine:
-            raise ModelError(f"factor '{name}': the target must be affine; put the nonlinear function in mean=")
+            raise ModelError(
+                f"factor '{name}': the target must be affine; put the nonlinear function in mean="
+            )
         mean = as_expr(mean, dim=target.dim, what=f"factor '{name}': mean")
         if mean.dim != target.dim:
             raise DimensionError(

@@ -5,6 +5,7 @@ inputs clamped into the right-hand side), solved by elimination. Nonlinear graph
 affine factors over more than three latents (GTSAM's Python JacobianFactor takes at most
 three keys), become CustomFactors in a NonlinearFactorGraph solved by Levenberg-Marquardt.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -28,28 +29,42 @@ class GtsamCheck:
 
     @property
     def max_mode_difference(self) -> float:
-        return max((float(np.max(np.abs(self.ours_mode[k] - self.gtsam_mode[k]))) for k in self.ours_mode), default=0.0)
+        return max(
+            (float(np.max(np.abs(self.ours_mode[k] - self.gtsam_mode[k]))) for k in self.ours_mode),
+            default=0.0,
+        )
 
     @property
     def max_covariance_difference(self) -> float:
-        return max((float(np.max(np.abs(self.ours_covariance[k] - self.gtsam_covariance[k])))
-                    for k in self.ours_covariance), default=0.0)
+        return max(
+            (
+                float(np.max(np.abs(self.ours_covariance[k] - self.gtsam_covariance[k])))
+                for k in self.ours_covariance
+            ),
+            default=0.0,
+        )
 
     def agrees(self, tol: float = 1e-8) -> bool:
         return self.max_mode_difference <= tol and self.max_covariance_difference <= tol
 
     def __str__(self):
-        lines = [f"GTSAM cross-check of '{self.graph_name}' ({self.method})",
-                 f"{'latent':<10}{'entry':>6}{'ours mode':>16}{'GTSAM MAP':>16}{'ours var':>14}{'GTSAM var':>14}"]
+        lines = [
+            f"GTSAM cross-check of '{self.graph_name}' ({self.method})",
+            f"{'latent':<10}{'entry':>6}{'ours mode':>16}{'GTSAM MAP':>16}{'ours var':>14}{'GTSAM var':>14}",
+        ]
         for name in self.ours_mode:
             ours = np.atleast_2d(self.ours_mode[name])[0]
             theirs = np.atleast_2d(self.gtsam_mode[name])[0]
             cov_o = self.ours_covariance[name].reshape((-1,) + self.ours_covariance[name].shape[-2:])[0]
             cov_g = self.gtsam_covariance[name].reshape((-1,) + self.gtsam_covariance[name].shape[-2:])[0]
             for i in range(ours.shape[0]):
-                lines.append(f"{name:<10}{i:>6}{ours[i]:>16.9g}{theirs[i]:>16.9g}{cov_o[i, i]:>14.6g}{cov_g[i, i]:>14.6g}")
-        lines.append(f"largest |mode difference| = {self.max_mode_difference:.3g}, "
-                     f"largest |covariance difference| = {self.max_covariance_difference:.3g}")
+                lines.append(
+                    f"{name:<10}{i:>6}{ours[i]:>16.9g}{theirs[i]:>16.9g}{cov_o[i, i]:>14.6g}{cov_g[i, i]:>14.6g}"
+                )
+        lines.append(
+            f"largest |mode difference| = {self.max_mode_difference:.3g}, "
+            f"largest |covariance difference| = {self.max_covariance_difference:.3g}"
+        )
         return "\n".join(lines)
 
 
@@ -66,7 +81,10 @@ def gtsam_check(graph, data, init: dict | None = None) -> GtsamCheck:
     linear = fe.is_affine and all(len(_latents_of(fe, sl)) <= _MAX_JACOBIAN_KEYS for _, sl in fe.terms)
     rows = [w] if batch is None else list(w)
     z0 = None if init is None else fe.pack_beliefs(init)[0]
-    solved = [(_solve_linear(fe, row) if linear else _solve_nonlinear(fe, row, _row(z0, i))) for i, row in enumerate(rows)]
+    solved = [
+        (_solve_linear(fe, row) if linear else _solve_nonlinear(fe, row, _row(z0, i)))
+        for i, row in enumerate(rows)
+    ]
     names = fe.layout.latent_names
     gtsam_mode = {n: np.stack([s[0][n] for s in solved]) for n in names}
     gtsam_cov = {n: np.stack([s[1][n] for s in solved]) for n in names}
@@ -75,8 +93,11 @@ def gtsam_check(graph, data, init: dict | None = None) -> GtsamCheck:
         gtsam_cov = {n: v[0] for n, v in gtsam_cov.items()}
     elif fe.is_affine:
         ours_cov = {n: np.broadcast_to(c, (batch,) + c.shape).copy() for n, c in ours_cov.items()}
-    method = (f"GaussianFactorGraph of {len(fe.terms)} JacobianFactors" if linear
-              else f"NonlinearFactorGraph of {len(fe.terms)} CustomFactors, Levenberg-Marquardt")
+    method = (
+        f"GaussianFactorGraph of {len(fe.terms)} JacobianFactors"
+        if linear
+        else f"NonlinearFactorGraph of {len(fe.terms)} CustomFactors, Levenberg-Marquardt"
+    )
     return GtsamCheck(graph.name, method, ours_mode, gtsam_mode, ours_cov, gtsam_cov)
 
 
@@ -90,7 +111,9 @@ def _latents_of(fe, rows: slice) -> list[int]:
     """Indices of the latents whose columns are nonzero in these residual rows."""
     used = []
     for k, (name, sl) in enumerate(fe.layout.z_slices.items()):
-        if np.any(fe.A[rows, sl] != 0) or any(np.any(t.rows[rows] != 0) and _term_uses(t, sl) for t in fe.nonlinear):
+        if np.any(fe.A[rows, sl] != 0) or any(
+            np.any(t.rows[rows] != 0) and _term_uses(t, sl) for t in fe.nonlinear
+        ):
             used.append(k)
     return used
 
@@ -133,7 +156,9 @@ def _solve_linear(fe, w):
     solution = gfg.optimize()
     marginals = gtsam.Marginals(gfg, solution)
     mode = {name: np.asarray(solution.at(k)).copy() for k, name in enumerate(lay.latent_names)}
-    cov = {name: np.asarray(marginals.marginalCovariance(k)).copy() for k, name in enumerate(lay.latent_names)}
+    cov = {
+        name: np.asarray(marginals.marginalCovariance(k)).copy() for k, name in enumerate(lay.latent_names)
+    }
     return mode, cov
 
 
@@ -175,5 +200,7 @@ def _solve_nonlinear(fe, w, z0):
     except RuntimeError as exc:  # GTSAM's own failure, in our terms
         raise ModelError(f"GTSAM could not solve graph '{fe.graph.name}': {exc}") from exc
     mode = {name: np.asarray(result.atVector(k)).copy() for k, name in enumerate(lay.latent_names)}
-    cov = {name: np.asarray(marginals.marginalCovariance(k)).copy() for k, name in enumerate(lay.latent_names)}
+    cov = {
+        name: np.asarray(marginals.marginalCovariance(k)).copy() for k, name in enumerate(lay.latent_names)
+    }
     return mode, cov

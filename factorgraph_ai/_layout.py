@@ -3,6 +3,7 @@
 Latents pack into ``z`` (each latent as its orders one after another: mu, mu', mu''),
 observed and given inputs into ``w``, both in declaration order.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -87,7 +88,11 @@ class Layout:
                 arr = arr.reshape(1)
             if arr.ndim not in (1, 2) or arr.shape[-1] != node.size:
                 shape = f"[{node.size}] or [B, {node.size}]"
-                hint = f" (dim {node.dim} times {node.orders} orders, orders stacked: mu, mu', ...)" if node.orders > 1 else ""
+                hint = (
+                    f" (dim {node.dim} times {node.orders} orders, orders stacked: mu, mu', ...)"
+                    if node.orders > 1
+                    else ""
+                )
                 raise DimensionError(f"{what}['{node.name}'] has shape {arr.shape}; expected {shape}{hint}")
             if arr.ndim == 2:
                 if batch is not None and arr.shape[0] != batch:
@@ -117,7 +122,9 @@ class Layout:
                     where += " ..." if len(rows) > 5 else ""
                 else:
                     where = ""
-                return f"{what}['{name}'] contains NaN or inf{where}; check the sensor or upstream computation"
+                return (
+                    f"{what}['{name}'] contains NaN or inf{where}; check the sensor or upstream computation"
+                )
         return f"{what} contain NaN or inf"
 
     def unpack(self, z: np.ndarray, which: str = "beliefs") -> dict:

@@ -1,4 +1,5 @@
 """Noise of a Gaussian factor: a variance, precision or covariance, as scalar, vector or matrix."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -30,11 +31,16 @@ class Noise:
 
 
 def parse_noise(factor: str, dim: int, variance=None, precision=None, covariance=None) -> Noise:
-    given = [(k, v) for k, v in (("variance", variance), ("precision", precision), ("covariance", covariance))
-             if v is not None]
+    given = [
+        (k, v)
+        for k, v in (("variance", variance), ("precision", precision), ("covariance", covariance))
+        if v is not None
+    ]
     if len(given) != 1:
         names = ", ".join(k for k, _ in given) or "none"
-        raise NoiseError(f"factor '{factor}': give exactly one of variance=, precision=, covariance= (got {names})")
+        raise NoiseError(
+            f"factor '{factor}': give exactly one of variance=, precision=, covariance= (got {names})"
+        )
     kind, value = given[0]
     arr = np.asarray(value, dtype=float)
     if not np.all(np.isfinite(arr)):
@@ -56,14 +62,22 @@ def parse_noise(factor: str, dim: int, variance=None, precision=None, covariance
                 f"factor '{factor}': {kind} matrix has shape {arr.shape}, the target has dim {dim}; "
                 f"it must be {dim}x{dim}"
             )
-        shape = "full" if dim > 1 and np.any(arr != np.diag(np.diag(arr))) else ("scalar" if dim == 1 else "diagonal")
+        shape = (
+            "full"
+            if dim > 1 and np.any(arr != np.diag(np.diag(arr)))
+            else ("scalar" if dim == 1 else "diagonal")
+        )
         mat = arr
         if shape != "full":
             value = np.diag(arr)
     else:
-        raise DimensionError(f"factor '{factor}': {kind} must be a scalar, a vector or a matrix, not shape {arr.shape}")
+        raise DimensionError(
+            f"factor '{factor}': {kind} must be a scalar, a vector or a matrix, not shape {arr.shape}"
+        )
     if not np.allclose(mat, mat.T, rtol=1e-10, atol=1e-12):
-        raise NoiseError(f"factor '{factor}': the {kind} matrix is not symmetric; use (S + S.T) / 2 or check it")
+        raise NoiseError(
+            f"factor '{factor}': the {kind} matrix is not symmetric; use (S + S.T) / 2 or check it"
+        )
     try:
         chol = np.linalg.cholesky(mat)
     except np.linalg.LinAlgError:

@@ -5,6 +5,7 @@ A controller holds its packed beliefs z and a buffer v = [z, w] of this tick's b
 and inputs. A tick writes the inputs into v and applies one precomposed affine map built
 from the compiled free energy, so no gradient is ever written by hand here.
 """
+
 from __future__ import annotations
 
 import math
@@ -57,14 +58,16 @@ class Controller:
         self._batch = batch
         self._z = np.broadcast_to(z0, shape[:-1] + (self._nz,)).copy()
         self._v_used = self._buffers[1]
-        self._v_used[..., :self._nz] = self._z
+        self._v_used[..., : self._nz] = self._z
         self._ticks, self._readout_tick = 0, -1
 
     def _shape(self, arr, what):
         arr = np.asarray(arr, dtype=float)
         if arr.shape == (self.n,) or (arr.ndim == 2 and arr.shape[1] == self.n):
             return arr
-        raise DimensionError(f"{what} has shape {arr.shape}; expected [{self.n}] or [B, {self.n}] for {self.n} joints")
+        raise DimensionError(
+            f"{what} has shape {arr.shape}; expected [{self.n}] or [B, {self.n}] for {self.n} joints"
+        )
 
     def _batch_of(self, *arrays):
         batch = None
@@ -78,7 +81,7 @@ class Controller:
         if self._buffers is None:
             raise DataError(f"{type(self).__name__}: call reset(q0, dq0) before step()")
         v = self._buffers[self._turn]
-        v[..., :self._nz] = self._z
+        v[..., : self._nz] = self._z
         return v
 
     def _check_tick(self, v, inputs: dict) -> None:
@@ -88,8 +91,10 @@ class Controller:
         then the full check below finds nothing and the tick goes on)."""
         if not math.isfinite(v.sum()) and not np.isfinite(v).all():
             if not np.isfinite(self._z).all():
-                raise DataError(f"{type(self).__name__}: the beliefs became NaN or inf; "
-                                f"the rates are too large for dt={self.dt}")
+                raise DataError(
+                    f"{type(self).__name__}: the beliefs became NaN or inf; "
+                    f"the rates are too large for dt={self.dt}"
+                )
             self._raise_nonfinite(inputs, v)
 
     def _raise_bad_shape(self, inputs: dict):
@@ -103,9 +108,12 @@ class Controller:
                 np.broadcast_to(arr, batch + (self.n,))
             except ValueError:
                 want = f"[{self.n}]" if self._batch is None else f"[{self.n}] or [{self._batch}, {self.n}]"
-                raise DimensionError(f"{type(self).__name__}.step: input '{name}' has shape {arr.shape}; expected "
-                                     f"{want} (reset() fixed {self.n} joints"
-                                     + ("" if self._batch is None else f" and a batch of {self._batch}") + ")") from None
+                raise DimensionError(
+                    f"{type(self).__name__}.step: input '{name}' has shape {arr.shape}; expected "
+                    f"{want} (reset() fixed {self.n} joints"
+                    + ("" if self._batch is None else f" and a batch of {self._batch}")
+                    + ")"
+                ) from None
         raise DimensionError(f"{type(self).__name__}.step: the inputs do not fit the controller's shape")
 
     def _raise_nonfinite(self, inputs, v):
@@ -116,8 +124,10 @@ class Controller:
             if not np.isfinite(arr).all():
                 rows = np.flatnonzero(~np.isfinite(arr).all(axis=-1)) if arr.ndim == 2 else []
                 where = f" in batch row(s) {', '.join(map(str, rows[:5]))}" if len(rows) else ""
-                raise DataError(f"{type(self).__name__}.step: input '{name}' contains NaN or inf{where}; "
-                                "the controller's beliefs were left as they were")
+                raise DataError(
+                    f"{type(self).__name__}.step: input '{name}' contains NaN or inf{where}; "
+                    "the controller's beliefs were left as they were"
+                )
         raise DataError(f"{type(self).__name__}.step: an input (or a feed-forward f_ol) gave NaN or inf")
 
     def _finish_tick(self, v, z_new):
@@ -159,7 +169,7 @@ class Controller:
 
     def _tick_inputs(self) -> np.ndarray:
         """This tick's packed inputs w (controllers that fold an input into their tick map fill it here)."""
-        return self._v_used[..., self._nz:]
+        return self._v_used[..., self._nz :]
 
     def tick_data(self) -> dict:
         """This tick's inputs by name: the data the graph saw (e.g. for gtsam_check)."""

@@ -11,6 +11,7 @@ Beliefs follow ``descend`` (rate kappa_mu, with the motion term D mu). The actio
 in the graph: it follows the chain rule u <- u - dt kappa_a sum_y dF/dy with dy/du = I,
 where dF/dy comes from the compiled graph's gradient with respect to its observed inputs.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -23,8 +24,16 @@ from .precision import make_learners
 from .presets import resolve_settings
 
 
-def aic_graph(n_joints: int, orders: int = 3, sigma_y0=1.0, sigma_y1=1.0, sigma_mu0=1.0, sigma_mu1=1.0,
-              tau: float = 1.0, name: str = "AIC") -> fgai.FactorGraph:
+def aic_graph(
+    n_joints: int,
+    orders: int = 3,
+    sigma_y0=1.0,
+    sigma_y1=1.0,
+    sigma_mu0=1.0,
+    sigma_mu1=1.0,
+    tau: float = 1.0,
+    name: str = "AIC",
+) -> fgai.FactorGraph:
     if orders < 2:
         raise DataError(f"the AIC needs orders >= 2 (mu and mu' for the two sensors), got {orders}")
     if not tau > 0:
@@ -38,32 +47,75 @@ def aic_graph(n_joints: int, orders: int = 3, sigma_y0=1.0, sigma_y1=1.0, sigma_
     g.gaussian(y_dq, mean=mu.d(1), variance=sigma_y1, name="p(y_dq|mu')")
     g.gaussian(mu.d(1), mean=(mu_g - mu) / tau, variance=sigma_mu0, name="p(mu'|mu)")
     for k in range(1, orders - 1):  # f^(k) = df/dmu mu^(k) = -mu^(k) / tau
-        g.gaussian(mu.d(k + 1), mean=-mu.d(k) / tau, variance=sigma_mu1, name=f"p({mu.d(k + 1).label}|{mu.d(k).label})")
+        g.gaussian(
+            mu.d(k + 1),
+            mean=-mu.d(k) / tau,
+            variance=sigma_mu1,
+            name=f"p({mu.d(k + 1).label}|{mu.d(k).label})",
+        )
     return g
 
 
 class AIC(Controller):
     """The AIC. ``AIC(2, preset="paper-2dof")`` loads the Table I tuning; keywords override it."""
 
-    DEFAULTS = dict(orders=3, sigma_y0=1.0, sigma_y1=1.0, sigma_mu0=1.0, sigma_mu1=1.0, kappa_mu=200.0,
-                    kappa_a=500.0, tau=1.0, dt=1e-3)
+    DEFAULTS = dict(
+        orders=3,
+        sigma_y0=1.0,
+        sigma_y1=1.0,
+        sigma_mu0=1.0,
+        sigma_mu1=1.0,
+        kappa_mu=200.0,
+        kappa_a=500.0,
+        tau=1.0,
+        dt=1e-3,
+    )
 
-    def __init__(self, n_joints: int | None = None, *, preset: str | None = None, orders=None,
-                 sigma_y0=None, sigma_y1=None, sigma_mu0=None, sigma_mu1=None, kappa_mu=None, kappa_a=None,
-                 tau=None, dt=None, torque_limit=None, learn_precision=False):
-        settings = resolve_settings("AIC", self.DEFAULTS, preset, n_joints=n_joints, orders=orders,
-                                    sigma_y0=sigma_y0, sigma_y1=sigma_y1, sigma_mu0=sigma_mu0, sigma_mu1=sigma_mu1,
-                                    kappa_mu=kappa_mu, kappa_a=kappa_a, tau=tau, dt=dt)
+    def __init__(
+        self,
+        n_joints: int | None = None,
+        *,
+        preset: str | None = None,
+        orders=None,
+        sigma_y0=None,
+        sigma_y1=None,
+        sigma_mu0=None,
+        sigma_mu1=None,
+        kappa_mu=None,
+        kappa_a=None,
+        tau=None,
+        dt=None,
+        torque_limit=None,
+        learn_precision=False,
+    ):
+        settings = resolve_settings(
+            "AIC",
+            self.DEFAULTS,
+            preset,
+            n_joints=n_joints,
+            orders=orders,
+            sigma_y0=sigma_y0,
+            sigma_y1=sigma_y1,
+            sigma_mu0=sigma_mu0,
+            sigma_mu1=sigma_mu1,
+            kappa_mu=kappa_mu,
+            kappa_a=kappa_a,
+            tau=tau,
+            dt=dt,
+        )
         n = settings["n_joints"]
         self.settings = settings
         self.orders = settings["orders"]
-        self.sigma = {k: per_joint(settings[k], n, k) for k in ("sigma_y0", "sigma_y1", "sigma_mu0", "sigma_mu1")}
+        self.sigma = {
+            k: per_joint(settings[k], n, k) for k in ("sigma_y0", "sigma_y1", "sigma_mu0", "sigma_mu1")
+        }
         self.kappa_mu = per_joint(settings["kappa_mu"], n, "kappa_mu")
         self.kappa_a = per_joint(settings["kappa_a"], n, "kappa_a")
         self.tau = float(settings["tau"])
         self.torque_limit = None if torque_limit is None else per_joint(torque_limit, n, "torque_limit")
-        self._learners = make_learners(learn_precision, {"sigma_y0": self.sigma["sigma_y0"],
-                                                         "sigma_y1": self.sigma["sigma_y1"]})
+        self._learners = make_learners(
+            learn_precision, {"sigma_y0": self.sigma["sigma_y0"], "sigma_y1": self.sigma["sigma_y1"]}
+        )
         super().__init__(self._build_graph(), n, settings["dt"], sensor_factor="p(y_q|mu)")
         self._build_tick()
 
@@ -93,8 +145,10 @@ class AIC(Controller):
         dq0 = np.zeros_like(q0) if dq0 is None else self._shape(dq0, "dq0")
         batch = self._batch_of(q0, dq0)
         if self._learners is not None and batch is not None:
-            raise DataError("precision learning runs one trial at a time (each trial learns its own sigma_y); "
-                            "drop the batch axis")
+            raise DataError(
+                "precision learning runs one trial at a time (each trial learns its own sigma_y); "
+                "drop the batch axis"
+            )
         shape = q0.shape[:-1]
         orders = [q0, dq0] + [np.zeros_like(q0)] * (self.orders - 2)  # mu = q(0), mu' = dq(0), higher = 0
         z0 = np.concatenate([np.broadcast_to(o, shape + (self.n,)) for o in orders], axis=-1)
@@ -125,8 +179,13 @@ class AIC(Controller):
 
     def _learn(self, v):
         lay = self.fe.layout
-        self._learn_precision(v, (("sigma_y0", "y_q", lay.slot_slices[("mu", 0)]),
-                                  ("sigma_y1", "y_dq", lay.slot_slices[("mu", 1)])))
+        self._learn_precision(
+            v,
+            (
+                ("sigma_y0", "y_q", lay.slot_slices[("mu", 0)]),
+                ("sigma_y1", "y_dq", lay.slot_slices[("mu", 1)]),
+            ),
+        )
 
     @property
     def mu(self):

@@ -14,6 +14,7 @@ Both act on the raw sensor readings (no state estimation), so their "beliefs" ar
 
 All accept a goal velocity; with ``goal_velocity=None`` they use 0.
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -16,6 +16,7 @@ the beliefs the control factors (or the sensor factors, for the AIC) read; contr
 the action. So the AIC comes out with mu_g -> estimation and y -> estimation and control,
 the u-AIC with y -> estimation and mu_g -> control, as in the paper's two figures.
 """
+
 from __future__ import annotations
 
 import networkx as nx
@@ -27,8 +28,20 @@ ESTIMATION, CONTROL = "estimation", "control"
 SENSORS = "y"  # the observed inputs, grouped into one arrow as in the paper
 
 # how the drawing writes the usual node names (mathtext); other names are shown as they are
-_TEX = {"y": "y", "mu_g": r"\mu_g", "mu_g_dot": r"\dot{\mu}_g", "x_hat": r"\hat{x}", "I": "I", "u_ol": "u_{ol}",
-        "u_p": "u_p", "u": "u", "x": r"\mu_x", "mu": r"\mu", "y_q": "y_q", "y_dq": r"y_{\dot q}"}
+_TEX = {
+    "y": "y",
+    "mu_g": r"\mu_g",
+    "mu_g_dot": r"\dot{\mu}_g",
+    "x_hat": r"\hat{x}",
+    "I": "I",
+    "u_ol": "u_{ol}",
+    "u_p": "u_p",
+    "u": "u",
+    "x": r"\mu_x",
+    "mu": r"\mu",
+    "y_q": "y_q",
+    "y_dq": r"y_{\dot q}",
+}
 
 
 def _graph_of(obj) -> fgai.FactorGraph:
@@ -37,7 +50,9 @@ def _graph_of(obj) -> fgai.FactorGraph:
     graph = getattr(obj, "graph", None)
     if isinstance(graph, fgai.FactorGraph):
         return graph
-    raise ModelError(f"block_diagram takes a FactorGraph or a controller with a .graph, not {type(obj).__name__}")
+    raise ModelError(
+        f"block_diagram takes a FactorGraph or a controller with a .graph, not {type(obj).__name__}"
+    )
 
 
 def _slot_label(name: str, order: int) -> str:
@@ -73,12 +88,26 @@ def block_diagram(obj, action: str = "u", group_sensors: bool = True) -> nx.DiGr
         return SENSORS if (group_sensors and name in observed) else name
 
     d = nx.DiGraph(name=graph.name, explicit_action=explicit)
-    est_latents = sorted({n for f in est_factors for n in f.node_names() if n in latents and n != action},
-                         key=list(graph.nodes).index)
-    d.add_node(ESTIMATION, kind="block", factors=[f.name for f in est_factors], latents=est_latents,
-               rule=f"factors without the action latent '{action}'")
-    d.add_node(CONTROL, kind="block", factors=[f.name for f in ctl_factors], latents=[action] if explicit else [],
-               rule=rule, law=law, reads=[f.name for f in ctl_reads])
+    est_latents = sorted(
+        {n for f in est_factors for n in f.node_names() if n in latents and n != action},
+        key=list(graph.nodes).index,
+    )
+    d.add_node(
+        ESTIMATION,
+        kind="block",
+        factors=[f.name for f in est_factors],
+        latents=est_latents,
+        rule=f"factors without the action latent '{action}'",
+    )
+    d.add_node(
+        CONTROL,
+        kind="block",
+        factors=[f.name for f in ctl_factors],
+        latents=[action] if explicit else [],
+        rule=rule,
+        law=law,
+        reads=[f.name for f in ctl_reads],
+    )
     # inputs, in declaration order
     for node in graph.inputs:
         key = group(node.name)
@@ -97,27 +126,42 @@ def block_diagram(obj, action: str = "u", group_sensors: bool = True) -> nx.DiGr
                 else:
                     d.add_edge(key, block, via=[f.name], label=key)
     # beliefs handed from estimation to control: the estimation latents' entries read by control
-    slots = sorted({s for f in ctl_reads for s in f.residual.slots() if s[0] in est_latents},
-                   key=lambda s: (est_latents.index(s[0]), s[1]))
+    slots = sorted(
+        {s for f in ctl_reads for s in f.residual.slots() if s[0] in est_latents},
+        key=lambda s: (est_latents.index(s[0]), s[1]),
+    )
     if slots:
-        d.add_edge(ESTIMATION, CONTROL, via=[f.name for f in ctl_reads if set(f.node_names()) & set(est_latents)],
-                   label=", ".join(_slot_label(*s) for s in slots), beliefs=slots)
+        d.add_edge(
+            ESTIMATION,
+            CONTROL,
+            via=[f.name for f in ctl_reads if set(f.node_names()) & set(est_latents)],
+            label=", ".join(_slot_label(*s) for s in slots),
+            beliefs=slots,
+        )
     d.add_node(action, kind="action", label=action)
     d.add_edge(CONTROL, action, via=[f.name for f in ctl_factors] if explicit else [law], label=action)
     if explicit and getattr(obj, "couple_action_to_state", False):
         # UAIC(couple_action_to_state=True): the state descends the full dF/dmu_x, action terms included
-        d.add_edge(CONTROL, ESTIMATION, via=[f.name for f in ctl_factors if set(f.node_names()) & set(est_latents)],
-                   label=action)
+        d.add_edge(
+            CONTROL,
+            ESTIMATION,
+            via=[f.name for f in ctl_factors if set(f.node_names()) & set(est_latents)],
+            label=action,
+        )
     return d
 
 
 def blocks_to_dot(diagram: nx.DiGraph) -> str:
     """DOT text of a block diagram (a graphviz digraph, left to right)."""
+
     def q(*lines):  # one quoted DOT string; several lines are joined with DOT's \n
         return '"' + "\\n".join(str(t).replace("\\", "\\\\").replace('"', '\\"') for t in lines) + '"'
 
-    lines = [f"digraph {q(diagram.graph.get('name', 'blocks') + ' blocks')} {{", "  rankdir=LR;",
-             '  node [fontname="Helvetica"];']
+    lines = [
+        f"digraph {q(diagram.graph.get('name', 'blocks') + ' blocks')} {{",
+        "  rankdir=LR;",
+        '  node [fontname="Helvetica"];',
+    ]
     for name, attrs in diagram.nodes(data=True):
         if attrs["kind"] == "block":
             inside = attrs.get("law") or ", ".join(attrs["factors"])
@@ -158,32 +202,73 @@ def _render(diagram: nx.DiGraph, ax, title=None):
     boxes = {ESTIMATION: (3.0, 0.0), CONTROL: (7.0, 0.0)}  # centres
     inputs = [n for n in diagram.nodes if diagram.nodes[n]["kind"] in ("observed", "given")]
     # inputs of estimation on the left; those that also feed control last, so their line runs clear below
-    left = sorted([n for n in inputs if diagram.has_edge(n, ESTIMATION)], key=lambda n: diagram.has_edge(n, CONTROL))
+    left = sorted(
+        [n for n in inputs if diagram.has_edge(n, ESTIMATION)], key=lambda n: diagram.has_edge(n, CONTROL)
+    )
     top = [n for n in inputs if diagram.has_edge(n, CONTROL) and n not in left]
     pos = {n: (0.3, (len(left) - 1) / 2 * 0.9 - i * 0.9) for i, n in enumerate(left)}
-    pos.update({n: (boxes[CONTROL][0] + (i - (len(top) - 1) / 2) * 0.75, h / 2 + 1.2) for i, n in enumerate(top)})
+    pos.update(
+        {n: (boxes[CONTROL][0] + (i - (len(top) - 1) / 2) * 0.75, h / 2 + 1.2) for i, n in enumerate(top)}
+    )
     action = next(n for n in diagram.nodes if diagram.nodes[n]["kind"] == "action")
     pos[action] = (boxes[CONTROL][0] + w / 2 + 1.5, 0.0)
     ex, ey = boxes[ESTIMATION]
     cx, cy = boxes[CONTROL]
 
     def arrow(a, b):
-        ax.add_patch(FancyArrowPatch(a, b, arrowstyle="-|>", mutation_scale=12, lw=1.2, color="black",
-                                     shrinkA=0, shrinkB=0, zorder=2))
+        ax.add_patch(
+            FancyArrowPatch(
+                a,
+                b,
+                arrowstyle="-|>",
+                mutation_scale=12,
+                lw=1.2,
+                color="black",
+                shrinkA=0,
+                shrinkB=0,
+                zorder=2,
+            )
+        )
 
     for name, (x, y) in boxes.items():
-        ax.add_patch(FancyBboxPatch((x - w / 2, y - h / 2), w, h, boxstyle="round,pad=0.05", facecolor="white",
-                                    edgecolor="black", lw=1.4, zorder=3))
+        ax.add_patch(
+            FancyBboxPatch(
+                (x - w / 2, y - h / 2),
+                w,
+                h,
+                boxstyle="round,pad=0.05",
+                facecolor="white",
+                edgecolor="black",
+                lw=1.4,
+                zorder=3,
+            )
+        )
         text, n = inside_text(name)
-        ax.text(x, y + h / 2 - 0.3, name.capitalize(), ha="center", va="center", fontsize=11, weight="bold",
-                zorder=4)
+        ax.text(
+            x,
+            y + h / 2 - 0.3,
+            name.capitalize(),
+            ha="center",
+            va="center",
+            fontsize=11,
+            weight="bold",
+            zorder=4,
+        )
         ax.text(x, y - 0.2, text, ha="center", va="center", fontsize=8 if n <= 3 else 7, zorder=4)
     for n in left + top:
         members = diagram.nodes[n]["members"]
         ax.text(*pos[n], _tex(n), ha="center", va="center", fontsize=11, zorder=4)
         if members != [n]:
-            ax.text(pos[n][0], pos[n][1] + 0.3, "(" + ", ".join(members) + ")", ha="center", va="center",
-                    fontsize=7, color="0.3", zorder=4)
+            ax.text(
+                pos[n][0],
+                pos[n][1] + 0.3,
+                "(" + ", ".join(members) + ")",
+                ha="center",
+                va="center",
+                fontsize=7,
+                color="0.3",
+                zorder=4,
+            )
     route = -h / 2 - 0.6  # the height of arrows that pass below the estimation block
     for n in left:
         x, y = pos[n]
@@ -197,20 +282,36 @@ def _render(diagram: nx.DiGraph, ax, title=None):
         arrow((x, y - 0.22), (x, cy + h / 2 + 0.08))
     if diagram.has_edge(ESTIMATION, CONTROL):
         arrow((ex + w / 2 + 0.08, ey), (cx - w / 2 - 0.08, cy))
-        ax.text((ex + cx) / 2, ey + 0.15, _tex(diagram.edges[ESTIMATION, CONTROL]["label"]), ha="center",
-                va="bottom", fontsize=10)
+        ax.text(
+            (ex + cx) / 2,
+            ey + 0.15,
+            _tex(diagram.edges[ESTIMATION, CONTROL]["label"]),
+            ha="center",
+            va="bottom",
+            fontsize=10,
+        )
     feedback = diagram.has_edge(CONTROL, ESTIMATION)
     if feedback:  # only when the state descends the action's terms too: back along below the blocks
         back = -h / 2 - 0.35
         ax.plot([cx, cx, ex], [cy - h / 2 - 0.08, back, back], color="black", lw=1.2, zorder=2)
         arrow((ex, back), (ex, ey - h / 2 - 0.08))
-        ax.text((ex + cx) / 2, back - 0.05, _tex(diagram.edges[CONTROL, ESTIMATION]["label"]), ha="center",
-                va="top", fontsize=10)
+        ax.text(
+            (ex + cx) / 2,
+            back - 0.05,
+            _tex(diagram.edges[CONTROL, ESTIMATION]["label"]),
+            ha="center",
+            va="top",
+            fontsize=10,
+        )
     arrow((cx + w / 2 + 0.08, cy), (pos[action][0] - 0.25, 0.0))
     ax.text(*pos[action], _tex(action), ha="center", va="center", fontsize=11)
     below = any(diagram.has_edge(n, CONTROL) for n in left)
-    low = min(([route - 0.3] if below else []) + ([-h / 2 - 0.8] if feedback else []) + [-h / 2 - 0.3]
-              + [p[1] - 0.4 for p in pos.values()])
+    low = min(
+        ([route - 0.3] if below else [])
+        + ([-h / 2 - 0.8] if feedback else [])
+        + [-h / 2 - 0.3]
+        + [p[1] - 0.4 for p in pos.values()]
+    )
     high = max([h / 2 + (1.5 if top else 0.3)] + [p[1] + 0.4 for p in pos.values()])
     ax.set_xlim(-0.8, pos[action][0] + 0.5)
     ax.set_ylim(low, high)

@@ -8,6 +8,7 @@
 AIC on the right, one joint by default; circles are random variables, black squares
 distributions. ``--blocks`` writes the estimation / control block diagram instead.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -41,8 +42,15 @@ def _extensions(args) -> dict:
 
 
 def _suffix(args) -> str:
-    return "".join(f"_{name}" for name, on in (("feedforward", args.feedforward), ("control_cost", args.control_cost),
-                                                ("smoothing", args.smoothing)) if on)
+    return "".join(
+        f"_{name}"
+        for name, on in (
+            ("feedforward", args.feedforward),
+            ("control_cost", args.control_cost),
+            ("smoothing", args.smoothing),
+        )
+        if on
+    )
 
 
 def _controllers(args):
@@ -50,8 +58,10 @@ def _controllers(args):
         raise ModelError(f"--joints must be at least 1, got {args.joints}")
     ext = _extensions(args)
     if args.model == "aic" and ext:
-        raise ModelError("the AIC has no action latent, so it takes no action priors "
-                         "(--feedforward, --control-cost, --smoothing); use them with 'uaic' or 'paper'")
+        raise ModelError(
+            "the AIC has no action latent, so it takes no action priors "
+            "(--feedforward, --control-cost, --smoothing); use them with 'uaic' or 'paper'"
+        )
     if args.model == "aic" and args.variant != "paper":
         raise ModelError("--variant applies to the u-AIC only")
     made = {}
@@ -84,7 +94,10 @@ def draw_files(args) -> list[Path]:
             for i, (k, d) in enumerate(zip(order, diagrams)):
                 draw_blocks(d, ax=fig.add_subplot(1, len(diagrams), i + 1), title=titles[k])
             fgai.save_drawing(fig, png)
-        written += [png, write_text(out / f"{stem}_blocks.dot", "\n".join(blocks_to_dot(d) for d in diagrams))]
+        written += [
+            png,
+            write_text(out / f"{stem}_blocks.dot", "\n".join(blocks_to_dot(d) for d in diagrams)),
+        ]
     else:
         graphs = [ctrls[k].graph for k in order]
         png = out / f"{stem}.png"
@@ -140,15 +153,33 @@ def register_cli(sub) -> None:
     p.add_argument("--out", default="results", help="folder for the drawing (default: results/)")
     p.set_defaults(func=_demo)
 
-    p = sub.add_parser("draw", help="draw the AIC, the u-AIC or the paper's figure of both (factor graph or blocks)")
-    p.add_argument("model", choices=["aic", "uaic", "paper"],
-                   help="aic, uaic, or paper (u-AIC on the left, AIC on the right)")
-    p.add_argument("--feedforward", action="store_true", help="u-AIC: add the feed-forward prior p(u) = N(u_ol, sigma_ol)")
-    p.add_argument("--control-cost", action="store_true", help="u-AIC: add the control cost p_cc(u) = N(0, sigma_cc)")
-    p.add_argument("--smoothing", action="store_true", help="u-AIC: add the smoothing prior p(u|u_p) = N(u_p, sigma_p)")
-    p.add_argument("--variant", choices=["paper", "matlab"], default="paper",
-                   help="u-AIC variant (default: paper)")
-    p.add_argument("--blocks", action="store_true", help="write the estimation / control block diagram instead")
-    p.add_argument("--joints", type=int, default=1, help="number of joints (default: 1, as in the paper's figure)")
+    p = sub.add_parser(
+        "draw", help="draw the AIC, the u-AIC or the paper's figure of both (factor graph or blocks)"
+    )
+    p.add_argument(
+        "model",
+        choices=["aic", "uaic", "paper"],
+        help="aic, uaic, or paper (u-AIC on the left, AIC on the right)",
+    )
+    p.add_argument(
+        "--feedforward",
+        action="store_true",
+        help="u-AIC: add the feed-forward prior p(u) = N(u_ol, sigma_ol)",
+    )
+    p.add_argument(
+        "--control-cost", action="store_true", help="u-AIC: add the control cost p_cc(u) = N(0, sigma_cc)"
+    )
+    p.add_argument(
+        "--smoothing", action="store_true", help="u-AIC: add the smoothing prior p(u|u_p) = N(u_p, sigma_p)"
+    )
+    p.add_argument(
+        "--variant", choices=["paper", "matlab"], default="paper", help="u-AIC variant (default: paper)"
+    )
+    p.add_argument(
+        "--blocks", action="store_true", help="write the estimation / control block diagram instead"
+    )
+    p.add_argument(
+        "--joints", type=int, default=1, help="number of joints (default: 1, as in the paper's figure)"
+    )
     p.add_argument("--out", default="results", help="folder for the PNG and DOT files (default: results/)")
     p.set_defaults(func=_draw)

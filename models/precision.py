@@ -7,6 +7,7 @@ sigma_y = sum_k lambda^(t-k) (y_k - mu_k)^2 / sum_k lambda^(t-k). The forgetting
 lambda sets the memory: about 1 / (1 - lambda) ticks (0.999 at 1 kHz: one second).
 The estimate starts from the configured variance, weighted as one window of samples.
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -1,5 +1,6 @@
 """Tuning presets by name, from the authors' public experiments
 (shared/reference/original-settings.md, copied here as numbers with their source)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -12,26 +13,81 @@ _PANDA_SENSOR_VARIANCE = 1.0 / np.array([1.0, 1.0, 1.0, 1.0, 0.1, 0.5, 0.01])
 PRESETS = {
     "AIC": {
         # Table I and the collision figure: identity precisions, kappa_mu 200, kappa_a 500
-        "paper-2dof": dict(n_joints=2, orders=3, sigma_y0=1.0, sigma_y1=1.0, sigma_mu0=1.0, sigma_mu1=1.0,
-                           kappa_mu=200.0, kappa_a=500.0, tau=1.0, dt=1e-3),
+        "paper-2dof": dict(
+            n_joints=2,
+            orders=3,
+            sigma_y0=1.0,
+            sigma_y1=1.0,
+            sigma_mu0=1.0,
+            sigma_mu1=1.0,
+            kappa_mu=200.0,
+            kappa_a=500.0,
+            tau=1.0,
+            dt=1e-3,
+        ),
         # Panda: var_mu 20, var_mu' 30, var_q = var_q' = 1 (joints 5-7 scaled), kappa_mu 51.6, kappa_a 600
-        "paper-panda": dict(n_joints=7, orders=3, sigma_y0=_PANDA_SENSOR_VARIANCE, sigma_y1=_PANDA_SENSOR_VARIANCE,
-                            sigma_mu0=20.0, sigma_mu1=30.0, kappa_mu=51.6, kappa_a=600.0, tau=1.0, dt=1e-3),
+        "paper-panda": dict(
+            n_joints=7,
+            orders=3,
+            sigma_y0=_PANDA_SENSOR_VARIANCE,
+            sigma_y1=_PANDA_SENSOR_VARIANCE,
+            sigma_mu0=20.0,
+            sigma_mu1=30.0,
+            kappa_mu=51.6,
+            kappa_a=600.0,
+            tau=1.0,
+            dt=1e-3,
+        ),
     },
     "UAIC": {
         # Table I: the authors' 2-DOF MATLAB script (Kd as written, Ki 1.5, upper clamp [30, 3])
-        "paper-2dof": dict(n_joints=2, variant="matlab", sigma_y0=1.0, sigma_y1=1.0, sigma_x0=1.0, sigma_x1=1.0,
-                           sigma_u=1.0, kappa_mu=200.0, Kp=250.0, Kd=[[100.0, 0.0], [20.0, 0.0]], Ki=1.5,
-                           integral_clamp=[30.0, 3.0], dt=1e-3),
+        "paper-2dof": dict(
+            n_joints=2,
+            variant="matlab",
+            sigma_y0=1.0,
+            sigma_y1=1.0,
+            sigma_x0=1.0,
+            sigma_x1=1.0,
+            sigma_u=1.0,
+            kappa_mu=200.0,
+            Kp=250.0,
+            Kd=[[100.0, 0.0], [20.0, 0.0]],
+            Ki=1.5,
+            integral_clamp=[30.0, 3.0],
+            dt=1e-3,
+        ),
         # the collision figure of the same script: effective Ki 0.05, upper clamp [1000, 100]
-        "paper-2dof-figure": dict(n_joints=2, variant="matlab", sigma_y0=1.0, sigma_y1=1.0, sigma_x0=1.0,
-                                  sigma_x1=1.0, sigma_u=1.0, kappa_mu=200.0, Kp=250.0,
-                                  Kd=[[100.0, 0.0], [20.0, 0.0]], Ki=0.05, integral_clamp=[1000.0, 100.0], dt=1e-3),
+        "paper-2dof-figure": dict(
+            n_joints=2,
+            variant="matlab",
+            sigma_y0=1.0,
+            sigma_y1=1.0,
+            sigma_x0=1.0,
+            sigma_x1=1.0,
+            sigma_u=1.0,
+            kappa_mu=200.0,
+            Kp=250.0,
+            Kd=[[100.0, 0.0], [20.0, 0.0]],
+            Ki=0.05,
+            integral_clamp=[1000.0, 100.0],
+            dt=1e-3,
+        ),
         # Panda: var_mu 10, var_mu' 20, Kp, Kd (joint 6 = 10), Ki 0.01, integral clamped to +-200
-        "paper-panda": dict(n_joints=7, variant="paper", sigma_y0=_PANDA_SENSOR_VARIANCE,
-                            sigma_y1=_PANDA_SENSOR_VARIANCE, sigma_x0=10.0, sigma_x1=20.0, sigma_u=1.0,
-                            kappa_mu=51.6, Kp=[55.0, 35.0, 35.0, 15.0, 15.0, 12.0, 10.0],
-                            Kd=[30.0, 30.0, 30.0, 30.0, 30.0, 10.0, 30.0], Ki=0.01, integral_clamp=200.0, dt=1e-3),
+        "paper-panda": dict(
+            n_joints=7,
+            variant="paper",
+            sigma_y0=_PANDA_SENSOR_VARIANCE,
+            sigma_y1=_PANDA_SENSOR_VARIANCE,
+            sigma_x0=10.0,
+            sigma_x1=20.0,
+            sigma_u=1.0,
+            kappa_mu=51.6,
+            Kp=[55.0, 35.0, 35.0, 15.0, 15.0, 12.0, 10.0],
+            Kd=[30.0, 30.0, 30.0, 30.0, 30.0, 10.0, 30.0],
+            Ki=0.01,
+            integral_clamp=200.0,
+            dt=1e-3,
+        ),
     },
 }
 
@@ -42,7 +98,10 @@ def load_preset(controller: str, name: str) -> dict:
         raise ModelError(f"no presets for '{controller}'; known controllers: {list(PRESETS)}")
     if name not in PRESETS[controller]:
         raise ModelError(f"{controller} has no preset '{name}'; known presets: {list(PRESETS[controller])}")
-    return {k: (np.array(v) if isinstance(v, (list, np.ndarray)) else v) for k, v in PRESETS[controller][name].items()}
+    return {
+        k: (np.array(v) if isinstance(v, (list, np.ndarray)) else v)
+        for k, v in PRESETS[controller][name].items()
+    }
 
 
 def resolve_settings(controller: str, defaults: dict, preset: str | None, **given) -> dict:

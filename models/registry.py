@@ -79,19 +79,38 @@ _ENTRIES = (
         requires=("feedforward",),
     ),
     ControllerEntry(
-        "uaic-smooth", "u-AIC + smoothing", "the u-AIC with a smoothing prior (variance 1)", UAIC, _PAPER,
+        "uaic-smooth",
+        "u-AIC + smoothing",
+        "the u-AIC with a smoothing prior (variance 1)",
+        UAIC,
+        _PAPER,
         fixed=MappingProxyType({"smoothing": 1.0}),
     ),
     ControllerEntry(
-        "uaic-cc", "u-AIC + control cost", "the u-AIC with a control-cost prior (variance 1)", UAIC, _PAPER,
+        "uaic-cc",
+        "u-AIC + control cost",
+        "the u-AIC with a control-cost prior (variance 1)",
+        UAIC,
+        _PAPER,
         fixed=MappingProxyType({"control_cost": 1.0}),
     ),
-    ControllerEntry("pid", "PID", "the u-AIC's PID law on the raw sensors (paper's Panda gains)", PID,
-                    {"panda": None}),
-    ControllerEntry("impedance", "impedance", "joint impedance with Franka's ROS 2 stiffness and damping",
-                    Impedance, {"panda": None}),
-    ControllerEntry("zero", "zero torque", "commands nothing (the gravity-compensated arm floats)", ZeroTorque,
-                    {"panda": None}),
+    ControllerEntry(
+        "pid", "PID", "the u-AIC's PID law on the raw sensors (paper's Panda gains)", PID, {"panda": None}
+    ),
+    ControllerEntry(
+        "impedance",
+        "impedance",
+        "joint impedance with Franka's ROS 2 stiffness and damping",
+        Impedance,
+        {"panda": None},
+    ),
+    ControllerEntry(
+        "zero",
+        "zero torque",
+        "commands nothing (the gravity-compensated arm floats)",
+        ZeroTorque,
+        {"panda": None},
+    ),
 )
 
 #: name -> entry, in the order the tables list them.

@@ -21,6 +21,7 @@ Two variants, declared with the same toolkit:
 The action is the exact mode of u given the beliefs (``action="mode"``), or the paper's
 gradient flow on mu_u with rate kappa_u (``action="descend"``).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -42,9 +43,22 @@ def _gain(value, node):
     return value @ node if value.ndim == 2 else value * node
 
 
-def uaic_graph(n_joints: int, variant: str = "paper", sigma_y0=1.0, sigma_y1=1.0, sigma_x0=1.0, sigma_x1=1.0,
-               sigma_u=1.0, Kp=1.0, Kd=0.0, Ki=0.0, feedforward=None, control_cost=None, smoothing=None,
-               name: str | None = None) -> fgai.FactorGraph:
+def uaic_graph(
+    n_joints: int,
+    variant: str = "paper",
+    sigma_y0=1.0,
+    sigma_y1=1.0,
+    sigma_x0=1.0,
+    sigma_x1=1.0,
+    sigma_u=1.0,
+    Kp=1.0,
+    Kd=0.0,
+    Ki=0.0,
+    feedforward=None,
+    control_cost=None,
+    smoothing=None,
+    name: str | None = None,
+) -> fgai.FactorGraph:
     """The u-AIC generative model. ``feedforward`` is (f_ol, sigma_ol): f_ol callable makes
     the mean a given input 'u_ol'; f_ol an (A, b) pair or an n x 2n matrix A makes it the
     affine expression A @ mu_x + b inside the graph."""
@@ -65,8 +79,12 @@ def uaic_graph(n_joints: int, variant: str = "paper", sigma_y0=1.0, sigma_y1=1.0
     g.gaussian(y_q, mean=q, variance=sigma_y0, name="p(y_q|x)")
     g.gaussian(y_dq, mean=dq, variance=sigma_y1, name="p(y_dq|x)")
     if variant == "paper":
-        g.gaussian(x, mean=x_hat, variance=np.concatenate([per_joint(sigma_x0, n, "sigma_x0"),
-                                                           per_joint(sigma_x1, n, "sigma_x1")]), name="p(x)")
+        g.gaussian(
+            x,
+            mean=x_hat,
+            variance=np.concatenate([per_joint(sigma_x0, n, "sigma_x0"), per_joint(sigma_x1, n, "sigma_x1")]),
+            name="p(x)",
+        )
     else:  # two factors, so the script's cross term can take the position prior's gradient alone
         g.gaussian(q, mean=x_hat[:n], variance=sigma_x0, name="p(mu)")
         g.gaussian(dq, mean=x_hat[n:], variance=sigma_x1, name="p(mu')")
@@ -91,30 +109,83 @@ class UAIC(Controller):
     """The u-AIC. ``UAIC(2, preset="paper-2dof")`` loads the Table I tuning (MATLAB variant)."""
 
     uses_velocity_reference = True
-    DEFAULTS = dict(variant="paper", sigma_y0=1.0, sigma_y1=1.0, sigma_x0=1.0, sigma_x1=1.0, sigma_u=1.0,
-                    kappa_mu=200.0, kappa_u=100.0, Kp=1.0, Kd=0.0, Ki=0.0, integral_clamp=None, dt=1e-3)
+    DEFAULTS = dict(
+        variant="paper",
+        sigma_y0=1.0,
+        sigma_y1=1.0,
+        sigma_x0=1.0,
+        sigma_x1=1.0,
+        sigma_u=1.0,
+        kappa_mu=200.0,
+        kappa_u=100.0,
+        Kp=1.0,
+        Kd=0.0,
+        Ki=0.0,
+        integral_clamp=None,
+        dt=1e-3,
+    )
 
-    def __init__(self, n_joints: int | None = None, *, preset: str | None = None, variant=None, action="mode",
-                 sigma_y0=None, sigma_y1=None, sigma_x0=None, sigma_x1=None, sigma_u=None, kappa_mu=None,
-                 kappa_u=None, Kp=None, Kd=None, Ki=None, integral_clamp=None, dt=None, feedforward=None,
-                 control_cost=None, smoothing=None, torque_limit=None, learn_precision=False,
-                 couple_action_to_state=False):
+    def __init__(
+        self,
+        n_joints: int | None = None,
+        *,
+        preset: str | None = None,
+        variant=None,
+        action="mode",
+        sigma_y0=None,
+        sigma_y1=None,
+        sigma_x0=None,
+        sigma_x1=None,
+        sigma_u=None,
+        kappa_mu=None,
+        kappa_u=None,
+        Kp=None,
+        Kd=None,
+        Ki=None,
+        integral_clamp=None,
+        dt=None,
+        feedforward=None,
+        control_cost=None,
+        smoothing=None,
+        torque_limit=None,
+        learn_precision=False,
+        couple_action_to_state=False,
+    ):
         self.couple_action_to_state = bool(couple_action_to_state)
         self.integral0 = None
-        s = resolve_settings("UAIC", self.DEFAULTS, preset, n_joints=n_joints, variant=variant,
-                             sigma_y0=sigma_y0, sigma_y1=sigma_y1, sigma_x0=sigma_x0, sigma_x1=sigma_x1,
-                             sigma_u=sigma_u, kappa_mu=kappa_mu, kappa_u=kappa_u, Kp=Kp, Kd=Kd, Ki=Ki,
-                             integral_clamp=integral_clamp, dt=dt)
+        s = resolve_settings(
+            "UAIC",
+            self.DEFAULTS,
+            preset,
+            n_joints=n_joints,
+            variant=variant,
+            sigma_y0=sigma_y0,
+            sigma_y1=sigma_y1,
+            sigma_x0=sigma_x0,
+            sigma_x1=sigma_x1,
+            sigma_u=sigma_u,
+            kappa_mu=kappa_mu,
+            kappa_u=kappa_u,
+            Kp=Kp,
+            Kd=Kd,
+            Ki=Ki,
+            integral_clamp=integral_clamp,
+            dt=dt,
+        )
         n = s["n_joints"]
         if s["variant"] not in VARIANTS:
             raise DataError(f"variant must be one of {VARIANTS}, got {s['variant']!r}")
         if action not in ACTIONS:
             raise DataError(f"action must be one of {ACTIONS}, got {action!r}")
         self.settings, self.variant, self.action = s, s["variant"], action
-        self.sigma = {k: per_joint(s[k], n, k) for k in ("sigma_y0", "sigma_y1", "sigma_x0", "sigma_x1", "sigma_u")}
-        self.gains = dict(Kp=per_joint(s["Kp"], n, "Kp", allow_matrix=True),
-                          Kd=per_joint(s["Kd"], n, "Kd", allow_matrix=True),
-                          Ki=per_joint(s["Ki"], n, "Ki", allow_matrix=True))
+        self.sigma = {
+            k: per_joint(s[k], n, k) for k in ("sigma_y0", "sigma_y1", "sigma_x0", "sigma_x1", "sigma_u")
+        }
+        self.gains = dict(
+            Kp=per_joint(s["Kp"], n, "Kp", allow_matrix=True),
+            Kd=per_joint(s["Kd"], n, "Kd", allow_matrix=True),
+            Ki=per_joint(s["Ki"], n, "Ki", allow_matrix=True),
+        )
         self.kappa_mu = per_joint(s["kappa_mu"], n, "kappa_mu")
         self.kappa_u = per_joint(s["kappa_u"], n, "kappa_u")
         clamp = s["integral_clamp"]
@@ -122,13 +193,16 @@ class UAIC(Controller):
         self.torque_limit = None if torque_limit is None else per_joint(torque_limit, n, "torque_limit")
         self.extensions = dict(feedforward=feedforward, control_cost=control_cost, smoothing=smoothing)
         self._f_ol = feedforward[0] if feedforward is not None and callable(feedforward[0]) else None
-        self._learners = make_learners(learn_precision, {"sigma_y0": self.sigma["sigma_y0"],
-                                                         "sigma_y1": self.sigma["sigma_y1"]})
+        self._learners = make_learners(
+            learn_precision, {"sigma_y0": self.sigma["sigma_y0"], "sigma_y1": self.sigma["sigma_y1"]}
+        )
         super().__init__(self._build_graph(), n, s["dt"], sensor_factor="p(y_q|x)")
         lay = self.fe.layout
         if self.variant == "paper":
-            self._q, self._dq = (slice(lay.z_slices["x"].start, lay.z_slices["x"].start + n),
-                                 slice(lay.z_slices["x"].start + n, lay.z_slices["x"].stop))
+            self._q, self._dq = (
+                slice(lay.z_slices["x"].start, lay.z_slices["x"].start + n),
+                slice(lay.z_slices["x"].start + n, lay.z_slices["x"].stop),
+            )
         else:
             self._q, self._dq = lay.slot_slices[("mu", 0)], lay.slot_slices[("mu", 1)]
         self._u = lay.z_slices["u"]
@@ -141,8 +215,9 @@ class UAIC(Controller):
         self._build_tick()
 
     def _build_graph(self):
-        return uaic_graph(self.settings["n_joints"], self.variant,
-                          **self.sigma, **self.gains, **self.extensions)
+        return uaic_graph(
+            self.settings["n_joints"], self.variant, **self.sigma, **self.gains, **self.extensions
+        )
 
     def _state_name(self):
         return "x" if self.variant == "paper" else "mu"
@@ -177,14 +252,14 @@ class UAIC(Controller):
             # x_hat = z @ predict is linear in z: fold it into the map instead of writing it each tick
             rows = np.arange(self._nz + fe.layout.nw)[self._w["x_hat"]]
             self._T = self._T.copy()
-            self._T[:self._nz] += self._predict @ self._T[rows]
+            self._T[: self._nz] += self._predict @ self._T[rows]
             self._T[rows] = 0.0
 
     def _tick_inputs(self) -> np.ndarray:
         v = self._v_used
         if self.variant == "paper":
-            v[..., self._w["x_hat"]] = v[..., :self._nz] @ self._predict
-        return v[..., self._nz:]
+            v[..., self._w["x_hat"]] = v[..., : self._nz] @ self._predict
+        return v[..., self._nz :]
 
     def _cross_term(self) -> AffineStep:
         """The script's mu' update also takes -kappa_mu P_mu0 (mu_k - mu_{k-1})."""
@@ -203,13 +278,17 @@ class UAIC(Controller):
         if self._learners is not None and batch is not None:
             raise DataError("precision learning runs one trial at a time; drop the batch axis")
         shape = q0.shape[:-1] if batch is None else (batch,)
-        state = np.concatenate([np.broadcast_to(q0, shape + (self.n,)), np.broadcast_to(dq0, shape + (self.n,))], -1)
+        state = np.concatenate(
+            [np.broadcast_to(q0, shape + (self.n,)), np.broadcast_to(dq0, shape + (self.n,))], -1
+        )
         z0 = np.zeros(shape + (self._nz,))
-        z0[..., self._q], z0[..., self._dq] = state[..., :self.n], state[..., self.n:]
+        z0[..., self._q], z0[..., self._dq] = state[..., : self.n], state[..., self.n :]
         self._allocate(batch, z0)
         # the integral a run starts from: zero, or ``integral0`` (the authors' Table I script
         # carries each trial's final integral into the next trial)
-        start = np.zeros(shape + (self.n,)) if self.integral0 is None else np.asarray(self.integral0, dtype=float)
+        start = (
+            np.zeros(shape + (self.n,)) if self.integral0 is None else np.asarray(self.integral0, dtype=float)
+        )
         self.integral = np.broadcast_to(start, shape + (self.n,)).copy()
         self._previous = state.copy()  # the MATLAB variant's prior: last tick's belief
         self.u = np.zeros(shape + (self.n,))

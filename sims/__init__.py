@@ -19,8 +19,10 @@ import sys
 # Headless machines have no display for MuJoCo's default GLFW backend; EGL renders offscreen.
 # MuJoCo picks its GL backend when it is first imported, so this runs before any sub-package
 # (each of which imports mujoco) is loaded.
-if "mujoco" not in sys.modules and not os.environ.get("MUJOCO_GL") and not (
-    os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+if (
+    "mujoco" not in sys.modules
+    and not os.environ.get("MUJOCO_GL")
+    and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 ):
     os.environ["MUJOCO_GL"] = "egl"
 

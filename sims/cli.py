@@ -1,4 +1,5 @@
 """Commands of the simulations: ``fgai table1``, ``fgai figure collision``, ``fgai reproduce``."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -20,13 +21,22 @@ def _trials(text: str) -> int:
     except ValueError:
         raise argparse.ArgumentTypeError(f"--trials takes a whole number, not {text!r}") from None
     if not 1 <= n <= 100:
-        raise argparse.ArgumentTypeError(f"--trials must be between 1 and 100 (the shared draws hold 100), not {n}")
+        raise argparse.ArgumentTypeError(
+            f"--trials must be between 1 and 100 (the shared draws hold 100), not {n}"
+        )
     return n
 
 
 def _table1(args) -> int:
-    result = run_table1(args.trials, args.variant, args.plant, args.seed, progress=not args.no_progress,
-                        carry_integral=not args.reset_integral, settling_band=args.settling_band)
+    result = run_table1(
+        args.trials,
+        args.variant,
+        args.plant,
+        args.seed,
+        progress=not args.no_progress,
+        carry_integral=not args.reset_integral,
+        settling_band=args.settling_band,
+    )
     print(format_table(result))
     print("the paper's claims:")
     print(format_claims(result))
@@ -45,8 +55,10 @@ def _figure(args) -> int:
     runs = run_figure_case(args.variant, args.plant, args.seed)
     path = draw_collision_figure(runs, Path(args.out) / "collision.png")
     print(f"AIC belief mu_1 at t = 4 s: {belief_at(runs['AIC'], 4.0):.4f} rad (paper: {PAPER_BELIEF_AT_4S})")
-    print(f"u-AIC belief mu_1 at t = 4 s: {belief_at(runs['u-AIC'], 4.0):.4f} rad, "
-          f"true q_1: {runs['u-AIC'].q[4000, 0]:.4f} rad")
+    print(
+        f"u-AIC belief mu_1 at t = 4 s: {belief_at(runs['u-AIC'], 4.0):.4f} rad, "
+        f"true q_1: {runs['u-AIC'].q[4000, 0]:.4f} rad"
+    )
     print(f"wrote {path}")
     return 0
 
@@ -59,18 +71,29 @@ def _reproduce(args) -> int:
 def register_cli(sub) -> None:
     p = sub.add_parser("table1", help="reproduce the paper's Table I on the 2-DOF arm")
     p.add_argument("--trials", type=_trials, default=100, help="trials per row, 1-100 (default 100)")
-    p.add_argument("--variant", choices=["paper", "matlab"], default="matlab",
-                   help="u-AIC variant (default: matlab, the authors' script that produced Table I)")
+    p.add_argument(
+        "--variant",
+        choices=["paper", "matlab"],
+        default="matlab",
+        help="u-AIC variant (default: matlab, the authors' script that produced Table I)",
+    )
     p.add_argument("--plant", choices=["analytic", "mujoco"], default="analytic")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", help="write the table as JSON here")
     p.add_argument("--out", help="also write table1.json and table1.csv into this folder")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--reset-integral", action="store_true",
-                   help="start every u-AIC trial with a zero integral (the authors' script carries it over)")
-    p.add_argument("--settling-band", choices=["step", "peak"], default="step",
-                   help="settling band: 0.5 %% of the step size (default, the reference settings) or of the peak "
-                        "error (older MATLAB stepinfo)")
+    p.add_argument(
+        "--reset-integral",
+        action="store_true",
+        help="start every u-AIC trial with a zero integral (the authors' script carries it over)",
+    )
+    p.add_argument(
+        "--settling-band",
+        choices=["step", "peak"],
+        default="step",
+        help="settling band: 0.5 %% of the step size (default, the reference settings) or of the peak "
+        "error (older MATLAB stepinfo)",
+    )
     p.set_defaults(func=_table1)
 
     p = sub.add_parser("figure", help="the paper's simulation figures")

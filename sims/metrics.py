@@ -50,6 +50,7 @@ Two ways to compute the same numbers:
 They agree exactly on e_ss, overshoot and settling time, and to round-off (1e-12 relative)
 on the RMSE (a running sum against numpy's pairwise sum).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -197,7 +198,14 @@ def trial_metrics(t, q, mu, goal, collision_start=None, T=None, threshold=SETTLI
     settled = np.isfinite(settle)
     t_s = np.where(settled, settle - tc, T - tc)
     rmse = np.mean(np.sqrt(np.mean((q - mu) ** 2, axis=1)), axis=1)
-    out = {"e_ss": e_ss, "overshoot_pct": overshoot, "settling_time_s": settle, "t_s": t_s, "rmse_belief": rmse, "settled": settled}
+    out = {
+        "e_ss": e_ss,
+        "overshoot_pct": overshoot,
+        "settling_time_s": settle,
+        "t_s": t_s,
+        "rmse_belief": rmse,
+        "settled": settled,
+    }
     if not batched:
         out = {k: v[0] for k, v in out.items()}
     return out
@@ -302,7 +310,14 @@ class MetricAccumulator:
         t_s = np.where(settled, settle - self.tc, T - self.tc)
         rmse = np.mean(np.sqrt(self._sq / self.n), axis=1)
         e_ss = np.mean(np.abs(self.goal - self._q_last), axis=1)
-        out = {"e_ss": e_ss, "overshoot_pct": overshoot, "settling_time_s": settle, "t_s": t_s, "rmse_belief": rmse, "settled": settled}
+        out = {
+            "e_ss": e_ss,
+            "overshoot_pct": overshoot,
+            "settling_time_s": settle,
+            "t_s": t_s,
+            "rmse_belief": rmse,
+            "settled": settled,
+        }
         if not self._batched:
             out = {k: v[0] for k, v in out.items()}
         return out

@@ -1,6 +1,7 @@
 """``fgai reproduce``: every result of the paper that this repository computes, into one
 folder with a report. Each figure and table is written under a temporary name and renamed,
 and report.md is written last the same way, so an interrupted run leaves no half report."""
+
 from __future__ import annotations
 
 import time
@@ -24,51 +25,96 @@ def _progress(step: str, total_start: float) -> None:
 
 def _drawings(out: Path) -> list[tuple[str, str]]:
     aic, uaic = aic_graph(1), uaic_graph(1, variant="paper", Kp=2.0, Kd=1.0, Ki=0.1)
-    ext = uaic_graph(1, variant="paper", Kp=2.0, Kd=1.0, Ki=0.1, feedforward=(lambda *a: 0.0, 1.0),
-                     control_cost=1.0, smoothing=1.0, name="u-AIC with its three extension priors")
+    ext = uaic_graph(
+        1,
+        variant="paper",
+        Kp=2.0,
+        Kd=1.0,
+        Ki=0.1,
+        feedforward=(lambda *a: 0.0, 1.0),
+        control_cost=1.0,
+        smoothing=1.0,
+        name="u-AIC with its three extension priors",
+    )
     fgai.draw_side_by_side([uaic, aic], out / "factor_graphs_paper.png", titles=["u-AIC", "AIC"])
     ext.draw(out / "factor_graph_uaic_extensions.png")
-    made = [("The paper's factor-graph figure: u-AIC (left) and AIC (right), one joint", "factor_graphs_paper.png"),
-            ("The u-AIC with the feed-forward, control-cost and smoothing priors", "factor_graph_uaic_extensions.png")]
+    made = [
+        (
+            "The paper's factor-graph figure: u-AIC (left) and AIC (right), one joint",
+            "factor_graphs_paper.png",
+        ),
+        (
+            "The u-AIC with the feed-forward, control-cost and smoothing priors",
+            "factor_graph_uaic_extensions.png",
+        ),
+    ]
     draw_blocks(AIC(1), out / "blocks_aic.png")
     draw_blocks(UAIC(1), out / "blocks_uaic.png")
-    made += [("Control diagram of the AIC (derived from its graph)", "blocks_aic.png"),
-             ("Control diagram of the u-AIC (derived from its graph)", "blocks_uaic.png")]
+    made += [
+        ("Control diagram of the AIC (derived from its graph)", "blocks_aic.png"),
+        ("Control diagram of the u-AIC (derived from its graph)", "blocks_uaic.png"),
+    ]
     return made
 
 
 def _gtsam_checks(ticks=(500, 2500, 4000)) -> list[tuple[str, int, float, float]]:
     """gtsam_check on each model's graph at a few ticks of the figure's closed-loop run."""
     found = []
-    for name, ctrl in (("AIC", AIC(preset="paper-2dof")), ("u-AIC (MATLAB variant)", UAIC(preset="paper-2dof")),
-                       ("u-AIC (paper, three extension priors)",
-                        UAIC(2, Kp=250.0, Kd=100.0, Ki=0.05, feedforward=(lambda *a: np.zeros(2), 10.0),
-                             control_cost=100.0, smoothing=10.0))):
+    for name, ctrl in (
+        ("AIC", AIC(preset="paper-2dof")),
+        ("u-AIC (MATLAB variant)", UAIC(preset="paper-2dof")),
+        (
+            "u-AIC (paper, three extension priors)",
+            UAIC(
+                2,
+                Kp=250.0,
+                Kd=100.0,
+                Ki=0.05,
+                feedforward=(lambda *a: np.zeros(2), 10.0),
+                control_cost=100.0,
+                smoothing=10.0,
+            ),
+        ),
+    ):
+
         def grab(i, t, q, dq, u, controller, name=name):
             if i in ticks:
                 data = controller.tick_data()
                 check = fgai.gtsam_check(controller.graph, data)
                 found.append((name, i, check.max_mode_difference, check.max_covariance_difference))
 
-        simulate(ctrl, goal=GOAL, T=max(ticks) * 1e-3 + 0.002, collision=COLLISION, record=False, callback=grab)
+        simulate(
+            ctrl, goal=GOAL, T=max(ticks) * 1e-3 + 0.002, collision=COLLISION, record=False, callback=grab
+        )
     return found
 
 
 def reproduce(out: Path, quick: bool = False) -> Path:
     start = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
-    sections = ["# factorgraph-ai: reproduction report", "",
-                "Everything below was computed by `fgai reproduce"
-                + (" --quick" if quick else "") + "` in this run; nothing is pasted.", ""]
+    sections = [
+        "# factorgraph-ai: reproduction report",
+        "",
+        "Everything below was computed by `fgai reproduce"
+        + (" --quick" if quick else "")
+        + "` in this run; nothing is pasted.",
+        "",
+    ]
 
     _progress("collision figure (AIC and u-AIC, 10 s at 1 kHz)", start)
     runs = run_figure_case()
     draw_collision_figure(runs, out / "collision.png")
     b4 = belief_at(runs["AIC"], 4.0)
-    sections += ["## The collision figure", "", "![collision figure](collision.png)", "",
-                 f"AIC belief mu_1 at t = 4 s: **{b4:.4f} rad** (paper: {PAPER_BELIEF_AT_4S}); "
-                 f"u-AIC belief {belief_at(runs['u-AIC'], 4.0):.4f} rad against the true "
-                 f"q_1 = {runs['u-AIC'].q[4000, 0]:.4f} rad.", ""]
+    sections += [
+        "## The collision figure",
+        "",
+        "![collision figure](collision.png)",
+        "",
+        f"AIC belief mu_1 at t = 4 s: **{b4:.4f} rad** (paper: {PAPER_BELIEF_AT_4S}); "
+        f"u-AIC belief {belief_at(runs['u-AIC'], 4.0):.4f} rad against the true "
+        f"q_1 = {runs['u-AIC'].q[4000, 0]:.4f} rad.",
+        "",
+    ]
 
     trials = 10 if quick else 100
     _progress(f"Table I ({trials} trials per row, 20 s each)", start)
@@ -76,10 +122,20 @@ def reproduce(out: Path, quick: bool = False) -> Path:
     write_json(out / "table1.json", table)
     write_csv(table, out / "table1.csv")
     lines = table1_table(table).markdown().splitlines()
-    sections += [f"## Table I ({table['trials']} trials per row, u-AIC variant {table['variant']}, "
-                 f"{table['seconds']:.1f} s)", "", *lines, "",
-                 "Files: [table1.csv](table1.csv), [table1.json](table1.json).", "", "The paper's claims, measured:", ""]
-    sections += [f"- {'holds' if ok else 'FAILS'}: {text}: {value:.3g}" for text, value, ok in claims(table)] + [""]
+    sections += [
+        f"## Table I ({table['trials']} trials per row, u-AIC variant {table['variant']}, "
+        f"{table['seconds']:.1f} s)",
+        "",
+        *lines,
+        "",
+        "Files: [table1.csv](table1.csv), [table1.json](table1.json).",
+        "",
+        "The paper's claims, measured:",
+        "",
+    ]
+    sections += [
+        f"- {'holds' if ok else 'FAILS'}: {text}: {value:.3g}" for text, value, ok in claims(table)
+    ] + [""]
     print(format_table(table))
 
     _progress("factor-graph drawings", start)
@@ -89,11 +145,19 @@ def reproduce(out: Path, quick: bool = False) -> Path:
 
     _progress("GTSAM cross-check at ticks of the closed-loop run", start)
     checks = _gtsam_checks()
-    sections += ["## GTSAM cross-check", "", "Each model's graph, with the inputs of a tick of the collision run, "
-                 "solved by GTSAM beside our exact mode:", "",
-                 "| model | tick | max abs mode difference | max abs covariance difference |", "| --- | --- | --- | --- |"]
+    sections += [
+        "## GTSAM cross-check",
+        "",
+        "Each model's graph, with the inputs of a tick of the collision run, "
+        "solved by GTSAM beside our exact mode:",
+        "",
+        "| model | tick | max abs mode difference | max abs covariance difference |",
+        "| --- | --- | --- | --- |",
+    ]
     sections += [f"| {m} | {i} | {dm:.2e} | {dc:.2e} |" for m, i, dm, dc in checks] + [""]
-    write_json(out / "gtsam_check.json", [dict(model=m, tick=i, mode=dm, covariance=dc) for m, i, dm, dc in checks])
+    write_json(
+        out / "gtsam_check.json", [dict(model=m, tick=i, mode=dm, covariance=dc) for m, i, dm, dc in checks]
+    )
 
     _progress("Panda experiments", start)
     sections += panda_sections(out, quick=quick)

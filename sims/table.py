@@ -84,7 +84,10 @@ class Table:
 
     def markdown(self) -> str:
         """A GitHub-flavoured markdown table (the title is left to the caller's heading)."""
-        lines = ["| " + " | ".join(c.heading for c in self.columns) + " |", "|" + " --- |" * len(self.columns)]
+        lines = [
+            "| " + " | ".join(c.heading for c in self.columns) + " |",
+            "|" + " --- |" * len(self.columns),
+        ]
         lines += ["| " + " | ".join(r) + " |" for r in self._cells()]
         return "\n".join(lines)
 

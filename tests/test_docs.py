@@ -1,6 +1,6 @@
 """Every python example in README.md and docs/*.md runs as written (each page in its own
 namespace, its blocks in order, from a scratch folder with an img/ subfolder)."""
-import os
+
 import re
 from pathlib import Path
 

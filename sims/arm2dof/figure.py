@@ -4,11 +4,13 @@
 Rows: belief mu_1, position q_1 and the goal, with the collision window shaded orange;
 the actions u_1 and u_2; the sensory prediction error; and the free energy.
 """
+
 from __future__ import annotations
 
 import numpy as np
 
 from factorgraph_ai.files import save_figure
+
 from .simulate import simulate
 
 GOAL = np.array([-0.2, 0.3])
@@ -20,9 +22,17 @@ PAPER_BELIEF_AT_4S = -0.304
 def run_figure_case(variant: str = "matlab", plant: str = "analytic", seed: int = 0):
     from factorgraph_ai.models import AIC, UAIC
 
-    aic = simulate(AIC(preset="paper-2dof"), plant=plant, goal=GOAL, T=T_FIGURE, collision=COLLISION, seed=seed)
-    uaic = simulate(UAIC(preset="paper-2dof-figure", variant=variant), plant=plant, goal=GOAL, T=T_FIGURE,
-                    collision=COLLISION, seed=seed)
+    aic = simulate(
+        AIC(preset="paper-2dof"), plant=plant, goal=GOAL, T=T_FIGURE, collision=COLLISION, seed=seed
+    )
+    uaic = simulate(
+        UAIC(preset="paper-2dof-figure", variant=variant),
+        plant=plant,
+        goal=GOAL,
+        T=T_FIGURE,
+        collision=COLLISION,
+        seed=seed,
+    )
     return {"AIC": aic, "u-AIC": uaic}
 
 

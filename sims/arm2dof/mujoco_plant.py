@@ -57,6 +57,7 @@ How this differs from the analytic "blocking" (q stays, q' = 0 exactly):
   contact points in ways the two contacts do not forbid (e.g. link 1 moving away from
   its sphere in ``mode="path"``).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -127,7 +128,9 @@ def mjcf_xml(params: Arm2DofParams | None = None, n_obstacles: int = 4, dt: floa
 """
 
 
-def build_model(params: Arm2DofParams | None = None, n_obstacles: int = 4, dt: float = 1e-3) -> "mujoco.MjModel":
+def build_model(
+    params: Arm2DofParams | None = None, n_obstacles: int = 4, dt: float = 1e-3
+) -> mujoco.MjModel:
     """Compile :func:`mjcf_xml` into an ``MjModel``."""
     return mujoco.MjModel.from_xml_string(mjcf_xml(params, n_obstacles, dt))
 
@@ -193,7 +196,9 @@ class MujocoArm2Dof:
 
     def set_goal(self, goal):
         """Goal [2] or [B, 2]: the side an obstacle goes to for a joint at rest at window start."""
-        self.goal = None if goal is None else np.broadcast_to(np.asarray(goal, dtype=float), (self.batch, 2)).copy()
+        self.goal = (
+            None if goal is None else np.broadcast_to(np.asarray(goal, dtype=float), (self.batch, 2)).copy()
+        )
 
     def sense(self) -> tuple[np.ndarray, np.ndarray]:
         """Noisy readings (y_q, y_q'), new arrays [B, 2] (same noise model as the analytic plant)."""

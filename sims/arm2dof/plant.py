@@ -32,6 +32,7 @@ What lives where:
 Everything works on arrays [B, 2] with a fixed handful of numpy operations per tick; the
 2x2 mass matrix is inverted in closed form (det = M11 M22 - M12^2 = a d - d^2 - b^2 c2^2 > 0).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

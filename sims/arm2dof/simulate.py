@@ -31,10 +31,10 @@ Memory: with ``record=True`` the trajectory holds 7 arrays of B x N x 2 float64 
 trials x 20000 ticks is about 0.9 GB); Table I runs use ``record=False`` with
 :class:`~factorgraph_ai.sims.metrics.MetricAccumulator` (O(B) memory).
 """
+
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -112,7 +112,7 @@ class Trajectory:
         return path
 
     @classmethod
-    def load(cls, path) -> "Trajectory":
+    def load(cls, path) -> Trajectory:
         """Read a file written by :meth:`save`; :class:`TrajectoryFileError` names the file otherwise."""
         path = os.fspath(path)
         if not os.path.isfile(path):
@@ -130,21 +130,32 @@ class Trajectory:
         kw["plant"] = str(kw["plant"])
         kw["dt"] = float(kw["dt"])
         kw["T"] = float(kw["T"])
-        kw["extra"] = {k[len("extra__"):]: v for k, v in data.items() if k.startswith("extra__")}
+        kw["extra"] = {k[len("extra__") :]: v for k, v in data.items() if k.startswith("extra__")}
         return cls(**kw)
 
 
-def make_plant(plant, batch, *, dt=1e-3, noise_std=1e-3, seed=0, trial_ids=None, params=None, q0=None, mujoco_mode="path"):
+def make_plant(
+    plant, batch, *, dt=1e-3, noise_std=1e-3, seed=0, trial_ids=None, params=None, q0=None, mujoco_mode="path"
+):
     """A plant object from its name ("analytic" or "mujoco")."""
     if plant == "analytic":
         from .plant import Arm2Dof
 
-        return Arm2Dof(batch, params=params, q0=q0, dt=dt, noise_std=noise_std, seed=seed, trial_ids=trial_ids)
+        return Arm2Dof(
+            batch, params=params, q0=q0, dt=dt, noise_std=noise_std, seed=seed, trial_ids=trial_ids
+        )
     if plant == "mujoco":
         from .mujoco_plant import MujocoArm2Dof
 
         return MujocoArm2Dof(
-            batch, params=params, q0=q0, dt=dt, noise_std=noise_std, seed=seed, trial_ids=trial_ids, mode=mujoco_mode
+            batch,
+            params=params,
+            q0=q0,
+            dt=dt,
+            noise_std=noise_std,
+            seed=seed,
+            trial_ids=trial_ids,
+            mode=mujoco_mode,
         )
     raise ValueError(f"plant must be one of {PLANTS} or a plant object, got {plant!r}")
 
@@ -247,7 +258,14 @@ def simulate(
     if isinstance(plant, str):
         plant_name = plant
         plant_obj = make_plant(
-            plant, B, dt=dt, noise_std=noise_std, seed=seed, trial_ids=trial_ids, params=params, q0=q0,
+            plant,
+            B,
+            dt=dt,
+            noise_std=noise_std,
+            seed=seed,
+            trial_ids=trial_ids,
+            params=params,
+            q0=q0,
             mujoco_mode=mujoco_mode,
         )
     else:
@@ -258,7 +276,11 @@ def simulate(
     if hasattr(plant_obj, "set_goal"):
         plant_obj.set_goal(goal_b)
 
-    accs = [] if accumulators is None else (list(accumulators) if isinstance(accumulators, (list, tuple)) else [accumulators])
+    accs = (
+        []
+        if accumulators is None
+        else (list(accumulators) if isinstance(accumulators, (list, tuple)) else [accumulators])
+    )
 
     def shape_out(x):  # batch arrays [B, ...] -> what the controller sees
         return x if batched else x[0]

@@ -5,6 +5,7 @@ Each controller runs its collision and no-collision trials as one batch (duratio
 no blocking), and only streaming accumulators are kept (O(B) memory), so the whole table
 is two array programs of 20 000 ticks.
 """
+
 from __future__ import annotations
 
 import time
@@ -44,9 +45,17 @@ def table1_controller(kind: str, variant: str):
     return make_controller(name, "arm2dof", **({"variant": variant} if name == "uaic" else {}))
 
 
-def run_controller(kind: str, trials: int, variant: str = "matlab", plant: str = "analytic", seed: int = 0,
-                   progress: bool = False, T: float = T_RUN, carry_integral: bool | None = None,
-                   settling_band: str = "step"):
+def run_controller(
+    kind: str,
+    trials: int,
+    variant: str = "matlab",
+    plant: str = "analytic",
+    seed: int = 0,
+    progress: bool = False,
+    T: float = T_RUN,
+    carry_integral: bool | None = None,
+    settling_band: str = "step",
+):
     """Both rows of one controller (without and with collision) as one batch.
 
     ``carry_integral`` (default: on for the u-AIC, in both variants, so that they share the
@@ -64,37 +73,80 @@ def run_controller(kind: str, trials: int, variant: str = "matlab", plant: str =
         carry_integral = kind == "u-AIC"
     controller = table1_controller(kind, variant)
     if carry_integral:
-        simulate(controller, plant=plant, goal=goal, T=T, dt=DT, collision=(start, duration), seed=seed,
-                 record=False, progress=progress)
+        simulate(
+            controller,
+            plant=plant,
+            goal=goal,
+            T=T,
+            dt=DT,
+            collision=(start, duration),
+            seed=seed,
+            record=False,
+            progress=progress,
+        )
         final = controller.integral.copy()
         carried = np.zeros_like(final)
         for row in (slice(0, n), slice(n, 2 * n)):  # each row of the table is its own run of the script
             carried[row][1:] = final[row][:-1]
         controller.integral0 = carried
     acc = MetricAccumulator(goal, start, T=T, band=settling_band)
-    simulate(controller, plant=plant, goal=goal, T=T, dt=DT, collision=(start, duration),
-             seed=seed, record=False, accumulators=acc, progress=progress)
+    simulate(
+        controller,
+        plant=plant,
+        goal=goal,
+        T=T,
+        dt=DT,
+        collision=(start, duration),
+        seed=seed,
+        record=False,
+        accumulators=acc,
+        progress=progress,
+    )
     per_trial = acc.result()
     first = {k: np.asarray(v)[:n] for k, v in per_trial.items()}
     second = {k: np.asarray(v)[n:] for k, v in per_trial.items()}
     return table_row(first), table_row(second), n
 
 
-def run_table1(trials: int = 100, variant: str = "matlab", plant: str = "analytic", seed: int = 0,
-               progress: bool = False, carry_integral: bool = True, settling_band: str = "step") -> dict:
+def run_table1(
+    trials: int = 100,
+    variant: str = "matlab",
+    plant: str = "analytic",
+    seed: int = 0,
+    progress: bool = False,
+    carry_integral: bool = True,
+    settling_band: str = "step",
+) -> dict:
     """All four rows, the paper's values beside them, and the wall time."""
     start = time.perf_counter()
     rows = {}
     n = trials
     for kind in ("AIC", "u-AIC"):
-        free, coll, n = run_controller(kind, trials, variant, plant, seed, progress,
-                                       carry_integral=None if carry_integral else False, settling_band=settling_band)
+        free, coll, n = run_controller(
+            kind,
+            trials,
+            variant,
+            plant,
+            seed,
+            progress,
+            carry_integral=None if carry_integral else False,
+            settling_band=settling_band,
+        )
         rows[kind], rows[kind + " + coll."] = free, coll
     ordered = {name: {m: rows[name][m] for m in METRICS} for name in ROWS}
     settled = {name: rows[name]["n_settled"] for name in ROWS}
-    return {"rows": ordered, "paper": PAPER, "trials": n, "variant": variant, "plant": plant, "seed": seed,
-            "integral_carried_between_trials": bool(carry_integral), "settling_band": settling_band,
-            "settled": settled, "seconds": time.perf_counter() - start}
+    return {
+        "rows": ordered,
+        "paper": PAPER,
+        "trials": n,
+        "variant": variant,
+        "plant": plant,
+        "seed": seed,
+        "integral_carried_between_trials": bool(carry_integral),
+        "settling_band": settling_band,
+        "settled": settled,
+        "seconds": time.perf_counter() - start,
+    }
 
 
 def relative_difference(ours: float, paper: float) -> float:
@@ -105,8 +157,11 @@ def table1_table(result: dict) -> Table:
     """Table I as a :class:`Table`: per metric our value, the paper's and the difference in percent."""
     columns = [Column("row")]
     for m in METRICS:
-        columns += [Column(m, unit=UNITS[m]), Column(f"{m}_paper", f"{m} paper", UNITS[m]),
-                    Column(f"{m}_diff", f"{m} diff", "%", format=lambda v: f"{v:+.1f}")]
+        columns += [
+            Column(m, unit=UNITS[m]),
+            Column(f"{m}_paper", f"{m} paper", UNITS[m]),
+            Column(f"{m}_diff", f"{m} diff", "%", format=lambda v: f"{v:+.1f}"),
+        ]
     rows = []
     for name in ROWS:
         row = {"row": name}
@@ -114,8 +169,10 @@ def table1_table(result: dict) -> Table:
             ours, paper = result["rows"][name][m], result["paper"][name][m]
             row.update({m: ours, f"{m}_paper": paper, f"{m}_diff": 100 * relative_difference(ours, paper)})
         rows.append(row)
-    title = (f"Table I: {result['trials']} trials per row, variant {result['variant']}, plant {result['plant']}, "
-             f"{result['seconds']:.1f} s")
+    title = (
+        f"Table I: {result['trials']} trials per row, variant {result['variant']}, plant {result['plant']}, "
+        f"{result['seconds']:.1f} s"
+    )
     return Table(columns, rows, title)
 
 
@@ -139,7 +196,9 @@ def claims(result: dict) -> list[tuple[str, float, bool]]:
 
 
 def format_claims(result: dict) -> str:
-    return "\n".join(f"  [{'holds' if ok else 'FAILS'}] {text}: {value:.3g}" for text, value, ok in claims(result))
+    return "\n".join(
+        f"  [{'holds' if ok else 'FAILS'}] {text}: {value:.3g}" for text, value, ok in claims(result)
+    )
 
 
 def write_csv(result: dict, path) -> None:

@@ -10,6 +10,7 @@ Columns: ``trial, goal_q1_rad, goal_q2_rad, collision_start_s, collision_duratio
 They are read through :mod:`importlib.resources`, so nothing outside the installed
 package is touched at run time.
 """
+
 from __future__ import annotations
 
 import csv
@@ -44,7 +45,9 @@ def load_trials(collision: bool) -> dict[str, np.ndarray]:
     name = trials_filename(bool(collision))
     where = f"factorgraph_ai.sims/data/{name}"
     try:
-        text = resources.files("factorgraph_ai.sims.arm2dof").joinpath("data", name).read_text(encoding="utf-8")
+        text = (
+            resources.files("factorgraph_ai.sims.arm2dof").joinpath("data", name).read_text(encoding="utf-8")
+        )
     except (OSError, ModuleNotFoundError) as exc:
         raise TrialsFileError(f"cannot read the packaged trial file {where}: {exc}") from exc
     reader = csv.reader(io.StringIO(text))

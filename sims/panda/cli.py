@@ -58,18 +58,27 @@ class ExperimentCommand:
 
 EXPERIMENTS = {
     "tracking": ExperimentCommand(
-        "joint 1 (or 1-3) follows 0.3 cos(t)", _run_tracking, ("rmse_after_4s", "peak_torque", "rms_jerk"), True,
+        "joint 1 (or 1-3) follows 0.3 cos(t)",
+        _run_tracking,
+        ("rmse_after_4s", "peak_torque", "rms_jerk"),
+        True,
         lambda a, m: f"tracking, controller {a.controller}, joints {a.joints} (per joint 1..7)",
     ),
     "interaction": ExperimentCommand(
-        "a scripted person pushes, pulls and holds the arm", _run_interaction,
-        ("overshoot_rad", "peak_torque_hold", "time_at_limit_s"), True,
+        "a scripted person pushes, pulls and holds the arm",
+        _run_interaction,
+        ("overshoot_rad", "peak_torque_hold", "time_at_limit_s"),
+        True,
         lambda a, m: f"interaction, controller {a.controller} (per joint 1..7)",
     ),
     "collision": ExperimentCommand(
-        "a reach blocked by an obstacle for a while (Table I's metrics)", _run_collision,
-        ("e_ss", "t_s", "overshoot_pct", "rmse_belief", "contact_time_s"), False,
-        lambda a, m: f"collision with an obstacle, controller {a.controller} (joint {m['joint']} for stepinfo)",
+        "a reach blocked by an obstacle for a while (Table I's metrics)",
+        _run_collision,
+        ("e_ss", "t_s", "overshoot_pct", "rmse_belief", "contact_time_s"),
+        False,
+        lambda a, m: (
+            f"collision with an obstacle, controller {a.controller} (joint {m['joint']} for stepinfo)"
+        ),
         json_extra=("joint", "settled"),
     ),
 }

@@ -35,6 +35,7 @@ Each function runs one controller (anything with the controller interface of
 Sensor noise defaults: 1e-4 rad on positions and 2e-3 rad/s on velocities (an assumption of
 this reproduction: encoder-grade positions, a filtered velocity estimate).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -78,21 +79,37 @@ def _smoothstep(s):
 # --------------------------------------------------------------------------- 1. tracking
 
 
-def tracking_experiment(joints=(1,), T: float = 4.0 + 2.0 * np.pi, amplitude: float = 0.3, frequency: float = 1.0,
-                        base_pose=TRACKING_BASE_POSE, noise_q=NOISE_Q, noise_dq=NOISE_DQ,
-                        model="builtin") -> Experiment:
+def tracking_experiment(
+    joints=(1,),
+    T: float = 4.0 + 2.0 * np.pi,
+    amplitude: float = 0.3,
+    frequency: float = 1.0,
+    base_pose=TRACKING_BASE_POSE,
+    noise_q=NOISE_Q,
+    noise_dq=NOISE_DQ,
+    model="builtin",
+) -> Experiment:
     """Sinusoidal reference q_ref = base + A cos(w t) on ``joints`` (1-based), q'_ref = -A w sin(w t)."""
     mask = _joint_mask(joints)
     base = np.asarray(base_pose, float)
 
     def reference(t):
         t = np.asarray(t, float)[:, None]
-        return base + amplitude * np.cos(frequency * t) * mask, -amplitude * frequency * np.sin(frequency * t) * mask
+        return base + amplitude * np.cos(frequency * t) * mask, -amplitude * frequency * np.sin(
+            frequency * t
+        ) * mask
 
     q0 = base + amplitude * mask
-    return Experiment(q0=q0, reference=reference, T=T, name=f"tracking joints {tuple(np.flatnonzero(mask) + 1)}",
-                      model=model, noise_q=noise_q, noise_dq=noise_dq,
-                      info=dict(joints=tuple(np.flatnonzero(mask) + 1), amplitude=amplitude, frequency=frequency))
+    return Experiment(
+        q0=q0,
+        reference=reference,
+        T=T,
+        name=f"tracking joints {tuple(np.flatnonzero(mask) + 1)}",
+        model=model,
+        noise_q=noise_q,
+        noise_dq=noise_dq,
+        info=dict(joints=tuple(np.flatnonzero(mask) + 1), amplitude=amplitude, frequency=frequency),
+    )
 
 
 def tracking(controller, joints=(1,), T: float = 4.0 + 2.0 * np.pi, seed=0, **kwargs):
@@ -134,8 +151,18 @@ class InteractionScript:
     the pose at the start of the hold to ``q_set + hold_offset`` over ``hold_ramp`` seconds.
     """
 
-    def __init__(self, q_set, link=5, force=(0.0, 20.0, 0.0), push=(1.0, 2.5), pull=(3.5, 5.0), hold=(6.5, 10.0),
-                 hold_offset=(0, 0, 0.3, 0, 0, 0, 0), hold_ramp=0.5, ramp=0.15):
+    def __init__(
+        self,
+        q_set,
+        link=5,
+        force=(0.0, 20.0, 0.0),
+        push=(1.0, 2.5),
+        pull=(3.5, 5.0),
+        hold=(6.5, 10.0),
+        hold_offset=(0, 0, 0.3, 0, 0, 0, 0),
+        hold_ramp=0.5,
+        ramp=0.15,
+    ):
         self.q_set = np.asarray(q_set, float)
         self.link, self.force = link, np.asarray(force, float)
         self.push, self.pull, self.hold = tuple(push), tuple(pull), tuple(hold)
@@ -179,10 +206,21 @@ class InteractionScript:
             self._released = True
 
 
-def interaction_experiment(q_set=TRACKING_BASE_POSE, T: float = 15.0, link=5, force_newton: float = 20.0,
-                           force=None, push=(1.0, 2.5), pull=(3.5, 5.0), hold=(6.5, 10.0),
-                           hold_offset=(0, 0, 0.3, 0, 0, 0, 0), hold_ramp=0.5, noise_q=NOISE_Q, noise_dq=NOISE_DQ,
-                           model="builtin") -> Experiment:
+def interaction_experiment(
+    q_set=TRACKING_BASE_POSE,
+    T: float = 15.0,
+    link=5,
+    force_newton: float = 20.0,
+    force=None,
+    push=(1.0, 2.5),
+    pull=(3.5, 5.0),
+    hold=(6.5, 10.0),
+    hold_offset=(0, 0, 0.3, 0, 0, 0, 0),
+    hold_ramp=0.5,
+    noise_q=NOISE_Q,
+    noise_dq=NOISE_DQ,
+    model="builtin",
+) -> Experiment:
     """Hold ``q_set``; push/pull ``link`` with ``force`` (world frame, N; default ``force_newton``
     horizontally, perpendicular to the arm's vertical plane); hold at ``q_set + hold_offset``."""
     q_set = np.asarray(q_set, float)
@@ -193,10 +231,26 @@ def interaction_experiment(q_set=TRACKING_BASE_POSE, T: float = 15.0, link=5, fo
     def setup(sim):
         script.reset()
 
-    return Experiment(q0=q_set, reference=q_set, T=T, name="interaction", model=model, noise_q=noise_q,
-                      noise_dq=noise_dq, disturbance=script, setup=setup,
-                      info=dict(script=script, push=tuple(push), pull=tuple(pull), hold=tuple(hold),
-                                hold_offset=np.asarray(hold_offset, float), force=np.asarray(force, float), link=link))
+    return Experiment(
+        q0=q_set,
+        reference=q_set,
+        T=T,
+        name="interaction",
+        model=model,
+        noise_q=noise_q,
+        noise_dq=noise_dq,
+        disturbance=script,
+        setup=setup,
+        info=dict(
+            script=script,
+            push=tuple(push),
+            pull=tuple(pull),
+            hold=tuple(hold),
+            hold_offset=np.asarray(hold_offset, float),
+            force=np.asarray(force, float),
+            link=link,
+        ),
+    )
 
 
 def interaction(controller, T: float = 15.0, seed=0, **kwargs):
@@ -272,10 +326,18 @@ def obstacle_in_path(q_start, goal, fraction: float = 0.45, size=(0.04, 0.04, 0.
     return wrist, np.asarray(size, float)
 
 
-def collision_experiment(q_start=TRACKING_BASE_POSE, delta=(-0.8, 0.1, 0.0, 0.2, 0.0, 0.0, 0.0), T: float = 10.0,
-                         obstacle_window=(0.0, 3.0), obstacle_pos=None, obstacle_size=(0.04, 0.04, 0.3),
-                         obstacle_fraction: float = 0.45, noise_q=NOISE_Q, noise_dq=NOISE_DQ,
-                         model="builtin") -> Experiment:
+def collision_experiment(
+    q_start=TRACKING_BASE_POSE,
+    delta=(-0.8, 0.1, 0.0, 0.2, 0.0, 0.0, 0.0),
+    T: float = 10.0,
+    obstacle_window=(0.0, 3.0),
+    obstacle_pos=None,
+    obstacle_size=(0.04, 0.04, 0.3),
+    obstacle_fraction: float = 0.45,
+    noise_q=NOISE_Q,
+    noise_dq=NOISE_DQ,
+    model="builtin",
+) -> Experiment:
     """Step reach from ``q_start`` to ``q_start + delta`` with a post in the way during ``obstacle_window``."""
     q_start = np.asarray(q_start, float)
     goal = q_start + np.asarray(delta, float)
@@ -286,11 +348,24 @@ def collision_experiment(q_start=TRACKING_BASE_POSE, delta=(-0.8, 0.1, 0.0, 0.2,
     def setup(sim):
         script.reset()
 
-    return Experiment(q0=q_start, reference=goal, T=T, name="collision", model=model, noise_q=noise_q,
-                      noise_dq=noise_dq, disturbance=script, setup=setup,
-                      info=dict(script=script, goal=goal, obstacle_window=tuple(obstacle_window),
-                                obstacle_pos=np.asarray(obstacle_pos, float),
-                                obstacle_size=np.asarray(obstacle_size, float)))
+    return Experiment(
+        q0=q_start,
+        reference=goal,
+        T=T,
+        name="collision",
+        model=model,
+        noise_q=noise_q,
+        noise_dq=noise_dq,
+        disturbance=script,
+        setup=setup,
+        info=dict(
+            script=script,
+            goal=goal,
+            obstacle_window=tuple(obstacle_window),
+            obstacle_pos=np.asarray(obstacle_pos, float),
+            obstacle_size=np.asarray(obstacle_size, float),
+        ),
+    )
 
 
 def collision(controller, T: float = 10.0, seed=0, **kwargs):
@@ -305,7 +380,9 @@ def collision_metrics(traj: dict, exp: Experiment, threshold: float = SETTLING_T
     goal = exp.info["goal"]
     T = t[-1] + dt
     j = int(np.argmax(np.abs(goal - q[0])))
-    overshoot, settle = step_response_info(t, (q[:, j] - q[0, j])[None], np.array([goal[j] - q[0, j]]), threshold)
+    overshoot, settle = step_response_info(
+        t, (q[:, j] - q[0, j])[None], np.array([goal[j] - q[0, j]]), threshold
+    )
     overshoot, settle = float(overshoot[0]), float(settle[0])
     t_c = float(exp.info["obstacle_window"][0])
     settled = np.isfinite(settle)

@@ -18,6 +18,7 @@
 
 All take ``{title: trajectory}`` (in column order) and a path, and return the path.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -26,7 +27,13 @@ import numpy as np
 
 from factorgraph_ai.files import save_figure
 
-__all__ = ["draw_tracking_figure", "draw_interaction_figure", "draw_collision_figure", "interaction_windows", "PAPER_PLOT_START"]
+__all__ = [
+    "draw_tracking_figure",
+    "draw_interaction_figure",
+    "draw_collision_figure",
+    "interaction_windows",
+    "PAPER_PLOT_START",
+]
 
 #: The paper plots the tracking response after the controllers have run for 4 s.
 PAPER_PLOT_START = 4.0
@@ -62,7 +69,9 @@ def interaction_windows(traj: dict) -> list[tuple[str, float, float]]:
             f = force[a:b][np.argmax(np.linalg.norm(force[a:b], axis=1))]
             if first is None:
                 first = f
-            windows.append(("push" if float(np.dot(f, first)) >= 0 else "pull", float(t[a]), float(end_time(b))))
+            windows.append(
+                ("push" if float(np.dot(f, first)) >= 0 else "pull", float(t[a]), float(end_time(b)))
+            )
     if "hold_active" in traj:
         held = np.asarray(traj["hold_active"], bool).any(axis=1)
         windows += [("hold", float(t[a]), float(end_time(b))) for a, b in _intervals(held)]
@@ -99,10 +108,20 @@ def draw_tracking_figure(runs: dict, path, joint: int = 1, plot_start: float = P
                 row.axvline(plot_start, color="0.3", ls="--", lw=1.0)
             row.grid(alpha=0.3)
         if t[-1] > plot_start:
-            ax.annotate(f"t = {plot_start:g} s: the paper's plot starts", xy=(plot_start, 1.0),
-                        xycoords=("data", "axes fraction"), xytext=(0, 2), textcoords="offset points", ha="center",
-                        va="bottom", fontsize=8, color="0.3")
-    fig.suptitle(f"Panda reference tracking: joint {joint} follows 0.3 cos(t) (the other joints hold the base pose)")
+            ax.annotate(
+                f"t = {plot_start:g} s: the paper's plot starts",
+                xy=(plot_start, 1.0),
+                xycoords=("data", "axes fraction"),
+                xytext=(0, 2),
+                textcoords="offset points",
+                ha="center",
+                va="bottom",
+                fontsize=8,
+                color="0.3",
+            )
+    fig.suptitle(
+        f"Panda reference tracking: joint {joint} follows 0.3 cos(t) (the other joints hold the base pose)"
+    )
     fig.tight_layout()
     return save_figure(fig, path, dpi=fig.dpi)
 
@@ -119,18 +138,28 @@ def draw_interaction_figure(runs: dict, path, joint: int = 3, windows=None) -> P
     fig = Figure(figsize=(11, 6.5), dpi=110)
     axes = fig.subplots(2, len(runs), sharex=True, squeeze=False)
     for col, (name, traj) in enumerate(runs.items()):
-        t, u, ax, tq = _state_and_torque_rows(axes[:, col], name, traj, joint, f"set point $q_{{set,{joint}}}$",
-                                              "lower left")
+        t, u, ax, tq = _state_and_torque_rows(
+            axes[:, col], name, traj, joint, f"set point $q_{{set,{joint}}}$", "lower left"
+        )
         limit = float(np.asarray(traj.get("torque_limits", [np.inf] * 7))[j])
         if np.isfinite(limit) and np.abs(u).max() > 0.5 * limit:
             for s in (-1, 1):
                 tq.axhline(s * limit, color="tab:red", ls="--", lw=0.8)
         tq.legend(loc="lower left", fontsize=8)
-        for label, a, b in (interaction_windows(traj) if windows is None else windows):
+        for label, a, b in interaction_windows(traj) if windows is None else windows:
             for row in axes[:, col]:
                 row.axvspan(a, b, color=WINDOW_COLOR, alpha=WINDOW_ALPHA, lw=0)
-            ax.annotate(label, xy=(0.5 * (a + b), 1.0), xycoords=("data", "axes fraction"), xytext=(0, 2),
-                        textcoords="offset points", ha="center", va="bottom", fontsize=8, color="0.3")
+            ax.annotate(
+                label,
+                xy=(0.5 * (a + b), 1.0),
+                xycoords=("data", "axes fraction"),
+                xytext=(0, 2),
+                textcoords="offset points",
+                ha="center",
+                va="bottom",
+                fontsize=8,
+                color="0.3",
+            )
         for row in axes[:, col]:
             row.grid(alpha=0.3)
     fig.suptitle(f"Panda interaction: push, pull and hold away from the set point (orange), joint {joint}")
@@ -164,14 +193,25 @@ def draw_collision_figure(runs: dict, path, joint: int = 1) -> Path:
     fig = Figure(figsize=(11, 6.5), dpi=110)
     axes = fig.subplots(2, len(runs), sharex=True, squeeze=False)
     for col, (name, traj) in enumerate(runs.items()):
-        t, u, ax, tq = _state_and_torque_rows(axes[:, col], name, traj, joint, f"goal $q_{{g,{joint}}}$", "best")
+        t, u, ax, tq = _state_and_torque_rows(
+            axes[:, col], name, traj, joint, f"goal $q_{{g,{joint}}}$", "best"
+        )
         dt = float(traj.get("dt", t[1] - t[0] if len(t) > 1 else 1e-3))
         tq.legend(loc="best", fontsize=8)
         for a, b in _intervals(np.asarray(traj.get("obstacle_enabled", np.zeros(len(t), bool)), bool)):
             for row in axes[:, col]:
                 row.axvspan(t[a], t[b - 1] + dt, color=WINDOW_COLOR, alpha=WINDOW_ALPHA, lw=0)
-            ax.annotate("obstacle", xy=(0.5 * (t[a] + t[b - 1] + dt), 1.0), xycoords=("data", "axes fraction"),
-                        xytext=(0, 2), textcoords="offset points", ha="center", va="bottom", fontsize=8, color="0.3")
+            ax.annotate(
+                "obstacle",
+                xy=(0.5 * (t[a] + t[b - 1] + dt), 1.0),
+                xycoords=("data", "axes fraction"),
+                xytext=(0, 2),
+                textcoords="offset points",
+                ha="center",
+                va="bottom",
+                fontsize=8,
+                color="0.3",
+            )
         for row in axes[:, col]:
             row.grid(alpha=0.3)
     fig.suptitle(f"Panda step reach with an obstacle in the way (orange: present), joint {joint}")

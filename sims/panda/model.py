@@ -35,17 +35,15 @@ recorded, the sensors are read, y = (q_k, q'_k) + noise; the disturbance script 
 (forces, hold, obstacle); ``u_k = controller.step(y_q, y_dq, goal(t_k), goal_velocity(t_k))``;
 the command is clipped to the torque limits and held over the next 1 ms of physics.
 """
+
 from __future__ import annotations
 
 import importlib
 import importlib.util
 import os
-import sys
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Callable
-
 
 import mujoco
 import numpy as np
@@ -67,10 +65,17 @@ N_JOINTS = 7
 #: Franka's published joint torque limits [N m].
 TORQUE_LIMITS = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
 #: Franka's published joint position limits [rad], one row (low, high) per joint.
-JOINT_RANGES = np.array([
-    [-2.8973, 2.8973], [-1.7628, 1.7628], [-2.8973, 2.8973], [-3.0718, -0.0698],
-    [-2.8973, 2.8973], [-0.0175, 3.7525], [-2.8973, 2.8973],
-])
+JOINT_RANGES = np.array(
+    [
+        [-2.8973, 2.8973],
+        [-1.7628, 1.7628],
+        [-2.8973, 2.8973],
+        [-3.0718, -0.0698],
+        [-2.8973, 2.8973],
+        [-0.0175, 3.7525],
+        [-2.8973, 2.8973],
+    ]
+)
 #: The base pose of the paper's tracking experiment [rad].
 TRACKING_BASE_POSE = np.array([0.5, 0.1, 0.0, -1.501, 0.0, 1.8675, 0.0])
 
@@ -132,7 +137,9 @@ class PandaModel:
         """Body id of a link given as 1..7 (the link moved by that joint) or a body name."""
         if isinstance(link, (int, np.integer)):
             if not 1 <= int(link) <= self.n_joints:
-                raise ValueError(f"link index {link} out of range: use 1..{self.n_joints} (the link joint i moves)")
+                raise ValueError(
+                    f"link index {link} out of range: use 1..{self.n_joints} (the link joint i moves)"
+                )
             return int(self.body_ids[int(link) - 1])
         bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, str(link))
         if bid < 0:
@@ -140,16 +147,24 @@ class PandaModel:
         return bid
 
     def __repr__(self) -> str:
-        return (f"PandaModel(source={self.source!r}, joints={list(self.joint_names)}, "
-                f"torque_limits={self.torque_limits.tolist()}, timestep={self.timestep}, "
-                f"n_substeps={self.n_substeps})")
+        return (
+            f"PandaModel(source={self.source!r}, joints={list(self.joint_names)}, "
+            f"torque_limits={self.torque_limits.tolist()}, timestep={self.timestep}, "
+            f"n_substeps={self.n_substeps})"
+        )
 
 
 # --------------------------------------------------------------------------- loading
 
 
-def load_panda(model: str | os.PathLike = "builtin", *, torque_limits=None, armature=None, damping=None,
-               timestep: float | None = None) -> PandaModel:
+def load_panda(
+    model: str | os.PathLike = "builtin",
+    *,
+    torque_limits=None,
+    armature=None,
+    damping=None,
+    timestep: float | None = None,
+) -> PandaModel:
     """Load a torque-controlled Panda.
 
     ``model``: ``"builtin"`` (``assets/panda.xml``), a path to an MJCF file, or
@@ -163,8 +178,11 @@ def load_panda(model: str | os.PathLike = "builtin", *, torque_limits=None, arma
     limits. Optional overrides: ``torque_limits`` [7] (default Franka's 87/12 N m),
     ``armature`` and ``damping`` (scalar or [7]) of the arm joints, ``timestep``.
     """
-    limits = TORQUE_LIMITS if torque_limits is None else np.broadcast_to(
-        np.asarray(torque_limits, float), (N_JOINTS,))
+    limits = (
+        TORQUE_LIMITS
+        if torque_limits is None
+        else np.broadcast_to(np.asarray(torque_limits, float), (N_JOINTS,))
+    )
     if isinstance(model, (str, os.PathLike)) and str(model) == "builtin":
         key = (tuple(limits.tolist()), _hashable(armature), _hashable(damping), timestep)
         return _load_builtin_cached(*key)
@@ -173,7 +191,9 @@ def load_panda(model: str | os.PathLike = "builtin", *, torque_limits=None, arma
     else:
         path = Path(model)
         if not path.is_file():
-            raise PandaModelError(f"no MJCF file at {path}; use load_panda('builtin') or a path to an existing file")
+            raise PandaModelError(
+                f"no MJCF file at {path}; use load_panda('builtin') or a path to an existing file"
+            )
     return _load_file(path, limits, armature, damping, timestep, builtin=False)
 
 
@@ -189,8 +209,10 @@ def _load_builtin_cached(limits, armature, damping, timestep):
 
 
 def _menagerie_path() -> Path:
-    hint = ("use load_panda('builtin') (the built-in model) or load_panda('/path/to/panda.xml') with a local "
-            "copy of the file (e.g. MuJoCo Menagerie's franka_emika_panda/panda.xml)")
+    hint = (
+        "use load_panda('builtin') (the built-in model) or load_panda('/path/to/panda.xml') with a local "
+        "copy of the file (e.g. MuJoCo Menagerie's franka_emika_panda/panda.xml)"
+    )
     env = os.environ.get("MUJOCO_MENAGERIE_PATH")
     if env:
         for name in ("panda.xml", "panda_nohand.xml"):
@@ -199,14 +221,18 @@ def _menagerie_path() -> Path:
                 return p
         raise PandaModelError(f"MUJOCO_MENAGERIE_PATH={env} has no franka_emika_panda/panda.xml; {hint}")
     if importlib.util.find_spec("robot_descriptions") is None:
-        raise PandaModelError("the Menagerie Panda needs the 'robot_descriptions' package (not installed) or "
-                              f"MUJOCO_MENAGERIE_PATH pointing at a local mujoco_menagerie clone; {hint}")
+        raise PandaModelError(
+            "the Menagerie Panda needs the 'robot_descriptions' package (not installed) or "
+            f"MUJOCO_MENAGERIE_PATH pointing at a local mujoco_menagerie clone; {hint}"
+        )
     try:  # robot_descriptions clones the Menagerie on first use: fails without network
         mod = importlib.import_module("robot_descriptions.panda_mj_description")
         return Path(mod.MJCF_PATH)
     except Exception as exc:  # noqa: BLE001 - any fetch failure ends in the same advice
-        raise PandaModelError(f"could not fetch the Menagerie Panda through robot_descriptions "
-                              f"({type(exc).__name__}: {exc}); offline? {hint}") from exc
+        raise PandaModelError(
+            f"could not fetch the Menagerie Panda through robot_descriptions "
+            f"({type(exc).__name__}: {exc}); offline? {hint}"
+        ) from exc
 
 
 def _load_file(path: Path, limits, armature, damping, timestep, builtin: bool) -> PandaModel:
@@ -223,7 +249,8 @@ def _load_file(path: Path, limits, armature, damping, timestep, builtin: bool) -
         raise PandaModelError(
             f"{path}: expected the 7 hinge joints of a Panda arm, found {len(hinges)} hinge joint(s) ({found}){extra}. "
             "Use load_panda('builtin') or an MJCF with exactly one 7-hinge arm (slide joints such as gripper "
-            "fingers are allowed).")
+            "fingers are allowed)."
+        )
     for i, j in enumerate(hinges):
         if not j.name:
             j.name = f"joint{i + 1}"
@@ -243,8 +270,13 @@ def _load_file(path: Path, limits, armature, damping, timestep, builtin: bool) -
             spec.delete(extra_act)
         if acts:
             act = acts[0]
-            servo = (act.biastype != mujoco.mjtBias.mjBIAS_NONE or act.gaintype != mujoco.mjtGain.mjGAIN_FIXED
-                     or act.gainprm[0] != 1.0 or act.dyntype != mujoco.mjtDyn.mjDYN_NONE or act.gear[0] != 1.0)
+            servo = (
+                act.biastype != mujoco.mjtBias.mjBIAS_NONE
+                or act.gaintype != mujoco.mjtGain.mjGAIN_FIXED
+                or act.gainprm[0] != 1.0
+                or act.dyntype != mujoco.mjtDyn.mjDYN_NONE
+                or act.gear[0] != 1.0
+            )
             if servo:
                 replaced.append(act.name or f"actuator on {name}")
         else:
@@ -284,11 +316,24 @@ def _load_file(path: Path, limits, armature, damping, timestep, builtin: bool) -
 
     # hidden obstacle (mocap box) and one hold constraint (joint equality) per arm joint
     ob = spec.worldbody.add_body(name=OBSTACLE_BODY, mocap=True, pos=[0.0, 0.0, -10.0])
-    ob.add_geom(name=OBSTACLE_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.05, 0.05, 0.2], contype=0,
-                conaffinity=0, rgba=[*OBSTACLE_RGBA[:3], 0.0], solref=[0.004, 1.0], group=0)
+    ob.add_geom(
+        name=OBSTACLE_GEOM,
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[0.05, 0.05, 0.2],
+        contype=0,
+        conaffinity=0,
+        rgba=[*OBSTACLE_RGBA[:3], 0.0],
+        solref=[0.004, 1.0],
+        group=0,
+    )
     for name in names:
-        spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name=HOLD_PREFIX + name, name1=name, active=False,
-                          solref=[HOLD_TIMECONST, 1.0])
+        spec.add_equality(
+            type=mujoco.mjtEq.mjEQ_JOINT,
+            name=HOLD_PREFIX + name,
+            name1=name,
+            active=False,
+            solref=[HOLD_TIMECONST, 1.0],
+        )
 
     try:
         m = spec.compile()
@@ -306,14 +351,26 @@ def _load_file(path: Path, limits, armature, damping, timestep, builtin: bool) -
     obody = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, OBSTACLE_BODY)
     eq_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, HOLD_PREFIX + n) for n in names])
     return PandaModel(
-        model=m, source="builtin" if builtin else str(path), joint_names=tuple(names),
+        model=m,
+        source="builtin" if builtin else str(path),
+        joint_names=tuple(names),
         body_names=tuple(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}" for b in body_ids),
-        joint_ids=jid, body_ids=body_ids, qpos_adr=m.jnt_qposadr[jid].copy(), dof_adr=m.jnt_dofadr[jid].copy(),
-        actuator_ids=act_ids, torque_limits=np.asarray(limits, float).copy(), joint_ranges=ranges,
-        obstacle_body=obody, obstacle_mocap=int(m.body_mocapid[obody]),
-        obstacle_geom=mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, OBSTACLE_GEOM), hold_eq_ids=eq_ids,
-        n_substeps=n_sub, replaced_actuators=tuple(replaced), added_actuators=tuple(added),
-        contacts_only_with_obstacle=builtin, notes=tuple(notes),
+        joint_ids=jid,
+        body_ids=body_ids,
+        qpos_adr=m.jnt_qposadr[jid].copy(),
+        dof_adr=m.jnt_dofadr[jid].copy(),
+        actuator_ids=act_ids,
+        torque_limits=np.asarray(limits, float).copy(),
+        joint_ranges=ranges,
+        obstacle_body=obody,
+        obstacle_mocap=int(m.body_mocapid[obody]),
+        obstacle_geom=mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, OBSTACLE_GEOM),
+        hold_eq_ids=eq_ids,
+        n_substeps=n_sub,
+        replaced_actuators=tuple(replaced),
+        added_actuators=tuple(added),
+        contacts_only_with_obstacle=builtin,
+        notes=tuple(notes),
     )
 
 
@@ -345,5 +402,3 @@ def _actuator_of(m: mujoco.MjModel, joint_id: int) -> int:
         if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and m.actuator_trnid[a, 0] == joint_id:
             return a
     raise PandaModelError(f"no actuator on joint {joint_id}")  # cannot happen after _load_file
-
-

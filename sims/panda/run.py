@@ -9,8 +9,8 @@ the command is clipped to the torque limits and held over the next 1 ms of physi
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import mujoco
 import numpy as np
@@ -19,6 +19,7 @@ from .model import N_JOINTS, PandaModel
 from .sim import PandaSim
 
 __all__ = ["Experiment", "run"]
+
 
 @dataclass
 class Experiment:
@@ -47,14 +48,23 @@ class Experiment:
         if callable(self.reference):
             goal, goal_v = self.reference(t)
             goal = np.broadcast_to(np.asarray(goal, float), (len(t), N_JOINTS))
-            goal_v = None if goal_v is None else np.broadcast_to(np.asarray(goal_v, float), (len(t), N_JOINTS))
+            goal_v = (
+                None if goal_v is None else np.broadcast_to(np.asarray(goal_v, float), (len(t), N_JOINTS))
+            )
             return goal, goal_v
         goal = np.broadcast_to(np.asarray(self.reference, float), (len(t), N_JOINTS))
         return goal, np.zeros_like(goal)
 
 
-def run(controller, experiment: Experiment, T: float | None = None, seed=0, *, sim: PandaSim | None = None,
-        monitor: bool = True) -> dict:
+def run(
+    controller,
+    experiment: Experiment,
+    T: float | None = None,
+    seed=0,
+    *,
+    sim: PandaSim | None = None,
+    monitor: bool = True,
+) -> dict:
     """Drive ``controller`` through ``experiment`` for ``T`` seconds (default ``experiment.T``).
 
     The controller follows the interface ``reset(q0, dq0)``, ``u = step(y_q, y_dq, goal,
@@ -145,8 +155,10 @@ def run(controller, experiment: Experiment, T: float | None = None, seed=0, *, s
     sim.tick = N
     if not np.all(np.isfinite(U)):
         bad = int(np.argmax(~np.isfinite(U).all(axis=1)))
-        raise FloatingPointError(f"{exp.name}: the controller returned a non-finite torque at tick {bad} "
-                                 f"(t = {bad * dt:.3f} s): {U[bad]}")
+        raise FloatingPointError(
+            f"{exp.name}: the controller returned a non-finite torque at tick {bad} "
+            f"(t = {bad * dt:.3f} s): {U[bad]}"
+        )
 
     lim = sim.torque_limits
     TAU = np.clip(U, -lim, lim)
@@ -154,11 +166,26 @@ def run(controller, experiment: Experiment, T: float | None = None, seed=0, *, s
     sim.time_at_limit += clipped.sum(axis=0) * dt
     Q, DQ, YQ, YDQ = S[0], S[1], Y[0], Y[1]
     traj = {
-        "name": exp.name, "seed": seed, "dt": dt, "t": t, "q": Q, "dq": DQ, "y_q": YQ, "y_dq": YDQ,
-        "u": U, "tau": TAU, "clipped": clipped, "mu": MU, "mu_p": MUP,
-        "reference": np.array(goal), "reference_velocity": np.zeros((N, n)) if goal_v is None else np.array(goal_v),
-        "free_energy": FE, "spe": SPE, "time_at_limit_s": sim.time_at_limit.copy(),
-        "joint_names": list(sim.panda.joint_names), "torque_limits": lim.copy(),
+        "name": exp.name,
+        "seed": seed,
+        "dt": dt,
+        "t": t,
+        "q": Q,
+        "dq": DQ,
+        "y_q": YQ,
+        "y_dq": YDQ,
+        "u": U,
+        "tau": TAU,
+        "clipped": clipped,
+        "mu": MU,
+        "mu_p": MUP,
+        "reference": np.array(goal),
+        "reference_velocity": np.zeros((N, n)) if goal_v is None else np.array(goal_v),
+        "free_energy": FE,
+        "spe": SPE,
+        "time_at_limit_s": sim.time_at_limit.copy(),
+        "joint_names": list(sim.panda.joint_names),
+        "torque_limits": lim.copy(),
     }
     traj.update(_expand_events(sim, N))
     return traj
@@ -168,11 +195,20 @@ def _expand_events(sim: PandaSim, N: int) -> dict:
     """Per-tick arrays from the simulator's event log (an event at tick k holds until the next
     event of its kind)."""
     n = sim.n
-    out = {"force": np.zeros((N, 6)), "force_body": np.full(N, -1), "hold_active": np.zeros((N, n), bool),
-           "hold_target": np.full((N, n), np.nan), "obstacle_enabled": np.zeros(N, bool),
-           "obstacle_pos": np.zeros((N, 3)), "obstacle_size": np.zeros((N, 3))}
-    fields = {"force": ("force_body", "force"), "hold": ("hold_active", "hold_target"),
-              "obstacle": ("obstacle_enabled", "obstacle_pos", "obstacle_size")}
+    out = {
+        "force": np.zeros((N, 6)),
+        "force_body": np.full(N, -1),
+        "hold_active": np.zeros((N, n), bool),
+        "hold_target": np.full((N, n), np.nan),
+        "obstacle_enabled": np.zeros(N, bool),
+        "obstacle_pos": np.zeros((N, 3)),
+        "obstacle_size": np.zeros((N, 3)),
+    }
+    fields = {
+        "force": ("force_body", "force"),
+        "hold": ("hold_active", "hold_target"),
+        "obstacle": ("obstacle_enabled", "obstacle_pos", "obstacle_size"),
+    }
     for kind, names in fields.items():
         evs = [(min(max(k, 0), N), payload) for k, knd, payload in sim.events if knd == kind]
         for j, (k, payload) in enumerate(evs):

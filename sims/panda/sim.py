@@ -9,11 +9,7 @@ import numpy as np
 
 from .model import (
     CONTROL_DT,
-    HOLD_PREFIX,
-    HOLD_TIMECONST,
     N_JOINTS,
-    OBSTACLE_BODY,
-    OBSTACLE_GEOM,
     OBSTACLE_RGBA,
     TRACKING_BASE_POSE,
     PandaModel,
@@ -21,6 +17,7 @@ from .model import (
 )
 
 __all__ = ["PandaSim"]
+
 
 class PandaSim:
     """One simulated Panda: ``reset``, ``sense``, ``step`` once per 1 ms control tick.
@@ -33,8 +30,15 @@ class PandaSim:
     forces, holds and obstacle states per tick without recording them every tick.
     """
 
-    def __init__(self, model: PandaModel | str | os.PathLike = "builtin", *, noise_q=0.0, noise_dq=0.0, seed=None,
-                 control_dt: float = CONTROL_DT):
+    def __init__(
+        self,
+        model: PandaModel | str | os.PathLike = "builtin",
+        *,
+        noise_q=0.0,
+        noise_dq=0.0,
+        seed=None,
+        control_dt: float = CONTROL_DT,
+    ):
         self.panda = model if isinstance(model, PandaModel) else load_panda(model)
         if abs(control_dt - CONTROL_DT) > 1e-12:
             raise ValueError("the Panda experiments run the controller at 1 kHz: control_dt must be 1e-3")
@@ -178,7 +182,9 @@ class PandaSim:
                 m.bvh_aabb[node, :3] = 0.0
                 m.bvh_aabb[node, 3:] = m.geom_size[g]
         # the broad phase filters bodies by the OR of their geoms' contype/conaffinity, set at compile
-        m.geom_contype[g] = m.geom_conaffinity[g] = m.body_contype[b] = m.body_conaffinity[b] = 1 if enabled else 0
+        m.geom_contype[g] = m.geom_conaffinity[g] = m.body_contype[b] = m.body_conaffinity[b] = (
+            1 if enabled else 0
+        )
         m.geom_rgba[g, 3] = OBSTACLE_RGBA[3] if enabled else 0.0
         if self.panda.contacts_only_with_obstacle:
             if enabled:
@@ -186,8 +192,13 @@ class PandaSim:
             else:
                 m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         self.obstacle_enabled = bool(enabled)
-        self.events.append((self.tick, "obstacle", (bool(enabled), d.mocap_pos[self.panda.obstacle_mocap].copy(),
-                                                    m.geom_size[g].copy())))
+        self.events.append(
+            (
+                self.tick,
+                "obstacle",
+                (bool(enabled), d.mocap_pos[self.panda.obstacle_mocap].copy(), m.geom_size[g].copy()),
+            )
+        )
 
     def contact_force(self) -> float:
         """Total normal force [N] of the current contacts with the obstacle."""
@@ -213,5 +224,3 @@ def _as_slice(idx: np.ndarray):
     if idx.size and np.all(np.diff(idx) == 1):
         return slice(int(idx[0]), int(idx[-1]) + 1)
     return idx
-
-

@@ -16,6 +16,7 @@ Shadows and reflections are off by default (``fast=True``): with software GL the
 per frame. GIFs are written with Pillow (a matplotlib dependency); MP4
 needs an ``ffmpeg`` executable on PATH.
 """
+
 from __future__ import annotations
 
 import copy
@@ -25,7 +26,6 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
-
 
 import mujoco
 import numpy as np
@@ -103,13 +103,22 @@ def _scene_arrays(traj: dict, panda, fps: float, seconds: float | None, t_range)
         "obstacle_size": rows("obstacle_size", np.full(3, 0.05)).astype(float),
         "times": times,
         "qpos_adr": np.asarray(panda.qpos_adr),
-        "ids": np.array([panda.obstacle_geom, panda.obstacle_mocap, panda.obstacle_body, int(panda.body_ids[3])]),
+        "ids": np.array(
+            [panda.obstacle_geom, panda.obstacle_mocap, panda.obstacle_body, int(panda.body_ids[3])]
+        ),
         "speed": np.array(speed),
     }
 
 
-def render_frames(model: mujoco.MjModel, arrays: dict, width: int = 400, height: int = 300,
-                  camera: str | int | None = None, show_reference: bool = True, fast: bool = True) -> list[np.ndarray]:
+def render_frames(
+    model: mujoco.MjModel,
+    arrays: dict,
+    width: int = 400,
+    height: int = 300,
+    camera: str | int | None = None,
+    show_reference: bool = True,
+    fast: bool = True,
+) -> list[np.ndarray]:
     """RGB frames [height, width, 3] for the rows of :func:`_scene_arrays` (no file I/O)."""
     m = copy.copy(model)
     m.vis.global_.offwidth = max(int(m.vis.global_.offwidth), width)
@@ -125,7 +134,9 @@ def render_frames(model: mujoco.MjModel, arrays: dict, width: int = 400, height:
         cam = mujoco.MjvCamera()
         mujoco.mjv_defaultFreeCamera(m, cam)
         cam.lookat[:] = DEFAULT_VIEW["lookat"]
-        cam.distance, cam.azimuth, cam.elevation = (DEFAULT_VIEW[k] for k in ("distance", "azimuth", "elevation"))
+        cam.distance, cam.azimuth, cam.elevation = (
+            DEFAULT_VIEW[k] for k in ("distance", "azimuth", "elevation")
+        )
     opt = mujoco.MjvOption()
     pert = mujoco.MjvPerturb()
     renderer = mujoco.Renderer(m, height=height, width=width)
@@ -159,14 +170,21 @@ def render_frames(model: mujoco.MjModel, arrays: dict, width: int = 400, height:
                 tip = d.xipos[body] - 0.07 * direction  # stop at the link's surface, not inside it
                 tail = tip - f * METRES_PER_NEWTON
                 geom = scn.geoms[scn.ngeom]
-                mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_ARROW, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
-                                    ARROW_RGBA)
+                mujoco.mjv_initGeom(
+                    geom, mujoco.mjtGeom.mjGEOM_ARROW, np.zeros(3), np.zeros(3), np.eye(3).ravel(), ARROW_RGBA
+                )
                 mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_ARROW, 0.02, tail, tip)
                 scn.ngeom += 1
             if arrays["hold_active"][i].any() and scn.ngeom < scn.maxgeom:
                 geom = scn.geoms[scn.ngeom]
-                mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, 0.08), d.xpos[elbow].copy(),
-                                    np.eye(3).ravel(), HOLD_RGBA)
+                mujoco.mjv_initGeom(
+                    geom,
+                    mujoco.mjtGeom.mjGEOM_SPHERE,
+                    np.full(3, 0.08),
+                    d.xpos[elbow].copy(),
+                    np.eye(3).ravel(),
+                    HOLD_RGBA,
+                )
                 scn.ngeom += 1
             frames.append(renderer.render().copy())
     finally:
@@ -183,28 +201,61 @@ def _write(frames: list[np.ndarray], path: Path, fps: float) -> Path:
         # one palette for the whole clip (from a sample of frames): ~20x faster than a palette per
         # frame and a quarter of the size, with no flicker between frames
         sample = np.concatenate(frames[:: max(1, len(frames) // 8)], axis=0)
-        palette = Image.fromarray(sample).quantize(colors=128, method=Image.Quantize.MEDIANCUT,
-                                                   dither=Image.Dither.NONE)
+        palette = Image.fromarray(sample).quantize(
+            colors=128, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE
+        )
         images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
-        images[0].save(path, save_all=True, append_images=images[1:], duration=max(1, int(round(1000 / fps))),
-                       loop=0)
+        images[0].save(
+            path, save_all=True, append_images=images[1:], duration=max(1, int(round(1000 / fps))), loop=0
+        )
         return path
     if suffix == ".mp4":
         ffmpeg = shutil.which("ffmpeg")
         if ffmpeg is None:
-            raise RuntimeError(f"cannot write {path}: no MP4 encoder (ffmpeg is not on PATH); write a .gif instead")
+            raise RuntimeError(
+                f"cannot write {path}: no MP4 encoder (ffmpeg is not on PATH); write a .gif instead"
+            )
         h, w = frames[0].shape[:2]
-        cmd = [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}",
-               "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2",
-               str(path)]
+        cmd = [
+            ffmpeg,
+            "-y",
+            "-loglevel",
+            "error",
+            "-f",
+            "rawvideo",
+            "-pix_fmt",
+            "rgb24",
+            "-s",
+            f"{w}x{h}",
+            "-r",
+            str(fps),
+            "-i",
+            "-",
+            "-pix_fmt",
+            "yuv420p",
+            "-vf",
+            "pad=ceil(iw/2)*2:ceil(ih/2)*2",
+            str(path),
+        ]
         subprocess.run(cmd, input=b"".join(f.tobytes() for f in frames), check=True)
         return path
     raise ValueError(f"unknown video format {suffix!r} for {path}: use .gif (Pillow) or .mp4 (ffmpeg)")
 
 
-def render_video(trajectory: dict, model="builtin", path="panda.gif", fps: float = 30, seconds: float | None = None,
-                 *, width: int = 400, height: int = 300, camera: str | int | None = None, t_range=None,
-                 show_reference: bool = True, fast: bool = True) -> Path:
+def render_video(
+    trajectory: dict,
+    model="builtin",
+    path="panda.gif",
+    fps: float = 30,
+    seconds: float | None = None,
+    *,
+    width: int = 400,
+    height: int = 300,
+    camera: str | int | None = None,
+    t_range=None,
+    show_reference: bool = True,
+    fast: bool = True,
+) -> Path:
     """Write a video of ``trajectory`` to ``path`` (.gif, or .mp4 with ffmpeg) and return the path.
 
     ``model``: the PandaModel (or PandaSim, or a :func:`~factorgraph_ai.sims.panda.load_panda`
@@ -221,20 +272,26 @@ def render_video(trajectory: dict, model="builtin", path="panda.gif", fps: float
     try:
         if backend == "none" or (backend == "glfw" and not _has_display()):
             # GLFW without a display can abort the whole process instead of raising: do not try it
-            raise RuntimeError(f"MuJoCo was imported with the {backend!r} GL backend and there is no display "
-                               "(set MUJOCO_GL=egl before importing mujoco to render in this process)")
+            raise RuntimeError(
+                f"MuJoCo was imported with the {backend!r} GL backend and there is no display "
+                "(set MUJOCO_GL=egl before importing mujoco to render in this process)"
+            )
         frames = render_frames(panda.model, arrays, width, height, camera, show_reference, fast)
     except Exception as exc:  # noqa: BLE001 - no usable GL context in this process: try the others
         failures = [f"MUJOCO_GL={backend} in this process: {exc}"]
         frames = None
         for other in (b for b in FALLBACK_BACKENDS if b != backend):
             try:
-                frames = _render_in_child(other, panda.model, arrays, width, height, camera, show_reference, fast)
+                frames = _render_in_child(
+                    other, panda.model, arrays, width, height, camera, show_reference, fast
+                )
                 break
             except Exception as child_exc:  # noqa: BLE001
                 failures.append(f"MUJOCO_GL={other} in a child process: {child_exc}")
         if frames is None:
-            raise RuntimeError("no OpenGL backend works for offscreen rendering; " + "; ".join(failures)) from exc
+            raise RuntimeError(
+                "no OpenGL backend works for offscreen rendering; " + "; ".join(failures)
+            ) from exc
     return _write(frames, path, fps)
 
 
@@ -244,11 +301,24 @@ def _render_in_child(backend, model, arrays, width, height, camera, show_referen
         mujoco.mj_saveModel(model, str(mjb), None)
         np.savez(npz, **arrays)
         env = dict(os.environ, MUJOCO_GL=backend, PYOPENGL_PLATFORM=backend)
-        cmd = [sys.executable, "-m", "factorgraph_ai.sims.panda.video", str(mjb), str(npz), str(out), str(width),
-               str(height), str(camera), "1" if show_reference else "0", "1" if fast else "0"]
+        cmd = [
+            sys.executable,
+            "-m",
+            "factorgraph_ai.sims.panda.video",
+            str(mjb),
+            str(npz),
+            str(out),
+            str(width),
+            str(height),
+            str(camera),
+            "1" if show_reference else "0",
+            "1" if fast else "0",
+        ]
         res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
         if res.returncode != 0:
-            raise RuntimeError(res.stderr.strip().splitlines()[-1] if res.stderr.strip() else f"exit {res.returncode}")
+            raise RuntimeError(
+                res.stderr.strip().splitlines()[-1] if res.stderr.strip() else f"exit {res.returncode}"
+            )
         return list(np.load(out))
 
 

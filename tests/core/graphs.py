@@ -1,4 +1,5 @@
 """Random affine factor graphs for the property-based tests."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -25,14 +26,23 @@ def random_affine_graph(seed: int, n_latents: int, max_dim: int = 7, orders: boo
     (each over at most three latents, GTSAM's JacobianFactor limit) and random inputs."""
     rng = np.random.default_rng(seed)
     g = fgai.FactorGraph(f"random-{seed}")
-    latents = [g.latent(f"z{i}", int(rng.integers(1, max_dim + 1)),
-                        orders=int(rng.integers(1, 3)) if orders else 1) for i in range(n_latents)]
-    inputs = [g.observed("y0", int(rng.integers(1, max_dim + 1))), g.given("g0", int(rng.integers(1, max_dim + 1)))]
+    latents = [
+        g.latent(f"z{i}", int(rng.integers(1, max_dim + 1)), orders=int(rng.integers(1, 3)) if orders else 1)
+        for i in range(n_latents)
+    ]
+    inputs = [
+        g.observed("y0", int(rng.integers(1, max_dim + 1))),
+        g.given("g0", int(rng.integers(1, max_dim + 1))),
+    ]
     for node in latents:
         for k in range(node.orders):
             src = inputs[int(rng.integers(2))]
-            g.gaussian(node.d(k), mean=rng.normal(size=(node.dim, src.dim)) @ src + rng.normal(size=node.dim),
-                       name=f"prior_{node.name}_{k}", **random_noise(rng, node.dim))
+            g.gaussian(
+                node.d(k),
+                mean=rng.normal(size=(node.dim, src.dim)) @ src + rng.normal(size=node.dim),
+                name=f"prior_{node.name}_{k}",
+                **random_noise(rng, node.dim),
+            )
     for j in range(n_extra):
         picks = rng.choice(n_latents, size=min(n_latents, int(rng.integers(1, 4))), replace=False)
         dim = int(rng.integers(1, max_dim + 1))

@@ -1,4 +1,5 @@
 """A leading batch axis gives the same numbers as a loop over rows."""
+
 import numpy as np
 import pytest
 
@@ -43,8 +44,12 @@ def test_nonlinear_batched_mode_equals_loop():
     g = fgai.FactorGraph("pendulum-ish")
     th = g.latent("th", 2)
     y = g.observed("y", 2)
-    g.gaussian(y, mean=fgai.Nonlinear(np.sin, inputs=[th], jacobian=lambda t: np.cos(t)[..., :, None] * np.eye(2)),
-               variance=0.1, name="p(y|th)")
+    g.gaussian(
+        y,
+        mean=fgai.Nonlinear(np.sin, inputs=[th], jacobian=lambda t: np.cos(t)[..., :, None] * np.eye(2)),
+        variance=0.1,
+        name="p(y|th)",
+    )
     g.gaussian(th, mean=0.0, variance=1.0, name="p(th)")
     fe = g.compile()
     ys = np.array([[0.2, -0.4], [0.5, 0.1], [-0.3, 0.3]])

@@ -1,8 +1,9 @@
 """Drawing returns data before pixels: a pinned DOT text, a bipartite networkx graph."""
-from factorgraph_ai.models.cli import scalar_uaic_graph
-import factorgraph_ai as fgai
 
-PINNED_DOT = '''graph "scalar u-AIC" {
+import factorgraph_ai as fgai
+from factorgraph_ai.models.cli import scalar_uaic_graph
+
+PINNED_DOT = """graph "scalar u-AIC" {
   rankdir=LR;
   node [fontname="Helvetica"];
   "x" [shape=circle, style=solid, label="x"];
@@ -21,7 +22,7 @@ PINNED_DOT = '''graph "scalar u-AIC" {
   "factor:p(u|x)" -- "u";
   "factor:p(u|x)" -- "x";
 }
-'''
+"""
 
 
 def test_dot_text_is_pinned():

@@ -1,4 +1,5 @@
 """Every bad input gets a ModelError that names the node, factor or input at fault."""
+
 import numpy as np
 import pytest
 
@@ -28,14 +29,17 @@ def test_dimension_mismatch_between_target_and_mean():
         np.ones((2, 3)) @ x
 
 
-@pytest.mark.parametrize("noise, message", [
-    ({"covariance": [[1.0, 2.0], [0.0, 1.0]]}, "not symmetric"),
-    ({"covariance": [[1.0, 2.0], [2.0, 1.0]]}, "not positive definite"),
-    ({"variance": -1.0}, "not positive definite"),
-    ({"precision": [1.0, 0.0]}, "not positive definite"),
-    ({"variance": [1.0, 1.0, 1.0]}, "3 entries"),
-    ({"variance": 1.0, "precision": 1.0}, "exactly one"),
-])
+@pytest.mark.parametrize(
+    "noise, message",
+    [
+        ({"covariance": [[1.0, 2.0], [0.0, 1.0]]}, "not symmetric"),
+        ({"covariance": [[1.0, 2.0], [2.0, 1.0]]}, "not positive definite"),
+        ({"variance": -1.0}, "not positive definite"),
+        ({"precision": [1.0, 0.0]}, "not positive definite"),
+        ({"variance": [1.0, 1.0, 1.0]}, "3 entries"),
+        ({"variance": 1.0, "precision": 1.0}, "exactly one"),
+    ],
+)
 def test_bad_noise_names_the_factor(noise, message):
     g = fgai.FactorGraph("noise")
     x = g.latent("x", 2)
@@ -58,7 +62,9 @@ def test_missing_extra_and_misshaped_data():
 
 def test_nan_in_data_names_input_and_row():
     fe = scalar_uaic_graph().compile()
-    with pytest.raises(fgai.DataError, match=r"data\['y'\] contains NaN or inf$|data\['y'\] contains NaN or inf;"):
+    with pytest.raises(
+        fgai.DataError, match=r"data\['y'\] contains NaN or inf$|data\['y'\] contains NaN or inf;"
+    ):
         fe.mode({**DATA, "y": [np.nan]})
     batched = {"y": [[0.1], [0.2], [np.inf]], "x_hat": [[0.0]] * 3, "goal": [[1.0]] * 3}
     with pytest.raises(fgai.DataError, match=r"data\['y'\] contains NaN or inf in batch row 2"):

@@ -1,4 +1,5 @@
 """Nonlinear means: Gauss-Newton mode, finite-difference Jacobians, GTSAM CustomFactors."""
+
 import numpy as np
 import pytest
 
@@ -12,15 +13,25 @@ def arm_graph(jacobian):
     p = g.observed("p", 2)
 
     def tip(q):
-        return np.stack([np.cos(q[..., 0]) + np.cos(q[..., 0] + q[..., 1]),
-                         np.sin(q[..., 0]) + np.sin(q[..., 0] + q[..., 1])], axis=-1)
+        return np.stack(
+            [
+                np.cos(q[..., 0]) + np.cos(q[..., 0] + q[..., 1]),
+                np.sin(q[..., 0]) + np.sin(q[..., 0] + q[..., 1]),
+            ],
+            axis=-1,
+        )
 
     def tip_jac(q):
         s1, c1 = np.sin(q[..., 0]), np.cos(q[..., 0])
         s12, c12 = np.sin(q[..., 0] + q[..., 1]), np.cos(q[..., 0] + q[..., 1])
         return np.stack([np.stack([-s1 - s12, -s12], -1), np.stack([c1 + c12, c12], -1)], -2)
 
-    g.gaussian(p, mean=fgai.Nonlinear(tip, inputs=[q], jacobian=tip_jac if jacobian else None), variance=0.01, name="p(p|q)")
+    g.gaussian(
+        p,
+        mean=fgai.Nonlinear(tip, inputs=[q], jacobian=tip_jac if jacobian else None),
+        variance=0.01,
+        name="p(p|q)",
+    )
     g.gaussian(q, mean=[0.3, 0.5], variance=1.0, name="p(q)")
     return g
 

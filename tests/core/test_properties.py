@@ -1,5 +1,6 @@
 """Property-based cross-checks on random affine graphs: our mode and covariance against
 GTSAM, our gradient against finite differences, descend against mode."""
+
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st

@@ -1,4 +1,5 @@
 """The README quickstart runs as written and gives the numbers its comments promise."""
+
 import re
 from pathlib import Path
 

@@ -1,6 +1,7 @@
 """The paper's and the authors' hand-written update equations, typed from
 shared/reference/original-settings.md. They live here only, as the reference that the
 compiled graphs must reproduce."""
+
 import numpy as np
 
 
@@ -20,8 +21,18 @@ def aic_reference(y_q, y_dq, goal, q0, kappa_mu=200.0, kappa_a=500.0, h=1e-3):
     return out
 
 
-def uaic_matlab_reference(y_q, y_dq, goal, q0, kappa_mu=200.0, Kp=250.0, Kd=np.array([[100.0, 0], [20.0, 0]]),
-                          Ki=1.5, clamp=np.array([30.0, 3.0]), h=1e-3):
+def uaic_matlab_reference(
+    y_q,
+    y_dq,
+    goal,
+    q0,
+    kappa_mu=200.0,
+    Kp=250.0,
+    Kd=np.array([[100.0, 0], [20.0, 0]]),
+    Ki=1.5,
+    clamp=np.array([30.0, 3.0]),
+    h=1e-3,
+):
     """original-settings.md, 'The u-AIC as used for the 2-DOF results (authors' MATLAB variant)'."""
     mu, mu_p = q0.copy(), np.zeros_like(q0)
     mu_prev, mu_p_prev = mu.copy(), mu_p.copy()
@@ -39,8 +50,21 @@ def uaic_matlab_reference(y_q, y_dq, goal, q0, kappa_mu=200.0, Kp=250.0, Kd=np.a
     return out
 
 
-def uaic_paper_reference(y_q, y_dq, goal, goal_v, q0, sigma_y=1.0, sigma_x=(1.0, 1.0), kappa_mu=200.0,
-                         Kp=250.0, Kd=100.0, Ki=1.5, clamp=30.0, h=1e-3):
+def uaic_paper_reference(
+    y_q,
+    y_dq,
+    goal,
+    goal_v,
+    q0,
+    sigma_y=1.0,
+    sigma_x=(1.0, 1.0),
+    kappa_mu=200.0,
+    Kp=250.0,
+    Kd=100.0,
+    Ki=1.5,
+    clamp=30.0,
+    h=1e-3,
+):
     """The paper's u-AIC: x_hat = [[I, I dt], [0, I]] mu_x (eq. euler_integration_a), one
     gradient step on mu_x per tick, mu_u = f* (its exact minimiser) on the updated belief."""
     n = q0.shape[0]

@@ -9,6 +9,7 @@ parameters, with the paper's own numbers where it gives them.
 5. the AIC as a PI controller when tau -> 0
 7. GTSAM solves each controller's graph, at ticks of a closed-loop run, to the same mode
 """
+
 import numpy as np
 import pytest
 
@@ -35,6 +36,7 @@ def hold_and_minimise(fe, data, beliefs, free_slots):
 
 # -- 1. the AIC's biased belief ------------------------------------------------------------------
 
+
 def aic_belief(y, mu_g, mu_p, sigma_y, sigma_mu):
     """eq. mu_convergence."""
     return (sigma_mu * y + sigma_y * mu_g - sigma_y * mu_p) / (sigma_mu + sigma_y)
@@ -56,8 +58,14 @@ def test_aic_belief_random_parameters(orders):
     for _ in range(25):
         sigma_y, sigma_mu = rng.uniform(0.05, 5.0, 2)
         y, mu_g, mu_p = rng.uniform(-2, 2, 3)
-        fe = aic_graph(1, orders=orders, sigma_y0=sigma_y, sigma_y1=rng.uniform(0.1, 3), sigma_mu0=sigma_mu,
-                       sigma_mu1=rng.uniform(0.1, 3)).compile()
+        fe = aic_graph(
+            1,
+            orders=orders,
+            sigma_y0=sigma_y,
+            sigma_y1=rng.uniform(0.1, 3),
+            sigma_mu0=sigma_mu,
+            sigma_mu1=rng.uniform(0.1, 3),
+        ).compile()
         data = {"y_q": [y], "y_dq": [rng.normal()], "mu_g": [mu_g]}
         start = np.concatenate([[rng.normal(), mu_p], rng.normal(size=orders - 2)])
         held = hold_and_minimise(fe, data, {"mu": start}, [("mu", 0)])
@@ -91,10 +99,18 @@ def test_aic_controller_belief_on_a_blocked_arm():
 
 # -- 2. the u-AIC's unbiased belief ---------------------------------------------------------------
 
+
 def random_uaic(rng, **extra):
-    p = dict(sigma_y0=rng.uniform(0.1, 3), sigma_y1=rng.uniform(0.1, 3), sigma_x0=rng.uniform(0.1, 3),
-             sigma_x1=rng.uniform(0.1, 3), sigma_u=rng.uniform(0.1, 3), Kp=rng.uniform(0.5, 4),
-             Kd=rng.uniform(0.0, 2), Ki=rng.uniform(0.0, 1))
+    p = dict(
+        sigma_y0=rng.uniform(0.1, 3),
+        sigma_y1=rng.uniform(0.1, 3),
+        sigma_x0=rng.uniform(0.1, 3),
+        sigma_x1=rng.uniform(0.1, 3),
+        sigma_u=rng.uniform(0.1, 3),
+        Kp=rng.uniform(0.5, 4),
+        Kd=rng.uniform(0.0, 2),
+        Ki=rng.uniform(0.0, 1),
+    )
     p.update(extra)
     return p
 
@@ -114,11 +130,19 @@ def test_uaic_belief_is_the_sensor_prediction_average_whatever_the_goal():
         expected = (sx * y + sy * x_hat) / (sx + sy)  # eq. mu_convergence_uAIC, per component
         beliefs = []
         for goal in rng.uniform(-3, 3, 4):
-            data = {"y_q": y[:1], "y_dq": y[1:], "x_hat": x_hat, "mu_g": [goal], "mu_g_dot": [rng.normal()],
-                    "I": [rng.normal()]}
+            data = {
+                "y_q": y[:1],
+                "y_dq": y[1:],
+                "x_hat": x_hat,
+                "mu_g": [goal],
+                "mu_g_dot": [rng.normal()],
+                "I": [rng.normal()],
+            }
             m = fe.mode(data)
             assert m["x"] == pytest.approx(expected, abs=1e-12)
-            assert m["u"][0] == pytest.approx(f_star(p, m["x"], goal, data["mu_g_dot"][0], data["I"][0]), abs=1e-12)
+            assert m["u"][0] == pytest.approx(
+                f_star(p, m["x"], goal, data["mu_g_dot"][0], data["I"][0]), abs=1e-12
+            )
             # the paper's gradient flow on mu_x and mu_u converges to the same point
             lam = np.linalg.eigvalsh(fe.hessian())
             dt, rate = 1e-3, 1.0 / (1e-3 * lam.max())  # dt * rate * curvature <= 1: stable
@@ -139,16 +163,21 @@ def test_uaic_controller_belief_ignores_the_goal_and_the_aic_does_not():
     y_q = 0.3 * np.sin(2 * t) + rng.normal(0, 0.01, ticks)
     y_dq = 0.6 * np.cos(2 * t) + rng.normal(0, 0.01, ticks)
     runs = {}
-    for name, make in (("uaic", lambda: UAIC(1, variant="paper", Kp=30.0, Kd=5.0, Ki=0.1, integral_clamp=10.0)),
-                       ("aic", lambda: AIC(1))):
+    for name, make in (
+        ("uaic", lambda: UAIC(1, variant="paper", Kp=30.0, Kd=5.0, Ki=0.1, integral_clamp=10.0)),
+        ("aic", lambda: AIC(1)),
+    ):
         for goal in (-1.0, 1.5):
             c = make().reset(np.zeros(1))
-            runs[name, goal] = np.array([(c.step([y_q[k]], [y_dq[k]], [goal]), c.mu.copy())[1] for k in range(ticks)])
+            runs[name, goal] = np.array(
+                [(c.step([y_q[k]], [y_dq[k]], [goal]), c.mu.copy())[1] for k in range(ticks)]
+            )
     assert np.array_equal(runs["uaic", -1.0], runs["uaic", 1.5])
     assert np.abs(runs["aic", -1.0] - runs["aic", 1.5]).max() > 0.5
 
 
 # -- 3. the action priors -------------------------------------------------------------------------
+
 
 def weighted(pairs):
     """Precision-weighted average of (mean, variance) pairs: the mode of a product of Gaussians."""
@@ -162,8 +191,14 @@ def test_action_priors_closed_forms_with_the_state_held():
         s_u = p["sigma_u"]
         s_ol, s_cc, s_p = rng.uniform(0.1, 3, 3)
         x = rng.uniform(-1, 1, 2)
-        base = {"y_q": [rng.normal()], "y_dq": [rng.normal()], "x_hat": rng.normal(size=2),
-                "mu_g": [rng.normal()], "mu_g_dot": [rng.normal()], "I": [rng.normal()]}
+        base = {
+            "y_q": [rng.normal()],
+            "y_dq": [rng.normal()],
+            "x_hat": rng.normal(size=2),
+            "mu_g": [rng.normal()],
+            "mu_g_dot": [rng.normal()],
+            "I": [rng.normal()],
+        }
         fs = f_star(p, x, base["mu_g"][0], base["mu_g_dot"][0], base["I"][0])
         f_ol, u_p = rng.normal(), rng.normal()
 
@@ -184,8 +219,12 @@ def test_action_priors_closed_forms_with_the_state_held():
         sm = u_mode({**base, "u_p": [u_p]}, smoothing=s_p)
         assert sm == pytest.approx((fs * s_p + u_p * s_u) / (s_p + s_u), abs=1e-12)
         # all three at once: the precision-weighted average of the four means
-        every = u_mode({**base, "u_ol": [f_ol], "u_p": [u_p]}, feedforward=(lambda *a: None, s_ol),
-                       control_cost=s_cc, smoothing=s_p)
+        every = u_mode(
+            {**base, "u_ol": [f_ol], "u_p": [u_p]},
+            feedforward=(lambda *a: None, s_ol),
+            control_cost=s_cc,
+            smoothing=s_p,
+        )
         assert every == pytest.approx(weighted([(fs, s_u), (f_ol, s_ol), (0.0, s_cc), (u_p, s_p)]), abs=1e-12)
 
 
@@ -198,7 +237,9 @@ def frozen_run(ctrl, y_q, goal, ticks):
 def controller_f_star(ctrl, goal):
     """f* at the controller's current beliefs and integral (its gains are per joint)."""
     g = ctrl.gains
-    return float(g["Kp"][0] * (goal - ctrl.mu[0]) + g["Kd"][0] * (0.0 - ctrl.mu_p[0]) + g["Ki"][0] * ctrl.integral[0])
+    return float(
+        g["Kp"][0] * (goal - ctrl.mu[0]) + g["Kd"][0] * (0.0 - ctrl.mu_p[0]) + g["Ki"][0] * ctrl.integral[0]
+    )
 
 
 def test_action_descend_converges_to_the_closed_forms_on_a_frozen_input():
@@ -263,7 +304,7 @@ def learned_variance_ratio(ctrl, ticks=20000, average=10000, seed=0):
         ctrl.step(rng.normal(0, NOISE_STD, 1), rng.normal(0, NOISE_STD, 1), np.array([1.0]))
         if k >= ticks - average:
             acc += ctrl.sigma_y[:, 0]
-    return acc / average / NOISE_STD ** 2
+    return acc / average / NOISE_STD**2
 
 
 def test_precision_learning_biased_for_the_aic_unbiased_for_the_uaic():
@@ -286,12 +327,13 @@ def test_precision_learning_biased_for_the_aic_unbiased_for_the_uaic():
     Rates: dt kappa_mu / sigma_y = 0.05 per tick at the true variance (stable).
     """
     learn = dict(forgetting=0.999, every=100)
-    aic = learned_variance_ratio(AIC(1, kappa_mu=0.5, kappa_a=1.0, sigma_mu0=0.1, sigma_mu1=0.1,
-                                     learn_precision=learn))
+    aic = learned_variance_ratio(
+        AIC(1, kappa_mu=0.5, kappa_a=1.0, sigma_mu0=0.1, sigma_mu1=0.1, learn_precision=learn)
+    )
     uaic = learned_variance_ratio(UAIC(1, variant="paper", kappa_mu=0.5, Kp=1.0, learn_precision=learn))
     assert aic[0] > 2.0, aic  # the position variance is learned around a biased belief
     assert abs(uaic[0] - 1.0) < 0.10, uaic
-    assert abs(uaic[0] - (1 + 1e-3 * 0.5 / (2 * NOISE_STD ** 2))) < 0.05  # the predicted +2.5 %
+    assert abs(uaic[0] - (1 + 1e-3 * 0.5 / (2 * NOISE_STD**2))) < 0.05  # the predicted +2.5 %
     assert abs(uaic[1] - 1.0) < 0.10, uaic  # the velocity sensor too
 
 
@@ -324,6 +366,7 @@ def pi_controller(kp, ki):
             state["u"] += H * (ki * (goal[0] - y_q[0]) - kp * y_dq[0])
         state["k"] += 1
         return np.array([state["u"]])
+
     return step
 
 
@@ -333,8 +376,9 @@ def aic_vs_pi(tau, rng):
     pi_y0, pi_y1 = ki / kappa_a, kp / kappa_a
     # the goal prior's curvature on mu is ~1/tau^2: kappa_mu dt / tau^2 = 1 lands the belief on
     # its steady state in one tick (stable: below 2)
-    ctrl = AIC(1, tau=tau, kappa_mu=tau ** 2 / H, kappa_a=kappa_a, sigma_y0=1 / pi_y0, sigma_y1=1 / pi_y1,
-               dt=H).reset(np.zeros(1))
+    ctrl = AIC(
+        1, tau=tau, kappa_mu=tau**2 / H, kappa_a=kappa_a, sigma_y0=1 / pi_y0, sigma_y1=1 / pi_y1, dt=H
+    ).reset(np.zeros(1))
     u_aic = mass_damper(ctrl.step)
     u_pi = mass_damper(pi_controller(kp, ki))
     # tolerance from tau: the belief's steady state is mu - mu_g = tau^2 sigma_mu0 Pi_y0 (y - mu_g)
@@ -342,7 +386,7 @@ def aic_vs_pi(tau, rng):
     # laws differ by dt kappa_a (Pi_y0 |mu - mu_g| + Pi_y1 |mu'|); summed over T seconds (|e| <= 1,
     # |y_dq| <= 1 on this response) and with a factor 5 for the closed loop feeding it back:
     seconds = len(u_aic) * H
-    bound = 5 * kappa_a * seconds * tau ** 2 * (pi_y0 ** 2 + pi_y1 ** 2 * tau / H)
+    bound = 5 * kappa_a * seconds * tau**2 * (pi_y0**2 + pi_y1**2 * tau / H)
     return np.abs(u_aic - u_pi).max(), bound, np.abs(u_pi).max()
 
 
@@ -362,6 +406,7 @@ def test_aic_is_a_pi_controller_when_tau_goes_to_zero():
 
 
 # -- 7. GTSAM solves each controller's graph to the same mode ---------------------------------------
+
 
 def arm_run(ctrl, ticks, check_ticks, seed):
     """Two decoupled damped double integrators (q'' = u - 3 q'), noisy sensors, closed loop;
@@ -387,11 +432,27 @@ CONTROLLERS = {
     "AIC": lambda: AIC(preset="paper-2dof"),
     "UAIC matlab": lambda: UAIC(preset="paper-2dof"),
     "UAIC paper + feed-forward, control cost, smoothing": lambda: UAIC(
-        2, variant="paper", Kp=50.0, Kd=10.0, Ki=0.5, integral_clamp=5.0, control_cost=5.0, smoothing=0.5,
-        feedforward=(lambda mu, dmu, goal, goal_velocity: 0.3 * np.cos(mu), 2.0)),
+        2,
+        variant="paper",
+        Kp=50.0,
+        Kd=10.0,
+        Ki=0.5,
+        integral_clamp=5.0,
+        control_cost=5.0,
+        smoothing=0.5,
+        feedforward=(lambda mu, dmu, goal, goal_velocity: 0.3 * np.cos(mu), 2.0),
+    ),
     "UAIC paper + affine feed-forward": lambda: UAIC(
-        2, variant="paper", Kp=50.0, Kd=10.0, Ki=0.5, integral_clamp=5.0, control_cost=5.0, smoothing=0.5,
-        feedforward=((np.array([[1.0, 0.0, 0.2, 0.0], [0.0, 1.0, 0.0, 0.2]]), np.array([0.1, -0.1])), 2.0)),
+        2,
+        variant="paper",
+        Kp=50.0,
+        Kd=10.0,
+        Ki=0.5,
+        integral_clamp=5.0,
+        control_cost=5.0,
+        smoothing=0.5,
+        feedforward=((np.array([[1.0, 0.0, 0.2, 0.0], [0.0, 1.0, 0.0, 0.2]]), np.array([0.1, -0.1])), 2.0),
+    ),
 }
 
 

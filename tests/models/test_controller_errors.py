@@ -1,4 +1,5 @@
 """Bad controller input gets a ModelError naming the input, and leaves the beliefs alone."""
+
 import numpy as np
 import pytest
 

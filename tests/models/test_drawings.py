@@ -1,14 +1,14 @@
 """The models' drawings: pinned DOT text of both graphs, the block diagrams' arrows, and
 the ``fgai draw`` command."""
+
 import networkx as nx
 import numpy as np
 import pytest
 
 from factorgraph_ai.cli import main
-from factorgraph_ai.models import AIC, UAIC, aic_graph, uaic_graph
-from factorgraph_ai.models import block_diagram, blocks_to_dot, draw_blocks
+from factorgraph_ai.models import AIC, UAIC, aic_graph, block_diagram, blocks_to_dot, draw_blocks, uaic_graph
 
-AIC_DOT = '''graph "AIC" {
+AIC_DOT = """graph "AIC" {
   rankdir=LR;
   node [fontname="Helvetica"];
   "mu" [shape=circle, style=solid, label="mu (3 orders)"];
@@ -27,9 +27,9 @@ AIC_DOT = '''graph "AIC" {
   "factor:p(mu'|mu)" -- "mu_g";
   "factor:p(mu''|mu')" -- "mu";
 }
-'''
+"""
 
-UAIC_DOT = '''graph "u-AIC" {
+UAIC_DOT = """graph "u-AIC" {
   rankdir=LR;
   node [fontname="Helvetica"];
   "x" [shape=circle, style=solid, label="x"];
@@ -56,7 +56,7 @@ UAIC_DOT = '''graph "u-AIC" {
   "factor:p(u|x)" -- "u";
   "factor:p(u|x)" -- "x";
 }
-'''
+"""
 
 
 def test_dot_text_of_the_two_models_is_pinned():
@@ -70,8 +70,14 @@ def test_dot_text_of_the_two_models_is_pinned():
 def test_extension_priors_appear_as_their_own_factors():
     g = uaic_graph(1, feedforward=(lambda *a: None, 2.0), control_cost=3.0, smoothing=0.5)
     dot = g.to_dot()
-    for line in ('"u_ol" [shape=diamond', '"u_p" [shape=diamond', '"factor:p(u)" -- "u_ol";',
-                 '"factor:p_cc(u)" -- "u";', '"factor:p(u|u_p)" -- "u_p";', 'xlabel="p(u)", tooltip="variance=2"'):
+    for line in (
+        '"u_ol" [shape=diamond',
+        '"u_p" [shape=diamond',
+        '"factor:p(u)" -- "u_ol";',
+        '"factor:p_cc(u)" -- "u";',
+        '"factor:p(u|u_p)" -- "u_p";',
+        'xlabel="p(u)", tooltip="variance=2"',
+    ):
         assert line in dot
     nxg = g.to_networkx()
     assert sorted(nxg.neighbors("factor:p(u)")) == ["u", "u_ol"]
@@ -84,8 +90,13 @@ def edges(d):
 
 def test_aic_block_diagram_goal_feeds_estimation_and_y_feeds_both():
     d = block_diagram(AIC(1))
-    assert edges(d) == {("y", "estimation"), ("mu_g", "estimation"), ("y", "control"),
-                        ("estimation", "control"), ("control", "u")}
+    assert edges(d) == {
+        ("y", "estimation"),
+        ("mu_g", "estimation"),
+        ("y", "control"),
+        ("estimation", "control"),
+        ("control", "u"),
+    }
     assert d.nodes["estimation"]["factors"] == ["p(y_q|mu)", "p(y_dq|mu')", "p(mu'|mu)", "p(mu''|mu')"]
     assert d.nodes["control"]["factors"] == []  # the action is not in the graph: the chain-rule law
     assert "dF/dy" in d.nodes["control"]["law"]
@@ -98,8 +109,15 @@ def test_aic_block_diagram_goal_feeds_estimation_and_y_feeds_both():
 
 def test_uaic_block_diagram_goal_feeds_control_only():
     d = block_diagram(UAIC(1))
-    assert edges(d) == {("y", "estimation"), ("x_hat", "estimation"), ("estimation", "control"),
-                        ("mu_g", "control"), ("mu_g_dot", "control"), ("I", "control"), ("control", "u")}
+    assert edges(d) == {
+        ("y", "estimation"),
+        ("x_hat", "estimation"),
+        ("estimation", "control"),
+        ("mu_g", "control"),
+        ("mu_g_dot", "control"),
+        ("I", "control"),
+        ("control", "u"),
+    }
     assert not d.has_edge("mu_g", "estimation") and not d.has_edge("y", "control")
     assert d.nodes["estimation"]["factors"] == UAIC(1)._state_terms()
     assert d.nodes["control"]["factors"] == ["p(u|x)"]
@@ -117,7 +135,9 @@ def test_block_diagram_variants():
     coupled = block_diagram(UAIC(1, couple_action_to_state=True))  # the state descends the action terms too
     assert coupled.has_edge("control", "estimation") and not nx.is_directed_acyclic_graph(coupled)
     ungrouped = block_diagram(aic_graph(1), group_sensors=False)
-    assert {("y_q", "estimation"), ("y_dq", "estimation"), ("y_q", "control"), ("y_dq", "control")} <= edges(ungrouped)
+    assert {("y_q", "estimation"), ("y_dq", "estimation"), ("y_q", "control"), ("y_dq", "control")} <= edges(
+        ungrouped
+    )
     assert block_diagram(aic_graph(2)).edges == block_diagram(aic_graph(1)).edges  # structure, not size
 
 
@@ -140,7 +160,9 @@ def test_fgai_draw_writes_png_and_dot(tmp_path, capsys):
     printed = capsys.readouterr().out.split()
     assert printed == [str(tmp_path / "aic.png"), str(tmp_path / "aic.dot")]
 
-    assert main(["draw", "uaic", "--feedforward", "--control-cost", "--smoothing", "--out", str(tmp_path)]) == 0
+    assert (
+        main(["draw", "uaic", "--feedforward", "--control-cost", "--smoothing", "--out", str(tmp_path)]) == 0
+    )
     dot = (tmp_path / "uaic_feedforward_control_cost_smoothing.dot").read_text()
     assert '"factor:p(u)" -- "u_ol";' in dot and '"factor:p_cc(u)" -- "u";' in dot and '"u_p"' in dot
 
@@ -151,7 +173,11 @@ def test_fgai_draw_writes_png_and_dot(tmp_path, capsys):
 
     assert main(["draw", "paper", "--blocks", "--joints", "2", "--out", str(tmp_path)]) == 0
     blocks = (tmp_path / "paper_blocks.dot").read_text()
-    assert blocks.count("digraph") == 2 and '"mu_g" -> "estimation"' in blocks and '"mu_g" -> "control"' in blocks
+    assert (
+        blocks.count("digraph") == 2
+        and '"mu_g" -> "estimation"' in blocks
+        and '"mu_g" -> "control"' in blocks
+    )
     assert (tmp_path / "paper_blocks.png").exists()
 
 

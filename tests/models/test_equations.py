@@ -1,5 +1,6 @@
 """The compiled graphs reproduce the hand-written update equations to 1e-9 over 2000
 ticks of a random, noisy input sequence."""
+
 import numpy as np
 import pytest
 
@@ -54,8 +55,17 @@ def test_uaic_matlab_variant_matches_the_script(seed):
 def test_uaic_paper_variant_matches_the_papers_equations(seed):
     y_q, y_dq, goal, goal_v = random_inputs(seed)
     ref = uaic_paper_reference(y_q, y_dq, goal, goal_v, np.full(2, -np.pi / 2), sigma_x=(0.5, 2.0))
-    ctrl = UAIC(2, variant="paper", sigma_x0=0.5, sigma_x1=2.0, kappa_mu=200.0, Kp=250.0, Kd=100.0, Ki=1.5,
-                integral_clamp=30.0)
+    ctrl = UAIC(
+        2,
+        variant="paper",
+        sigma_x0=0.5,
+        sigma_x1=2.0,
+        kappa_mu=200.0,
+        Kp=250.0,
+        Kd=100.0,
+        Ki=1.5,
+        integral_clamp=30.0,
+    )
     assert_same(run(ctrl, y_q, y_dq, goal, goal_v), ref)
 
 
@@ -64,13 +74,25 @@ def test_batched_controller_equals_loop():
     B = 4
     rng = np.random.default_rng(0)
     offsets = rng.normal(0, 0.1, (B, 2))
-    for make in (lambda: AIC(preset="paper-2dof"), lambda: UAIC(preset="paper-2dof"),
-                 lambda: UAIC(2, Kp=50.0, Kd=10.0, Ki=0.1, smoothing=0.5, control_cost=2.0)):
+    for make in (
+        lambda: AIC(preset="paper-2dof"),
+        lambda: UAIC(preset="paper-2dof"),
+        lambda: UAIC(2, Kp=50.0, Kd=10.0, Ki=0.1, smoothing=0.5, control_cost=2.0),
+    ):
         batched = make().reset(np.full((B, 2), -np.pi / 2))
         singles = [make().reset(np.full(2, -np.pi / 2)) for _ in range(B)]
         for k in range(200):
             ub = batched.step(y_q[k] + offsets, y_dq[k] + offsets, goal[k] + offsets, goal_v[k] + offsets)
             for i, c in enumerate(singles):
-                assert np.allclose(ub[i], c.step(y_q[k] + offsets[i], y_dq[k] + offsets[i], goal[k] + offsets[i],
-                                                 goal_v[k] + offsets[i]), rtol=1e-12, atol=1e-10)
+                assert np.allclose(
+                    ub[i],
+                    c.step(
+                        y_q[k] + offsets[i],
+                        y_dq[k] + offsets[i],
+                        goal[k] + offsets[i],
+                        goal_v[k] + offsets[i],
+                    ),
+                    rtol=1e-12,
+                    atol=1e-10,
+                )
         assert np.allclose(batched.free_energy, [c.free_energy for c in singles])

@@ -1,10 +1,12 @@
 """The analytic 2-DOF arm and its MuJoCo twin."""
+
 import dataclasses
 
 import mujoco
 import numpy as np
 import pytest
 
+from factorgraph_ai.sims.arm2dof.mujoco_plant import MujocoArm2Dof, build_model
 from factorgraph_ai.sims.arm2dof.plant import (
     Q0,
     Arm2Dof,
@@ -16,7 +18,6 @@ from factorgraph_ai.sims.arm2dof.plant import (
     gravity_torque,
     mass_matrix,
 )
-from factorgraph_ai.sims.arm2dof.mujoco_plant import MujocoArm2Dof, build_model
 
 P = Arm2DofParams()
 
@@ -187,7 +188,9 @@ def test_noise_seed_reproducible_and_distributed():
 def test_noise_does_not_depend_on_the_chunk_size():
     x = SensorNoise(3, seed=4, chunk=7)
     y = SensorNoise(3, seed=4, chunk=1000)
-    np.testing.assert_array_equal(np.array([x.draw().copy() for _ in range(40)]), np.array([y.draw().copy() for _ in range(40)]))
+    np.testing.assert_array_equal(
+        np.array([x.draw().copy() for _ in range(40)]), np.array([y.draw().copy() for _ in range(40)])
+    )
 
 
 def test_zero_noise_gives_exact_readings():

@@ -1,4 +1,5 @@
 """Table I metrics on hand-built responses, and the streaming accumulator."""
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -126,7 +127,9 @@ def test_e_ss_and_rmse_on_known_offsets():
     # A sinusoidal belief error of amplitude A has RMS A / sqrt(2) (whole periods).
     mu2 = q.copy()
     mu2[:, :, 0] += 0.4 * np.sin(2 * np.pi * 5 * t)
-    np.testing.assert_allclose(trial_metrics(t, q, mu2, goal)["rmse_belief"], 0.5 * 0.4 / np.sqrt(2), rtol=1e-9)
+    np.testing.assert_allclose(
+        trial_metrics(t, q, mu2, goal)["rmse_belief"], 0.5 * 0.4 / np.sqrt(2), rtol=1e-9
+    )
 
 
 def test_table_row_means():
@@ -149,7 +152,9 @@ def test_step_response_info_direct():
     # Trial 0: |0.99 - 1| = 0.01 > 0.005, so sample 2 is still outside; settled from t[3].
     np.testing.assert_array_equal(ts, [3.0, 2.0])
     # Never outside: settled from the first sample; last sample outside: never settled.
-    _, ts2 = step_response_info(t, np.array([[1.0, 1.0, 1.0, 1.0], [0.0, 1.0, 1.0, 0.5]]), np.array([1.0, 1.0]))
+    _, ts2 = step_response_info(
+        t, np.array([[1.0, 1.0, 1.0, 1.0], [0.0, 1.0, 1.0, 0.5]]), np.array([1.0, 1.0])
+    )
     assert ts2[0] == 0.0 and np.isnan(ts2[1])
 
 

@@ -1,21 +1,28 @@
 """The MuJoCo Panda: model facts, loading other MJCFs, the simulator's disturbances, the run
 protocol, the baselines, the experiments' metrics and the video writer."""
+
 from __future__ import annotations
 
 import json
 import types
 
+import mujoco  # noqa: E402  (after the sims import, which picks the GL backend)
 import numpy as np
 import pytest
 
-from factorgraph_ai.sims.panda import model as P
-from factorgraph_ai.sims.panda import (
-    JOINT_RANGES, TORQUE_LIMITS, TRACKING_BASE_POSE, Experiment, PandaModelError, PandaSim, load_panda, run,
-)
 from factorgraph_ai.models.baselines import PID, Impedance, ZeroTorque
+from factorgraph_ai.sims.panda import (
+    JOINT_RANGES,
+    TORQUE_LIMITS,
+    TRACKING_BASE_POSE,
+    Experiment,
+    PandaModelError,
+    PandaSim,
+    load_panda,
+    run,
+)
 from factorgraph_ai.sims.panda import experiments as E
-
-import mujoco  # noqa: E402  (after the sims import, which picks the GL backend)
+from factorgraph_ai.sims.panda import model as P
 
 
 @pytest.fixture(scope="module")
@@ -66,12 +73,16 @@ def _arm_xml(n_hinges=7, servos=True, timestep=0.002, fingers=False, missing_act
     bodies, close = [], []
     for i in range(1, n_hinges + 1):
         axis = "0 0 1" if i % 2 else "0 1 0"
-        bodies.append(f'<body name="b{i}" pos="0 0 0.1"><joint name="j{i}" type="hinge" axis="{axis}" '
-                      f'range="-2 2"/><geom type="capsule" fromto="0 0 0 0 0 0.1" size="0.03" mass="1"/>')
+        bodies.append(
+            f'<body name="b{i}" pos="0 0 0.1"><joint name="j{i}" type="hinge" axis="{axis}" '
+            f'range="-2 2"/><geom type="capsule" fromto="0 0 0 0 0 0.1" size="0.03" mass="1"/>'
+        )
         close.append("</body>")
     if fingers:
-        bodies.append('<body name="finger" pos="0 0 0.1"><joint name="slide" type="slide" axis="1 0 0" '
-                      'range="0 0.04"/><geom type="box" size="0.01 0.01 0.01" mass="0.05"/>')
+        bodies.append(
+            '<body name="finger" pos="0 0 0.1"><joint name="slide" type="slide" axis="1 0 0" '
+            'range="0 0.04"/><geom type="box" size="0.01 0.01 0.01" mass="0.05"/>'
+        )
         close.append("</body>")
     acts = []
     for i in range(1, n_hinges + 1):
@@ -81,9 +92,11 @@ def _arm_xml(n_hinges=7, servos=True, timestep=0.002, fingers=False, missing_act
             acts.append(f'<position name="servo{i}" joint="j{i}" kp="300" kv="20" ctrlrange="-2 2"/>')
         else:
             acts.append(f'<motor name="m{i}" joint="j{i}" gear="50"/>')
-    return (f'<mujoco><compiler angle="radian"/><option timestep="{timestep}"/>'
-            f'<worldbody>{"".join(bodies)}{"".join(close)}</worldbody>'
-            f'<actuator>{"".join(acts)}</actuator></mujoco>')
+    return (
+        f'<mujoco><compiler angle="radian"/><option timestep="{timestep}"/>'
+        f"<worldbody>{''.join(bodies)}{''.join(close)}</worldbody>"
+        f"<actuator>{''.join(acts)}</actuator></mujoco>"
+    )
 
 
 def test_a_file_with_position_servos_loads_as_torque_motors(tmp_path):
@@ -128,8 +141,11 @@ def test_a_file_that_is_not_a_7_joint_arm_gets_a_clear_error(tmp_path):
 def test_menagerie_without_a_fetcher_says_what_to_do(monkeypatch):
     monkeypatch.delenv("MUJOCO_MENAGERIE_PATH", raising=False)
     real_find_spec = P.importlib.util.find_spec
-    monkeypatch.setattr(P.importlib.util, "find_spec",
-                        lambda name, *a: None if name == "robot_descriptions" else real_find_spec(name, *a))
+    monkeypatch.setattr(
+        P.importlib.util,
+        "find_spec",
+        lambda name, *a: None if name == "robot_descriptions" else real_find_spec(name, *a),
+    )
     with pytest.raises(PandaModelError, match="builtin"):
         load_panda("menagerie")
 
@@ -190,8 +206,17 @@ def test_run_fast_path_equals_a_loop_of_pandasim_steps(panda):
     in Python: the trajectories and the time at the limit must be the same."""
     exp = E.collision_experiment(T=0.4)  # a reach into the post: contacts and obstacle events
     gains = dict(kp=np.r_[200.0, 35, 35, 15, 15, 12, 10])  # 160 N m asked of joint 1 at first: clipped
-    traj = run(PID(**gains), Experiment(q0=exp.q0, reference=exp.reference, T=0.4, disturbance=exp.disturbance,
-                                         setup=exp.setup, info=exp.info))
+    traj = run(
+        PID(**gains),
+        Experiment(
+            q0=exp.q0,
+            reference=exp.reference,
+            T=0.4,
+            disturbance=exp.disturbance,
+            setup=exp.setup,
+            info=exp.info,
+        ),
+    )
     sim = PandaSim(panda)
     sim.reset(exp.q0)
     exp.setup(sim)
@@ -208,7 +233,9 @@ def test_run_fast_path_equals_a_loop_of_pandasim_steps(panda):
 
 
 def test_push_and_pull_move_the_arm_opposite_ways():
-    exp = E.interaction_experiment(T=2.0, push=(0.1, 0.7), pull=(1.0, 1.6), hold=(5.0, 6.0), force_newton=30.0)
+    exp = E.interaction_experiment(
+        T=2.0, push=(0.1, 0.7), pull=(1.0, 1.6), hold=(5.0, 6.0), force_newton=30.0
+    )
     traj = run(PID(), exp)
     t, dev = traj["t"], traj["q"][:, 2] - TRACKING_BASE_POSE[2]
     k_push, k_pull = np.searchsorted(t, 0.6), np.searchsorted(t, 1.5)
@@ -216,7 +243,9 @@ def test_push_and_pull_move_the_arm_opposite_ways():
     assert np.sign(dev[k_push]) == -np.sign(dev[k_pull])
     assert traj["force_body"][k_push] == load_panda().link_body(5)
     np.testing.assert_allclose(traj["force"][k_push, :3], -traj["force"][k_pull, :3])
-    assert np.all(traj["force_body"][t < 0.1] == -1) and np.all(traj["force_body"][(t > 0.7) & (t < 1.0)] == -1)
+    assert np.all(traj["force_body"][t < 0.1] == -1) and np.all(
+        traj["force_body"][(t > 0.7) & (t < 1.0)] == -1
+    )
 
 
 def test_hold_pins_the_arm_at_the_displaced_pose_then_lets_go():
@@ -268,8 +297,15 @@ def test_tracking_metric_definitions():
     dt, t = 1e-3, np.arange(6000) * 1e-3
     u = np.zeros((6000, 7))
     u[:, 0] = np.arange(6000) * dt * 2.0  # a 2 N m/s ramp: rms rate 2
-    traj = {"t": t, "q": np.zeros((6000, 7)), "reference": np.zeros((6000, 7)), "u": u, "dt": dt,
-            "mu": np.zeros((6000, 7)), "time_at_limit_s": np.zeros(7)}
+    traj = {
+        "t": t,
+        "q": np.zeros((6000, 7)),
+        "reference": np.zeros((6000, 7)),
+        "u": u,
+        "dt": dt,
+        "mu": np.zeros((6000, 7)),
+        "time_at_limit_s": np.zeros(7),
+    }
     traj["reference"][t >= 4.0, 1] = 0.5
     m = E.tracking_metrics(traj)
     assert m["rms_jerk"][0] == pytest.approx(2.0) and m["rmse_after_4s"][1] == pytest.approx(0.5)
@@ -286,7 +322,9 @@ def test_render_video_writes_a_gif(tmp_path):
 
     traj, _ = E.interaction(PID(), T=0.6, push=(0.0, 0.6), hold=(5, 6))
     try:
-        path = render_video(traj, "builtin", tmp_path / "push.gif", fps=20, seconds=0.5, width=160, height=120)
+        path = render_video(
+            traj, "builtin", tmp_path / "push.gif", fps=20, seconds=0.5, width=160, height=120
+        )
     except RuntimeError as exc:
         if "no OpenGL backend works" in str(exc):
             pytest.skip(f"no offscreen GL backend on this machine: {exc}")
@@ -313,11 +351,19 @@ def test_render_video_falls_back_to_a_child_process_when_this_one_has_no_gl(tmp_
     import subprocess
     import sys
 
-    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "DISPLAY",
-                                                             "WAYLAND_DISPLAY")}
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "DISPLAY", "WAYLAND_DISPLAY")
+    }
     out = tmp_path / "fallback.gif"
-    res = subprocess.run([sys.executable, "-c", _FALLBACK_SCRIPT.format(path=str(out))], env=env,
-                         capture_output=True, text=True, timeout=300)
+    res = subprocess.run(
+        [sys.executable, "-c", _FALLBACK_SCRIPT.format(path=str(out))],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     if res.returncode != 0 and "no OpenGL backend works" in res.stderr:
         pytest.skip("no offscreen GL backend on this machine")
     assert res.returncode == 0, res.stderr[-2000:]

@@ -1,4 +1,5 @@
 """`fgai panda tracking | interaction | compare`: JSON shapes and the paper's Panda claims."""
+
 import json
 
 import pytest
@@ -12,7 +13,9 @@ def test_tracking_and_interaction_json(tmp_path):
     assert main(["panda", "tracking", "--controller", "pid", "--json", str(track)]) == 0
     assert main(["panda", "interaction", "--controller", "uaic", "--json", str(inter)]) == 0
     t, i = json.loads(track.read_text()), json.loads(inter.read_text())
-    assert t["controller"] == "pid" and all(len(t[k]) == 7 for k in ("rmse_after_4s", "peak_torque", "rms_jerk"))
+    assert t["controller"] == "pid" and all(
+        len(t[k]) == 7 for k in ("rmse_after_4s", "peak_torque", "rms_jerk")
+    )
     assert i["controller"] == "uaic"
     assert all(len(i[k]) == 7 for k in ("overshoot_rad", "peak_torque_hold", "time_at_limit_s"))
 
@@ -37,9 +40,12 @@ def test_compare_rows_and_the_papers_claims(table):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the paper's feed-forward prior is a precision-weighted average with f*: "
-                   "it scales the PID down by sigma_ol / (sigma_ol + sigma_u), which costs more than the small "
-                   "inverse-dynamics torque (gravity is compensated) gains")
+@pytest.mark.xfail(
+    strict=True,
+    reason="the paper's feed-forward prior is a precision-weighted average with f*: "
+    "it scales the PID down by sigma_ol / (sigma_ol + sigma_u), which costs more than the small "
+    "inverse-dynamics torque (gravity is compensated) gains",
+)
 def test_feedforward_lowers_tracking_rmse(table):
     assert table["uaic-ff"]["tracking_rmse"] < table["uaic"]["tracking_rmse"]
 

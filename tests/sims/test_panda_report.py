@@ -1,4 +1,5 @@
 """The Panda part of ``fgai reproduce`` (sims/panda_report.py) and its figures (sims/panda_figures.py)."""
+
 import json
 import re
 
@@ -6,8 +7,13 @@ import numpy as np
 import pytest
 
 from factorgraph_ai.sims.panda.figures import interaction_windows
-from factorgraph_ai.sims.panda.report import (CLAIM_RATIO, extension_claims, interaction_claim, panda_sections,
-                                              tracking_claim)
+from factorgraph_ai.sims.panda.report import (
+    CLAIM_RATIO,
+    extension_claims,
+    interaction_claim,
+    panda_sections,
+    tracking_claim,
+)
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -34,9 +40,17 @@ def test_returns_markdown_lines_with_a_heading(quick_report):
 def test_every_linked_file_exists(quick_report):
     out, _, md = quick_report
     links = _links(md)
-    expected = {"panda_tracking.png", "panda_interaction.png", "panda_collision.png", "panda_interaction_aic.gif",
-                "panda_tracking.json",
-                "panda_interaction.json", "panda_collision.json", "panda_compare.csv", "panda_compare.json"}
+    expected = {
+        "panda_tracking.png",
+        "panda_interaction.png",
+        "panda_collision.png",
+        "panda_interaction_aic.gif",
+        "panda_tracking.json",
+        "panda_interaction.json",
+        "panda_collision.json",
+        "panda_compare.csv",
+        "panda_compare.json",
+    }
     assert expected <= set(links)
     for link in links:
         path = out / link
@@ -46,8 +60,12 @@ def test_every_linked_file_exists(quick_report):
 def test_figures_are_png_and_the_video_is_a_gif(quick_report):
     out, _, md = quick_report
     images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
-    assert {"panda_tracking.png", "panda_interaction.png", "panda_collision.png",
-            "panda_interaction_aic.gif"} <= set(images)
+    assert {
+        "panda_tracking.png",
+        "panda_interaction.png",
+        "panda_collision.png",
+        "panda_interaction_aic.gif",
+    } <= set(images)
     for name in ("panda_tracking.png", "panda_interaction.png", "panda_collision.png"):
         assert (out / name).read_bytes()[:8] == PNG_MAGIC
     gif = (out / "panda_interaction_aic.gif").read_bytes()
@@ -72,9 +90,13 @@ def test_json_files_are_strict_and_hold_the_claims(quick_report):
     assert set(track["metrics_per_joint"]) == {"AIC", "u-AIC"}
     assert len(track["metrics_per_joint"]["AIC"]["rmse_after_4s"]) == 7
     assert track["claim"]["ratio"] == pytest.approx(
-        track["metrics_per_joint"]["AIC"]["rmse_after_4s"][0] / track["metrics_per_joint"]["u-AIC"]["rmse_after_4s"][0])
+        track["metrics_per_joint"]["AIC"]["rmse_after_4s"][0]
+        / track["metrics_per_joint"]["u-AIC"]["rmse_after_4s"][0]
+    )
     assert inter["claim"]["ratio"] == pytest.approx(
-        inter["metrics_per_joint"]["AIC"]["overshoot_rad"][2] / inter["metrics_per_joint"]["u-AIC"]["overshoot_rad"][2])
+        inter["metrics_per_joint"]["AIC"]["overshoot_rad"][2]
+        / inter["metrics_per_joint"]["u-AIC"]["overshoot_rad"][2]
+    )
     assert [w[0] for w in inter["experiment"]["windows"]] == ["push", "pull", "hold"]
     assert set(coll["metrics"]) == {"AIC", "u-AIC"}
     assert comp["quick"] is True and comp["controllers"] == ["uaic", "uaic-smooth", "uaic-cc"]
@@ -95,9 +117,13 @@ def test_csv_matches_the_json(quick_report):
 
 def test_every_claim_is_reported_with_a_verdict(quick_report):
     _, _, md = quick_report
-    for text in ("AIC does not converge to the reference, u-AIC tracks it",
-                 "AIC overshoots much more than the u-AIC after the interaction",
-                 "feed-forward lowers the tracking RMSE", "smoothing lowers rms_jerk", "control cost lowers the effort"):
+    for text in (
+        "AIC does not converge to the reference, u-AIC tracks it",
+        "AIC overshoots much more than the u-AIC after the interaction",
+        "feed-forward lowers the tracking RMSE",
+        "smoothing lowers rms_jerk",
+        "control cost lowers the effort",
+    ):
         line = next((l for l in md.splitlines() if text in l), None)
         assert line is not None, f"no line for the claim {text!r}"
         assert re.search(r"\*\*(holds|FAILS|not measured)\*\*", line), line

@@ -1,5 +1,6 @@
 """`fgai reproduce --quick` (what CI runs) writes a complete report, and an interrupted run
 leaves no report behind."""
+
 import re
 
 import pytest

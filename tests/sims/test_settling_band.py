@@ -1,9 +1,10 @@
 """The two stepinfo settling bands: a fraction of the step size, or of the peak error."""
+
 import numpy as np
 import pytest
 
-from factorgraph_ai.sims.metrics import MetricAccumulator, step_response_info, trial_metrics
 from factorgraph_ai.sims.arm2dof.table1 import PAPER, ROWS, run_table1
+from factorgraph_ai.sims.metrics import MetricAccumulator, step_response_info, trial_metrics
 
 
 def away_first_response(t):
@@ -32,8 +33,12 @@ def test_streaming_accumulator_equals_the_batch_metrics(band):
     B = 6
     goal = rng.uniform(-1, 1, (B, 2))
     shapes = [away_first_response(t * rng.uniform(0.5, 2)) for _ in range(B)]
-    q = np.stack([np.stack([-1.0 + (goal[b, 0] + 1.0) * shapes[b], np.zeros_like(t) + goal[b, 1]], -1)
-                  for b in range(B)])
+    q = np.stack(
+        [
+            np.stack([-1.0 + (goal[b, 0] + 1.0) * shapes[b], np.zeros_like(t) + goal[b, 1]], -1)
+            for b in range(B)
+        ]
+    )
     mu = q + rng.normal(0, 1e-3, q.shape)
     batch = trial_metrics(t, q, mu, goal, band=band)
     acc = MetricAccumulator(goal, band=band)

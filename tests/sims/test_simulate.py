@@ -1,13 +1,14 @@
 """simulate(): protocol, delay, blocking, batching, recording, files, and the two plants."""
+
 import os
 
 import numpy as np
 import pytest
 
 from factorgraph_ai.sims.arm2dof.plant import Q0, Arm2Dof
-from factorgraph_ai.sims.metrics import MetricAccumulator, trial_metrics
 from factorgraph_ai.sims.arm2dof.simulate import Trajectory, TrajectoryFileError, simulate
 from factorgraph_ai.sims.arm2dof.trials import load_trials
+from factorgraph_ai.sims.metrics import MetricAccumulator
 
 FIGURE_GOAL = np.array([-0.2, 0.3])
 
@@ -132,10 +133,16 @@ def test_noise_seed_reproducibility():
 
 def test_record_false_with_accumulator_gives_the_recorded_metrics():
     trials = load_trials(collision=True)
-    goal, tc, dur = trials["goal"][:6], trials["collision_start"][:6] / 3, trials["collision_duration"][:6] / 3
+    goal, tc, dur = (
+        trials["goal"][:6],
+        trials["collision_start"][:6] / 3,
+        trials["collision_duration"][:6] / 3,
+    )
     full = simulate(PD(ki=50.0), "analytic", goal, T=3.0, collision=(tc, dur), seed=1)
     acc = MetricAccumulator(goal, tc, T=3.0)
-    lean = simulate(PD(ki=50.0), "analytic", goal, T=3.0, collision=(tc, dur), seed=1, record=False, accumulators=acc)
+    lean = simulate(
+        PD(ki=50.0), "analytic", goal, T=3.0, collision=(tc, dur), seed=1, record=False, accumulators=acc
+    )
     assert lean.q.shape == (6, 0, 2) and lean.t.shape == (0,)
     np.testing.assert_array_equal(lean.q_final, full.q_final)
     want = full.metrics()
@@ -158,7 +165,14 @@ def test_callback_and_several_accumulators():
             self.n += 1
 
     a, b = Count(), Count()
-    simulate(PD(), "analytic", FIGURE_GOAL, T=0.05, accumulators=[a, b], callback=lambda i, t, *rest: seen.append((i, t)))
+    simulate(
+        PD(),
+        "analytic",
+        FIGURE_GOAL,
+        T=0.05,
+        accumulators=[a, b],
+        callback=lambda i, t, *rest: seen.append((i, t)),
+    )
     assert a.n == b.n == 50 and [s[0] for s in seen] == list(range(50))
     assert seen[-1][1] == pytest.approx(0.049)
 
@@ -188,7 +202,19 @@ def test_npz_round_trip(tmp_path):
     path = tmp_path / "run.npz"
     assert tr.save(path) == str(path)
     back = Trajectory.load(path)
-    for name in ("t", "q", "dq", "u", "mu", "mu_p", "free_energy", "spe", "goal", "collision_start", "q_final"):
+    for name in (
+        "t",
+        "q",
+        "dq",
+        "u",
+        "mu",
+        "mu_p",
+        "free_energy",
+        "spe",
+        "goal",
+        "collision_start",
+        "q_final",
+    ):
         np.testing.assert_array_equal(getattr(back, name), getattr(tr, name), err_msg=name)
     assert back.plant == "analytic" and back.dt == tr.dt and back.T == tr.T
     np.testing.assert_array_equal(back.extra["note"], [1.0, 2.0])

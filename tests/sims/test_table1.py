@@ -1,4 +1,5 @@
 """Table I against the paper, the paper's claims, and the collision figure's worked number."""
+
 import json
 
 import numpy as np
@@ -16,7 +17,7 @@ def table():
 
 # (row, metric): how close the matlab variant must be; the issue's target
 TOLERANCES = {(r, m): ("rel", 0.10) for r in ROWS for m in ("e_ss", "t_s", "os", "rmse")}
-TOLERANCES[("AIC", "os")] = ("abs", 0.1)            # percentage points: a tiny number
+TOLERANCES[("AIC", "os")] = ("abs", 0.1)  # percentage points: a tiny number
 TOLERANCES[("AIC + coll.", "e_ss")] = ("abs", 1e-4)  # rad: a tiny number
 KNOWN_GAPS = {
     # the authors' own script gives about 0.12 against the paper's 0.1695 (original-settings.md)
