@@ -4,6 +4,11 @@ Declare a generative model as a FactorGraph, compile it to a FreeEnergy, then in
 beliefs and actions by gradient descent or exactly; cross-check with GTSAM; draw it.
 """
 
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
 from ._compile import FreeEnergy, GradientMaps
 from ._descent import AffineStep
 from ._errors import (
@@ -23,21 +28,23 @@ from ._graph import Factor, FactorGraph, Node
 __version__ = "0.1.0"
 
 
-def gtsam_check(graph, data, **kwargs):
+def gtsam_check(graph: FactorGraph, data: dict, **kwargs: Any) -> Any:
     """Solve the graph with GTSAM and set its MAP and marginals beside ours (see _gtsam)."""
     from ._gtsam import gtsam_check as _check
 
     return _check(graph, data, **kwargs)
 
 
-def save_drawing(fig, path):
+def save_drawing(fig: Any, path: str | os.PathLike) -> Path:
     """Save a drawing's matplotlib figure to a .png or .svg file through the atomic writer."""
     from ._draw import save_drawing as _save
 
     return _save(fig, path)
 
 
-def draw_side_by_side(graphs, path=None, titles=None):
+def draw_side_by_side(
+    graphs: Sequence[FactorGraph], path: str | os.PathLike | None = None, titles: Sequence[str] | None = None
+) -> Any:
     """Draw several graphs in one figure, left to right."""
     from ._draw import draw_side_by_side as _draw
 

@@ -83,10 +83,10 @@ class FreeEnergy:
                 self.mode_0 = -self.H_inv @ self.maps.z0
 
     # -- packing -------------------------------------------------------------------------------
-    def pack_beliefs(self, beliefs: dict):
+    def pack_beliefs(self, beliefs: dict) -> np.ndarray:
         return self.layout.pack(beliefs, "beliefs")
 
-    def pack_data(self, data: dict):
+    def pack_data(self, data: dict) -> np.ndarray:
         return self.layout.pack(data, "data")
 
     def _pack(self, beliefs, data):
@@ -110,7 +110,7 @@ class FreeEnergy:
     def _inputs(term, z, w):
         return [z @ ez.T + w @ ew.T + e for ez, ew, e in term.inputs]
 
-    def jacobians(self, z: np.ndarray, w: np.ndarray):
+    def jacobians(self, z: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """dr/dz [..., m, nz] and dr/dw [..., m, nw]; constant matrices for affine graphs."""
         if self.is_affine:
             return self.A, self.B
@@ -145,7 +145,7 @@ class FreeEnergy:
         )
 
     # -- the free energy and its derivatives ---------------------------------------------------
-    def value(self, beliefs: dict, data: dict):
+    def value(self, beliefs: dict, data: dict) -> float | np.ndarray:
         """F = sum over factors of 1/2 r' Pi r + 1/2 ln|Sigma|; a float, or [B] for batches."""
         z, w = self._pack(beliefs, data)
         return self._value(z, w)
@@ -160,7 +160,7 @@ class FreeEnergy:
             f = 0.5 * np.sum((r @ self.P) * r, axis=-1) + self.log_norm
         return float(f) if np.ndim(f) == 0 else f
 
-    def whitened_maps(self, name: str | None = None):
+    def whitened_maps(self, name: str | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The whitened residual maps ``(A'L, B'L, cL)`` of all terms (``name=None``) or of one factor.
 
         With P = L L' (Cholesky of the precision), the whitened residual of packed beliefs ``z``
@@ -267,7 +267,9 @@ class FreeEnergy:
                 break
         return z
 
-    def covariance(self, data: dict | None = None, joint: bool = False, beliefs: dict | None = None):
+    def covariance(
+        self, data: dict | None = None, joint: bool = False, beliefs: dict | None = None
+    ) -> dict | np.ndarray:
         """Laplace covariance, the inverse Hessian: per-latent marginal blocks, or the joint matrix.
 
         For a nonlinear graph it is taken at ``beliefs`` (default: the mode for ``data``).
@@ -328,7 +330,8 @@ class FreeEnergy:
         inp = ", ".join(f"{n.name}[{n.dim}] ({n.kind})" for n in lay.inputs)
         kind = "affine" if self.is_affine else "nonlinear"
         lines = [
-            f"FreeEnergy '{self.graph.name}' ({kind}, {len(self.terms)} terms); latents: {lat}; inputs: {inp or 'none'}"
+            f"FreeEnergy '{self.graph.name}' ({kind}, {len(self.terms)} terms); latents: {lat}; "
+            f"inputs: {inp or 'none'}"
         ]
         width = max((len(f.name) for f, _ in self.terms), default=0)
         for factor, _ in self.terms:

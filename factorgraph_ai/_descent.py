@@ -4,6 +4,7 @@ steps a controller composes into one tick (a descent step, then a conditional mo
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -26,7 +27,7 @@ class AffineStep:
     def __call__(self, z, w):
         return z @ self.MT + w @ self.NT + self.n0
 
-    def fused(self):
+    def fused(self) -> tuple[np.ndarray, np.ndarray]:
         """(T, n0) with z_new = concat([z, w]) @ T + n0: the whole step as one product."""
         return np.vstack([self.MT, self.NT]), self.n0
 
@@ -63,7 +64,8 @@ def conditional_mode(fe, free) -> AffineStep:
     h_ff = fe.maps.zz[np.ix_(idx, idx)]
     if np.linalg.matrix_rank(h_ff) < len(idx):
         raise IndeterminateError(
-            f"graph '{fe.graph.name}': {free} are not determined by the factors when the other latents are held; "
+            f"graph '{fe.graph.name}': {free} are not determined by the factors when the other "
+            "latents are held; "
             "add a factor on each"
         )
     inv = np.linalg.inv(h_ff)
@@ -77,7 +79,7 @@ def conditional_mode(fe, free) -> AffineStep:
     return AffineStep(m.T.copy(), n.T.copy(), n0)
 
 
-def descend(fe, z, w, rate, dt, steps):
+def descend(fe: Any, z: np.ndarray, w: np.ndarray, rate: Any, dt: float, steps: int) -> np.ndarray:
     _check_dt(dt)
     if not isinstance(steps, (int, np.integer)) or steps < 0:
         raise DataError(f"steps must be a non-negative integer, got {steps!r}")
@@ -117,13 +119,13 @@ def _require_affine(fe, what):
         )
 
 
-def check_bounded(fe, z, bound, rate, dt, step):
+def check_bounded(fe: Any, z: np.ndarray, bound: float, rate: Any, dt: float, step: int) -> None:
     """Raise DivergenceError, naming the latent, once beliefs are NaN, inf or beyond ``bound``."""
     bad = ~np.isfinite(z) | (np.abs(z) > bound)
     if not bad.any():
         return
     worst = {name: int(bad[..., sl].sum()) for name, sl in fe.layout.z_slices.items()}
-    name = max(worst, key=worst.get)
+    name = max(worst, key=lambda k: worst[k])
     raise DivergenceError(
         f"descent diverged at step {step}: latent '{name}' grew without bound or became NaN "
         f"(rate={rate!r}, dt={dt!r}). Use a smaller rate or dt: for stability, dt * rate * "

@@ -8,7 +8,10 @@ sensor factors, the observed inputs.
 
 from __future__ import annotations
 
+import os
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import networkx as nx
 import numpy as np
@@ -23,7 +26,7 @@ def _label(node) -> str:
     return node.name if node.orders == 1 else f"{node.name} ({node.orders} orders)"
 
 
-def to_networkx(graph) -> nx.Graph:
+def to_networkx(graph: Any) -> nx.Graph:
     """Bipartite graph: variables (kind, dim, label) and factors (name, noise)."""
     g = nx.Graph(name=graph.name)
     for node in graph.nodes.values():
@@ -183,7 +186,7 @@ def _figure(n_panels: int, graphs):
     return Figure(figsize=(4.2 * n_panels, 1.6 + 1.1 * max(heights)), dpi=120)
 
 
-def save_drawing(fig, path):
+def save_drawing(fig: Any, path: str | os.PathLike) -> Path:
     """Save a drawing's figure to a .png or .svg file, atomically (the toolkit's one writer)."""
     path = Path(path)
     if path.suffix.lower() not in (".png", ".svg"):
@@ -191,7 +194,7 @@ def save_drawing(fig, path):
     return save_figure(fig, path, bbox_inches="tight")
 
 
-def draw(graph, path=None, ax=None, title=None):
+def draw(graph: Any, path: str | os.PathLike | None = None, ax: Any = None, title: str | None = None) -> Any:
     """Render the graph with matplotlib into ``ax`` or a new figure; save to ``path`` (.png/.svg)."""
     if ax is not None:
         _render(graph, ax, title)
@@ -205,7 +208,9 @@ def draw(graph, path=None, ax=None, title=None):
     return fig
 
 
-def draw_side_by_side(graphs, path=None, titles=None):
+def draw_side_by_side(
+    graphs: Sequence[Any], path: str | os.PathLike | None = None, titles: Sequence[str] | None = None
+) -> Any:
     graphs = list(graphs)
     if titles is not None and len(titles) != len(graphs):
         raise ModelError(f"draw_side_by_side got {len(graphs)} graphs but {len(titles)} titles")

@@ -84,7 +84,8 @@ class Expr:
             if owner is not None and e.graph is not owner.graph:
                 raise ForeignNodeError(
                     f"'{owner.label}' and '{e.label}' belong to different graphs "
-                    f"('{owner.graph.name}' and '{e.graph.name}'); declare every node of a factor in one graph"
+                    f"('{owner.graph.name}' and '{e.graph.name}'); declare every node of a factor in "
+                    "one graph"
                 )
             owner = owner or e
         return None if owner is None else owner.graph

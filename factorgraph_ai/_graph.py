@@ -2,14 +2,21 @@
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ._errors import DimensionError, DuplicateNameError, ForeignNodeError, ModelError, UnknownNodeError
 from ._expr import Expr, as_expr, order_label
 from ._noise import Noise, parse_noise
+
+if TYPE_CHECKING:  # the compile module imports this one
+    import networkx as nx
+
+    from ._compile import FreeEnergy
 
 KINDS = ("latent", "observed", "given")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -156,7 +163,8 @@ class FactorGraph:
         mean = as_expr(mean, dim=target.dim, what=f"factor '{name}': mean")
         if mean.dim != target.dim:
             raise DimensionError(
-                f"factor '{name}': target '{target.label}' has dim {target.dim} but mean '{mean.label}' has dim "
+                f"factor '{name}': target '{target.label}' has dim {target.dim} but mean "
+                f"'{mean.label}' has dim "
                 f"{mean.dim}; slice, stack or multiply by a matrix so they match"
             )
         for expr in (target, mean):
@@ -171,21 +179,22 @@ class FactorGraph:
     def _check_membership(self, expr: Expr, factor: str) -> None:
         if expr.graph is not None and expr.graph is not self:
             raise ForeignNodeError(
-                f"factor '{factor}' uses '{expr.label}' from graph '{expr.graph.name}', not from '{self.name}'; "
+                f"factor '{factor}' uses '{expr.label}' from graph '{expr.graph.name}', "
+                f"not from '{self.name}'; "
                 "declare the node in this graph"
             )
         for node_name, _ in expr.slots():
             if node_name not in self.nodes:
                 raise UnknownNodeError(f"factor '{factor}' uses unknown node '{node_name}'")
 
-    def compile(self):
+    def compile(self) -> FreeEnergy:
         """Compile the factors into a FreeEnergy: fixed matrices for the affine part."""
         from ._compile import FreeEnergy
 
         return FreeEnergy(self)
 
     # -- drawing (data before pixels) ------------------------------------------------------
-    def to_networkx(self):
+    def to_networkx(self) -> nx.Graph:
         from ._draw import to_networkx
 
         return to_networkx(self)
@@ -195,7 +204,7 @@ class FactorGraph:
 
         return to_dot(self)
 
-    def draw(self, path=None, ax=None, title=None):
+    def draw(self, path: str | os.PathLike | None = None, ax: Any = None, title: str | None = None) -> Any:
         from ._draw import draw
 
         return draw(self, path, ax=ax, title=title)

@@ -59,7 +59,8 @@ class GtsamCheck:
             cov_g = self.gtsam_covariance[name].reshape((-1,) + self.gtsam_covariance[name].shape[-2:])[0]
             for i in range(ours.shape[0]):
                 lines.append(
-                    f"{name:<10}{i:>6}{ours[i]:>16.9g}{theirs[i]:>16.9g}{cov_o[i, i]:>14.6g}{cov_g[i, i]:>14.6g}"
+                    f"{name:<10}{i:>6}{ours[i]:>16.9g}{theirs[i]:>16.9g}"
+                    f"{cov_o[i, i]:>14.6g}{cov_g[i, i]:>14.6g}"
                 )
         lines.append(
             f"largest |mode difference| = {self.max_mode_difference:.3g}, "
@@ -110,7 +111,7 @@ def _row(z0, i):
 def _latents_of(fe, rows: slice) -> list[int]:
     """Indices of the latents whose columns are nonzero in these residual rows."""
     used = []
-    for k, (name, sl) in enumerate(fe.layout.z_slices.items()):
+    for k, sl in enumerate(fe.layout.z_slices.values()):
         if np.any(fe.A[rows, sl] != 0) or any(
             np.any(t.rows[rows] != 0) and _term_uses(t, sl) for t in fe.nonlinear
         ):

@@ -46,7 +46,7 @@ class Layout:
                 return order_label(name, k)
         raise IndexError(index)
 
-    def expr_matrices(self, expr: Expr):
+    def expr_matrices(self, expr: Expr) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The affine part of expr as (Az [dim, nz], Aw [dim, nw], c [dim])."""
         az = np.zeros((expr.dim, self.nz))
         aw = np.zeros((expr.dim, self.nw))
@@ -59,7 +59,7 @@ class Layout:
         return az, aw, expr.const.copy()
 
     # -- packing ------------------------------------------------------------------------------
-    def pack(self, values: dict, which: str):
+    def pack(self, values: dict, which: str) -> tuple[np.ndarray, int | None]:
         """Pack a dict into z or w; returns (array [nz] or [B, nz], batch size or None)."""
         nodes = self.latents if which == "beliefs" else self.inputs
         width = self.nz if which == "beliefs" else self.nw
@@ -77,7 +77,8 @@ class Layout:
         if extra:
             kinds = "latents" if which == "beliefs" else "observed or given inputs"
             raise DataError(
-                f"{what} for graph '{self.graph_name}' have unknown key(s) {', '.join(repr(e) for e in extra)}; "
+                f"{what} for graph '{self.graph_name}' have unknown key(s) "
+                f"{', '.join(repr(e) for e in extra)}; "
                 f"its {kinds} are: {', '.join(repr(n) for n in names) or 'none'}"
             )
         arrays = []

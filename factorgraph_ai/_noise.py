@@ -24,9 +24,9 @@ class Noise:
 
     def describe(self) -> str:
         if self.shape == "scalar":
-            return f"{self.kind}={float(np.ravel(self.given)[0]):g}"
+            return f"{self.kind}={float(np.ravel(np.asarray(self.given))[0]):g}"
         if self.shape == "diagonal":
-            return f"{self.kind}=diag({', '.join(f'{v:g}' for v in np.ravel(self.given))})"
+            return f"{self.kind}=diag({', '.join(f'{v:g}' for v in np.ravel(np.asarray(self.given)))})"
         return f"{self.kind}=full {self.precision.shape[0]}x{self.precision.shape[0]}"
 
 
@@ -51,7 +51,8 @@ def parse_noise(factor: str, dim: int, variance=None, precision=None, covariance
     elif arr.ndim == 1:
         if arr.shape[0] != dim:
             raise DimensionError(
-                f"factor '{factor}': {kind} has {arr.shape[0]} entries but the factor's target has dim {dim}; "
+                f"factor '{factor}': {kind} has {arr.shape[0]} entries but the factor's target has "
+                f"dim {dim}; "
                 f"give a scalar, {dim} per-component values, or a {dim}x{dim} matrix"
             )
         shape = "diagonal" if dim > 1 else "scalar"

@@ -2,20 +2,33 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from factorgraph_ai.models import controller_names
 
+from ..table import Column, Table
 from .controllers import panda_controller
 from .experiments import interaction, tracking
 
-__all__ = ["compare", "format_compare", "COMPARED"]
+__all__ = ["compare", "compare_table", "format_compare", "COMPARED", "COMPARE_COLUMNS", "COMPARE_UNITS"]
 
 #: The controllers compare() runs by default: every registered Panda controller but the zero torque.
 COMPARED = tuple(name for name in controller_names("panda") if name != "zero")
+#: The unit of each metric in a compare() row, in the table's column order.
+COMPARE_UNITS = {
+    "tracking_rmse": "rad",
+    "rms_jerk": "N m/s",
+    "effort": "N^2 m^2",
+    "overshoot_rad": "rad",
+    "peak_torque": "N m",
+}
+#: The column order of the comparison table (keys of compare()'s rows).
+COMPARE_COLUMNS = tuple(COMPARE_UNITS)
 
 
-def compare(seed: int = 0, controllers=None) -> dict:
+def compare(seed: int = 0, controllers: Sequence[str] | None = None) -> dict:
     """Tracking and interaction for each controller (default: all); scalars over the moving joints."""
     rows = {}
     for name in COMPARED if controllers is None else controllers:
@@ -33,9 +46,13 @@ def compare(seed: int = 0, controllers=None) -> dict:
     return {"rows": rows}
 
 
+def compare_table(result: dict) -> Table:
+    """compare()'s rows as one Table: a controller column, then :data:`COMPARE_COLUMNS`."""
+    columns = [Column("controller"), *(Column(key, unit=unit) for key, unit in COMPARE_UNITS.items())]
+    rows = [{"controller": name, **row} for name, row in result["rows"].items()]
+    return Table(columns, rows)
+
+
 def format_compare(result: dict) -> str:
-    cols = ("tracking_rmse", "rms_jerk", "effort", "overshoot_rad", "peak_torque")
-    lines = [f"{'controller':<13}" + "".join(f"{c:>15}" for c in cols)]
-    for name, row in result["rows"].items():
-        lines.append(f"{name:<13}" + "".join(f"{row[c]:>15.4g}" for c in cols))
-    return "\n".join(lines)
+    """compare()'s result as aligned plain text, one line per controller."""
+    return compare_table(result).text()

@@ -298,7 +298,7 @@ def test_mujoco_obstacle_at_rest_goes_to_the_goal_side():
     mj = MujocoArm2Dof(1, noise_std=0)
     mj.set_goal(goal)
     u_prev = np.zeros((1, 2))
-    for i in range(800):
+    for _ in range(800):
         u = 250.0 * (goal - mj.q) - 60.0 * mj.dq
         mj.step(u_prev, np.array([True]))
         u_prev = u

@@ -124,7 +124,7 @@ def test_every_claim_is_reported_with_a_verdict(quick_report):
         "smoothing lowers rms_jerk",
         "control cost lowers the effort",
     ):
-        line = next((l for l in md.splitlines() if text in l), None)
+        line = next((row for row in md.splitlines() if text in row), None)
         assert line is not None, f"no line for the claim {text!r}"
         assert re.search(r"\*\*(holds|FAILS|not measured)\*\*", line), line
     assert re.search(r"\*\*not measured\*\* \(quick mode\): the inverse-dynamics feed-forward", md)

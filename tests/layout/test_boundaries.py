@@ -1,0 +1,80 @@
+"""The layout's rules, checked on the source tree: no private core names outside the core,
+no function over 80 lines, every sub-package's ``__all__`` importable."""
+
+import ast
+import importlib
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+PACKAGES = ("factorgraph_ai", "models", "sims", "benchmarks")
+OUTSIDE_CORE = ("models", "sims", "benchmarks", "tests", "docs")
+
+
+def _python_files(*folders):
+    for folder in folders:
+        yield from sorted((ROOT / folder).rglob("*.py"))
+
+
+def _private_core_imports(path: Path) -> list[str]:
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        names = []
+        if isinstance(node, ast.ImportFrom) and node.module:
+            names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+        elif isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        found += [n for n in names if n.startswith("factorgraph_ai.") and n.split(".")[1].startswith("_")]
+    return found
+
+
+def test_nothing_outside_the_core_imports_a_private_core_module():
+    offenders = {
+        str(p.relative_to(ROOT)): bad
+        for p in _python_files(*OUTSIDE_CORE)
+        if (bad := _private_core_imports(p))
+    }
+    assert offenders == {}
+
+
+def test_no_private_core_attribute_is_used_outside_the_core():
+    # fe._something or fgai._something: the public API only across package lines
+    offenders = []
+    for p in _python_files("models", "sims", "benchmarks"):
+        for node in ast.walk(ast.parse(p.read_text())):
+            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Attribute):
+                if node.value.attr == "fe" and node.attr.startswith("_"):
+                    offenders.append(f"{p.relative_to(ROOT)}:{node.lineno} fe.{node.attr}")
+    assert offenders == []
+
+
+def _long_functions(limit: int) -> list[str]:
+    long = []
+    for p in _python_files(*PACKAGES):
+        for node in ast.walk(ast.parse(p.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                length = node.end_lineno - node.lineno + 1
+                if length > limit:
+                    long.append(f"{p.relative_to(ROOT)}:{node.lineno} {node.name} ({length} lines)")
+    return long
+
+
+def test_no_function_is_over_80_lines():
+    assert _long_functions(80) == []
+
+
+@pytest.mark.parametrize(
+    "module",
+    [
+        "factorgraph_ai",
+        "factorgraph_ai.models",
+        "factorgraph_ai.sims",
+        "factorgraph_ai.sims.arm2dof",
+        "factorgraph_ai.sims.panda",
+    ],
+)
+def test_every_name_in_all_exists(module):
+    mod = importlib.import_module(module)
+    missing = [name for name in mod.__all__ if not hasattr(mod, name)]
+    assert missing == []
