@@ -10,7 +10,7 @@
 
 from __future__ import annotations
 
-from .compare import COMPARED, compare, format_compare
+from .compare import COMPARE_COLUMNS, COMPARE_UNITS, COMPARED, compare, compare_table, format_compare
 from .controllers import inverse_dynamics_feedforward, panda_controller
 from .experiments import (
     collision,
@@ -60,6 +60,9 @@ __all__ = [
     "compare",
     "format_compare",
     "COMPARED",
+    "COMPARE_COLUMNS",
+    "COMPARE_UNITS",
+    "compare_table",
     "panda_controller",
     "inverse_dynamics_feedforward",
 ]

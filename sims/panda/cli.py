@@ -156,7 +156,7 @@ def _add_experiment(psub, name: str, spec: ExperimentCommand) -> argparse.Argume
     return q
 
 
-def register_panda_cli(sub) -> None:
+def register_panda_cli(sub: argparse._SubParsersAction) -> None:
     """Add ``fgai panda ...`` to the ``fgai`` parser's subcommands."""
     p = sub.add_parser("panda", help="Franka Panda experiments in MuJoCo")
     psub = p.add_subparsers(dest="experiment", required=True)

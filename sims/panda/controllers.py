@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+from collections.abc import Callable, Sequence
+from typing import Any
+
 import mujoco
 import numpy as np
 
@@ -12,7 +16,11 @@ from .model import TRACKING_BASE_POSE, load_panda
 __all__ = ["inverse_dynamics_feedforward", "panda_controller"]
 
 
-def inverse_dynamics_feedforward(amplitude: float = 0.3, joints=(1,), model="builtin"):
+def inverse_dynamics_feedforward(
+    amplitude: float = 0.3,
+    joints: Sequence[int] = (1,),
+    model: str | os.PathLike = "builtin",
+) -> Callable[..., np.ndarray]:
     """f_ol: the torque on top of gravity that mj_inverse gives for the cos reference.
 
     The u-AIC calls f_ol(mu, mu_p, goal, goal_velocity); the reference's acceleration is
@@ -23,7 +31,9 @@ def inverse_dynamics_feedforward(amplitude: float = 0.3, joints=(1,), model="bui
     moving = np.zeros(7, bool)
     moving[[j - 1 for j in joints]] = True
 
-    def f_ol(mu, mu_p, goal, goal_velocity):
+    def f_ol(
+        mu: np.ndarray, mu_p: np.ndarray, goal: np.ndarray, goal_velocity: np.ndarray | None
+    ) -> np.ndarray:
         goal = np.asarray(goal, float)
         data.qpos[:7] = goal
         data.qvel[:7] = 0.0 if goal_velocity is None else goal_velocity
@@ -36,7 +46,13 @@ def inverse_dynamics_feedforward(amplitude: float = 0.3, joints=(1,), model="bui
     return f_ol
 
 
-def panda_controller(name: str, *, model="builtin", joints=(1,), **options):
+def panda_controller(
+    name: str,
+    *,
+    model: str | os.PathLike = "builtin",
+    joints: Sequence[int] = (1,),
+    **options: Any,
+) -> Any:
     """The registry's controller ``name`` with its Panda tuning.
 
     A controller that needs a feed-forward (``uaic-ff``) gets the inverse-dynamics torque of

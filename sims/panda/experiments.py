@@ -38,10 +38,14 @@ this reproduction: encoder-grade positions, a filtered velocity estimate).
 
 from __future__ import annotations
 
+import os
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 
 from ..metrics import SETTLING_THRESHOLD, step_response_info
-from .model import TRACKING_BASE_POSE, load_panda
+from .model import TRACKING_BASE_POSE, PandaModel, load_panda
 from .run import Experiment, run
 from .sim import PandaSim
 
@@ -62,7 +66,7 @@ NOISE_Q = 1e-4
 NOISE_DQ = 2e-3
 
 
-def _joint_mask(joints) -> np.ndarray:
+def _joint_mask(joints: int | Sequence[int]) -> np.ndarray:
     joints = tuple(np.atleast_1d(joints).tolist())
     if not joints or any(j not in range(1, 8) for j in joints):
         raise ValueError(f"joints are numbered 1..7, got {joints}")
@@ -71,7 +75,7 @@ def _joint_mask(joints) -> np.ndarray:
     return mask
 
 
-def _smoothstep(s):
+def _smoothstep(s: float | np.ndarray) -> np.ndarray:
     s = np.clip(s, 0.0, 1.0)
     return s * s * (3.0 - 2.0 * s)
 
@@ -80,20 +84,20 @@ def _smoothstep(s):
 
 
 def tracking_experiment(
-    joints=(1,),
+    joints: int | Sequence[int] = (1,),
     T: float = 4.0 + 2.0 * np.pi,
     amplitude: float = 0.3,
     frequency: float = 1.0,
-    base_pose=TRACKING_BASE_POSE,
-    noise_q=NOISE_Q,
-    noise_dq=NOISE_DQ,
-    model="builtin",
+    base_pose: Sequence[float] | np.ndarray = TRACKING_BASE_POSE,
+    noise_q: float | np.ndarray = NOISE_Q,
+    noise_dq: float | np.ndarray = NOISE_DQ,
+    model: PandaModel | str | os.PathLike = "builtin",
 ) -> Experiment:
     """Sinusoidal reference q_ref = base + A cos(w t) on ``joints`` (1-based), q'_ref = -A w sin(w t)."""
     mask = _joint_mask(joints)
     base = np.asarray(base_pose, float)
 
-    def reference(t):
+    def reference(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         t = np.asarray(t, float)[:, None]
         return base + amplitude * np.cos(frequency * t) * mask, -amplitude * frequency * np.sin(
             frequency * t
@@ -112,7 +116,13 @@ def tracking_experiment(
     )
 
 
-def tracking(controller, joints=(1,), T: float = 4.0 + 2.0 * np.pi, seed=0, **kwargs):
+def tracking(
+    controller: Any,
+    joints: int | Sequence[int] = (1,),
+    T: float = 4.0 + 2.0 * np.pi,
+    seed: int | None = 0,
+    **kwargs: Any,
+) -> tuple[dict, dict]:
     """Run the tracking experiment; returns (trajectory, metrics). See the module docstring."""
     exp = tracking_experiment(joints, T, **kwargs)
     traj = run(controller, exp, seed=seed)
@@ -133,7 +143,7 @@ def tracking_metrics(traj: dict, after: float = 4.0) -> dict:
     }
 
 
-def _rms_rate(u, dt):
+def _rms_rate(u: np.ndarray, dt: float) -> np.ndarray:
     """RMS of the finite-difference rate of change (u_k - u_{k-1}) / dt, per column."""
     if len(u) < 2:
         return np.zeros(u.shape[1])
@@ -153,16 +163,16 @@ class InteractionScript:
 
     def __init__(
         self,
-        q_set,
-        link=5,
-        force=(0.0, 20.0, 0.0),
-        push=(1.0, 2.5),
-        pull=(3.5, 5.0),
-        hold=(6.5, 10.0),
-        hold_offset=(0, 0, 0.3, 0, 0, 0, 0),
-        hold_ramp=0.5,
-        ramp=0.15,
-    ):
+        q_set: Sequence[float] | np.ndarray,
+        link: int | str = 5,
+        force: Sequence[float] | np.ndarray = (0.0, 20.0, 0.0),
+        push: tuple[float, float] = (1.0, 2.5),
+        pull: tuple[float, float] = (3.5, 5.0),
+        hold: tuple[float, float] = (6.5, 10.0),
+        hold_offset: Sequence[float] | np.ndarray = (0, 0, 0.3, 0, 0, 0, 0),
+        hold_ramp: float = 0.5,
+        ramp: float = 0.15,
+    ) -> None:
         self.q_set = np.asarray(q_set, float)
         self.link, self.force = link, np.asarray(force, float)
         self.push, self.pull, self.hold = tuple(push), tuple(pull), tuple(hold)
@@ -173,7 +183,7 @@ class InteractionScript:
         self._hold_done = False
         self._released = False
 
-    def reset(self):
+    def reset(self) -> None:
         self._last_scale, self._hold_start, self._hold_done, self._released = 0.0, None, False, False
 
     def force_scale(self, t: float) -> float:
@@ -207,19 +217,19 @@ class InteractionScript:
 
 
 def interaction_experiment(
-    q_set=TRACKING_BASE_POSE,
+    q_set: Sequence[float] | np.ndarray = TRACKING_BASE_POSE,
     T: float = 15.0,
-    link=5,
+    link: int | str = 5,
     force_newton: float = 20.0,
-    force=None,
-    push=(1.0, 2.5),
-    pull=(3.5, 5.0),
-    hold=(6.5, 10.0),
-    hold_offset=(0, 0, 0.3, 0, 0, 0, 0),
-    hold_ramp=0.5,
-    noise_q=NOISE_Q,
-    noise_dq=NOISE_DQ,
-    model="builtin",
+    force: Sequence[float] | np.ndarray | None = None,
+    push: tuple[float, float] = (1.0, 2.5),
+    pull: tuple[float, float] = (3.5, 5.0),
+    hold: tuple[float, float] = (6.5, 10.0),
+    hold_offset: Sequence[float] | np.ndarray = (0, 0, 0.3, 0, 0, 0, 0),
+    hold_ramp: float = 0.5,
+    noise_q: float | np.ndarray = NOISE_Q,
+    noise_dq: float | np.ndarray = NOISE_DQ,
+    model: PandaModel | str | os.PathLike = "builtin",
 ) -> Experiment:
     """Hold ``q_set``; push/pull ``link`` with ``force`` (world frame, N; default ``force_newton``
     horizontally, perpendicular to the arm's vertical plane); hold at ``q_set + hold_offset``."""
@@ -228,7 +238,7 @@ def interaction_experiment(
         force = force_newton * np.array([-np.sin(q_set[0]), np.cos(q_set[0]), 0.0])
     script = InteractionScript(q_set, link, force, push, pull, hold, hold_offset, hold_ramp)
 
-    def setup(sim):
+    def setup(sim: PandaSim) -> None:
         script.reset()
 
     return Experiment(
@@ -253,7 +263,7 @@ def interaction_experiment(
     )
 
 
-def interaction(controller, T: float = 15.0, seed=0, **kwargs):
+def interaction(controller: Any, T: float = 15.0, seed: int | None = 0, **kwargs: Any) -> tuple[dict, dict]:
     """Run the interaction experiment; returns (trajectory, metrics). See the module docstring."""
     exp = interaction_experiment(T=T, **kwargs)
     traj = run(controller, exp, seed=seed)
@@ -276,7 +286,7 @@ def interaction_metrics(traj: dict, exp: Experiment) -> dict:
         past = -side * dev[after]  # positive = beyond the set point, opposite to the hold side
         overshoot = np.where(side != 0, np.maximum(past.max(axis=0), 0.0), np.abs(dev[after]).max(axis=0))
 
-    def window_max(a, b):
+    def window_max(a: float, b: float) -> np.ndarray:
         sel = (t >= a) & (t < b)
         return np.abs(dev[sel]).max(axis=0) if sel.any() else np.zeros(7)
 
@@ -298,12 +308,17 @@ def interaction_metrics(traj: dict, exp: Experiment) -> dict:
 class CollisionScript:
     """Switches the obstacle on at ``window[0]`` and off at ``window[1]``; records contacts."""
 
-    def __init__(self, pos, size, window):
+    def __init__(
+        self,
+        pos: Sequence[float] | np.ndarray,
+        size: Sequence[float] | np.ndarray,
+        window: tuple[float, float],
+    ) -> None:
         self.pos, self.size = np.asarray(pos, float), np.asarray(size, float)
         self.window = tuple(window)
         self.reset()
 
-    def reset(self):
+    def reset(self) -> None:
         self._state = None
         self.contact_ticks: list[int] = []
 
@@ -316,7 +331,13 @@ class CollisionScript:
             self.contact_ticks.append(sim.tick)
 
 
-def obstacle_in_path(q_start, goal, fraction: float = 0.45, size=(0.04, 0.04, 0.3), model="builtin"):
+def obstacle_in_path(
+    q_start: Sequence[float] | np.ndarray,
+    goal: Sequence[float] | np.ndarray,
+    fraction: float = 0.45,
+    size: Sequence[float] | np.ndarray = (0.04, 0.04, 0.3),
+    model: PandaModel | str | os.PathLike = "builtin",
+) -> tuple[np.ndarray, np.ndarray]:
     """A box post centred on the wrist's path, ``fraction`` of the way from ``q_start`` to ``goal``
     in joint space; its height spans the forearm and the wrist."""
     sim = PandaSim(model if not isinstance(model, str) else load_panda(model))
@@ -327,25 +348,25 @@ def obstacle_in_path(q_start, goal, fraction: float = 0.45, size=(0.04, 0.04, 0.
 
 
 def collision_experiment(
-    q_start=TRACKING_BASE_POSE,
-    delta=(-0.8, 0.1, 0.0, 0.2, 0.0, 0.0, 0.0),
+    q_start: Sequence[float] | np.ndarray = TRACKING_BASE_POSE,
+    delta: Sequence[float] | np.ndarray = (-0.8, 0.1, 0.0, 0.2, 0.0, 0.0, 0.0),
     T: float = 10.0,
-    obstacle_window=(0.0, 3.0),
-    obstacle_pos=None,
-    obstacle_size=(0.04, 0.04, 0.3),
+    obstacle_window: tuple[float, float] = (0.0, 3.0),
+    obstacle_pos: Sequence[float] | np.ndarray | None = None,
+    obstacle_size: Sequence[float] | np.ndarray = (0.04, 0.04, 0.3),
     obstacle_fraction: float = 0.45,
-    noise_q=NOISE_Q,
-    noise_dq=NOISE_DQ,
-    model="builtin",
+    noise_q: float | np.ndarray = NOISE_Q,
+    noise_dq: float | np.ndarray = NOISE_DQ,
+    model: PandaModel | str | os.PathLike = "builtin",
 ) -> Experiment:
-    """Step reach from ``q_start`` to ``q_start + delta`` with a post in the way during ``obstacle_window``."""
+    """Step reach from ``q_start`` to ``q_start + delta``, a post in the way during ``obstacle_window``."""
     q_start = np.asarray(q_start, float)
     goal = q_start + np.asarray(delta, float)
     if obstacle_pos is None:
         obstacle_pos, _ = obstacle_in_path(q_start, goal, obstacle_fraction, obstacle_size, model)
     script = CollisionScript(obstacle_pos, obstacle_size, obstacle_window)
 
-    def setup(sim):
+    def setup(sim: PandaSim) -> None:
         script.reset()
 
     return Experiment(
@@ -368,7 +389,7 @@ def collision_experiment(
     )
 
 
-def collision(controller, T: float = 10.0, seed=0, **kwargs):
+def collision(controller: Any, T: float = 10.0, seed: int | None = 0, **kwargs: Any) -> tuple[dict, dict]:
     """Run the collision experiment; returns (trajectory, metrics). See the module docstring."""
     exp = collision_experiment(T=T, **kwargs)
     traj = run(controller, exp, seed=seed)

@@ -21,7 +21,10 @@ All take ``{title: trajectory}`` (in column order) and a path, and return the pa
 
 from __future__ import annotations
 
+import os
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -78,7 +81,9 @@ def interaction_windows(traj: dict) -> list[tuple[str, float, float]]:
     return sorted(windows, key=lambda w: w[1])
 
 
-def draw_tracking_figure(runs: dict, path, joint: int = 1, plot_start: float = PAPER_PLOT_START) -> Path:
+def draw_tracking_figure(
+    runs: dict, path: str | os.PathLike, joint: int = 1, plot_start: float = PAPER_PLOT_START
+) -> Path:
     """Reference, position and belief of ``joint`` (1-based) for each run, side by side."""
     from matplotlib.figure import Figure
 
@@ -108,17 +113,7 @@ def draw_tracking_figure(runs: dict, path, joint: int = 1, plot_start: float = P
                 row.axvline(plot_start, color="0.3", ls="--", lw=1.0)
             row.grid(alpha=0.3)
         if t[-1] > plot_start:
-            ax.annotate(
-                f"t = {plot_start:g} s: the paper's plot starts",
-                xy=(plot_start, 1.0),
-                xycoords=("data", "axes fraction"),
-                xytext=(0, 2),
-                textcoords="offset points",
-                ha="center",
-                va="bottom",
-                fontsize=8,
-                color="0.3",
-            )
+            _label_above(ax, f"t = {plot_start:g} s: the paper's plot starts", plot_start)
     fig.suptitle(
         f"Panda reference tracking: joint {joint} follows 0.3 cos(t) (the other joints hold the base pose)"
     )
@@ -126,7 +121,12 @@ def draw_tracking_figure(runs: dict, path, joint: int = 1, plot_start: float = P
     return save_figure(fig, path, dpi=fig.dpi)
 
 
-def draw_interaction_figure(runs: dict, path, joint: int = 3, windows=None) -> Path:
+def draw_interaction_figure(
+    runs: dict,
+    path: str | os.PathLike,
+    joint: int = 3,
+    windows: Sequence[tuple[str, float, float]] | None = None,
+) -> Path:
     """Set point, position, belief and commanded torque of ``joint`` (1-based) for each run.
 
     ``windows``: ``[(label, start, end), ...]`` to shade; default :func:`interaction_windows`
@@ -149,17 +149,7 @@ def draw_interaction_figure(runs: dict, path, joint: int = 3, windows=None) -> P
         for label, a, b in interaction_windows(traj) if windows is None else windows:
             for row in axes[:, col]:
                 row.axvspan(a, b, color=WINDOW_COLOR, alpha=WINDOW_ALPHA, lw=0)
-            ax.annotate(
-                label,
-                xy=(0.5 * (a + b), 1.0),
-                xycoords=("data", "axes fraction"),
-                xytext=(0, 2),
-                textcoords="offset points",
-                ha="center",
-                va="bottom",
-                fontsize=8,
-                color="0.3",
-            )
+            _label_above(ax, label, 0.5 * (a + b))
         for row in axes[:, col]:
             row.grid(alpha=0.3)
     fig.suptitle(f"Panda interaction: push, pull and hold away from the set point (orange), joint {joint}")
@@ -167,7 +157,24 @@ def draw_interaction_figure(runs: dict, path, joint: int = 3, windows=None) -> P
     return save_figure(fig, path, dpi=fig.dpi)
 
 
-def _state_and_torque_rows(column, name, traj, joint: int, reference_label: str, legend_loc: str):
+def _label_above(ax: Any, text: str, x: float) -> None:
+    """A small grey label just above the axes at data position ``x`` (a window's or a line's name)."""
+    ax.annotate(
+        text,
+        xy=(x, 1.0),
+        xycoords=("data", "axes fraction"),
+        xytext=(0, 2),
+        textcoords="offset points",
+        ha="center",
+        va="bottom",
+        fontsize=8,
+        color="0.3",
+    )
+
+
+def _state_and_torque_rows(
+    column: np.ndarray, name: str, traj: dict, joint: int, reference_label: str, legend_loc: str
+) -> tuple[np.ndarray, np.ndarray, Any, Any]:
     """Top row: reference, position and belief of ``joint``; bottom row: its commanded torque."""
     j = int(joint) - 1
     t = np.asarray(traj["t"], float)
@@ -185,7 +192,7 @@ def _state_and_torque_rows(column, name, traj, joint: int, reference_label: str,
     return t, u, ax, tq
 
 
-def draw_collision_figure(runs: dict, path, joint: int = 1) -> Path:
+def draw_collision_figure(runs: dict, path: str | os.PathLike, joint: int = 1) -> Path:
     """Goal, position, belief and commanded torque of ``joint`` (1-based) for each run, with the
     obstacle's presence (the trajectory's ``obstacle_enabled`` rows) shaded orange."""
     from matplotlib.figure import Figure
@@ -201,17 +208,7 @@ def draw_collision_figure(runs: dict, path, joint: int = 1) -> Path:
         for a, b in _intervals(np.asarray(traj.get("obstacle_enabled", np.zeros(len(t), bool)), bool)):
             for row in axes[:, col]:
                 row.axvspan(t[a], t[b - 1] + dt, color=WINDOW_COLOR, alpha=WINDOW_ALPHA, lw=0)
-            ax.annotate(
-                "obstacle",
-                xy=(0.5 * (t[a] + t[b - 1] + dt), 1.0),
-                xycoords=("data", "axes fraction"),
-                xytext=(0, 2),
-                textcoords="offset points",
-                ha="center",
-                va="bottom",
-                fontsize=8,
-                color="0.3",
-            )
+            _label_above(ax, "obstacle", 0.5 * (t[a] + t[b - 1] + dt))
         for row in axes[:, col]:
             row.grid(alpha=0.3)
     fig.suptitle(f"Panda step reach with an obstacle in the way (orange: present), joint {joint}")

@@ -44,6 +44,7 @@ import os
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -133,7 +134,7 @@ class PandaModel:
     def timestep(self) -> float:
         return float(self.model.opt.timestep)
 
-    def link_body(self, link) -> int:
+    def link_body(self, link: int | str) -> int:
         """Body id of a link given as 1..7 (the link moved by that joint) or a body name."""
         if isinstance(link, (int, np.integer)):
             if not 1 <= int(link) <= self.n_joints:
@@ -160,9 +161,9 @@ class PandaModel:
 def load_panda(
     model: str | os.PathLike = "builtin",
     *,
-    torque_limits=None,
-    armature=None,
-    damping=None,
+    torque_limits: float | np.ndarray | None = None,
+    armature: float | np.ndarray | None = None,
+    damping: float | np.ndarray | None = None,
     timestep: float | None = None,
 ) -> PandaModel:
     """Load a torque-controlled Panda.
@@ -235,29 +236,74 @@ def _menagerie_path() -> Path:
         ) from exc
 
 
-def _load_file(path: Path, limits, armature, damping, timestep, builtin: bool) -> PandaModel:
+def _load_file(
+    path: Path,
+    limits: np.ndarray,
+    armature: float | np.ndarray | None,
+    damping: float | np.ndarray | None,
+    timestep: float | None,
+    builtin: bool,
+) -> PandaModel:
+    """Parse ``path``, make it a torque-controlled Panda (in this order: motors, joint overrides,
+    gravity compensation, timestep, obstacle and holds), compile it and read its indices."""
+    spec = _parse(path)
+    hinges = _arm_hinges(spec, path)
+    names = [j.name for j in hinges]
+    notes: list[str] = []
+    replaced, added = _install_motors(spec, names, limits, notes)
+    _override_joints(hinges, armature, damping)
+    for body in spec.bodies:  # gravity compensation on every body (see the module docstring)
+        if body.name != "world":
+            body.gravcomp = 1.0
+    n_sub = _fit_timestep(spec, timestep, notes)
+    _add_obstacle_and_holds(spec, names)
     try:
-        spec = mujoco.MjSpec.from_file(str(path))
+        m = spec.compile()
+    except Exception as exc:  # noqa: BLE001
+        raise PandaModelError(f"{path}: compiling the torque-controlled model failed: {exc}") from exc
+    return _panda_model(
+        m,
+        names,
+        limits,
+        source="builtin" if builtin else str(path),
+        n_substeps=n_sub,
+        replaced_actuators=tuple(replaced),
+        added_actuators=tuple(added),
+        contacts_only_with_obstacle=builtin,
+        notes=tuple(notes),
+    )
+
+
+def _parse(path: Path) -> mujoco.MjSpec:
+    try:
+        return mujoco.MjSpec.from_file(str(path))
     except Exception as exc:  # noqa: BLE001
         raise PandaModelError(f"{path}: MuJoCo could not parse the file: {exc}") from exc
 
+
+def _arm_hinges(spec: mujoco.MjSpec, path: Path) -> list:
+    """The seven hinges of the arm, named (``joint1``.. where the file leaves them unnamed)."""
     hinges = [j for j in spec.joints if j.type == mujoco.mjtJoint.mjJNT_HINGE]
     free = [j for j in spec.joints if j.type in (mujoco.mjtJoint.mjJNT_FREE, mujoco.mjtJoint.mjJNT_BALL)]
     if len(hinges) != N_JOINTS or free:
         found = ", ".join(f"{j.name or '<unnamed>'}" for j in hinges) or "none"
         extra = f" and {len(free)} free/ball joint(s)" if free else ""
         raise PandaModelError(
-            f"{path}: expected the 7 hinge joints of a Panda arm, found {len(hinges)} hinge joint(s) ({found}){extra}. "
-            "Use load_panda('builtin') or an MJCF with exactly one 7-hinge arm (slide joints such as gripper "
-            "fingers are allowed)."
+            f"{path}: expected the 7 hinge joints of a Panda arm, found {len(hinges)} hinge joint(s) "
+            f"({found}){extra}. Use load_panda('builtin') or an MJCF with exactly one 7-hinge arm (slide "
+            "joints such as gripper fingers are allowed)."
         )
     for i, j in enumerate(hinges):
         if not j.name:
             j.name = f"joint{i + 1}"
-    names = [j.name for j in hinges]
-    notes = []
+    return hinges
 
-    # torque motors on the arm joints
+
+def _install_motors(
+    spec: mujoco.MjSpec, names: list[str], limits: np.ndarray, notes: list[str]
+) -> tuple[list[str], list[str]]:
+    """One plain torque motor per arm joint: the first actuator on it converted, any others
+    removed, a new one where there is none. Returns the replaced servos' and the added motors' names."""
     replaced, added = [], []
     by_joint: dict[str, list] = {n: [] for n in names}
     for act in list(spec.actuators):
@@ -270,14 +316,7 @@ def _load_file(path: Path, limits, armature, damping, timestep, builtin: bool) -
             spec.delete(extra_act)
         if acts:
             act = acts[0]
-            servo = (
-                act.biastype != mujoco.mjtBias.mjBIAS_NONE
-                or act.gaintype != mujoco.mjtGain.mjGAIN_FIXED
-                or act.gainprm[0] != 1.0
-                or act.dyntype != mujoco.mjtDyn.mjDYN_NONE
-                or act.gear[0] != 1.0
-            )
-            if servo:
+            if _is_servo(act):
                 replaced.append(act.name or f"actuator on {name}")
         else:
             act = spec.add_actuator(name=f"fgai_motor{i + 1}", trntype=mujoco.mjtTrn.mjTRN_JOINT, target=name)
@@ -285,7 +324,24 @@ def _load_file(path: Path, limits, armature, damping, timestep, builtin: bool) -
         _make_motor(act, float(limits[i]))
         if not act.name:
             act.name = f"motor{i + 1}"
+    return replaced, added
 
+
+def _is_servo(act: mujoco.MjsActuator) -> bool:
+    """Anything but a unit-gain, bias-free, dynamics-free motor (e.g. a position servo)."""
+    return (
+        act.biastype != mujoco.mjtBias.mjBIAS_NONE
+        or act.gaintype != mujoco.mjtGain.mjGAIN_FIXED
+        or act.gainprm[0] != 1.0
+        or act.dyntype != mujoco.mjtDyn.mjDYN_NONE
+        or act.gear[0] != 1.0
+    )
+
+
+def _override_joints(
+    hinges: list, armature: float | np.ndarray | None, damping: float | np.ndarray | None
+) -> None:
+    """Set the arm joints' armature and damping where given (scalar or [7])."""
     for i, j in enumerate(hinges):
         if armature is not None:
             j.armature = float(np.broadcast_to(armature, (N_JOINTS,))[i])
@@ -298,12 +354,10 @@ def _load_file(path: Path, limits, armature, damping, timestep, builtin: bool) -
             else:
                 j.damping = value
 
-    # gravity compensation on every body (see the module docstring)
-    for body in spec.bodies:
-        if body.name != "world":
-            body.gravcomp = 1.0
 
-    # physics step must divide the 1 ms control period
+def _fit_timestep(spec: mujoco.MjSpec, timestep: float | None, notes: list[str]) -> int:
+    """Apply ``timestep`` if given; the physics step must divide the 1 ms control period, else
+    it becomes 1 ms. Returns the physics steps per control tick."""
     if timestep is not None:
         spec.option.timestep = float(timestep)
     ts = float(spec.option.timestep)
@@ -312,9 +366,12 @@ def _load_file(path: Path, limits, armature, damping, timestep, builtin: bool) -
         notes.append(f"timestep {ts} does not divide 1 ms; set to 1 ms")
         spec.option.timestep = CONTROL_DT
         ts = CONTROL_DT
-    n_sub = int(round(CONTROL_DT / ts))
+    return int(round(CONTROL_DT / ts))
 
-    # hidden obstacle (mocap box) and one hold constraint (joint equality) per arm joint
+
+def _add_obstacle_and_holds(spec: mujoco.MjSpec, names: list[str]) -> None:
+    """A hidden obstacle (a mocap box, colliding with nothing until enabled) and one inactive
+    hold constraint (a joint equality) per arm joint."""
     ob = spec.worldbody.add_body(name=OBSTACLE_BODY, mocap=True, pos=[0.0, 0.0, -10.0])
     ob.add_geom(
         name=OBSTACLE_GEOM,
@@ -335,42 +392,35 @@ def _load_file(path: Path, limits, armature, damping, timestep, builtin: bool) -
             solref=[HOLD_TIMECONST, 1.0],
         )
 
-    try:
-        m = spec.compile()
-    except Exception as exc:  # noqa: BLE001
-        raise PandaModelError(f"{path}: compiling the torque-controlled model failed: {exc}") from exc
 
+def _panda_model(m: mujoco.MjModel, names: list[str], limits: np.ndarray, **metadata: Any) -> PandaModel:
+    """The compiled model with its joints, links, motors, obstacle and holds indexed in the arm's
+    kinematic order; ``metadata``: the remaining PandaModel fields."""
     jid = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names])
     order = np.argsort(m.jnt_qposadr[jid])  # kinematic order
     jid = jid[order]
     names = [names[i] for i in order]
     limits = np.asarray(limits, float)[order]
-    act_ids = np.array([_actuator_of(m, j) for j in jid])
     body_ids = m.jnt_bodyid[jid].copy()
-    ranges = np.where(m.jnt_limited[jid, None].astype(bool), m.jnt_range[jid], [[-np.inf, np.inf]])
     obody = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, OBSTACLE_BODY)
-    eq_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, HOLD_PREFIX + n) for n in names])
     return PandaModel(
         model=m,
-        source="builtin" if builtin else str(path),
         joint_names=tuple(names),
         body_names=tuple(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}" for b in body_ids),
         joint_ids=jid,
         body_ids=body_ids,
         qpos_adr=m.jnt_qposadr[jid].copy(),
         dof_adr=m.jnt_dofadr[jid].copy(),
-        actuator_ids=act_ids,
+        actuator_ids=np.array([_actuator_of(m, j) for j in jid]),
         torque_limits=np.asarray(limits, float).copy(),
-        joint_ranges=ranges,
+        joint_ranges=np.where(m.jnt_limited[jid, None].astype(bool), m.jnt_range[jid], [[-np.inf, np.inf]]),
         obstacle_body=obody,
         obstacle_mocap=int(m.body_mocapid[obody]),
         obstacle_geom=mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, OBSTACLE_GEOM),
-        hold_eq_ids=eq_ids,
-        n_substeps=n_sub,
-        replaced_actuators=tuple(replaced),
-        added_actuators=tuple(added),
-        contacts_only_with_obstacle=builtin,
-        notes=tuple(notes),
+        hold_eq_ids=np.array(
+            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, HOLD_PREFIX + n) for n in names]
+        ),
+        **metadata,
     )
 
 

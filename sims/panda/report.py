@@ -3,7 +3,7 @@ paper's "7-DOF Panda arm" section in MuJoCo, writes their figures, metrics and a
 into the output folder, and returns the report's markdown lines.
 
 What it runs (seed 0, the paper's Panda tunings ``AIC(preset="paper-panda")`` and
-``UAIC(preset="paper-panda")``, the experiments of :mod:`factorgraph_ai.sims.panda_experiments`
+``UAIC(preset="paper-panda")``, the experiments of :mod:`factorgraph_ai.sims.panda.experiments`
 with their default settings):
 
 - tracking (joint 1 follows 0.3 cos t) for AIC and u-AIC -> ``panda_tracking.png``,
@@ -15,7 +15,7 @@ with their default settings):
   after the release, AIC / u-AIC;
 - collision (a step reach with a post in the way) for AIC and u-AIC -> ``panda_collision.png``,
   ``panda_collision.json``;
-- :func:`factorgraph_ai.sims.panda_cli.compare` (every controller on tracking and
+- :func:`factorgraph_ai.sims.panda.compare.compare` (every controller on tracking and
   interaction) -> ``panda_compare.csv``, ``panda_compare.json``; the three extension claims:
   the inverse-dynamics feed-forward lowers the tracking RMSE, smoothing lowers rms_jerk, the
   control cost lowers the effort, each against the plain u-AIC.
@@ -34,14 +34,19 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from factorgraph_ai.files import write_json, write_text
 from factorgraph_ai.models import CONTROLLERS, make_controller
 
-from .compare import compare
+from ..table import Column, Table, format_number
+from .compare import COMPARE_COLUMNS, COMPARE_UNITS, compare, compare_table
 from .experiments import (
     NOISE_DQ,
     NOISE_Q,
@@ -53,8 +58,8 @@ from .experiments import (
     tracking_metrics,
 )
 from .figures import draw_collision_figure, draw_interaction_figure, draw_tracking_figure, interaction_windows
-from .model import TRACKING_BASE_POSE, load_panda
-from .run import run
+from .model import TORQUE_LIMITS, TRACKING_BASE_POSE, load_panda
+from .run import Experiment, run
 from .video import render_video
 
 __all__ = [
@@ -69,15 +74,6 @@ __all__ = [
 
 #: The AIC/u-AIC ratio at which "much more" / "does not converge, tracks it" count as holding.
 CLAIM_RATIO = 5.0
-#: The column order of the comparison table (keys of compare()'s rows).
-COMPARE_COLUMNS = ("tracking_rmse", "rms_jerk", "effort", "overshoot_rad", "peak_torque")
-COMPARE_UNITS = {
-    "tracking_rmse": "rad",
-    "rms_jerk": "N m/s",
-    "effort": "N^2 m^2",
-    "overshoot_rad": "rad",
-    "peak_torque": "N m",
-}
 QUICK_COMPARE_CONTROLLERS = ("uaic", "uaic-smooth", "uaic-cc")
 
 #: Settings of a full run (the experiments' defaults) and of ``--quick``.
@@ -127,7 +123,9 @@ def tracking_claim(metrics: dict, joint: int = 1) -> dict:
 
 
 def interaction_claim(metrics: dict, joint: int = 3) -> dict:
-    """AIC / u-AIC overshoot of ``joint`` after the release; ``metrics``: "AIC", "u-AIC" -> interaction metrics."""
+    """AIC / u-AIC overshoot of ``joint`` after the release.
+
+    ``metrics`` maps "AIC" and "u-AIC" to interaction metrics."""
     return _aic_over_uaic_claim(
         metrics,
         "overshoot_rad",
@@ -137,41 +135,49 @@ def interaction_claim(metrics: dict, joint: int = 3) -> dict:
     )
 
 
+#: (controller, the metric it should lower, the claim) of each u-AIC extension.
+EXTENSION_SPECS = (
+    (
+        "uaic-ff",
+        "tracking_rmse",
+        "the inverse-dynamics feed-forward lowers the tracking RMSE vs the plain u-AIC",
+    ),
+    ("uaic-smooth", "rms_jerk", "smoothing lowers rms_jerk vs the plain u-AIC"),
+    ("uaic-cc", "effort", "the control cost lowers the effort vs the plain u-AIC"),
+)
+
+
 def extension_claims(rows: dict) -> list[dict]:
     """The three extension claims from compare()'s rows; one entry per claim, measured or not."""
-    specs = (
-        (
-            "uaic-ff",
-            "tracking_rmse",
-            "the inverse-dynamics feed-forward lowers the tracking RMSE vs the plain u-AIC",
-        ),
-        ("uaic-smooth", "rms_jerk", "smoothing lowers rms_jerk vs the plain u-AIC"),
-        ("uaic-cc", "effort", "the control cost lowers the effort vs the plain u-AIC"),
-    )
     found = []
-    for name, key, text in specs:
-        entry = dict(claim=text, controller=name, metric=key, criterion="< 1")
+    for name, key, text in EXTENSION_SPECS:
+        entry: dict[str, Any] = dict(claim=text, controller=name, metric=key, criterion="< 1")
         if name in rows and "uaic" in rows:
-            base, value = float(rows["uaic"][key]), float(rows[name][key])
-            ratio = value / base if base > 0 else math.inf
-            side = {
-                k: float(rows[name][k]) / float(rows["uaic"][k])
-                for k in COMPARE_COLUMNS
-                if k != key and float(rows["uaic"][k]) > 0
-            }
-            entry.update(
-                measured=True, uaic=base, value=value, ratio=ratio, holds=bool(ratio < 1.0), other_ratios=side
-            )
+            entry.update(_measured_extension(rows, name, key))
         else:
             entry.update(measured=False, holds=None)
         found.append(entry)
     return found
 
 
+def _measured_extension(rows: dict, name: str, key: str) -> dict:
+    """``name``'s ``key`` against the plain u-AIC's, and the ratios of its other columns."""
+    base, value = float(rows["uaic"][key]), float(rows[name][key])
+    ratio = value / base if base > 0 else math.inf
+    side = {
+        k: float(rows[name][k]) / float(rows["uaic"][k])
+        for k in COMPARE_COLUMNS
+        if k != key and float(rows["uaic"][k]) > 0
+    }
+    return dict(
+        measured=True, uaic=base, value=value, ratio=ratio, holds=bool(ratio < 1.0), other_ratios=side
+    )
+
+
 # --------------------------------------------------------------------------- helpers
 
 
-def _jsonable(x):
+def _jsonable(x: Any) -> Any:
     if isinstance(x, dict):
         return {str(k): _jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
@@ -188,22 +194,60 @@ def _jsonable(x):
     return x
 
 
-def _verdict(holds) -> str:
+def _verdict(holds: bool | None) -> str:
     return "not measured" if holds is None else ("holds" if holds else "FAILS")
 
 
-def _g(x, digits: int = 4) -> str:
-    x = float(x)
-    return "nan" if not math.isfinite(x) else f"{x:.{digits}g}"
+def _claim_line(claim: dict) -> str:
+    """One paper claim as a markdown bullet: verdict, claim, measured ratio, criterion."""
+    return (
+        f"- **{_verdict(claim['holds'])}**: {claim['claim']}: {claim['measure']} = "
+        f"**{claim['ratio']:.3g}** (criterion {claim['criterion']})."
+    )
 
 
-def _run_each(makers: dict, experiment, metrics):
+def _extension_claim_line(claim: dict) -> str:
+    """One extension claim as a markdown bullet; unmeasured ones (quick mode) say so."""
+    if not claim["measured"]:
+        return f"- **not measured** (quick mode): {claim['claim']}."
+    side = ", ".join(f"{k} x{v:.3g}" for k, v in claim["other_ratios"].items())
+    return (
+        f"- **{_verdict(claim['holds'])}**: {claim['claim']}: "
+        f"{claim['metric']} {claim['controller']} / uaic = **{claim['ratio']:.3g}** "
+        f"(criterion {claim['criterion']}); the other columns change by {side}."
+    )
+
+
+#: Times at the torque limit and contact times are shown to 3 significant digits, the rest to 4.
+_three_digits = partial(format_number, digits=3)
+
+
+def _yes_no(flag: bool) -> str:
+    return "yes" if flag else "no"
+
+
+def _slash_pair(pair: tuple) -> str:
+    return " / ".join(format_number(v) for v in pair)
+
+
+def _table_lines(table: Table) -> list[str]:
+    """A table's markdown, one report line per table row."""
+    return table.markdown().splitlines()
+
+
+def _torque_limits_text() -> str:
+    """Franka's torque limits as the report writes them: each distinct value of TORQUE_LIMITS once,
+    in joint order, joined by a slash."""
+    return "/".join(f"{limit:g}" for limit in dict.fromkeys(TORQUE_LIMITS.tolist()))
+
+
+def _run_each(makers: dict, experiment: Experiment, metrics: Callable[[dict], dict]) -> tuple[dict, dict]:
     """Run every controller through one experiment: (trajectories, metrics) by title."""
     runs = {title: run(make(), experiment, seed=0) for title, make in makers.items()}
     return runs, {title: metrics(traj) for title, traj in runs.items()}
 
 
-def _controllers():
+def _controllers() -> dict:
     """The report's two controllers by their table titles, with the paper's Panda tunings."""
     return {
         CONTROLLERS[name].title: (lambda name=name: make_controller(name, "panda"))
@@ -211,31 +255,58 @@ def _controllers():
     }
 
 
+@dataclass(frozen=True)
+class _ReportRun:
+    """What every section needs: the output folder, quick or full, the controllers, the clock."""
+
+    out: Path
+    quick: bool
+    makers: dict
+    start: float = field(default_factory=time.perf_counter)
+
+    @property
+    def settings(self) -> dict:
+        return QUICK if self.quick else FULL
+
+    @property
+    def run_settings(self) -> dict:
+        """The settings every experiment's JSON record ends with."""
+        return dict(noise_q=NOISE_Q, noise_dq=NOISE_DQ, seed=0, quick=self.quick)
+
+    def progress(self, step: str) -> None:
+        print(f"  [panda {time.perf_counter() - self.start:5.1f} s] {step}", flush=True)
+
+
 # --------------------------------------------------------------------------- the sections
 
 
 def panda_sections(out: Path, quick: bool = False) -> list[str]:
     """Run the Panda experiments, write their files into ``out`` and return markdown lines."""
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    cfg = QUICK if quick else FULL
-    start = time.perf_counter()
+    report = _ReportRun(out, quick, _controllers())
+    lines = _intro_lines(quick)
+    lines += _tracking_section(report)
+    lines += _interaction_section(report)
+    lines += _collision_section(report)
+    lines += _compare_section(report)
+    lines += _closing_lines(report)
+    report.progress("done")
+    return lines
 
-    def progress(step: str) -> None:
-        print(f"  [panda {time.perf_counter() - start:5.1f} s] {step}", flush=True)
 
-    panda = load_panda("builtin")
-    makers = _controllers()
+def _intro_lines(quick: bool) -> list[str]:
+    """The section heading, how the runs are set up and, in quick mode, what is cut short."""
     lines = [
         "## Panda (7-DOF) in MuJoCo",
         "",
         "The paper's real-robot experiments, reproduced in simulation: the built-in Panda MJCF (Franka's DH "
-        "kinematics, Gaz et al.'s identified inertias), torque control at 1 kHz, gravity compensated by MuJoCo "
-        "(`gravcomp`, as the robot's torque interface does), torques clipped at 87/12 N m, sensor noise "
+        "kinematics, Gaz et al.'s identified inertias), torque control at 1 kHz, gravity compensated by "
+        "MuJoCo (`gravcomp`, as the robot's torque interface does), torques clipped at "
+        f"{_torque_limits_text()} N m, sensor noise "
         f'{NOISE_Q:g} rad / {NOISE_DQ:g} rad/s. Controllers: `AIC(preset="paper-panda")` and '
-        '`UAIC(preset="paper-panda")` (the paper\'s Panda tunings), seed 0. Each claim is reported as measured; '
-        "nothing was tuned to make it hold.",
+        '`UAIC(preset="paper-panda")` (the paper\'s Panda tunings), seed 0. Each claim is reported as '
+        "measured; nothing was tuned to make it hold.",
         "",
     ]
     if quick:
@@ -246,34 +317,21 @@ def panda_sections(out: Path, quick: bool = False) -> list[str]:
             "is 1 s long. Run `fgai reproduce` without `--quick` for the full experiments.",
             "",
         ]
+    return lines
 
-    # ---- 1. tracking
-    exp = tracking_experiment((1,), **cfg["tracking"])
-    progress(f"tracking, joint 1 follows 0.3 cos t ({exp.T:.1f} s): AIC, u-AIC")
-    track, track_m = _run_each(makers, exp, lambda traj: tracking_metrics(traj))
-    draw_tracking_figure(track, out / "panda_tracking.png")
-    claim_t = tracking_claim(track_m)
-    write_json(
-        out / "panda_tracking.json",
-        _jsonable(
-            dict(
-                experiment=dict(
-                    joints=list(exp.info["joints"]),
-                    T=exp.T,
-                    amplitude=exp.info["amplitude"],
-                    frequency=exp.info["frequency"],
-                    base_pose=TRACKING_BASE_POSE,
-                    noise_q=NOISE_Q,
-                    noise_dq=NOISE_DQ,
-                    seed=0,
-                    quick=quick,
-                ),
-                metrics_per_joint=track_m,
-                claim=claim_t,
-            )
-        ),
-    )
-    lines += [
+
+# ---- 1. tracking
+
+
+def _tracking_section(report: _ReportRun) -> list[str]:
+    """Joint 1 follows 0.3 cos t: figure, JSON record, metrics table and the paper's claim."""
+    exp = tracking_experiment((1,), **report.settings["tracking"])
+    report.progress(f"tracking, joint 1 follows 0.3 cos t ({exp.T:.1f} s): AIC, u-AIC")
+    runs, metrics = _run_each(report.makers, exp, tracking_metrics)
+    draw_tracking_figure(runs, report.out / "panda_tracking.png")
+    claim = tracking_claim(metrics)
+    _write_tracking_json(report, exp, metrics, claim)
+    return [
         "### Reference tracking (joint 1)",
         "",
         "![Panda tracking: joint 1, AIC and u-AIC](panda_tracking.png)",
@@ -281,70 +339,87 @@ def panda_sections(out: Path, quick: bool = False) -> list[str]:
         f"The whole {exp.T:.1f} s run; the paper plots the response after the controllers have run for 4 s "
         "(dashed line). Metrics of joint 1:",
         "",
-        "| controller | RMSE q - q_ref, t >= 4 s [rad] | RMSE mu - q [rad] | peak torque [N m] | rms jerk [N m/s] |",
-        "| --- | --- | --- | --- | --- |",
-    ]
-    lines += [
-        f"| {title} | {_g(m['rmse_after_4s'][0])} | {_g(m['rmse_belief'][0])} | {_g(m['peak_torque'][0])} | "
-        f"{_g(m['rms_jerk'][0])} |"
-        for title, m in track_m.items()
-    ]
-    lines += [
+        *_table_lines(_tracking_table(metrics)),
         "",
-        f"- **{_verdict(claim_t['holds'])}**: {claim_t['claim']}: {claim_t['measure']} = "
-        f"**{claim_t['ratio']:.3g}** (criterion {claim_t['criterion']}).",
+        _claim_line(claim),
         "",
     ]
 
-    # ---- 2. interaction
-    exp_i = interaction_experiment(**cfg["interaction"])
-    progress(f"interaction, push / pull / hold ({exp_i.T:.1f} s): AIC, u-AIC")
-    inter, inter_m = _run_each(makers, exp_i, lambda traj: interaction_metrics(traj, exp_i))
-    draw_interaction_figure(inter, out / "panda_interaction.png")
-    claim_i = interaction_claim(inter_m)
-    info = exp_i.info
-    write_json(
-        out / "panda_interaction.json",
-        _jsonable(
-            dict(
-                experiment=dict(
-                    T=exp_i.T,
-                    q_set=exp_i.q0,
-                    link=info["link"],
-                    force_N=info["force"],
-                    push=info["push"],
-                    pull=info["pull"],
-                    hold=info["hold"],
-                    hold_offset=info["hold_offset"],
-                    windows=interaction_windows(inter["AIC"]),
-                    noise_q=NOISE_Q,
-                    noise_dq=NOISE_DQ,
-                    seed=0,
-                    quick=quick,
-                ),
-                metrics_per_joint=inter_m,
-                claim=claim_i,
-            )
-        ),
+
+def _write_tracking_json(report: _ReportRun, exp: Experiment, metrics: dict, claim: dict) -> None:
+    experiment = dict(
+        joints=list(exp.info["joints"]),
+        T=exp.T,
+        amplitude=exp.info["amplitude"],
+        frequency=exp.info["frequency"],
+        base_pose=TRACKING_BASE_POSE,
+        **report.run_settings,
     )
-    vid = cfg["video"]
-    progress(
-        f"video of the AIC's interaction run ({vid['seconds']:g} s at {vid['fps']} fps, "
-        f"{vid['width']}x{vid['height']})"
+    record = dict(experiment=experiment, metrics_per_joint=metrics, claim=claim)
+    write_json(report.out / "panda_tracking.json", _jsonable(record))
+
+
+def _tracking_table(metrics: dict, joint: int = 1) -> Table:
+    """``joint``'s tracking metrics (1-based), one row per controller."""
+    columns = [
+        Column("controller"),
+        Column("rmse_after_4s", "RMSE q - q_ref, t >= 4 s", "rad"),
+        Column("rmse_belief", "RMSE mu - q", "rad"),
+        Column("peak_torque", "peak torque", "N m"),
+        Column("rms_jerk", "rms jerk", "N m/s"),
+    ]
+    rows = [
+        {"controller": title, **{c.key: m[c.key][joint - 1] for c in columns[1:]}}
+        for title, m in metrics.items()
+    ]
+    return Table(columns, rows, title=f"Reference tracking (joint {joint})")
+
+
+# ---- 2. interaction
+
+
+def _interaction_section(report: _ReportRun) -> list[str]:
+    """Push, pull, hold, let go: figure, JSON record, the AIC's video, metrics table and claim."""
+    exp = interaction_experiment(**report.settings["interaction"])
+    report.progress(f"interaction, push / pull / hold ({exp.T:.1f} s): AIC, u-AIC")
+    runs, metrics = _run_each(report.makers, exp, lambda traj: interaction_metrics(traj, exp))
+    draw_interaction_figure(runs, report.out / "panda_interaction.png")
+    claim = interaction_claim(metrics)
+    _write_interaction_json(report, exp, runs["AIC"], metrics, claim)
+    video_lines = _interaction_video(report, runs["AIC"], exp.T)
+    return [
+        *_interaction_intro(exp.info),
+        *_table_lines(_interaction_table(metrics)),
+        "",
+        _claim_line(claim),
+        "",
+        *video_lines,
+    ]
+
+
+def _write_interaction_json(
+    report: _ReportRun, exp: Experiment, aic_run: dict, metrics: dict, claim: dict
+) -> None:
+    info = exp.info
+    experiment = dict(
+        T=exp.T,
+        q_set=exp.q0,
+        link=info["link"],
+        force_N=info["force"],
+        push=info["push"],
+        pull=info["pull"],
+        hold=info["hold"],
+        hold_offset=info["hold_offset"],
+        windows=interaction_windows(aic_run),
+        **report.run_settings,
     )
-    gif = render_video(
-        inter["AIC"],
-        panda,
-        out / "panda_interaction_aic.gif",
-        fps=vid["fps"],
-        seconds=vid["seconds"],
-        width=vid["width"],
-        height=vid["height"],
-        t_range=vid["t_range"],
-    )
-    span = (0.0, exp_i.T) if vid["t_range"] is None else vid["t_range"]
-    speed = (span[1] - span[0]) / vid["seconds"]
-    lines += [
+    record = dict(experiment=experiment, metrics_per_joint=metrics, claim=claim)
+    write_json(report.out / "panda_interaction.json", _jsonable(record))
+
+
+def _interaction_intro(info: dict) -> list[str]:
+    """The heading, the figure and what the scripted person does, from the experiment's info."""
+    return [
         "### Interaction (joint 3)",
         "",
         "![Panda interaction: joint 3, AIC and u-AIC](panda_interaction.png)",
@@ -356,93 +431,138 @@ def panda_sections(out: Path, quick: bool = False) -> list[str]:
         "Metrics of joint 3 (overshoot: after the release, past the set point on the side opposite to the "
         "hold):",
         "",
-        "| controller | overshoot [rad] | largest overshoot of any joint [rad] | peak torque during the hold "
-        "[N m] | deviation push / pull [rad] | final error [rad] | time at a torque limit, any joint [s] |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
     ]
-    lines += [
-        f"| {title} | {_g(m['overshoot_rad'][2])} | {_g(np.max(m['overshoot_rad']))} | "
-        f"{_g(m['peak_torque_hold'][2])} | {_g(m['deviation_push_rad'][2])} / {_g(m['deviation_pull_rad'][2])} | "
-        f"{_g(m['final_error_rad'][2])} | {_g(np.max(m['time_at_limit_s']), 3)} |"
-        for title, m in inter_m.items()
+
+
+def _interaction_table(metrics: dict, joint: int = 3) -> Table:
+    """``joint``'s interaction metrics (1-based) and the worst over all joints, one row per controller."""
+    columns = [
+        Column("overshoot", "overshoot", "rad"),
+        Column("largest_overshoot", "largest overshoot of any joint", "rad"),
+        Column("peak_torque_hold", "peak torque during the hold", "N m"),
+        Column("deviation", "deviation push / pull", "rad", format=_slash_pair),
+        Column("final_error", "final error", "rad"),
+        Column("time_at_limit", "time at a torque limit, any joint", "s", format=_three_digits),
     ]
-    lines += [
-        "",
-        f"- **{_verdict(claim_i['holds'])}**: {claim_i['claim']}: {claim_i['measure']} = "
-        f"**{claim_i['ratio']:.3g}** (criterion {claim_i['criterion']}).",
-        "",
-        f"The AIC's run as a video ({vid['seconds']:g} s, {speed:.3g}x real time, t = {span[0]:g}-{span[1]:g} s; "
+    j = joint - 1
+    rows = [
+        {
+            "controller": title,
+            "overshoot": m["overshoot_rad"][j],
+            "largest_overshoot": np.max(m["overshoot_rad"]),
+            "peak_torque_hold": m["peak_torque_hold"][j],
+            "deviation": (m["deviation_push_rad"][j], m["deviation_pull_rad"][j]),
+            "final_error": m["final_error_rad"][j],
+            "time_at_limit": np.max(m["time_at_limit_s"]),
+        }
+        for title, m in metrics.items()
+    ]
+    return Table([Column("controller"), *columns], rows, title=f"Interaction (joint {joint})")
+
+
+def _interaction_video(report: _ReportRun, aic_run: dict, T: float) -> list[str]:
+    """Render the AIC's interaction run to a GIF; return the lines that show it."""
+    vid = report.settings["video"]
+    report.progress(
+        f"video of the AIC's interaction run ({vid['seconds']:g} s at {vid['fps']} fps, "
+        f"{vid['width']}x{vid['height']})"
+    )
+    gif = render_video(
+        aic_run,
+        load_panda("builtin"),
+        report.out / "panda_interaction_aic.gif",
+        fps=vid["fps"],
+        seconds=vid["seconds"],
+        width=vid["width"],
+        height=vid["height"],
+        t_range=vid["t_range"],
+    )
+    span = (0.0, T) if vid["t_range"] is None else vid["t_range"]
+    speed = (span[1] - span[0]) / vid["seconds"]
+    return [
+        f"The AIC's run as a video ({vid['seconds']:g} s, {speed:.3g}x real time, "
+        f"t = {span[0]:g}-{span[1]:g} s; "
         "red arrow: the applied force, green ball: the arm is held, translucent blue: the set point):",
         "",
         f"![AIC interaction video]({gif.name})",
         "",
     ]
 
-    # ---- 3. collision
-    exp_c = collision_experiment(**cfg["collision"])
-    progress(f"collision, step reach with a post in the way ({exp_c.T:.1f} s): AIC, u-AIC")
-    coll, coll_m = _run_each(makers, exp_c, lambda traj: collision_metrics(traj, exp_c))
-    draw_collision_figure(coll, out / "panda_collision.png")
-    ci = exp_c.info
-    write_json(
-        out / "panda_collision.json",
-        _jsonable(
-            dict(
-                experiment=dict(
-                    T=exp_c.T,
-                    q_start=exp_c.q0,
-                    goal=ci["goal"],
-                    obstacle_window=ci["obstacle_window"],
-                    obstacle_pos=ci["obstacle_pos"],
-                    obstacle_size=ci["obstacle_size"],
-                    noise_q=NOISE_Q,
-                    noise_dq=NOISE_DQ,
-                    seed=0,
-                    quick=quick,
-                ),
-                metrics=coll_m,
-            )
-        ),
-    )
-    w0, w1 = ci["obstacle_window"]
-    lines += [
+
+# ---- 3. collision
+
+
+def _collision_section(report: _ReportRun) -> list[str]:
+    """A step reach with a post in the way: figure, JSON record and Table I-style metrics."""
+    exp = collision_experiment(**report.settings["collision"])
+    report.progress(f"collision, step reach with a post in the way ({exp.T:.1f} s): AIC, u-AIC")
+    runs, metrics = _run_each(report.makers, exp, lambda traj: collision_metrics(traj, exp))
+    draw_collision_figure(runs, report.out / "panda_collision.png")
+    _write_collision_json(report, exp, metrics)
+    w0, w1 = exp.info["obstacle_window"]
+    return [
         "### Collision (an obstacle in the path of a step reach)",
         "",
         "![Panda step reach with an obstacle: joint 1, AIC and u-AIC](panda_collision.png)",
         "",
         f"Not a figure of the paper: a Table I-style check on the Panda. A step reach (joint 1 by -0.8 rad, "
-        f"joints 2 and 4 by 0.1 and 0.2 rad) with a box post in the forearm's path from {w0:g} s to {w1:g} s; "
-        f"{exp_c.T:g} s. Settling on joint {coll_m['AIC']['joint']} (0.5 % band); t_s is the settling time "
-        "after the obstacle appears (T - t_c when it never settles).",
+        f"joints 2 and 4 by 0.1 and 0.2 rad) with a box post in the forearm's path from {w0:g} s to "
+        f"{w1:g} s; {exp.T:g} s. Settling on joint {metrics['AIC']['joint']} (0.5 % band); t_s is the "
+        "settling time after the obstacle appears (T - t_c when it never settles).",
         "",
-        "| controller | e_ss [rad] | settled | t_s [s] | overshoot [%] | RMSE mu - q [rad] | contact time [s] |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        *_table_lines(_collision_table(metrics)),
+        "",
     ]
-    lines += [
-        f"| {title} | {_g(m['e_ss'])} | {'yes' if m['settled'] else 'no'} | {_g(m['t_s'])} | "
-        f"{_g(m['overshoot_pct'])} | {_g(m['rmse_belief'])} | {_g(m['contact_time_s'], 3)} |"
-        for title, m in coll_m.items()
-    ]
-    lines += [""]
 
-    # ---- 4. compare
-    names = cfg["compare_controllers"]
-    progress(
+
+def _write_collision_json(report: _ReportRun, exp: Experiment, metrics: dict) -> None:
+    info = exp.info
+    experiment = dict(
+        T=exp.T,
+        q_start=exp.q0,
+        goal=info["goal"],
+        obstacle_window=info["obstacle_window"],
+        obstacle_pos=info["obstacle_pos"],
+        obstacle_size=info["obstacle_size"],
+        **report.run_settings,
+    )
+    write_json(report.out / "panda_collision.json", _jsonable(dict(experiment=experiment, metrics=metrics)))
+
+
+def _collision_table(metrics: dict) -> Table:
+    """Table I's metrics of the step reach, one row per controller."""
+    columns = [
+        Column("controller"),
+        Column("e_ss", unit="rad"),
+        Column("settled", format=_yes_no),
+        Column("t_s", unit="s"),
+        Column("overshoot_pct", "overshoot", "%"),
+        Column("rmse_belief", "RMSE mu - q", "rad"),
+        Column("contact_time_s", "contact time", "s", format=_three_digits),
+    ]
+    rows = [{"controller": title, **m} for title, m in metrics.items()]
+    return Table(columns, rows, title="Collision")
+
+
+# ---- 4. compare
+
+
+def _compare_section(report: _ReportRun) -> list[str]:
+    """Every controller (quick: three) on tracking and interaction, and the three extension claims."""
+    names = report.settings["compare_controllers"]
+    report.progress(
         "compare: "
         + ("every controller" if names is None else ", ".join(names))
         + " on tracking and interaction (defaults)"
     )
     result = compare(seed=0) if names is None else compare(seed=0, controllers=tuple(names))
     rows = result["rows"]
-    ext = extension_claims(rows)
-    write_json(
-        out / "panda_compare.json",
-        _jsonable(dict(result, controllers=list(rows), quick=quick, units=COMPARE_UNITS, claims=ext)),
-    )
-    csv = ["controller," + ",".join(COMPARE_COLUMNS)]
-    csv += [f"{name}," + ",".join(repr(float(row[c])) for c in COMPARE_COLUMNS) for name, row in rows.items()]
-    write_text(out / "panda_compare.csv", "\n".join(csv) + "\n")
-    lines += [
+    claims = extension_claims(rows)
+    record = dict(result, controllers=list(rows), quick=report.quick, units=COMPARE_UNITS, claims=claims)
+    write_json(report.out / "panda_compare.json", _jsonable(record))
+    table = compare_table(result)
+    write_text(report.out / "panda_compare.csv", table.csv())
+    return [
         "### Controller comparison",
         "",
         "`compare()` of `fgai panda compare`: each controller on the default tracking and interaction runs. "
@@ -451,30 +571,23 @@ def panda_sections(out: Path, quick: bool = False) -> list[str]:
         "overshoot of any joint after the release; peak_torque: the largest |u| during the hold."
         + ("" if names is None else f" **Quick mode: only {', '.join(names)}.**"),
         "",
-        "| controller | " + " | ".join(f"{c} [{COMPARE_UNITS[c]}]" for c in COMPARE_COLUMNS) + " |",
-        "|" + " --- |" * (len(COMPARE_COLUMNS) + 1),
-    ]
-    lines += [
-        f"| {name} | " + " | ".join(_g(row[c]) for c in COMPARE_COLUMNS) + " |" for name, row in rows.items()
-    ]
-    lines += ["", "The u-AIC's extensions, each against the plain u-AIC:", ""]
-    for c in ext:
-        if c["measured"]:
-            side = ", ".join(f"{k} x{v:.3g}" for k, v in c["other_ratios"].items())
-            lines.append(
-                f"- **{_verdict(c['holds'])}**: {c['claim']}: {c['metric']} {c['controller']} / uaic = "
-                f"**{c['ratio']:.3g}** (criterion {c['criterion']}); the other columns change by {side}."
-            )
-        else:
-            lines.append(f"- **not measured** (quick mode): {c['claim']}.")
-    lines += [
+        *_table_lines(table),
         "",
-        "Files: [panda_tracking.json](panda_tracking.json), [panda_interaction.json](panda_interaction.json), "
+        "The u-AIC's extensions, each against the plain u-AIC:",
+        "",
+        *(_extension_claim_line(c) for c in claims),
+    ]
+
+
+def _closing_lines(report: _ReportRun) -> list[str]:
+    """Links to the files the section wrote, and how long it took."""
+    return [
+        "",
+        "Files: [panda_tracking.json](panda_tracking.json), "
+        "[panda_interaction.json](panda_interaction.json), "
         "[panda_collision.json](panda_collision.json), [panda_compare.csv](panda_compare.csv), "
         "[panda_compare.json](panda_compare.json).",
         "",
-        f"Panda time: {time.perf_counter() - start:.1f} s.",
+        f"Panda time: {time.perf_counter() - report.start:.1f} s.",
         "",
     ]
-    progress("done")
-    return lines

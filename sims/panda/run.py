@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -44,7 +45,7 @@ class Experiment:
     setup: Callable | None = None
     info: dict = field(default_factory=dict)
 
-    def references(self, t: np.ndarray):
+    def references(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         if callable(self.reference):
             goal, goal_v = self.reference(t)
             goal = np.broadcast_to(np.asarray(goal, float), (len(t), N_JOINTS))
@@ -57,10 +58,10 @@ class Experiment:
 
 
 def run(
-    controller,
+    controller: Any,
     experiment: Experiment,
     T: float | None = None,
-    seed=0,
+    seed: int | None = 0,
     *,
     sim: PandaSim | None = None,
     monitor: bool = True,
@@ -84,48 +85,102 @@ def run(
     """
     exp = experiment
     T = exp.T if T is None else float(T)
+    sim = _prepare_sim(sim, exp, seed)
+    N = int(round(T / sim.dt))
+    _reset(sim, controller, exp)
+    t = np.arange(N) * sim.dt
+    goal, goal_v = exp.references(t)
+    # a controller without a velocity reference (the AIC) is given goal_velocity=None
+    passed_v = goal_v if getattr(controller, "uses_velocity_reference", True) else None
+    tape = _Tape.empty(N, sim.n)
+    _tick_loop(sim, controller, exp.disturbance, tape, _sensor_noise(sim, N), goal, passed_v, monitor)
+    _check_finite(tape.U, exp.name, sim.dt)
+    return {**_trajectory(sim, exp, seed, t, tape, goal, goal_v), **_expand_events(sim, N)}
+
+
+def _prepare_sim(sim: PandaSim | None, exp: Experiment, seed: int | None) -> PandaSim:
+    """A new simulator of the experiment's model, or ``sim`` with the experiment's noise and ``seed``."""
     if sim is None:
-        sim = PandaSim(exp.model, noise_q=exp.noise_q, noise_dq=exp.noise_dq, seed=seed)
-    else:
-        sim.noise_q[:] = exp.noise_q
-        sim.noise_dq[:] = exp.noise_dq
-        sim.rng = np.random.default_rng(seed)
-    n, dt = sim.n, sim.dt
-    N = int(round(T / dt))
+        return PandaSim(exp.model, noise_q=exp.noise_q, noise_dq=exp.noise_dq, seed=seed)
+    sim.noise_q[:] = exp.noise_q
+    sim.noise_dq[:] = exp.noise_dq
+    sim.rng = np.random.default_rng(seed)
+    return sim
+
+
+def _reset(sim: PandaSim, controller: Any, exp: Experiment) -> None:
+    """Simulator and controller to the experiment's start (q0, dq0), then its set-up."""
     q0 = np.asarray(exp.q0, float)
-    dq0 = np.zeros(n) if exp.dq0 is None else np.asarray(exp.dq0, float)
+    dq0 = np.zeros(sim.n) if exp.dq0 is None else np.asarray(exp.dq0, float)
     sim.reset(q0, dq0)
     if exp.setup is not None:
         exp.setup(sim)
     controller.reset(q0.copy(), dq0.copy())
 
-    t = np.arange(N) * dt
-    goal, goal_v = exp.references(t)
-    pass_velocity = bool(getattr(controller, "uses_velocity_reference", True))
-    noise = sim.rng.standard_normal((N, 2, n))
+
+def _sensor_noise(sim: PandaSim, N: int) -> np.ndarray:
+    """Every tick's sensor noise [N, 2, n] (position, velocity), drawn up front in one call."""
+    noise = sim.rng.standard_normal((N, 2, sim.n))
     noise[:, 0] *= sim.noise_q
     noise[:, 1] *= sim.noise_dq
+    return noise
 
-    # The loop is the hot path (the benchmark's subject): preallocated rows, views of MuJoCo's
-    # qpos/qvel/ctrl, and no per-tick clipping in Python. MuJoCo clamps ctrl to ctrlrange (set
-    # to the torque limits at load), which is exactly PandaSim.step's clip; the applied torque
-    # and the time at the limit are computed from the commands after the loop.
-    S = np.empty((2, N, n))  # true (q, dq) at t_k
-    Y = np.empty((2, N, n))  # readings
-    U, MU, MUP = np.empty((N, n)), np.empty((N, n)), np.empty((N, n))
-    FE, SPE = np.full(N, np.nan), np.full(N, np.nan)
+
+@dataclass
+class _Tape:
+    """The per-tick recording, preallocated: true state S and readings Y as (q, dq) [2, N, n],
+    commands U, beliefs MU and MUP [N, n], free energy FE and SPE [N] (NaN when not read)."""
+
+    S: np.ndarray
+    Y: np.ndarray
+    U: np.ndarray
+    MU: np.ndarray
+    MUP: np.ndarray
+    FE: np.ndarray
+    SPE: np.ndarray
+
+    @classmethod
+    def empty(cls, N: int, n: int) -> _Tape:
+        return cls(
+            S=np.empty((2, N, n)),
+            Y=np.empty((2, N, n)),
+            U=np.empty((N, n)),
+            MU=np.empty((N, n)),
+            MUP=np.empty((N, n)),
+            FE=np.full(N, np.nan),
+            SPE=np.full(N, np.nan),
+        )
+
+
+def _tick_loop(
+    sim: PandaSim,
+    controller: Any,
+    disturb: Callable | None,
+    tape: _Tape,
+    noise: np.ndarray,
+    goal: np.ndarray,
+    goal_v: np.ndarray | None,
+    monitor: bool,
+) -> None:
+    """Run the ticks, writing each into ``tape``; ``goal_v`` None passes no velocity reference.
+
+    The loop is the hot path (the benchmark's subject): preallocated rows, views of MuJoCo's
+    qpos/qvel/ctrl, and no per-tick clipping in Python. MuJoCo clamps ctrl to ctrlrange (set
+    to the torque limits at load), which is exactly PandaSim.step's clip; the applied torque
+    and the time at the limit are computed from the commands after the loop."""
+    N, dt = len(goal), sim.dt
+    U, MU, MUP, FE, SPE = tape.U, tape.MU, tape.MUP, tape.FE, tape.SPE
     m, d = sim.model, sim.data
     views = isinstance(sim._qsl, slice) and isinstance(sim._dsl, slice) and isinstance(sim._asl, slice)
     qv, dv = d.qpos[sim._qsl], d.qvel[sim._dsl]  # views of MuJoCo's memory (contiguous addresses)
     ctrl_view = d.ctrl[sim._asl]
     nsub, mj_step, add = sim._nsub, mujoco.mj_step, np.add
-    disturb = exp.disturbance
     ctrl_step = controller.step
     # per-tick row views, built once (indexing a list is cheaper than indexing an array)
-    q_rows, dq_rows, yq_rows, ydq_rows = list(S[0]), list(S[1]), list(Y[0]), list(Y[1])
+    q_rows, dq_rows, yq_rows, ydq_rows = list(tape.S[0]), list(tape.S[1]), list(tape.Y[0]), list(tape.Y[1])
     nq_rows, ndq_rows = list(noise[:, 0]), list(noise[:, 1])
     goal_rows = list(goal)
-    gv_rows = [None] * N if (goal_v is None or not pass_velocity) else list(goal_v)
+    gv_rows = [None] * N if goal_v is None else list(goal_v)
     for k in range(N):
         if views:
             q_k, dq_k = q_rows[k], dq_rows[k]
@@ -153,42 +208,55 @@ def run(
             FE[k] = controller.free_energy
             SPE[k] = controller.spe
     sim.tick = N
+
+
+def _check_finite(U: np.ndarray, name: str, dt: float) -> None:
+    """Stop with the first tick whose commanded torque is not finite."""
     if not np.all(np.isfinite(U)):
         bad = int(np.argmax(~np.isfinite(U).all(axis=1)))
         raise FloatingPointError(
-            f"{exp.name}: the controller returned a non-finite torque at tick {bad} "
+            f"{name}: the controller returned a non-finite torque at tick {bad} "
             f"(t = {bad * dt:.3f} s): {U[bad]}"
         )
 
-    lim = sim.torque_limits
-    TAU = np.clip(U, -lim, lim)
+
+def _trajectory(
+    sim: PandaSim,
+    exp: Experiment,
+    seed: int | None,
+    t: np.ndarray,
+    tape: _Tape,
+    goal: np.ndarray,
+    goal_v: np.ndarray | None,
+) -> dict:
+    """The recorded run as run()'s dict; the applied torque and the time at the limit come from
+    the commands here, once, instead of per tick."""
+    lim, dt = sim.torque_limits, sim.dt
+    U = tape.U
     clipped = np.abs(U) > lim
     sim.time_at_limit += clipped.sum(axis=0) * dt
-    Q, DQ, YQ, YDQ = S[0], S[1], Y[0], Y[1]
-    traj = {
+    return {
         "name": exp.name,
         "seed": seed,
         "dt": dt,
         "t": t,
-        "q": Q,
-        "dq": DQ,
-        "y_q": YQ,
-        "y_dq": YDQ,
+        "q": tape.S[0],
+        "dq": tape.S[1],
+        "y_q": tape.Y[0],
+        "y_dq": tape.Y[1],
         "u": U,
-        "tau": TAU,
+        "tau": np.clip(U, -lim, lim),
         "clipped": clipped,
-        "mu": MU,
-        "mu_p": MUP,
+        "mu": tape.MU,
+        "mu_p": tape.MUP,
         "reference": np.array(goal),
-        "reference_velocity": np.zeros((N, n)) if goal_v is None else np.array(goal_v),
-        "free_energy": FE,
-        "spe": SPE,
+        "reference_velocity": np.zeros(U.shape) if goal_v is None else np.array(goal_v),
+        "free_energy": tape.FE,
+        "spe": tape.SPE,
         "time_at_limit_s": sim.time_at_limit.copy(),
         "joint_names": list(sim.panda.joint_names),
         "torque_limits": lim.copy(),
     }
-    traj.update(_expand_events(sim, N))
-    return traj
 
 
 def _expand_events(sim: PandaSim, N: int) -> dict:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 
 import mujoco
 import numpy as np
@@ -34,11 +35,11 @@ class PandaSim:
         self,
         model: PandaModel | str | os.PathLike = "builtin",
         *,
-        noise_q=0.0,
-        noise_dq=0.0,
-        seed=None,
+        noise_q: float | np.ndarray = 0.0,
+        noise_dq: float | np.ndarray = 0.0,
+        seed: int | None = None,
         control_dt: float = CONTROL_DT,
-    ):
+    ) -> None:
         self.panda = model if isinstance(model, PandaModel) else load_panda(model)
         if abs(control_dt - CONTROL_DT) > 1e-12:
             raise ValueError("the Panda experiments run the controller at 1 kHz: control_dt must be 1e-3")
@@ -60,7 +61,9 @@ class PandaSim:
         self.reset(TRACKING_BASE_POSE if self.n == N_JOINTS else np.zeros(self.n))
 
     # ---- state
-    def reset(self, q0, dq0=None) -> None:
+    def reset(
+        self, q0: Sequence[float] | np.ndarray, dq0: Sequence[float] | np.ndarray | None = None
+    ) -> None:
         """Back to t = 0 at (q0, dq0): no forces, no hold, obstacle off, counters cleared."""
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[self._qadr] = np.asarray(q0, float)
@@ -95,7 +98,7 @@ class PandaSim:
         y_dq = self.data.qvel[self._dsl] + self.noise_dq * self.rng.standard_normal(self.n)
         return y_q, y_dq
 
-    def step(self, tau) -> np.ndarray:
+    def step(self, tau: Sequence[float] | np.ndarray) -> np.ndarray:
         """Apply ``tau`` (clipped to the torque limits) for one 1 ms control period.
 
         Returns the applied torque; ``time_at_limit`` [7] accumulates, per joint, the time the
@@ -112,7 +115,13 @@ class PandaSim:
         return applied
 
     # ---- disturbances
-    def apply_force(self, link, force=(0.0, 0.0, 0.0), torque=(0.0, 0.0, 0.0), point=None) -> None:
+    def apply_force(
+        self,
+        link: int | str,
+        force: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0),
+        torque: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0),
+        point: Sequence[float] | np.ndarray | None = None,
+    ) -> None:
         """Push on ``link`` (1..7 or a body name) with a world-frame force [N] (and torque [N m]).
 
         The force acts at the link's centre of mass, or at the world point ``point`` (its moment
@@ -139,7 +148,12 @@ class PandaSim:
         self.force_body = -1
         self.force = np.zeros(6)
 
-    def hold(self, q_target, joints=None, timeconst: float | None = None) -> None:
+    def hold(
+        self,
+        q_target: Sequence[float] | np.ndarray,
+        joints: int | Sequence[int] | None = None,
+        timeconst: float | None = None,
+    ) -> None:
         """Pin ``joints`` (indices 0..6, default all) at ``q_target`` [7] with stiff joint constraints.
 
         A stand-in for a person holding the arm at a displaced pose: the constraint force acts
@@ -159,7 +173,7 @@ class PandaSim:
             self.hold_target[i] = q_target[i]
         self.events.append((self.tick, "hold", (self.held.copy(), self.hold_target.copy())))
 
-    def release(self, joints=None) -> None:
+    def release(self, joints: int | Sequence[int] | None = None) -> None:
         idx = np.arange(self.n) if joints is None else np.atleast_1d(np.asarray(joints, int))
         for i in idx:
             self.data.eq_active[self.panda.hold_eq_ids[i]] = 0
@@ -167,7 +181,12 @@ class PandaSim:
             self.hold_target[i] = np.nan
         self.events.append((self.tick, "hold", (self.held.copy(), self.hold_target.copy())))
 
-    def set_obstacle(self, pos=None, size=None, enabled: bool = True) -> None:
+    def set_obstacle(
+        self,
+        pos: Sequence[float] | np.ndarray | None = None,
+        size: Sequence[float] | np.ndarray | None = None,
+        enabled: bool = True,
+    ) -> None:
         """Place the box obstacle (centre ``pos`` [3] in the world, half-sizes ``size`` [3]) and
         enable or disable it. A disabled obstacle is invisible and collides with nothing."""
         m, d, g = self.model, self.data, self.panda.obstacle_geom
@@ -219,7 +238,7 @@ def _copy_model(m: mujoco.MjModel) -> mujoco.MjModel:
     return copy.copy(m)  # mj_copyModel: a deep copy
 
 
-def _as_slice(idx: np.ndarray):
+def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
     idx = np.asarray(idx)
     if idx.size and np.all(np.diff(idx) == 1):
         return slice(int(idx[0]), int(idx[-1]) + 1)

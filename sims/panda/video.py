@@ -26,6 +26,7 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -85,7 +86,7 @@ def _scene_arrays(traj: dict, panda, fps: float, seconds: float | None, t_range)
     ticks = np.clip(np.round((times - t[0]) / dt).astype(int), 0, len(t) - 1)
     N = len(t)
 
-    def rows(key, default):
+    def rows(key: str, default: Any) -> np.ndarray:
         a = traj.get(key)
         if a is None:
             a = np.broadcast_to(np.asarray(default), (N,) + np.shape(default))
@@ -120,139 +121,165 @@ def render_frames(
     fast: bool = True,
 ) -> list[np.ndarray]:
     """RGB frames [height, width, 3] for the rows of :func:`_scene_arrays` (no file I/O)."""
-    m = copy.copy(model)
+    m = copy.copy(model)  # the frames change geom sizes and colours: never on the caller's model
     m.vis.global_.offwidth = max(int(m.vis.global_.offwidth), width)
     m.vis.global_.offheight = max(int(m.vis.global_.offheight), height)
-    d = mujoco.MjData(m)
-    ghost = mujoco.MjData(m)
-    g, mocap, obody, elbow = (int(i) for i in arrays["ids"])
-    qadr = arrays["qpos_adr"]
-    if isinstance(camera, str) and mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
-        raise ValueError(f"the model has no camera named {camera!r}; use camera=None for the default view")
-    cam = camera
-    if camera is None or (isinstance(camera, str) and camera == "default"):
-        cam = mujoco.MjvCamera()
-        mujoco.mjv_defaultFreeCamera(m, cam)
-        cam.lookat[:] = DEFAULT_VIEW["lookat"]
-        cam.distance, cam.azimuth, cam.elevation = (
-            DEFAULT_VIEW[k] for k in ("distance", "azimuth", "elevation")
-        )
-    opt = mujoco.MjvOption()
-    pert = mujoco.MjvPerturb()
+    scene = _Scene(m, arrays)
+    cam = _camera(m, camera)
     renderer = mujoco.Renderer(m, height=height, width=width)
     frames = []
     try:
         for i in range(len(arrays["times"])):
-            d.qpos[qadr] = arrays["q"][i]
-            d.mocap_pos[mocap] = arrays["obstacle_pos"][i]
-            m.geom_size[g] = arrays["obstacle_size"][i]
-            m.geom_rgba[g, 3] = 1.0 if arrays["obstacle_enabled"][i] else 0.0
-            mujoco.mj_forward(m, d)
-            renderer.update_scene(d, camera=cam, scene_option=opt)
+            scene.pose(i)
+            renderer.update_scene(scene.data, camera=cam, scene_option=scene.option)
             scn = renderer.scene
             if fast:  # shadows and reflections cost ~5x per frame with software GL (llvmpipe)
                 scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
                 scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-            ref = arrays["reference"][i]
-            if show_reference and np.all(np.isfinite(ref)):
-                ghost.qpos[:] = d.qpos
-                ghost.qpos[qadr] = ref
-                mujoco.mj_kinematics(m, ghost)
-                start = scn.ngeom
-                mujoco.mjv_addGeoms(m, ghost, opt, pert, mujoco.mjtCatBit.mjCAT_DYNAMIC, scn)
-                for k in range(start, scn.ngeom):
-                    scn.geoms[k].rgba[:3] = (0.35, 0.6, 1.0)
-                    scn.geoms[k].rgba[3] = GHOST_ALPHA
-            f = arrays["force"][i, :3]
-            body = int(arrays["force_body"][i])
-            if body >= 0 and np.linalg.norm(f) > 1e-9 and scn.ngeom < scn.maxgeom:
-                direction = f / np.linalg.norm(f)
-                tip = d.xipos[body] - 0.07 * direction  # stop at the link's surface, not inside it
-                tail = tip - f * METRES_PER_NEWTON
-                geom = scn.geoms[scn.ngeom]
-                mujoco.mjv_initGeom(
-                    geom, mujoco.mjtGeom.mjGEOM_ARROW, np.zeros(3), np.zeros(3), np.eye(3).ravel(), ARROW_RGBA
-                )
-                mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_ARROW, 0.02, tail, tip)
-                scn.ngeom += 1
-            if arrays["hold_active"][i].any() and scn.ngeom < scn.maxgeom:
-                geom = scn.geoms[scn.ngeom]
-                mujoco.mjv_initGeom(
-                    geom,
-                    mujoco.mjtGeom.mjGEOM_SPHERE,
-                    np.full(3, 0.08),
-                    d.xpos[elbow].copy(),
-                    np.eye(3).ravel(),
-                    HOLD_RGBA,
-                )
-                scn.ngeom += 1
+            scene.decorate(scn, i, show_reference)
             frames.append(renderer.render().copy())
     finally:
         renderer.close()
     return frames
 
 
+def _camera(m: mujoco.MjModel, camera: str | int | None) -> str | int | mujoco.MjvCamera:
+    """A camera of the model as given, or :data:`DEFAULT_VIEW` for None (or "default")."""
+    if isinstance(camera, str) and mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
+        raise ValueError(f"the model has no camera named {camera!r}; use camera=None for the default view")
+    if camera is not None and not (isinstance(camera, str) and camera == "default"):
+        return camera
+    cam = mujoco.MjvCamera()
+    mujoco.mjv_defaultFreeCamera(m, cam)
+    cam.lookat[:] = DEFAULT_VIEW["lookat"]
+    cam.distance, cam.azimuth, cam.elevation = (DEFAULT_VIEW[k] for k in ("distance", "azimuth", "elevation"))
+    return cam
+
+
+class _Scene:
+    """One frame's world: the arm at row i's pose with the obstacle as recorded (:meth:`pose`),
+    then the ghost of the reference, the force arrow and the hold ball added to the rendered
+    scene (:meth:`decorate`)."""
+
+    def __init__(self, m: mujoco.MjModel, arrays: dict):
+        self.m, self.arrays = m, arrays
+        self.data = mujoco.MjData(m)
+        self.ghost = mujoco.MjData(m)
+        self.obstacle_geom, self.mocap, _, self.elbow = (int(i) for i in arrays["ids"])
+        self.qadr = arrays["qpos_adr"]
+        self.option = mujoco.MjvOption()
+        self.perturb = mujoco.MjvPerturb()
+
+    def pose(self, i: int) -> None:
+        a, m, d, g = self.arrays, self.m, self.data, self.obstacle_geom
+        d.qpos[self.qadr] = a["q"][i]
+        d.mocap_pos[self.mocap] = a["obstacle_pos"][i]
+        m.geom_size[g] = a["obstacle_size"][i]
+        m.geom_rgba[g, 3] = 1.0 if a["obstacle_enabled"][i] else 0.0
+        mujoco.mj_forward(m, d)
+
+    def decorate(self, scn: mujoco.MjvScene, i: int, show_reference: bool) -> None:
+        a = self.arrays
+        ref = a["reference"][i]
+        if show_reference and np.all(np.isfinite(ref)):
+            self._add_ghost(scn, ref)
+        f = a["force"][i, :3]
+        body = int(a["force_body"][i])
+        if body >= 0 and np.linalg.norm(f) > 1e-9 and scn.ngeom < scn.maxgeom:
+            self._add_force_arrow(scn, f, body)
+        if a["hold_active"][i].any() and scn.ngeom < scn.maxgeom:
+            self._add_hold_ball(scn)
+
+    def _add_ghost(self, scn: mujoco.MjvScene, ref: np.ndarray) -> None:
+        """The arm at the reference pose, translucent blue."""
+        m, ghost = self.m, self.ghost
+        ghost.qpos[:] = self.data.qpos
+        ghost.qpos[self.qadr] = ref
+        mujoco.mj_kinematics(m, ghost)
+        start = scn.ngeom
+        mujoco.mjv_addGeoms(m, ghost, self.option, self.perturb, mujoco.mjtCatBit.mjCAT_DYNAMIC, scn)
+        for k in range(start, scn.ngeom):
+            scn.geoms[k].rgba[:3] = (0.35, 0.6, 1.0)
+            scn.geoms[k].rgba[3] = GHOST_ALPHA
+
+    def _add_force_arrow(self, scn: mujoco.MjvScene, f: np.ndarray, body: int) -> None:
+        """An arrow along the force ``f`` [N], :data:`METRES_PER_NEWTON` long per N, ending at ``body``."""
+        direction = f / np.linalg.norm(f)
+        tip = self.data.xipos[body] - 0.07 * direction  # stop at the link's surface, not inside it
+        tail = tip - f * METRES_PER_NEWTON
+        geom = scn.geoms[scn.ngeom]
+        mujoco.mjv_initGeom(
+            geom, mujoco.mjtGeom.mjGEOM_ARROW, np.zeros(3), np.zeros(3), np.eye(3).ravel(), ARROW_RGBA
+        )
+        mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_ARROW, 0.02, tail, tip)
+        scn.ngeom += 1
+
+    def _add_hold_ball(self, scn: mujoco.MjvScene) -> None:
+        """A green ball on the elbow: someone holds the arm."""
+        geom = scn.geoms[scn.ngeom]
+        mujoco.mjv_initGeom(
+            geom,
+            mujoco.mjtGeom.mjGEOM_SPHERE,
+            np.full(3, 0.08),
+            self.data.xpos[self.elbow].copy(),
+            np.eye(3).ravel(),
+            HOLD_RGBA,
+        )
+        scn.ngeom += 1
+
+
 def _write(frames: list[np.ndarray], path: Path, fps: float) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     suffix = path.suffix.lower()
     if suffix == ".gif":
-        from PIL import Image
-
-        # one palette for the whole clip (from a sample of frames): ~20x faster than a palette per
-        # frame and a quarter of the size, with no flicker between frames
-        sample = np.concatenate(frames[:: max(1, len(frames) // 8)], axis=0)
-        palette = Image.fromarray(sample).quantize(
-            colors=128, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE
-        )
-        images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
-        images[0].save(
-            path, save_all=True, append_images=images[1:], duration=max(1, int(round(1000 / fps))), loop=0
-        )
-        return path
+        return _write_gif(frames, path, fps)
     if suffix == ".mp4":
-        ffmpeg = shutil.which("ffmpeg")
-        if ffmpeg is None:
-            raise RuntimeError(
-                f"cannot write {path}: no MP4 encoder (ffmpeg is not on PATH); write a .gif instead"
-            )
-        h, w = frames[0].shape[:2]
-        cmd = [
-            ffmpeg,
-            "-y",
-            "-loglevel",
-            "error",
-            "-f",
-            "rawvideo",
-            "-pix_fmt",
-            "rgb24",
-            "-s",
-            f"{w}x{h}",
-            "-r",
-            str(fps),
-            "-i",
-            "-",
-            "-pix_fmt",
-            "yuv420p",
-            "-vf",
-            "pad=ceil(iw/2)*2:ceil(ih/2)*2",
-            str(path),
-        ]
-        subprocess.run(cmd, input=b"".join(f.tobytes() for f in frames), check=True)
-        return path
+        return _write_mp4(frames, path, fps)
     raise ValueError(f"unknown video format {suffix!r} for {path}: use .gif (Pillow) or .mp4 (ffmpeg)")
+
+
+def _write_gif(frames: list[np.ndarray], path: Path, fps: float) -> Path:
+    from PIL import Image
+
+    # one palette for the whole clip (from a sample of frames): ~20x faster than a palette per
+    # frame and a quarter of the size, with no flicker between frames
+    sample = np.concatenate(frames[:: max(1, len(frames) // 8)], axis=0)
+    palette = Image.fromarray(sample).quantize(
+        colors=128, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE
+    )
+    images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
+    images[0].save(
+        path, save_all=True, append_images=images[1:], duration=max(1, int(round(1000 / fps))), loop=0
+    )
+    return path
+
+
+def _write_mp4(frames: list[np.ndarray], path: Path, fps: float) -> Path:
+    ffmpeg = shutil.which("ffmpeg")
+    if ffmpeg is None:
+        raise RuntimeError(
+            f"cannot write {path}: no MP4 encoder (ffmpeg is not on PATH); write a .gif instead"
+        )
+    h, w = frames[0].shape[:2]
+    raw_input = ["-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}", "-r", str(fps), "-i", "-"]
+    # yuv420p (what players expect) needs even sizes: pad by one pixel where odd
+    output = ["-pix_fmt", "yuv420p", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", str(path)]
+    cmd = [ffmpeg, "-y", "-loglevel", "error", *raw_input, *output]
+    subprocess.run(cmd, input=b"".join(f.tobytes() for f in frames), check=True)
+    return path
 
 
 def render_video(
     trajectory: dict,
-    model="builtin",
-    path="panda.gif",
+    model: Any = "builtin",
+    path: str | os.PathLike = "panda.gif",
     fps: float = 30,
     seconds: float | None = None,
     *,
     width: int = 400,
     height: int = 300,
     camera: str | int | None = None,
-    t_range=None,
+    t_range: tuple[float, float] | None = None,
     show_reference: bool = True,
     fast: bool = True,
 ) -> Path:
@@ -267,7 +294,21 @@ def render_video(
     """
     panda = _panda(model)
     arrays = _scene_arrays(trajectory, panda, fps, seconds, t_range)
-    path = Path(path)
+    frames = _render_anywhere(panda.model, arrays, width, height, camera, show_reference, fast)
+    return _write(frames, Path(path), fps)
+
+
+def _render_anywhere(
+    model: mujoco.MjModel,
+    arrays: dict,
+    width: int,
+    height: int,
+    camera: str | int | None,
+    show_reference: bool,
+    fast: bool,
+) -> list[np.ndarray]:
+    """The frames, rendered in this process if its GL backend can, else in a child process with
+    each of :data:`FALLBACK_BACKENDS`; the error names every attempt when none works."""
     backend = gl_backend()
     try:
         if backend == "none" or (backend == "glfw" and not _has_display()):
@@ -276,23 +317,15 @@ def render_video(
                 f"MuJoCo was imported with the {backend!r} GL backend and there is no display "
                 "(set MUJOCO_GL=egl before importing mujoco to render in this process)"
             )
-        frames = render_frames(panda.model, arrays, width, height, camera, show_reference, fast)
+        return render_frames(model, arrays, width, height, camera, show_reference, fast)
     except Exception as exc:  # noqa: BLE001 - no usable GL context in this process: try the others
         failures = [f"MUJOCO_GL={backend} in this process: {exc}"]
-        frames = None
         for other in (b for b in FALLBACK_BACKENDS if b != backend):
             try:
-                frames = _render_in_child(
-                    other, panda.model, arrays, width, height, camera, show_reference, fast
-                )
-                break
+                return _render_in_child(other, model, arrays, width, height, camera, show_reference, fast)
             except Exception as child_exc:  # noqa: BLE001
                 failures.append(f"MUJOCO_GL={other} in a child process: {child_exc}")
-        if frames is None:
-            raise RuntimeError(
-                "no OpenGL backend works for offscreen rendering; " + "; ".join(failures)
-            ) from exc
-    return _write(frames, path, fps)
+        raise RuntimeError("no OpenGL backend works for offscreen rendering; " + "; ".join(failures)) from exc
 
 
 def _render_in_child(backend, model, arrays, width, height, camera, show_reference, fast) -> list[np.ndarray]:
