@@ -3,13 +3,15 @@ the ratio. They are run by hand or with ``fgai bench NAME``; tests never time an
 
 from __future__ import annotations
 
+import argparse
+
 from . import bench_core, bench_panda, bench_table1
 
 #: name -> module; each module has HELP, add_arguments(parser) and run(args)
 BENCHMARKS = {"core": bench_core, "table1": bench_table1, "panda": bench_panda}
 
 
-def register_cli(sub) -> None:
+def register_cli(sub: argparse._SubParsersAction) -> None:
     """Add ``fgai bench NAME`` for every benchmark to the ``fgai`` parser's subcommands."""
     p = sub.add_parser("bench", help="benchmarks that print ratios against a baseline run alongside")
     bsub = p.add_subparsers(dest="bench", required=True)

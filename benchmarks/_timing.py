@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import os
 import time
+from collections.abc import Callable
 
 from factorgraph_ai.files import write_json as write_json_file
 
 
-def best_per_call_us(fn, repeat: int = 7, number: int | None = None) -> float:
+def best_per_call_us(fn: Callable[[], object], repeat: int = 7, number: int | None = None) -> float:
     """Best-of-``repeat`` mean time of one call, in microseconds (the usual timeit protocol)."""
     if number is None:  # aim for about 20 ms per repeat
         number, elapsed = 1, 0.0
@@ -26,7 +28,8 @@ def best_per_call_us(fn, repeat: int = 7, number: int | None = None) -> float:
     return best * 1e6
 
 
-def write_json(path, payload: dict) -> None:
+def write_json(path: str | os.PathLike | None, payload: dict) -> None:
+    """Write ``payload`` to ``path`` (nothing when no path was asked for) and say so."""
     if path:
         write_json_file(path, payload)
         print(f"wrote {path}")

@@ -8,19 +8,26 @@ paper's equations as a user would type them in numpy.
 
 from __future__ import annotations
 
+import argparse
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ._timing import best_per_call_us, write_json
+
+if TYPE_CHECKING:
+    import factorgraph_ai as fgai
 
 HELP = "time one 7-joint u-AIC tick: compiled graph vs hand-written numpy"
 N = 7
 
 
-def add_arguments(parser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch", type=int, default=100, help="batch size of the second measurement")
 
 
-def build_graph():
+def build_graph() -> tuple[fgai.FactorGraph, dict[str, np.ndarray | float]]:
+    """The 7-joint graph and the numbers the hand-written tick needs (gains, precisions)."""
     import factorgraph_ai as fgai
 
     rng = np.random.default_rng(0)
@@ -43,7 +50,8 @@ def build_graph():
     return g, dict(kp=kp, kd=kd, ki=ki, pi_y=1.0 / sigma_y, pi_x=1.0 / sigma_x)
 
 
-def measure(batch: int | None, kappa=51.6, dt=1e-3):
+def measure(batch: int | None, kappa: float = 51.6, dt: float = 1e-3) -> dict[str, float]:
+    """Microseconds per tick, compiled and hand-written, unbatched (``batch=None``) or batched."""
     g, p = build_graph()
     fe = g.compile()
     tick = fe.descent_step({"x": kappa, "u": 0.0}, dt).then(fe.conditional_mode(["u"]))
@@ -60,11 +68,11 @@ def measure(batch: int | None, kappa=51.6, dt=1e-3):
     tmat, t0 = tick.fused()
     sx, su = lay.z_slices["x"], lay.z_slices["u"]
 
-    def compiled():
+    def compiled() -> tuple[np.ndarray, np.ndarray]:
         z = np.concatenate([mu, u, y, x_hat, goal, goal_v, integral], axis=-1) @ tmat + t0
         return z[..., sx], z[..., su]
 
-    def handwritten():
+    def handwritten() -> tuple[np.ndarray, np.ndarray]:
         grad = -pi_y * (y - mu) + pi_x * (mu - x_hat)
         new_mu = mu - dt * kappa * grad
         new_u = kp * (goal - new_mu[..., :N]) + kd * (goal_v - new_mu[..., N:]) + ki * integral
@@ -76,17 +84,18 @@ def measure(batch: int | None, kappa=51.6, dt=1e-3):
     return {"compiled_us": c_us, "handwritten_us": h_us, "ratio": c_us / h_us}
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     single = measure(None)
     batched = measure(args.batch)
     print("one 7-joint u-AIC tick (descend step on x + exact mode of u), best of 7")
     print(f"{'':>12}{'compiled':>12}{'hand-written':>15}{'ratio':>8}")
     print(
-        f"{'single':>12}{single['compiled_us']:>10.2f}us{single['handwritten_us']:>13.2f}us{single['ratio']:>8.2f}"
+        f"{'single':>12}{single['compiled_us']:>10.2f}us{single['handwritten_us']:>13.2f}us"
+        f"{single['ratio']:>8.2f}"
     )
     print(
-        f"{'batch ' + str(args.batch):>12}{batched['compiled_us']:>10.2f}us{batched['handwritten_us']:>13.2f}us"
-        f"{batched['ratio']:>8.2f}"
+        f"{'batch ' + str(args.batch):>12}{batched['compiled_us']:>10.2f}us"
+        f"{batched['handwritten_us']:>13.2f}us{batched['ratio']:>8.2f}"
     )
     write_json(args.json, {**single, f"batch{args.batch}": batched})
     return 0

@@ -14,6 +14,7 @@ their Panda tunings, e.g. ``--controller uaic`` is ``UAIC(preset="paper-panda")`
 
 from __future__ import annotations
 
+import argparse
 import time
 
 from factorgraph_ai.models import controller_names
@@ -24,7 +25,7 @@ from ._timing import write_json
 HELP = "real-time factor of the 1 kHz MuJoCo Panda with a controller, beside a zero-command run"
 
 
-def add_arguments(parser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--controller",
         choices=controller_names("panda"),
@@ -55,7 +56,7 @@ def realtime_factor(controller_name: str, seconds: float, repeat: int, monitor: 
     return seconds / best
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     seconds, repeat = float(args.seconds), int(args.repeat)
     monitor = not getattr(args, "no_monitor", False)
     rtf = realtime_factor(args.controller, seconds, repeat, monitor)
@@ -70,7 +71,8 @@ def run(args) -> int:
     print(f"{'sim + zero command':>24}{rtf_zero:>17.1f}x{zero_us:>14.1f}")
     print(
         f"controller share of a tick: {max(tick_us - zero_us, 0.0):.1f} us "
-        f"({100 * max(tick_us - zero_us, 0.0) / tick_us:.0f} %); slowdown vs zero command {rtf_zero / rtf:.2f}x"
+        f"({100 * max(tick_us - zero_us, 0.0) / tick_us:.0f} %); "
+        f"slowdown vs zero command {rtf_zero / rtf:.2f}x"
     )
     if args.controller in ("uaic", "aic"):
         print(f"target 50x real time: {'met' if rtf >= 50 else 'not met'}")

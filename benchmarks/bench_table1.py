@@ -8,6 +8,7 @@ take minutes.
 
 from __future__ import annotations
 
+import argparse
 import time
 
 import numpy as np
@@ -21,7 +22,7 @@ from ._timing import write_json
 HELP = "time Table I batched against one trial at a time"
 
 
-def add_arguments(parser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--sequential-trials",
         type=int,
@@ -52,7 +53,7 @@ def sequential_seconds(n_trials: int) -> float:
     return time.perf_counter() - start
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     run_table1(100)
     batched = time.perf_counter() - start
@@ -61,7 +62,8 @@ def run(args) -> int:
     sequential = measured * (200 / n)  # 2 controllers x 200 trials = 400 trials
     print("Table I, 400 trials x 20 s at 1 kHz (analytic plant)")
     print(
-        f"  batched (200-trial batches; the u-AIC takes a second pass for the carried integral): {batched:.1f} s"
+        "  batched (200-trial batches; the u-AIC takes a second pass for the carried integral): "
+        f"{batched:.1f} s"
     )
     print(
         f"  one trial at a time:                 {sequential:8.1f} s "

@@ -11,11 +11,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from factorgraph_ai import DataError, DimensionError
+from factorgraph_ai import DataError, DimensionError, FactorGraph
 
 
-def per_joint(value, n: int, what: str, allow_matrix: bool = False) -> np.ndarray:
+def per_joint(value: ArrayLike, n: int, what: str, allow_matrix: bool = False) -> np.ndarray:
     """A scalar or a per-joint vector (or, where allowed, an n x n matrix) as float array."""
     arr = np.asarray(value, dtype=float)
     if arr.ndim == 0:
@@ -34,7 +35,7 @@ class Controller:
     #: the u-AIC uses a velocity reference; the AIC only the position goal
     uses_velocity_reference = False
 
-    def __init__(self, graph, n_joints: int, dt: float, sensor_factor: str):
+    def __init__(self, graph: FactorGraph, n_joints: int, dt: float, sensor_factor: str) -> None:
         if not np.isfinite(dt) or dt <= 0:
             raise DataError(f"dt must be a positive number of seconds, got {dt!r}")
         self.graph = graph
@@ -50,7 +51,7 @@ class Controller:
         self._batch = None
 
     # -- state -------------------------------------------------------------------------------
-    def _allocate(self, batch, z0):
+    def _allocate(self, batch: int | None, z0: np.ndarray) -> None:
         """Two buffers v = [z, w], used in turn, so last tick's inputs stay readable."""
         shape = (self._nz + self._nw,) if batch is None else (batch, self._nz + self._nw)
         self._buffers = [np.zeros(shape), np.zeros(shape)]
@@ -61,7 +62,7 @@ class Controller:
         self._v_used[..., : self._nz] = self._z
         self._ticks, self._readout_tick = 0, -1
 
-    def _shape(self, arr, what):
+    def _shape(self, arr: ArrayLike, what: str) -> np.ndarray:
         arr = np.asarray(arr, dtype=float)
         if arr.shape == (self.n,) or (arr.ndim == 2 and arr.shape[1] == self.n):
             return arr
@@ -69,7 +70,7 @@ class Controller:
             f"{what} has shape {arr.shape}; expected [{self.n}] or [B, {self.n}] for {self.n} joints"
         )
 
-    def _batch_of(self, *arrays):
+    def _batch_of(self, *arrays: np.ndarray | None) -> int | None:
         batch = None
         for arr in arrays:
             if arr is not None and arr.ndim == 2:
@@ -84,7 +85,7 @@ class Controller:
         v[..., : self._nz] = self._z
         return v
 
-    def _check_tick(self, v, inputs: dict) -> None:
+    def _check_tick(self, v: np.ndarray, inputs: dict) -> None:
         """One finiteness check of the whole buffer per tick; the diagnosis only on failure.
 
         The sum is NaN or inf whenever an entry is (and, rarely, when finite entries overflow:
@@ -97,7 +98,7 @@ class Controller:
                 )
             self._raise_nonfinite(inputs, v)
 
-    def _raise_bad_shape(self, inputs: dict):
+    def _raise_bad_shape(self, inputs: dict) -> None:
         """A step input that does not fit the controller: name it, with the shape it needs."""
         batch = () if self._batch is None else (self._batch,)
         for name, value in inputs.items():
@@ -116,7 +117,7 @@ class Controller:
                 ) from None
         raise DimensionError(f"{type(self).__name__}.step: the inputs do not fit the controller's shape")
 
-    def _raise_nonfinite(self, inputs, v):
+    def _raise_nonfinite(self, inputs: dict, v: np.ndarray) -> None:
         for name, value in inputs.items():
             if value is None:
                 continue
@@ -130,15 +131,16 @@ class Controller:
                 )
         raise DataError(f"{type(self).__name__}.step: an input (or a feed-forward f_ol) gave NaN or inf")
 
-    def _finish_tick(self, v, z_new):
-        """Keep the new beliefs (checked with next tick's buffer), and this tick's buffer for the read-outs."""
+    def _finish_tick(self, v: np.ndarray, z_new: np.ndarray) -> None:
+        """Keep the new beliefs (checked with next tick's buffer), and this tick's buffer for the
+        read-outs."""
         self._z = z_new
         self._v_used = v
         self._turn = 1 - self._turn
         self._ticks += 1
 
     # -- precision learning ------------------------------------------------------------------
-    def _learn_precision(self, v, sensors):
+    def _learn_precision(self, v: np.ndarray, sensors: tuple[tuple[str, str, slice], ...]) -> None:
         """Fold this tick's squared sensory errors into the running estimates; every
         ``every`` ticks, rebuild the graph with the learned variances (see precision.py).
         ``sensors``: (variance name, observed input, belief slice of v) per sensor."""
@@ -175,7 +177,7 @@ class Controller:
         """This tick's inputs by name: the data the graph saw (e.g. for gtsam_check)."""
         return self.fe.layout.unpack(self._tick_inputs(), "data")
 
-    def _whitened_residual(self):
+    def _whitened_residual(self) -> np.ndarray:
         """This tick's whitened residuals L'r (F = 1/2 |L'r|^2 + const), computed once per tick
         and shared by the read-outs: P is block-diagonal, so a factor's rows are its own term."""
         if self._readout_tick != self._ticks:
@@ -185,14 +187,14 @@ class Controller:
         return self._rw
 
     @property
-    def free_energy(self):
+    def free_energy(self) -> float | np.ndarray:
         """F at this tick's updated beliefs and this tick's inputs."""
         rw = self._whitened_residual()
         f = 0.5 * np.sum(rw * rw, axis=-1) + self.fe.log_norm
         return float(f) if np.ndim(f) == 0 else f
 
     @property
-    def spe(self):
+    def spe(self) -> np.ndarray:
         """The sensory prediction error eps_y0' Pi_y0 eps_y0 at the updated beliefs."""
         rw = self._whitened_residual()[..., self._sensor_rows]
         return np.sum(rw * rw, axis=-1)

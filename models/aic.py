@@ -15,6 +15,7 @@ where dF/dy comes from the compiled graph's gradient with respect to its observe
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 import factorgraph_ai as fgai
 from factorgraph_ai import DataError
@@ -27,10 +28,10 @@ from .presets import resolve_settings
 def aic_graph(
     n_joints: int,
     orders: int = 3,
-    sigma_y0=1.0,
-    sigma_y1=1.0,
-    sigma_mu0=1.0,
-    sigma_mu1=1.0,
+    sigma_y0: ArrayLike = 1.0,
+    sigma_y1: ArrayLike = 1.0,
+    sigma_mu0: ArrayLike = 1.0,
+    sigma_mu1: ArrayLike = 1.0,
     tau: float = 1.0,
     name: str = "AIC",
 ) -> fgai.FactorGraph:
@@ -76,18 +77,18 @@ class AIC(Controller):
         n_joints: int | None = None,
         *,
         preset: str | None = None,
-        orders=None,
-        sigma_y0=None,
-        sigma_y1=None,
-        sigma_mu0=None,
-        sigma_mu1=None,
-        kappa_mu=None,
-        kappa_a=None,
-        tau=None,
-        dt=None,
-        torque_limit=None,
-        learn_precision=False,
-    ):
+        orders: int | None = None,
+        sigma_y0: ArrayLike | None = None,
+        sigma_y1: ArrayLike | None = None,
+        sigma_mu0: ArrayLike | None = None,
+        sigma_mu1: ArrayLike | None = None,
+        kappa_mu: ArrayLike | None = None,
+        kappa_a: ArrayLike | None = None,
+        tau: float | None = None,
+        dt: float | None = None,
+        torque_limit: ArrayLike | None = None,
+        learn_precision: bool | dict = False,
+    ) -> None:
         settings = resolve_settings(
             "AIC",
             self.DEFAULTS,
@@ -103,6 +104,15 @@ class AIC(Controller):
             tau=tau,
             dt=dt,
         )
+        self._take_settings(settings, torque_limit)
+        self._learners = make_learners(
+            learn_precision, {"sigma_y0": self.sigma["sigma_y0"], "sigma_y1": self.sigma["sigma_y1"]}
+        )
+        super().__init__(self._build_graph(), settings["n_joints"], settings["dt"], sensor_factor="p(y_q|mu)")
+        self._build_tick()
+
+    def _take_settings(self, settings: dict, torque_limit: ArrayLike | None) -> None:
+        """Keep the resolved settings, the variances and rates per joint."""
         n = settings["n_joints"]
         self.settings = settings
         self.orders = settings["orders"]
@@ -113,16 +123,11 @@ class AIC(Controller):
         self.kappa_a = per_joint(settings["kappa_a"], n, "kappa_a")
         self.tau = float(settings["tau"])
         self.torque_limit = None if torque_limit is None else per_joint(torque_limit, n, "torque_limit")
-        self._learners = make_learners(
-            learn_precision, {"sigma_y0": self.sigma["sigma_y0"], "sigma_y1": self.sigma["sigma_y1"]}
-        )
-        super().__init__(self._build_graph(), n, settings["dt"], sensor_factor="p(y_q|mu)")
-        self._build_tick()
 
-    def _build_graph(self):
+    def _build_graph(self) -> fgai.FactorGraph:
         return aic_graph(self.settings["n_joints"], self.orders, tau=self.tau, **self.sigma)
 
-    def _build_tick(self):
+    def _build_tick(self) -> None:
         """One affine map [z, w] -> [z_new, du], both from tick-k values."""
         fe, n, dt = self.fe, self.settings["n_joints"], self.dt
         descent = fe.descent_step({"mu": self.kappa_mu}, dt)
@@ -140,7 +145,7 @@ class AIC(Controller):
         self._t0 = np.concatenate([step_0, grad_y0 * scale])
 
     # -- interface ----------------------------------------------------------------------------
-    def reset(self, q0, dq0=None):
+    def reset(self, q0: ArrayLike, dq0: ArrayLike | None = None) -> AIC:
         q0 = self._shape(q0, "q0")
         dq0 = np.zeros_like(q0) if dq0 is None else self._shape(dq0, "dq0")
         batch = self._batch_of(q0, dq0)
@@ -156,7 +161,9 @@ class AIC(Controller):
         self.u = np.zeros(shape + (self.n,))
         return self
 
-    def step(self, y_q, y_dq, goal, goal_velocity=None):
+    def step(
+        self, y_q: ArrayLike, y_dq: ArrayLike, goal: ArrayLike, goal_velocity: ArrayLike | None = None
+    ) -> np.ndarray:
         w = self._w
         v = self._begin_tick()
         inputs = {"y_q": y_q, "y_dq": y_dq, "goal": goal}
@@ -177,7 +184,7 @@ class AIC(Controller):
         self._finish_tick(v, out[..., :nz])
         return self.u
 
-    def _learn(self, v):
+    def _learn(self, v: np.ndarray) -> None:
         lay = self.fe.layout
         self._learn_precision(
             v,
@@ -188,9 +195,9 @@ class AIC(Controller):
         )
 
     @property
-    def mu(self):
+    def mu(self) -> np.ndarray:
         return self._z[..., self.fe.layout.slot_slices[("mu", 0)]]
 
     @property
-    def mu_p(self):
+    def mu_p(self) -> np.ndarray:
         return self._z[..., self.fe.layout.slot_slices[("mu", 1)]]

@@ -18,6 +18,7 @@ All accept a goal velocity; with ``goal_velocity=None`` they use 0.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["PID", "Impedance", "ZeroTorque", "PAPER_KP", "PAPER_KD", "PAPER_KI"]
 
@@ -34,7 +35,7 @@ class _RawSensorController:
 
     uses_velocity_reference = True
 
-    def __init__(self, n: int):
+    def __init__(self, n: int) -> None:
         self.n = n
         self.mu = np.zeros(n)
         self.mu_p = np.zeros(n)
@@ -42,7 +43,7 @@ class _RawSensorController:
         self.spe = float("nan")
         self._zero = np.zeros(n)
 
-    def reset(self, q0, dq0=None) -> None:
+    def reset(self, q0: ArrayLike, dq0: ArrayLike | None = None) -> None:
         self.mu = np.array(q0, float)
         self.mu_p = np.zeros_like(self.mu) if dq0 is None else np.array(dq0, float)
 
@@ -50,7 +51,14 @@ class _RawSensorController:
 class PID(_RawSensorController):
     """u = Kp (q_g - y_q) + Kd (q_g' - y_dq) + Ki I, I += (q_g - y_q) each tick, |I| <= i_clamp."""
 
-    def __init__(self, kp=PAPER_KP, kd=PAPER_KD, ki=PAPER_KI, i_clamp=200.0, n: int = 7):
+    def __init__(
+        self,
+        kp: ArrayLike = PAPER_KP,
+        kd: ArrayLike = PAPER_KD,
+        ki: ArrayLike = PAPER_KI,
+        i_clamp: ArrayLike = 200.0,
+        n: int = 7,
+    ) -> None:
         super().__init__(n)
         self.kp = np.broadcast_to(np.asarray(kp, float), (n,)).copy()
         self.kd = np.broadcast_to(np.asarray(kd, float), (n,)).copy()
@@ -59,11 +67,13 @@ class PID(_RawSensorController):
         self._neg_clamp = -self.i_clamp
         self.integral = np.zeros(n)
 
-    def reset(self, q0, dq0=None) -> None:
+    def reset(self, q0: ArrayLike, dq0: ArrayLike | None = None) -> None:
         super().reset(q0, dq0)
         self.integral = np.zeros(np.shape(q0))
 
-    def step(self, y_q, y_dq, goal, goal_velocity=None):
+    def step(
+        self, y_q: np.ndarray, y_dq: np.ndarray, goal: np.ndarray, goal_velocity: np.ndarray | None = None
+    ) -> np.ndarray:
         self.mu = y_q
         self.mu_p = y_dq
         e = goal - y_q
@@ -77,12 +87,14 @@ class PID(_RawSensorController):
 class Impedance(_RawSensorController):
     """tau = K (q_g - y_q) + D (q_g' - y_dq)."""
 
-    def __init__(self, stiffness=FRANKA_K, damping=FRANKA_D, n: int = 7):
+    def __init__(self, stiffness: ArrayLike = FRANKA_K, damping: ArrayLike = FRANKA_D, n: int = 7) -> None:
         super().__init__(n)
         self.stiffness = np.broadcast_to(np.asarray(stiffness, float), (n,)).copy()
         self.damping = np.broadcast_to(np.asarray(damping, float), (n,)).copy()
 
-    def step(self, y_q, y_dq, goal, goal_velocity=None):
+    def step(
+        self, y_q: np.ndarray, y_dq: np.ndarray, goal: np.ndarray, goal_velocity: np.ndarray | None = None
+    ) -> np.ndarray:
         self.mu = y_q
         self.mu_p = y_dq
         ev = (self._zero if goal_velocity is None else goal_velocity) - y_dq
@@ -92,10 +104,12 @@ class Impedance(_RawSensorController):
 class ZeroTorque(_RawSensorController):
     """Commands zero torque; beliefs are the readings."""
 
-    def __init__(self, n: int = 7):
+    def __init__(self, n: int = 7) -> None:
         super().__init__(n)
 
-    def step(self, y_q, y_dq, goal, goal_velocity=None):
+    def step(
+        self, y_q: np.ndarray, y_dq: np.ndarray, goal: np.ndarray, goal_velocity: np.ndarray | None = None
+    ) -> np.ndarray:
         self.mu = y_q
         self.mu_p = y_dq
         return self._zero

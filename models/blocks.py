@@ -19,10 +19,19 @@ the u-AIC with y -> estimation and mu_g -> control, as in the paper's two figure
 
 from __future__ import annotations
 
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
 import networkx as nx
 
 import factorgraph_ai as fgai
-from factorgraph_ai import ModelError
+from factorgraph_ai import Factor, ModelError
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 ESTIMATION, CONTROL = "estimation", "control"
 SENSORS = "y"  # the observed inputs, grouped into one arrow as in the paper
@@ -44,7 +53,7 @@ _TEX = {
 }
 
 
-def _graph_of(obj) -> fgai.FactorGraph:
+def _graph_of(obj: Any) -> fgai.FactorGraph:
     if isinstance(obj, fgai.FactorGraph):
         return obj
     graph = getattr(obj, "graph", None)
@@ -59,7 +68,126 @@ def _slot_label(name: str, order: int) -> str:
     return name + "'" * order
 
 
-def block_diagram(obj, action: str = "u", group_sensors: bool = True) -> nx.DiGraph:
+@dataclass(frozen=True)
+class _Partition:
+    """A graph's factors shared out between the two blocks (see the module docstring)."""
+
+    action: str
+    explicit: bool  # the action is a latent of the graph (u-AIC), not the chain-rule law (AIC)
+    estimation: list[Factor]  # the factors without the action latent
+    control: list[Factor]  # the factors with it
+    reads: list[Factor]  # what control reads: its own factors, or those dF/dy flows through
+    latents: set[str]  # every latent of the graph
+    estimated: list[str]  # the latents estimation infers, in declaration order
+    rule: str
+    law: str | None
+
+
+def _partition(graph: fgai.FactorGraph, action: str) -> _Partition:
+    latents = {n.name for n in graph.latents}
+    explicit = action in latents
+    est_factors = [f for f in graph.factors if action not in f.node_names()]
+    ctl_factors = [f for f in graph.factors if action in f.node_names()]
+    if explicit:
+        reads, law = ctl_factors, None
+        rule = f"factors with the action latent '{action}'"
+    else:
+        # the chain-rule action: dF/dy is nonzero only through the factors that touch y
+        observed = {n.name for n in graph.inputs if n.kind == "observed"}
+        reads = [f for f in graph.factors if set(f.node_names()) & observed]
+        rule = "the chain-rule law u' = -kappa_a sum_y dF/dy (no action latent in the graph)"
+        law = "u' = -kappa_a sum_y dF/dy"
+    estimated = sorted(
+        {n for f in est_factors for n in f.node_names() if n in latents and n != action},
+        key=list(graph.nodes).index,
+    )
+    return _Partition(action, explicit, est_factors, ctl_factors, reads, latents, estimated, rule, law)
+
+
+def _sensor_grouping(graph: fgai.FactorGraph, group_sensors: bool) -> Callable[[str], str]:
+    """The diagram node of an input: the observed inputs share one node "y" when grouped."""
+    observed = {n.name for n in graph.inputs if n.kind == "observed"}
+
+    def group(name: str) -> str:
+        return SENSORS if (group_sensors and name in observed) else name
+
+    return group
+
+
+def _add_blocks(d: nx.DiGraph, part: _Partition) -> None:
+    d.add_node(
+        ESTIMATION,
+        kind="block",
+        factors=[f.name for f in part.estimation],
+        latents=part.estimated,
+        rule=f"factors without the action latent '{part.action}'",
+    )
+    d.add_node(
+        CONTROL,
+        kind="block",
+        factors=[f.name for f in part.control],
+        latents=[part.action] if part.explicit else [],
+        rule=part.rule,
+        law=part.law,
+        reads=[f.name for f in part.reads],
+    )
+
+
+def _add_inputs(
+    d: nx.DiGraph, graph: fgai.FactorGraph, part: _Partition, group: Callable[[str], str]
+) -> None:
+    """The input nodes, in declaration order, and an edge to each block whose factors touch them."""
+    for node in graph.inputs:
+        key = group(node.name)
+        if key not in d:
+            d.add_node(key, kind=node.kind, label=key, members=[])
+        d.nodes[key]["members"].append(node.name)
+    for block, factors in ((ESTIMATION, part.estimation), (CONTROL, part.reads)):
+        for f in factors:
+            for name in f.node_names():
+                if name in part.latents:
+                    continue
+                key = group(name)
+                if d.has_edge(key, block):
+                    if f.name not in d.edges[key, block]["via"]:
+                        d.edges[key, block]["via"].append(f.name)
+                else:
+                    d.add_edge(key, block, via=[f.name], label=key)
+
+
+def _add_belief_edge(d: nx.DiGraph, part: _Partition) -> None:
+    """Estimation -> control, labelled with the estimated entries that control's factors read."""
+    estimated = part.estimated
+    slots = sorted(
+        {s for f in part.reads for s in f.residual.slots() if s[0] in estimated},
+        key=lambda s: (estimated.index(s[0]), s[1]),
+    )
+    if slots:
+        d.add_edge(
+            ESTIMATION,
+            CONTROL,
+            via=[f.name for f in part.reads if set(f.node_names()) & set(estimated)],
+            label=", ".join(_slot_label(*s) for s in slots),
+            beliefs=slots,
+        )
+
+
+def _add_action(d: nx.DiGraph, part: _Partition, coupled: bool) -> None:
+    """The action node fed by control; with ``coupled`` also control -> estimation."""
+    action, explicit = part.action, part.explicit
+    d.add_node(action, kind="action", label=action)
+    d.add_edge(CONTROL, action, via=[f.name for f in part.control] if explicit else [part.law], label=action)
+    if explicit and coupled:
+        # UAIC(couple_action_to_state=True): the state descends the full dF/dmu_x, action terms included
+        d.add_edge(
+            CONTROL,
+            ESTIMATION,
+            via=[f.name for f in part.control if set(f.node_names()) & set(part.estimated)],
+            label=action,
+        )
+
+
+def block_diagram(obj: Any, action: str = "u", group_sensors: bool = True) -> nx.DiGraph:
     """The estimation / control block diagram of a controller or a graph, as a DiGraph.
 
     Nodes: the two blocks (kind "block", with their ``factors``, ``latents`` and a ``rule``
@@ -69,92 +197,19 @@ def block_diagram(obj, action: str = "u", group_sensors: bool = True) -> nx.DiGr
     ``label`` (what flows: an input's name, or the beliefs estimation hands to control).
     """
     graph = _graph_of(obj)
-    latents = {n.name for n in graph.latents}
-    explicit = action in latents
-    est_factors = [f for f in graph.factors if action not in f.node_names()]
-    ctl_factors = [f for f in graph.factors if action in f.node_names()]
-    observed = {n.name for n in graph.inputs if n.kind == "observed"}
-    if explicit:
-        ctl_reads = ctl_factors
-        rule = f"factors with the action latent '{action}'"
-        law = None
-    else:
-        # the chain-rule action: dF/dy is nonzero only through the factors that touch y
-        ctl_reads = [f for f in graph.factors if set(f.node_names()) & observed]
-        rule = "the chain-rule law u' = -kappa_a sum_y dF/dy (no action latent in the graph)"
-        law = "u' = -kappa_a sum_y dF/dy"
-
-    def group(name):
-        return SENSORS if (group_sensors and name in observed) else name
-
-    d = nx.DiGraph(name=graph.name, explicit_action=explicit)
-    est_latents = sorted(
-        {n for f in est_factors for n in f.node_names() if n in latents and n != action},
-        key=list(graph.nodes).index,
-    )
-    d.add_node(
-        ESTIMATION,
-        kind="block",
-        factors=[f.name for f in est_factors],
-        latents=est_latents,
-        rule=f"factors without the action latent '{action}'",
-    )
-    d.add_node(
-        CONTROL,
-        kind="block",
-        factors=[f.name for f in ctl_factors],
-        latents=[action] if explicit else [],
-        rule=rule,
-        law=law,
-        reads=[f.name for f in ctl_reads],
-    )
-    # inputs, in declaration order
-    for node in graph.inputs:
-        key = group(node.name)
-        if key not in d:
-            d.add_node(key, kind=node.kind, label=key, members=[])
-        d.nodes[key]["members"].append(node.name)
-    for block, factors in ((ESTIMATION, est_factors), (CONTROL, ctl_reads)):
-        for f in factors:
-            for name in f.node_names():
-                if name in latents:
-                    continue
-                key = group(name)
-                if d.has_edge(key, block):
-                    if f.name not in d.edges[key, block]["via"]:
-                        d.edges[key, block]["via"].append(f.name)
-                else:
-                    d.add_edge(key, block, via=[f.name], label=key)
-    # beliefs handed from estimation to control: the estimation latents' entries read by control
-    slots = sorted(
-        {s for f in ctl_reads for s in f.residual.slots() if s[0] in est_latents},
-        key=lambda s: (est_latents.index(s[0]), s[1]),
-    )
-    if slots:
-        d.add_edge(
-            ESTIMATION,
-            CONTROL,
-            via=[f.name for f in ctl_reads if set(f.node_names()) & set(est_latents)],
-            label=", ".join(_slot_label(*s) for s in slots),
-            beliefs=slots,
-        )
-    d.add_node(action, kind="action", label=action)
-    d.add_edge(CONTROL, action, via=[f.name for f in ctl_factors] if explicit else [law], label=action)
-    if explicit and getattr(obj, "couple_action_to_state", False):
-        # UAIC(couple_action_to_state=True): the state descends the full dF/dmu_x, action terms included
-        d.add_edge(
-            CONTROL,
-            ESTIMATION,
-            via=[f.name for f in ctl_factors if set(f.node_names()) & set(est_latents)],
-            label=action,
-        )
+    part = _partition(graph, action)
+    d = nx.DiGraph(name=graph.name, explicit_action=part.explicit)
+    _add_blocks(d, part)
+    _add_inputs(d, graph, part, _sensor_grouping(graph, group_sensors))
+    _add_belief_edge(d, part)
+    _add_action(d, part, coupled=bool(getattr(obj, "couple_action_to_state", False)))
     return d
 
 
 def blocks_to_dot(diagram: nx.DiGraph) -> str:
     """DOT text of a block diagram (a graphviz digraph, left to right)."""
 
-    def q(*lines):  # one quoted DOT string; several lines are joined with DOT's \n
+    def q(*lines: object) -> str:  # one quoted DOT string; several lines are joined with DOT's \n
         return '"' + "\\n".join(str(t).replace("\\", "\\\\").replace('"', '\\"') for t in lines) + '"'
 
     lines = [
@@ -188,16 +243,35 @@ def _tex(label: str) -> str:
     return "$" + ", ".join(out) + "$"
 
 
-def _render(diagram: nx.DiGraph, ax, title=None):
-    from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
+def _box_text(diagram: nx.DiGraph, name: str) -> tuple[str, int]:
+    """What a block's box shows under its title, and how many lines that is."""
+    attrs = diagram.nodes[name]
+    if attrs.get("law"):
+        return r"$\dot u = -\kappa_a \sum_y \partial F / \partial y$", 1
+    return "\n".join(attrs["factors"]), len(attrs["factors"])
 
-    def inside_text(name):
-        attrs = diagram.nodes[name]
-        if attrs.get("law"):
-            return r"$\dot u = -\kappa_a \sum_y \partial F / \partial y$", 1
-        return "\n".join(attrs["factors"]), len(attrs["factors"])
 
-    lines = max(inside_text(b)[1] for b in (ESTIMATION, CONTROL))
+@dataclass(frozen=True)
+class _Layout:
+    """Where the drawing puts things: the boxes' size (w, h) and centres, the inputs on the
+    left (feeding estimation) and on top (feeding control only), and every label's position."""
+
+    w: float
+    h: float
+    boxes: dict[str, tuple[float, float]]
+    left: list[str]
+    top: list[str]
+    action: str
+    pos: dict[str, tuple[float, float]]
+
+    @property
+    def route(self) -> float:
+        """The height of the arrows that pass below the estimation block."""
+        return -self.h / 2 - 0.6
+
+
+def _layout(diagram: nx.DiGraph) -> _Layout:
+    lines = max(_box_text(diagram, b)[1] for b in (ESTIMATION, CONTROL))
     w, h = 2.6, max(1.5, 0.8 + 0.2 * lines)
     boxes = {ESTIMATION: (3.0, 0.0), CONTROL: (7.0, 0.0)}  # centres
     inputs = [n for n in diagram.nodes if diagram.nodes[n]["kind"] in ("observed", "given")]
@@ -212,25 +286,32 @@ def _render(diagram: nx.DiGraph, ax, title=None):
     )
     action = next(n for n in diagram.nodes if diagram.nodes[n]["kind"] == "action")
     pos[action] = (boxes[CONTROL][0] + w / 2 + 1.5, 0.0)
-    ex, ey = boxes[ESTIMATION]
-    cx, cy = boxes[CONTROL]
+    return _Layout(w, h, boxes, left, top, action, pos)
 
-    def arrow(a, b):
-        ax.add_patch(
-            FancyArrowPatch(
-                a,
-                b,
-                arrowstyle="-|>",
-                mutation_scale=12,
-                lw=1.2,
-                color="black",
-                shrinkA=0,
-                shrinkB=0,
-                zorder=2,
-            )
+
+def _arrow(ax: Axes, a: tuple[float, float], b: tuple[float, float]) -> None:
+    from matplotlib.patches import FancyArrowPatch
+
+    ax.add_patch(
+        FancyArrowPatch(
+            a,
+            b,
+            arrowstyle="-|>",
+            mutation_scale=12,
+            lw=1.2,
+            color="black",
+            shrinkA=0,
+            shrinkB=0,
+            zorder=2,
         )
+    )
 
-    for name, (x, y) in boxes.items():
+
+def _draw_boxes(ax: Axes, diagram: nx.DiGraph, lay: _Layout) -> None:
+    from matplotlib.patches import FancyBboxPatch
+
+    w, h = lay.w, lay.h
+    for name, (x, y) in lay.boxes.items():
         ax.add_patch(
             FancyBboxPatch(
                 (x - w / 2, y - h / 2),
@@ -243,7 +324,7 @@ def _render(diagram: nx.DiGraph, ax, title=None):
                 zorder=3,
             )
         )
-        text, n = inside_text(name)
+        text, n = _box_text(diagram, name)
         ax.text(
             x,
             y + h / 2 - 0.3,
@@ -255,7 +336,12 @@ def _render(diagram: nx.DiGraph, ax, title=None):
             zorder=4,
         )
         ax.text(x, y - 0.2, text, ha="center", va="center", fontsize=8 if n <= 3 else 7, zorder=4)
-    for n in left + top:
+
+
+def _draw_input_labels(ax: Axes, diagram: nx.DiGraph, lay: _Layout) -> None:
+    """Each input's name, and under a grouped one the inputs it stands for."""
+    pos = lay.pos
+    for n in lay.left + lay.top:
         members = diagram.nodes[n]["members"]
         ax.text(*pos[n], _tex(n), ha="center", va="center", fontsize=11, zorder=4)
         if members != [n]:
@@ -269,19 +355,31 @@ def _render(diagram: nx.DiGraph, ax, title=None):
                 color="0.3",
                 zorder=4,
             )
-    route = -h / 2 - 0.6  # the height of arrows that pass below the estimation block
-    for n in left:
-        x, y = pos[n]
+
+
+def _draw_input_arrows(ax: Axes, diagram: nx.DiGraph, lay: _Layout) -> None:
+    w, h, route = lay.w, lay.h, lay.route
+    ex, _ = lay.boxes[ESTIMATION]
+    cx, cy = lay.boxes[CONTROL]
+    for n in lay.left:
+        x, y = lay.pos[n]
         target = max(min(y * 0.6, h / 2 - 0.2), -h / 2 + 0.2)
-        arrow((x + 0.3, y), (ex - w / 2 - 0.08, target))
+        _arrow(ax, (x + 0.3, y), (ex - w / 2 - 0.08, target))
         if diagram.has_edge(n, CONTROL):  # down, along below the estimation block, up into control
             ax.plot([x, x, cx - 0.7], [y - 0.25, route, route], color="black", lw=1.2, zorder=2)
-            arrow((cx - 0.7, route), (cx - 0.7, cy - h / 2 - 0.08))
-    for n in top:
-        x, y = pos[n]
-        arrow((x, y - 0.22), (x, cy + h / 2 + 0.08))
+            _arrow(ax, (cx - 0.7, route), (cx - 0.7, cy - h / 2 - 0.08))
+    for n in lay.top:
+        x, y = lay.pos[n]
+        _arrow(ax, (x, y - 0.22), (x, cy + h / 2 + 0.08))
+
+
+def _draw_block_arrows(ax: Axes, diagram: nx.DiGraph, lay: _Layout) -> None:
+    """Estimation -> control with the beliefs it hands over, and the feedback, if any."""
+    w, h = lay.w, lay.h
+    ex, ey = lay.boxes[ESTIMATION]
+    cx, cy = lay.boxes[CONTROL]
     if diagram.has_edge(ESTIMATION, CONTROL):
-        arrow((ex + w / 2 + 0.08, ey), (cx - w / 2 - 0.08, cy))
+        _arrow(ax, (ex + w / 2 + 0.08, ey), (cx - w / 2 - 0.08, cy))
         ax.text(
             (ex + cx) / 2,
             ey + 0.15,
@@ -290,11 +388,10 @@ def _render(diagram: nx.DiGraph, ax, title=None):
             va="bottom",
             fontsize=10,
         )
-    feedback = diagram.has_edge(CONTROL, ESTIMATION)
-    if feedback:  # only when the state descends the action's terms too: back along below the blocks
-        back = -h / 2 - 0.35
+    if diagram.has_edge(CONTROL, ESTIMATION):  # only when the state descends the action's terms too
+        back = -h / 2 - 0.35  # back along below the blocks
         ax.plot([cx, cx, ex], [cy - h / 2 - 0.08, back, back], color="black", lw=1.2, zorder=2)
-        arrow((ex, back), (ex, ey - h / 2 - 0.08))
+        _arrow(ax, (ex, back), (ex, ey - h / 2 - 0.08))
         ax.text(
             (ex + cx) / 2,
             back - 0.05,
@@ -303,24 +400,47 @@ def _render(diagram: nx.DiGraph, ax, title=None):
             va="top",
             fontsize=10,
         )
-    arrow((cx + w / 2 + 0.08, cy), (pos[action][0] - 0.25, 0.0))
-    ax.text(*pos[action], _tex(action), ha="center", va="center", fontsize=11)
-    below = any(diagram.has_edge(n, CONTROL) for n in left)
+
+
+def _draw_action(ax: Axes, lay: _Layout) -> None:
+    cx, cy = lay.boxes[CONTROL]
+    action = lay.action
+    _arrow(ax, (cx + lay.w / 2 + 0.08, cy), (lay.pos[action][0] - 0.25, 0.0))
+    ax.text(*lay.pos[action], _tex(action), ha="center", va="center", fontsize=11)
+
+
+def _frame(ax: Axes, diagram: nx.DiGraph, lay: _Layout, title: str | None) -> None:
+    """Limits that hold every label and arrow, equal aspect, no axes, and the title."""
+    h, pos = lay.h, lay.pos
+    below = any(diagram.has_edge(n, CONTROL) for n in lay.left)
+    feedback = diagram.has_edge(CONTROL, ESTIMATION)
     low = min(
-        ([route - 0.3] if below else [])
+        ([lay.route - 0.3] if below else [])
         + ([-h / 2 - 0.8] if feedback else [])
         + [-h / 2 - 0.3]
         + [p[1] - 0.4 for p in pos.values()]
     )
-    high = max([h / 2 + (1.5 if top else 0.3)] + [p[1] + 0.4 for p in pos.values()])
-    ax.set_xlim(-0.8, pos[action][0] + 0.5)
+    high = max([h / 2 + (1.5 if lay.top else 0.3)] + [p[1] + 0.4 for p in pos.values()])
+    ax.set_xlim(-0.8, pos[lay.action][0] + 0.5)
     ax.set_ylim(low, high)
     ax.set_aspect("equal")
     ax.axis("off")
     ax.set_title(title if title is not None else diagram.graph.get("name", ""), fontsize=11)
 
 
-def draw_blocks(obj, path=None, ax=None, title=None):
+def _render(diagram: nx.DiGraph, ax: Axes, title: str | None = None) -> None:
+    lay = _layout(diagram)
+    _draw_boxes(ax, diagram, lay)
+    _draw_input_labels(ax, diagram, lay)
+    _draw_input_arrows(ax, diagram, lay)
+    _draw_block_arrows(ax, diagram, lay)
+    _draw_action(ax, lay)
+    _frame(ax, diagram, lay, title)
+
+
+def draw_blocks(
+    obj: Any, path: str | os.PathLike | None = None, ax: Axes | None = None, title: str | None = None
+) -> Figure:
     """Draw the block diagram of a controller (or graph, or a diagram from ``block_diagram``)
     with matplotlib, left to right; save to ``path`` (.png or .svg). Returns the Figure."""
     from matplotlib.figure import Figure

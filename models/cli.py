@@ -11,6 +11,7 @@ distributions. ``--blocks`` writes the estimation / control block diagram instea
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import numpy as np
@@ -24,13 +25,15 @@ from .blocks import block_diagram, blocks_to_dot, draw_blocks
 from .uaic import UAIC
 
 
-def _no_feedforward(mu, mu_p, goal, goal_velocity):
+def _no_feedforward(
+    mu: np.ndarray, mu_p: np.ndarray, goal: np.ndarray, goal_velocity: np.ndarray | None
+) -> np.ndarray:
     """A drawing shows structure, not numbers: any callable f_ol makes the graph carry the
     given input u_ol and the factor p(u), so the drawing uses zero torque."""
     return np.zeros_like(np.asarray(mu, dtype=float))
 
 
-def _extensions(args) -> dict:
+def _extensions(args: argparse.Namespace) -> dict:
     ext = {}
     if args.feedforward:
         ext["feedforward"] = (_no_feedforward, 1.0)
@@ -41,7 +44,7 @@ def _extensions(args) -> dict:
     return ext
 
 
-def _suffix(args) -> str:
+def _suffix(args: argparse.Namespace) -> str:
     return "".join(
         f"_{name}"
         for name, on in (
@@ -53,7 +56,7 @@ def _suffix(args) -> str:
     )
 
 
-def _controllers(args):
+def _controllers(args: argparse.Namespace) -> dict[str, UAIC | AIC]:
     if args.joints < 1:
         raise ModelError(f"--joints must be at least 1, got {args.joints}")
     ext = _extensions(args)
@@ -72,7 +75,7 @@ def _controllers(args):
     return made
 
 
-def draw_files(args) -> list[Path]:
+def draw_files(args: argparse.Namespace) -> list[Path]:
     """Write the requested drawing and its DOT text; return the paths written."""
     out = Path(args.out)
     ctrls = _controllers(args)
@@ -109,7 +112,7 @@ def draw_files(args) -> list[Path]:
     return written
 
 
-def _draw(args) -> int:
+def _draw(args: argparse.Namespace) -> int:
     for path in draw_files(args):
         print(path)
     return 0
@@ -129,7 +132,7 @@ def scalar_uaic_graph() -> fgai.FactorGraph:
     return g
 
 
-def _demo(args) -> int:
+def _demo(args: argparse.Namespace) -> int:
     g = scalar_uaic_graph()
     fe = g.compile()
     print(fe)
@@ -147,7 +150,7 @@ def _demo(args) -> int:
     return 0
 
 
-def register_cli(sub) -> None:
+def register_cli(sub: argparse._SubParsersAction) -> None:
     """Add ``fgai demo`` and ``fgai draw`` to the ``fgai`` parser's subcommands."""
     p = sub.add_parser("demo", help="declare, compile, solve, cross-check and draw the scalar u-AIC")
     p.add_argument("--out", default="results", help="folder for the drawing (default: results/)")

@@ -16,7 +16,9 @@ from factorgraph_ai import DataError
 
 
 class PrecisionLearner:
-    def __init__(self, initial: np.ndarray, forgetting: float = 0.999, every: int = 100):
+    """One sensor's variance estimate, with exponential forgetting (see the module docstring)."""
+
+    def __init__(self, initial: np.ndarray, forgetting: float = 0.999, every: int = 100) -> None:
         if not 0.0 < forgetting < 1.0:
             raise DataError(f"precision learning: forgetting must be in (0, 1), got {forgetting!r}")
         if int(every) < 1:
@@ -34,7 +36,7 @@ class PrecisionLearner:
         return self.ticks % self.every == 0
 
 
-def make_learners(option, initial: dict):
+def make_learners(option: bool | dict, initial: dict) -> dict[str, PrecisionLearner] | None:
     """None, or one learner per sensor from ``learn_precision=True | dict(forgetting=, every=)``."""
     if not option:
         return None

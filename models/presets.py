@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from factorgraph_ai import ModelError
@@ -104,7 +106,7 @@ def load_preset(controller: str, name: str) -> dict:
     }
 
 
-def resolve_settings(controller: str, defaults: dict, preset: str | None, **given) -> dict:
+def resolve_settings(controller: str, defaults: dict, preset: str | None, **given: Any) -> dict:
     """defaults, then the preset, then every keyword the caller gave (not None)."""
     settings = dict(defaults)
     if preset is not None:

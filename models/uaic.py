@@ -24,10 +24,13 @@ gradient flow on mu_u with rate kappa_u (``action="descend"``).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 import factorgraph_ai as fgai
-from factorgraph_ai import AffineStep, DataError
+from factorgraph_ai import AffineStep, DataError, Expr
 
 from ._controller import Controller, per_joint
 from .precision import make_learners
@@ -37,47 +40,34 @@ VARIANTS = ("paper", "matlab")
 ACTIONS = ("mode", "descend")
 
 
-def _gain(value, node):
+def _gain(value: ArrayLike, node: Expr) -> Expr:
     """A per-joint gain times an expression, or a full gain matrix @ it."""
     value = np.asarray(value, dtype=float)
     return value @ node if value.ndim == 2 else value * node
 
 
-def uaic_graph(
-    n_joints: int,
-    variant: str = "paper",
-    sigma_y0=1.0,
-    sigma_y1=1.0,
-    sigma_x0=1.0,
-    sigma_x1=1.0,
-    sigma_u=1.0,
-    Kp=1.0,
-    Kd=0.0,
-    Ki=0.0,
-    feedforward=None,
-    control_cost=None,
-    smoothing=None,
-    name: str | None = None,
-) -> fgai.FactorGraph:
-    """The u-AIC generative model. ``feedforward`` is (f_ol, sigma_ol): f_ol callable makes
-    the mean a given input 'u_ol'; f_ol an (A, b) pair or an n x 2n matrix A makes it the
-    affine expression A @ mu_x + b inside the graph."""
-    n = n_joints
-    if variant not in VARIANTS:
-        raise DataError(f"variant must be one of {VARIANTS}, got {variant!r}")
-    g = fgai.FactorGraph(name or ("u-AIC" if variant == "paper" else "u-AIC (MATLAB variant)"))
+def _declare_state(g: fgai.FactorGraph, variant: str, n: int) -> tuple[Expr, Expr, Expr]:
+    """The state latent and its position and velocity parts: x = [q, q'] in the paper, mu
+    with two generalised orders (mu, mu') in the MATLAB variant."""
     if variant == "paper":
         x = g.latent("x", 2 * n)
-        q, dq = x[:n], x[n:]
-    else:
-        mu = g.latent("mu", n, orders=2)
-        q, dq = mu, mu.d(1)
-    u = g.latent("u", n)
-    y_q, y_dq = g.observed("y_q", n), g.observed("y_dq", n)
-    x_hat = g.given("x_hat", 2 * n)
-    mu_g, mu_g_dot, integral = g.given("mu_g", n), g.given("mu_g_dot", n), g.given("I", n)
-    g.gaussian(y_q, mean=q, variance=sigma_y0, name="p(y_q|x)")
-    g.gaussian(y_dq, mean=dq, variance=sigma_y1, name="p(y_dq|x)")
+        return x, x[:n], x[n:]
+    mu = g.latent("mu", n, orders=2)
+    return mu, mu, mu.d(1)
+
+
+def _add_state_prior(
+    g: fgai.FactorGraph,
+    variant: str,
+    state: tuple[Expr, Expr, Expr],
+    x_hat: Expr,
+    sigma_x0: ArrayLike,
+    sigma_x1: ArrayLike,
+) -> None:
+    """The prior from the prediction x_hat: one factor on x = [q, q'] (paper), or one per
+    generalised order (MATLAB variant)."""
+    x, q, dq = state
+    n = q.dim
     if variant == "paper":
         g.gaussian(
             x,
@@ -88,8 +78,19 @@ def uaic_graph(
     else:  # two factors, so the script's cross term can take the position prior's gradient alone
         g.gaussian(q, mean=x_hat[:n], variance=sigma_x0, name="p(mu)")
         g.gaussian(dq, mean=x_hat[n:], variance=sigma_x1, name="p(mu')")
-    f_star = _gain(Kp, mu_g - q) + _gain(Kd, mu_g_dot - dq) + _gain(Ki, integral)
-    g.gaussian(u, mean=f_star, variance=sigma_u, name="p(u|x)")
+
+
+def _add_action_priors(
+    g: fgai.FactorGraph,
+    u: Expr,
+    q: Expr,
+    dq: Expr,
+    feedforward: tuple[Any, ArrayLike] | None,
+    control_cost: ArrayLike | None,
+    smoothing: ArrayLike | None,
+) -> None:
+    """The optional priors on the action, each its own factor (see the module docstring)."""
+    n = u.dim
     if feedforward is not None:
         f_ol, sigma_ol = feedforward
         if callable(f_ol):
@@ -102,6 +103,43 @@ def uaic_graph(
         g.gaussian(u, mean=0.0, variance=control_cost, name="p_cc(u)")
     if smoothing is not None:
         g.gaussian(u, mean=g.given("u_p", n), variance=smoothing, name="p(u|u_p)")
+
+
+def uaic_graph(
+    n_joints: int,
+    variant: str = "paper",
+    sigma_y0: ArrayLike = 1.0,
+    sigma_y1: ArrayLike = 1.0,
+    sigma_x0: ArrayLike = 1.0,
+    sigma_x1: ArrayLike = 1.0,
+    sigma_u: ArrayLike = 1.0,
+    Kp: ArrayLike = 1.0,
+    Kd: ArrayLike = 0.0,
+    Ki: ArrayLike = 0.0,
+    feedforward: tuple[Any, ArrayLike] | None = None,
+    control_cost: ArrayLike | None = None,
+    smoothing: ArrayLike | None = None,
+    name: str | None = None,
+) -> fgai.FactorGraph:
+    """The u-AIC generative model. ``feedforward`` is (f_ol, sigma_ol): f_ol callable makes
+    the mean a given input 'u_ol'; f_ol an (A, b) pair or an n x 2n matrix A makes it the
+    affine expression A @ mu_x + b inside the graph."""
+    n = n_joints
+    if variant not in VARIANTS:
+        raise DataError(f"variant must be one of {VARIANTS}, got {variant!r}")
+    g = fgai.FactorGraph(name or ("u-AIC" if variant == "paper" else "u-AIC (MATLAB variant)"))
+    state = _declare_state(g, variant, n)
+    _, q, dq = state
+    u = g.latent("u", n)
+    y_q, y_dq = g.observed("y_q", n), g.observed("y_dq", n)
+    x_hat = g.given("x_hat", 2 * n)
+    mu_g, mu_g_dot, integral = g.given("mu_g", n), g.given("mu_g_dot", n), g.given("I", n)
+    g.gaussian(y_q, mean=q, variance=sigma_y0, name="p(y_q|x)")
+    g.gaussian(y_dq, mean=dq, variance=sigma_y1, name="p(y_dq|x)")
+    _add_state_prior(g, variant, state, x_hat, sigma_x0, sigma_x1)
+    f_star = _gain(Kp, mu_g - q) + _gain(Kd, mu_g_dot - dq) + _gain(Ki, integral)
+    g.gaussian(u, mean=f_star, variance=sigma_u, name="p(u|x)")
+    _add_action_priors(g, u, q, dq, feedforward, control_cost, smoothing)
     return g
 
 
@@ -130,30 +168,30 @@ class UAIC(Controller):
         n_joints: int | None = None,
         *,
         preset: str | None = None,
-        variant=None,
-        action="mode",
-        sigma_y0=None,
-        sigma_y1=None,
-        sigma_x0=None,
-        sigma_x1=None,
-        sigma_u=None,
-        kappa_mu=None,
-        kappa_u=None,
-        Kp=None,
-        Kd=None,
-        Ki=None,
-        integral_clamp=None,
-        dt=None,
-        feedforward=None,
-        control_cost=None,
-        smoothing=None,
-        torque_limit=None,
-        learn_precision=False,
-        couple_action_to_state=False,
-    ):
+        variant: str | None = None,
+        action: str = "mode",
+        sigma_y0: ArrayLike | None = None,
+        sigma_y1: ArrayLike | None = None,
+        sigma_x0: ArrayLike | None = None,
+        sigma_x1: ArrayLike | None = None,
+        sigma_u: ArrayLike | None = None,
+        kappa_mu: ArrayLike | None = None,
+        kappa_u: ArrayLike | None = None,
+        Kp: ArrayLike | None = None,
+        Kd: ArrayLike | None = None,
+        Ki: ArrayLike | None = None,
+        integral_clamp: ArrayLike | None = None,
+        dt: float | None = None,
+        feedforward: tuple[Any, ArrayLike] | None = None,
+        control_cost: ArrayLike | None = None,
+        smoothing: ArrayLike | None = None,
+        torque_limit: ArrayLike | None = None,
+        learn_precision: bool | dict = False,
+        couple_action_to_state: bool = False,
+    ) -> None:
         self.couple_action_to_state = bool(couple_action_to_state)
         self.integral0 = None
-        s = resolve_settings(
+        settings = resolve_settings(
             "UAIC",
             self.DEFAULTS,
             preset,
@@ -172,6 +210,18 @@ class UAIC(Controller):
             integral_clamp=integral_clamp,
             dt=dt,
         )
+        self._take_settings(settings, action, torque_limit)
+        self.extensions = dict(feedforward=feedforward, control_cost=control_cost, smoothing=smoothing)
+        self._f_ol = feedforward[0] if feedforward is not None and callable(feedforward[0]) else None
+        self._learners = make_learners(
+            learn_precision, {"sigma_y0": self.sigma["sigma_y0"], "sigma_y1": self.sigma["sigma_y1"]}
+        )
+        super().__init__(self._build_graph(), settings["n_joints"], settings["dt"], sensor_factor="p(y_q|x)")
+        self._locate_state()
+        self._build_tick()
+
+    def _take_settings(self, s: dict, action: str, torque_limit: ArrayLike | None) -> None:
+        """Check the resolved settings and keep them per joint (gains may be full matrices)."""
         n = s["n_joints"]
         if s["variant"] not in VARIANTS:
             raise DataError(f"variant must be one of {VARIANTS}, got {s['variant']!r}")
@@ -191,42 +241,37 @@ class UAIC(Controller):
         clamp = s["integral_clamp"]
         self.integral_clamp = None if clamp is None else per_joint(clamp, n, "integral_clamp")
         self.torque_limit = None if torque_limit is None else per_joint(torque_limit, n, "torque_limit")
-        self.extensions = dict(feedforward=feedforward, control_cost=control_cost, smoothing=smoothing)
-        self._f_ol = feedforward[0] if feedforward is not None and callable(feedforward[0]) else None
-        self._learners = make_learners(
-            learn_precision, {"sigma_y0": self.sigma["sigma_y0"], "sigma_y1": self.sigma["sigma_y1"]}
-        )
-        super().__init__(self._build_graph(), n, s["dt"], sensor_factor="p(y_q|x)")
-        lay = self.fe.layout
+
+    def _locate_state(self) -> None:
+        """Where q, q' and u sit in the packed beliefs z, and the map z @ predict = [mu + dt mu', mu']."""
+        n, lay = self.settings["n_joints"], self.fe.layout
         if self.variant == "paper":
-            self._q, self._dq = (
-                slice(lay.z_slices["x"].start, lay.z_slices["x"].start + n),
-                slice(lay.z_slices["x"].start + n, lay.z_slices["x"].stop),
-            )
+            x = lay.z_slices["x"]
+            self._q, self._dq = slice(x.start, x.start + n), slice(x.start + n, x.stop)
         else:
             self._q, self._dq = lay.slot_slices[("mu", 0)], lay.slot_slices[("mu", 1)]
         self._u = lay.z_slices["u"]
-        self._state = np.r_[np.arange(lay.nz)[self._q], np.arange(lay.nz)[self._dq]]
-        predict = np.zeros((lay.nz, 2 * n))  # z @ predict = [mu + dt mu', mu']
-        predict[np.arange(lay.nz)[self._q], np.arange(n)] = 1.0
-        predict[np.arange(lay.nz)[self._dq], np.arange(n)] = self.dt
-        predict[np.arange(lay.nz)[self._dq], n + np.arange(n)] = 1.0
+        rows = np.arange(lay.nz)
+        self._state = np.r_[rows[self._q], rows[self._dq]]
+        predict = np.zeros((lay.nz, 2 * n))
+        predict[rows[self._q], np.arange(n)] = 1.0
+        predict[rows[self._dq], np.arange(n)] = self.dt
+        predict[rows[self._dq], n + np.arange(n)] = 1.0
         self._predict = predict
-        self._build_tick()
 
-    def _build_graph(self):
+    def _build_graph(self) -> fgai.FactorGraph:
         return uaic_graph(
             self.settings["n_joints"], self.variant, **self.sigma, **self.gains, **self.extensions
         )
 
-    def _state_name(self):
+    def _state_name(self) -> str:
         return "x" if self.variant == "paper" else "mu"
 
-    def _state_terms(self):
+    def _state_terms(self) -> list[str]:
         """The estimation block's factors: those that do not involve the action."""
         return [f.name for f in self.graph.factors if "u" not in f.node_names()]
 
-    def _build_tick(self):
+    def _build_tick(self) -> None:
         """The whole tick as one affine map of v = [z, w] (see the module docstring).
 
         The state belief descends the gradient of the state terms (sensors and prediction),
@@ -271,7 +316,7 @@ class UAIC(Controller):
         return AffineStep(np.eye(lay.nz) + (scale @ maps.zz).T, (scale @ maps.zw).T, scale @ maps.z0)
 
     # -- interface ----------------------------------------------------------------------------
-    def reset(self, q0, dq0=None):
+    def reset(self, q0: ArrayLike, dq0: ArrayLike | None = None) -> UAIC:
         q0 = self._shape(q0, "q0")
         dq0 = np.zeros_like(q0) if dq0 is None else self._shape(dq0, "dq0")
         batch = self._batch_of(q0, dq0)
@@ -294,7 +339,9 @@ class UAIC(Controller):
         self.u = np.zeros(shape + (self.n,))
         return self
 
-    def step(self, y_q, y_dq, goal, goal_velocity=None):
+    def step(
+        self, y_q: ArrayLike, y_dq: ArrayLike, goal: ArrayLike, goal_velocity: ArrayLike | None = None
+    ) -> np.ndarray:
         # written for speed (a Panda ticks at 1 kHz): slice writes into a preallocated buffer,
         # in-place integral, one finiteness check, one matrix product
         v = self._begin_tick()
@@ -334,17 +381,17 @@ class UAIC(Controller):
             self.u = np.maximum(np.minimum(self.u, self.torque_limit), -self.torque_limit)
         return self.u
 
-    def _learn(self, v):
+    def _learn(self, v: np.ndarray) -> None:
         self._learn_precision(v, (("sigma_y0", "y_q", self._q), ("sigma_y1", "y_dq", self._dq)))
 
     @property
-    def mu(self):
+    def mu(self) -> np.ndarray:
         return self._z[..., self._q]
 
     @property
-    def mu_p(self):
+    def mu_p(self) -> np.ndarray:
         return self._z[..., self._dq]
 
     @property
-    def mu_u(self):
+    def mu_u(self) -> np.ndarray:
         return self._z[..., self._u]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 from factorgraph_ai.files import write_json
@@ -14,8 +15,6 @@ from .reproduce import reproduce
 
 def _trials(text: str) -> int:
     """--trials: 1 to 100, the number of shared draws per row."""
-    import argparse
-
     try:
         n = int(text)
     except ValueError:
@@ -27,7 +26,7 @@ def _trials(text: str) -> int:
     return n
 
 
-def _table1(args) -> int:
+def _table1(args: argparse.Namespace) -> int:
     result = run_table1(
         args.trials,
         args.variant,
@@ -51,7 +50,7 @@ def _table1(args) -> int:
     return 0
 
 
-def _figure(args) -> int:
+def _figure(args: argparse.Namespace) -> int:
     runs = run_figure_case(args.variant, args.plant, args.seed)
     path = draw_collision_figure(runs, Path(args.out) / "collision.png")
     print(f"AIC belief mu_1 at t = 4 s: {belief_at(runs['AIC'], 4.0):.4f} rad (paper: {PAPER_BELIEF_AT_4S})")
@@ -63,12 +62,12 @@ def _figure(args) -> int:
     return 0
 
 
-def _reproduce(args) -> int:
+def _reproduce(args: argparse.Namespace) -> int:
     reproduce(Path(args.out), quick=args.quick)
     return 0
 
 
-def register_cli(sub) -> None:
+def _add_table1_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("table1", help="reproduce the paper's Table I on the 2-DOF arm")
     p.add_argument("--trials", type=_trials, default=100, help="trials per row, 1-100 (default 100)")
     p.add_argument(
@@ -96,6 +95,8 @@ def register_cli(sub) -> None:
     )
     p.set_defaults(func=_table1)
 
+
+def _add_figure_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("figure", help="the paper's simulation figures")
     fsub = p.add_subparsers(dest="figure", required=True)
     c = fsub.add_parser("collision", help="AIC and u-AIC on the 2-DOF arm blocked for 3 s")
@@ -105,9 +106,18 @@ def register_cli(sub) -> None:
     c.add_argument("--seed", type=int, default=0)
     c.set_defaults(func=_figure)
 
+
+def _add_reproduce_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("reproduce", help="run every result of the paper and write results/report.md")
     p.add_argument("--out", default="results")
     p.add_argument("--quick", action="store_true", help="10 trials per Table I row (for CI)")
     p.set_defaults(func=_reproduce)
 
+
+def register_cli(sub: argparse._SubParsersAction) -> None:
+    """Add ``fgai table1``, ``fgai figure collision``, ``fgai reproduce`` and the Panda's
+    commands to the ``fgai`` parser's subcommands."""
+    _add_table1_command(sub)
+    _add_figure_command(sub)
+    _add_reproduce_command(sub)
     register_panda_cli(sub)

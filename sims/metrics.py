@@ -17,7 +17,8 @@ Definitions (reference settings, "Table I protocol"), per trial b:
 
 - ``t_s`` = settling time - t_c (t_c = collision start, 0 without collision); a trial that
   never settles counts as T - t_c.
-- ``rmse_belief`` (``rmse`` in Table I) = mean over both joints of the root mean square of (q - mu) over the whole run.
+- ``rmse_belief`` (``rmse`` in Table I) = mean over both joints of the root mean square of
+  (q - mu) over the whole run.
 
 Which settling band. Current MATLAB documentation defines the settling time as the time
 for the error |y(t) - y_final| to fall below ST x |y_final - y_init| and stay there: the
@@ -43,7 +44,7 @@ Two ways to compute the same numbers:
 
 - :func:`trial_metrics` on full arrays ``q``, ``mu`` [B, N, 2];
 - :class:`MetricAccumulator`, fed one tick at a time by
-  :func:`factorgraph_ai.sims.simulate.simulate` (``record=False, accumulators=...``),
+  :func:`factorgraph_ai.sims.arm2dof.simulate` (``record=False, accumulators=...``),
   keeping O(B) numbers: q1(0), the running sum of (q - mu)^2, the running maximum of
   s (y - y_f), the time of the first sample after the last out-of-band sample, and the last q.
 
@@ -56,6 +57,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = [
     "SETTLING_THRESHOLD",
@@ -140,7 +142,19 @@ def _check_band(band):
         raise ValueError(f"settling band must be one of {BANDS}, got {band!r}")
 
 
-def step_response_info(t, y, y_final, threshold=SETTLING_THRESHOLD, band="step"):
+def _result(batched: bool, *arrays: np.ndarray) -> dict:
+    """The per-trial metrics by name (``_KEYS``, in order): arrays [B], scalars when unbatched."""
+    out = dict(zip(_KEYS, arrays))
+    return out if batched else {k: v[0] for k, v in out.items()}
+
+
+def step_response_info(
+    t: ArrayLike,
+    y: ArrayLike,
+    y_final: ArrayLike,
+    threshold: float = SETTLING_THRESHOLD,
+    band: str = "step",
+) -> tuple[np.ndarray, np.ndarray]:
     """``stepinfo``-style overshoot (%) and settling time (s, NaN if never settled) of
     responses y [B, N] (initial value 0) to final values y_final [B], on times t [N].
 
@@ -166,7 +180,16 @@ def step_response_info(t, y, y_final, threshold=SETTLING_THRESHOLD, band="step")
     return overshoot, settle
 
 
-def trial_metrics(t, q, mu, goal, collision_start=None, T=None, threshold=SETTLING_THRESHOLD, band="step"):
+def trial_metrics(
+    t: ArrayLike,
+    q: ArrayLike,
+    mu: ArrayLike,
+    goal: ArrayLike,
+    collision_start: ArrayLike | None = None,
+    T: float | None = None,
+    threshold: float = SETTLING_THRESHOLD,
+    band: str = "step",
+) -> dict:
     """Per-trial Table I metrics from full arrays.
 
     t [N]; q, mu [B, N, 2] (or [N, 2]); goal [B, 2] (or [2]); collision_start [B], scalar
@@ -198,17 +221,7 @@ def trial_metrics(t, q, mu, goal, collision_start=None, T=None, threshold=SETTLI
     settled = np.isfinite(settle)
     t_s = np.where(settled, settle - tc, T - tc)
     rmse = np.mean(np.sqrt(np.mean((q - mu) ** 2, axis=1)), axis=1)
-    out = {
-        "e_ss": e_ss,
-        "overshoot_pct": overshoot,
-        "settling_time_s": settle,
-        "t_s": t_s,
-        "rmse_belief": rmse,
-        "settled": settled,
-    }
-    if not batched:
-        out = {k: v[0] for k, v in out.items()}
-    return out
+    return _result(batched, e_ss, overshoot, settle, t_s, rmse, settled)
 
 
 def table_row(metrics: dict) -> dict:
@@ -233,7 +246,14 @@ class MetricAccumulator:
     dict as :func:`trial_metrics` on the full arrays.
     """
 
-    def __init__(self, goal, collision_start=None, T=None, threshold=SETTLING_THRESHOLD, band="step"):
+    def __init__(
+        self,
+        goal: ArrayLike,
+        collision_start: ArrayLike | None = None,
+        T: float | None = None,
+        threshold: float = SETTLING_THRESHOLD,
+        band: str = "step",
+    ) -> None:
         _check_band(band)
         self.band = band
         goal, self._batched = _as_batch(goal, "goal", 2)
@@ -255,7 +275,14 @@ class MetricAccumulator:
         self._settle = np.zeros(self.B)  # time of the first sample after the last outside one
         self._pending = np.zeros(self.B, dtype=bool)  # last sample seen was outside the band
 
-    def update(self, t, q, dq=None, u=None, mu=None):
+    def update(
+        self,
+        t: float,
+        q: ArrayLike,
+        dq: ArrayLike | None = None,
+        u: ArrayLike | None = None,
+        mu: ArrayLike | None = None,
+    ) -> None:
         """Take one tick: time t (s), q [B, 2], mu [B, 2] (dq, u unused)."""
         if mu is None:
             raise ValueError("MetricAccumulator.update needs mu (the belief) for the RMSE")
@@ -263,12 +290,7 @@ class MetricAccumulator:
         mu = np.asarray(mu, dtype=float).reshape(self.B, 2)
         t = float(t)
         if self.n == 0:
-            self._t0 = t
-            self._y0[:] = q[:, 0]
-            self._yf[:] = self.goal[:, 0] - q[:, 0]
-            self._sign[:] = np.sign(self._yf)
-            self._tol[:] = self.threshold * np.abs(self._yf)
-            self._settle[:] = t
+            self._start(t, q)
         elif self.n == 1:
             self._t1 = t
         self.n += 1
@@ -292,6 +314,15 @@ class MetricAccumulator:
         self._pending = outside
         self._t_last = t
 
+    def _start(self, t: float, q: np.ndarray) -> None:
+        """The first tick: the step response starts from q1(0), towards y_f = mu_g1 - q1(0)."""
+        self._t0 = t
+        self._y0[:] = q[:, 0]
+        self._yf[:] = self.goal[:, 0] - q[:, 0]
+        self._sign[:] = np.sign(self._yf)
+        self._tol[:] = self.threshold * np.abs(self._yf)
+        self._settle[:] = t
+
     def result(self) -> dict:
         """Per-trial metrics (see :func:`trial_metrics`)."""
         if self.n == 0:
@@ -310,14 +341,4 @@ class MetricAccumulator:
         t_s = np.where(settled, settle - self.tc, T - self.tc)
         rmse = np.mean(np.sqrt(self._sq / self.n), axis=1)
         e_ss = np.mean(np.abs(self.goal - self._q_last), axis=1)
-        out = {
-            "e_ss": e_ss,
-            "overshoot_pct": overshoot,
-            "settling_time_s": settle,
-            "t_s": t_s,
-            "rmse_belief": rmse,
-            "settled": settled,
-        }
-        if not self._batched:
-            out = {k: v[0] for k, v in out.items()}
-        return out
+        return _result(self._batched, e_ss, overshoot, settle, t_s, rmse, settled)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -57,7 +58,7 @@ def _drawings(out: Path) -> list[tuple[str, str]]:
     return made
 
 
-def _gtsam_checks(ticks=(500, 2500, 4000)) -> list[tuple[str, int, float, float]]:
+def _gtsam_checks(ticks: tuple[int, ...] = (500, 2500, 4000)) -> list[tuple[str, int, float, float]]:
     """gtsam_check on each model's graph at a few ticks of the figure's closed-loop run."""
     found = []
     for name, ctrl in (
@@ -77,7 +78,9 @@ def _gtsam_checks(ticks=(500, 2500, 4000)) -> list[tuple[str, int, float, float]
         ),
     ):
 
-        def grab(i, t, q, dq, u, controller, name=name):
+        def grab(
+            i: int, t: float, q: np.ndarray, dq: np.ndarray, u: np.ndarray, controller: Any, name: str = name
+        ) -> None:
             if i in ticks:
                 data = controller.tick_data()
                 check = fgai.gtsam_check(controller.graph, data)
@@ -89,10 +92,8 @@ def _gtsam_checks(ticks=(500, 2500, 4000)) -> list[tuple[str, int, float, float]
     return found
 
 
-def reproduce(out: Path, quick: bool = False) -> Path:
-    start = time.perf_counter()
-    out.mkdir(parents=True, exist_ok=True)
-    sections = [
+def _header(quick: bool) -> list[str]:
+    return [
         "# factorgraph-ai: reproduction report",
         "",
         "Everything below was computed by `fgai reproduce"
@@ -101,11 +102,12 @@ def reproduce(out: Path, quick: bool = False) -> Path:
         "",
     ]
 
-    _progress("collision figure (AIC and u-AIC, 10 s at 1 kHz)", start)
+
+def _collision_section(out: Path) -> list[str]:
     runs = run_figure_case()
     draw_collision_figure(runs, out / "collision.png")
     b4 = belief_at(runs["AIC"], 4.0)
-    sections += [
+    return [
         "## The collision figure",
         "",
         "![collision figure](collision.png)",
@@ -116,13 +118,14 @@ def reproduce(out: Path, quick: bool = False) -> Path:
         "",
     ]
 
-    trials = 10 if quick else 100
-    _progress(f"Table I ({trials} trials per row, 20 s each)", start)
+
+def _table1_section(out: Path, trials: int) -> list[str]:
+    """Table I with its claims; the table also goes to table1.json and table1.csv, and to the console."""
     table = run_table1(trials, progress=True)
     write_json(out / "table1.json", table)
     write_csv(table, out / "table1.csv")
     lines = table1_table(table).markdown().splitlines()
-    sections += [
+    section = [
         f"## Table I ({table['trials']} trials per row, u-AIC variant {table['variant']}, "
         f"{table['seconds']:.1f} s)",
         "",
@@ -133,19 +136,24 @@ def reproduce(out: Path, quick: bool = False) -> Path:
         "The paper's claims, measured:",
         "",
     ]
-    sections += [
+    section += [
         f"- {'holds' if ok else 'FAILS'}: {text}: {value:.3g}" for text, value, ok in claims(table)
     ] + [""]
     print(format_table(table))
+    return section
 
-    _progress("factor-graph drawings", start)
-    sections += ["## The models as factor graphs", ""]
+
+def _drawings_section(out: Path) -> list[str]:
+    section = ["## The models as factor graphs", ""]
     for caption, name in _drawings(out):
-        sections += [f"{caption}:", "", f"![{caption}]({name})", ""]
+        section += [f"{caption}:", "", f"![{caption}]({name})", ""]
+    return section
 
-    _progress("GTSAM cross-check at ticks of the closed-loop run", start)
+
+def _gtsam_section(out: Path) -> list[str]:
+    """The GTSAM cross-check as a markdown table; the numbers also go to gtsam_check.json."""
     checks = _gtsam_checks()
-    sections += [
+    section = [
         "## GTSAM cross-check",
         "",
         "Each model's graph, with the inputs of a tick of the collision run, "
@@ -154,14 +162,30 @@ def reproduce(out: Path, quick: bool = False) -> Path:
         "| model | tick | max abs mode difference | max abs covariance difference |",
         "| --- | --- | --- | --- |",
     ]
-    sections += [f"| {m} | {i} | {dm:.2e} | {dc:.2e} |" for m, i, dm, dc in checks] + [""]
+    section += [f"| {m} | {i} | {dm:.2e} | {dc:.2e} |" for m, i, dm, dc in checks] + [""]
     write_json(
         out / "gtsam_check.json", [dict(model=m, tick=i, mode=dm, covariance=dc) for m, i, dm, dc in checks]
     )
+    return section
 
+
+def reproduce(out: Path, quick: bool = False) -> Path:
+    """Compute every result into ``out`` and write ``out/report.md`` last; returns its path.
+    ``quick`` runs 10 Table I trials per row instead of 100 (and the Panda's quick settings)."""
+    start = time.perf_counter()
+    out.mkdir(parents=True, exist_ok=True)
+    sections = _header(quick)
+    _progress("collision figure (AIC and u-AIC, 10 s at 1 kHz)", start)
+    sections += _collision_section(out)
+    trials = 10 if quick else 100
+    _progress(f"Table I ({trials} trials per row, 20 s each)", start)
+    sections += _table1_section(out, trials)
+    _progress("factor-graph drawings", start)
+    sections += _drawings_section(out)
+    _progress("GTSAM cross-check at ticks of the closed-loop run", start)
+    sections += _gtsam_section(out)
     _progress("Panda experiments", start)
     sections += panda_sections(out, quick=quick)
-
     sections += [f"Total time: {time.perf_counter() - start:.1f} s.", ""]
     report = write_text(out / "report.md", "\n".join(sections))
     _progress(f"wrote {report}", start)

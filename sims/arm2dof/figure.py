@@ -7,11 +7,14 @@ the actions u_1 and u_2; the sensory prediction error; and the free energy.
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
 
 from factorgraph_ai.files import save_figure
 
-from .simulate import simulate
+from .simulate import Trajectory, simulate
 
 GOAL = np.array([-0.2, 0.3])
 COLLISION = (2.0, 3.0)
@@ -19,7 +22,8 @@ T_FIGURE = 10.0
 PAPER_BELIEF_AT_4S = -0.304
 
 
-def run_figure_case(variant: str = "matlab", plant: str = "analytic", seed: int = 0):
+def run_figure_case(variant: str = "matlab", plant: str = "analytic", seed: int = 0) -> dict[str, Trajectory]:
+    """The figure case run with the AIC and the u-AIC (recorded), by row label."""
     from factorgraph_ai.models import AIC, UAIC
 
     aic = simulate(
@@ -36,11 +40,13 @@ def run_figure_case(variant: str = "matlab", plant: str = "analytic", seed: int 
     return {"AIC": aic, "u-AIC": uaic}
 
 
-def belief_at(traj, t: float, joint: int = 0) -> float:
+def belief_at(traj: Trajectory, t: float, joint: int = 0) -> float:
+    """The recorded belief mu of ``joint`` at the tick nearest time t (s)."""
     return float(traj.mu[int(round(t / (traj.t[1] - traj.t[0]))), joint])
 
 
-def draw_collision_figure(runs: dict, path):
+def draw_collision_figure(runs: dict[str, Trajectory], path: str | os.PathLike) -> Path:
+    """The figure of :func:`run_figure_case`'s runs, one column each, saved to ``path``."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(11, 10), dpi=110)

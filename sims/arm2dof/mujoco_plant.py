@@ -49,8 +49,8 @@ How this differs from the analytic "blocking" (q stays, q' = 0 exactly):
   arm may move away from it (for instance pulled back by gravity or by its controller)
   and may slide along it; only ``mode="clamp"`` holds a link both ways;
 - contact is soft: the links penetrate the spheres a little (more under larger pushing
-  torque, e.g. the AIC's wind-up) and the impact bounces and dies out over ~0.1 s instead of stopping within one
-  step; the velocity is small but not exactly zero during the window;
+  torque, e.g. the AIC's wind-up) and the impact bounces and dies out over ~0.1 s instead of
+  stopping within one step; the velocity is small but not exactly zero during the window;
 - the arm stops with the velocity it had *decaying through contact*, not instantly, and
   the obstacle placed at the window start cannot account for the arm's configuration
   later in the window: gravity and the controller can still rotate the arm about the
@@ -61,6 +61,7 @@ How this differs from the analytic "blocking" (q stays, q' = 0 exactly):
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .plant import Q0, Arm2DofParams, SensorNoise
 
@@ -68,7 +69,7 @@ try:  # MuJoCo is a declared dependency; fail with a clear message if it is brok
     import mujoco
 except ImportError as exc:  # pragma: no cover - environment problem
     raise ImportError(
-        "factorgraph_ai.sims.arm2dof_mujoco needs the 'mujoco' package (pip install mujoco)"
+        "factorgraph_ai.sims.arm2dof.mujoco_plant needs the 'mujoco' package (pip install mujoco)"
     ) from exc
 
 __all__ = ["mjcf_xml", "build_model", "MujocoArm2Dof", "LINK_RADIUS", "OBSTACLE_RADIUS"]
@@ -93,7 +94,8 @@ def mjcf_xml(params: Arm2DofParams | None = None, n_obstacles: int = 4, dt: floa
     r, ro = LINK_RADIUS, OBSTACLE_RADIUS
     obstacles = "\n".join(
         f'    <body name="obstacle{k}" mocap="true" pos="{_PARK[0]} {_PARK[1]} {_PARK[2] + 2 * k}">\n'
-        f'      <geom name="obstacle{k}" type="sphere" size="{ro}" contype="0" conaffinity="1" solref="{OBSTACLE_SOLREF}" rgba="0.9 0.5 0.1 1"/>\n'
+        f'      <geom name="obstacle{k}" type="sphere" size="{ro}" contype="0" conaffinity="1" '
+        f'solref="{OBSTACLE_SOLREF}" rgba="0.9 0.5 0.1 1"/>\n'
         f"    </body>"
         for k in range(n_obstacles)
     )
@@ -149,15 +151,15 @@ class MujocoArm2Dof:
         self,
         batch: int = 1,
         params: Arm2DofParams | None = None,
-        q0=None,
-        dq0=None,
+        q0: ArrayLike | None = None,
+        dq0: ArrayLike | None = None,
         dt: float = 1e-3,
-        noise_std=1e-3,
+        noise_std: ArrayLike = 1e-3,
         seed: int = 0,
-        trial_ids=None,
+        trial_ids: ArrayLike | None = None,
         mode: str = "path",
         explicit_euler: bool = False,
-    ):
+    ) -> None:
         if int(batch) < 1:
             raise ValueError(f"batch must be >= 1, got {batch}")
         if mode not in _MODES:
@@ -182,7 +184,7 @@ class MujocoArm2Dof:
         self.reset(q0, dq0)
 
     # -- state --------------------------------------------------------------------------
-    def reset(self, q0=None, dq0=None):
+    def reset(self, q0: ArrayLike | None = None, dq0: ArrayLike | None = None) -> None:
         """Set the state (broadcast to [B, 2]; default hanging down at rest) and park all obstacles."""
         self.q[...] = np.broadcast_to(np.asarray(Q0 if q0 is None else q0, dtype=float), (self.batch, 2))
         self.dq[...] = np.broadcast_to(np.asarray(0.0 if dq0 is None else dq0, dtype=float), (self.batch, 2))
@@ -194,7 +196,7 @@ class MujocoArm2Dof:
             mujoco.mj_forward(self.model, d)
         self._active[:] = False
 
-    def set_goal(self, goal):
+    def set_goal(self, goal: ArrayLike | None) -> None:
         """Goal [2] or [B, 2]: the side an obstacle goes to for a joint at rest at window start."""
         self.goal = (
             None if goal is None else np.broadcast_to(np.asarray(goal, dtype=float), (self.batch, 2)).copy()
@@ -208,7 +210,7 @@ class MujocoArm2Dof:
         return self.q + self.noise_std[0] * z[:, 0:2], self.dq + self.noise_std[1] * z[:, 2:4]
 
     # -- obstacles ----------------------------------------------------------------------
-    def _park(self, d):
+    def _park(self, d: mujoco.MjData) -> None:
         for k in range(d.mocap_pos.shape[0]):
             d.mocap_pos[k] = _PARK + np.array([0.0, 0.0, 2.0 * k])
 
@@ -216,7 +218,7 @@ class MujocoArm2Dof:
         """World positions [4, 3] of trial b's obstacle spheres (parked ones have z = 50 or more)."""
         return self.data[b].mocap_pos.copy()
 
-    def _place(self, b: int):
+    def _place(self, b: int) -> None:
         """Put trial b's obstacles against its links, where the arm is now."""
         d = self.data[b]
         q1, q2 = d.qpos[0], d.qpos[1]
@@ -243,7 +245,7 @@ class MujocoArm2Dof:
         mujoco.mj_forward(self.model, d)
 
     # -- dynamics -----------------------------------------------------------------------
-    def step(self, tau, blocked=None):
+    def step(self, tau: ArrayLike, blocked: ArrayLike | None = None) -> None:
         """One ``mj_step`` per trial with ctrl = tau [B, 2] (or [2]), applied now.
 
         ``blocked`` (bool [B] or None = no trial blocked) switches the obstacles of each

@@ -19,7 +19,7 @@ What lives where:
 
 - :class:`Arm2Dof` is the plant only: one call of :meth:`Arm2Dof.step` applies the torque
   it is given *now*. The one-tick actuation delay of the protocol (the plant at tick i uses
-  the torque computed at tick i-1) is implemented in :func:`factorgraph_ai.sims.simulate.simulate`,
+  the torque computed at tick i-1) is implemented in :func:`factorgraph_ai.sims.arm2dof.simulate`,
   which holds the previous torque and passes it here.
 - The collision "blocking" is a per-trial boolean mask passed to :meth:`Arm2Dof.step`:
   a blocked trial keeps q and gets q' = 0 for that step. ``simulate`` computes the mask
@@ -38,6 +38,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = [
     "Arm2DofParams",
@@ -74,7 +75,7 @@ class Arm2DofParams:
     g: float = 9.81
     D: tuple[float, float] = (101.519, 103.8566)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("I1z", "I2z", "m1", "m2", "L1", "L2", "Lg1", "Lg2"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
@@ -107,7 +108,7 @@ class Arm2DofParams:
 # --------------------------------------------------------------------------------------
 
 
-def mass_matrix(params: Arm2DofParams, q) -> np.ndarray:
+def mass_matrix(params: Arm2DofParams, q: ArrayLike) -> np.ndarray:
     """M(q), shape [..., 2, 2], entry by entry as written in the model."""
     p = params
     q = np.asarray(q, dtype=float)
@@ -119,7 +120,7 @@ def mass_matrix(params: Arm2DofParams, q) -> np.ndarray:
     return M
 
 
-def coriolis_matrix(params: Arm2DofParams, q, dq) -> np.ndarray:
+def coriolis_matrix(params: Arm2DofParams, q: ArrayLike, dq: ArrayLike) -> np.ndarray:
     """C(q, q'), shape [..., 2, 2], entry by entry as written in the model."""
     p = params
     q = np.asarray(q, dtype=float)
@@ -132,7 +133,7 @@ def coriolis_matrix(params: Arm2DofParams, q, dq) -> np.ndarray:
     return C
 
 
-def gravity_torque(params: Arm2DofParams, q) -> np.ndarray:
+def gravity_torque(params: Arm2DofParams, q: ArrayLike) -> np.ndarray:
     """G(q), shape [..., 2]."""
     p = params
     q = np.asarray(q, dtype=float)
@@ -144,7 +145,7 @@ def gravity_torque(params: Arm2DofParams, q) -> np.ndarray:
     return G
 
 
-def forward_dynamics(params: Arm2DofParams, q, dq, tau) -> np.ndarray:
+def forward_dynamics(params: Arm2DofParams, q: ArrayLike, dq: ArrayLike, tau: ArrayLike) -> np.ndarray:
     """q'' = M(q)^-1 (tau - C q' - D q' - G), shape [..., 2] (reference evaluation
     with a generic linear solve; the plant uses its own closed form)."""
     q = np.asarray(q, dtype=float)
@@ -156,7 +157,7 @@ def forward_dynamics(params: Arm2DofParams, q, dq, tau) -> np.ndarray:
     return np.linalg.solve(M, rhs[..., None])[..., 0]
 
 
-def energy(params: Arm2DofParams, q, dq) -> np.ndarray:
+def energy(params: Arm2DofParams, q: ArrayLike, dq: ArrayLike) -> np.ndarray:
     """Kinetic plus potential energy 1/2 q'^T M q' + V(q), V = g (m1 Lg1 sin q1 +
     m2 (L1 sin q1 + Lg2 sin(q1+q2))) (height measured along the upward vertical), shape [...]."""
     p = params
@@ -184,7 +185,9 @@ class SensorNoise:
     on the chunk size.
     """
 
-    def __init__(self, batch: int, seed: int = 0, trial_ids=None, chunk: int = 1024):
+    def __init__(
+        self, batch: int, seed: int = 0, trial_ids: ArrayLike | None = None, chunk: int = 1024
+    ) -> None:
         if trial_ids is None:
             trial_ids = np.arange(batch)
         trial_ids = np.asarray(trial_ids, dtype=np.int64).reshape(-1)
@@ -203,7 +206,7 @@ class SensorNoise:
         self._buf = np.empty((self.chunk, self.batch, 4))
         self._pos = self.chunk
 
-    def _refill(self):
+    def _refill(self) -> None:
         for b, gen in enumerate(self._gens):
             self._buf[:, b, :] = gen.standard_normal((self.chunk, 4))
         self._pos = 0
@@ -236,20 +239,20 @@ class Arm2Dof:
     seed, trial_ids : noise streams (see :class:`SensorNoise`).
 
     :meth:`step` applies the torque given to it immediately: the actuation delay is the
-    caller's business (see :func:`factorgraph_ai.sims.simulate.simulate`).
+    caller's business (see :func:`factorgraph_ai.sims.arm2dof.simulate`).
     """
 
     def __init__(
         self,
         batch: int = 1,
         params: Arm2DofParams | None = None,
-        q0=None,
-        dq0=None,
+        q0: ArrayLike | None = None,
+        dq0: ArrayLike | None = None,
         dt: float = 1e-3,
-        noise_std=1e-3,
+        noise_std: ArrayLike = 1e-3,
         seed: int = 0,
-        trial_ids=None,
-    ):
+        trial_ids: ArrayLike | None = None,
+    ) -> None:
         if int(batch) < 1:
             raise ValueError(f"batch must be >= 1, got {batch}")
         if not (np.isfinite(dt) and dt > 0):
@@ -276,7 +279,7 @@ class Arm2Dof:
         self.reset(q0, dq0)
 
     # -- state --------------------------------------------------------------------------
-    def reset(self, q0=None, dq0=None):
+    def reset(self, q0: ArrayLike | None = None, dq0: ArrayLike | None = None) -> None:
         """Set the state (q0, dq0 broadcast to [B, 2]; defaults: hanging down, at rest)."""
         self.q[...] = np.broadcast_to(np.asarray(Q0 if q0 is None else q0, dtype=float), (self.batch, 2))
         self.dq[...] = np.broadcast_to(np.asarray(0.0 if dq0 is None else dq0, dtype=float), (self.batch, 2))
@@ -289,7 +292,9 @@ class Arm2Dof:
         return self.q + self.noise_std[0] * z[:, 0:2], self.dq + self.noise_std[1] * z[:, 2:4]
 
     # -- dynamics -----------------------------------------------------------------------
-    def acceleration(self, tau, q=None, dq=None) -> np.ndarray:
+    def acceleration(
+        self, tau: ArrayLike, q: np.ndarray | None = None, dq: np.ndarray | None = None
+    ) -> np.ndarray:
         """q'' at (q, q') (default: the current state) under torque tau [B, 2], a new
         array [B, 2]. Closed-form 2x2 inverse, about 30 elementwise numpy operations."""
         q = self.q if q is None else q
@@ -327,7 +332,7 @@ class Arm2Dof:
         out *= inv_det[:, None]
         return out
 
-    def step(self, tau, blocked=None):
+    def step(self, tau: ArrayLike, blocked: ArrayLike | None = None) -> None:
         """Advance one Euler step of h with torque tau [B, 2] (or [2]), applied now.
 
         ``blocked`` (bool [B] or None): trials frozen during this step keep q and get q' = 0.

@@ -35,11 +35,18 @@ trials x 20000 ticks is about 0.9 GB); Table I runs use ``record=False`` with
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from factorgraph_ai.files import atomic_path
+
+if TYPE_CHECKING:
+    from .mujoco_plant import MujocoArm2Dof
+    from .plant import Arm2Dof, Arm2DofParams
 
 __all__ = ["Trajectory", "TrajectoryFileError", "simulate", "make_plant", "PLANTS"]
 
@@ -90,7 +97,7 @@ class Trajectory:
     def batch(self) -> int:
         return int(np.shape(self.goal)[0]) if self.batched else 1
 
-    def metrics(self, threshold=None) -> dict:
+    def metrics(self, threshold: float | None = None) -> dict:
         """Table I metrics of the recorded run (see :func:`factorgraph_ai.sims.metrics.trial_metrics`)."""
         from ..metrics import SETTLING_THRESHOLD, trial_metrics
 
@@ -100,7 +107,7 @@ class Trajectory:
         return trial_metrics(self.t, self.q, self.mu, self.goal, self.collision_start, T=self.T, threshold=th)
 
     # -- files --------------------------------------------------------------------------
-    def save(self, path) -> str:
+    def save(self, path: str | os.PathLike) -> str:
         """Write to ``path`` as .npz (through a temporary file renamed into place, so a
         crash never leaves a half-written file). Returns the path."""
         path = os.fspath(path)
@@ -112,7 +119,7 @@ class Trajectory:
         return path
 
     @classmethod
-    def load(cls, path) -> Trajectory:
+    def load(cls, path: str | os.PathLike) -> Trajectory:
         """Read a file written by :meth:`save`; :class:`TrajectoryFileError` names the file otherwise."""
         path = os.fspath(path)
         if not os.path.isfile(path):
@@ -135,8 +142,17 @@ class Trajectory:
 
 
 def make_plant(
-    plant, batch, *, dt=1e-3, noise_std=1e-3, seed=0, trial_ids=None, params=None, q0=None, mujoco_mode="path"
-):
+    plant: str,
+    batch: int,
+    *,
+    dt: float = 1e-3,
+    noise_std: ArrayLike = 1e-3,
+    seed: int = 0,
+    trial_ids: ArrayLike | None = None,
+    params: Arm2DofParams | None = None,
+    q0: ArrayLike | None = None,
+    mujoco_mode: str = "path",
+) -> Arm2Dof | MujocoArm2Dof:
     """A plant object from its name ("analytic" or "mujoco")."""
     if plant == "analytic":
         from .plant import Arm2Dof
@@ -160,7 +176,7 @@ def make_plant(
     raise ValueError(f"plant must be one of {PLANTS} or a plant object, got {plant!r}")
 
 
-def _belief(controller, name, B, shape, required=True):
+def _belief(controller: Any, name: str, B: int, shape: tuple[int, ...], required: bool = True) -> np.ndarray:
     v = getattr(controller, name, None)
     if v is None:
         if required:
@@ -172,24 +188,233 @@ def _belief(controller, name, B, shape, required=True):
     return np.broadcast_to(a, (B,) + shape)
 
 
+# -- the set-up of a run, done once before the ticks ---------------------------------------
+@dataclass(frozen=True)
+class _CollisionWindows:
+    """Per-trial blocking windows start < t < end, [B] each (zero length without collision).
+
+    ``lo`` and ``hi`` bound all the non-empty windows, so that the ticks outside them (most
+    of a run) skip the per-trial comparison; ``any_blocked`` is False when no trial is."""
+
+    start: np.ndarray
+    duration: np.ndarray
+    end: np.ndarray
+    any_blocked: bool
+    lo: float
+    hi: float
+
+
+@dataclass(frozen=True)
+class _Run:
+    """What every tick of a run shares: the batch, the tick count and length, the goal as
+    the controller sees it, ``view`` (batch arrays [B, ...] -> the controller's shape: the
+    same for a batched run, row 0 for an unbatched one), and the collision windows."""
+
+    batch: int
+    ticks: int
+    dt: float
+    goal: np.ndarray
+    goal_velocity: np.ndarray | None
+    view: Callable[[np.ndarray], np.ndarray]
+    windows: _CollisionWindows
+
+
+@dataclass
+class _Record:
+    """The per-tick arrays of a run: [B, N, 2] and, for the scalars, [B, N] (N = 0 when not recorded)."""
+
+    q: np.ndarray
+    dq: np.ndarray
+    u: np.ndarray
+    mu: np.ndarray
+    mu_p: np.ndarray
+    free_energy: np.ndarray
+    spe: np.ndarray
+
+    @classmethod
+    def empty(cls, batch: int, ticks: int) -> _Record:
+        pairs = {k: np.empty((batch, ticks, 2)) for k in ("q", "dq", "u", "mu", "mu_p")}
+        return cls(**pairs, free_energy=np.empty((batch, ticks)), spe=np.empty((batch, ticks)))
+
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """The seven arrays in field order, for the tick loop to hold as local names."""
+        return (self.q, self.dq, self.u, self.mu, self.mu_p, self.free_energy, self.spe)
+
+
+def _goal_batch(goal: ArrayLike) -> tuple[np.ndarray, bool]:
+    """The goal as [B, 2], and whether the run is batched (a [2] goal is one unbatched trial)."""
+    goal_a = np.asarray(goal, dtype=float)
+    if goal_a.ndim == 1 and goal_a.shape == (2,):
+        return goal_a[None, :], False
+    if goal_a.ndim == 2 and goal_a.shape[1] == 2 and goal_a.shape[0] >= 1:
+        return goal_a, True
+    raise ValueError(f"goal must have shape [2] or [B, 2], got {goal_a.shape}")
+
+
+def _tick_count(T: float, dt: float) -> int:
+    if not (np.isfinite(T) and T > 0):
+        raise ValueError(f"T must be a positive number of seconds, got {T!r}")
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+    N = int(round(T / dt))
+    if N < 1:
+        raise ValueError(f"T = {T} is shorter than one tick of {dt}")
+    return N
+
+
+def _collision_windows(collision: tuple[ArrayLike, ArrayLike] | None, B: int) -> _CollisionWindows:
+    if collision is None:
+        tc = np.zeros(B)
+        dur = np.zeros(B)
+    else:
+        try:
+            start, duration = collision
+        except (TypeError, ValueError):
+            raise ValueError("collision must be None or a pair (start, duration)") from None
+        tc = np.broadcast_to(np.asarray(start, dtype=float).reshape(-1), (B,)).copy()
+        dur = np.broadcast_to(np.asarray(duration, dtype=float).reshape(-1), (B,)).copy()
+        if np.any(dur < 0) or not (np.all(np.isfinite(tc)) and np.all(np.isfinite(dur))):
+            raise ValueError("collision start and duration must be finite, durations >= 0")
+    t_end = tc + dur
+    any_block = bool(np.any(dur > 0))
+    block_lo = float(np.min(tc[dur > 0])) if any_block else 0.0
+    block_hi = float(np.max(t_end[dur > 0])) if any_block else 0.0
+    return _CollisionWindows(tc, dur, t_end, any_block, block_lo, block_hi)
+
+
+def _plant_for(plant: str | Any, B: int, **options: Any) -> tuple[Any, str]:
+    """The plant object and its name: built by :func:`make_plant` from a name, or checked
+    against the batch when the caller passes an object."""
+    if isinstance(plant, str):
+        return make_plant(plant, B, **options), plant
+    if getattr(plant, "batch", B) != B:
+        raise ValueError(f"the plant object has batch {plant.batch}, the goal has {B} trials")
+    return plant, type(plant).__name__
+
+
+def _as_list(accumulators: Any) -> list:
+    if accumulators is None:
+        return []
+    return list(accumulators) if isinstance(accumulators, (list, tuple)) else [accumulators]
+
+
+def _whole_batch(x: np.ndarray) -> np.ndarray:
+    return x
+
+
+def _only_trial(x: np.ndarray) -> np.ndarray:
+    return x[0]
+
+
+def _progress_bar(N: int, plant_name: str, B: int) -> Any:
+    from tqdm.auto import tqdm
+
+    return tqdm(total=N, unit="tick", desc=f"simulate {plant_name} B={B}")
+
+
+def _close_bar(bar: Any, N: int) -> None:
+    if bar is not None:
+        bar.update(N - bar.n)
+        bar.close()
+
+
+# -- the closed loop ------------------------------------------------------------------------
+def _run_ticks(
+    controller: Any, plant: Any, run: _Run, rec: _Record, record: bool, accs: list, callback: Any, bar: Any
+) -> None:
+    """The ticks of the module docstring's protocol. Everything the ticks share is looked
+    up once here, before the loop: this is the hot path of every simulation."""
+    B, dt, view, goal, gv = run.batch, run.dt, run.view, run.goal, run.goal_velocity
+    windows = run.windows
+    tc, t_end = windows.start, windows.end
+    any_block, block_lo, block_hi = windows.any_blocked, windows.lo, windows.hi
+    q_rec, dq_rec, u_rec, mu_rec, mu_p_rec, f_rec, spe_rec = rec.arrays()
+    u_prev = np.zeros((B, 2))
+    for i in range(run.ticks):
+        t = i * dt
+        y_q, y_dq = plant.sense()
+        # the belief held at tick i, beside q at tick i (as the authors' script records it):
+        # taken before this tick's update, which already uses the reading of q_i
+        mu = _belief(controller, "mu", B, (2,)).copy()
+        mu_p = _belief(controller, "mu_p", B, (2,)).copy() if record else None
+        u = controller.step(view(y_q), view(y_dq), goal, goal_velocity=gv)
+        u = np.asarray(u, dtype=float)
+        if u.shape != (B, 2):
+            u = u.reshape(B, 2)
+        q_now = plant.q
+        dq_now = plant.dq
+        if record:
+            q_rec[:, i] = q_now
+            dq_rec[:, i] = dq_now
+            u_rec[:, i] = u
+            mu_rec[:, i] = mu
+            mu_p_rec[:, i] = mu_p
+            f_rec[:, i] = _belief(controller, "free_energy", B, (), required=False)
+            spe_rec[:, i] = _belief(controller, "spe", B, (), required=False)
+        for acc in accs:
+            acc.update(t, q_now, dq_now, u, mu)
+        if callback is not None:
+            callback(i, t, q_now, dq_now, u, controller)
+        if any_block and block_lo < t < block_hi:
+            blocked = (tc < t) & (t < t_end)
+        else:
+            blocked = None
+        plant.step(u_prev, blocked)
+        # Keep our own copy: the controller may reuse its output array.
+        u_prev = u.copy()
+        if (i & 1023) == 1023:
+            _every_1024_ticks(plant, t + dt, bar)
+
+
+def _every_1024_ticks(plant: Any, t: float, bar: Any) -> None:
+    """The checks too costly for every tick: a finite plant state, and the progress bar."""
+    if not np.all(np.isfinite(plant.q)):
+        raise FloatingPointError(f"the plant state became non-finite by t = {t:.3f} s")
+    if bar is not None:
+        bar.update(1024)
+
+
+def _trajectory(rec: _Record, goal_b: np.ndarray, plant: Any, plant_name: str, run: _Run) -> Trajectory:
+    out = run.view  # [B, ...] -> [...] for an unbatched run
+    windows = run.windows
+    return Trajectory(
+        t=np.arange(rec.q.shape[1]) * run.dt,
+        q=out(rec.q),
+        dq=out(rec.dq),
+        u=out(rec.u),
+        mu=out(rec.mu),
+        mu_p=out(rec.mu_p),
+        free_energy=out(rec.free_energy),
+        spe=out(rec.spe),
+        goal=out(goal_b).copy(),
+        collision_start=out(windows.start),
+        collision_duration=out(windows.duration),
+        q_final=out(plant.q.copy()),
+        dq_final=out(plant.dq.copy()),
+        plant=plant_name,
+        dt=float(run.dt),
+        T=run.ticks * run.dt,
+    )
+
+
 def simulate(
-    controller,
-    plant="analytic",
-    goal=(-0.2, 0.3),
+    controller: Any,
+    plant: str | Any = "analytic",
+    goal: ArrayLike = (-0.2, 0.3),
     T: float = 10.0,
     dt: float = 1e-3,
-    collision=None,
+    collision: tuple[ArrayLike, ArrayLike] | None = None,
     seed: int = 0,
     record: bool = True,
     progress: bool = False,
-    callback=None,
-    accumulators=None,
+    callback: Callable[..., object] | None = None,
+    accumulators: Any = None,
     *,
-    goal_velocity=None,
-    noise_std=1e-3,
-    params=None,
-    q0=None,
-    trial_ids=None,
+    goal_velocity: ArrayLike | None = None,
+    noise_std: ArrayLike = 1e-3,
+    params: Arm2DofParams | None = None,
+    q0: ArrayLike | None = None,
+    trial_ids: ArrayLike | None = None,
     mujoco_mode: str = "path",
 ) -> Trajectory:
     """Run ``controller`` in closed loop on a 2-DOF arm for T seconds.
@@ -199,7 +424,7 @@ def simulate(
     controller : object with ``reset``, ``step``, ``mu``, ``mu_p`` (and optionally
         ``free_energy``, ``spe``; NaN is recorded when absent), see the module docstring.
     plant : "analytic" (:class:`~factorgraph_ai.sims.arm2dof.Arm2Dof`), "mujoco"
-        (:class:`~factorgraph_ai.sims.arm2dof_mujoco.MujocoArm2Dof`), or a plant object
+        (:class:`~factorgraph_ai.sims.arm2dof.mujoco_plant.MujocoArm2Dof`), or a plant object
         with ``batch``, ``q``, ``dq``, ``sense()``, ``step(tau, blocked)``.
     goal : [2] (one trial, unbatched) or [B, 2].
     T, dt : run length and tick (s); N = round(T / dt) ticks at t_i = i dt.
@@ -219,150 +444,23 @@ def simulate(
     q0 : start configuration, default [-pi/2, 0] (at rest).
     mujoco_mode : obstacle mode of the MuJoCo plant ("path" or "clamp").
     """
-    goal_a = np.asarray(goal, dtype=float)
-    if goal_a.ndim == 1 and goal_a.shape == (2,):
-        batched = False
-        goal_b = goal_a[None, :]
-    elif goal_a.ndim == 2 and goal_a.shape[1] == 2 and goal_a.shape[0] >= 1:
-        batched = True
-        goal_b = goal_a
-    else:
-        raise ValueError(f"goal must have shape [2] or [B, 2], got {goal_a.shape}")
+    goal_b, batched = _goal_batch(goal)
     B = goal_b.shape[0]
-    if not (np.isfinite(T) and T > 0):
-        raise ValueError(f"T must be a positive number of seconds, got {T!r}")
-    if not (np.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
-    N = int(round(T / dt))
-    if N < 1:
-        raise ValueError(f"T = {T} is shorter than one tick of {dt}")
+    N = _tick_count(T, dt)
     gv = None if goal_velocity is None else np.asarray(goal_velocity, dtype=float)
-
-    if collision is None:
-        tc = np.zeros(B)
-        dur = np.zeros(B)
-    else:
-        try:
-            start, duration = collision
-        except (TypeError, ValueError):
-            raise ValueError("collision must be None or a pair (start, duration)") from None
-        tc = np.broadcast_to(np.asarray(start, dtype=float).reshape(-1), (B,)).copy()
-        dur = np.broadcast_to(np.asarray(duration, dtype=float).reshape(-1), (B,)).copy()
-        if np.any(dur < 0) or not (np.all(np.isfinite(tc)) and np.all(np.isfinite(dur))):
-            raise ValueError("collision start and duration must be finite, durations >= 0")
-    t_end = tc + dur
-    any_block = bool(np.any(dur > 0))
-    block_lo = float(np.min(tc[dur > 0])) if any_block else 0.0
-    block_hi = float(np.max(t_end[dur > 0])) if any_block else 0.0
-
-    if isinstance(plant, str):
-        plant_name = plant
-        plant_obj = make_plant(
-            plant,
-            B,
-            dt=dt,
-            noise_std=noise_std,
-            seed=seed,
-            trial_ids=trial_ids,
-            params=params,
-            q0=q0,
-            mujoco_mode=mujoco_mode,
-        )
-    else:
-        plant_obj = plant
-        plant_name = type(plant).__name__
-        if getattr(plant_obj, "batch", B) != B:
-            raise ValueError(f"the plant object has batch {plant_obj.batch}, the goal has {B} trials")
+    windows = _collision_windows(collision, B)
+    options = dict(dt=dt, noise_std=noise_std, seed=seed, trial_ids=trial_ids, params=params, q0=q0)
+    plant_obj, plant_name = _plant_for(plant, B, mujoco_mode=mujoco_mode, **options)
     if hasattr(plant_obj, "set_goal"):
         plant_obj.set_goal(goal_b)
-
-    accs = (
-        []
-        if accumulators is None
-        else (list(accumulators) if isinstance(accumulators, (list, tuple)) else [accumulators])
-    )
-
-    def shape_out(x):  # batch arrays [B, ...] -> what the controller sees
-        return x if batched else x[0]
-
-    controller.reset(shape_out(plant_obj.q.copy()), shape_out(plant_obj.dq.copy()))
-    goal_c = shape_out(goal_b)
-
-    n_rec = N if record else 0
-    t_rec = np.arange(n_rec) * dt
-    rec = {k: np.empty((B, n_rec, 2)) for k in ("q", "dq", "u", "mu", "mu_p")}
-    rec_f = np.empty((B, n_rec))
-    rec_s = np.empty((B, n_rec))
-
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=N, unit="tick", desc=f"simulate {plant_name} B={B}")
-    u_prev = np.zeros((B, 2))
-    q_now = plant_obj.q
-    dq_now = plant_obj.dq
+    accs = _as_list(accumulators)
+    view = _whole_batch if batched else _only_trial  # batch arrays [B, ...] -> what the controller sees
+    controller.reset(view(plant_obj.q.copy()), view(plant_obj.dq.copy()))
+    run = _Run(B, N, dt, view(goal_b), gv, view, windows)
+    rec = _Record.empty(B, N if record else 0)
+    bar = _progress_bar(N, plant_name, B) if progress else None
     try:
-        for i in range(N):
-            t = i * dt
-            y_q, y_dq = plant_obj.sense()
-            # the belief held at tick i, beside q at tick i (as the authors' script records it):
-            # taken before this tick's update, which already uses the reading of q_i
-            mu = _belief(controller, "mu", B, (2,)).copy()
-            mu_p = _belief(controller, "mu_p", B, (2,)).copy() if record else None
-            u = controller.step(shape_out(y_q), shape_out(y_dq), goal_c, goal_velocity=gv)
-            u = np.asarray(u, dtype=float)
-            if u.shape != (B, 2):
-                u = u.reshape(B, 2)
-            q_now = plant_obj.q
-            dq_now = plant_obj.dq
-            if record:
-                rec["q"][:, i] = q_now
-                rec["dq"][:, i] = dq_now
-                rec["u"][:, i] = u
-                rec["mu"][:, i] = mu
-                rec["mu_p"][:, i] = mu_p
-                rec_f[:, i] = _belief(controller, "free_energy", B, (), required=False)
-                rec_s[:, i] = _belief(controller, "spe", B, (), required=False)
-            for acc in accs:
-                acc.update(t, q_now, dq_now, u, mu)
-            if callback is not None:
-                callback(i, t, q_now, dq_now, u, controller)
-            if any_block and block_lo < t < block_hi:
-                blocked = (tc < t) & (t < t_end)
-            else:
-                blocked = None
-            plant_obj.step(u_prev, blocked)
-            # Keep our own copy: the controller may reuse its output array.
-            u_prev = u.copy()
-            if (i & 1023) == 1023:
-                if not np.all(np.isfinite(plant_obj.q)):
-                    raise FloatingPointError(f"the plant state became non-finite by t = {t + dt:.3f} s")
-                if bar is not None:
-                    bar.update(1024)
+        _run_ticks(controller, plant_obj, run, rec, record, accs, callback, bar)
     finally:
-        if bar is not None:
-            bar.update(N - bar.n)
-            bar.close()
-
-    def out(x):
-        return x if batched else x[0]
-
-    return Trajectory(
-        t=t_rec,
-        q=out(rec["q"]),
-        dq=out(rec["dq"]),
-        u=out(rec["u"]),
-        mu=out(rec["mu"]),
-        mu_p=out(rec["mu_p"]),
-        free_energy=out(rec_f),
-        spe=out(rec_s),
-        goal=out(goal_b).copy(),
-        collision_start=out(tc),
-        collision_duration=out(dur),
-        q_final=out(plant_obj.q.copy()),
-        dq_final=out(plant_obj.dq.copy()),
-        plant=plant_name,
-        dt=float(dt),
-        T=N * dt,
-    )
+        _close_bar(bar, N)
+    return _trajectory(rec, goal_b, plant_obj, plant_name, run)

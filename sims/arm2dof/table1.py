@@ -8,7 +8,9 @@ is two array programs of 20 000 ticks.
 
 from __future__ import annotations
 
+import os
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -19,6 +21,9 @@ from ..metrics import MetricAccumulator, table_row
 from ..table import Column, Table
 from .simulate import simulate
 from .trials import load_trials
+
+if TYPE_CHECKING:
+    from factorgraph_ai.models import AIC, UAIC
 
 ROWS = ("AIC", "u-AIC", "AIC + coll.", "u-AIC + coll.")
 METRICS = ("e_ss", "t_s", "os", "rmse")
@@ -39,10 +44,32 @@ T_RUN, DT = 20.0, 1e-3
 _REGISTRY_NAME = {CONTROLLERS[name].title: name for name in ("aic", "uaic")}
 
 
-def table1_controller(kind: str, variant: str):
+def table1_controller(kind: str, variant: str) -> AIC | UAIC:
     """The controller of a Table I row label ("AIC", "u-AIC"), tuned for the 2-DOF arm."""
     name = _REGISTRY_NAME[kind]
     return make_controller(name, "arm2dof", **({"variant": variant} if name == "uaic" else {}))
+
+
+def _row_draws(trials: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """The goals, collision starts and durations of both rows of a controller as one batch
+    of 2n trials (no collision first, durations 0), and n."""
+    free, coll = load_trials(collision=False), load_trials(collision=True)
+    n = min(trials, len(free["goal"]))
+    goal = np.concatenate([free["goal"][:n], coll["goal"][:n]])
+    start = np.concatenate([np.zeros(n), coll["collision_start"][:n]])
+    duration = np.concatenate([np.zeros(n), coll["collision_duration"][:n]])
+    return goal, start, duration, n
+
+
+def _carry_integral(controller: UAIC, n: int, run: dict) -> None:
+    """A first pass from zero integrals; then each trial starts from the integral its
+    predecessor in the same row ended with (the first trial of a row from zero)."""
+    simulate(controller, **run)
+    final = controller.integral.copy()
+    carried = np.zeros_like(final)
+    for row in (slice(0, n), slice(n, 2 * n)):  # each row of the table is its own run of the script
+        carried[row][1:] = final[row][:-1]
+    controller.integral0 = carried
 
 
 def run_controller(
@@ -55,43 +82,22 @@ def run_controller(
     T: float = T_RUN,
     carry_integral: bool | None = None,
     settling_band: str = "step",
-):
-    """Both rows of one controller (without and with collision) as one batch.
+) -> tuple[dict, dict, int]:
+    """Both rows of one controller (without and with collision) as one batch: the rows'
+    :func:`~factorgraph_ai.sims.metrics.table_row` and the trials per row.
 
     ``carry_integral`` (default: on for the u-AIC, in both variants, so that they share the
-    protocol and differ only in their equations) follows the authors' Table I script (matlab/statistical_analysis.m), which sets the integral to zero once per row and
+    protocol and differ only in their equations) follows the authors' Table I script
+    (matlab/statistical_analysis.m), which sets the integral to zero once per row and
     never resets it, so each trial starts with the integral the previous trial ended with.
     A trial's final integral barely depends on its start (at most 1.6e-3 here), so two
     batched passes give it: the first finds each trial's final integral from zero, the
     second starts trial k with trial k-1's."""
-    free, coll = load_trials(collision=False), load_trials(collision=True)
-    n = min(trials, len(free["goal"]))
-    goal = np.concatenate([free["goal"][:n], coll["goal"][:n]])
-    start = np.concatenate([np.zeros(n), coll["collision_start"][:n]])
-    duration = np.concatenate([np.zeros(n), coll["collision_duration"][:n]])
+    goal, start, duration, n = _row_draws(trials)
     if carry_integral is None:
         carry_integral = kind == "u-AIC"
     controller = table1_controller(kind, variant)
-    if carry_integral:
-        simulate(
-            controller,
-            plant=plant,
-            goal=goal,
-            T=T,
-            dt=DT,
-            collision=(start, duration),
-            seed=seed,
-            record=False,
-            progress=progress,
-        )
-        final = controller.integral.copy()
-        carried = np.zeros_like(final)
-        for row in (slice(0, n), slice(n, 2 * n)):  # each row of the table is its own run of the script
-            carried[row][1:] = final[row][:-1]
-        controller.integral0 = carried
-    acc = MetricAccumulator(goal, start, T=T, band=settling_band)
-    simulate(
-        controller,
+    run = dict(  # what both passes share: the batch of both rows, streamed (no per-tick record)
         plant=plant,
         goal=goal,
         T=T,
@@ -99,13 +105,21 @@ def run_controller(
         collision=(start, duration),
         seed=seed,
         record=False,
-        accumulators=acc,
         progress=progress,
     )
-    per_trial = acc.result()
+    if carry_integral:
+        _carry_integral(controller, n, run)
+    acc = MetricAccumulator(goal, start, T=T, band=settling_band)
+    simulate(controller, accumulators=acc, **run)
+    free, collided = _split_rows(acc.result(), n)
+    return table_row(free), table_row(collided), n
+
+
+def _split_rows(per_trial: dict, n: int) -> tuple[dict, dict]:
+    """The per-trial metrics of the batch as its two rows: trials [0, n) and [n, 2n)."""
     first = {k: np.asarray(v)[:n] for k, v in per_trial.items()}
     second = {k: np.asarray(v)[n:] for k, v in per_trial.items()}
-    return table_row(first), table_row(second), n
+    return first, second
 
 
 def run_table1(
@@ -201,5 +215,5 @@ def format_claims(result: dict) -> str:
     )
 
 
-def write_csv(result: dict, path) -> None:
+def write_csv(result: dict, path: str | os.PathLike) -> None:
     write_text(path, table1_table(result).csv())

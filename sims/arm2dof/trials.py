@@ -1,6 +1,6 @@
 """The fixed trial draws of Table I, shipped as package data.
 
-Two CSV files live in ``sims/data/`` (installed as ``factorgraph_ai.sims/data``), byte for
+Two CSV files live in ``sims/arm2dof/data/`` (installed as ``factorgraph_ai.sims.arm2dof/data``), byte for
 byte the draws published with the reference settings:
 
 - ``table1_trials_no_collision.csv``: rows "AIC" and "u-AIC" (start 0, duration 0, no blocking);
@@ -33,23 +33,17 @@ def trials_filename(collision: bool) -> str:
     return "table1_trials_collision.csv" if collision else "table1_trials_no_collision.csv"
 
 
-def load_trials(collision: bool) -> dict[str, np.ndarray]:
-    """Load the 100 fixed Table I trials.
-
-    Returns a dict with
-    ``goal`` [N, 2] (rad), ``collision_start`` [N] (s), ``collision_duration`` [N] (s)
-    and ``trial`` [N] (the 1-based trial numbers of the file).
-
-    Raises :class:`TrialsFileError` naming the file if it cannot be read or parsed.
-    """
-    name = trials_filename(bool(collision))
-    where = f"factorgraph_ai.sims/data/{name}"
+def _read_packaged(name: str, where: str) -> str:
     try:
-        text = (
+        return (
             resources.files("factorgraph_ai.sims.arm2dof").joinpath("data", name).read_text(encoding="utf-8")
         )
     except (OSError, ModuleNotFoundError) as exc:
         raise TrialsFileError(f"cannot read the packaged trial file {where}: {exc}") from exc
+
+
+def _parse_rows(text: str, where: str) -> np.ndarray:
+    """The numbers of the CSV text, [N, 5] in the order of ``_COLUMNS``, after its header."""
     reader = csv.reader(io.StringIO(text))
     try:
         header = next(reader)
@@ -71,7 +65,21 @@ def load_trials(collision: bool) -> dict[str, np.ndarray]:
             raise TrialsFileError(f"{where} line {lineno}: {exc}") from None
     if not rows:
         raise TrialsFileError(f"the packaged trial file {where} holds no trials")
-    a = np.asarray(rows, dtype=float)
+    return np.asarray(rows, dtype=float)
+
+
+def load_trials(collision: bool) -> dict[str, np.ndarray]:
+    """Load the 100 fixed Table I trials.
+
+    Returns a dict with
+    ``goal`` [N, 2] (rad), ``collision_start`` [N] (s), ``collision_duration`` [N] (s)
+    and ``trial`` [N] (the 1-based trial numbers of the file).
+
+    Raises :class:`TrialsFileError` naming the file if it cannot be read or parsed.
+    """
+    name = trials_filename(bool(collision))
+    where = f"factorgraph_ai.sims.arm2dof/data/{name}"
+    a = _parse_rows(_read_packaged(name, where), where)
     if not np.all(np.isfinite(a)):
         raise TrialsFileError(f"{where} contains non-finite numbers")
     return {
