@@ -86,7 +86,7 @@ class AIC(Controller):
         kappa_a: ArrayLike | None = None,
         tau: float | None = None,
         dt: float | None = None,
-        torque_limit: ArrayLike | None = None,
+        torque_limits: ArrayLike | None = None,
         learn_precision: bool | dict = False,
     ) -> None:
         settings = resolve_settings(
@@ -104,14 +104,14 @@ class AIC(Controller):
             tau=tau,
             dt=dt,
         )
-        self._take_settings(settings, torque_limit)
+        self._take_settings(settings, torque_limits)
         self._learners = make_learners(
             learn_precision, {"sigma_y0": self.sigma["sigma_y0"], "sigma_y1": self.sigma["sigma_y1"]}
         )
         super().__init__(self._build_graph(), settings["n_joints"], settings["dt"], sensor_factor="p(y_q|mu)")
         self._build_tick()
 
-    def _take_settings(self, settings: dict, torque_limit: ArrayLike | None) -> None:
+    def _take_settings(self, settings: dict, torque_limits: ArrayLike | None) -> None:
         """Keep the resolved settings, the variances and rates per joint."""
         n = settings["n_joints"]
         self.settings = settings
@@ -122,7 +122,7 @@ class AIC(Controller):
         self.kappa_mu = per_joint(settings["kappa_mu"], n, "kappa_mu")
         self.kappa_a = per_joint(settings["kappa_a"], n, "kappa_a")
         self.tau = float(settings["tau"])
-        self.torque_limit = None if torque_limit is None else per_joint(torque_limit, n, "torque_limit")
+        self.torque_limits = None if torque_limits is None else per_joint(torque_limits, n, "torque_limits")
 
     def _build_graph(self) -> fgai.FactorGraph:
         return aic_graph(self.settings["n_joints"], self.orders, tau=self.tau, **self.sigma)
@@ -179,8 +179,8 @@ class AIC(Controller):
         if self._learners is not None:
             self._learn(v)
         self.u = self.u + out[..., nz:]
-        if self.torque_limit is not None:
-            self.u = np.clip(self.u, -self.torque_limit, self.torque_limit)
+        if self.torque_limits is not None:
+            self.u = np.clip(self.u, -self.torque_limits, self.torque_limits)
         self._finish_tick(v, out[..., :nz])
         return self.u
 

@@ -185,7 +185,7 @@ class UAIC(Controller):
         feedforward: tuple[Any, ArrayLike] | None = None,
         control_cost: ArrayLike | None = None,
         smoothing: ArrayLike | None = None,
-        torque_limit: ArrayLike | None = None,
+        torque_limits: ArrayLike | None = None,
         learn_precision: bool | dict = False,
         couple_action_to_state: bool = False,
     ) -> None:
@@ -210,7 +210,7 @@ class UAIC(Controller):
             integral_clamp=integral_clamp,
             dt=dt,
         )
-        self._take_settings(settings, action, torque_limit)
+        self._take_settings(settings, action, torque_limits)
         self.extensions = dict(feedforward=feedforward, control_cost=control_cost, smoothing=smoothing)
         self._f_ol = feedforward[0] if feedforward is not None and callable(feedforward[0]) else None
         self._learners = make_learners(
@@ -220,7 +220,7 @@ class UAIC(Controller):
         self._locate_state()
         self._build_tick()
 
-    def _take_settings(self, s: dict, action: str, torque_limit: ArrayLike | None) -> None:
+    def _take_settings(self, s: dict, action: str, torque_limits: ArrayLike | None) -> None:
         """Check the resolved settings and keep them per joint (gains may be full matrices)."""
         n = s["n_joints"]
         if s["variant"] not in VARIANTS:
@@ -240,7 +240,7 @@ class UAIC(Controller):
         self.kappa_u = per_joint(s["kappa_u"], n, "kappa_u")
         clamp = s["integral_clamp"]
         self.integral_clamp = None if clamp is None else per_joint(clamp, n, "integral_clamp")
-        self.torque_limit = None if torque_limit is None else per_joint(torque_limit, n, "torque_limit")
+        self.torque_limits = None if torque_limits is None else per_joint(torque_limits, n, "torque_limits")
 
     def _locate_state(self) -> None:
         """Where q, q' and u sit in the packed beliefs z, and the map z @ predict = [mu + dt mu', mu']."""
@@ -377,8 +377,8 @@ class UAIC(Controller):
         z_new = v @ self._T + self._t0
         self._finish_tick(v, z_new)
         self.u = z_new[..., self._u]
-        if self.torque_limit is not None:
-            self.u = np.maximum(np.minimum(self.u, self.torque_limit), -self.torque_limit)
+        if self.torque_limits is not None:
+            self.u = np.maximum(np.minimum(self.u, self.torque_limits), -self.torque_limits)
         return self.u
 
     def _learn(self, v: np.ndarray) -> None:

@@ -60,17 +60,11 @@ How this differs from the analytic "blocking" (q stays, q' = 0 exactly):
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 from numpy.typing import ArrayLike
 
 from .plant import Q0, Arm2DofParams, SensorNoise
-
-try:  # MuJoCo is a declared dependency; fail with a clear message if it is broken.
-    import mujoco
-except ImportError as exc:  # pragma: no cover - environment problem
-    raise ImportError(
-        "factorgraph_ai.sims.arm2dof.mujoco_plant needs the 'mujoco' package (pip install mujoco)"
-    ) from exc
 
 __all__ = ["mjcf_xml", "build_model", "MujocoArm2Dof", "LINK_RADIUS", "OBSTACLE_RADIUS"]
 
