@@ -7,6 +7,7 @@ import time
 from collections.abc import Callable
 
 from factorgraph_ai.files import write_json as write_json_file
+from factorgraph_ai.provenance import stamp
 
 
 def best_per_call_us(fn: Callable[[], object], repeat: int = 7, number: int | None = None) -> float:
@@ -31,5 +32,5 @@ def best_per_call_us(fn: Callable[[], object], repeat: int = 7, number: int | No
 def write_json(path: str | os.PathLike | None, payload: dict) -> None:
     """Write ``payload`` to ``path`` (nothing when no path was asked for) and say so."""
     if path:
-        write_json_file(path, payload)
+        write_json_file(path, stamp(payload))
         print(f"wrote {path}")

@@ -13,7 +13,9 @@ import argparse
 import sys
 from importlib.metadata import entry_points
 
+from . import __version__
 from ._errors import ModelError
+from .provenance import set_command
 
 ENTRY_POINT_GROUP = "factorgraph_ai.cli"
 
@@ -21,6 +23,7 @@ ENTRY_POINT_GROUP = "factorgraph_ai.cli"
 def build_parser() -> argparse.ArgumentParser:
     """The ``fgai`` parser with every registered package's subcommands."""
     parser = argparse.ArgumentParser(prog="fgai", description="Active inference control as factor graphs")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     for entry in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
         entry.load()(sub)
@@ -29,7 +32,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``fgai``; errors in the user's input print one line and exit with status 2."""
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
+    set_command(argv)
     try:
         return int(args.func(args) or 0)
     except (ModelError, ValueError, OSError) as exc:  # our errors name the input or file; no traceback

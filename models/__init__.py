@@ -12,6 +12,7 @@ from .aic import AIC, aic_graph
 from .baselines import PID, Impedance, ZeroTorque
 from .blocks import block_diagram, blocks_to_dot, draw_blocks
 from .presets import PRESETS, load_preset
+from .protocol import ControllerProtocol
 from .registry import CONTROLLERS, PLANTS, ControllerEntry, controller_names, make_controller
 from .uaic import UAIC, uaic_graph
 
@@ -21,6 +22,7 @@ __all__ = [
     "PID",
     "Impedance",
     "ZeroTorque",
+    "ControllerProtocol",
     "aic_graph",
     "uaic_graph",
     "PRESETS",

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import sys
+from importlib.util import find_spec
 
 # Headless machines have no display for MuJoCo's default GLFW backend; EGL renders offscreen.
 # MuJoCo picks its GL backend when it is first imported, so this runs before any sub-package
@@ -30,6 +31,11 @@ from .arm2dof import Arm2Dof, MujocoArm2Dof, Trajectory, run_table1, simulate  #
 from .metrics import METRICS, step_response_info, trial_metrics  # noqa: E402
 from .panda import PandaSim, collision, compare, interaction, load_panda, run, tracking  # noqa: E402
 from .table import Table  # noqa: E402
+
+if find_spec("gymnasium") is not None:  # the [gym] extra: fgai/Arm2Dof-v0 and fgai/Panda-v0
+    from .envs import register_environments
+
+    register_environments()
 
 __all__ = [
     "Arm2Dof",

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from factorgraph_ai.files import write_json
+from factorgraph_ai.provenance import stamp
 
 from .arm2dof.figure import PAPER_BELIEF_AT_4S, belief_at, draw_collision_figure, run_figure_case
 from .arm2dof.table1 import format_claims, format_table, run_table1, write_csv
@@ -40,11 +41,11 @@ def _table1(args: argparse.Namespace) -> int:
     print("the paper's claims:")
     print(format_claims(result))
     if args.json:
-        write_json(args.json, result)
+        write_json(args.json, stamp(result, seed=args.seed))
         print(f"wrote {args.json}")
     if args.out:
         out = Path(args.out)
-        write_json(out / "table1.json", result)
+        write_json(out / "table1.json", stamp(result, seed=args.seed))
         write_csv(result, out / "table1.csv")
         print(f"wrote {out / 'table1.json'} and {out / 'table1.csv'}")
     return 0
@@ -63,7 +64,7 @@ def _figure(args: argparse.Namespace) -> int:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    reproduce(Path(args.out), quick=args.quick)
+    reproduce(Path(args.out), quick=args.quick, progress=not args.no_progress)
     return 0
 
 
@@ -111,6 +112,7 @@ def _add_reproduce_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("reproduce", help="run every result of the paper and write results/report.md")
     p.add_argument("--out", default="results")
     p.add_argument("--quick", action="store_true", help="10 trials per Table I row (for CI)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_reproduce)
 
 

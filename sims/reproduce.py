@@ -13,6 +13,7 @@ import numpy as np
 import factorgraph_ai as fgai
 from factorgraph_ai.files import write_json, write_text
 from factorgraph_ai.models import AIC, UAIC, aic_graph, draw_blocks, uaic_graph
+from factorgraph_ai.provenance import provenance, stamp
 
 from .arm2dof import belief_at, draw_collision_figure, run_figure_case, run_table1, simulate
 from .arm2dof.figure import COLLISION, GOAL, PAPER_BELIEF_AT_4S
@@ -119,16 +120,41 @@ def _collision_section(out: Path) -> list[str]:
     ]
 
 
-def _table1_section(out: Path, trials: int) -> list[str]:
+PAPER_TRIALS = 100  # trials per row of the paper's Table I
+
+
+def _claim_lines(table: dict) -> list[str]:
+    """The claims as holds / FAILS; with fewer trials than the paper's, measured but not judged."""
+    if table["trials"] < PAPER_TRIALS:
+        return [
+            f"- measured (not judged, {table['trials']} trials): {text}: {value:.3g}"
+            for text, value, _ in claims(table)
+        ]
+    return [f"- {'holds' if ok else 'FAILS'}: {text}: {value:.3g}" for text, value, ok in claims(table)]
+
+
+def _comparability_note(table: dict) -> list[str]:
+    if table["trials"] >= PAPER_TRIALS:
+        return []
+    return [
+        f"**Not comparable to the paper**: {table['trials']} trials per row, not {PAPER_TRIALS}; the "
+        "differences are shown for orientation only, and the claims are measured but not judged. "
+        "Run `fgai reproduce` without `--quick` for the comparison.",
+        "",
+    ]
+
+
+def _table1_section(out: Path, trials: int, progress: bool = True) -> list[str]:
     """Table I with its claims; the table also goes to table1.json and table1.csv, and to the console."""
-    table = run_table1(trials, progress=True)
-    write_json(out / "table1.json", table)
+    table = run_table1(trials, progress=progress)
+    write_json(out / "table1.json", stamp(table, seed=0))
     write_csv(table, out / "table1.csv")
     lines = table1_table(table).markdown().splitlines()
     section = [
         f"## Table I ({table['trials']} trials per row, u-AIC variant {table['variant']}, "
         f"{table['seconds']:.1f} s)",
         "",
+        *_comparability_note(table),
         *lines,
         "",
         "Files: [table1.csv](table1.csv), [table1.json](table1.json).",
@@ -136,9 +162,7 @@ def _table1_section(out: Path, trials: int) -> list[str]:
         "The paper's claims, measured:",
         "",
     ]
-    section += [
-        f"- {'holds' if ok else 'FAILS'}: {text}: {value:.3g}" for text, value, ok in claims(table)
-    ] + [""]
+    section += _claim_lines(table) + [""]
     print(format_table(table))
     return section
 
@@ -163,13 +187,18 @@ def _gtsam_section(out: Path) -> list[str]:
         "| --- | --- | --- | --- |",
     ]
     section += [f"| {m} | {i} | {dm:.2e} | {dc:.2e} |" for m, i, dm, dc in checks] + [""]
-    write_json(
-        out / "gtsam_check.json", [dict(model=m, tick=i, mode=dm, covariance=dc) for m, i, dm, dc in checks]
-    )
+    rows = [dict(model=m, tick=i, mode=dm, covariance=dc) for m, i, dm, dc in checks]
+    write_json(out / "gtsam_check.json", stamp({"checks": rows}, seed=0))
     return section
 
 
-def reproduce(out: Path, quick: bool = False) -> Path:
+def _provenance_section() -> list[str]:
+    """Where the report came from, as the JSON files record it under "provenance"."""
+    record = provenance(seed=0)
+    return ["## Provenance", "", *(f"- {key}: `{value}`" for key, value in record.items()), ""]
+
+
+def reproduce(out: Path, quick: bool = False, progress: bool = True) -> Path:
     """Compute every result into ``out`` and write ``out/report.md`` last; returns its path.
     ``quick`` runs 10 Table I trials per row instead of 100 (and the Panda's quick settings)."""
     start = time.perf_counter()
@@ -179,14 +208,14 @@ def reproduce(out: Path, quick: bool = False) -> Path:
     sections += _collision_section(out)
     trials = 10 if quick else 100
     _progress(f"Table I ({trials} trials per row, 20 s each)", start)
-    sections += _table1_section(out, trials)
+    sections += _table1_section(out, trials, progress)
     _progress("factor-graph drawings", start)
     sections += _drawings_section(out)
     _progress("GTSAM cross-check at ticks of the closed-loop run", start)
     sections += _gtsam_section(out)
     _progress("Panda experiments", start)
     sections += panda_sections(out, quick=quick)
-    sections += [f"Total time: {time.perf_counter() - start:.1f} s.", ""]
+    sections += [f"Total time: {time.perf_counter() - start:.1f} s.", ""] + _provenance_section()
     report = write_text(out / "report.md", "\n".join(sections))
     _progress(f"wrote {report}", start)
     return report

@@ -309,7 +309,8 @@ def _only_trial(x: np.ndarray) -> np.ndarray:
 def _progress_bar(N: int, plant_name: str, B: int) -> Any:
     from tqdm.auto import tqdm
 
-    return tqdm(total=N, unit="tick", desc=f"simulate {plant_name} B={B}")
+    # disable=None: a bar on a terminal only, so logs and CI output stay clean
+    return tqdm(total=N, unit="tick", desc=f"simulate {plant_name} B={B}", disable=None)
 
 
 def _close_bar(bar: Any, N: int) -> None:

@@ -16,6 +16,7 @@ import numpy as np
 
 from factorgraph_ai.files import write_json
 from factorgraph_ai.models import controller_names
+from factorgraph_ai.provenance import stamp
 
 from .compare import compare, format_compare
 from .controllers import panda_controller
@@ -132,7 +133,7 @@ def _experiment(args) -> int:
     _pictures(args, traj)
     _print_metrics(spec, args, metrics)
     if args.json:
-        write_json(args.json, _json_payload(spec, args, metrics))
+        write_json(args.json, stamp(_json_payload(spec, args, metrics), seed=args.seed))
     return 0
 
 
@@ -140,7 +141,7 @@ def _compare(args) -> int:
     result = compare(args.seed)
     print(format_compare(result))
     if args.json:
-        write_json(args.json, result)
+        write_json(args.json, stamp(result, seed=args.seed))
     return 0
 
 

@@ -44,6 +44,7 @@ import numpy as np
 
 from factorgraph_ai.files import write_json, write_text
 from factorgraph_ai.models import CONTROLLERS, make_controller
+from factorgraph_ai.provenance import stamp
 
 from ..table import Column, Table, format_number
 from .compare import COMPARE_COLUMNS, COMPARE_UNITS, compare, compare_table
@@ -356,7 +357,7 @@ def _write_tracking_json(report: _ReportRun, exp: Experiment, metrics: dict, cla
         **report.run_settings,
     )
     record = dict(experiment=experiment, metrics_per_joint=metrics, claim=claim)
-    write_json(report.out / "panda_tracking.json", _jsonable(record))
+    write_json(report.out / "panda_tracking.json", stamp(_jsonable(record), seed=0))
 
 
 def _tracking_table(metrics: dict, joint: int = 1) -> Table:
@@ -414,7 +415,7 @@ def _write_interaction_json(
         **report.run_settings,
     )
     record = dict(experiment=experiment, metrics_per_joint=metrics, claim=claim)
-    write_json(report.out / "panda_interaction.json", _jsonable(record))
+    write_json(report.out / "panda_interaction.json", stamp(_jsonable(record), seed=0))
 
 
 def _interaction_intro(info: dict) -> list[str]:
@@ -526,7 +527,10 @@ def _write_collision_json(report: _ReportRun, exp: Experiment, metrics: dict) ->
         obstacle_size=info["obstacle_size"],
         **report.run_settings,
     )
-    write_json(report.out / "panda_collision.json", _jsonable(dict(experiment=experiment, metrics=metrics)))
+    write_json(
+        report.out / "panda_collision.json",
+        stamp(_jsonable(dict(experiment=experiment, metrics=metrics)), seed=0),
+    )
 
 
 def _collision_table(metrics: dict) -> Table:
@@ -559,7 +563,7 @@ def _compare_section(report: _ReportRun) -> list[str]:
     rows = result["rows"]
     claims = extension_claims(rows)
     record = dict(result, controllers=list(rows), quick=report.quick, units=COMPARE_UNITS, claims=claims)
-    write_json(report.out / "panda_compare.json", _jsonable(record))
+    write_json(report.out / "panda_compare.json", stamp(_jsonable(record), seed=0))
     table = compare_table(result)
     write_text(report.out / "panda_compare.csv", table.csv())
     return [
