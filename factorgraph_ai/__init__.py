@@ -12,6 +12,8 @@ from typing import Any
 from ._compile import FreeEnergy, GradientMaps
 from ._descent import AffineStep
 from ._errors import (
+    BackendError,
+    CovarianceTooLargeError,
     DataError,
     DimensionError,
     DivergenceError,
@@ -23,6 +25,7 @@ from ._errors import (
     UnknownNodeError,
 )
 from ._expr import Expr, Nonlinear, constant, stack
+from ._family import Family, FamilyExpr
 from ._graph import Factor, FactorGraph, Node
 
 __version__ = "0.1.0"
@@ -57,6 +60,8 @@ __all__ = [
     "Factor",
     "Expr",
     "Nonlinear",
+    "Family",
+    "FamilyExpr",
     "stack",
     "constant",
     "FreeEnergy",
@@ -66,6 +71,8 @@ __all__ = [
     "draw_side_by_side",
     "save_drawing",
     "ModelError",
+    "BackendError",
+    "CovarianceTooLargeError",
     "DataError",
     "DimensionError",
     "DivergenceError",

@@ -5,25 +5,38 @@ precision, F = 1/2 r' P r + 1/2 sum ln|Sigma|. For an affine graph A, B, c are
 constant, so the gradient, the Hessian and the exact mode are fixed affine maps of
 (z, w), built once here. Nonlinear parts add C fn(inputs) to r and are linearised
 where needed (Gauss-Newton).
+
+Two backends share one sparse assembly (see _assemble). "dense" keeps today's
+precomposed dense maps, the fastest for the controller's tick on a few dozen latents.
+"sparse" keeps the whitened maps sparse and factors H = J'PJ once (LDL' with AMD, see
+_determinacy); nothing it stores grows with the square of the graph. "auto" picks dense
+up to DENSE_LIMIT packed latent entries, sparse above.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from ._assemble import assemble, dense_precision
 from ._descent import AffineStep, conditional_mode, descend, descent_step
-from ._determinacy import check_determined, undetermined_latents
-from ._errors import DataError
+from ._determinacy import check_determined, factorise, undetermined_labels
+from ._errors import BackendError, DataError
 from ._layout import Layout
+from ._nonlinear import SparseNonlinear, call_part, input_jacobians, shaped_inputs
+from ._sparse import SparseAffine, apply, check_full_size, gauss_newton_hessian, joint_block, marginals
+
+BACKENDS = ("auto", "dense", "sparse")
 
 
 @dataclass
 class _NonlinearTerm:
-    rows: np.ndarray  # C placed in the stacked residual: [m, out]
-    part: object  # NonlinearPart
-    inputs: list  # (Ez [d, nz], Ew [d, nw], e [d]) per input
+    rows: np.ndarray  # C placed in the stacked residual: [m, members*out]
+    part: object  # NonlinearPart or FamilyNonlinearPart
+    inputs: list  # (Ez [members*d, nz], Ew [members*d, nw], e [members*d]) per input
+    count: int | None = None  # members of a family part (fn sees [..., count, d])
 
 
 @dataclass(frozen=True)
@@ -41,39 +54,44 @@ class GradientMaps:
 class FreeEnergy:
     """F(beliefs, data) of a factor graph; numbers in, numbers out, batch axis optional."""
 
-    def __init__(self, graph):
+    #: "auto" compiles dense up to this many packed latent entries: the dense maps are
+    #: nz x nz, and below it the precomposed products beat sparse ones (docs/large-graphs.md)
+    DENSE_LIMIT = 400
+    #: the full covariance on the sparse backend is refused above this many bytes
+    FULL_COVARIANCE_LIMIT = 2.0 * 1024**3
+
+    def __init__(self, graph, backend: str = "auto"):
+        if backend not in BACKENDS:
+            raise BackendError(f"compile(backend={backend!r}): choose one of {', '.join(BACKENDS)}")
         self.graph = graph
         self.layout = layout = Layout(graph)
-        rows_a, rows_b, rows_c, blocks, nonlinear = [], [], [], [], []
-        self.terms = []  # (factor, row slice)
-        m = 0
-        for factor in graph.factors:
-            res = factor.residual
-            az, aw, c = layout.expr_matrices(res)
-            rows_a.append(az)
-            rows_b.append(aw)
-            rows_c.append(c)
-            blocks.append(factor.noise.precision)
-            self.terms.append((factor, slice(m, m + factor.dim)))
-            for coef, part in res.nonlinear:
-                placed = np.zeros((sum(f.dim for f in graph.factors), part.dim))
-                placed[m : m + factor.dim] = coef  # already negated: r = target - mean
-                nonlinear.append(_NonlinearTerm(placed, part, [layout.expr_matrices(i) for i in part.inputs]))
-            m += factor.dim
-        self.m = m
-        self.A = np.vstack(rows_a) if rows_a else np.zeros((0, layout.nz))
-        self.B = np.vstack(rows_b) if rows_b else np.zeros((0, layout.nw))
-        self.c = np.concatenate(rows_c) if rows_c else np.zeros(0)
-        self.P = _block_diag(blocks, m)
+        self.assembly = asm = assemble(graph, layout)
+        self.terms = [(factor, asm.rows[factor.name]) for factor in graph.factors]
+        self.m = asm.m
+        self.log_norm = asm.log_norm
+        self.is_affine = not asm.nonlinear
+        if backend == "auto":
+            backend = "dense" if layout.nz <= self.DENSE_LIMIT else "sparse"
+        self.backend = backend
+        if backend == "dense":
+            self._init_dense(asm)
+        else:
+            self._init_sparse(asm)
+
+    def _init_dense(self, asm) -> None:
+        self.A, self.B, self.c = asm.A.toarray(), asm.B.toarray(), asm.c.copy()
+        self.P = dense_precision(self.graph)
         # contiguous transposes: z @ A.T on a transposed view is several times slower per tick
         self._AT, self._BT = np.ascontiguousarray(self.A.T), np.ascontiguousarray(self.B.T)
-        self._term_cache = {}
-        self.log_norm = 0.5 * sum(f.noise.logdet_covariance for f in graph.factors)
-        self.nonlinear = nonlinear
-        self.is_affine = not nonlinear
-        self.undetermined = undetermined_latents(self)
+        self._term_cache: dict = {}
+        self.nonlinear = [_dense_term(t) for t in asm.nonlinear]
         if self.is_affine:
-            self.maps = self._maps_of_rows(np.arange(m))
+            _, free = factorise(gauss_newton_hessian((asm.W @ asm.A).tocsr(), self.layout))
+        else:
+            free = self._untouched_entries()
+        self.undetermined = undetermined_labels(self.layout, free)
+        if self.is_affine:
+            self.maps = self._maps_of_rows(np.arange(self.m))
             self.H = self.maps.zz
             if not self.undetermined:
                 self.H_inv = np.linalg.inv(self.H)
@@ -82,11 +100,42 @@ class FreeEnergy:
                 self.mode_w = -self.H_inv @ self.maps.zw
                 self.mode_0 = -self.H_inv @ self.maps.z0
 
+    def _init_sparse(self, asm) -> None:
+        self.nonlinear = asm.nonlinear
+        self._sparse: Any
+        if self.is_affine:
+            self._sparse = SparseAffine(asm, self.layout)
+            self._factorisation, free = factorise(self._sparse.hessian)
+        else:
+            self._sparse = SparseNonlinear(asm, self.layout)
+            free = self._untouched_entries()
+        self.undetermined = undetermined_labels(self.layout, free)
+
+    def _untouched_entries(self) -> np.ndarray:
+        """Latent entries that no factor's residual (affine or nonlinear input) uses."""
+        used = self.assembly.A.getnnz(axis=0) > 0
+        for term in self.assembly.nonlinear:
+            for ez, _, _, _ in term.inputs:
+                used |= ez.getnnz(axis=0) > 0
+        return np.flatnonzero(~used)
+
+    @property
+    def is_sparse(self) -> bool:
+        return self.backend == "sparse"
+
+    def _dense_only(self, what: str) -> None:
+        if self.is_sparse:
+            raise BackendError(
+                f"{what} builds dense precomposed maps, and graph '{self.graph.name}' was compiled "
+                f"with the sparse backend ({self.layout.nz} latent entries). Use descend(), gradient() "
+                "and mode(), or compile(backend='dense') if the graph is small enough"
+            )
+
     # -- packing -------------------------------------------------------------------------------
-    def pack_beliefs(self, beliefs: dict) -> np.ndarray:
+    def pack_beliefs(self, beliefs: dict) -> tuple[np.ndarray, int | None]:
         return self.layout.pack(beliefs, "beliefs")
 
-    def pack_data(self, data: dict) -> np.ndarray:
+    def pack_data(self, data: dict) -> tuple[np.ndarray, int | None]:
         return self.layout.pack(data, "data")
 
     def _pack(self, beliefs, data):
@@ -100,9 +149,15 @@ class FreeEnergy:
 
     # -- residuals and Jacobians ---------------------------------------------------------------
     def residual(self, z: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """The stacked residual r [..., m] of packed beliefs and inputs (not whitened)."""
+        if self.is_sparse:
+            asm = self.assembly
+            if self.is_affine:
+                return apply(asm.A, z) + apply(asm.B, w) + asm.c
+            return self._sparse.residual(z, w)
         r = z @ self._AT + w @ self._BT + self.c
         for term in self.nonlinear:
-            out = np.asarray(term.part.fn(*self._inputs(term, z, w)), dtype=float)
+            out = call_part(term.part, term.count, self._inputs(term, z, w))
             r = r + out @ term.rows.T
         return r
 
@@ -110,8 +165,14 @@ class FreeEnergy:
     def _inputs(term, z, w):
         return [z @ ez.T + w @ ew.T + e for ez, ew, e in term.inputs]
 
-    def jacobians(self, z: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """dr/dz [..., m, nz] and dr/dw [..., m, nw]; constant matrices for affine graphs."""
+    def jacobians(self, z: np.ndarray, w: np.ndarray) -> tuple:
+        """dr/dz [..., m, nz] and dr/dw [..., m, nw]; constant matrices for affine graphs.
+
+        On the sparse backend: sparse matrices at one point (z [nz], w [nw])."""
+        if self.is_sparse:
+            if self.is_affine:
+                return self.assembly.A, self.assembly.B
+            return self._sparse.jacobian(z, w), self._sparse.input_jacobian(z, w)
         if self.is_affine:
             return self.A, self.B
         batch = np.broadcast_shapes(z.shape[:-1], w.shape[:-1])
@@ -119,14 +180,19 @@ class FreeEnergy:
         jw = np.broadcast_to(self.B, batch + self.B.shape).copy()
         for term in self.nonlinear:
             inputs = self._inputs(term, z, w)
-            for (ez, ew, _), jac in zip(term.inputs, _input_jacobians(term, inputs)):
-                jr = term.rows @ jac  # [..., m, d]
+            jacs = input_jacobians(term.part, shaped_inputs(term.count, inputs))
+            for (ez, ew, _), jac in zip(term.inputs, jacs):
+                jr = term.rows @ _dense_block_diagonal(jac, term.count)  # [..., m, d]
                 jz = jz + jr @ ez
                 jw = jw + jr @ ew
         return jz, jw
 
     def term_quadratic(self, name: str, z: np.ndarray, w: np.ndarray) -> np.ndarray:
         """r' Pi r of one factor on packed arrays, e.g. the sensory prediction error eps' Pi eps."""
+        if self.is_sparse:
+            sl = self.term_rows(name)
+            whitened = apply(self.assembly.W[sl][:, sl], self.residual(z, w)[..., sl])
+            return np.sum(whitened * whitened, axis=-1)
         if self.is_affine:
             wz, ww, wc = self.whitened_maps(name)
             rw = z @ wz + w @ ww + wc
@@ -137,9 +203,8 @@ class FreeEnergy:
 
     def term_rows(self, name: str) -> slice:
         """The rows of the stacked residual that belong to factor ``name`` (its term of F)."""
-        for factor, sl in self.terms:
-            if factor.name == name:
-                return sl
+        if name in self.assembly.rows:
+            return self.assembly.rows[name]
         raise DataError(
             f"graph '{self.graph.name}' has no factor '{name}'; factors: {[f.name for f, _ in self.terms]}"
         )
@@ -151,6 +216,9 @@ class FreeEnergy:
         return self._value(z, w)
 
     def _value(self, z, w):
+        if self.is_sparse:
+            f = self._sparse.value(z, w)
+            return float(f) if np.ndim(f) == 0 else f
         if self.is_affine:  # whitened once: r' P r = |z A'L + w B'L + c L|^2 with P = L L'
             wz, ww, wc = self.whitened_maps(None)
             rw = z @ wz + w @ ww + wc
@@ -166,7 +234,8 @@ class FreeEnergy:
         With P = L L' (Cholesky of the precision), the whitened residual of packed beliefs ``z``
         [.., nz] and inputs ``w`` [.., nw] is ``rw = z @ A'L + w @ B'L + cL``, and
         F = 1/2 |rw|^2 + log_norm. Controllers read F and each factor's prediction error from
-        one product per tick. Cached; affine graphs only."""
+        one product per tick. Cached; affine graphs on the dense backend only."""
+        self._dense_only("whitened_maps")
         if name not in self._term_cache:
             sl = slice(None) if name is None else self.term_rows(name)
             chol = np.linalg.cholesky(self.P[sl, sl])
@@ -193,6 +262,8 @@ class FreeEnergy:
         return out
 
     def _gradient(self, z, w):
+        if self.is_sparse:
+            return self._sparse.gradient(z, w)
         r = self.residual(z, w)
         e = r @ self.P
         jz, jw = self.jacobians(z, w)
@@ -201,12 +272,16 @@ class FreeEnergy:
         return np.einsum("...m,...mn->...n", e, jz), np.einsum("...m,...mn->...n", e, jw)
 
     def hessian(self, beliefs: dict | None = None, data: dict | None = None) -> np.ndarray:
-        """d2F/dz2 over the packed latents (see ``layout``); Gauss-Newton J' Pi J where nonlinear."""
+        """d2F/dz2 over the packed latents (see ``layout``); Gauss-Newton J' Pi J where nonlinear.
+
+        On the sparse backend it is a scipy.sparse CSC matrix."""
         if self.is_affine:
-            return self.H.copy()
+            return self._sparse.hessian.copy() if self.is_sparse else self.H.copy()
         if beliefs is None or data is None:
             raise DataError("a nonlinear graph's Hessian depends on the point: pass beliefs and data")
         z, w = self._pack(beliefs, data)
+        if self.is_sparse:
+            return self._sparse.hessian(z, w)
         return self._gn_hessian(z, w)
 
     def _gn_hessian(self, z, w):
@@ -228,13 +303,26 @@ class FreeEnergy:
         (affine graphs), e.g. the action's mode given the state belief.
         """
         if fixed:
+            self._dense_only("mode(fixed=...)")
             return self._conditional_mode_dict(data, fixed)
         check_determined(self)
         w, _ = self.pack_data(data)
+        if self.is_affine and self.is_sparse:
+            return self.layout.unpack(self._sparse.mode(self._factorisation, w))
         if self.is_affine:
             return self.layout.unpack(w @ self.mode_w.T + self.mode_0)
         z0 = np.zeros(self.layout.nz) if init is None else self.pack_beliefs(init)[0]
+        if self.is_sparse:
+            return self.layout.unpack(self._sparse_gauss_newton(z0, w, tol, max_iter))
         return self.layout.unpack(self._gauss_newton(z0, w, tol, max_iter))
+
+    def _sparse_gauss_newton(self, z0, w, tol, max_iter):
+        shape = np.broadcast_shapes(z0.shape[:-1], w.shape[:-1])
+        zb = np.broadcast_to(z0, shape + (self.layout.nz,)).reshape(-1, self.layout.nz)
+        wb = np.broadcast_to(w, shape + (self.layout.nw,)).reshape(-1, self.layout.nw)
+        name = self.graph.name
+        rows = [self._sparse.gauss_newton(a.copy(), b, tol, max_iter, name) for a, b in zip(zb, wb)]
+        return np.stack(rows).reshape(shape + (self.layout.nz,))
 
     def _conditional_mode_dict(self, data, fixed):
         free = [n for n in self.layout.latent_names if n not in fixed]
@@ -272,36 +360,98 @@ class FreeEnergy:
     ) -> dict | np.ndarray:
         """Laplace covariance, the inverse Hessian: per-latent marginal blocks, or the joint matrix.
 
-        For a nonlinear graph it is taken at ``beliefs`` (default: the mode for ``data``).
+        A latent's block is [size, size]; a family's is [count, size, size], each member's
+        marginal. For a nonlinear graph it is taken at ``beliefs`` (default: the mode for
+        ``data``). On the sparse backend the blocks come from selected inversion, and the
+        joint matrix is refused above FULL_COVARIANCE_LIMIT bytes.
         """
         check_determined(self)
-        if self.is_affine:
-            cov = self.H_inv
-        else:
-            if data is None:
-                raise DataError("a nonlinear graph's covariance depends on the data: pass data")
-            if beliefs is None:
-                beliefs = self.mode(data)
-            z, w = self._pack(beliefs, data)
-            cov = np.linalg.inv(self._gn_hessian(z, w))
+        if self.is_sparse:
+            return self._sparse_covariance(data, joint, beliefs)
+        cov = self._dense_covariance(data, beliefs)
         if joint:
             return cov.copy()
-        return {name: cov[..., sl, sl].copy() for name, sl in self.layout.z_slices.items()}
+        out = {}
+        for node in self.layout.latents:
+            block = cov[..., self.layout.z_slices[node.name], self.layout.z_slices[node.name]]
+            out[node.name] = _member_blocks(block, node) if node.is_family else block.copy()
+        return out
+
+    def _dense_covariance(self, data, beliefs) -> np.ndarray:
+        if self.is_affine:
+            return self.H_inv
+        z, w = self._point(data, beliefs)
+        return np.linalg.inv(self._gn_hessian(z, w))
+
+    def _point(self, data, beliefs):
+        if data is None:
+            raise DataError("a nonlinear graph's covariance depends on the data: pass data")
+        if beliefs is None:
+            beliefs = self.mode(data)
+        return self._pack(beliefs, data)
+
+    def _sparse_factorisation(self, data, beliefs):
+        if self.is_affine:
+            return self._factorisation
+        z, w = self._point(data, beliefs)
+        if z.ndim > 1 or w.ndim > 1:
+            raise DataError("the sparse backend's nonlinear covariance takes one data row, not a batch")
+        return self._sparse.factorisation(z, w, self.graph.name)
+
+    def _sparse_covariance(self, data, joint, beliefs):
+        factor = self._sparse_factorisation(data, beliefs)
+        if joint:
+            check_full_size(self.graph.name, self.layout.nz, self.FULL_COVARIANCE_LIMIT)
+            return joint_block(factor, np.arange(self.layout.nz))
+        return marginals(factor, self.layout)
+
+    def joint_covariance(self, names, data: dict | None = None, beliefs: dict | None = None) -> np.ndarray:
+        """The joint marginal covariance of the named latents (or members, "x[3]"), like GTSAM's
+        jointMarginalCovariance: one matrix over their packed entries, in the order given."""
+        check_determined(self)
+        entries = np.concatenate([self._entries(name) for name in names])
+        if self.is_sparse:
+            return joint_block(self._sparse_factorisation(data, beliefs), entries)
+        return self._dense_covariance(data, beliefs)[np.ix_(entries, entries)].copy()
+
+    def _entries(self, name: str) -> np.ndarray:
+        """Packed entries of a latent "x" or of one family member "x[3]"."""
+        base, _, member = name.partition("[")
+        if base not in self.layout.z_slices:
+            raise DataError(
+                f"graph '{self.graph.name}' has no latent '{base}'; latents: {self.layout.latent_names}"
+            )
+        sl = self.layout.z_slices[base]
+        if not member:
+            return np.arange(sl.start, sl.stop)
+        node = self.layout.nodes[base]
+        digits = member.rstrip("]")
+        t = int(digits) if digits.isdigit() else -1
+        if not node.is_family or not 0 <= t < node.count:
+            raise DataError(f"'{name}' is not a member of a latent family of graph '{self.graph.name}'")
+        return sl.start + t * node.size + np.arange(node.size)
 
     def descend(self, beliefs: dict, data: dict, rate, dt: float, steps: int = 1) -> dict:
         """The paper's gradient flow: mu <- mu + dt (D mu - rate dF/dmu), ``steps`` times."""
         z, w = self._pack(beliefs, data)
         return self.layout.unpack(descend(self, z, w, rate, dt, steps))
 
+    def gradient_step_parts(self, w: np.ndarray):
+        """(H, g0) with dF/dz = H z + g0 on the sparse backend (affine graphs): descend's mat-vecs."""
+        sparse = self._sparse
+        return sparse.hessian, apply(sparse.AwT, apply(sparse.Bw, w) + sparse.cw)
+
     def descent_step(self, rate, dt: float, terms=None) -> AffineStep:
         """One precomposed descent step on packed arrays, z <- z @ MT + w @ NT + n0 (affine graphs).
 
         ``terms`` descends the gradient of the named factors only (default: all of F).
         """
+        self._dense_only("descent_step")
         return descent_step(self, rate, dt, terms)
 
     def conditional_mode(self, free) -> AffineStep:
         """The step that sets the ``free`` latents to their exact mode given the rest (affine graphs)."""
+        self._dense_only("conditional_mode")
         return conditional_mode(self, list(free))
 
     def gradient_maps(self, terms=None) -> GradientMaps:
@@ -311,6 +461,7 @@ class FreeEnergy:
         """
         if not self.is_affine:
             raise DataError(f"graph '{self.graph.name}' has nonlinear means; its gradient is not a fixed map")
+        self._dense_only("gradient_maps")
         if terms is None:
             return self.maps
         return self._maps_of_rows(np.concatenate([np.arange(self.m)[self.term_rows(t)] for t in terms]))
@@ -325,9 +476,10 @@ class FreeEnergy:
     def __str__(self):
         lay = self.layout
         lat = ", ".join(
-            f"{n.name}[{n.dim}{'x' + str(n.orders) + ' orders' if n.orders > 1 else ''}]" for n in lay.latents
+            f"{n.name}[{_count_prefix(n)}{n.dim}{'x' + str(n.orders) + ' orders' if n.orders > 1 else ''}]"
+            for n in lay.latents
         )
-        inp = ", ".join(f"{n.name}[{n.dim}] ({n.kind})" for n in lay.inputs)
+        inp = ", ".join(f"{n.name}[{_count_prefix(n)}{n.dim}] ({n.kind})" for n in lay.inputs)
         kind = "affine" if self.is_affine else "nonlinear"
         lines = [
             f"FreeEnergy '{self.graph.name}' ({kind}, {len(self.terms)} terms); latents: {lat}; "
@@ -337,7 +489,8 @@ class FreeEnergy:
         for factor, _ in self.terms:
             eps = _paren(factor.target, factor.mean)
             term = f"1/2 {eps}' Pi {eps} + 1/2 ln|Sigma|"
-            lines.append(f"  {factor.name:<{width}}  {term}   [{factor.noise.describe()}]")
+            many = "" if factor.count is None else f"  x {factor.count} members"
+            lines.append(f"  {factor.name:<{width}}  {term}   [{factor.noise.describe()}]{many}")
             for _, part in factor.mean.nonlinear:
                 how = "finite differences" if part.jacobian is None else "user-supplied"
                 lines.append(f"  {'':<{width}}  Jacobian of {part.label}: {how}")
@@ -354,35 +507,29 @@ def _paren(target, mean) -> str:
     return f"({target.label} - {mean._wrapped_label()})"
 
 
-def _block_diag(blocks, m):
-    out = np.zeros((m, m))
-    i = 0
-    for b in blocks:
-        out[i : i + b.shape[0], i : i + b.shape[0]] = b
-        i += b.shape[0]
-    return out
+def _count_prefix(node) -> str:
+    return f"{node.count} x " if node.is_family else ""
 
 
-def _input_jacobians(term, inputs):
-    """d fn / d input_k for each input, [..., out, d_k]: the user's, or central differences."""
-    part = term.part
-    if part.jacobian is not None:
-        jac = part.jacobian(*inputs)
-        jacs = [jac] if len(inputs) == 1 and not isinstance(jac, (list, tuple)) else list(jac)
-        return [
-            np.asarray(j, dtype=float).reshape(np.shape(x)[:-1] + (part.dim, np.shape(x)[-1]))
-            for j, x in zip(jacs, inputs)
-        ]
-    out = []
-    for k, x in enumerate(inputs):
-        cols = []
-        for i in range(x.shape[-1]):
-            h = 1e-6 * (1.0 + np.abs(x[..., i]))
-            plus = [v.copy() for v in inputs]
-            minus = [v.copy() for v in inputs]
-            plus[k][..., i] += h
-            minus[k][..., i] -= h
-            diff = np.asarray(part.fn(*plus), dtype=float) - np.asarray(part.fn(*minus), dtype=float)
-            cols.append(diff / (2.0 * h)[..., None])
-        out.append(np.stack(cols, axis=-1))
-    return out
+def _member_blocks(block: np.ndarray, node) -> np.ndarray:
+    """[..., count, size, size] diagonal blocks of a family's [count*size, count*size] covariance."""
+    n, k = node.count, node.size
+    full = block.reshape(block.shape[:-2] + (n, k, n, k))
+    idx = np.arange(n)
+    return np.moveaxis(full[..., idx, :, idx, :], 0, -3).copy()
+
+
+def _dense_term(term) -> _NonlinearTerm:
+    inputs = [(ez.toarray(), ew.toarray(), e) for ez, ew, e, _ in term.inputs]
+    return _NonlinearTerm(term.place.toarray(), term.part, inputs, term.count)
+
+
+def _dense_block_diagonal(jac: np.ndarray, count) -> np.ndarray:
+    """[..., count, out, d] member Jacobians as [..., count*out, count*d] (dense: small graphs)."""
+    if count is None:
+        return jac
+    out, d = jac.shape[-2:]
+    full = np.zeros(jac.shape[:-3] + (count, out, count, d))
+    idx = np.arange(count)
+    full[..., idx, :, idx, :] = np.moveaxis(jac, -3, 0)
+    return full.reshape(jac.shape[:-3] + (count * out, count * d))

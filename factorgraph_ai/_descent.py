@@ -87,7 +87,9 @@ def descend(fe: Any, z: np.ndarray, w: np.ndarray, rate: Any, dt: float, steps: 
     z = np.broadcast_to(z, shape).copy()
     bound = 1e8 * (1.0 + np.max(np.abs(z), initial=0.0) + np.max(np.abs(w), initial=0.0))
     with np.errstate(all="ignore"):
-        if fe.is_affine:
+        if fe.is_sparse:
+            z = _sparse_descend(fe, z, w, rate, dt, steps, bound)
+        elif fe.is_affine:
             step = descent_step(fe, rate, dt)
             forcing = w @ step.NT + step.n0  # the data are fixed during one descend call
             for i in range(steps):
@@ -103,6 +105,21 @@ def descend(fe: Any, z: np.ndarray, w: np.ndarray, rate: Any, dt: float, steps: 
                 if (i + 1) % _CHECK_EVERY == 0:
                     check_bounded(fe, z, bound, rate, dt, i + 1)
     check_bounded(fe, z, bound, rate, dt, steps)
+    return z
+
+
+def _sparse_descend(fe, z, w, rate, dt, steps, bound):
+    """The same flow with sparse mat-vecs: dF/dz = H z + g0 (affine) or relinearised each step."""
+    from ._sparse import apply
+
+    r = fe.layout.rate_vector(rate)
+    d = fe.layout.motion_matrix(sparse=True)
+    hessian, forcing = fe.gradient_step_parts(w) if fe.is_affine else (None, None)
+    for i in range(steps):
+        gz = apply(hessian, z) + forcing if fe.is_affine else fe._gradient(z, w)[0]
+        z = z + dt * (apply(d, z) - r * gz)
+        if (i + 1) % _CHECK_EVERY == 0:
+            check_bounded(fe, z, bound, rate, dt, i + 1)
     return z
 
 

@@ -1,39 +1,111 @@
-"""Which latents the factors leave undetermined, found before GTSAM or a solve would fail."""
+"""Which latents the factors leave undetermined, read off the sparse LDL' factorisation.
+
+H = J' Pi J is factored once (qdldl: LDL' with an AMD fill-reducing ordering). A pivot
+D[j] that is zero, negative or tiny against H's own diagonal entry H[j, j] means the
+factors leave a direction free; the direction is (I + L)^{-T} e_j, and the latents it
+moves are named. The test is relative to each pivot's own diagonal, so a 1e-6 sensor
+variance beside a 1e6 prior is well posed; no dense eigendecomposition is formed.
+"""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+import qdldl
+import scipy.sparse as sp
+from scipy.sparse.linalg import spsolve_triangular
 
 from ._errors import IndeterminateError
-from ._expr import order_label
+
+#: a pivot below this fraction of its diagonal entry is taken as zero (float64 has 16 digits;
+#: a genuinely free direction leaves a pivot at rounding level, about 1e-16 of it)
+PIVOT_TOLERANCE = 1e-12
+_REGULARISATION = 1e-9  # added (relative to the diagonal) only to diagnose a failed factorisation
+_MAX_NAMED = 12
 
 
-def undetermined_latents(fe) -> list[str]:
-    """Labels (x, x', u, ...) of latent entries that no factor pins down."""
-    lay = fe.layout
-    used = set()
-    for factor, _ in fe.terms:
-        used |= factor.residual.slots()
-    labels = [
-        order_label(name, k)
-        for (name, k) in lay.slot_slices
-        if name in lay.z_slices and (name, k) not in used
-    ]
-    if fe.is_affine and lay.nz:
-        hess = fe.A.T @ fe.P @ fe.A
-        eigval, eigvec = np.linalg.eigh(0.5 * (hess + hess.T))
-        scale = max(1.0, float(np.max(np.abs(eigval))))
-        for j in np.flatnonzero(eigval <= 1e-11 * scale):
-            for i in np.flatnonzero(np.abs(eigvec[:, j]) > 1e-6):
-                label = lay.slot_label(int(i))
-                if label not in labels:
-                    labels.append(label)
+class Factorisation:
+    """P'HP = (I + L) D (I + L)' of a symmetric positive definite H, reused for every solve."""
+
+    def __init__(self, hessian: sp.csc_matrix, lower, pivots: np.ndarray, perm: np.ndarray, solver):
+        self.hessian = hessian
+        self.lower, self.pivots, self.perm = lower, pivots, perm
+        self.inverse_perm = np.empty_like(perm)
+        self.inverse_perm[perm] = np.arange(perm.size)
+        self._solver = solver
+        self._selected: Any = None
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """H^{-1} rhs for rhs [n] or [n, k] (columns as multiple right-hand sides)."""
+        if rhs.ndim == 1:
+            return self._solver.solve(np.ascontiguousarray(rhs))
+        return np.stack([self._solver.solve(np.ascontiguousarray(col)) for col in rhs.T], axis=1)
+
+    def inverse_entries(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """H^{-1}[rows[t], cols[t]] where (rows, cols) lie on the factor's pattern (selected inversion)."""
+        if self._selected is None:
+            from ._selinv import selected_inverse
+
+            self._selected = selected_inverse(self.lower, self.pivots)
+        return self._selected(self.inverse_perm[rows], self.inverse_perm[cols])
+
+
+def factorise(hessian: sp.csc_matrix) -> tuple[Factorisation | None, np.ndarray]:
+    """(factorisation, indices of undetermined entries); the factorisation is None if any are."""
+    n = hessian.shape[0]
+    if n == 0:
+        return None, np.zeros(0, dtype=int)
+    diag = hessian.diagonal()
+    untouched = np.flatnonzero(diag <= 0)
+    if untouched.size:
+        return None, untouched
+    try:
+        solver = qdldl.Solver(hessian)
+        lower, pivots, perm = solver.factors()
+    except RuntimeError:  # an exact zero pivot
+        return None, _free_entries(hessian, diag)
+    perm = np.asarray(perm, dtype=np.int64)
+    if np.any(pivots <= PIVOT_TOLERANCE * diag[perm]):
+        return None, _free_entries(hessian, diag)
+    return Factorisation(hessian, lower, pivots, perm, solver), np.zeros(0, dtype=int)
+
+
+def _free_entries(hessian, diag) -> np.ndarray:
+    """The entries moved by each free direction, from a slightly regularised factorisation."""
+    solver = qdldl.Solver((hessian + sp.diags(_REGULARISATION * diag)).tocsc())
+    lower, pivots, perm = solver.factors()
+    perm = np.asarray(perm, dtype=np.int64)
+    free = np.flatnonzero(pivots <= 1e3 * _REGULARISATION * diag[perm])
+    upper = (sp.eye(perm.size, format="csr") + lower.T).tocsr()
+    found: list[int] = []
+    for j in free[:_MAX_NAMED]:
+        unit = np.zeros(perm.size)
+        unit[j] = 1.0
+        direction = spsolve_triangular(upper, unit, lower=False)
+        moved = np.abs(direction) > 1e-6 * np.max(np.abs(direction))
+        found += [int(i) for i in perm[moved]]
+    return np.unique(found) if found else perm[free]
+
+
+def undetermined_labels(layout, entries: np.ndarray) -> list[str]:
+    """Labels (x, x', x[3], ...) of undetermined entries of z, in packing order, deduplicated."""
+    labels: list[str] = []
+    for index in np.sort(entries):
+        label = layout.slot_label(int(index))
+        if label not in labels:
+            labels.append(label)
+        if len(labels) > _MAX_NAMED:
+            break
     return labels
 
 
 def check_determined(fe) -> None:
     if fe.undetermined:
-        names = ", ".join(f"'{n}'" for n in fe.undetermined)
+        shown = fe.undetermined[:_MAX_NAMED]
+        names = ", ".join(f"'{n}'" for n in shown) + (
+            " and more" if len(fe.undetermined) > _MAX_NAMED else ""
+        )
         raise IndeterminateError(
             f"graph '{fe.graph.name}': latent(s) {names} are not determined by the factors "
             "(no factor touches them, or the Hessian is singular along them). Add a factor on each, "

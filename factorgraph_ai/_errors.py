@@ -39,3 +39,11 @@ class IndeterminateError(ModelError):
 
 class DivergenceError(ModelError):
     """Gradient descent left the finite numbers: the rate or dt is too large."""
+
+
+class CovarianceTooLargeError(ModelError):
+    """A full covariance that would need more memory than the stated limit."""
+
+
+class BackendError(ModelError):
+    """An operation the chosen compile backend does not offer (dense maps of a sparse graph)."""

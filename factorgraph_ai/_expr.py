@@ -42,6 +42,7 @@ class Expr:
 
     # numpy must hand ``matrix @ expr`` and ``vector * expr`` to our reflected operators
     __array_ufunc__ = None
+    is_family = False
 
     def __init__(self, graph, dim: int, terms: dict, const, nonlinear=(), label: str = "", atomic=True):
         self.graph = graph
@@ -98,6 +99,8 @@ class Expr:
 
     # -- arithmetic -------------------------------------------------------------------
     def __add__(self, other):
+        if getattr(other, "is_family", False):
+            return NotImplemented  # the family broadcasts this expression (FamilyExpr.__radd__)
         other = self._coerce(other, "add")
         graph = self._merge_graph(self, other)
         terms = dict(self.terms)
@@ -109,12 +112,16 @@ class Expr:
         )
 
     def __radd__(self, other):
+        if getattr(other, "is_family", False):
+            return NotImplemented
         return self._coerce(other, "add") + self
 
     def __neg__(self):
         return self._linear_map(-np.eye(self.dim), f"-{self._wrapped_label()}", False)
 
     def __sub__(self, other):
+        if getattr(other, "is_family", False):
+            return NotImplemented
         other = self._coerce(other, "subtract")
         negated = other._linear_map(-np.eye(other.dim), "", False)
         result = self + negated
@@ -122,6 +129,8 @@ class Expr:
         return result
 
     def __rsub__(self, other):
+        if getattr(other, "is_family", False):
+            return NotImplemented
         return self._coerce(other, "subtract") - self
 
     def __mul__(self, other):

@@ -11,7 +11,8 @@ import numpy as np
 
 from ._errors import DimensionError, DuplicateNameError, ForeignNodeError, ModelError, UnknownNodeError
 from ._expr import Expr, as_expr, order_label
-from ._noise import Noise, parse_noise
+from ._family import Family, FamilyExpr, as_family
+from ._noise import FamilyNoise, Noise, is_per_member, parse_family_noise, parse_noise
 
 if TYPE_CHECKING:  # the compile module imports this one
     import networkx as nx
@@ -66,27 +67,40 @@ class Node(Expr):
 
 @dataclass(frozen=True)
 class Factor:
-    """A Gaussian factor N(target; mean, Sigma): data, not a subclass."""
+    """A Gaussian factor N(target; mean, Sigma): data, not a subclass.
+
+    A family factor (``count`` set) is ``count`` factors at once, members ``name[t]``, with
+    target and mean FamilyExprs and a shared Noise or a per-member FamilyNoise.
+    """
 
     name: str
-    target: Expr
-    mean: Expr
-    noise: Noise
+    target: Expr | FamilyExpr
+    mean: Expr | FamilyExpr
+    noise: Noise | FamilyNoise
+    count: int | None = None
 
     @property
-    def residual(self) -> Expr:
+    def residual(self) -> Expr | FamilyExpr:
         return self.target - self.mean
 
     @property
     def dim(self) -> int:
+        """Rows of one member's residual."""
         return self.target.dim
 
+    @property
+    def members(self) -> int:
+        return 1 if self.count is None else self.count
+
+    @property
+    def logdet_covariance(self) -> float:
+        """ln|Sigma| summed over the members."""
+        if isinstance(self.noise, FamilyNoise):
+            return self.noise.logdet_covariance
+        return self.members * self.noise.logdet_covariance
+
     def node_names(self) -> list[str]:
-        names = []
-        for name, _ in sorted(self.residual.slots(), key=lambda s: s):
-            if name not in names:
-                names.append(name)
-        return names
+        return sorted({name for name, _ in self.residual.slots()})
 
 
 class FactorGraph:
@@ -94,72 +108,91 @@ class FactorGraph:
 
     def __init__(self, name: str = "model"):
         self.name = name
-        self.nodes: dict[str, Node] = {}
+        self.nodes: dict[str, Node | Family] = {}
         self.factors: list[Factor] = []
+        self._factor_names: set[str] = set()  # a set, so declaring is linear in the graph's size
+        self._compiled: dict = {}
 
     # -- nodes -----------------------------------------------------------------------------
-    def _add_node(self, name: str, kind: str, dim: int, orders: int = 1) -> Node:
+    def _add_node(self, name: str, kind: str, dim: int, orders: int = 1, count: int | None = None):
         if not isinstance(name, str) or not _NAME.match(name):
             raise ModelError(f"node name {name!r} must be an identifier (letters, digits, underscore)")
         if name in self.nodes:
             raise DuplicateNameError(
                 f"graph '{self.name}' already has a node named '{name}'; pick another name"
             )
-        if name in {f.name for f in self.factors}:
+        if name in self._factor_names:
             raise DuplicateNameError(f"graph '{self.name}' already has a factor named '{name}'")
         if not isinstance(dim, (int, np.integer)) or dim < 1:
             raise DimensionError(f"node '{name}': dim must be a positive integer, got {dim!r}")
         if not isinstance(orders, (int, np.integer)) or orders < 1:
             raise DimensionError(f"node '{name}': orders must be a positive integer, got {orders!r}")
-        node = Node(self, name, kind, int(dim), int(orders))
+        if count is not None and (not isinstance(count, (int, np.integer)) or count < 1):
+            raise DimensionError(f"family '{name}': count must be a positive integer, got {count!r}")
+        node: Node | Family
+        if count is None:
+            node = Node(self, name, kind, int(dim), int(orders))
+        else:
+            node = Family(self, name, kind, int(dim), int(count), int(orders))
         self.nodes[name] = node
         return node
 
-    def latent(self, name: str, dim: int, orders: int = 1) -> Node:
-        """A belief to infer. ``orders=k`` carries k generalised orders, ``x.d(0) ... x.d(k-1)``."""
-        return self._add_node(name, "latent", dim, orders)
+    def latent(self, name: str, dim: int, orders: int = 1, count: int | None = None) -> Any:
+        """A belief to infer. ``orders=k`` carries k generalised orders, ``x.d(0) ... x.d(k-1)``.
 
-    def observed(self, name: str, dim: int) -> Node:
-        """Sensor data, clamped when the free energy is evaluated."""
-        return self._add_node(name, "observed", dim)
+        ``count=N`` declares a family of N latents ``name[0] ... name[N-1]`` (see _family)."""
+        return self._add_node(name, "latent", dim, orders, count)
 
-    def given(self, name: str, dim: int) -> Node:
+    def observed(self, name: str, dim: int, count: int | None = None) -> Any:
+        """Sensor data, clamped when the free energy is evaluated; ``count=N`` for a family."""
+        return self._add_node(name, "observed", dim, count=count)
+
+    def given(self, name: str, dim: int, count: int | None = None) -> Any:
         """A given input: a prediction, a goal, an integral state, a previous action."""
-        return self._add_node(name, "given", dim)
+        return self._add_node(name, "given", dim, count=count)
 
-    def node(self, name: str) -> Node:
+    def node(self, name: str) -> Any:
         if name not in self.nodes:
             known = ", ".join(self.nodes) or "none yet"
             raise UnknownNodeError(f"graph '{self.name}' has no node '{name}' (nodes: {known})")
         return self.nodes[name]
 
-    def __getitem__(self, name: str) -> Node:
+    def __getitem__(self, name: str) -> Any:
         return self.node(name)
 
     @property
-    def latents(self) -> list[Node]:
+    def latents(self) -> list[Any]:
         return [n for n in self.nodes.values() if n.kind == "latent"]
 
     @property
-    def inputs(self) -> list[Node]:
+    def inputs(self) -> list[Any]:
         return [n for n in self.nodes.values() if n.kind != "latent"]
 
     # -- factors -----------------------------------------------------------------------------
     def gaussian(
         self, target, mean=0.0, variance=None, precision=None, covariance=None, name: str | None = None
     ) -> Factor:
-        """Add N(target; mean, Sigma); give one of variance=, precision= or covariance=."""
+        """Add N(target; mean, Sigma); give one of variance=, precision= or covariance=.
+
+        Over a family expression it adds one factor per member, paired by position; the noise
+        may then be per member ([count, d] variances or [count, d, d] matrices)."""
         if name is None:
             name = f"f{len(self.factors)}"
-        if any(f.name == name for f in self.factors) or name in self.nodes:
+        if name in self._factor_names or name in self.nodes:
             raise DuplicateNameError(f"graph '{self.name}' already has a factor or node named '{name}'")
         if isinstance(target, str):
             target = self.node(target)
+        if isinstance(target, FamilyExpr) or isinstance(mean, FamilyExpr):
+            factor = self._family_factor(name, target, mean, variance, precision, covariance)
+        else:
+            factor = self._single_factor(name, target, mean, variance, precision, covariance)
+        self.factors.append(factor)
+        self._factor_names.add(name)
+        return factor
+
+    def _single_factor(self, name, target, mean, variance, precision, covariance) -> Factor:
         target = as_expr(target, what=f"factor '{name}': target")
-        if not target.is_affine:
-            raise ModelError(
-                f"factor '{name}': the target must be affine; put the nonlinear function in mean="
-            )
+        self._check_affine_target(name, target)
         mean = as_expr(mean, dim=target.dim, what=f"factor '{name}': mean")
         if mean.dim != target.dim:
             raise DimensionError(
@@ -167,14 +200,55 @@ class FactorGraph:
                 f"'{mean.label}' has dim "
                 f"{mean.dim}; slice, stack or multiply by a matrix so they match"
             )
+        self._check_nodes(name, target, mean)
+        return Factor(name, target, mean, parse_noise(name, target.dim, variance, precision, covariance))
+
+    def _family_factor(self, name, target, mean, variance, precision, covariance) -> Factor:
+        lead = target if isinstance(target, FamilyExpr) else mean
+        dim = (
+            lead.dim
+            if isinstance(target, FamilyExpr)
+            else as_expr(target, what=f"factor '{name}': target").dim
+        )
+        target = as_family(target, lead.count, dim, f"factor '{name}': target")
+        mean = as_family(mean, lead.count, dim, f"factor '{name}': mean")
+        if mean.count != target.count:
+            raise DimensionError(
+                f"factor '{name}': target '{target.label}' has {target.count} members but mean "
+                f"'{mean.label}' has {mean.count}; families pair by position, so slice them to one length"
+            )
+        if mean.dim != target.dim:
+            raise DimensionError(
+                f"factor '{name}': target '{target.label}' has dim {target.dim} but mean '{mean.label}' "
+                f"has dim {mean.dim}; multiply by a matrix so they match"
+            )
+        self._check_affine_target(name, target)
+        self._check_nodes(name, target, mean)
+        noise = self._family_noise(name, target.dim, target.count, variance, precision, covariance)
+        return Factor(name, target, mean, noise, target.count)
+
+    @staticmethod
+    def _family_noise(name, dim, count, variance, precision, covariance):
+        given = [
+            (k, v) for k, v in (("variance", variance), ("precision", precision), ("covariance", covariance))
+        ]
+        given = [(k, v) for k, v in given if v is not None]
+        if len(given) == 1 and is_per_member(given[0][1], dim, count):
+            return parse_family_noise(name, dim, count, *given[0])
+        return parse_noise(name, dim, variance, precision, covariance)
+
+    @staticmethod
+    def _check_affine_target(name, target) -> None:
+        if not target.is_affine:
+            raise ModelError(
+                f"factor '{name}': the target must be affine; put the nonlinear function in mean="
+            )
+
+    def _check_nodes(self, name, target, mean) -> None:
         for expr in (target, mean):
             self._check_membership(expr, name)
         if not (target.slots() | mean.slots()):
             raise ModelError(f"factor '{name}' involves no node; its target or mean must use one")
-        noise = parse_noise(name, target.dim, variance, precision, covariance)
-        factor = Factor(name, target, mean, noise)
-        self.factors.append(factor)
-        return factor
 
     def _check_membership(self, expr: Expr, factor: str) -> None:
         if expr.graph is not None and expr.graph is not self:
@@ -187,11 +261,21 @@ class FactorGraph:
             if node_name not in self.nodes:
                 raise UnknownNodeError(f"factor '{factor}' uses unknown node '{node_name}'")
 
-    def compile(self) -> FreeEnergy:
-        """Compile the factors into a FreeEnergy: fixed matrices for the affine part."""
+    def compile(self, backend: str = "auto") -> FreeEnergy:
+        """Compile the factors into a FreeEnergy: fixed matrices for the affine part.
+
+        ``backend``: "dense" (precomposed dense maps, the controller tick), "sparse" (sparse
+        structure and a sparse factorisation, for large graphs) or "auto" (dense while the
+        graph is small, see FreeEnergy.DENSE_LIMIT). The result is cached until the graph
+        changes, so gtsam_check and a second compile() do not compile again."""
         from ._compile import FreeEnergy
 
-        return FreeEnergy(self)
+        version = (len(self.nodes), len(self.factors))
+        cached = self._compiled.get(backend)
+        if cached is None or cached[0] != version:
+            cached = (version, FreeEnergy(self, backend=backend))
+            self._compiled[backend] = cached
+        return cached[1]
 
     # -- drawing (data before pixels) ------------------------------------------------------
     def to_networkx(self) -> nx.Graph:

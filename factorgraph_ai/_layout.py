@@ -1,12 +1,15 @@
 """Packing named beliefs and inputs into flat vectors, with a leading batch axis.
 
 Latents pack into ``z`` (each latent as its orders one after another: mu, mu', mu''),
-observed and given inputs into ``w``, both in declaration order.
+observed and given inputs into ``w``, both in declaration order. A family packs its
+members one after another (member-major), so ``x`` of count N and dim d is N*d entries
+and its data array ``[N, d]`` (or ``[B, N, d]``) is a reshape, not a copy.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 
 from ._errors import DataError, DimensionError
 from ._expr import Expr, order_label
@@ -17,21 +20,26 @@ class Layout:
         self.graph_name = graph.name
         self.latents = graph.latents
         self.inputs = graph.inputs
+        self.nodes = {n.name: n for n in graph.nodes.values()}
         self.z_slices: dict[str, slice] = {}
-        self.slot_slices: dict[tuple[str, int], slice] = {}
+        self.slot_slices: dict[tuple[str, int], slice] = {}  # single nodes only
         offset = 0
         for node in self.latents:
-            self.z_slices[node.name] = slice(offset, offset + node.size)
-            for k in range(node.orders):
-                self.slot_slices[(node.name, k)] = slice(offset + k * node.dim, offset + (k + 1) * node.dim)
-            offset += node.size
+            self.z_slices[node.name] = slice(offset, offset + node.size * _count(node))
+            if _count(node) == 1 and not node.is_family:
+                for k in range(node.orders):
+                    self.slot_slices[(node.name, k)] = slice(
+                        offset + k * node.dim, offset + (k + 1) * node.dim
+                    )
+            offset += node.size * _count(node)
         self.nz = offset
         self.w_slices: dict[str, slice] = {}
         offset = 0
         for node in self.inputs:
-            self.w_slices[node.name] = slice(offset, offset + node.dim)
-            self.slot_slices[(node.name, 0)] = slice(offset, offset + node.dim)
-            offset += node.dim
+            self.w_slices[node.name] = slice(offset, offset + node.dim * _count(node))
+            if not node.is_family:
+                self.slot_slices[(node.name, 0)] = slice(offset, offset + node.dim)
+            offset += node.dim * _count(node)
         self.nw = offset
         self.latent_names = [n.name for n in self.latents]
         self.input_names = [n.name for n in self.inputs]
@@ -39,11 +47,26 @@ class Layout:
     def is_latent_slot(self, slot) -> bool:
         return slot[0] in self.z_slices
 
+    def slot_columns(self, slot, index) -> np.ndarray:
+        """Entries of z (latent slot) or w (input slot) of ``slot`` for each member in ``index``.
+
+        Returns [len(index), dim], or [1, dim] for a single node (``index`` None)."""
+        name, k = slot
+        node = self.nodes[name]
+        start = (self.z_slices if name in self.z_slices else self.w_slices)[name].start
+        base = start + k * node.dim + np.arange(node.dim)
+        if index is None:
+            return base[None, :]
+        return (np.asarray(index) * node.size)[:, None] + base
+
     def slot_label(self, index: int) -> str:
-        """Which latent (and order) entry ``index`` of z belongs to, in paper notation."""
-        for (name, k), sl in self.slot_slices.items():
-            if name in self.z_slices and sl.start <= index < sl.stop:
-                return order_label(name, k)
+        """Which latent (and order) entry ``index`` of z belongs to, in paper notation: x, x', x[3]."""
+        for name, sl in self.z_slices.items():
+            if sl.start <= index < sl.stop:
+                node = self.nodes[name]
+                member, within = divmod(index - sl.start, node.size)
+                label = node.member_name(member) if node.is_family else name
+                return order_label(label, within // node.dim)
         raise IndexError(index)
 
     def expr_matrices(self, expr: Expr) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -85,9 +108,11 @@ class Layout:
         batch = None
         for node in nodes:
             arr = np.asarray(values[node.name], dtype=float)
-            if arr.ndim == 0 and node.size == 1:
+            if node.is_family:
+                arr = _flatten_family(arr, node, what)
+            elif arr.ndim == 0 and node.size == 1:
                 arr = arr.reshape(1)
-            if arr.ndim not in (1, 2) or arr.shape[-1] != node.size:
+            if not node.is_family and (arr.ndim not in (1, 2) or arr.shape[-1] != node.size):
                 shape = f"[{node.size}] or [B, {node.size}]"
                 hint = (
                     f" (dim {node.dim} times {node.orders} orders, orders stacked: mu, mu', ...)"
@@ -129,8 +154,17 @@ class Layout:
         return f"{what} contain NaN or inf"
 
     def unpack(self, z: np.ndarray, which: str = "beliefs") -> dict:
+        """Named arrays from packed z or w: [size] per node, [count, size] per family."""
         slices = self.z_slices if which == "beliefs" else self.w_slices
-        return {name: z[..., sl].copy() for name, sl in slices.items()}
+        out = {}
+        for name, sl in slices.items():
+            node = self.nodes[name]
+            part = z[..., sl].copy()
+            if node.is_family:
+                width = node.size if which == "beliefs" else node.dim
+                part = part.reshape(z.shape[:-1] + (node.count, width))
+            out[name] = part
+        return out
 
     def rate_vector(self, rate) -> np.ndarray:
         """A descent rate per entry of z, from a scalar or a dict of per-latent scalars or vectors."""
@@ -153,7 +187,7 @@ class Layout:
                         f"rate['{node.name}'] has shape {value.shape}; give a scalar, {node.dim} values "
                         f"(one per component) or {node.size} (per component and order)"
                     )
-                out[self.z_slices[node.name]] = value
+                out[self.z_slices[node.name]] = np.tile(value, _count(node))
         else:
             value = np.asarray(rate, dtype=float)
             if value.ndim != 0:
@@ -163,12 +197,32 @@ class Layout:
             raise DataError("rates must be finite and non-negative")
         return out
 
-    def motion_matrix(self) -> np.ndarray:
+    def motion_matrix(self, sparse: bool = False):
         """D: shifts each latent's generalised orders up by one (D mu = mu', D mu' = mu'', ...)."""
-        d = np.zeros((self.nz, self.nz))
+        rows, cols = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
         for node in self.latents:
+            index = np.arange(node.count) if node.is_family else None
             for k in range(node.orders - 1):
-                lo = self.slot_slices[(node.name, k)]
-                hi = self.slot_slices[(node.name, k + 1)]
-                d[lo, hi] = np.eye(node.dim)
-        return d
+                rows.append(self.slot_columns((node.name, k), index).ravel())
+                cols.append(self.slot_columns((node.name, k + 1), index).ravel())
+        r, c = np.concatenate(rows), np.concatenate(cols)
+        d = sp.csr_matrix((np.ones(r.size), (r, c)), shape=(self.nz, self.nz))
+        return d if sparse else d.toarray()
+
+
+def _count(node) -> int:
+    return node.count if node.is_family else 1
+
+
+def _flatten_family(arr: np.ndarray, node, what: str) -> np.ndarray:
+    """[count, width] or [B, count, width] data of a family, flattened to [count*width] or [B, ...]."""
+    width = node.size if node.kind == "latent" else node.dim
+    if arr.ndim == 1 and node.count * width == arr.shape[0] == node.count and width == 1:
+        arr = arr[:, None]
+    if arr.ndim not in (2, 3) or arr.shape[-2:] != (node.count, width):
+        raise DataError(
+            f"{what}['{node.name}'] has shape {arr.shape}, but '{node.name}' is a family of "
+            f"{node.count} members of dim {width}: expected [{node.count}, {width}] "
+            f"(or [B, {node.count}, {width}] for a batch)"
+        )
+    return arr.reshape(arr.shape[:-2] + (node.count * width,))

@@ -94,3 +94,72 @@ def parse_noise(factor: str, dim: int, variance=None, precision=None, covariance
     else:
         precision, covariance, logdet_cov = np.linalg.inv(mat), mat, logdet
     return Noise(0.5 * (precision + precision.T), covariance, logdet_cov, kind, shape, value)
+
+
+@dataclass(frozen=True)
+class FamilyNoise:
+    """Per-member noise of a family factor: one [d, d] precision per member."""
+
+    precision: np.ndarray  # [count, d, d]
+    covariance: np.ndarray  # [count, d, d]
+    logdet_covariance: float  # summed over the members
+    kind: str
+    shape: str  # "diagonal" | "full"
+
+    @property
+    def is_diagonal(self) -> bool:
+        return self.shape != "full"
+
+    def describe(self) -> str:
+        count, dim = self.precision.shape[:2]
+        return f"{self.kind} per member ({count} x {self.shape} {dim}x{dim})"
+
+
+def is_per_member(value, dim: int, count: int) -> bool:
+    """[count, d, d] matrices, or [count, d] vectors that cannot be read as one d x d matrix."""
+    shape = np.shape(value)
+    return len(shape) == 3 or (len(shape) == 2 and shape == (count, dim) and count != dim)
+
+
+def parse_family_noise(factor: str, dim: int, count: int, kind: str, value) -> FamilyNoise:
+    """Per-member variance ([count, d]), precision or covariance ([count, d, d])."""
+    arr = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise NoiseError(f"factor '{factor}': {kind} contains NaN or inf")
+    if arr.shape not in ((count, dim), (count, dim, dim)):
+        raise DimensionError(
+            f"factor '{factor}' has {count} members of dim {dim}: a per-member {kind} must be "
+            f"[{count}, {dim}] (diagonal) or [{count}, {dim}, {dim}], not {arr.shape}"
+        )
+    diagonal = arr.ndim == 2
+    mat = np.einsum("ni,ij->nij", arr, np.eye(dim)) if diagonal else 0.5 * (arr + np.swapaxes(arr, 1, 2))
+    if not diagonal and not np.allclose(arr, np.swapaxes(arr, 1, 2), rtol=1e-10, atol=1e-12):
+        raise NoiseError(
+            f"factor '{factor}': some member's {kind} matrix is not symmetric; use (S + S^T) / 2"
+        )
+    eig_min = np.linalg.eigvalsh(mat)[:, 0]
+    if np.any(eig_min <= 0):
+        bad = int(np.flatnonzero(eig_min <= 0)[0])
+        raise NoiseError(
+            f"factor '{factor}[{bad}]': the {kind} is not positive definite (smallest eigenvalue "
+            f"{eig_min[bad]:g}); every variance and precision must be > 0"
+        )
+    logdet = float(np.sum(np.linalg.slogdet(mat)[1]))
+    inverse = np.linalg.inv(mat)
+    if kind == "precision":
+        return FamilyNoise(mat, inverse, -logdet, kind, "diagonal" if diagonal else "full")
+    return FamilyNoise(inverse, mat, logdet, kind, "diagonal" if diagonal else "full")
+
+
+def member_precisions(noise, count: int) -> np.ndarray:
+    """[count, d, d] precisions of a factor's members (a shared noise broadcast, not copied)."""
+    if isinstance(noise, FamilyNoise):
+        return noise.precision
+    return np.broadcast_to(noise.precision, (count,) + noise.precision.shape)
+
+
+def member_whitening(noise, count: int) -> np.ndarray:
+    """[count, d, d] upper-triangular W with W'W = precision: the whitened residual is W r."""
+    if isinstance(noise, FamilyNoise):
+        return np.swapaxes(np.linalg.cholesky(noise.precision), 1, 2)
+    return np.broadcast_to(np.linalg.cholesky(noise.precision).T, (count,) + noise.precision.shape)

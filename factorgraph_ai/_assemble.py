@@ -1,0 +1,145 @@
+"""Every factor's residual stacked into sparse matrices: r = A z + B w + c (+ nonlinear parts).
+
+Built factor by factor with vectorised numpy: a family factor of N members is one set of
+coordinate arrays, not N Python objects. Rows follow the factors in declaration order,
+members one after another, so factor ``f`` owns one contiguous row range. The noise is
+kept as per-member blocks: the whitening W (block diagonal, W'W = Pi per member) turns
+the residual into rw = W r and the free energy into 1/2 |rw|^2 + 1/2 sum ln|Sigma|.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from ._family import FamilyExpr
+from ._noise import member_precisions, member_whitening
+
+
+@dataclass
+class SparseNonlinear:
+    """``place @ fn(inputs)`` added to r; inputs are affine maps of (z, w), one per function argument."""
+
+    part: object  # NonlinearPart or FamilyNonlinearPart
+    count: int | None  # members (None: a single-node part, fn takes [din])
+    place: sp.csr_matrix  # [m, members*out]
+    inputs: list  # (Ez csr [members*din, nz], Ew csr [members*din, nw], e [members*din], din)
+    factor: str
+
+
+@dataclass
+class Assembly:
+    A: sp.csr_matrix  # [m, nz]
+    B: sp.csr_matrix  # [m, nw]
+    c: np.ndarray  # [m]
+    W: sp.csr_matrix  # [m, m] block-diagonal whitening
+    rows: dict  # factor name -> slice of its rows (all members)
+    log_norm: float
+    nonlinear: list = field(default_factory=list)
+
+    @property
+    def m(self) -> int:
+        return self.c.shape[0]
+
+
+class _Coo:
+    """Coordinate lists, appended factor by factor and summed once at the end."""
+
+    def __init__(self):
+        self.rows: list = []
+        self.cols: list = []
+        self.vals: list = []
+
+    def add(self, rows, cols, vals):
+        rows, cols, vals = np.broadcast_arrays(rows, cols, vals)
+        self.rows.append(rows.ravel())
+        self.cols.append(cols.ravel())
+        self.vals.append(vals.ravel())
+
+    def matrix(self, shape) -> sp.csr_matrix:
+        if not self.rows:
+            return sp.csr_matrix(shape)
+        r, c, v = (np.concatenate(a) for a in (self.rows, self.cols, self.vals))
+        return sp.csr_matrix((v, (r, c)), shape=shape)
+
+
+def terms_of(expr) -> list:
+    """(slot, index, coef) of an Expr (single nodes) or a FamilyExpr."""
+    if isinstance(expr, FamilyExpr):
+        return [(t.slot, t.index, t.coef) for t in expr.terms]
+    return [(slot, None, coef) for slot, coef in expr.terms.items()]
+
+
+def place_affine(expr, members: int, layout, row0: int, coo_z: _Coo, coo_w: _Coo) -> np.ndarray:
+    """Add ``expr``'s coefficients at rows row0 + t*dim + i; returns its constant [members*dim]."""
+    dim = expr.dim
+    rows = row0 + np.arange(members * dim).reshape(members, dim, 1)
+    for slot, index, coef in terms_of(expr):
+        cols = layout.slot_columns(slot, index)[:, None, :]  # [members or 1, 1, k]
+        vals = np.broadcast_to(coef, (members,) + coef.shape[-2:])
+        (coo_z if layout.is_latent_slot(slot) else coo_w).add(rows, cols, vals)
+    return np.broadcast_to(expr.const, (members, dim)).ravel()
+
+
+def assemble(graph, layout) -> Assembly:
+    """Stack every factor of ``graph`` (see the module docstring)."""
+    coo_a, coo_b, coo_w = _Coo(), _Coo(), _Coo()
+    consts, rows, nonlinear = [], {}, []
+    m = 0
+    for factor in graph.factors:
+        members, dim = factor.members, factor.dim
+        residual = factor.residual
+        consts.append(place_affine(residual, members, layout, m, coo_a, coo_b))
+        block = m + np.arange(members * dim).reshape(members, dim)
+        coo_w.add(block[:, :, None], block[:, None, :], member_whitening(factor.noise, members))
+        for coef, part in residual.nonlinear:
+            nonlinear.append(_nonlinear(factor, coef, part, layout, m))
+        rows[factor.name] = slice(m, m + members * dim)
+        m += members * dim
+    for term in nonlinear:  # placed before the total row count was known
+        term.place.resize((m, term.place.shape[1]))
+    return Assembly(
+        coo_a.matrix((m, layout.nz)),
+        coo_b.matrix((m, layout.nw)),
+        np.concatenate(consts) if consts else np.zeros(0),
+        coo_w.matrix((m, m)),
+        rows,
+        0.5 * sum(f.logdet_covariance for f in graph.factors),
+        nonlinear,
+    )
+
+
+def _nonlinear(factor, coef, part, layout, row0: int) -> SparseNonlinear:
+    """The placement [m, members*out] of one nonlinear part and the affine maps of its inputs."""
+    count = getattr(part, "count", None)
+    members, dim, out = factor.members, factor.dim, part.dim
+    rows = row0 + np.arange(members * dim).reshape(members, dim, 1)
+    cols = (np.arange(members) * out)[:, None, None] + np.arange(out)[None, None, :]
+    place = _Coo()
+    place.add(rows, cols, np.broadcast_to(coef, (members, dim, out)))
+    inputs = []
+    for inp in part.inputs:
+        coo_z, coo_w = _Coo(), _Coo()
+        const = place_affine(inp, members, layout, 0, coo_z, coo_w)
+        n_in = members * inp.dim
+        inputs.append(
+            (coo_z.matrix((n_in, layout.nz)), coo_w.matrix((n_in, layout.nw)), const.copy(), inp.dim)
+        )
+    return SparseNonlinear(
+        part, count, place.matrix((row0 + members * dim, members * out)), inputs, factor.name
+    )
+
+
+def dense_precision(graph) -> np.ndarray:
+    """The block-diagonal precision P [m, m] (dense: small graphs only)."""
+    blocks = [member_precisions(f.noise, f.members) for f in graph.factors]
+    m = sum(b.shape[0] * b.shape[1] for b in blocks)
+    out = np.zeros((m, m))
+    i = 0
+    for group in blocks:
+        for b in group:
+            out[i : i + b.shape[0], i : i + b.shape[0]] = b
+            i += b.shape[0]
+    return out

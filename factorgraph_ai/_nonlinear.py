@@ -1,0 +1,158 @@
+"""Nonlinear means: evaluating them, their Jacobians, and Gauss-Newton on the sparse backend.
+
+A nonlinear part adds ``place @ fn(inputs)`` to the stacked residual. Over a family, fn is
+called once on [count, d] arrays; its Jacobian [count, out, d] is block diagonal in the
+flattened inputs, so the sparse Jacobian is assembled factor by factor from those blocks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from ._determinacy import factorise
+from ._errors import IndeterminateError
+from ._sparse import apply, gauss_newton_hessian
+
+
+def call_part(part, count, inputs: list) -> np.ndarray:
+    """fn on flattened inputs [..., members*d]; returns [..., members*out]."""
+    if count is None:
+        return np.asarray(part.fn(*inputs), dtype=float)
+    shaped = [x.reshape(x.shape[:-1] + (count, -1)) for x in inputs]
+    out = np.asarray(part.fn(*shaped), dtype=float)
+    return out.reshape(out.shape[:-2] + (count * part.dim,))
+
+
+def input_jacobians(part, inputs: list) -> list:
+    """d fn / d input_k for each input, [..., out, d_k]: the user's, or central differences."""
+    if part.jacobian is not None:
+        jac = part.jacobian(*inputs)
+        jacs = [jac] if len(inputs) == 1 and not isinstance(jac, (list, tuple)) else list(jac)
+        return [
+            np.asarray(j, dtype=float).reshape(np.shape(x)[:-1] + (part.dim, np.shape(x)[-1]))
+            for j, x in zip(jacs, inputs)
+        ]
+    out = []
+    for k, x in enumerate(inputs):
+        cols = []
+        for i in range(x.shape[-1]):
+            h = 1e-6 * (1.0 + np.abs(x[..., i]))
+            plus = [v.copy() for v in inputs]
+            minus = [v.copy() for v in inputs]
+            plus[k][..., i] += h
+            minus[k][..., i] -= h
+            diff = np.asarray(part.fn(*plus), dtype=float) - np.asarray(part.fn(*minus), dtype=float)
+            cols.append(diff / (2.0 * h)[..., None])
+        out.append(np.stack(cols, axis=-1))
+    return out
+
+
+def shaped_inputs(count, inputs: list) -> list:
+    """Flattened [..., members*d] inputs as the function sees them ([..., count, d] for a family)."""
+    if count is None:
+        return inputs
+    return [x.reshape(x.shape[:-1] + (count, -1)) for x in inputs]
+
+
+def block_diagonal(jac: np.ndarray, count) -> sp.csr_matrix:
+    """[count, out, d] member Jacobians as one sparse [count*out, count*d] matrix."""
+    if count is None:
+        return sp.csr_matrix(jac)
+    n, out, d = jac.shape
+    rows = (np.arange(n) * out)[:, None, None] + np.arange(out)[None, :, None]
+    cols = (np.arange(n) * d)[:, None, None] + np.arange(d)[None, None, :]
+    rows, cols = np.broadcast_arrays(rows, cols)
+    return sp.csr_matrix((jac.ravel(), (rows.ravel(), cols.ravel())), shape=(n * out, n * d))
+
+
+class SparseNonlinear:
+    """The residual, its sparse Jacobian and Gauss-Newton for a graph with nonlinear means."""
+
+    def __init__(self, assembly, layout):
+        self.asm, self.layout = assembly, layout
+        self.log_norm = assembly.log_norm
+
+    def _inputs(self, term, z, w) -> list:
+        return [apply(ez, z) + apply(ew, w) + e for ez, ew, e, _ in term.inputs]
+
+    def residual(self, z, w) -> np.ndarray:
+        asm = self.asm
+        r = apply(asm.A, z) + apply(asm.B, w) + asm.c
+        for term in asm.nonlinear:
+            r = r + apply(term.place, call_part(term.part, term.count, self._inputs(term, z, w)))
+        return r
+
+    def jacobian(self, z: np.ndarray, w: np.ndarray) -> sp.csr_matrix:
+        """dr/dz at one point (z [nz], w [nw]): A plus each part's place @ blockdiag(J_k) @ Ez_k."""
+        jac = self.asm.A.copy()
+        for term in self.asm.nonlinear:
+            inputs = self._inputs(term, z, w)
+            parts = input_jacobians(term.part, shaped_inputs(term.count, inputs))
+            for (ez, _, _, _), jk in zip(term.inputs, parts):
+                jac = jac + term.place @ (block_diagonal(jk, term.count) @ ez)
+        return jac.tocsr()
+
+    def value(self, z, w):
+        rw = apply(self.asm.W, self.residual(z, w))
+        return 0.5 * np.sum(rw * rw, axis=-1) + self.log_norm
+
+    def gradient(self, z, w) -> tuple[np.ndarray, np.ndarray]:
+        """(dF/dz, dF/dw); batch rows are linearised one at a time."""
+        if z.ndim > 1 or w.ndim > 1:
+            shape = np.broadcast_shapes(z.shape[:-1], w.shape[:-1])
+            zb = np.broadcast_to(z, shape + z.shape[-1:]).reshape(-1, z.shape[-1])
+            wb = np.broadcast_to(w, shape + w.shape[-1:]).reshape(-1, w.shape[-1])
+            rows = [self.gradient(a, b) for a, b in zip(zb, wb)]
+            return (
+                np.stack([r[0] for r in rows]).reshape(shape + z.shape[-1:]),
+                np.stack([r[1] for r in rows]).reshape(shape + w.shape[-1:]),
+            )
+        e = self.asm.W.T @ (self.asm.W @ self.residual(z, w))
+        return self.jacobian(z, w).T @ e, self.input_jacobian(z, w).T @ e
+
+    def input_jacobian(self, z, w) -> sp.csr_matrix:
+        jac = self.asm.B.copy()
+        for term in self.asm.nonlinear:
+            parts = input_jacobians(term.part, shaped_inputs(term.count, self._inputs(term, z, w)))
+            for (_, ew, _, _), jk in zip(term.inputs, parts):
+                jac = jac + term.place @ (block_diagonal(jk, term.count) @ ew)
+        return jac.tocsr()
+
+    def hessian(self, z, w) -> sp.csc_matrix:
+        return gauss_newton_hessian((self.asm.W @ self.jacobian(z, w)).tocsr(), self.layout)
+
+    def factorisation(self, z, w, graph_name: str):
+        from ._determinacy import undetermined_labels
+
+        factor, free = factorise(self.hessian(z, w))
+        if factor is None:
+            names = ", ".join(f"'{n}'" for n in undetermined_labels(self.layout, free))
+            raise IndeterminateError(
+                f"graph '{graph_name}': latent(s) {names} are not determined by the factors at this "
+                "point (the Gauss-Newton Hessian is singular along them); add a factor on each"
+            )
+        return factor
+
+    def gauss_newton(self, z, w, tol: float, max_iter: int, graph_name: str) -> np.ndarray:
+        """The same damped Gauss-Newton as the dense backend, with sparse solves."""
+        whiten = self.asm.W
+        f = float(self.value(z, w))
+        for _ in range(max_iter):
+            rw = whiten @ self.residual(z, w)
+            jw = (whiten @ self.jacobian(z, w)).tocsr()
+            factor = factorise(gauss_newton_hessian(jw, self.layout))[0]
+            if factor is None:
+                factor = self.factorisation(z, w, graph_name)  # raises, naming the latents
+            step = factor.solve(jw.T @ rw)
+            scale = 1.0
+            for _ in range(40):  # backtrack where the full step does not lower F
+                trial = z - scale * step
+                f_trial = float(self.value(trial, w))
+                if f_trial <= f + 1e-15 * abs(f):
+                    break
+                scale *= 0.5
+            z, f = trial, f_trial
+            if np.max(np.abs(scale * step)) <= tol * (1.0 + np.max(np.abs(z))):
+                break
+        return z

@@ -1,0 +1,126 @@
+"""The sparse backend's linear algebra: whitened residual maps, H = J'PJ, mode, marginals.
+
+Nothing here grows with the square of the graph: the maps are scipy.sparse CSR matrices,
+H is factored once (see _determinacy.factorise) and reused for every mode call and every
+batch column, and marginal blocks come from selected inversion on the factor's pattern.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from ._errors import CovarianceTooLargeError
+
+
+def apply(matrix: sp.spmatrix, x: np.ndarray) -> np.ndarray:
+    """matrix @ x over the last axis of x ([n] or [..., n]), batch axes kept."""
+    if x.ndim == 1:
+        return matrix @ x
+    flat = x.reshape(-1, x.shape[-1])
+    return np.asarray(matrix @ flat.T).T.reshape(x.shape[:-1] + (matrix.shape[0],))
+
+
+def block_pattern(layout) -> sp.coo_matrix:
+    """Explicit zeros on every latent member's own [size, size] block of H.
+
+    Selected inversion returns H^{-1} on the factor's pattern only; with these entries on
+    it, each member's whole marginal block is there even where H's block is diagonal."""
+    rows, cols = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
+    for node in layout.latents:
+        members = node.count if node.is_family else 1
+        start = layout.z_slices[node.name].start
+        idx = start + np.arange(members * node.size).reshape(members, node.size)
+        rows.append(np.broadcast_to(idx[:, :, None], (members, node.size, node.size)).ravel())
+        cols.append(np.broadcast_to(idx[:, None, :], (members, node.size, node.size)).ravel())
+    r, c = np.concatenate(rows), np.concatenate(cols)
+    return sp.coo_matrix((np.zeros(r.size), (r, c)), shape=(layout.nz, layout.nz))
+
+
+def gauss_newton_hessian(jac_w: sp.csr_matrix, layout) -> sp.csc_matrix:
+    """J_w' J_w (whitened Jacobian) with every member's block on the pattern, as CSC."""
+    product = (jac_w.T @ jac_w).tocoo()
+    pattern = block_pattern(layout)
+    rows = np.concatenate([product.row, pattern.row])
+    cols = np.concatenate([product.col, pattern.col])
+    vals = np.concatenate([product.data, pattern.data])
+    return sp.csc_matrix((vals, (rows, cols)), shape=product.shape)  # duplicates summed, zeros kept
+
+
+def member_blocks(layout, node) -> tuple[np.ndarray, np.ndarray, tuple]:
+    """Row and column indices of every member's [size, size] block of the packed covariance."""
+    members = node.count if node.is_family else 1
+    start = layout.z_slices[node.name].start
+    idx = start + np.arange(members * node.size).reshape(members, node.size)
+    rows = np.broadcast_to(idx[:, :, None], (members, node.size, node.size))
+    cols = np.broadcast_to(idx[:, None, :], (members, node.size, node.size))
+    shape = (members, node.size, node.size) if node.is_family else (node.size, node.size)
+    return rows.ravel(), cols.ravel(), shape
+
+
+def marginals(factorisation, layout) -> dict:
+    """Each latent's marginal covariance: [size, size], or [count, size, size] for a family."""
+    out = {}
+    for node in layout.latents:
+        rows, cols, shape = member_blocks(layout, node)
+        out[node.name] = factorisation.inverse_entries(rows, cols).reshape(shape)
+    return out
+
+
+def joint_block(factorisation, entries: np.ndarray) -> np.ndarray:
+    """H^{-1}[entries][:, entries] by solving for those columns (multiple right-hand sides)."""
+    unit = np.zeros((factorisation.hessian.shape[0], entries.size))
+    unit[entries, np.arange(entries.size)] = 1.0
+    block = factorisation.solve(unit)[entries]
+    return 0.5 * (block + block.T)
+
+
+def check_full_size(graph_name: str, n: int, limit_bytes: float) -> None:
+    need = 8.0 * n * n
+    if need > limit_bytes:
+        raise CovarianceTooLargeError(
+            f"the full covariance of graph '{graph_name}' is {n} x {n} entries, {_bytes(need)} of "
+            f"float64, above the limit of {_bytes(limit_bytes)} (FreeEnergy.FULL_COVARIANCE_LIMIT). "
+            "Ask for each latent's marginal with fe.covariance(data), or for a few latents jointly "
+            "with fe.joint_covariance(names, data)"
+        )
+
+
+def _bytes(n: float) -> str:
+    for unit in ("B", "KB", "MB", "GB", "TB"):
+        if n < 1024 or unit == "TB":
+            return f"{n:.3g} {unit}"
+        n /= 1024
+    return f"{n:.3g} TB"
+
+
+class SparseAffine:
+    """F(z, w) = 1/2 |Aw z + Bw w + cw|^2 + log_norm with whitened sparse maps."""
+
+    def __init__(self, assembly, layout):
+        whiten = assembly.W
+        self.Aw = (whiten @ assembly.A).tocsr()
+        self.Bw = (whiten @ assembly.B).tocsr()
+        self.cw = whiten @ assembly.c
+        self.AwT, self.BwT = self.Aw.T.tocsr(), self.Bw.T.tocsr()
+        self.log_norm = assembly.log_norm
+        self.hessian = gauss_newton_hessian(self.Aw, layout)
+
+    def whitened(self, z: np.ndarray, w: np.ndarray) -> np.ndarray:
+        return apply(self.Aw, z) + apply(self.Bw, w) + self.cw
+
+    def value(self, z, w):
+        rw = self.whitened(z, w)
+        return 0.5 * np.sum(rw * rw, axis=-1) + self.log_norm
+
+    def gradient(self, z, w) -> tuple[np.ndarray, np.ndarray]:
+        rw = self.whitened(z, w)
+        return apply(self.AwT, rw), apply(self.BwT, rw)
+
+    def mode(self, factorisation, w: np.ndarray) -> np.ndarray:
+        """Solve H z = -Aw'(Bw w + cw): one factorisation, each batch row a right-hand side."""
+        rhs = -apply(self.AwT, apply(self.Bw, w) + self.cw)
+        if rhs.ndim == 1:
+            return factorisation.solve(rhs)
+        flat = rhs.reshape(-1, rhs.shape[-1])
+        return factorisation.solve(flat.T).T.reshape(rhs.shape)
