@@ -258,7 +258,18 @@ class Nonlinear(Expr):
     ``[..., out, dim_k]`` per input (a bare matrix when there is one input). Without it,
     the Jacobian is approximated by central finite differences, and the compiled
     printout says so.
+
+    When an input is a family (``g.latent("x", 2, count=N)`` or a slice of one), ``fn``
+    is called once on ``[count, dim]`` arrays (``[B, count, dim]`` for batches) and must
+    return ``[count, out]``; ``jacobian`` then returns ``[..., count, out, dim_k]``.
     """
+
+    def __new__(cls, fn, inputs=(), jacobian=None, name=None, dim=None):
+        if any(getattr(i, "is_family", False) for i in inputs):
+            from ._family import family_nonlinear
+
+            return family_nonlinear(fn, list(inputs), jacobian, name, dim)
+        return super().__new__(cls)
 
     def __init__(
         self,

@@ -72,34 +72,69 @@ class GtsamCheck:
 def gtsam_check(graph, data, init: dict | None = None) -> GtsamCheck:
     """GTSAM's MAP and marginal covariances next to ``mode`` and ``covariance``.
 
-    Batched data ([B, dim]) are checked row by row, since GTSAM solves one problem at a time.
+    ``graph`` is a FactorGraph (compiled once, and the compile is cached) or a FreeEnergy.
+    Batched data ([B, ...]) are checked row by row, since GTSAM solves one problem at a time.
     """
-    fe = graph.compile()
+    fe = graph.compile() if hasattr(graph, "compile") else graph
     check_determined(fe)  # our clear error before GTSAM's IndeterminantLinearSystemException
     w, batch = fe.pack_data(data)
     ours_mode = fe.mode(data, init=init)
-    ours_cov = fe.covariance(data, beliefs=None if fe.is_affine else ours_mode)
-    linear = fe.is_affine and all(len(_latents_of(fe, sl)) <= _MAX_JACOBIAN_KEYS for _, sl in fe.terms)
     rows = [w] if batch is None else list(w)
+    ours_cov = _our_covariance(fe, data, ours_mode, batch)
     z0 = None if init is None else fe.pack_beliefs(init)[0]
-    solved = [
-        (_solve_linear(fe, row) if linear else _solve_nonlinear(fe, row, _row(z0, i)))
-        for i, row in enumerate(rows)
-    ]
+    linear = fe.is_affine and _all_small(fe)
+    solved = [_solve(fe, row, linear, _row(z0, i)) for i, row in enumerate(rows)]
     names = fe.layout.latent_names
     gtsam_mode = {n: np.stack([s[0][n] for s in solved]) for n in names}
     gtsam_cov = {n: np.stack([s[1][n] for s in solved]) for n in names}
     if batch is None:
         gtsam_mode = {n: v[0] for n, v in gtsam_mode.items()}
         gtsam_cov = {n: v[0] for n, v in gtsam_cov.items()}
-    elif fe.is_affine:
-        ours_cov = {n: np.broadcast_to(c, (batch,) + c.shape).copy() for n, c in ours_cov.items()}
+    count = sum(f.members for f in graph_factors(fe))
     method = (
-        f"GaussianFactorGraph of {len(fe.terms)} JacobianFactors"
+        f"GaussianFactorGraph of {count} JacobianFactors"
         if linear
-        else f"NonlinearFactorGraph of {len(fe.terms)} CustomFactors, Levenberg-Marquardt"
+        else f"NonlinearFactorGraph of {count} factors (CustomFactors where nonlinear), Levenberg-Marquardt"
     )
-    return GtsamCheck(graph.name, method, ours_mode, gtsam_mode, ours_cov, gtsam_cov)
+    return GtsamCheck(fe.graph.name, method, ours_mode, gtsam_mode, ours_cov, gtsam_cov)
+
+
+def graph_factors(fe):
+    return [f for f, _ in fe.terms]
+
+
+def _our_covariance(fe, data, ours_mode, batch):
+    if fe.is_affine:
+        cov = fe.covariance(data)
+        if batch is not None:
+            cov = {n: np.broadcast_to(c, (batch,) + c.shape).copy() for n, c in cov.items()}
+        return cov
+    if batch is None or not fe.is_sparse:
+        return fe.covariance(data, beliefs=ours_mode)
+    rows = [
+        fe.covariance({k: v[i] for k, v in data.items()}, beliefs={k: v[i] for k, v in ours_mode.items()})
+        for i in range(batch)
+    ]
+    return {n: np.stack([r[n] for r in rows]) for n in rows[0]}
+
+
+def _all_small(fe) -> bool:
+    """Whether every factor member touches at most three keys (the Python JacobianFactor's limit)."""
+    lay = fe.layout
+    key_of = np.empty(lay.nz, dtype=np.int64)
+    k = 0
+    for node in lay.latents:
+        sl = lay.z_slices[node.name]
+        key_of[sl] = k + np.arange(sl.stop - sl.start) // node.size
+        k += node.count if node.is_family else 1
+    coo = fe.assembly.A.tocoo()
+    member_of_row = np.empty(fe.m, dtype=np.int64)
+    for factor, rows in fe.terms:
+        member_of_row[rows] = rows.start + np.arange(rows.stop - rows.start) // factor.dim
+    pairs = np.unique(np.stack([member_of_row[coo.row], key_of[coo.col]]), axis=1)
+    return (
+        bool(np.all(np.unique(pairs[0], return_counts=True)[1] <= _MAX_JACOBIAN_KEYS)) if pairs.size else True
+    )
 
 
 def _row(z0, i):
@@ -108,89 +143,111 @@ def _row(z0, i):
     return z0 if z0.ndim == 1 else z0[i]
 
 
-def _latents_of(fe, rows: slice) -> list[int]:
-    """Indices of the latents whose columns are nonzero in these residual rows."""
-    used = []
-    for k, sl in enumerate(fe.layout.z_slices.values()):
-        if np.any(fe.A[rows, sl] != 0) or any(
-            np.any(t.rows[rows] != 0) and _term_uses(t, sl) for t in fe.nonlinear
-        ):
-            used.append(k)
-    return used
+def _solve(fe, w, linear: bool, z0):
+    from ._gtsam_members import MemberCutter
+
+    cutter = MemberCutter(fe, w)
+    members = [m for factor, rows in fe.terms for m in cutter.members(factor, rows) if m.keys]
+    if linear:
+        return _solve_linear(fe, members)
+    return _solve_nonlinear(fe, members, z0)
 
 
-def _term_uses(term, sl) -> bool:
-    return any(np.any(ez[:, sl] != 0) for ez, _, _ in term.inputs)
+def _jacobian_factor(gtsam, member):
+    blocks = np.split(member.A, np.cumsum(member.sizes)[:-1], axis=1)
+    args = []
+    for key, block in zip(member.keys, blocks):
+        args += [key, np.ascontiguousarray(block)]
+    # whitened rows: the error |A x - b|^2 with b = -b0 and a unit noise model
+    return gtsam.JacobianFactor(*args, -member.b0, gtsam.noiseModel.Unit.Create(member.A.shape[0]))
 
 
-def _noise_model(gtsam, precision: np.ndarray, diagonal: bool):
-    if diagonal:
-        return gtsam.noiseModel.Diagonal.Precisions(np.diag(precision).copy())
-    return gtsam.noiseModel.Gaussian.Information(precision)
+def _with_big_stack(fn):
+    """Run fn in a thread with a 512 MB stack: GTSAM's recursive elimination overflows 8 MB
+    at about 10^5 variables."""
+    import threading
+
+    result: dict = {}
+
+    def target():
+        try:
+            result["value"] = fn()
+        except BaseException as exc:  # handed back to the caller's thread
+            result["error"] = exc
+
+    old = threading.stack_size(512 * 1024 * 1024)
+    try:
+        thread = threading.Thread(target=target)
+        thread.start()
+        thread.join()
+    finally:
+        threading.stack_size(old)
+    if "error" in result:
+        raise result["error"]
+    return result["value"]
 
 
-def _solve_linear(fe, w):
+def _solve_linear(fe, members):
     import gtsam
 
-    lay = fe.layout
-    slices = list(lay.z_slices.values())
     gfg = gtsam.GaussianFactorGraph()
-    for factor, rows in fe.terms:
-        keys = _latents_of(fe, rows)
-        if not keys:
-            continue  # a factor on inputs only: a constant in F, nothing to solve
-        b = -(fe.B[rows] @ w + fe.c[rows])  # JacobianFactor error is A z - b
-        blocks = [fe.A[rows, slices[k]] for k in keys]
-        precision = factor.noise.precision
-        if factor.noise.is_diagonal:
-            model = _noise_model(gtsam, precision, diagonal=True)
-        else:
-            # the Python JacobianFactor takes only diagonal models: whiten with Pi = L L'
-            whiten = np.linalg.cholesky(precision).T
-            blocks = [whiten @ blk for blk in blocks]
-            b = whiten @ b
-            model = gtsam.noiseModel.Unit.Create(factor.dim)
-        args = []
-        for k, blk in zip(keys, blocks):
-            args += [k, blk]
-        gfg.add(gtsam.JacobianFactor(*args, b, model))
-    solution = gfg.optimize()
-    marginals = gtsam.Marginals(gfg, solution)
-    mode = {name: np.asarray(solution.at(k)).copy() for k, name in enumerate(lay.latent_names)}
-    cov = {
-        name: np.asarray(marginals.marginalCovariance(k)).copy() for k, name in enumerate(lay.latent_names)
-    }
+    for member in members:
+        gfg.add(_jacobian_factor(gtsam, member))
+
+    def run():
+        solution = gfg.optimize()
+        return solution, gtsam.Marginals(gfg, solution)
+
+    solution, marginals = _with_big_stack(run)
+    return _collect(fe, lambda k: solution.at(k), marginals)
+
+
+def _collect(fe, value_of, marginals):
+    """Per-latent arrays ([count, ...] for families) of GTSAM's values and marginal blocks."""
+    mode, cov = {}, {}
+    key = 0
+    for node in fe.layout.latents:
+        members = node.count if node.is_family else 1
+        values = [np.asarray(value_of(key + t)).copy() for t in range(members)]
+        blocks = [np.asarray(marginals.marginalCovariance(key + t)).copy() for t in range(members)]
+        mode[node.name] = np.stack(values) if node.is_family else values[0]
+        cov[node.name] = np.stack(blocks) if node.is_family else blocks[0]
+        key += members
     return mode, cov
 
 
-def _solve_nonlinear(fe, w, z0):
+def _custom_factor(gtsam, member):
+    def error(this, values, jacobians):
+        x = np.concatenate([values.atVector(k) for k in member.keys])
+        if jacobians is not None:
+            jac = member.jacobian(x)
+            for j, block in enumerate(np.split(jac, np.cumsum(member.sizes)[:-1], axis=1)):
+                jacobians[j] = np.ascontiguousarray(block)
+        return member.residual(x)
+
+    return gtsam.CustomFactor(
+        gtsam.noiseModel.Unit.Create(member.A.shape[0]), gtsam.KeyVector(member.keys), error
+    )
+
+
+def _solve_nonlinear(fe, members, z0):
     import gtsam
 
-    lay = fe.layout
-    slices = list(lay.z_slices.values())
     nfg = gtsam.NonlinearFactorGraph()
-    for factor, rows in fe.terms:
-        keys = _latents_of(fe, rows)
-        if not keys:
-            continue
-
-        def error(this, values, jacobians, rows=rows, keys=keys):
-            z = np.zeros(lay.nz)
-            for k in keys:
-                z[slices[k]] = values.atVector(k)
-            r = fe.residual(z, w)[rows]
-            if jacobians is not None:
-                jz, _ = fe.jacobians(z, w)
-                for j, k in enumerate(keys):
-                    jacobians[j] = np.ascontiguousarray(jz[rows, slices[k]])
-            return r
-
-        model = _noise_model(gtsam, factor.noise.precision, factor.noise.is_diagonal)
-        nfg.add(gtsam.CustomFactor(model, gtsam.KeyVector(keys), error))
+    zero = gtsam.Values()
+    for k, size in enumerate(_key_sizes(fe)):
+        zero.insert(k, np.zeros(size))
+    for member in members:
+        if member.parts or len(member.keys) > _MAX_JACOBIAN_KEYS:
+            nfg.add(_custom_factor(gtsam, member))
+        else:  # an affine factor stays a JacobianFactor, linearised at zero
+            nfg.add(gtsam.LinearContainerFactor(_jacobian_factor(gtsam, member), zero))
     initial = gtsam.Values()
-    start = np.zeros(lay.nz) if z0 is None else z0
-    for k, sl in enumerate(slices):
-        initial.insert(k, start[sl].copy())
+    start = np.zeros(fe.layout.nz) if z0 is None else z0
+    offset = 0
+    for k, size in enumerate(_key_sizes(fe)):
+        initial.insert(k, start[offset : offset + size].copy())
+        offset += size
     params = gtsam.LevenbergMarquardtParams()
     params.setRelativeErrorTol(1e-15)
     params.setAbsoluteErrorTol(1e-15)
@@ -200,8 +257,11 @@ def _solve_nonlinear(fe, w, z0):
         marginals = gtsam.Marginals(nfg, result)
     except RuntimeError as exc:  # GTSAM's own failure, in our terms
         raise ModelError(f"GTSAM could not solve graph '{fe.graph.name}': {exc}") from exc
-    mode = {name: np.asarray(result.atVector(k)).copy() for k, name in enumerate(lay.latent_names)}
-    cov = {
-        name: np.asarray(marginals.marginalCovariance(k)).copy() for k, name in enumerate(lay.latent_names)
-    }
-    return mode, cov
+    return _collect(fe, lambda k: result.atVector(k), marginals)
+
+
+def _key_sizes(fe) -> list[int]:
+    sizes = []
+    for node in fe.layout.latents:
+        sizes += [node.size] * (node.count if node.is_family else 1)
+    return sizes
