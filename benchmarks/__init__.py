@@ -3,10 +3,10 @@ the ratio. They are run by hand or with ``fgai bench NAME``; tests never time an
 
 from __future__ import annotations
 
-from . import bench_core, bench_panda, bench_table1
+from . import bench_core, bench_panda, bench_scale, bench_table1
 
 #: name -> module; each module has HELP, add_arguments(parser) and run(args)
-BENCHMARKS = {"core": bench_core, "table1": bench_table1, "panda": bench_panda}
+BENCHMARKS = {"core": bench_core, "table1": bench_table1, "panda": bench_panda, "scale": bench_scale}
 
 
 def register_cli(sub) -> None:

@@ -1,0 +1,175 @@
+"""A constant-velocity smoother of N steps (4-D state, 2-D observations, full Q and R): the
+toolkit's family API (declare, compile, mode, marginals) against GTSAM used directly
+(JacobianFactors, optimize, Marginals) on the same numbers.
+
+Each side of each N runs in a fresh Python process, so its peak RSS (ru_maxrss) is its
+own; imports are done before the clock starts on both sides. GTSAM's optimize() runs in a
+thread with a 512 MB stack: its recursive elimination overflows the default 8 MB at 1e5.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from ._timing import write_json
+
+HELP = "a 4-D constant-velocity smoother, N = 1e2..1e5: toolkit (family API) vs GTSAM, time and peak RSS"
+SIZES = (100, 1_000, 10_000, 100_000)
+DT = 0.1
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--sizes", type=int, nargs="*", default=list(SIZES), help="steps N to run")
+
+
+def problem(n: int, seed: int = 0):
+    """(F, C, Q, R, m0, P0, ys) of the smoother: the same numbers for both sides."""
+    f = np.array([[1, 0, DT, 0], [0, 1, 0, DT], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+    c = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
+    q = 0.1 * np.array(
+        [
+            [DT**3 / 3, 0, DT**2 / 2, 0],
+            [0, DT**3 / 3, 0, DT**2 / 2],
+            [DT**2 / 2, 0, DT, 0],
+            [0, DT**2 / 2, 0, DT],
+        ]
+    )
+    r = np.array([[0.05, 0.01], [0.01, 0.08]])
+    rng = np.random.default_rng(seed)
+    ys = np.cumsum(rng.normal(scale=0.1, size=(n, 2)), axis=0) + rng.normal(scale=0.2, size=(n, 2))
+    return f, c, q, r, np.zeros(4), np.eye(4), ys
+
+
+def declare(n: int):
+    import factorgraph_ai as fgai
+
+    f, c, q, r, m0, p0, _ = problem(n)
+    g = fgai.FactorGraph("constant-velocity smoother")
+    x = g.latent("x", 4, count=n)
+    y = g.observed("y", 2, count=n)
+    g.gaussian(x[0], mean=m0, covariance=p0, name="prior")
+    g.gaussian(x[1:], mean=f @ x[:-1], covariance=q, name="dyn")
+    g.gaussian(y, mean=c @ x, covariance=r, name="obs")
+    return g
+
+
+def run_toolkit(n: int) -> dict:
+    import factorgraph_ai  # noqa: F401 (imported before the clock, like gtsam on the other side)
+
+    ys = problem(n)[-1]
+    start = time.perf_counter()
+    fe = declare(n).compile()
+    mode = fe.mode({"y": ys})["x"]
+    cov = fe.covariance({"y": ys})["x"]
+    return {"seconds": time.perf_counter() - start, "mode": mode, "cov": cov}
+
+
+def run_gtsam(n: int) -> dict:
+    import threading
+
+    import gtsam
+
+    f, c, q, r, m0, p0, ys = problem(n)
+    start = time.perf_counter()
+    wq, wr, wp = (np.linalg.cholesky(np.linalg.inv(s)).T for s in (q, r, p0))  # whitening, W'W = inverse
+    unit4, unit2 = gtsam.noiseModel.Unit.Create(4), gtsam.noiseModel.Unit.Create(2)
+    graph = gtsam.GaussianFactorGraph()
+    graph.add(gtsam.JacobianFactor(0, wp, wp @ m0, unit4))
+    for t in range(1, n):
+        graph.add(gtsam.JacobianFactor(t, wq, t - 1, -wq @ f, np.zeros(4), unit4))
+    for t in range(n):
+        graph.add(gtsam.JacobianFactor(t, wr @ c, wr @ ys[t], unit2))
+    out: dict = {}
+
+    def solve():
+        out["values"] = graph.optimize()
+        out["marginals"] = gtsam.Marginals(graph, out["values"])
+
+    old = threading.stack_size(512 * 1024 * 1024)
+    thread = threading.Thread(target=solve)
+    thread.start()
+    thread.join()
+    threading.stack_size(old)
+    mode = np.stack([out["values"].at(t) for t in range(n)])
+    cov = np.stack([out["marginals"].marginalCovariance(t) for t in range(n)])
+    return {"seconds": time.perf_counter() - start, "mode": mode, "cov": cov}
+
+
+def child(side: str, n: int, out_path: str) -> None:
+    """One side in this (fresh) process: time it, save its answer, print time and peak RSS."""
+    import resource
+
+    result = run_toolkit(n) if side == "toolkit" else run_gtsam(n)
+    np.savez(out_path, mode=result["mode"], cov=result["cov"])
+    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    print(json.dumps({"seconds": result["seconds"], "rss_mb": rss_mb}))
+
+
+def _spawn(side: str, n: int, out_path: str) -> dict:
+    code = f"from factorgraph_ai.benchmarks.bench_scale import child; child({side!r}, {n}, {out_path!r})"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def measure(n: int, folder: str) -> dict:
+    ours, theirs = f"{folder}/toolkit_{n}.npz", f"{folder}/gtsam_{n}.npz"
+    a, b = _spawn("toolkit", n, ours), _spawn("gtsam", n, theirs)
+    x, y = np.load(ours), np.load(theirs)
+    diff = max(float(np.max(np.abs(x["mode"] - y["mode"]))), float(np.max(np.abs(x["cov"] - y["cov"]))))
+    return {
+        "N": n,
+        "toolkit_s": a["seconds"],
+        "gtsam_s": b["seconds"],
+        "ratio": a["seconds"] / b["seconds"],
+        "toolkit_rss_mb": a["rss_mb"],
+        "gtsam_rss_mb": b["rss_mb"],
+        "max_abs_diff": diff,
+    }
+
+
+def declaration_per_node(steps: int) -> float:
+    """Seconds per step to declare the smoother with single nodes (the per-node API)."""
+    import factorgraph_ai as fgai
+
+    f, c, q, r, m0, p0, _ = problem(2)
+    start = time.perf_counter()
+    g = fgai.FactorGraph("per-node smoother")
+    prev = None
+    for t in range(steps):
+        x, y = g.latent(f"x{t}", 4), g.observed(f"y{t}", 2)
+        if prev is None:
+            g.gaussian(x, mean=m0, covariance=p0, name="prior")
+        else:
+            g.gaussian(x, mean=f @ prev, covariance=q, name=f"dyn{t}")
+        g.gaussian(y, mean=c @ x, covariance=r, name=f"obs{t}")
+        prev = x
+    return (time.perf_counter() - start) / steps
+
+
+def run(args) -> int:
+    import tempfile
+
+    rows = []
+    with tempfile.TemporaryDirectory() as folder:
+        for n in args.sizes:
+            rows.append(measure(n, folder))
+            row = rows[-1]
+            print(
+                f"N={n:>7}  toolkit {row['toolkit_s']:8.3f} s  GTSAM {row['gtsam_s']:8.3f} s  "
+                f"ratio {row['ratio']:5.2f}  RSS {row['toolkit_rss_mb']:7.1f} / {row['gtsam_rss_mb']:7.1f} MB  "
+                f"max |diff| {row['max_abs_diff']:.2e}"
+            )
+    if len(rows) >= 2:
+        big = [r for r in rows if r["N"] >= 1000] or rows
+        ns, ts = np.log([r["N"] for r in big]), np.log([r["toolkit_s"] for r in big])
+        print(f"toolkit time exponent over N >= 1e3: {np.polyfit(ns, ts, 1)[0]:.2f}")
+    declaration = {str(s): declaration_per_node(s) for s in (2_000, 20_000)}
+    for steps, sec in declaration.items():
+        print(f"per-node declaration, {steps} steps: {sec * 1e6:.1f} us per step")
+    write_json(args.json, {"rows": rows, "per_node_declaration_s_per_step": declaration})
+    return 0
