@@ -161,8 +161,8 @@ def run(args) -> int:
             row = rows[-1]
             print(
                 f"N={n:>7}  toolkit {row['toolkit_s']:8.3f} s  GTSAM {row['gtsam_s']:8.3f} s  "
-                f"ratio {row['ratio']:5.2f}  RSS {row['toolkit_rss_mb']:7.1f} / {row['gtsam_rss_mb']:7.1f} MB  "
-                f"max |diff| {row['max_abs_diff']:.2e}"
+                f"ratio {row['ratio']:5.2f}  RSS {row['toolkit_rss_mb']:7.1f} / "
+                f"{row['gtsam_rss_mb']:7.1f} MB  max |diff| {row['max_abs_diff']:.2e}"
             )
     if len(rows) >= 2:
         big = [r for r in rows if r["N"] >= 1000] or rows

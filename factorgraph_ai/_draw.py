@@ -26,12 +26,24 @@ def _label(node) -> str:
     return node.name if node.orders == 1 else f"{node.name} ({node.orders} orders)"
 
 
+def _plate(count) -> str:
+    """The plate's caption: a family of N members is drawn once, inside a box t = 0..N-1."""
+    return "" if count is None else f"t = 0..{count - 1}"
+
+
 def to_networkx(graph: Any) -> nx.Graph:
     """Bipartite graph: variables (kind, dim, label) and factors (name, noise)."""
     g = nx.Graph(name=graph.name)
     for node in graph.nodes.values():
+        count = node.count if node.is_family else None
         g.add_node(
-            node.name, bipartite=0, kind=node.kind, dim=node.dim, orders=node.orders, label=_label(node)
+            node.name,
+            bipartite=0,
+            kind=node.kind,
+            dim=node.dim,
+            orders=node.orders,
+            label=_label(node),
+            **({"count": count, "plate": _plate(count)} if count else {}),
         )
     for factor in graph.factors:
         fid = _FACTOR + factor.name
@@ -42,6 +54,7 @@ def to_networkx(graph: Any) -> nx.Graph:
             name=factor.name,
             noise=factor.noise.describe(),
             label=factor.name,
+            **({"count": factor.count, "plate": _plate(factor.count)} if factor.count else {}),
         )
         for name in factor.node_names():
             g.add_edge(fid, name)
@@ -61,7 +74,13 @@ def to_dot(graph) -> str:
         "given": "shape=diamond, style=solid",
     }
     for node in graph.nodes.values():
-        lines.append(f"  {_quote(node.name)} [{style[node.kind]}, label={_quote(_label(node))}];")
+        line = f"  {_quote(node.name)} [{style[node.kind]}, label={_quote(_label(node))}];"
+        if node.is_family:  # a plate: graphviz draws a cluster as a box with its caption
+            line = (
+                f"  subgraph {_quote('cluster_' + node.name)} {{ label={_quote(_plate(node.count))}; "
+                f"style=rounded; {line.strip()} }}"
+            )
+        lines.append(line)
     for factor in graph.factors:
         lines.append(
             f"  {_quote(_FACTOR + factor.name)} [shape=square, style=filled, fillcolor=black, "
@@ -172,11 +191,36 @@ def _render(graph, ax, title=None):
         ax.text(x, y - radius - 0.08, detail, ha="center", va="top", fontsize=6, color="0.35", zorder=4)
     xs = [p[0] for p in pos.values()] or [0.0]
     ys = [p[1] for p in pos.values()] or [0.0]
+    _draw_plates(graph, ax, pos, radius)
     ax.set_xlim(min(xs) - 0.7, max(xs) + 0.7)
     ax.set_ylim(min(ys) - 0.8, max(ys) + 0.7)
     ax.set_aspect("equal")
     ax.axis("off")
     ax.set_title(title if title is not None else graph.name, fontsize=10)
+
+
+def _draw_plates(graph, ax, pos, radius) -> None:
+    """A rounded box with its caption t = 0..N-1 around each family, drawn once, not N times."""
+    from matplotlib.patches import FancyBboxPatch
+
+    for node in graph.nodes.values():
+        if not node.is_family:
+            continue
+        x, y = pos[node.name]
+        pad = radius + 0.12
+        ax.add_patch(
+            FancyBboxPatch(
+                (x - pad, y - pad - 0.12),
+                2 * pad,
+                2 * pad + 0.12,
+                boxstyle="round,pad=0.02",
+                facecolor="none",
+                edgecolor="0.3",
+                lw=0.9,
+                zorder=1,
+            )
+        )
+        ax.text(x, y - pad - 0.2, _plate(node.count), ha="center", va="top", fontsize=6, zorder=4)
 
 
 def _figure(n_panels: int, graphs):
