@@ -1,6 +1,7 @@
 """simulate(): protocol, delay, blocking, batching, recording, files, and the two plants."""
 
 import os
+import sys
 
 import numpy as np
 import pytest
@@ -177,7 +178,10 @@ def test_callback_and_several_accumulators():
     assert seen[-1][1] == pytest.approx(0.049)
 
 
-def test_progress_bar(capsys):
+def test_progress_bar_on_a_terminal_only(capsys, monkeypatch):
+    simulate(PD(), "analytic", FIGURE_GOAL, T=0.05, progress=True)
+    assert "tick" not in capsys.readouterr().err  # captured stderr is not a terminal: no bar
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
     simulate(PD(), "analytic", FIGURE_GOAL, T=0.05, progress=True)
     assert "tick" in capsys.readouterr().err
 
