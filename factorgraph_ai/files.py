@@ -20,7 +20,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_path", "write_text", "write_bytes", "write_json", "save_figure"]
+__all__ = ["atomic_path", "write_text", "write_bytes", "write_json", "save_figure", "save_arrays"]
 
 
 def _umask() -> int:
@@ -87,4 +87,20 @@ def save_figure(fig: Any, path: str | os.PathLike, **savefig_kwargs: Any) -> Pat
     fmt = Path(path).suffix.lstrip(".") or None
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format=fmt, **savefig_kwargs)
+    return Path(path)
+
+
+def save_arrays(path: str | os.PathLike, arrays: dict[str, Any]) -> Path:
+    """``numpy.savez_compressed`` of ``arrays`` (name -> array-like) to ``path`` atomically.
+
+    Values that are not numeric arrays (names, lists of strings) are stored as string arrays;
+    ``None`` is left out. Read back with ``numpy.load(path)``."""
+    import numpy as np
+
+    packed: dict[str, Any] = {key: np.asarray(value) for key, value in arrays.items() if value is not None}
+    bad = [key for key, value in packed.items() if value.dtype == object]
+    for key in bad:
+        packed[key] = packed[key].astype(str)
+    with atomic_path(path) as tmp, open(tmp, "wb") as handle:
+        np.savez_compressed(handle, **packed)
     return Path(path)

@@ -186,6 +186,17 @@ class Controller:
             self._readout_tick = self._ticks
         return self._rw
 
+    def position_std(self) -> np.ndarray:
+        """The standard deviation of each joint's position belief [n]: the square root of the
+        diagonal of the Laplace covariance (the inverse Hessian of F). The controllers' graphs are
+        affine, so it does not depend on the data: the precisions alone set it."""
+        cov = self.fe.covariance(joint=True)
+        var = np.diagonal(cov, axis1=-2, axis2=-1)[..., self._position_slice()]
+        return np.sqrt(var)
+
+    def _position_slice(self) -> slice:
+        raise NotImplementedError  # each controller knows where its position belief sits in z
+
     @property
     def free_energy(self) -> float | np.ndarray:
         """F at this tick's updated beliefs and this tick's inputs."""

@@ -194,6 +194,9 @@ class AIC(Controller):
             ),
         )
 
+    def _position_slice(self) -> slice:
+        return self.fe.layout.slot_slices[("mu", 0)]
+
     @property
     def mu(self) -> np.ndarray:
         return self._z[..., self.fe.layout.slot_slices[("mu", 0)]]

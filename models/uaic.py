@@ -384,6 +384,9 @@ class UAIC(Controller):
     def _learn(self, v: np.ndarray) -> None:
         self._learn_precision(v, (("sigma_y0", "y_q", self._q), ("sigma_y1", "y_dq", self._dq)))
 
+    def _position_slice(self) -> slice:
+        return self._q
+
     @property
     def mu(self) -> np.ndarray:
         return self._z[..., self._q]

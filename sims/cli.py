@@ -10,6 +10,7 @@ from factorgraph_ai.provenance import stamp
 
 from .arm2dof.figure import PAPER_BELIEF_AT_4S, belief_at, draw_collision_figure, run_figure_case
 from .arm2dof.table1 import format_claims, format_table, run_table1, write_csv
+from .outputs import add_run_outputs, check_run_outputs, save_runs
 from .panda.cli import register_panda_cli
 from .reproduce import reproduce
 
@@ -52,8 +53,11 @@ def _table1(args: argparse.Namespace) -> int:
 
 
 def _figure(args: argparse.Namespace) -> int:
+    check_run_outputs(args)
     runs = run_figure_case(args.variant, args.plant, args.seed)
-    path = draw_collision_figure(runs, Path(args.out) / "collision.png")
+    path = draw_collision_figure(runs, Path(args.plot) if args.plot else Path(args.out) / "collision.png")
+    if args.save:
+        print(f"wrote {save_runs(args.save, runs)}")
     print(f"AIC belief mu_1 at t = 4 s: {belief_at(runs['AIC'], 4.0):.4f} rad (paper: {PAPER_BELIEF_AT_4S})")
     print(
         f"u-AIC belief mu_1 at t = 4 s: {belief_at(runs['u-AIC'], 4.0):.4f} rad, "
@@ -105,6 +109,7 @@ def _add_figure_command(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--variant", choices=["paper", "matlab"], default="matlab")
     c.add_argument("--plant", choices=["analytic", "mujoco"], default="analytic")
     c.add_argument("--seed", type=int, default=0)
+    add_run_outputs(c)
     c.set_defaults(func=_figure)
 
 

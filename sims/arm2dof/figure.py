@@ -51,6 +51,8 @@ def draw_collision_figure(runs: dict[str, Trajectory], path: str | os.PathLike) 
 
     fig = Figure(figsize=(11, 10), dpi=110)
     axes = fig.subplots(4, 2, sharex=True)
+    for row in (0, 1, 2):  # position, torque and SPE are comparable across the two; F is not
+        axes[row, 1].sharey(axes[row, 0])
     start, duration = COLLISION
     for col, (name, traj) in enumerate(runs.items()):
         t = traj.t
@@ -66,6 +68,8 @@ def draw_collision_figure(runs: dict[str, Trajectory], path: str | os.PathLike) 
         axes[1, col].set_ylabel("torque [N m]")
         axes[1, col].legend(loc="upper right", fontsize=8)
         axes[2, col].plot(t, traj.spe, color="tab:red")
+        # log scale: the u-AIC's SPE sits orders of magnitude below the AIC's, not at zero
+        axes[2, col].set_yscale("log", nonpositive="mask")
         axes[2, col].set_ylabel("sensory prediction error")
         axes[3, col].plot(t, traj.free_energy, color="tab:purple")
         axes[3, col].set_ylabel("free energy")

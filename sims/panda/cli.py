@@ -11,17 +11,21 @@ import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from factorgraph_ai.files import write_json
-from factorgraph_ai.models import controller_names
+from factorgraph_ai.models import CONTROLLERS, controller_names
 from factorgraph_ai.provenance import stamp
 
+from ..outputs import add_run_outputs, check_run_outputs, save_runs
 from .compare import compare, format_compare
 from .controllers import panda_controller
 from .experiments import collision, interaction, tracking
+from .figures import draw_collision_figure, draw_interaction_figure, draw_tracking_figure
 from .model import load_panda
+from .video import check_video_path
 
 MODEL_HELP = (
     "builtin (default), menagerie (needs the mujoco-menagerie package and network), "
@@ -54,6 +58,7 @@ class ExperimentCommand:
     keys: tuple[str, ...]
     per_joint: bool
     header: Callable[[argparse.Namespace, dict], str]
+    draw: Callable[[dict, Path], Path]
     json_extra: tuple[str, ...] = ()
 
 
@@ -64,6 +69,7 @@ EXPERIMENTS = {
         ("rmse_after_4s", "peak_torque", "rms_jerk"),
         True,
         lambda a, m: f"tracking, controller {a.controller}, joints {a.joints} (per joint 1..7)",
+        draw_tracking_figure,
     ),
     "interaction": ExperimentCommand(
         "a scripted person pushes, pulls and holds the arm",
@@ -71,6 +77,7 @@ EXPERIMENTS = {
         ("overshoot_rad", "peak_torque_hold", "time_at_limit_s"),
         True,
         lambda a, m: f"interaction, controller {a.controller} (per joint 1..7)",
+        draw_interaction_figure,
     ),
     "collision": ExperimentCommand(
         "a reach blocked by an obstacle for a while (Table I's metrics)",
@@ -80,6 +87,7 @@ EXPERIMENTS = {
         lambda a, m: (
             f"collision with an obstacle, controller {a.controller} (joint {m['joint']} for stepinfo)"
         ),
+        draw_collision_figure,
         json_extra=("joint", "settled"),
     ),
 }
@@ -116,7 +124,7 @@ def _view(traj: dict, model: str) -> None:
 
 
 def _pictures(args, traj: dict) -> None:
-    """--video PATH (GIF, or MP4 where ffmpeg exists) offscreen; --view the passive viewer."""
+    """--video PATH (GIF, or MP4 through imageio-ffmpeg) offscreen; --view the passive viewer."""
     if args.video:
         from .video import render_video  # needs an offscreen GL context: only when asked
 
@@ -126,10 +134,28 @@ def _pictures(args, traj: dict) -> None:
         _view(traj, args.model)
 
 
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Every file the run will write, checked before it starts."""
+    check_run_outputs(args)
+    if args.video:
+        check_video_path(args.video)
+
+
+def _run_files(spec: ExperimentCommand, args: argparse.Namespace, traj: dict) -> None:
+    """--plot (the experiment's figure for this controller) and --save (the run's arrays)."""
+    title = CONTROLLERS[args.controller].title
+    if args.plot:
+        print(f"wrote {spec.draw({title: traj}, Path(args.plot))}")
+    if args.save:
+        print(f"wrote {save_runs(args.save, {title: traj})}")
+
+
 def _experiment(args) -> int:
     spec = EXPERIMENTS[args.experiment]
+    _check_outputs(args)
     controller = panda_controller(args.controller, model=args.model, joints=_joints(args))
     traj, metrics = spec.run(controller, args)
+    _run_files(spec, args, traj)
     _pictures(args, traj)
     _print_metrics(spec, args, metrics)
     if args.json:
@@ -151,7 +177,8 @@ def _add_experiment(psub, name: str, spec: ExperimentCommand) -> argparse.Argume
     if name == "tracking":
         q.add_argument("--joints", choices=["1", "1-3"], default="1")
     q.add_argument("--model", default="builtin", help=MODEL_HELP)
-    q.add_argument("--video", help="render the run offscreen to this .gif (or .mp4 with ffmpeg)")
+    q.add_argument("--video", help="render the run offscreen to this .gif or .mp4 (with the [video] extra)")
+    add_run_outputs(q)
     q.add_argument("--view", action="store_true", help="replay the run in MuJoCo's viewer (needs a display)")
     q.set_defaults(func=_experiment)
     return q

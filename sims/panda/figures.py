@@ -81,15 +81,78 @@ def interaction_windows(traj: dict) -> list[tuple[str, float, float]]:
     return sorted(windows, key=lambda w: w[1])
 
 
+#: Rows of every Panda figure: the state, the torque (or error), the free energy, the SPE.
+ROWS = 4
+
+
+def _figure_grid(runs: dict) -> tuple[Any, np.ndarray]:
+    """A figure of :data:`ROWS` rows and one column per run. The state, torque and SPE rows share
+    their y-axes across the columns (the quantities are comparable); the free energy does not
+    (each controller's F is a different sum of terms)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(11, 9.5), dpi=110)
+    axes = fig.subplots(ROWS, len(runs), sharex=True, squeeze=False)
+    for row in (0, 1, 3):
+        for ax in axes[row, 1:]:
+            ax.sharey(axes[row, 0])
+    return fig, axes
+
+
+def _monitor_rows(column: np.ndarray, traj: dict) -> None:
+    """The free energy and the sensory prediction error each tick, on log scales; empty for
+    controllers that have neither (the baselines record NaN)."""
+    t = np.asarray(traj["t"], float)
+    for ax, key, label, color in (
+        (column[2], "free_energy", "free energy F", "tab:purple"),
+        (column[3], "spe", "SPE", "tab:red"),
+    ):
+        values = np.asarray(traj.get(key, np.full(len(t), np.nan)), float)
+        if np.any(np.isfinite(values) & (values > 0)):
+            ax.plot(t, values, color=color, lw=0.8, label=label)
+            ax.set_yscale("log", nonpositive="mask")
+        else:
+            ax.text(
+                0.5,
+                0.5,
+                f"no {label} (no generative model)",
+                ha="center",
+                va="center",
+                transform=ax.transAxes,
+                fontsize=8,
+                color="0.4",
+            )
+        ax.set_ylabel(label)
+    column[1].set_xlabel("")
+    column[3].set_xlabel("time [s]")
+
+
+def _belief_band(ax: Any, t: np.ndarray, mu: np.ndarray, traj: dict, j: int) -> None:
+    """+-2 sigma of the position belief, from the toolkit's Laplace covariance (when recorded).
+
+    With the paper's precisions (unit sensor variances: tuning weights, not the encoders' noise)
+    the band is about a radian wide, so it is drawn behind the curves without rescaling the axis."""
+    std = np.asarray(traj.get("belief_std", np.full(7, np.nan)), float)
+    if std.ndim == 1 and np.isfinite(std[j]):
+        ax.fill_between(t, mu - 2 * std[j], mu + 2 * std[j], alpha=0.2, lw=0, label=r"belief $\pm 2\sigma$")
+
+
+def _fit_to_lines(row: np.ndarray) -> None:
+    """Set a row's shared y-range from its curves alone, so a wide belief band stays behind them."""
+    data = [np.asarray(line.get_ydata(), float) for ax in row for line in ax.get_lines()]
+    values = np.concatenate([d[np.isfinite(d)] for d in data]) if data else np.zeros(0)
+    if values.size:
+        lo, hi = float(values.min()), float(values.max())
+        pad = 0.08 * (hi - lo) if hi > lo else 0.1
+        row[0].set_ylim(lo - pad, hi + pad)
+
+
 def draw_tracking_figure(
     runs: dict, path: str | os.PathLike, joint: int = 1, plot_start: float = PAPER_PLOT_START
 ) -> Path:
     """Reference, position and belief of ``joint`` (1-based) for each run, side by side."""
-    from matplotlib.figure import Figure
-
     j = int(joint) - 1
-    fig = Figure(figsize=(11, 6.5), dpi=110)
-    axes = fig.subplots(2, len(runs), sharex=True, squeeze=False)
+    fig, axes = _figure_grid(runs)
     for col, (name, traj) in enumerate(runs.items()):
         t = np.asarray(traj["t"], float)
         q, mu, ref = (np.asarray(traj[k], float)[:, j] for k in ("q", "mu", "reference"))
@@ -97,6 +160,7 @@ def draw_tracking_figure(
         ax.plot(t, ref, ":", color="k", lw=1.5, label=rf"reference $q_{{ref,{joint}}}$")
         ax.plot(t, q, "--", label=rf"position $q_{joint}$")
         ax.plot(t, mu, label=rf"belief $\mu_{joint}$", alpha=0.85)
+        _belief_band(ax, t, mu, traj, j)
         ax.set_title(name, pad=14)
         ax.set_ylabel(f"joint {joint} [rad]")
         ax.legend(loc="lower left", fontsize=8)
@@ -105,8 +169,8 @@ def draw_tracking_figure(
         err.plot(t, mu - q, color="tab:purple", alpha=0.8, label=r"$\mu - q$")
         err.axhline(0.0, color="k", lw=0.6)
         err.set_ylabel("error [rad]")
-        err.set_xlabel("time [s]")
         err.legend(loc="lower left", fontsize=8)
+        _monitor_rows(axes[:, col], traj)
         for row in axes[:, col]:
             if t[-1] > plot_start:
                 row.axvspan(t[0], plot_start, color="0.6", alpha=0.15, lw=0)
@@ -117,6 +181,7 @@ def draw_tracking_figure(
     fig.suptitle(
         f"Panda reference tracking: joint {joint} follows 0.3 cos(t) (the other joints hold the base pose)"
     )
+    _fit_to_lines(axes[0])
     fig.tight_layout()
     return save_figure(fig, path, dpi=fig.dpi)
 
@@ -132,11 +197,8 @@ def draw_interaction_figure(
     ``windows``: ``[(label, start, end), ...]`` to shade; default :func:`interaction_windows`
     of each trajectory.
     """
-    from matplotlib.figure import Figure
-
     j = int(joint) - 1
-    fig = Figure(figsize=(11, 6.5), dpi=110)
-    axes = fig.subplots(2, len(runs), sharex=True, squeeze=False)
+    fig, axes = _figure_grid(runs)
     for col, (name, traj) in enumerate(runs.items()):
         t, u, ax, tq = _state_and_torque_rows(
             axes[:, col], name, traj, joint, f"set point $q_{{set,{joint}}}$", "lower left"
@@ -153,6 +215,7 @@ def draw_interaction_figure(
         for row in axes[:, col]:
             row.grid(alpha=0.3)
     fig.suptitle(f"Panda interaction: push, pull and hold away from the set point (orange), joint {joint}")
+    _fit_to_lines(axes[0])
     fig.tight_layout()
     return save_figure(fig, path, dpi=fig.dpi)
 
@@ -179,26 +242,24 @@ def _state_and_torque_rows(
     j = int(joint) - 1
     t = np.asarray(traj["t"], float)
     q, mu, ref, u = (np.asarray(traj[k], float)[:, j] for k in ("q", "mu", "reference", "u"))
-    ax, tq = column
+    ax, tq = column[0], column[1]
     ax.plot(t, ref, ":", color="k", lw=1.5, label=reference_label)
     ax.plot(t, q, "--", label=rf"position $q_{joint}$")
     ax.plot(t, mu, label=rf"belief $\mu_{joint}$", alpha=0.85)
+    _belief_band(ax, t, mu, traj, j)
     ax.set_title(name, pad=14)
     ax.set_ylabel(f"joint {joint} [rad]")
     ax.legend(loc=legend_loc, fontsize=8)
     tq.plot(t, u, color="tab:green", label=f"commanded torque $u_{joint}$")
     tq.set_ylabel("torque [N m]")
-    tq.set_xlabel("time [s]")
+    _monitor_rows(column, traj)
     return t, u, ax, tq
 
 
 def draw_collision_figure(runs: dict, path: str | os.PathLike, joint: int = 1) -> Path:
     """Goal, position, belief and commanded torque of ``joint`` (1-based) for each run, with the
     obstacle's presence (the trajectory's ``obstacle_enabled`` rows) shaded orange."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(11, 6.5), dpi=110)
-    axes = fig.subplots(2, len(runs), sharex=True, squeeze=False)
+    fig, axes = _figure_grid(runs)
     for col, (name, traj) in enumerate(runs.items()):
         t, u, ax, tq = _state_and_torque_rows(
             axes[:, col], name, traj, joint, f"goal $q_{{g,{joint}}}$", "best"
@@ -212,5 +273,6 @@ def draw_collision_figure(runs: dict, path: str | os.PathLike, joint: int = 1) -
         for row in axes[:, col]:
             row.grid(alpha=0.3)
     fig.suptitle(f"Panda step reach with an obstacle in the way (orange: present), joint {joint}")
+    _fit_to_lines(axes[0])
     fig.tight_layout()
     return save_figure(fig, path, dpi=fig.dpi)

@@ -81,7 +81,8 @@ def run(
     ``free_energy``, ``spe`` [N], ``force`` [N, 6] and ``force_body`` [N] (-1: none),
     ``hold_active`` [N, 7], ``hold_target`` [N, 7], ``obstacle_enabled`` [N],
     ``obstacle_pos`` [N, 3], ``obstacle_size`` [N, 3]; plus ``time_at_limit_s`` [7],
-    ``dt``, ``joint_names``, ``torque_limits``, ``name``, ``seed``.
+    ``dt``, ``joint_names``, ``torque_limits``, ``name``, ``seed``, and ``belief_std`` [7] (the
+    position belief's Laplace standard deviation at the end; NaN without a generative model).
     """
     exp = experiment
     T = exp.T if T is None else float(T)
@@ -95,7 +96,16 @@ def run(
     tape = _Tape.empty(N, sim.n)
     _tick_loop(sim, controller, exp.disturbance, tape, _sensor_noise(sim, N), goal, passed_v, monitor)
     _check_finite(tape.U, exp.name, sim.dt)
-    return {**_trajectory(sim, exp, seed, t, tape, goal, goal_v), **_expand_events(sim, N)}
+    traj = {**_trajectory(sim, exp, seed, t, tape, goal, goal_v), **_expand_events(sim, N)}
+    traj["belief_std"] = _belief_std(controller, sim.n)
+    return traj
+
+
+def _belief_std(controller: Any, n: int) -> np.ndarray:
+    """Each joint's position-belief standard deviation from the controller's Laplace covariance,
+    at the end of the run; NaN for controllers without a generative model (the baselines)."""
+    position_std = getattr(controller, "position_std", None)
+    return np.full(n, np.nan) if position_std is None else np.asarray(position_std(), float)
 
 
 def _prepare_sim(sim: PandaSim | None, exp: Experiment, seed: int | None) -> PandaSim:

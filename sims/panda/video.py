@@ -13,8 +13,8 @@ render (its backend fails, or it is GLFW without a display, which can abort the 
 rather than raise, so it is not tried), the frames are rendered in a child process with
 ``MUJOCO_GL=egl``, then ``osmesa`` (software); if all fail, the error names each attempt.
 Shadows and reflections are off by default (``fast=True``): with software GL they cost ~5x
-per frame. GIFs are written with Pillow (a matplotlib dependency); MP4
-needs an ``ffmpeg`` executable on PATH.
+per frame. GIFs are written with Pillow (a matplotlib dependency); MP4 with the ffmpeg binary that
+imageio-ffmpeg ships (the ``[video]`` extra), so no system ffmpeg is needed.
 """
 
 from __future__ import annotations
@@ -31,7 +31,9 @@ from typing import Any
 import mujoco
 import numpy as np
 
-__all__ = ["render_video", "render_frames", "gl_backend"]
+from factorgraph_ai.files import atomic_path
+
+__all__ = ["render_video", "render_frames", "gl_backend", "check_video_path", "VIDEO_FORMATS"]
 
 ARROW_RGBA = np.array([0.95, 0.15, 0.1, 1.0], np.float32)
 HOLD_RGBA = np.array([0.1, 0.75, 0.3, 0.8], np.float32)
@@ -108,7 +110,31 @@ def _scene_arrays(traj: dict, panda, fps: float, seconds: float | None, t_range)
             [panda.obstacle_geom, panda.obstacle_mocap, panda.obstacle_body, int(panda.body_ids[3])]
         ),
         "speed": np.array(speed),
+        "phase": _phases(
+            rows("force", np.zeros(6)),
+            rows("hold_active", np.zeros(n, bool)),
+            rows("obstacle_enabled", False),
+        ),
     }
+
+
+#: Caption codes of :func:`_phases`, in the order of their numbers.
+PHASES = ("", "push", "pull", "hold", "obstacle")
+
+
+def _phases(force: np.ndarray, hold_active: np.ndarray, obstacle: np.ndarray) -> np.ndarray:
+    """Per frame, the index in :data:`PHASES` of what is happening: the first force of the run is
+    a push and the opposite one a pull; a hold wins over both; an obstacle in place shows too."""
+    f = np.asarray(force, float)[:, :3]
+    acting = np.linalg.norm(f, axis=1) > 1e-9
+    first = f[np.argmax(acting)] if acting.any() else np.zeros(3)
+    along = f @ first
+    phase = np.zeros(len(f), int)
+    phase[acting & (along > 0)] = 1
+    phase[acting & (along < 0)] = 2
+    phase[np.asarray(obstacle, bool)] = 4
+    phase[np.asarray(hold_active, bool).reshape(len(f), -1).any(axis=1)] = 3
+    return phase
 
 
 def render_frames(
@@ -137,10 +163,25 @@ def render_frames(
                 scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
                 scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
             scene.decorate(scn, i, show_reference)
-            frames.append(renderer.render().copy())
+            frames.append(_caption(renderer.render().copy(), arrays, i))
     finally:
         renderer.close()
     return frames
+
+
+def _caption(frame: np.ndarray, arrays: dict, i: int) -> np.ndarray:
+    """The simulated time and the phase (push, pull, hold, obstacle) in the frame's top-left corner."""
+    from PIL import Image, ImageDraw
+
+    text = f"t = {float(arrays['times'][i]):5.2f} s"
+    phase = PHASES[int(arrays["phase"][i])] if "phase" in arrays else ""
+    if phase:
+        text += f"   {phase}"
+    image = Image.fromarray(frame)
+    draw = ImageDraw.Draw(image)
+    draw.rectangle((0, 0, 8 + 7 * len(text), 18), fill=(0, 0, 0))
+    draw.text((4, 3), text, fill=(255, 255, 255))
+    return np.asarray(image)
 
 
 def _camera(m: mujoco.MjModel, camera: str | int | None) -> str | int | mujoco.MjvCamera:
@@ -228,17 +269,53 @@ class _Scene:
         scn.ngeom += 1
 
 
-def _write(frames: list[np.ndarray], path: Path, fps: float) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
+#: Video formats by file suffix, and what writes them.
+VIDEO_FORMATS = {".gif": "Pillow", ".mp4": "imageio-ffmpeg, which ships its own ffmpeg"}
+
+
+def check_video_path(path: str | os.PathLike) -> Path:
+    """The video path, checked before a run: a known format and a folder that can be written.
+
+    Raises ValueError naming the path and the formats there are; MP4 also needs the [video]
+    extra (imageio-ffmpeg), checked here, not after the run."""
+    path = Path(path)
     suffix = path.suffix.lower()
-    if suffix == ".gif":
-        return _write_gif(frames, path, fps)
+    if suffix not in VIDEO_FORMATS:
+        known = ", ".join(f"{s} ({w})" for s, w in VIDEO_FORMATS.items())
+        raise ValueError(
+            f"cannot write a video to {path}: unknown video format {suffix or '(none)'}; use {known}"
+        )
     if suffix == ".mp4":
-        return _write_mp4(frames, path, fps)
-    raise ValueError(f"unknown video format {suffix!r} for {path}: use .gif (Pillow) or .mp4 (ffmpeg)")
+        _ffmpeg_exe()
+    folder = path.parent if str(path.parent) else Path(".")
+    if folder.exists() and not os.access(folder, os.W_OK):
+        raise ValueError(f"cannot write a video to {path}: the folder {folder} is not writable")
+    return path
 
 
-def _write_gif(frames: list[np.ndarray], path: Path, fps: float) -> Path:
+def _ffmpeg_exe() -> str:
+    """imageio-ffmpeg's bundled ffmpeg (no system ffmpeg needed), else one on PATH."""
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        found = shutil.which("ffmpeg")
+        if found is None:
+            raise ValueError(
+                "MP4 needs imageio-ffmpeg (pip install 'factorgraph-ai[video]') or an ffmpeg on PATH; "
+                "or write a .gif"
+            ) from None
+        return found
+    return imageio_ffmpeg.get_ffmpeg_exe()
+
+
+def _write(frames: list[np.ndarray], path: Path, fps: float) -> Path:
+    suffix = check_video_path(path).suffix.lower()
+    with atomic_path(path) as tmp:
+        (_write_gif if suffix == ".gif" else _write_mp4)(frames, tmp, fps)
+    return path
+
+
+def _write_gif(frames: list[np.ndarray], path: Path, fps: float) -> None:
     from PIL import Image
 
     # one palette for the whole clip (from a sample of frames): ~20x faster than a palette per
@@ -248,25 +325,19 @@ def _write_gif(frames: list[np.ndarray], path: Path, fps: float) -> Path:
         colors=128, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE
     )
     images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
-    images[0].save(
-        path, save_all=True, append_images=images[1:], duration=max(1, int(round(1000 / fps))), loop=0
-    )
-    return path
+    duration = max(1, int(round(1000 / fps)))
+    images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=duration, loop=0)
 
 
-def _write_mp4(frames: list[np.ndarray], path: Path, fps: float) -> Path:
-    ffmpeg = shutil.which("ffmpeg")
-    if ffmpeg is None:
-        raise RuntimeError(
-            f"cannot write {path}: no MP4 encoder (ffmpeg is not on PATH); write a .gif instead"
-        )
+def _write_mp4(frames: list[np.ndarray], path: Path, fps: float) -> None:
     h, w = frames[0].shape[:2]
     raw_input = ["-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}", "-r", str(fps), "-i", "-"]
     # yuv420p (what players expect) needs even sizes: pad by one pixel where odd
-    output = ["-pix_fmt", "yuv420p", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", str(path)]
-    cmd = [ffmpeg, "-y", "-loglevel", "error", *raw_input, *output]
-    subprocess.run(cmd, input=b"".join(f.tobytes() for f in frames), check=True)
-    return path
+    output = ["-pix_fmt", "yuv420p", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", "-f", "mp4", str(path)]
+    cmd = [_ffmpeg_exe(), "-y", "-loglevel", "error", *raw_input, *output]
+    done = subprocess.run(cmd, input=b"".join(f.tobytes() for f in frames), capture_output=True)
+    if done.returncode != 0:
+        raise OSError(f"ffmpeg could not write {path}: {done.stderr.decode(errors='replace').strip()}")
 
 
 def render_video(

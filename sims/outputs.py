@@ -1,0 +1,65 @@
+"""The files a command writes for a run you can look at: checked before the run, written after.
+
+``--plot PATH`` (a .png or .svg figure), ``--save PATH`` (an .npz of the run's arrays) and
+``--video PATH`` (see :func:`factorgraph_ai.sims.panda.video.check_video_path`) are checked
+for their format and folder before any simulation starts, so a typo never costs a run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from factorgraph_ai.files import save_arrays
+
+__all__ = ["check_output", "save_runs", "add_run_outputs", "check_run_outputs"]
+
+FIGURE_SUFFIXES = (".png", ".svg")
+
+
+def check_output(path: str | os.PathLike, suffixes: tuple[str, ...], flag: str) -> Path:
+    """``path`` as a Path, or a ValueError naming ``flag`` when its suffix or folder is wrong."""
+    path = Path(path)
+    if path.suffix.lower() not in suffixes:
+        raise ValueError(f"{flag} {path}: use a file name ending in {' or '.join(suffixes)}")
+    folder = path.parent if str(path.parent) else Path(".")
+    existing = next((p for p in (folder, *folder.parents) if p.exists()), Path("."))
+    if not existing.is_dir() or not os.access(existing, os.W_OK):
+        raise ValueError(f"{flag} {path}: the folder {existing} cannot be written")
+    return path
+
+
+def save_runs(path: str | os.PathLike, runs: dict[str, Any]) -> Path:
+    """One .npz of several runs: each run's arrays under ``"<title>/<name>"``. A run is a dict of
+    arrays (the Panda's ``run``) or an object with ``to_dict()``-like fields (a 2-DOF Trajectory)."""
+    arrays: dict[str, Any] = {}
+    for title, run in runs.items():
+        fields = run if isinstance(run, dict) else _fields(run)
+        for name, value in fields.items():
+            if isinstance(value, (np.ndarray, list, tuple, int, float, str, bool, np.generic)):
+                arrays[f"{title}/{name}"] = value
+    return save_arrays(path, arrays)
+
+
+def _fields(run: Any) -> dict[str, Any]:
+    from dataclasses import fields
+
+    return {f.name: getattr(run, f.name) for f in fields(run) if f.name != "extra"}
+
+
+def add_run_outputs(parser: argparse.ArgumentParser) -> None:
+    """``--plot PATH`` and ``--save PATH`` on a command that runs experiments."""
+    parser.add_argument("--plot", help="draw the run's figure to this .png or .svg file")
+    parser.add_argument("--save", help="write the run's arrays to this .npz file (numpy.load reads it)")
+
+
+def check_run_outputs(args: argparse.Namespace) -> None:
+    """Check --plot and --save before the run."""
+    if getattr(args, "plot", None):
+        check_output(args.plot, FIGURE_SUFFIXES, "--plot")
+    if getattr(args, "save", None):
+        check_output(args.save, (".npz",), "--save")
