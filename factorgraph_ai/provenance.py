@@ -63,9 +63,9 @@ def provenance(seed: int | None = None, command: str | None = None) -> dict[str,
     record["python"] = platform.python_version()
     record.update({name: _version(name) for name in _PACKAGES})
     record["seed"] = seed
-    record["command"] = (
-        command if command is not None else shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]])
-    )
+    if command is None:  # the fgai command line when one runs, else this process's
+        command = _command or shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]])
+    record["command"] = command
     record["date"] = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
     return record
 
