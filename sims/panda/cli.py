@@ -28,7 +28,8 @@ from .model import load_panda
 from .video import check_video_path
 
 MODEL_HELP = (
-    "builtin (default), menagerie (needs the mujoco-menagerie package and network), "
+    "builtin (default), menagerie (MuJoCo Menagerie's Panda, through the mujoco-menagerie or "
+    "robot_descriptions package and the network, or MUJOCO_MENAGERIE_PATH), "
     "or a path to an MJCF whose position servos become torque motors"
 )
 

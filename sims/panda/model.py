@@ -171,7 +171,8 @@ def load_panda(
     ``model``: ``"builtin"`` (``assets/panda.xml``), a path to an MJCF file, or
     ``"menagerie"`` (MuJoCo Menagerie's ``franka_emika_panda``, found through the
     ``MUJOCO_MENAGERIE_PATH`` environment variable pointing at a local clone, or through the
-    ``robot_descriptions`` package if it is installed; no other download is attempted).
+    ``mujoco-menagerie`` or the ``robot_descriptions`` package, whichever is installed, or
+    ``MUJOCO_MENAGERIE_PATH``; no other download is attempted).
 
     For a file, position servos (``general``/``position`` actuators with a bias) on the arm
     joints are replaced by plain torque motors (gain 1, no bias, no dynamics) and joints
@@ -221,10 +222,13 @@ def _menagerie_path() -> Path:
             if p.is_file():
                 return p
         raise PandaModelError(f"MUJOCO_MENAGERIE_PATH={env} has no franka_emika_panda/panda.xml; {hint}")
+    if importlib.util.find_spec("mujoco_menagerie") is not None:
+        return _from_mujoco_menagerie(hint)
     if importlib.util.find_spec("robot_descriptions") is None:
         raise PandaModelError(
-            "the Menagerie Panda needs the 'robot_descriptions' package (not installed) or "
-            f"MUJOCO_MENAGERIE_PATH pointing at a local mujoco_menagerie clone; {hint}"
+            "the Menagerie Panda needs the 'mujoco-menagerie' or 'robot_descriptions' package "
+            "(neither is installed) or MUJOCO_MENAGERIE_PATH pointing at a local mujoco_menagerie "
+            f"clone; {hint}"
         )
     try:  # robot_descriptions clones the Menagerie on first use: fails without network
         mod = importlib.import_module("robot_descriptions.panda_mj_description")
@@ -233,6 +237,18 @@ def _menagerie_path() -> Path:
         raise PandaModelError(
             f"could not fetch the Menagerie Panda through robot_descriptions "
             f"({type(exc).__name__}: {exc}); offline? {hint}"
+        ) from exc
+
+
+def _from_mujoco_menagerie(hint: str) -> Path:
+    """The Panda MJCF through DeepMind's mujoco-menagerie package (downloads it on first use)."""
+    try:
+        menagerie = importlib.import_module("mujoco_menagerie")
+        return Path(menagerie.get("franka_emika_panda").xml("panda"))
+    except Exception as exc:  # noqa: BLE001 - any fetch failure ends in the same advice
+        raise PandaModelError(
+            f"could not fetch the Menagerie Panda through mujoco-menagerie ({type(exc).__name__}: {exc}); "
+            f"offline? {hint}"
         ) from exc
 
 
