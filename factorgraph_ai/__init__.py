@@ -38,6 +38,14 @@ def gtsam_check(graph: FactorGraph, data: dict, **kwargs: Any) -> Any:
     return _check(graph, data, **kwargs)
 
 
+def to_gtsam(graph: FactorGraph, data: dict, init: dict | None = None) -> Any:
+    """GTSAM's factor graph, initial Values and key map of ``graph`` with ``data`` (a GtsamProblem),
+    to carry a model on into iSAM2 or GTSAM's other solvers; gtsam_check solves the same."""
+    from ._gtsam import to_gtsam as _to_gtsam
+
+    return _to_gtsam(graph, data, init)
+
+
 def save_drawing(fig: Any, path: str | os.PathLike) -> Path:
     """Save a drawing's matplotlib figure to a .png or .svg file through the atomic writer."""
     from ._draw import save_drawing as _save
@@ -68,6 +76,7 @@ __all__ = [
     "GradientMaps",
     "AffineStep",
     "gtsam_check",
+    "to_gtsam",
     "draw_side_by_side",
     "save_drawing",
     "ModelError",

@@ -9,6 +9,7 @@ three keys), become CustomFactors in a NonlinearFactorGraph solved by Levenberg-
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -143,14 +144,79 @@ def _row(z0, i):
     return z0 if z0.ndim == 1 else z0[i]
 
 
-def _solve(fe, w, linear: bool, z0):
+@dataclass
+class GtsamProblem:
+    """A graph and its data as GTSAM objects, to carry the model on in GTSAM (iSAM2, other solvers).
+
+    ``graph`` is a ``gtsam.GaussianFactorGraph`` (``linear``: affine, every factor member on at
+    most three keys) or a ``gtsam.NonlinearFactorGraph``; ``initial`` the ``gtsam.Values`` a
+    nonlinear solver starts from (``init``, else zeros); ``keys`` maps each latent to its GTSAM
+    keys, one per member of a family. :meth:`unpack` turns GTSAM's solution back into arrays.
+    """
+
+    graph: Any
+    initial: Any
+    keys: dict[str, list[int]]
+    linear: bool
+    families: frozenset[str] = frozenset()
+
+    def unpack(self, values: Any) -> dict[str, np.ndarray]:
+        """Latent name -> array ([count, size] for a family) from GTSAM ``Values`` or ``VectorValues``."""
+        read = values.at if self.linear else values.atVector
+        out = {}
+        for name, keys in self.keys.items():
+            rows = [np.asarray(read(k)).copy() for k in keys]
+            out[name] = np.stack(rows) if name in self.families else rows[0]
+        return out
+
+
+def to_gtsam(graph: Any, data: dict, init: dict | None = None) -> GtsamProblem:
+    """The GTSAM factor graph, initial Values and key map of ``graph`` with ``data`` (one problem:
+    no batch axis). ``gtsam_check`` solves exactly this."""
+    fe = graph.compile() if hasattr(graph, "compile") else graph
+    check_determined(fe)
+    w, batch = fe.pack_data(data)
+    if batch is not None:
+        raise ModelError(
+            f"to_gtsam takes one problem; the data of graph '{fe.graph.name}' has a batch of {batch}"
+        )
+    z0 = None if init is None else fe.pack_beliefs(init)[0]
+    return _build(fe, w, fe.is_affine and _all_small(fe), z0)
+
+
+def _key_map(fe) -> tuple[dict[str, list[int]], frozenset[str]]:
+    keys, families, key = {}, set(), 0
+    for node in fe.layout.latents:
+        members = node.count if node.is_family else 1
+        keys[node.name] = list(range(key, key + members))
+        if node.is_family:
+            families.add(node.name)
+        key += members
+    return keys, frozenset(families)
+
+
+def _build(fe, w, linear: bool, z0) -> GtsamProblem:
+    import gtsam
+
     from ._gtsam_members import MemberCutter
 
     cutter = MemberCutter(fe, w)
     members = [m for factor, rows in fe.terms for m in cutter.members(factor, rows) if m.keys]
+    keys, families = _key_map(fe)
     if linear:
-        return _solve_linear(fe, members)
-    return _solve_nonlinear(fe, members, z0)
+        gfg = gtsam.GaussianFactorGraph()
+        for member in members:
+            gfg.add(_jacobian_factor(gtsam, member))
+        return GtsamProblem(gfg, gtsam.Values(), keys, True, families)
+    nfg = _nonlinear_graph(gtsam, fe, members)
+    return GtsamProblem(nfg, _initial(gtsam, fe, z0), keys, False, families)
+
+
+def _solve(fe, w, linear: bool, z0):
+    problem = _build(fe, w, linear, z0)
+    if linear:
+        return _solve_linear(fe, problem.graph)
+    return _solve_nonlinear(fe, problem)
 
 
 def _jacobian_factor(gtsam, member):
@@ -187,12 +253,8 @@ def _with_big_stack(fn):
     return result["value"]
 
 
-def _solve_linear(fe, members):
+def _solve_linear(fe, gfg):
     import gtsam
-
-    gfg = gtsam.GaussianFactorGraph()
-    for member in members:
-        gfg.add(_jacobian_factor(gtsam, member))
 
     def run():
         solution = gfg.optimize()
@@ -230,9 +292,7 @@ def _custom_factor(gtsam, member):
     )
 
 
-def _solve_nonlinear(fe, members, z0):
-    import gtsam
-
+def _nonlinear_graph(gtsam, fe, members):
     nfg = gtsam.NonlinearFactorGraph()
     zero = gtsam.Values()
     for k, size in enumerate(_key_sizes(fe)):
@@ -242,12 +302,23 @@ def _solve_nonlinear(fe, members, z0):
             nfg.add(_custom_factor(gtsam, member))
         else:  # an affine factor stays a JacobianFactor, linearised at zero
             nfg.add(gtsam.LinearContainerFactor(_jacobian_factor(gtsam, member), zero))
+    return nfg
+
+
+def _initial(gtsam, fe, z0):
     initial = gtsam.Values()
     start = np.zeros(fe.layout.nz) if z0 is None else z0
     offset = 0
     for k, size in enumerate(_key_sizes(fe)):
         initial.insert(k, start[offset : offset + size].copy())
         offset += size
+    return initial
+
+
+def _solve_nonlinear(fe, problem):
+    import gtsam
+
+    nfg, initial = problem.graph, problem.initial
     params = gtsam.LevenbergMarquardtParams()
     params.setRelativeErrorTol(1e-15)
     params.setAbsoluteErrorTol(1e-15)
