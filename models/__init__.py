@@ -13,11 +13,12 @@ from .baselines import PID, Impedance, ZeroTorque
 from .blocks import block_diagram, blocks_to_dot, draw_blocks
 from .presets import PRESETS, load_preset
 from .registry import CONTROLLERS, PLANTS, ControllerEntry, controller_names, make_controller
-from .uaic import UAIC, uaic_graph
+from .uaic import PREDICTIONS, UAIC, uaic_graph
 
 __all__ = [
     "AIC",
     "UAIC",
+    "PREDICTIONS",
     "PID",
     "Impedance",
     "ZeroTorque",

@@ -22,8 +22,11 @@ from numpy.typing import ArrayLike
 
 __all__ = ["PID", "Impedance", "ZeroTorque", "PAPER_KP", "PAPER_KD", "PAPER_KI"]
 
-#: The u-AIC's PID gains on the real Panda (paper's tuning; joint 7's Kp is 2 in one file).
-PAPER_KP = np.array([55.0, 35.0, 35.0, 15.0, 15.0, 12.0, 10.0])
+#: The u-AIC's PID gains on the real Panda: config/config_iros_tracking.yaml of
+#: cpezzato/unbiased_aic (commit 4962fab), the file launch/unbiased_aic.launch loads: k_p0..k_p6 =
+#: 55, 35, 35, 15, 15, 4, 10 (config/uAIC_tuning.yaml, not loaded by the launch file, has 12 and 2
+#: on joints 6 and 7); Kd 30 but joint 6 = 10 and Ki 0.01 are set in src/classes/uAIC.cpp.
+PAPER_KP = np.array([55.0, 35.0, 35.0, 15.0, 15.0, 4.0, 10.0])
 PAPER_KD = np.array([30.0, 30.0, 30.0, 30.0, 30.0, 10.0, 30.0])
 PAPER_KI = 0.01
 FRANKA_K = np.array([600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0])

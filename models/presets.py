@@ -74,7 +74,9 @@ PRESETS = {
             integral_clamp=[1000.0, 100.0],
             dt=1e-3,
         ),
-        # Panda: var_mu 10, var_mu' 20, Kp, Kd (joint 6 = 10), Ki 0.01, integral clamped to +-200
+        # Panda: var_mu 10, var_mu' 20, Kp, Kd (joint 6 = 10), Ki 0.01, integral clamped to +-200.
+        # Kp is config/config_iros_tracking.yaml of cpezzato/unbiased_aic (commit 4962fab), the
+        # file launch/unbiased_aic.launch loads: k_p5 (joint 6) = 4; uAIC_tuning.yaml's 12 is not loaded
         "paper-panda": dict(
             n_joints=7,
             variant="paper",
@@ -84,7 +86,7 @@ PRESETS = {
             sigma_x1=20.0,
             sigma_u=1.0,
             kappa_mu=51.6,
-            Kp=[55.0, 35.0, 35.0, 15.0, 15.0, 12.0, 10.0],
+            Kp=[55.0, 35.0, 35.0, 15.0, 15.0, 4.0, 10.0],
             Kd=[30.0, 30.0, 30.0, 30.0, 30.0, 10.0, 30.0],
             Ki=0.01,
             integral_clamp=200.0,

@@ -12,6 +12,11 @@ a control cost p_cc(u) = N(0, sigma_cc) and smoothing p(u | u_p) = N(u_p, sigma_
 Two variants, declared with the same toolkit:
 - ``variant="paper"``: x = [q, q'] is one latent; x_hat_{k+1} = [[I, I dt], [0, I]] mu_{x,k}
   (eq. euler_integration_a); the belief descends F with rate kappa_mu, no motion term.
+  The paper does not say where that descent starts, so it is read two ways:
+  ``prediction="belief"`` starts from the belief mu_{x,k} itself, so eps_x = [-dt mu', 0]
+  and the prior barely moves the belief (it lags a moving state);
+  ``prediction="predict-correct"`` (the default: it matches Table I's u-AIC RMSE, see
+  docs/reproduction.md) starts from x_hat, as a Kalman filter's predict and correct steps.
 - ``variant="matlab"``: the authors' 2-DOF script. mu carries two generalised orders, so the
   motion term mu += dt mu' is kept; x_hat is the previous tick's belief; the position
   prior's gradient P_mu0 (mu_k - mu_{k-1}) also enters the mu' update (a cross term that is
@@ -38,6 +43,8 @@ from .presets import resolve_settings
 
 VARIANTS = ("paper", "matlab")
 ACTIONS = ("mode", "descend")
+#: How the paper variant reads its prediction step (see the module docstring).
+PREDICTIONS = ("belief", "predict-correct")
 
 
 def _gain(value: ArrayLike, node: Expr) -> Expr:
@@ -149,6 +156,7 @@ class UAIC(Controller):
     uses_velocity_reference = True
     DEFAULTS = dict(
         variant="paper",
+        prediction="predict-correct",
         sigma_y0=1.0,
         sigma_y1=1.0,
         sigma_x0=1.0,
@@ -169,6 +177,7 @@ class UAIC(Controller):
         *,
         preset: str | None = None,
         variant: str | None = None,
+        prediction: str | None = None,
         action: str = "mode",
         sigma_y0: ArrayLike | None = None,
         sigma_y1: ArrayLike | None = None,
@@ -197,6 +206,7 @@ class UAIC(Controller):
             preset,
             n_joints=n_joints,
             variant=variant,
+            prediction=prediction,
             sigma_y0=sigma_y0,
             sigma_y1=sigma_y1,
             sigma_x0=sigma_x0,
@@ -210,6 +220,11 @@ class UAIC(Controller):
             integral_clamp=integral_clamp,
             dt=dt,
         )
+        if prediction is not None and settings["variant"] != "paper":
+            raise DataError(
+                f"prediction={prediction!r} applies to variant='paper' only; the MATLAB variant's "
+                "prior is last tick's belief"
+            )
         self._take_settings(settings, action, torque_limits)
         self.extensions = dict(feedforward=feedforward, control_cost=control_cost, smoothing=smoothing)
         self._f_ol = feedforward[0] if feedforward is not None and callable(feedforward[0]) else None
@@ -227,7 +242,10 @@ class UAIC(Controller):
             raise DataError(f"variant must be one of {VARIANTS}, got {s['variant']!r}")
         if action not in ACTIONS:
             raise DataError(f"action must be one of {ACTIONS}, got {action!r}")
+        if s["prediction"] not in PREDICTIONS:
+            raise DataError(f"prediction must be one of {PREDICTIONS}, got {s['prediction']!r}")
         self.settings, self.variant, self.action = s, s["variant"], action
+        self.prediction = s["prediction"] if self.variant == "paper" else None
         self.sigma = {
             k: per_joint(s[k], n, k) for k in ("sigma_y0", "sigma_y1", "sigma_x0", "sigma_x1", "sigma_u")
         }
@@ -294,11 +312,22 @@ class UAIC(Controller):
             tick = mode_u.then(descent)  # the script acts on the tick-k belief
         self._T, self._t0 = tick.fused()
         if self.variant == "paper":
-            # x_hat = z @ predict is linear in z: fold it into the map instead of writing it each tick
-            rows = np.arange(self._nz + fe.layout.nw)[self._w["x_hat"]]
-            self._T = self._T.copy()
-            self._T[: self._nz] += self._predict @ self._T[rows]
-            self._T[rows] = 0.0
+            self._T = self._prediction_map() @ self._T
+
+    def _prediction_map(self) -> np.ndarray:
+        """S with [z, w] @ S = the tick's start: x_hat = z @ predict is linear in z, so it is
+        folded into the map instead of written each tick; ``predict-correct`` also starts the
+        state's descent from x_hat instead of from the belief."""
+        size = self._nz + self.fe.layout.nw
+        columns = np.arange(size)
+        replaced = [columns[self._w["x_hat"]]]
+        if self.prediction == "predict-correct":
+            replaced.append(self._state)
+        S = np.eye(size)
+        for cols in replaced:
+            S[:, cols] = 0.0
+            S[: self._nz, cols] = self._predict
+        return S
 
     def _tick_inputs(self) -> np.ndarray:
         v = self._v_used

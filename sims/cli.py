@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from factorgraph_ai.files import write_json
+from factorgraph_ai.models import PREDICTIONS, UAIC
 
 from .arm2dof.figure import PAPER_BELIEF_AT_4S, belief_at, draw_collision_figure, run_figure_case
 from .arm2dof.table1 import format_claims, format_table, run_table1, write_csv
@@ -35,6 +36,7 @@ def _table1(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         carry_integral=not args.reset_integral,
         settling_band=args.settling_band,
+        prediction=args.prediction,
     )
     print(format_table(result))
     print("the paper's claims:")
@@ -75,6 +77,12 @@ def _add_table1_command(sub: argparse._SubParsersAction) -> None:
         choices=["paper", "matlab"],
         default="matlab",
         help="u-AIC variant (default: matlab, the authors' script that produced Table I)",
+    )
+    p.add_argument(
+        "--prediction",
+        choices=list(PREDICTIONS),
+        help="paper variant: how its prediction step is read, 'belief' (descend from the belief) or "
+        f"'predict-correct' (descend from x_hat); default {UAIC.DEFAULTS['prediction']}",
     )
     p.add_argument("--plant", choices=["analytic", "mujoco"], default="analytic")
     p.add_argument("--seed", type=int, default=0)

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from factorgraph_ai.files import write_text
-from factorgraph_ai.models import CONTROLLERS, make_controller
+from factorgraph_ai.models import CONTROLLERS, UAIC, make_controller
 
 from ..metrics import MetricAccumulator, table_row
 from ..table import Column, Table
@@ -23,7 +23,7 @@ from .simulate import simulate
 from .trials import load_trials
 
 if TYPE_CHECKING:
-    from factorgraph_ai.models import AIC, UAIC
+    from factorgraph_ai.models import AIC
 
 ROWS = ("AIC", "u-AIC", "AIC + coll.", "u-AIC + coll.")
 METRICS = ("e_ss", "t_s", "os", "rmse")
@@ -44,10 +44,14 @@ T_RUN, DT = 20.0, 1e-3
 _REGISTRY_NAME = {CONTROLLERS[name].title: name for name in ("aic", "uaic")}
 
 
-def table1_controller(kind: str, variant: str) -> AIC | UAIC:
-    """The controller of a Table I row label ("AIC", "u-AIC"), tuned for the 2-DOF arm."""
+def table1_controller(kind: str, variant: str, prediction: str | None = None) -> AIC | UAIC:
+    """The controller of a Table I row label ("AIC", "u-AIC"), tuned for the 2-DOF arm;
+    ``prediction`` (paper variant only) picks how its prediction step is read (None: the default)."""
     name = _REGISTRY_NAME[kind]
-    return make_controller(name, "arm2dof", **({"variant": variant} if name == "uaic" else {}))
+    if name != "uaic":
+        return make_controller(name, "arm2dof")
+    options = {"variant": variant} if prediction is None else {"variant": variant, "prediction": prediction}
+    return make_controller(name, "arm2dof", **options)
 
 
 def _row_draws(trials: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
@@ -82,6 +86,7 @@ def run_controller(
     T: float = T_RUN,
     carry_integral: bool | None = None,
     settling_band: str = "step",
+    prediction: str | None = None,
 ) -> tuple[dict, dict, int]:
     """Both rows of one controller (without and with collision) as one batch: the rows'
     :func:`~factorgraph_ai.sims.metrics.table_row` and the trials per row.
@@ -96,7 +101,7 @@ def run_controller(
     goal, start, duration, n = _row_draws(trials)
     if carry_integral is None:
         carry_integral = kind == "u-AIC"
-    controller = table1_controller(kind, variant)
+    controller = table1_controller(kind, variant, prediction)
     run = dict(  # what both passes share: the batch of both rows, streamed (no per-tick record)
         plant=plant,
         goal=goal,
@@ -130,6 +135,7 @@ def run_table1(
     progress: bool = False,
     carry_integral: bool = True,
     settling_band: str = "step",
+    prediction: str | None = None,
 ) -> dict:
     """All four rows, the paper's values beside them, and the wall time."""
     start = time.perf_counter()
@@ -145,6 +151,7 @@ def run_table1(
             progress,
             carry_integral=None if carry_integral else False,
             settling_band=settling_band,
+            prediction=prediction,
         )
         rows[kind], rows[kind + " + coll."] = free, coll
     ordered = {name: {m: rows[name][m] for m in METRICS} for name in ROWS}
@@ -154,6 +161,7 @@ def run_table1(
         "paper": PAPER,
         "trials": n,
         "variant": variant,
+        "prediction": _prediction_used(variant, prediction),
         "plant": plant,
         "seed": seed,
         "integral_carried_between_trials": bool(carry_integral),
@@ -161,6 +169,13 @@ def run_table1(
         "settled": settled,
         "seconds": time.perf_counter() - start,
     }
+
+
+def _prediction_used(variant: str, prediction: str | None) -> str | None:
+    """How the u-AIC read its prediction step: the paper variant's reading, None for the MATLAB variant."""
+    if variant != "paper":
+        return None
+    return prediction if prediction is not None else str(UAIC.DEFAULTS["prediction"])
 
 
 def relative_difference(ours: float, paper: float) -> float:
@@ -183,8 +198,9 @@ def table1_table(result: dict) -> Table:
             ours, paper = result["rows"][name][m], result["paper"][name][m]
             row.update({m: ours, f"{m}_paper": paper, f"{m}_diff": 100 * relative_difference(ours, paper)})
         rows.append(row)
+    variant = result["variant"] + (f" ({result['prediction']})" if result.get("prediction") else "")
     title = (
-        f"Table I: {result['trials']} trials per row, variant {result['variant']}, plant {result['plant']}, "
+        f"Table I: {result['trials']} trials per row, variant {variant}, plant {result['plant']}, "
         f"{result['seconds']:.1f} s"
     )
     return Table(columns, rows, title)

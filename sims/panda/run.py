@@ -2,8 +2,10 @@
 
 The tick (same protocol as the 2-DOF runs): at t_k = k h the true state (q_k, q'_k) is
 recorded, the sensors are read, y = (q_k, q'_k) + noise; the disturbance script acts
-(forces, hold, obstacle); ``u_k = controller.step(y_q, y_dq, goal(t_k), goal_velocity(t_k))``;
-the command is clipped to the torque limits and held over the next 1 ms of physics.
+(forces, hold, obstacle); the belief the controller holds is recorded (before this tick's
+update, beside q_k: the 2-DOF runs' and the authors' script's convention);
+``u_k = controller.step(y_q, y_dq, goal(t_k), goal_velocity(t_k))``; the command is clipped
+to the torque limits and held over the next 1 ms of physics.
 """
 
 from __future__ import annotations
@@ -195,6 +197,8 @@ def _tick_loop(
         if disturb is not None:
             sim.tick = k
             disturb(sim, k * dt)
+        MU[k] = controller.mu  # the belief held when the sensors are read, before this tick's update
+        MUP[k] = controller.mu_p
         u = ctrl_step(y_q, y_dq, goal_rows[k], gv_rows[k])
         U[k] = u
         if views:
@@ -202,8 +206,6 @@ def _tick_loop(
         else:
             d.ctrl[sim._asl] = u
         mj_step(m, d, nsub)
-        MU[k] = controller.mu
-        MUP[k] = controller.mu_p
         if monitor:
             FE[k] = controller.free_energy
             SPE[k] = controller.spe

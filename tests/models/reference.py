@@ -64,9 +64,11 @@ def uaic_paper_reference(
     Ki=1.5,
     clamp=30.0,
     h=1e-3,
+    prediction="predict-correct",
 ):
     """The paper's u-AIC: x_hat = [[I, I dt], [0, I]] mu_x (eq. euler_integration_a), one
-    gradient step on mu_x per tick, mu_u = f* (its exact minimiser) on the updated belief."""
+    gradient step on mu_x per tick, mu_u = f* (its exact minimiser) on the updated belief.
+    ``prediction``: the step starts from x_hat ("predict-correct") or from the belief ("belief")."""
     n = q0.shape[0]
     mu, mu_p = q0.copy(), np.zeros(n)
     integral = np.zeros(n)
@@ -75,6 +77,8 @@ def uaic_paper_reference(
         g, gv = goal[k], goal_v[k]
         x_hat_q, x_hat_dq = mu + h * mu_p, mu_p
         integral = np.clip(integral + (g - mu), -clamp, clamp)
+        if prediction == "predict-correct":
+            mu, mu_p = x_hat_q, x_hat_dq
         # with mu_u at f*, the p(u|x) term adds nothing to dF/dmu_x
         grad_q = -(y_q[k] - mu) / sigma_y + (mu - x_hat_q) / sigma_x[0]
         grad_dq = -(y_dq[k] - mu_p) / sigma_y + (mu_p - x_hat_dq) / sigma_x[1]

@@ -51,13 +51,17 @@ def test_uaic_matlab_variant_matches_the_script(seed):
     assert_same(run(UAIC(preset="paper-2dof"), y_q, y_dq, goal), ref)
 
 
+@pytest.mark.parametrize("prediction", ["belief", "predict-correct"])
 @pytest.mark.parametrize("seed", [0, 1])
-def test_uaic_paper_variant_matches_the_papers_equations(seed):
+def test_uaic_paper_variant_matches_the_papers_equations(seed, prediction):
     y_q, y_dq, goal, goal_v = random_inputs(seed)
-    ref = uaic_paper_reference(y_q, y_dq, goal, goal_v, np.full(2, -np.pi / 2), sigma_x=(0.5, 2.0))
+    ref = uaic_paper_reference(
+        y_q, y_dq, goal, goal_v, np.full(2, -np.pi / 2), sigma_x=(0.5, 2.0), prediction=prediction
+    )
     ctrl = UAIC(
         2,
         variant="paper",
+        prediction=prediction,
         sigma_x0=0.5,
         sigma_x1=2.0,
         kappa_mu=200.0,
@@ -96,3 +100,13 @@ def test_batched_controller_equals_loop():
                     atol=1e-10,
                 )
         assert np.allclose(batched.free_energy, [c.free_energy for c in singles])
+
+
+def test_prediction_is_a_paper_variant_option_with_a_clear_error():
+    from factorgraph_ai import DataError
+
+    assert UAIC(2).prediction == UAIC.DEFAULTS["prediction"]
+    with pytest.raises(DataError, match="prediction must be one of"):
+        UAIC(2, prediction="kalman")
+    with pytest.raises(DataError, match="variant='paper' only"):
+        UAIC(preset="paper-2dof", prediction="belief")

@@ -73,3 +73,17 @@ def test_integral_carried_between_trials_is_what_matches_the_paper():
     reset, _, _ = run_controller("u-AIC", 100, carry_integral=False)
     assert abs(carried["os"] - 8.44) < 0.1
     assert reset["os"] < carried["os"] - 1.0
+
+
+def test_table1_prediction_option_reaches_the_paper_variant(tmp_path):
+    """Both readings of the paper's prediction step from the command line; the predict-correct
+    reading follows the state, so its u-AIC RMSE is the lower one."""
+    rmse = {}
+    for prediction in ("belief", "predict-correct"):
+        path = tmp_path / f"{prediction}.json"
+        args = ["table1", "--trials", "2", "--no-progress", "--variant", "paper", "--prediction", prediction]
+        assert main([*args, "--json", str(path)]) == 0
+        data = json.loads(path.read_text())
+        assert data["prediction"] == prediction
+        rmse[prediction] = data["rows"]["u-AIC"]["rmse"]
+    assert rmse["predict-correct"] < rmse["belief"]
