@@ -365,6 +365,8 @@ class UAIC(Controller):
         )
         self.integral = np.broadcast_to(start, shape + (self.n,)).copy()
         self._previous = state.copy()  # the MATLAB variant's prior: last tick's belief
+        if hasattr(self._f_ol, "reset"):  # a feed-forward that keeps state across ticks starts afresh
+            self._f_ol.reset()
         self.u = np.zeros(shape + (self.n,))
         return self
 

@@ -1,4 +1,7 @@
-"""``fgai panda tracking | interaction | collision | compare``: the Panda experiments from the command line.
+"""``fgai panda tracking | interaction | collision | compare``: the Panda experiments from the
+command line, and ``fgai panda <study> --json PATH [--figure PATH] [--quick]`` for each study of
+a paper claim (:data:`~factorgraph_ai.sims.panda.claims.STUDIES`: feedforward, disturbance,
+aic-tuning, integral, initial-conditions, observability, jerk).
 
 The three experiment commands are one table (:data:`EXPERIMENTS`): each row says how to run
 the experiment and which metrics to print and write; one handler serves them all.
@@ -17,10 +20,12 @@ import numpy as np
 from factorgraph_ai.files import write_json
 from factorgraph_ai.models import controller_names
 
+from .claims import STUDIES
 from .compare import compare, format_compare
 from .controllers import panda_controller
 from .experiments import collision, interaction, tracking
 from .model import load_panda
+from .study_figures import draw_study
 
 MODEL_HELP = (
     "builtin (default), menagerie (needs the mujoco-menagerie package and network), "
@@ -144,6 +149,27 @@ def _compare(args) -> int:
     return 0
 
 
+def _study(args) -> int:
+    """One claim's study: run it, print its verdict, write its JSON and figure if asked."""
+    study = STUDIES[args.experiment]
+    result = study.run(args.seed, args.quick)
+    print(f"{args.experiment}: {study.words}")
+    print("  " + study.verdict(result).replace("**", ""))
+    if args.json:
+        write_json(args.json, result)
+    if args.figure:
+        print(f"wrote {draw_study(args.experiment, result, args.figure)}")
+    return 0
+
+
+def _add_study(psub, name: str) -> argparse.ArgumentParser:
+    q = psub.add_parser(name, help=STUDIES[name].help)
+    q.add_argument("--figure", help="draw the study's figure to this .png")
+    q.add_argument("--quick", action="store_true", help="short runs and fewer values (for tests)")
+    q.set_defaults(func=_study)
+    return q
+
+
 def _add_experiment(psub, name: str, spec: ExperimentCommand) -> argparse.ArgumentParser:
     q = psub.add_parser(name, help=spec.help)
     q.add_argument("--controller", choices=controller_names("panda"), default="uaic")
@@ -163,6 +189,7 @@ def register_panda_cli(sub: argparse._SubParsersAction) -> None:
     parsers = [_add_experiment(psub, name, spec) for name, spec in EXPERIMENTS.items()]
     c = psub.add_parser("compare", help="every controller on tracking and interaction, one table")
     c.set_defaults(func=_compare)
-    for q in (*parsers, c):
+    studies = [_add_study(psub, name) for name in STUDIES]
+    for q in (*parsers, c, *studies):
         q.add_argument("--json", help="write the metrics here")
         q.add_argument("--seed", type=int, default=0)

@@ -196,7 +196,9 @@ def test_run_protocol_readings_and_velocity_reference(panda):
     assert all(v is None for v in seen)
     np.testing.assert_array_equal(a["y_q"], b["y_q"])  # seeded
     assert 0 < np.std(a["y_q"] - a["q"]) < 3e-3 and 0 < np.std(a["y_dq"] - a["dq"]) < 3e-2
-    np.testing.assert_array_equal(a["mu"], a["y_q"])
+    # the belief is recorded before the tick's update: tick k holds what tick k-1 made of its readings
+    np.testing.assert_array_equal(a["mu"][1:], a["y_q"][:-1])
+    np.testing.assert_array_equal(a["mu"][0], exp.q0)
     np.testing.assert_allclose(a["q"][0], TRACKING_BASE_POSE + [0.3, 0, 0, 0, 0, 0, 0])
     assert a["t"].shape == (20,) and a["q"].shape == (20, 7) and a["reference"].shape == (20, 7)
 
