@@ -18,6 +18,7 @@ from .arm2dof import belief_at, draw_collision_figure, run_figure_case, run_tabl
 from .arm2dof.figure import COLLISION, GOAL, PAPER_BELIEF_AT_4S
 from .arm2dof.table1 import claims, format_table, table1_table, write_csv
 from .panda.report import panda_sections
+from .table import Column, Table
 
 
 def _progress(step: str, total_start: float) -> None:
@@ -140,7 +141,51 @@ def _table1_section(out: Path, trials: int) -> list[str]:
         f"- {'holds' if ok else 'FAILS'}: {text}: {value:.3g}" for text, value, ok in claims(table)
     ] + [""]
     print(format_table(table))
-    return section
+    return section + _settling_bands_lines(table, run_table1(trials, settling_band="peak"))
+
+
+def _settling_bands_lines(step: dict, peak: dict) -> list[str]:
+    """Table I's t_s under both settling bands, and which band the paper's numbers follow."""
+    rows = list(step["rows"])
+    columns = [
+        Column("row"),
+        Column("step", "t_s, step band (default)", "s"),
+        Column("settled_step", "settled, step band"),
+        Column("peak", "t_s, peak band", "s"),
+        Column("settled_peak", "settled, peak band"),
+        Column("paper", "t_s paper", "s"),
+    ]
+    table = Table(
+        columns,
+        [
+            {
+                "row": r,
+                "step": step["rows"][r]["t_s"],
+                "settled_step": f"{step['settled'][r]} / {step['trials']}",
+                "peak": peak["rows"][r]["t_s"],
+                "settled_peak": f"{peak['settled'][r]} / {peak['trials']}",
+                "paper": step["paper"][r]["t_s"],
+            }
+            for r in rows
+        ],
+    )
+    worst = {
+        band: max(abs(result["rows"][r]["t_s"] / step["paper"][r]["t_s"] - 1) for r in rows)
+        for band, result in (("step", step), ("peak", peak))
+    }
+    follows = min(worst, key=worst.get)
+    other = "peak" if follows == "step" else "step"
+    return [
+        "Settling time under both bands: 0.5 % of the step size (`step`, the reference settings) and 0.5 % "
+        "of the peak error (`peak`, older MATLAB stepinfo); a trial that never settles counts as T - t_c "
+        "(in the authors' script its NaN would make the mean NaN):",
+        "",
+        *table.markdown().splitlines(),
+        "",
+        f"The paper's t_s follow the **{follows}** band: its largest difference from the paper is "
+        f"{100 * worst[follows]:.2f} % (the {other} band's {100 * worst[other]:.2f} %).",
+        "",
+    ]
 
 
 def _drawings_section(out: Path) -> list[str]:

@@ -56,11 +56,18 @@ def _feedforward_verdict(r: dict) -> str:
     at_one = dict(zip(r["sigma_ol"], r["tracking_rmse"])).get(r["sigma_u"])
     best = min(zip(r["tracking_rmse"], r["sigma_ol"]))
     full, belief = r["full_feedback_tracking_rmse"], r["belief_feedforward_tracking_rmse"]
-    weight = "" if at_one is None else f"at sigma_ol = sigma_u = {r['sigma_u']:g} the RMSE ratio is {at_one / base:.3g} ({verdict_word(at_one < base)}); "
+    weight = (
+        ""
+        if at_one is None
+        else f"at sigma_ol = sigma_u = {r['sigma_u']:g} the RMSE ratio is "
+        f"{at_one / base:.3g} ({verdict_word(at_one < base)}); "
+    )
     return (
         f"**{verdict_word(full < base)}** with the feedback kept whole: {weight}gains and f_ol doubled "
-        f"(mu_u = f* + f_ol) give {full:.3g} rad against the plain u-AIC's {base:.3g} (ratio {full / base:.3g}); "
-        f"f_ol(mu_x) from the belief gives ratio {belief / base:.3g}; the sweep's lowest is {best[0]:.3g} rad at "
+        f"(mu_u = f* + f_ol) give {full:.3g} rad against the plain "
+        f"u-AIC's {base:.3g} (ratio {full / base:.3g}); "
+        f"f_ol(mu_x) from the belief gives ratio {belief / base:.3g}; "
+        f"the sweep's lowest is {best[0]:.3g} rad at "
         f"sigma_ol = {best[1]:.3g}, where f_ol alone nearly drives the arm (the simulated model is exact, "
         "so small sigma_ol is not comparable with a real robot's)."
     )
@@ -72,7 +79,8 @@ def _disturbance_verdict(r: dict) -> str:
     return (
         f"**{verdict_word(ratio >= CLAIM_RATIO)}**: overshoot after the release, AIC / u-AIC = {ratio:.3g} "
         f"(criterion >= {CLAIM_RATIO:g}, as the interaction run); overshoot {a['overshoot_rad']:.3g} / "
-        f"{u['overshoot_rad']:.3g} rad, tracking RMSE {a['tracking_rmse']:.3g} / {u['tracking_rmse']:.3g} rad, "
+        f"{u['overshoot_rad']:.3g} rad, tracking RMSE "
+        f"{a['tracking_rmse']:.3g} / {u['tracking_rmse']:.3g} rad, "
         f"peak torque {a['peak_torque']:.3g} / {u['peak_torque']:.3g} N m."
     )
 
@@ -99,7 +107,8 @@ def _integral_verdict(r: dict) -> str:
         f"**{verdict_word(r['holds'])}** (a larger Ki settles sooner and nearer than the paper's 0.01): "
         + "; ".join(parts)
         + f". {settled} of {len(r['Ki'])} settle within the 0.5 % band before the run ends "
-        "(t_s = the rest of the run otherwise); the integral clamp of +-200 lets a large Ki wind up during the hold."
+        "(t_s = the rest of the run otherwise); the integral clamp of "
+        "+-200 lets a large Ki wind up during the hold."
     )
 
 
@@ -108,7 +117,8 @@ def _initial_verdict(r: dict) -> str:
     return (
         f"**{verdict_word(r['min_ratio'] >= CLAIM_RATIO)}** (the AIC never converges, from any start): over "
         f"{r['starts']} starts the AIC's RMSE is {a['mean']:.4g} +- {a['std']:.2g} rad ({a['min']:.4g} to "
-        f"{a['max']:.4g}), the u-AIC's {u['mean']:.3g} +- {u['std']:.2g} rad ({u['min']:.3g} to {u['max']:.3g}); "
+        f"{a['max']:.4g}), the u-AIC's {u['mean']:.3g} +- "
+        f"{u['std']:.2g} rad ({u['min']:.3g} to {u['max']:.3g}); "
         f"the smallest AIC / u-AIC ratio is {r['min_ratio']:.3g} (criterion >= {CLAIM_RATIO:g})."
     )
 
@@ -119,9 +129,11 @@ def _observability_verdict(r: dict) -> str:
     uaic = rows["u-AIC, no velocity sensor"]["tracking_rmse"] / rows["u-AIC, both sensors"]["tracking_rmse"]
     return (
         f"AIC **{verdict_word(aic >= CLAIM_RATIO)}** (it loses control: tracking RMSE x{aic:.3g} without the "
-        f"velocity sensor, criterion >= {CLAIM_RATIO:g}); u-AIC **{verdict_word(uaic < SENSOR_INDEPENDENCE)}** "
+        f"velocity sensor, criterion >= {CLAIM_RATIO:g}); u-AIC "
+        f"**{verdict_word(uaic < SENSOR_INDEPENDENCE)}** "
         f"(its RMSE changes x{uaic:.3g}, criterion < {SENSOR_INDEPENDENCE:g}): f* has the same form, but the "
-        "velocity belief it reads is no longer observed; the paper's p(x) is diagonal in [q, q'] and x_hat is a "
+        "velocity belief it reads is no longer observed; the paper's "
+        "p(x) is diagonal in [q, q'] and x_hat is a "
         "given input, so the position sensor never informs mu' and the D term stops damping. "
         f"(Sensor removed: variance {NO_SENSOR_VARIANCE:g}.)"
     )
@@ -136,9 +148,12 @@ def _jerk_verdict(r: dict) -> str:
         for s, row in zip(r["smoothing_sigma_p"], r["smoothing"])
     )
     return (
-        f"**{verdict_word(a > u)}** on this simulation (premise: the AIC is the jerky one): rms jerk AIC {a:.3g}, "
-        f"u-AIC {u:.3g} N m/s. Cause: velocity-sensor noise; without it AIC {a0:.3g}, u-AIC {u0:.3g} N m/s. The "
-        "u-AIC's mu_u = f* passes Kd times its noisy velocity belief to the torque each tick, while the AIC's "
+        f"**{verdict_word(a > u)}** on this simulation (premise: the "
+        f"AIC is the jerky one): rms jerk AIC {a:.3g}, "
+        f"u-AIC {u:.3g} N m/s. Cause: velocity-sensor noise; without "
+        f"it AIC {a0:.3g}, u-AIC {u0:.3g} N m/s. The "
+        "u-AIC's mu_u = f* passes Kd times its noisy velocity belief "
+        "to the torque each tick, while the AIC's "
         "action integrates (u += -h kappa_a dF/dy) and so filters it; the rest is the u-AIC tracking the "
         f"reference at all. Smoothing prior: {smooth} (a small sigma_p lags the loop until it oscillates)."
     )
@@ -147,7 +162,8 @@ def _jerk_verdict(r: dict) -> str:
 STUDIES: dict[str, Study] = {
     "feedforward": Study(
         "tracking RMSE against the feed-forward prior's weight sigma_ol",
-        "designing a feed-forward signal to supplement the feedback controller consistently improves performance",
+        "designing a feed-forward signal to supplement the feedback "
+        "controller consistently improves performance",
         lambda seed, quick: feedforward_study(seed, quick),
         _feedforward_verdict,
     ),
@@ -165,13 +181,15 @@ STUDIES: dict[str, Study] = {
     ),
     "integral": Study(
         "the u-AIC's Ki swept: settling time and final error after the interaction's release",
-        "faster convergence to zero steady-state error for the u-AIC can be achieved through tuning of the integral action",
+        "faster convergence to zero steady-state error for the u-AIC can "
+        "be achieved through tuning of the integral action",
         lambda seed, quick: integral_study(seed, quick),
         _integral_verdict,
     ),
     "initial-conditions": Study(
         "tracking from 10 starts off the reference: the spread of the RMSE",
-        "the AIC never converges to the reference trajectory, and this is independent of the initial conditions",
+        "the AIC never converges to the reference trajectory, and "
+        "this is independent of the initial conditions",
         lambda seed, quick: initial_conditions_study(seed, quick),
         _initial_verdict,
     ),

@@ -34,8 +34,8 @@ __all__ = ["SIGMA_U", "SIGMA_OL_SWEEP", "feedforward_study"]
 SIGMA_U = 1.0
 #: sigma_ol from 1e-3 to 10 x sigma_u, two values a decade (9 values).
 SIGMA_OL_SWEEP = tuple(float(s) for s in np.logspace(-3, 1, 9) * SIGMA_U)
-#: ``quick``: every other value of the sweep, and a 6 s run.
-QUICK_SWEEP = SIGMA_OL_SWEEP[::2]
+#: ``quick``: 1e-3, 0.1 and 10 x sigma_u, and a 5 s run.
+QUICK_SWEEP = SIGMA_OL_SWEEP[::4]
 
 
 def _tracking_rmse(controller: Any, T: float, seed: int) -> float:
@@ -55,7 +55,7 @@ def _full_feedback_controller() -> Any:
 
 def feedforward_study(seed: int = 0, quick: bool = False) -> dict:
     """Tracking RMSE against sigma_ol, and the three single runs of the module docstring."""
-    T = 6.0 if quick else 4.0 + 2.0 * np.pi
+    T = 5.0 if quick else 4.0 + 2.0 * np.pi
     sweep = QUICK_SWEEP if quick else SIGMA_OL_SWEEP
     rmse = [
         _tracking_rmse(panda_controller("uaic-ff", feedforward=(inverse_dynamics_feedforward(), s)), T, seed)
@@ -79,11 +79,17 @@ def feedforward_study(seed: int = 0, quick: bool = False) -> dict:
 def feedforward_verdicts(result: dict) -> list[dict]:
     """Each feed-forward entry against the plain u-AIC: (what, sigma_ol, RMSE, ratio, holds)."""
     base = result["uaic_tracking_rmse"]
-    entries = [(f"f_ol(q_ref) at sigma_ol = {s:.3g}", r) for s, r in zip(result["sigma_ol"], result["tracking_rmse"])]
+    entries = [
+        (f"f_ol(q_ref) at sigma_ol = {s:.3g}", r) for s, r in zip(result["sigma_ol"], result["tracking_rmse"])
+    ]
     entries += [
-        (f"full feedback (gains and f_ol doubled, sigma_ol = sigma_u = {result['sigma_u']:g})",
-         result["full_feedback_tracking_rmse"]),
-        (f"f_ol(mu_x) from the belief at sigma_ol = {result['belief_feedforward_sigma_ol']:g}",
-         result["belief_feedforward_tracking_rmse"]),
+        (
+            f"full feedback (gains and f_ol doubled, sigma_ol = sigma_u = {result['sigma_u']:g})",
+            result["full_feedback_tracking_rmse"],
+        ),
+        (
+            f"f_ol(mu_x) from the belief at sigma_ol = {result['belief_feedforward_sigma_ol']:g}",
+            result["belief_feedforward_tracking_rmse"],
+        ),
     ]
     return [dict(what=w, tracking_rmse=r, ratio=r / base, holds=bool(r < base)) for w, r in entries]

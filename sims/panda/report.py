@@ -46,6 +46,7 @@ from factorgraph_ai.files import write_json, write_text
 from factorgraph_ai.models import CONTROLLERS, make_controller
 
 from ..table import Column, Table, format_number
+from .claims import CLAIM_RATIO, STUDIES
 from .compare import COMPARE_COLUMNS, COMPARE_UNITS, compare, compare_table
 from .experiments import (
     NOISE_DQ,
@@ -60,6 +61,7 @@ from .experiments import (
 from .figures import draw_collision_figure, draw_interaction_figure, draw_tracking_figure, interaction_windows
 from .model import TORQUE_LIMITS, TRACKING_BASE_POSE, load_panda
 from .run import Experiment, run
+from .study_figures import draw_study
 from .video import render_video
 
 __all__ = [
@@ -72,8 +74,6 @@ __all__ = [
     "extension_claims",
 ]
 
-#: The AIC/u-AIC ratio at which "much more" / "does not converge, tracks it" count as holding.
-CLAIM_RATIO = 5.0
 QUICK_COMPARE_CONTROLLERS = ("uaic", "uaic-smooth", "uaic-cc")
 
 #: Settings of a full run (the experiments' defaults) and of ``--quick``.
@@ -140,7 +140,8 @@ EXTENSION_SPECS = (
     (
         "uaic-ff",
         "tracking_rmse",
-        "the inverse-dynamics feed-forward lowers the tracking RMSE vs the plain u-AIC",
+        "the inverse-dynamics feed-forward, at sigma_ol = sigma_u = 1 (the registry's uaic-ff), lowers the "
+        "tracking RMSE vs the plain u-AIC (the weight's effect: see the feed-forward study below)",
     ),
     ("uaic-smooth", "rms_jerk", "smoothing lowers rms_jerk vs the plain u-AIC"),
     ("uaic-cc", "effort", "the control cost lowers the effort vs the plain u-AIC"),
@@ -290,6 +291,7 @@ def panda_sections(out: Path, quick: bool = False) -> list[str]:
     lines += _interaction_section(report)
     lines += _collision_section(report)
     lines += _compare_section(report)
+    lines += _studies_section(report)
     lines += _closing_lines(report)
     report.progress("done")
     return lines
@@ -577,6 +579,34 @@ def _compare_section(report: _ReportRun) -> list[str]:
         "",
         *(_extension_claim_line(c) for c in claims),
     ]
+
+
+def _studies_section(report: _ReportRun) -> list[str]:
+    """Each study of :data:`~factorgraph_ai.sims.panda.claims.STUDIES`: its JSON, figure and verdict line."""
+    lines = [
+        "",
+        "### The paper's claims, study by study",
+        "",
+        "Each `fgai panda <study> --json PATH --figure PATH` (here seed 0"
+        + (", **quick mode**: short runs, fewer values" if report.quick else "")
+        + "); the criterion is fixed beside each claim in `sims/panda/claims.py`.",
+        "",
+    ]
+    for name, study in STUDIES.items():
+        report.progress(f"study {name}: {study.help}")
+        result = study.run(0, report.quick)
+        write_json(report.out / f"panda_{name}.json", _jsonable(result))
+        draw_study(name, result, report.out / f"panda_{name}.png")
+        lines += [
+            f"#### {name}",
+            "",
+            f"![{name}](panda_{name}.png)",
+            "",
+            f'- the paper: "{study.words}"',
+            f"- measured ([panda_{name}.json](panda_{name}.json)): {study.verdict(result)}",
+            "",
+        ]
+    return lines
 
 
 def _closing_lines(report: _ReportRun) -> list[str]:

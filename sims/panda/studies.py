@@ -12,6 +12,9 @@ controllers with the paper's tunings, measures, and never tunes to make a claim 
 - :func:`initial_conditions_study`: "the AIC never converges to the reference trajectory,
   and this is independent of the initial conditions": 10 starts off the reference (joints
   1-4 offset uniformly in +-0.2 rad, seeded), joint 1's RMSE over t >= 4 s of each controller.
+
+``quick=True`` (tests, ``fgai reproduce --quick``): tracking 5 s, the compressed interaction
+script of the report's quick mode, and fewer values in each sweep.
 - :func:`observability_study`: "if a system is not observable, it is not controllable" (the
   AIC) while the u-AIC's control law holds "irrespective of the number of sensors": the
   velocity sensor removed (its variance set to 1e8, a precision of 1e-8, in both models)
@@ -54,7 +57,7 @@ SMOOTHING_SWEEP = (10.0, 1.0, 0.1, 0.01)
 #: A removed sensor: its variance, so its precision is 1e-8 and its readings count for nothing.
 NO_SENSOR_VARIANCE = 1e8
 #: Quick runs: tracking and interaction shortened as in ``fgai reproduce --quick``.
-QUICK_TRACKING = dict(T=6.0)
+QUICK_TRACKING = dict(T=5.0)
 QUICK_INTERACTION = dict(T=8.0, push=(0.5, 1.5), pull=(2.0, 3.0), hold=(3.5, 5.5))
 
 
@@ -141,8 +144,16 @@ def integral_study(seed: int = 0, quick: bool = False) -> dict:
         settled.append(bool(ts < exp.T - exp.info["hold"][1]))
     # faster convergence to zero e_ss: some larger Ki settles sooner than the paper's and ends nearer
     holds = any(settled[k] and t_s[k] < t_s[0] and e_ss[k] < e_ss[0] for k in range(1, len(sweep)))
-    return dict(Ki=list(sweep), t_s=t_s, e_ss=e_ss, settled=settled, band=SETTLING_THRESHOLD, seed=seed,
-                quick=quick, holds=holds)
+    return dict(
+        Ki=list(sweep),
+        t_s=t_s,
+        e_ss=e_ss,
+        settled=settled,
+        band=SETTLING_THRESHOLD,
+        seed=seed,
+        quick=quick,
+        holds=holds,
+    )
 
 
 # --------------------------------------------------------------------------- initial conditions
@@ -157,14 +168,16 @@ def _starts(count: int, seed: int) -> np.ndarray:
 
 def initial_conditions_study(seed: int = 0, quick: bool = False, count: int = 10) -> dict:
     """Joint 1's tracking RMSE (t >= 4 s) of AIC and u-AIC from ``count`` starts (quick: 3)."""
-    count = 3 if quick else count
+    count = 2 if quick else count
     base = _tracking(quick)
     rmse: dict[str, list[float]] = {"AIC": [], "u-AIC": []}
     for offset in _starts(count, seed):
         exp = dataclasses.replace(base, q0=np.asarray(base.q0) + offset)
         for title, name in (("AIC", "aic"), ("u-AIC", "uaic")):
             rmse[title].append(_tracking_rmse(panda_controller(name), exp, seed))
-    spread = {t: dict(min=min(v), max=max(v), mean=float(np.mean(v)), std=float(np.std(v))) for t, v in rmse.items()}
+    spread = {
+        t: dict(min=min(v), max=max(v), mean=float(np.mean(v)), std=float(np.std(v))) for t, v in rmse.items()
+    }
     ratios = [a / u for a, u in zip(rmse["AIC"], rmse["u-AIC"])]
     return dict(rmse=rmse, spread=spread, min_ratio=min(ratios), seed=seed, quick=quick, starts=count)
 
@@ -178,7 +191,10 @@ def observability_study(seed: int = 0, quick: bool = False) -> dict:
     track, inter = _tracking(quick), _interaction(quick)
     rows = {}
     for title, name in (("AIC", "aic"), ("u-AIC", "uaic")):
-        for sensors, change in (("both sensors", {}), ("no velocity sensor", dict(sigma_y1=NO_SENSOR_VARIANCE))):
+        for sensors, change in (
+            ("both sensors", {}),
+            ("no velocity sensor", dict(sigma_y1=NO_SENSOR_VARIANCE)),
+        ):
             rows[f"{title}, {sensors}"] = dict(
                 tracking_rmse=_tracking_rmse(panda_controller(name, **change), track, seed),
                 overshoot_rad=_overshoot(panda_controller(name, **change), inter, seed),
@@ -202,11 +218,13 @@ def jerk_study(seed: int = 0, quick: bool = False) -> dict:
         "no velocity noise": dict(noise_dq=0.0),
         "no sensor noise": dict(noise_q=0.0, noise_dq=0.0),
     }
+    if quick:
+        del noise["no sensor noise"]
     rows = {}
     for label, change in noise.items():
         exp = _tracking(quick, **change)
         for title, name in (("AIC", "aic"), ("u-AIC", "uaic")):
             rows[f"{title}, {label}"] = _jerk_and_rmse(panda_controller(name), exp, seed)
-    sweep = SMOOTHING_SWEEP[1::2] if quick else SMOOTHING_SWEEP
+    sweep = SMOOTHING_SWEEP[1:2] if quick else SMOOTHING_SWEEP
     smoothing = [_jerk_and_rmse(panda_controller("uaic", smoothing=s), _tracking(quick), seed) for s in sweep]
     return dict(rows=rows, smoothing_sigma_p=list(sweep), smoothing=smoothing, seed=seed, quick=quick)

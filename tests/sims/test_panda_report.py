@@ -6,6 +6,7 @@ import re
 import numpy as np
 import pytest
 
+from factorgraph_ai.sims.panda.claims import STUDIES
 from factorgraph_ai.sims.panda.figures import interaction_windows
 from factorgraph_ai.sims.panda.report import (
     CLAIM_RATIO,
@@ -51,6 +52,7 @@ def test_every_linked_file_exists(quick_report):
         "panda_compare.csv",
         "panda_compare.json",
     }
+    expected |= {f"panda_{name}.{ext}" for name in STUDIES for ext in ("png", "json")}
     assert expected <= set(links)
     for link in links:
         path = out / link
@@ -120,7 +122,7 @@ def test_every_claim_is_reported_with_a_verdict(quick_report):
     for text in (
         "AIC does not converge to the reference, u-AIC tracks it",
         "AIC overshoots much more than the u-AIC after the interaction",
-        "feed-forward lowers the tracking RMSE",
+        "at sigma_ol = sigma_u = 1 (the registry's uaic-ff), lowers the tracking RMSE",  # states its weight
         "smoothing lowers rms_jerk",
         "control cost lowers the effort",
     ):
@@ -165,3 +167,11 @@ def test_interaction_windows_from_a_trajectory():
     traj = dict(t=np.arange(N) * dt, dt=dt, force=force, force_body=body, hold_active=hold)
     labels = [(name, round(a, 6), round(b, 6)) for name, a, b in interaction_windows(traj)]
     assert labels == [("push", 0.1, 0.2), ("pull", 0.3, 0.4), ("hold", 0.5, 0.8)]
+
+
+def test_every_study_has_its_claim_and_a_verdict(quick_report):
+    _, _, md = quick_report
+    for name, study in STUDIES.items():
+        assert f"#### {name}" in md and study.words in md
+    verdicts = re.findall(r"- measured \(\[panda_[\w-]+\.json\].*?\*\*(holds|FAILS|not comparable)\*\*", md)
+    assert len(verdicts) >= len(STUDIES)
