@@ -17,6 +17,12 @@ def _python_files(*folders):
         yield from sorted((ROOT / folder).rglob("*.py"))
 
 
+def _is_private(name: str) -> bool:
+    return name.startswith("_") and not (
+        name.startswith("__") and name.endswith("__")
+    )  # __version__ is public
+
+
 def _private_core_imports(path: Path) -> list[str]:
     found = []
     for node in ast.walk(ast.parse(path.read_text())):
@@ -25,7 +31,7 @@ def _private_core_imports(path: Path) -> list[str]:
             names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
         elif isinstance(node, ast.Import):
             names = [a.name for a in node.names]
-        found += [n for n in names if n.startswith("factorgraph_ai.") and n.split(".")[1].startswith("_")]
+        found += [n for n in names if n.startswith("factorgraph_ai.") and _is_private(n.split(".")[1])]
     return found
 
 
