@@ -35,6 +35,7 @@ Everything works on arrays [B, 2] with a fixed handful of numpy operations per t
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -220,6 +221,20 @@ class SensorNoise:
         return out
 
 
+def _checked_params(
+    params: Arm2DofParams | Sequence[Arm2DofParams] | None, batch: int
+) -> Arm2DofParams | tuple[Arm2DofParams, ...]:
+    """One arm for every trial, or a tuple of one arm per trial (checked against the batch)."""
+    if params is None:
+        return Arm2DofParams()
+    if isinstance(params, Arm2DofParams):
+        return params
+    arms = tuple(params)
+    if len(arms) != batch or not all(isinstance(p, Arm2DofParams) for p in arms):
+        raise ValueError(f"params must be one Arm2DofParams or a sequence of {batch} (one per trial)")
+    return arms
+
+
 # --------------------------------------------------------------------------------------
 # The batched plant.
 # --------------------------------------------------------------------------------------
@@ -231,7 +246,8 @@ class Arm2Dof:
     Parameters
     ----------
     batch : number of trials B.
-    params : :class:`Arm2DofParams`.
+    params : :class:`Arm2DofParams`, or a sequence of B of them (one arm per trial: the
+        model errors of a robustness sweep).
     q0, dq0 : start state, [2] or [B, 2]; default q = [-pi/2, 0], q' = 0.
     dt : Euler step h (s), 1e-3 by default.
     noise_std : sensor noise standard deviation (rad, rad/s), scalar or [2] for
@@ -245,7 +261,7 @@ class Arm2Dof:
     def __init__(
         self,
         batch: int = 1,
-        params: Arm2DofParams | None = None,
+        params: Arm2DofParams | Sequence[Arm2DofParams] | None = None,
         q0: ArrayLike | None = None,
         dq0: ArrayLike | None = None,
         dt: float = 1e-3,
@@ -258,25 +274,36 @@ class Arm2Dof:
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive number, got {dt!r}")
         self.batch = int(batch)
-        self.params = params if params is not None else Arm2DofParams()
+        self.params = _checked_params(params, self.batch)
         self.dt = float(dt)
         ns = np.broadcast_to(np.asarray(noise_std, dtype=float), (2,))
         if np.any(ns < 0) or not np.all(np.isfinite(ns)):
             raise ValueError(f"noise_std must be non-negative, got {noise_std!r}")
         self.noise_std = (float(ns[0]), float(ns[1]))
         self._noise = SensorNoise(self.batch, seed, trial_ids) if np.any(ns > 0) else None
-        p = self.params
-        # Precomputed constants of the closed form.
-        self._a = p.a
-        self._b = p.b
-        self._d = p.d
-        self._ad_dd = p.a * p.d - p.d**2
-        self._g1 = p.g * (p.m1 * p.Lg1 + p.m2 * p.L1)
-        self._g2 = p.g * p.m2 * p.Lg2
-        self._D = np.asarray(p.D, dtype=float)
+        self._precompute(self.params)
         self.q = np.empty((self.batch, 2))
         self.dq = np.empty((self.batch, 2))
         self.reset(q0, dq0)
+
+    def _precompute(self, params: Arm2DofParams | tuple[Arm2DofParams, ...]) -> None:
+        """The constants of the closed form: scalars for one arm, arrays [B] (and [B, 2] for D)
+        when every trial has its own arm. Elementwise, so a trial's numbers do not depend on
+        the arms beside it in the batch."""
+        arms = params if isinstance(params, tuple) else (params,)
+
+        def per_arm(value: Callable[[Arm2DofParams], float]) -> float | np.ndarray:
+            values = np.array([value(p) for p in arms])
+            return float(values[0]) if not isinstance(params, tuple) else values
+
+        self._a = per_arm(lambda p: p.a)
+        self._b = per_arm(lambda p: p.b)
+        self._d = per_arm(lambda p: p.d)
+        self._ad_dd = per_arm(lambda p: p.a * p.d - p.d**2)
+        self._g1 = per_arm(lambda p: p.g * (p.m1 * p.Lg1 + p.m2 * p.L1))
+        self._g2 = per_arm(lambda p: p.g * p.m2 * p.Lg2)
+        D = np.array([p.D for p in arms], dtype=float)
+        self._D = D if isinstance(params, tuple) else D[0]
 
     # -- state --------------------------------------------------------------------------
     def reset(self, q0: ArrayLike | None = None, dq0: ArrayLike | None = None) -> None:

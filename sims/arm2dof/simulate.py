@@ -35,7 +35,7 @@ trials x 20000 ticks is about 0.9 GB); Table I runs use ``record=False`` with
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any
 
@@ -149,7 +149,7 @@ def make_plant(
     noise_std: ArrayLike = 1e-3,
     seed: int = 0,
     trial_ids: ArrayLike | None = None,
-    params: Arm2DofParams | None = None,
+    params: Arm2DofParams | Sequence[Arm2DofParams] | None = None,
     q0: ArrayLike | None = None,
     mujoco_mode: str = "path",
 ) -> Arm2Dof | MujocoArm2Dof:
@@ -162,7 +162,13 @@ def make_plant(
         )
     if plant == "mujoco":
         from .mujoco_plant import MujocoArm2Dof
+        from .plant import Arm2DofParams
 
+        if params is not None and not isinstance(params, Arm2DofParams):
+            raise ValueError(
+                "the MuJoCo plant takes one Arm2DofParams for the whole batch; "
+                "one arm per trial needs plant='analytic'"
+            )
         return MujocoArm2Dof(
             batch,
             params=params,
@@ -412,7 +418,7 @@ def simulate(
     *,
     goal_velocity: ArrayLike | None = None,
     noise_std: ArrayLike = 1e-3,
-    params: Arm2DofParams | None = None,
+    params: Arm2DofParams | Sequence[Arm2DofParams] | None = None,
     q0: ArrayLike | None = None,
     trial_ids: ArrayLike | None = None,
     mujoco_mode: str = "path",
@@ -440,7 +446,8 @@ def simulate(
         (arrays [B, 2]), e.g. :class:`~factorgraph_ai.sims.metrics.MetricAccumulator`.
     goal_velocity : passed to ``controller.step`` (None by default).
     noise_std : sensor noise standard deviation (0 for exact readings).
-    params : :class:`~factorgraph_ai.sims.arm2dof.Arm2DofParams` (default: the paper's arm).
+    params : :class:`~factorgraph_ai.sims.arm2dof.Arm2DofParams` (default: the paper's arm), or
+        one per trial (analytic plant only).
     q0 : start configuration, default [-pi/2, 0] (at rest).
     mujoco_mode : obstacle mode of the MuJoCo plant ("path" or "clamp").
     """
