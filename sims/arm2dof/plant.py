@@ -235,6 +235,19 @@ def _checked_params(
     return arms
 
 
+def _noise_levels(noise_std: ArrayLike, batch: int) -> tuple[float | np.ndarray, float | np.ndarray]:
+    """(position, velocity) standard deviations: floats, or columns [B, 1] for per-trial levels."""
+    ns = np.asarray(noise_std, dtype=float)
+    if np.any(ns < 0) or not np.all(np.isfinite(ns)):
+        raise ValueError(f"noise_std must be non-negative, got {noise_std!r}")
+    if ns.ndim == 2:
+        if ns.shape != (batch, 2):
+            raise ValueError(f"per-trial noise_std must have shape ({batch}, 2), got {ns.shape}")
+        return ns[:, 0:1].copy(), ns[:, 1:2].copy()
+    pair = np.broadcast_to(ns, (2,))
+    return float(pair[0]), float(pair[1])
+
+
 # --------------------------------------------------------------------------------------
 # The batched plant.
 # --------------------------------------------------------------------------------------
@@ -251,7 +264,8 @@ class Arm2Dof:
     q0, dq0 : start state, [2] or [B, 2]; default q = [-pi/2, 0], q' = 0.
     dt : Euler step h (s), 1e-3 by default.
     noise_std : sensor noise standard deviation (rad, rad/s), scalar or [2] for
-        (position, velocity); 0 gives exact readings and draws no random numbers.
+        (position, velocity), or [B, 2] (one pair per trial); 0 gives exact readings and
+        draws no random numbers.
     seed, trial_ids : noise streams (see :class:`SensorNoise`).
 
     :meth:`step` applies the torque given to it immediately: the actuation delay is the
@@ -276,11 +290,9 @@ class Arm2Dof:
         self.batch = int(batch)
         self.params = _checked_params(params, self.batch)
         self.dt = float(dt)
-        ns = np.broadcast_to(np.asarray(noise_std, dtype=float), (2,))
-        if np.any(ns < 0) or not np.all(np.isfinite(ns)):
-            raise ValueError(f"noise_std must be non-negative, got {noise_std!r}")
-        self.noise_std = (float(ns[0]), float(ns[1]))
-        self._noise = SensorNoise(self.batch, seed, trial_ids) if np.any(ns > 0) else None
+        self.noise_std = _noise_levels(noise_std, self.batch)
+        any_noise = any(np.any(level > 0) for level in self.noise_std)
+        self._noise = SensorNoise(self.batch, seed, trial_ids) if any_noise else None
         self._precompute(self.params)
         self.q = np.empty((self.batch, 2))
         self.dq = np.empty((self.batch, 2))
