@@ -36,7 +36,16 @@ from factorgraph_ai.models import CONTROLLERS, controller_names
 
 from .perturbations import PERTURBATIONS, check_tables
 
-__all__ = ["SpecError", "SweepSpec", "sweep_spec", "load_sweep_spec", "read_toml", "check_controller"]
+__all__ = [
+    "SpecError",
+    "SweepSpec",
+    "sweep_spec",
+    "load_sweep_spec",
+    "read_toml",
+    "check_controller",
+    "check_options",
+    "preset_values",
+]
 
 PLANTS = ("arm2dof", "panda")
 PANDA_EXPERIMENTS = ("tracking", "interaction", "collision")
@@ -125,7 +134,7 @@ def _options(data: Mapping[str, Any], controllers: tuple[str, ...]) -> dict[str,
             raise SpecError(f"[options.{name}]: {name!r} is not among controllers = {list(controllers)}")
         if not isinstance(table, Mapping):
             raise SpecError(f"[options.{name}] must be a table of registry options")
-    return {name: dict(table) for name, table in options.items()}
+    return {name: check_options(name, table, f"[options.{name}]") for name, table in options.items()}
 
 
 def _unknown_top_level(data: Mapping[str, Any]) -> None:
@@ -176,3 +185,28 @@ def load_sweep_spec(path: str | os.PathLike) -> SweepSpec:
         return sweep_spec(read_toml(path))
     except SpecError as exc:
         raise SpecError(f"{path}: {exc}") from None
+
+
+def check_options(controller: str, options: Mapping[str, Any], where: str) -> dict:
+    """Registry options the controller's constructor takes, or a :class:`SpecError` naming the
+    first unknown one and listing the known ones."""
+    import inspect
+
+    factory = CONTROLLERS[controller].factory
+    known = [p for p in inspect.signature(factory).parameters if p not in ("self", "preset")]
+    for key in options:
+        if key not in known:
+            raise SpecError(f"{where}: unknown parameter {key!r} for {controller}; it takes {', '.join(known)}")
+    return dict(options)
+
+
+def preset_values(controller: str, plant: str) -> dict:
+    """The keywords of the controller's preset for ``plant`` (empty when it has none)."""
+    from factorgraph_ai.models import PRESETS, load_preset
+
+    entry = CONTROLLERS[controller]
+    preset = entry.presets.get(plant)
+    family = getattr(entry.factory, "__name__", "")
+    if preset is None or family not in PRESETS:
+        return {}
+    return {**load_preset(family, preset), **entry.fixed}
