@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import argparse
 
-from . import bench_core, bench_panda, bench_table1
+from . import bench_core, bench_panda, bench_sweep, bench_table1
 
 #: name -> module; each module has HELP, add_arguments(parser) and run(args)
-BENCHMARKS = {"core": bench_core, "table1": bench_table1, "panda": bench_panda}
+BENCHMARKS = {"core": bench_core, "table1": bench_table1, "panda": bench_panda, "sweep": bench_sweep}
 
 
 def register_cli(sub: argparse._SubParsersAction) -> None:

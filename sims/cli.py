@@ -11,6 +11,8 @@ from .arm2dof.figure import PAPER_BELIEF_AT_4S, belief_at, draw_collision_figure
 from .arm2dof.table1 import format_claims, format_table, run_table1, write_csv
 from .panda.cli import register_panda_cli
 from .reproduce import reproduce
+from .sweeps import load_config
+from .sweeps.cli import register_sweeps_cli
 
 
 def _trials(text: str) -> int:
@@ -26,7 +28,19 @@ def _trials(text: str) -> int:
     return n
 
 
+def _table1_options(path: str | None) -> dict:
+    """--config PATH: the preset file's options for its controller (the AIC's or the u-AIC's row)."""
+    if path is None:
+        return {}
+    config = load_config(path, plant="arm2dof")
+    if config.controller not in ("aic", "uaic"):
+        raise ValueError(f"--config {path}: Table I runs aic and uaic, the file tunes {config.controller}")
+    print(f"--config {path}: {config.controller} with {config.options}")
+    return {config.controller: config.options}
+
+
 def _table1(args: argparse.Namespace) -> int:
+    options = _table1_options(args.config)
     result = run_table1(
         args.trials,
         args.variant,
@@ -35,6 +49,7 @@ def _table1(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         carry_integral=not args.reset_integral,
         settling_band=args.settling_band,
+        options=options,
     )
     print(format_table(result))
     print("the paper's claims:")
@@ -81,6 +96,7 @@ def _add_table1_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", help="write the table as JSON here")
     p.add_argument("--out", help="also write table1.json and table1.csv into this folder")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--config", help="a preset file (fgai tune's best.json) tuning the AIC or the u-AIC row")
     p.add_argument(
         "--reset-integral",
         action="store_true",
@@ -115,9 +131,10 @@ def _add_reproduce_command(sub: argparse._SubParsersAction) -> None:
 
 
 def register_cli(sub: argparse._SubParsersAction) -> None:
-    """Add ``fgai table1``, ``fgai figure collision``, ``fgai reproduce`` and the Panda's
-    commands to the ``fgai`` parser's subcommands."""
+    """Add ``fgai table1``, ``fgai figure collision``, ``fgai reproduce``, the Panda's commands
+    and ``fgai sweep`` / ``fgai tune`` to the ``fgai`` parser's subcommands."""
     _add_table1_command(sub)
     _add_figure_command(sub)
     _add_reproduce_command(sub)
     register_panda_cli(sub)
+    register_sweeps_cli(sub)

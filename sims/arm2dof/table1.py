@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import os
 import time
-from typing import TYPE_CHECKING
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -44,10 +45,15 @@ T_RUN, DT = 20.0, 1e-3
 _REGISTRY_NAME = {CONTROLLERS[name].title: name for name in ("aic", "uaic")}
 
 
-def table1_controller(kind: str, variant: str) -> AIC | UAIC:
-    """The controller of a Table I row label ("AIC", "u-AIC"), tuned for the 2-DOF arm."""
+def table1_controller(
+    kind: str, variant: str, options: Mapping[str, Mapping[str, Any]] | None = None
+) -> AIC | UAIC:
+    """The controller of a Table I row label ("AIC", "u-AIC"), tuned for the 2-DOF arm;
+    ``options`` maps a registry name ("aic", "uaic") to registry options over its preset
+    (a preset file's, e.g. from ``fgai tune``)."""
     name = _REGISTRY_NAME[kind]
-    return make_controller(name, "arm2dof", **({"variant": variant} if name == "uaic" else {}))
+    given = dict((options or {}).get(name, {}))
+    return make_controller(name, "arm2dof", **({"variant": variant} if name == "uaic" else {}), **given)
 
 
 def _row_draws(trials: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
@@ -82,6 +88,7 @@ def run_controller(
     T: float = T_RUN,
     carry_integral: bool | None = None,
     settling_band: str = "step",
+    options: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> tuple[dict, dict, int]:
     """Both rows of one controller (without and with collision) as one batch: the rows'
     :func:`~factorgraph_ai.sims.metrics.table_row` and the trials per row.
@@ -92,11 +99,11 @@ def run_controller(
     never resets it, so each trial starts with the integral the previous trial ended with.
     A trial's final integral barely depends on its start (at most 1.6e-3 here), so two
     batched passes give it: the first finds each trial's final integral from zero, the
-    second starts trial k with trial k-1's."""
+    second starts trial k with trial k-1's. ``options``: see :func:`table1_controller`."""
     goal, start, duration, n = _row_draws(trials)
     if carry_integral is None:
         carry_integral = kind == "u-AIC"
-    controller = table1_controller(kind, variant)
+    controller = table1_controller(kind, variant, options)
     run = dict(  # what both passes share: the batch of both rows, streamed (no per-tick record)
         plant=plant,
         goal=goal,
@@ -130,8 +137,10 @@ def run_table1(
     progress: bool = False,
     carry_integral: bool = True,
     settling_band: str = "step",
+    options: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> dict:
-    """All four rows, the paper's values beside them, and the wall time."""
+    """All four rows, the paper's values beside them, and the wall time; ``options`` tunes
+    the controllers (see :func:`table1_controller`)."""
     start = time.perf_counter()
     rows = {}
     n = trials
@@ -145,6 +154,7 @@ def run_table1(
             progress,
             carry_integral=None if carry_integral else False,
             settling_band=settling_band,
+            options=options,
         )
         rows[kind], rows[kind + " + coll."] = free, coll
     ordered = {name: {m: rows[name][m] for m in METRICS} for name in ROWS}
@@ -158,6 +168,7 @@ def run_table1(
         "seed": seed,
         "integral_carried_between_trials": bool(carry_integral),
         "settling_band": settling_band,
+        "options": {name: dict(o) for name, o in (options or {}).items()},
         "settled": settled,
         "seconds": time.perf_counter() - start,
     }

@@ -125,9 +125,26 @@ def _pictures(args, traj: dict) -> None:
         _view(traj, args.model)
 
 
+def _tuned_controller(args):
+    """--controller with its Panda preset, or --config PATH: a preset file's controller and options."""
+    if args.config is None:
+        args.controller = args.controller or "uaic"
+        return panda_controller(args.controller, model=args.model, joints=_joints(args))
+    from ..sweeps import load_config  # the preset files of fgai tune
+
+    config = load_config(args.config, plant="panda")
+    if args.controller not in (None, config.controller):
+        raise ValueError(
+            f"--controller {args.controller} and --config {args.config} ({config.controller}) disagree"
+        )
+    args.controller = config.controller
+    print(f"--config {args.config}: {config.controller} with {config.options}")
+    return panda_controller(config.controller, model=args.model, joints=_joints(args), **config.options)
+
+
 def _experiment(args) -> int:
     spec = EXPERIMENTS[args.experiment]
-    controller = panda_controller(args.controller, model=args.model, joints=_joints(args))
+    controller = _tuned_controller(args)
     traj, metrics = spec.run(controller, args)
     _pictures(args, traj)
     _print_metrics(spec, args, metrics)
@@ -146,7 +163,8 @@ def _compare(args) -> int:
 
 def _add_experiment(psub, name: str, spec: ExperimentCommand) -> argparse.ArgumentParser:
     q = psub.add_parser(name, help=spec.help)
-    q.add_argument("--controller", choices=controller_names("panda"), default="uaic")
+    q.add_argument("--controller", choices=controller_names("panda"), help="registry name (default uaic)")
+    q.add_argument("--config", help="a preset file (fgai tune's best.json): its controller and options")
     if name == "tracking":
         q.add_argument("--joints", choices=["1", "1-3"], default="1")
     q.add_argument("--model", default="builtin", help=MODEL_HELP)

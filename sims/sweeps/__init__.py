@@ -17,8 +17,11 @@ from __future__ import annotations
 from .engine import EngineError, EngineOptions, open_engine
 from .folder import FolderError
 from .perturbations import PERTURBATIONS, Perturbation, register_perturbation
+from .preset_file import Config, load_config, write_config
 from .spec import SpecError, SweepSpec, load_sweep_spec, sweep_spec
 from .sweep import Chunk, SweepResult, plan_chunks, run_sweep
+from .tune import TuneResult, run_tune
+from .tune_spec import TuneSpec, load_tune_spec, tune_spec
 
 __all__ = [
     "EngineError",
@@ -36,4 +39,12 @@ __all__ = [
     "SweepResult",
     "plan_chunks",
     "run_sweep",
+    "Config",
+    "load_config",
+    "write_config",
+    "TuneResult",
+    "run_tune",
+    "TuneSpec",
+    "load_tune_spec",
+    "tune_spec",
 ]

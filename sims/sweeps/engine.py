@@ -26,7 +26,7 @@ __all__ = ["EngineOptions", "Engine", "open_engine", "EngineError"]
 INLINE = "inline"
 
 
-class EngineError(RuntimeError):
+class EngineError(ValueError):
     """The engine cannot start or reach its scheduler (the message says which and why)."""
 
 

@@ -18,7 +18,7 @@ from factorgraph_ai.files import atomic_path, write_json
 __all__ = ["ResultsFolder", "FolderError"]
 
 
-class FolderError(RuntimeError):
+class FolderError(ValueError):
     """A results folder that belongs to another job, or that --resume cannot continue."""
 
 
@@ -37,7 +37,8 @@ class ResultsFolder:
             earlier = json.loads(path.read_text())
             if resume and earlier != json.loads(json.dumps(manifest, default=float)):
                 raise FolderError(
-                    f"--resume: {self.out} holds a run of a different spec; run that spec, or choose a new --out"
+                    f"--resume: {self.out} holds a run of a different spec; "
+                    "resume it with its own spec, or choose a new --out"
                 )
             if not resume and finished:
                 raise FolderError(

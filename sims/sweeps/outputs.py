@@ -51,8 +51,15 @@ def summary_table(spec: SweepSpec, trials: Mapping[str, np.ndarray]) -> Table:
             values = values[np.isfinite(values)]
             stats = np.quantile(values, QUANTILES) if values.size else np.full(len(QUANTILES), np.nan)
             mean = float(np.mean(values)) if values.size else float("nan")
-            rows.append({"controller": name, "metric": metric, "n": int(values.size), "mean": mean,
-                         **dict(zip(qs, stats.tolist()))})
+            rows.append(
+                {
+                    "controller": name,
+                    "metric": metric,
+                    "n": int(values.size),
+                    "mean": mean,
+                    **dict(zip(qs, stats.tolist())),
+                }
+            )
     columns = [Column("controller"), Column("metric"), Column("n"), Column("mean"), *(Column(q) for q in qs)]
     return Table(columns, rows, f"summary of {spec.trials} trials per controller")
 
@@ -88,7 +95,10 @@ def draw_distributions(spec: SweepSpec, trials: Mapping[str, np.ndarray], path: 
     metrics = metric_names(spec)
     fig, axes = _figure_grid(len(metrics))
     for ax, metric in zip(axes, metrics):
-        data = [trials[metric][(trials["controller"] == c) & np.isfinite(trials[metric])] for c in spec.controllers]
+        data = [
+            trials[metric][(trials["controller"] == c) & np.isfinite(trials[metric])]
+            for c in spec.controllers
+        ]
         ax.boxplot(data, tick_labels=list(spec.controllers), whis=(5, 95), showfliers=False)
         unit = METRICS[metric].unit
         ax.set_title(f"{metric} [{unit}]" if unit else metric, fontsize=9)
@@ -118,17 +128,21 @@ def _varied_error(trials: Mapping[str, np.ndarray]) -> str | None:
     return best if best is not None and spreads[best] > 0 else None
 
 
-def write_outputs(spec: SweepSpec, trials: Mapping[str, np.ndarray], out: Path, figures: bool = True) -> dict:
-    """Write the trials, the summary and (``figures``) the figures into ``out``; their paths by role."""
+def write_outputs(
+    spec: SweepSpec, trials: Mapping[str, np.ndarray], out: Path, figures: bool | Path = True
+) -> dict:
+    """Write the trials, the summary and the figures into ``out`` (``figures``: False for none,
+    or a folder of their own); their paths by role."""
     summary = summary_table(spec, trials)
     files = {
         "trials": _write_trials(spec, trials, out),
         "summary": write_text(out / "summary.csv", summary.csv()),
         "summary_md": write_text(out / "summary.md", summary.markdown() + "\n"),
     }
-    if figures:
-        files["distributions"] = draw_distributions(spec, trials, out / "distributions.png")
+    if figures is not False:
+        where = out if figures is True else Path(figures)
+        files["distributions"] = draw_distributions(spec, trials, where / "distributions.png")
         error = _varied_error(trials)
         if error is not None:
-            files["model_error"] = draw_against_error(spec, trials, out / "model_error.png", error)
+            files["model_error"] = draw_against_error(spec, trials, where / "model_error.png", error)
     return files

@@ -77,14 +77,22 @@ def _scalars(name: str, traj: dict, exp: Any) -> dict[str, float]:
     if name == "tracking":
         m = tracking_metrics(traj)
         moving = list(np.asarray(exp.info["joints"]) - 1)
-        return {**common, "tracking_rmse": float(np.mean(m["rmse_after_4s"][moving])),
-                "rmse_belief": float(np.mean(m["rmse_belief"])), "peak_torque": float(np.max(m["peak_torque"])),
-                "rms_jerk": float(np.mean(m["rms_jerk"]))}
+        return {
+            **common,
+            "tracking_rmse": float(np.mean(m["rmse_after_4s"][moving])),
+            "rmse_belief": float(np.mean(m["rmse_belief"])),
+            "peak_torque": float(np.max(m["peak_torque"])),
+            "rms_jerk": float(np.mean(m["rms_jerk"])),
+        }
     if name == "interaction":
         m = interaction_metrics(traj, exp)
-        return {**common, "overshoot_rad": float(np.max(m["overshoot_rad"])),
-                "peak_torque_hold": float(np.max(m["peak_torque_hold"])),
-                "rmse_belief": float(np.mean(m["rmse_belief"])), "rms_jerk": float(np.mean(m["rms_jerk"]))}
+        return {
+            **common,
+            "overshoot_rad": float(np.max(m["overshoot_rad"])),
+            "peak_torque_hold": float(np.max(m["peak_torque_hold"])),
+            "rmse_belief": float(np.mean(m["rmse_belief"])),
+            "rms_jerk": float(np.mean(m["rms_jerk"])),
+        }
     m = collision_metrics(traj, exp)
     rate = np.diff(u, axis=0) / traj["dt"]
     jerk = float(np.mean(np.sqrt(np.mean(rate * rate, axis=0))))
@@ -92,8 +100,14 @@ def _scalars(name: str, traj: dict, exp: Any) -> dict[str, float]:
 
 
 def panda_trial(
-    experiment: str, controller: str, options: Mapping[str, Any], row: Mapping[str, float],
-    tables: Mapping[str, Any], seed: int, trial_id: int, duration: float | None,
+    experiment: str,
+    controller: str,
+    options: Mapping[str, Any],
+    row: Mapping[str, float],
+    tables: Mapping[str, Any],
+    seed: int,
+    trial_id: int,
+    duration: float | None,
 ) -> dict[str, float]:
     """One Panda run of a sweep: its set-up from the drawn ``row``, then its metrics."""
     s = PandaSetup()
@@ -119,8 +133,14 @@ def map_threads(fn: Callable[[int], dict], count: int, threads: int) -> list[dic
 
 
 def run_panda_chunk(
-    tables: Mapping[str, Mapping[str, Any]], experiment: str, controller: str, options: Mapping[str, Any],
-    seed: int, trial_ids: np.ndarray, duration: float | None, threads: int = 1,
+    tables: Mapping[str, Mapping[str, Any]],
+    experiment: str,
+    controller: str,
+    options: Mapping[str, Any],
+    seed: int,
+    trial_ids: np.ndarray,
+    duration: float | None,
+    threads: int = 1,
 ) -> dict[str, np.ndarray]:
     """Runs ``trial_ids`` of the Panda sweep, ``threads`` at a time: drawn columns and metrics [B]."""
     trial_ids = np.asarray(trial_ids, dtype=np.int64)

@@ -180,28 +180,56 @@ for _entry in (
     Perturbation(
         "goals",
         1,
-        {"low": "arm: lowest goal per joint (rad)", "high": "arm: highest goal per joint (rad)",
-         "offset": "Panda: +- offset of the set point per joint (rad)"},
-        _BOTH, _draw_goals, _goals_arm, _goals_panda, default_for=("arm2dof",),
+        {
+            "low": "arm: lowest goal per joint (rad)",
+            "high": "arm: highest goal per joint (rad)",
+            "offset": "Panda: +- offset of the set point per joint (rad)",
+        },
+        _BOTH,
+        _draw_goals,
+        _goals_arm,
+        _goals_panda,
+        default_for=("arm2dof",),
     ),
-    Perturbation("initial", 2, {"spread": "+- offset of q0 per joint (rad)"}, ("arm2dof",), _draw_initial,
-                 _initial_arm),
+    Perturbation(
+        "initial", 2, {"spread": "+- offset of q0 per joint (rad)"}, ("arm2dof",), _draw_initial, _initial_arm
+    ),
     Perturbation(
         "collision",
         3,
-        {"probability": "share of trials with a collision", "start": "window start [lo, hi] (s)",
-         "duration": "window length [lo, hi] (s)"},
-        _BOTH, _draw_collision, _collision_arm, _collision_panda, experiments=("collision",),
+        {
+            "probability": "share of trials with a collision",
+            "start": "window start [lo, hi] (s)",
+            "duration": "window length [lo, hi] (s)",
+        },
+        _BOTH,
+        _draw_collision,
+        _collision_arm,
+        _collision_panda,
+        experiments=("collision",),
     ),
     Perturbation(
         "model_error",
         4,
-        {"mass": "+- % on every link mass", "inertia": "+- % on every link inertia",
-         "friction": "+- % on the joint friction (arm) or damping (Panda)"},
-        _BOTH, _draw_model_error, _model_error_arm, _model_error_panda,
+        {
+            "mass": "+- % on every link mass",
+            "inertia": "+- % on every link inertia",
+            "friction": "+- % on the joint friction (arm) or damping (Panda)",
+        },
+        _BOTH,
+        _draw_model_error,
+        _model_error_arm,
+        _model_error_panda,
     ),
-    Perturbation("noise", 5, {"scale": "factor [lo, hi] on the nominal sensor noise"}, _BOTH, _draw_noise,
-                 _noise_arm, _noise_panda),
+    Perturbation(
+        "noise",
+        5,
+        {"scale": "factor [lo, hi] on the nominal sensor noise"},
+        _BOTH,
+        _draw_noise,
+        _noise_arm,
+        _noise_panda,
+    ),
 ):
     register_perturbation(_entry)
 
@@ -284,7 +312,9 @@ def draw_columns(
     for name, table in tables_for(tables, plant).items():
         p = PERTURBATIONS[name]
         for k in trial_ids:
-            rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(int(k), p.stream))))
+            rng = np.random.Generator(
+                np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(int(k), p.stream)))
+            )
             for column, value in p.draw(table, rng, plant).items():
                 columns.setdefault(column, []).append(value)
     return {column: np.asarray(values, float) for column, values in columns.items()}

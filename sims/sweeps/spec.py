@@ -98,7 +98,9 @@ def check_controller(name: Any, plant: str, where: str) -> str:
     if name not in CONTROLLERS:
         raise SpecError(f"{where}: unknown controller {name!r}; choose from {', '.join(names)}")
     if name not in names:
-        raise SpecError(f"{where}: controller {name!r} has no tuning for {plant}; choose from {', '.join(names)}")
+        raise SpecError(
+            f"{where}: controller {name!r} has no tuning for {plant}; choose from {', '.join(names)}"
+        )
     return str(name)
 
 
@@ -196,7 +198,9 @@ def check_options(controller: str, options: Mapping[str, Any], where: str) -> di
     known = [p for p in inspect.signature(factory).parameters if p not in ("self", "preset")]
     for key in options:
         if key not in known:
-            raise SpecError(f"{where}: unknown parameter {key!r} for {controller}; it takes {', '.join(known)}")
+            raise SpecError(
+                f"{where}: unknown parameter {key!r} for {controller}; it takes {', '.join(known)}"
+            )
     return dict(options)
 
 

@@ -101,11 +101,12 @@ def run_sweep(
     engine: EngineOptions | None = None,
     resume: bool = False,
     on_chunk: Callable[[Chunk, dict], None] | None = None,
-    figures: bool = True,
+    figures: bool | Path = True,
 ) -> SweepResult:
     """Run ``spec`` on the engine into the folder ``out``: the chunks (kept if interrupted,
     continued by ``resume=True``), then every trial's metrics, the summary and the figures.
-    ``on_chunk(chunk, arrays)`` is called as each chunk is saved."""
+    ``on_chunk(chunk, arrays)`` is called as each chunk is saved; ``figures``: False for none,
+    or a folder for them (default: ``out``)."""
     folder = ResultsFolder(out, {"kind": "sweep", "spec": spec.as_dict()}, resume)
     _run_missing(spec, folder, engine or EngineOptions(), on_chunk)
     trials = collect(spec, {c.name: folder.load(c.name) for c in plan_chunks(spec)})

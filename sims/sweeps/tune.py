@@ -141,11 +141,22 @@ def history_table(study: Any) -> Table:
     """Every proposal: its number, objective, state and parameters."""
     names = sorted({k for t in study.trials for k in t.params})
     rows = [
-        {"trial": t.number, "objective": float("nan") if t.value is None else t.value, "state": t.state.name,
-         "label": t.user_attrs.get("label", ""), **{k: t.params.get(k, float("nan")) for k in names}}
+        {
+            "trial": t.number,
+            "objective": float("nan") if t.value is None else t.value,
+            "state": t.state.name,
+            "label": t.user_attrs.get("label", ""),
+            **{k: t.params.get(k, float("nan")) for k in names},
+        }
         for t in study.trials
     ]
-    columns = [Column("trial"), Column("objective"), Column("state"), Column("label"), *(Column(k) for k in names)]
+    columns = [
+        Column("trial"),
+        Column("objective"),
+        Column("state"),
+        Column("label"),
+        *(Column(k) for k in names),
+    ]
     return Table(columns, rows, "tuning history")
 
 
@@ -160,12 +171,18 @@ def _plots(study: Any, out: Path) -> dict[str, Path]:
         complete = [t for t in study.trials if t.value is not None]
         if len(complete) >= 2 and len(study.best_trial.params) >= 1:
             ax = optuna_plots.plot_param_importances(study)
-            files["importances_png"] = save_figure(ax.figure, out / "importances.png", dpi=110, bbox_inches="tight")
+            files["importances_png"] = save_figure(
+                ax.figure, out / "importances.png", dpi=110, bbox_inches="tight"
+            )
     return files
 
 
 def run_tune(
-    spec: TuneSpec, out: str | Path, engine: EngineOptions | None = None, report: Any = print, plots: bool = True
+    spec: TuneSpec,
+    out: str | Path,
+    engine: EngineOptions | None = None,
+    report: Any = print,
+    plots: bool = True,
 ) -> TuneResult:
     """Search ``spec`` on the engine; write ``best.json`` (a preset file), ``history.csv`` and,
     with ``plots``, Optuna's history and parameter-importance plots into ``out``."""

@@ -1,27 +1,27 @@
 """The tuning spec: which controller, the search space, the metric weights, the scenarios::
 
-    plant = "panda"
-    controller = "uaic"
-    trials = 12        # proposals evaluated in all
-    parallel = 2       # proposals asked per round; fixed, so any cluster runs the same search
-    seed = 0
+plant = "panda"
+controller = "uaic"
+trials = 12        # proposals evaluated in all
+parallel = 2       # proposals asked per round; fixed, so any cluster runs the same search
+seed = 0
 
-    [space.kappa_mu]   # a registry option: low, high, log = true for a log-uniform search
-    low = 20.0
-    high = 120.0
-    log = true
-    [space.Kp]
-    low = 0.5
-    high = 2.0
-    scale = "preset"   # the value multiplies the preset's (per-joint) value
+[space.kappa_mu]   # a registry option: low, high, log = true for a log-uniform search
+low = 20.0
+high = 120.0
+log = true
+[space.Kp]
+low = 0.5
+high = 2.0
+scale = "preset"   # the value multiplies the preset's (per-joint) value
 
-    [weights]          # objective = sum of weight x metric, each metric averaged over the scenarios
-    tracking_rmse = 100.0
-    rms_jerk = 1e-3
+[weights]          # objective = sum of weight x metric, each metric averaged over the scenarios
+tracking_rmse = 100.0
+rms_jerk = 1e-3
 
-    [[scenario]]       # a sweep spec without plant and controllers (trials, duration, tables ...)
-    experiment = "tracking"
-    trials = 1
+[[scenario]]       # a sweep spec without plant and controllers (trials, duration, tables ...)
+experiment = "tracking"
+trials = 1
 """
 
 from __future__ import annotations
@@ -95,10 +95,10 @@ def _param(controller: str, plant: str, name: str, table: Any) -> Param:
     preset = None
     if "scale" in table:
         if table["scale"] != "preset":
-            raise SpecError(f"{where} scale must be \"preset\" (or left out), got {table['scale']!r}")
+            raise SpecError(f'{where} scale must be "preset" (or left out), got {table["scale"]!r}')
         preset = preset_values(controller, plant).get(name)
         if preset is None:
-            raise SpecError(f"{where} scale = \"preset\": {controller}'s {plant} preset has no {name}")
+            raise SpecError(f'{where} scale = "preset": {controller}\'s {plant} preset has no {name}')
     return Param(name, float(low), float(high), log, preset)  # type: ignore[arg-type]
 
 
@@ -111,7 +111,9 @@ def _weights(data: Mapping[str, Any], scenarios: tuple[SweepSpec, ...]) -> dict[
         if metric not in METRICS:
             raise SpecError(f"[weights] unknown metric {metric!r}; the vocabulary has {', '.join(METRICS)}")
         if metric not in produced:
-            raise SpecError(f"[weights] {metric!r}: no scenario measures it; they give {', '.join(sorted(produced))}")
+            raise SpecError(
+                f"[weights] {metric!r}: no scenario measures it; they give {', '.join(sorted(produced))}"
+            )
         if isinstance(w, bool) or not isinstance(w, (int, float)) or w < 0:
             raise SpecError(f"[weights] {metric} must be a number >= 0, got {w!r}")
     return {m: float(w) for m, w in weights.items()}

@@ -1,0 +1,129 @@
+"""The sweep engine on this machine: 2-DOF trials per second on 1 and N Dask workers, the
+engine's overhead against the batched chunks called directly, and Panda runs per second on
+a thread pool against one after the other.
+
+All in one run, so the ratios compare like with like on a loaded machine. The 2-DOF sweep is
+the u-AIC under +-20 % mass error with collisions; each chunk is ``--chunk`` trials of
+``--seconds`` (default 1000 x 10 s = 1e4 trial-seconds, the size the overhead target is
+stated for). Cluster start-up is not timed: it is paid once per job, not per chunk.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+from factorgraph_ai.sims.sweeps import EngineOptions, open_engine, plan_chunks, sweep_spec
+from factorgraph_ai.sims.sweeps.panda_runs import run_panda_chunk
+from factorgraph_ai.sims.sweeps.sweep import chunk_call, collect
+
+from ._timing import write_json
+
+HELP = "sweep engine: 2-DOF trials/s on 1 and N Dask workers, engine overhead, threaded Panda runs"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="N (default: the cores)")
+    parser.add_argument("--chunks", type=int, default=4, help="chunks in the 2-DOF sweep (default 4)")
+    parser.add_argument("--chunk", type=int, default=1000, help="trials per chunk (default 1000)")
+    parser.add_argument(
+        "--seconds", type=float, default=10.0, help="simulated seconds per trial (default 10)"
+    )
+    parser.add_argument("--panda-runs", type=int, default=4, help="Panda runs per measurement (default 4)")
+    parser.add_argument(
+        "--panda-seconds", type=float, default=5.0, help="seconds per Panda tracking run, > 4 (default 5)"
+    )
+
+
+def _spec(args: argparse.Namespace):
+    return sweep_spec(
+        {
+            "plant": "arm2dof",
+            "controllers": ["uaic"],
+            "trials": args.chunks * args.chunk,
+            "chunk": args.chunk,
+            "duration": args.seconds,
+            "model_error": {"mass": 20},
+            "collision": {"probability": 0.5},
+        }
+    )
+
+
+def _timed_sweep(spec, options: EngineOptions) -> tuple[float, dict, int]:
+    """Seconds for every chunk on the engine (start-up excluded), the trials, the workers."""
+    calls = [chunk_call(spec, c) for c in plan_chunks(spec)]
+    names = [c.name for c in plan_chunks(spec)]
+    with open_engine(options) as engine:
+        workers = engine.workers
+        start = time.perf_counter()
+        results = {names[i]: arrays for i, arrays in engine.map(calls[0][0], [a for _, a in calls])}
+        seconds = time.perf_counter() - start
+    return seconds, collect(spec, results), workers
+
+
+def _direct(spec) -> tuple[float, dict]:
+    """The baseline: the same chunk functions called one after the other, no engine at all."""
+    start = time.perf_counter()
+    results = {c.name: fn(*a) for c in plan_chunks(spec) for fn, a in [chunk_call(spec, c)]}
+    return time.perf_counter() - start, collect(spec, results)
+
+
+def _same(a: dict, b: dict) -> bool:
+    return all(np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind == "f") for k in a)
+
+
+def _panda_rates(runs: int, seconds: float, threads: int) -> tuple[float, float]:
+    """Panda tracking runs per second, sequential and on ``threads`` threads (same runs)."""
+    ids = np.arange(runs)
+    rates = []
+    for n in (1, threads):
+        start = time.perf_counter()
+        run_panda_chunk({"noise": {"scale": 1.0}}, "tracking", "uaic", {}, 0, ids, seconds, threads=n)
+        rates.append(runs / (time.perf_counter() - start))
+    return rates[0], rates[1]
+
+
+def run(args: argparse.Namespace) -> int:
+    if not args.panda_seconds > 4.0:
+        raise ValueError(
+            f"--panda-seconds must exceed 4 (tracking's RMSE starts at 4 s), got {args.panda_seconds}"
+        )
+    spec = _spec(args)
+    n_trials = spec.trials
+    t_direct, direct = _direct(spec)
+    t1, one, _ = _timed_sweep(spec, EngineOptions(workers=1))
+    tn, many, workers = _timed_sweep(spec, EngineOptions(workers=args.workers))
+    print(f"2-DOF: direct {t_direct:.2f} s, 1 worker {t1:.2f} s, {workers} workers {tn:.2f} s", flush=True)
+    seq, thr = _panda_rates(args.panda_runs, args.panda_seconds, args.workers)
+    payload = {
+        "workers": workers,
+        "trials_per_s": {"1": n_trials / t1, "N": n_trials / tn, "direct": n_trials / t_direct},
+        "speedup": t1 / tn,
+        "scaling_efficiency": t1 / tn / workers,
+        "identical": _same(one, many) and _same(one, direct),
+        "overhead_pct": 100.0 * (t1 - t_direct) / t_direct,
+        "chunk_trial_seconds": args.chunk * args.seconds,
+        "panda": {
+            "sequential_runs_per_s": seq,
+            "threaded_runs_per_s": thr,
+            "threads": args.workers,
+            "speedup": thr / seq,
+            "seconds_per_run": args.panda_seconds,
+        },
+    }
+    print(f"2-DOF sweep: {n_trials} trials of {args.seconds:g} s in {args.chunks} chunks of {args.chunk}")
+    print(f"  direct (no engine) {n_trials / t_direct:9.1f} trials/s")
+    print(
+        f"  1 worker           {n_trials / t1:9.1f} trials/s  "
+        f"(engine overhead {payload['overhead_pct']:+.1f} %)"
+    )
+    print(f"  {workers} workers          {n_trials / tn:9.1f} trials/s  (speedup {t1 / tn:.2f}x)")
+    print(f"  bit-identical 1 vs {workers} workers vs direct: {payload['identical']}")
+    print(
+        f"Panda: {seq:.2f} runs/s sequential, {thr:.2f} runs/s on {args.workers} threads ({thr / seq:.2f}x)"
+    )
+    write_json(getattr(args, "json", None), payload)
+    return 0
