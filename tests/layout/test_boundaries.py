@@ -72,6 +72,7 @@ def test_no_function_is_over_80_lines():
         "factorgraph_ai.sims",
         "factorgraph_ai.sims.arm2dof",
         "factorgraph_ai.sims.panda",
+        "factorgraph_ai.sims.sweeps",
     ],
 )
 def test_every_name_in_all_exists(module):
