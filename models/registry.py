@@ -12,6 +12,7 @@ to :data:`CONTROLLERS`.
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -47,6 +48,21 @@ class ControllerEntry:
     fixed: Mapping[str, Any] = field(default_factory=dict)
     requires: tuple[str, ...] = ()
 
+    def option_names(self) -> tuple[str, ...]:
+        """The settings this controller takes as options (its constructor's keywords but the preset)."""
+        params = inspect.signature(self.factory).parameters
+        return tuple(name for name in params if name not in ("self", "preset"))
+
+    def check_options(self, options: Mapping[str, Any]) -> None:
+        """A ModelError naming an option the controller does not take, with the ones it does."""
+        known = self.option_names()
+        unknown = [key for key in options if key not in known]
+        if unknown:
+            raise ModelError(
+                f"controller '{self.name}' has no setting {', '.join(map(repr, unknown))}; "
+                f"its settings are: {', '.join(known)}"
+            )
+
     def build(self, plant: str, **options: Any) -> Any:
         if plant not in self.presets:
             raise ModelError(
@@ -56,6 +72,7 @@ class ControllerEntry:
         missing = [key for key in self.requires if options.get(key) is None]
         if missing:
             raise ModelError(f"controller '{self.name}' needs {', '.join(missing)}=...: {self.description}")
+        self.check_options(options)
         keywords = dict(self.fixed, **options)
         if self.presets[plant] is not None:
             keywords["preset"] = self.presets[plant]

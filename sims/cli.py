@@ -11,6 +11,7 @@ from factorgraph_ai.provenance import stamp
 
 from .arm2dof.figure import PAPER_BELIEF_AT_4S, belief_at, draw_collision_figure, run_figure_case
 from .arm2dof.table1 import format_claims, format_table, run_table1, write_csv
+from .options import add_settings_flag, parse_settings, settings_for
 from .outputs import add_run_outputs, check_run_outputs, save_runs
 from .panda.cli import register_panda_cli
 from .reproduce import reproduce
@@ -44,6 +45,8 @@ def _table1_options(path: str | None) -> dict:
 
 def _table1(args: argparse.Namespace) -> int:
     options = _table1_options(args.config)
+    for name, settings in settings_for(parse_settings(args.set), ("aic", "uaic")).items():
+        options[name] = {**options.get(name, {}), **settings}  # --set wins over --config
     result = run_table1(
         args.trials,
         args.variant,
@@ -110,6 +113,7 @@ def _add_table1_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", help="also write table1.json and table1.csv into this folder")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--config", help="a preset file (fgai tune's best.json) tuning the AIC or the u-AIC row")
+    add_settings_flag(p)
     p.add_argument(
         "--reset-integral",
         action="store_true",

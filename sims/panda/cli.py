@@ -22,6 +22,7 @@ from factorgraph_ai.files import write_json
 from factorgraph_ai.models import CONTROLLERS, controller_names
 from factorgraph_ai.provenance import stamp
 
+from ..options import add_settings_flag, parse_settings, settings_for
 from ..outputs import add_run_outputs, check_run_outputs, save_runs
 from .claims import STUDIES
 from .compare import compare, format_compare
@@ -158,19 +159,20 @@ def _run_files(spec: ExperimentCommand, args: argparse.Namespace, traj: dict) ->
 
 def _tuned_controller(args):
     """--controller with its Panda preset, or --config PATH: a preset file's controller and options."""
-    if args.config is None:
-        args.controller = args.controller or "uaic"
-        return panda_controller(args.controller, model=args.model, joints=_joints(args))
-    from ..sweeps import load_config  # the preset files of fgai tune
+    options: dict = {}
+    if args.config is not None:
+        from ..sweeps import load_config  # the preset files of fgai tune
 
-    config = load_config(args.config, plant="panda")
-    if args.controller not in (None, config.controller):
-        raise ValueError(
-            f"--controller {args.controller} and --config {args.config} ({config.controller}) disagree"
-        )
-    args.controller = config.controller
-    print(f"--config {args.config}: {config.controller} with {config.options}")
-    return panda_controller(config.controller, model=args.model, joints=_joints(args), **config.options)
+        config = load_config(args.config, plant="panda")
+        if args.controller not in (None, config.controller):
+            raise ValueError(
+                f"--controller {args.controller} and --config {args.config} ({config.controller}) disagree"
+            )
+        args.controller, options = config.controller, dict(config.options)
+        print(f"--config {args.config}: {config.controller} with {config.options}")
+    args.controller = args.controller or "uaic"
+    options.update(settings_for(parse_settings(args.set), (args.controller,))[args.controller])
+    return panda_controller(args.controller, model=args.model, joints=_joints(args), **options)
 
 
 def _experiment(args) -> int:
@@ -219,7 +221,10 @@ def _add_study(psub, name: str) -> argparse.ArgumentParser:
 def _add_experiment(psub, name: str, spec: ExperimentCommand) -> argparse.ArgumentParser:
     q = psub.add_parser(name, help=spec.help)
     q.add_argument("--controller", choices=controller_names("panda"), help="registry name (default uaic)")
-    q.add_argument("--config", help="a preset file (fgai tune's best.json): its controller and options")
+    q.add_argument(
+        "--config", help="a preset file (fgai tune's best.json, or TOML): its controller and options"
+    )
+    add_settings_flag(q)
     if name == "tracking":
         q.add_argument("--joints", choices=["1", "1-3"], default="1")
     q.add_argument("--model", default="builtin", help=MODEL_HELP)

@@ -3,6 +3,13 @@
 
     {"controller": "uaic", "plant": "panda", "options": {"kappa_mu": 48.2, "Kp": [...]}, "source": "..."}
 
+or the same as TOML (a ``.toml`` file, read with the standard library's ``tomllib``)::
+
+    controller = "uaic"
+    plant = "panda"
+    [options]
+    kappa_mu = 48.2
+
 The options are registry options: ``make_controller(controller, plant, **options)`` builds
 the tuned controller, and they override the registry's preset keyword by keyword.
 """
@@ -11,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -57,10 +65,12 @@ def write_config(path: str | os.PathLike, config: Config) -> Path:
 def _read(path: Path) -> dict:
     if not path.is_file():
         raise SpecError(f"--config: preset file {path} does not exist (write one with fgai tune)")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise SpecError(f"--config: preset file {path} is not valid JSON: {exc}") from None
+    try:  # fgai tune writes JSON; a hand-written set of settings is often TOML
+        text = path.read_text(encoding="utf-8")
+        data = tomllib.loads(text) if path.suffix.lower() == ".toml" else json.loads(text)
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
+        kind = "TOML" if path.suffix.lower() == ".toml" else "JSON"
+        raise SpecError(f"--config: preset file {path} is not valid {kind}: {exc}") from None
     if not isinstance(data, dict) or not isinstance(data.get("options", {}), dict):
         raise SpecError(f"--config: {path} must hold an object with controller, plant and options")
     return data

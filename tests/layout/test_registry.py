@@ -58,7 +58,10 @@ def test_every_entry_builds_on_every_plant_it_names():
         (lambda: make_controller("lqr"), "unknown controller 'lqr'"),
         (lambda: make_controller("pid", "arm2dof"), "no tuning for plant 'arm2dof'"),
         (lambda: make_controller("uaic-ff", "panda"), "needs feedforward"),
-        (lambda: make_controller("aic", "panda", variant="paper"), "does not take these options"),
+        (
+            lambda: make_controller("aic", "panda", variant="paper"),
+            "has no setting 'variant'; its settings are: n_joints, orders",
+        ),
         (lambda: controller_names("quadrotor"), "unknown plant 'quadrotor'"),
     ],
 )

@@ -1,0 +1,73 @@
+"""Controller settings from the command line: ``--set KEY=VALUE`` and ``--config FILE``.
+
+``--set Kp=300 --set sigma_u=0.5`` overrides settings of the controller's preset; a value is
+read as a TOML value (``300``, ``0.5``, ``[55, 35, 35]``, ``"paper"``, ``true``), a bare word
+as a string. ``--set uaic.Kp=300`` addresses one controller of a command that runs several
+(``fgai table1`` runs the AIC and the u-AIC). Every key is checked against the controller's
+settings before anything runs; an unknown one gets an error that lists the valid ones.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tomllib
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+from factorgraph_ai.models import CONTROLLERS
+
+__all__ = ["parse_settings", "settings_for", "add_settings_flag"]
+
+
+def _value(text: str) -> Any:
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text  # a bare word: a string setting such as variant=paper
+
+
+def parse_settings(items: Iterable[str] | None) -> dict[str | None, dict[str, Any]]:
+    """``["Kp=300", "uaic.sigma_u=0.5"]`` -> ``{None: {"Kp": 300}, "uaic": {"sigma_u": 0.5}}``
+    (None: every controller of the command that has the setting)."""
+    out: dict[str | None, dict[str, Any]] = {}
+    for item in items or ():
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"--set {item!r}: write KEY=VALUE, e.g. --set Kp=300 or --set uaic.Kp=300")
+        target, _, name = key.strip().rpartition(".")
+        out.setdefault(target or None, {})[name] = _value(text.strip())
+    return out
+
+
+def settings_for(
+    parsed: dict[str | None, dict[str, Any]], controllers: Sequence[str]
+) -> dict[str, dict[str, Any]]:
+    """The options of each of ``controllers`` (registry names), every key checked: a key aimed at
+    no controller of the command, or taken by none of them, is an error naming the valid ones."""
+    out: dict[str, dict[str, Any]] = {name: {} for name in controllers}
+    for target, settings in parsed.items():
+        if target is not None and target not in controllers:
+            raise ValueError(f"--set {target}.…: this command runs {', '.join(controllers)}, not {target}")
+        for key, value in settings.items():
+            scope = [target] if target else list(controllers)
+            takers = [c for c in scope if key in _names(c)]
+            if not takers:
+                valid = sorted({n for c in scope for n in _names(c)})
+                raise ValueError(f"--set {key}: no setting of {', '.join(scope)}; valid: {', '.join(valid)}")
+            for name in takers:
+                out[name][key] = value
+    return out
+
+
+def _names(controller: str) -> tuple[str, ...]:
+    return CONTROLLERS[controller].option_names()
+
+
+def add_settings_flag(parser: argparse.ArgumentParser) -> None:
+    """``--set KEY=VALUE`` (repeatable) on a command that builds controllers."""
+    parser.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a controller setting, e.g. --set Kp=300 --set sigma_u=0.5 (repeatable)",
+    )
