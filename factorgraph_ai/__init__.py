@@ -27,6 +27,7 @@ from ._errors import (
 from ._expr import Expr, Nonlinear, constant, stack
 from ._family import Family, FamilyExpr
 from ._graph import Factor, FactorGraph, Node
+from ._labels import math_label
 
 __version__ = "0.1.0"
 
@@ -79,6 +80,7 @@ __all__ = [
     "to_gtsam",
     "draw_side_by_side",
     "save_drawing",
+    "math_label",
     "ModelError",
     "BackendError",
     "CovarianceTooLargeError",

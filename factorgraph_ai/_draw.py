@@ -17,7 +17,8 @@ import networkx as nx
 import numpy as np
 
 from ._errors import ModelError
-from .files import save_figure
+from ._labels import math_label
+from .files import save_figure, write_bytes
 
 _FACTOR = "factor:"  # prefix keeps factor ids apart from node names (identifiers have no ':')
 
@@ -155,10 +156,10 @@ def _render(graph, ax, title=None):
             ax.text(
                 x,
                 y + (0.16 if above else -0.16),
-                g.nodes[name]["name"],
+                math_label(g.nodes[name]["name"]),
                 ha="center",
                 va="bottom" if above else "top",
-                fontsize=7.5,
+                fontsize=LABEL_POINTS,
                 zorder=4,
             )
             continue
@@ -178,25 +179,67 @@ def _render(graph, ax, title=None):
             face = "0.75" if kind == "observed" else "white"
             ax.add_patch(Circle((x, y), radius, facecolor=face, edgecolor="black", lw=1.2, zorder=2))
         node = graph.nodes[name]
+        detail = f"{node.dim}" + (f"x{node.orders}" if node.orders > 1 else "")
+        if _fits_inside(name):
+            ax.text(x, y, math_label(name), ha="center", va="center", fontsize=NAME_POINTS, zorder=4)
+        else:  # never shrink a long name below a legible size: write it under the glyph instead
+            detail = f"{math_label(name)}  {detail}"
         ax.text(
             x,
-            y,
-            name,
+            y - radius - 0.08,
+            detail,
             ha="center",
-            va="center",
-            fontsize=9 if len(name) <= 3 else (7 if len(name) <= 5 else 5.5),
+            va="top",
+            fontsize=LABEL_POINTS - 1,
+            color="0.2",
             zorder=4,
         )
-        detail = f"{node.dim}" + (f"x{node.orders}" if node.orders > 1 else "")
-        ax.text(x, y - radius - 0.08, detail, ha="center", va="top", fontsize=6, color="0.35", zorder=4)
     xs = [p[0] for p in pos.values()] or [0.0]
     ys = [p[1] for p in pos.values()] or [0.0]
     _draw_plates(graph, ax, pos, radius)
+    _draw_key(ax)
     ax.set_xlim(min(xs) - 0.7, max(xs) + 0.7)
     ax.set_ylim(min(ys) - 0.8, max(ys) + 0.7)
     ax.set_aspect("equal")
     ax.axis("off")
     ax.set_title(title if title is not None else graph.name, fontsize=10)
+
+
+#: Font sizes of the drawings, in points: never smaller, however many joints.
+NAME_POINTS, LABEL_POINTS = 9, 8
+
+
+def _fits_inside(name: str) -> bool:
+    """Whether a node's name fits inside its glyph at NAME_POINTS (accents take no width)."""
+    visible = name.replace("_hat", "").replace("_dot", "").replace("_", "")
+    return len(visible) <= 4
+
+
+def _draw_key(ax) -> None:
+    """A key for the glyphs: latent, observed, given input, factor."""
+    from matplotlib.lines import Line2D
+
+    def glyph(marker: str, face: str, label: str) -> Line2D:
+        return Line2D(
+            [], [], ls="", marker=marker, markersize=9, markerfacecolor=face, markeredgecolor="k", label=label
+        )
+
+    handles = [
+        glyph("o", "white", "latent (belief)"),
+        glyph("o", "0.75", "observed (sensors)"),
+        glyph("D", "white", "given input"),
+        glyph("s", "black", "factor"),
+    ]
+    ax.legend(
+        handles=handles,
+        loc="upper center",
+        bbox_to_anchor=(0.5, 0.0),
+        ncol=4,
+        fontsize=LABEL_POINTS - 1,
+        frameon=False,
+        handletextpad=0.3,
+        columnspacing=1.0,
+    )
 
 
 def _draw_plates(graph, ax, pos, radius) -> None:
@@ -238,8 +281,24 @@ def save_drawing(fig: Any, path: str | os.PathLike) -> Path:
     return save_figure(fig, path, bbox_inches="tight")
 
 
-def draw(graph: Any, path: str | os.PathLike | None = None, ax: Any = None, title: str | None = None) -> Any:
-    """Render the graph with matplotlib into ``ax`` or a new figure; save to ``path`` (.png/.svg)."""
+ENGINES = ("matplotlib", "graphviz")
+
+
+def draw(
+    graph: Any,
+    path: str | os.PathLike | None = None,
+    ax: Any = None,
+    title: str | None = None,
+    engine: str = "matplotlib",
+) -> Any:
+    """Render the graph into ``ax`` or a new figure and save it to ``path`` (.png/.svg).
+
+    ``engine="graphviz"`` renders the DOT text with graphviz's ``dot`` program instead (it must
+    be installed) and returns the path written."""
+    if engine not in ENGINES:
+        raise ModelError(f"unknown drawing engine {engine!r}; use one of {', '.join(ENGINES)}")
+    if engine == "graphviz":
+        return _draw_with_graphviz(graph, path)
     if ax is not None:
         _render(graph, ax, title)
         if path is not None:
@@ -250,6 +309,31 @@ def draw(graph: Any, path: str | os.PathLike | None = None, ax: Any = None, titl
     if path is not None:
         save_drawing(fig, path)
     return fig
+
+
+def _draw_with_graphviz(graph: Any, path: str | os.PathLike | None) -> Path:
+    import shutil
+    import subprocess
+
+    if path is None:
+        raise ModelError("draw(engine='graphviz') writes a file: give a path ending in .png or .svg")
+    path = Path(path)
+    if path.suffix.lower() not in (".png", ".svg"):
+        raise ModelError(f"cannot draw to '{path}': use a .png or .svg file name")
+    dot = shutil.which("dot")
+    if dot is None:
+        raise ModelError(
+            "draw(engine='graphviz') needs graphviz's 'dot' program on PATH (e.g. apt install "
+            "graphviz); the default engine='matplotlib' needs nothing more"
+        )
+    done = subprocess.run(
+        [dot, f"-T{path.suffix[1:].lower()}"], input=to_dot(graph).encode(), capture_output=True, timeout=60
+    )
+    if done.returncode != 0:
+        raise ModelError(
+            f"graphviz could not draw '{graph.name}': {done.stderr.decode(errors='replace').strip()}"
+        )
+    return write_bytes(path, done.stdout)
 
 
 def draw_side_by_side(

@@ -288,10 +288,17 @@ class FactorGraph:
 
         return to_dot(self)
 
-    def draw(self, path: str | os.PathLike | None = None, ax: Any = None, title: str | None = None) -> Any:
+    def draw(
+        self,
+        path: str | os.PathLike | None = None,
+        ax: Any = None,
+        title: str | None = None,
+        engine: str = "matplotlib",
+    ) -> Any:
+        """Draw the graph with matplotlib, or with graphviz's dot (``engine="graphviz"``)."""
         from ._draw import draw
 
-        return draw(self, path, ax=ax, title=title)
+        return draw(self, path, ax=ax, title=title, engine=engine)
 
     def __repr__(self):
         return f"<FactorGraph '{self.name}': {len(self.nodes)} nodes, {len(self.factors)} factors>"
