@@ -27,6 +27,7 @@ import numpy as np
 
 from factorgraph_ai.files import write_json
 from factorgraph_ai.models import make_controller
+from factorgraph_ai.provenance import stamp
 
 from .spec import SpecError, check_controller, check_options
 
@@ -59,7 +60,7 @@ def write_config(path: str | os.PathLike, config: Config) -> Path:
         "options": {k: _plain(v) for k, v in config.options.items()},
         "source": config.source,
     }
-    return write_json(path, payload)
+    return write_json(path, stamp(payload))  # a result too: where the tuning came from
 
 
 def _read(path: Path) -> dict:
