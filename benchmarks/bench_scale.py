@@ -20,6 +20,7 @@ from ._timing import write_json
 
 HELP = "a 4-D constant-velocity smoother, N = 1e2..1e5: toolkit (family API) vs GTSAM, time and peak RSS"
 SIZES = (100, 1_000, 10_000, 100_000)
+DECLARATION_STEPS = (2_000, 20_000)
 DT = 0.1
 
 
@@ -134,10 +135,14 @@ def measure(n: int, folder: str) -> dict:
 
 def declaration_per_node(steps: int) -> float:
     """Seconds per step to declare the smoother with single nodes (the per-node API)."""
+    return _declare_per_node(steps, time.perf_counter)
+
+
+def _declare_per_node(steps: int, clock) -> float:
     import factorgraph_ai as fgai
 
     f, c, q, r, m0, p0, _ = problem(2)
-    start = time.perf_counter()
+    start = clock()
     g = fgai.FactorGraph("per-node smoother")
     prev = None
     for t in range(steps):
@@ -148,7 +153,27 @@ def declaration_per_node(steps: int) -> float:
             g.gaussian(x, mean=f @ prev, covariance=q, name=f"dyn{t}")
         g.gaussian(y, mean=c @ x, covariance=r, name=f"obs{t}")
         prev = x
-    return (time.perf_counter() - start) / steps
+    return (clock() - start) / steps
+
+
+def declaration_figures(sizes=DECLARATION_STEPS, repeats: int = 3) -> dict:
+    """Per-step declaration time, best of ``repeats``, wall clock and this process's CPU time.
+
+    The CPU time is what to compare across sizes on a loaded machine: other processes stretch
+    the wall clock, not our CPU time. Each repeat drops the previous graph first (gc.collect),
+    so no run pays for walking another's objects."""
+    import gc
+
+    out: dict = {}
+    for steps in sizes:
+        wall, cpu = [], []
+        for _ in range(repeats):
+            gc.collect()
+            wall.append(_declare_per_node(steps, time.perf_counter))
+            gc.collect()
+            cpu.append(_declare_per_node(steps, time.process_time))
+        out[str(steps)] = {"wall_s_per_step": min(wall), "cpu_s_per_step": min(cpu)}
+    return out
 
 
 def run(args) -> int:
@@ -168,8 +193,15 @@ def run(args) -> int:
         big = [r for r in rows if r["N"] >= 1000] or rows
         ns, ts = np.log([r["N"] for r in big]), np.log([r["toolkit_s"] for r in big])
         print(f"toolkit time exponent over N >= 1e3: {np.polyfit(ns, ts, 1)[0]:.2f}")
-    declaration = {str(s): declaration_per_node(s) for s in (2_000, 20_000)}
+    declaration = declaration_figures()
     for steps, sec in declaration.items():
-        print(f"per-node declaration, {steps} steps: {sec * 1e6:.1f} us per step")
-    write_json(args.json, {"rows": rows, "per_node_declaration_s_per_step": declaration})
+        print(
+            f"per-node declaration, {steps:>6} steps: {sec['wall_s_per_step'] * 1e6:6.1f} us per step "
+            f"(CPU {sec['cpu_s_per_step'] * 1e6:6.1f} us, best of 3)"
+        )
+    small, large = (
+        declaration[str(s)]["cpu_s_per_step"] for s in (DECLARATION_STEPS[0], DECLARATION_STEPS[-1])
+    )
+    print(f"per-step CPU time, {DECLARATION_STEPS[-1]} vs {DECLARATION_STEPS[0]} steps: {large / small:.2f}x")
+    write_json(args.json, {"rows": rows, "per_node_declaration": declaration})
     return 0

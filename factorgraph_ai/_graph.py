@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 from dataclasses import dataclass
@@ -12,7 +13,7 @@ import numpy as np
 from ._errors import DimensionError, DuplicateNameError, ForeignNodeError, ModelError, UnknownNodeError
 from ._expr import Expr, as_expr, order_label
 from ._family import Family, FamilyExpr, as_family
-from ._noise import FamilyNoise, Noise, is_per_member, parse_family_noise, parse_noise
+from ._noise import FamilyNoise, Noise, is_per_member, parse_family_noise, parse_noise_cached
 
 if TYPE_CHECKING:  # the compile module imports this one
     import networkx as nx
@@ -23,6 +24,23 @@ KINDS = ("latent", "observed", "given")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
+@functools.cache
+def _identity(dim: int) -> np.ndarray:
+    """One read-only identity per dim, shared by every node's coefficient: a graph declared
+    node by node would otherwise allocate (and keep) a fresh np.eye per node."""
+    eye = np.eye(dim)
+    eye.setflags(write=False)
+    return eye
+
+
+@functools.cache
+def _zeros(dim: int) -> np.ndarray:
+    """The shared read-only constant of a node (see _identity)."""
+    zeros = np.zeros(dim)
+    zeros.setflags(write=False)
+    return zeros
+
+
 class Node(Expr):
     """A variable of the graph. Used in an expression, it stands for its order 0."""
 
@@ -30,7 +48,7 @@ class Node(Expr):
         self.name = name
         self.kind = kind
         self.orders = orders
-        super().__init__(graph, dim, {(name, 0): np.eye(dim)}, np.zeros(dim), (), name, True)
+        super().__init__(graph, dim, {(name, 0): _identity(dim)}, _zeros(dim), (), name, True)
 
     def d(self, k: int) -> Expr:
         """The k-th generalised order of a latent (mu, mu', mu'' for k = 0, 1, 2)."""
@@ -112,6 +130,7 @@ class FactorGraph:
         self.factors: list[Factor] = []
         self._factor_names: set[str] = set()  # a set, so declaring is linear in the graph's size
         self._compiled: dict = {}
+        self._noise_cache: dict = {}  # value -> parsed Noise (see _noise.parse_noise_cached)
 
     # -- nodes -----------------------------------------------------------------------------
     def _add_node(self, name: str, kind: str, dim: int, orders: int = 1, count: int | None = None):
@@ -201,7 +220,8 @@ class FactorGraph:
                 f"{mean.dim}; slice, stack or multiply by a matrix so they match"
             )
         self._check_nodes(name, target, mean)
-        return Factor(name, target, mean, parse_noise(name, target.dim, variance, precision, covariance))
+        noise = parse_noise_cached(self._noise_cache, name, target.dim, variance, precision, covariance)
+        return Factor(name, target, mean, noise)
 
     def _family_factor(self, name, target, mean, variance, precision, covariance) -> Factor:
         lead = target if isinstance(target, FamilyExpr) else mean
@@ -227,15 +247,14 @@ class FactorGraph:
         noise = self._family_noise(name, target.dim, target.count, variance, precision, covariance)
         return Factor(name, target, mean, noise, target.count)
 
-    @staticmethod
-    def _family_noise(name, dim, count, variance, precision, covariance):
+    def _family_noise(self, name, dim, count, variance, precision, covariance):
         given = [
             (k, v) for k, v in (("variance", variance), ("precision", precision), ("covariance", covariance))
         ]
         given = [(k, v) for k, v in given if v is not None]
         if len(given) == 1 and is_per_member(given[0][1], dim, count):
             return parse_family_noise(name, dim, count, *given[0])
-        return parse_noise(name, dim, variance, precision, covariance)
+        return parse_noise_cached(self._noise_cache, name, dim, variance, precision, covariance)
 
     @staticmethod
     def _check_affine_target(name, target) -> None:

@@ -30,6 +30,28 @@ class Noise:
         return f"{self.kind}=full {self.precision.shape[0]}x{self.precision.shape[0]}"
 
 
+def parse_noise_cached(
+    cache: dict, factor: str, dim: int, variance=None, precision=None, covariance=None
+) -> Noise:
+    """parse_noise, memoised on the value: a graph declared node by node passes the same Q
+    and R to every step, and parsing (symmetry, Cholesky, inverse) was most of the cost of a
+    gaussian() call. A cache hit also shares one Noise between the factors, so a long
+    per-node graph keeps fewer objects alive for the garbage collector to walk."""
+    given = [
+        (k, v) for k, v in (("variance", variance), ("precision", precision), ("covariance", covariance))
+    ]
+    given = [(k, v) for k, v in given if v is not None]
+    if len(given) != 1:
+        return parse_noise(factor, dim, variance, precision, covariance)  # raises, naming what was given
+    kind, value = given[0]
+    arr = np.asarray(value, dtype=float)
+    key = (kind, dim, arr.shape, arr.tobytes())
+    noise = cache.get(key)
+    if noise is None:
+        noise = cache[key] = parse_noise(factor, dim, variance, precision, covariance)
+    return noise
+
+
 def parse_noise(factor: str, dim: int, variance=None, precision=None, covariance=None) -> Noise:
     given = [
         (k, v)
