@@ -5,10 +5,16 @@ from __future__ import annotations
 
 import argparse
 
-from . import bench_core, bench_panda, bench_scale, bench_table1
+from . import bench_core, bench_nonlinear, bench_panda, bench_scale, bench_table1
 
 #: name -> module; each module has HELP, add_arguments(parser) and run(args)
-BENCHMARKS = {"core": bench_core, "table1": bench_table1, "panda": bench_panda, "scale": bench_scale}
+BENCHMARKS = {
+    "core": bench_core,
+    "table1": bench_table1,
+    "panda": bench_panda,
+    "scale": bench_scale,
+    "nonlinear": bench_nonlinear,
+}
 
 
 def register_cli(sub: argparse._SubParsersAction) -> None:

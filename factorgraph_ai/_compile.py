@@ -10,7 +10,8 @@ Two backends share one sparse assembly (see _assemble). "dense" keeps today's
 precomposed dense maps, the fastest for the controller's tick on a few dozen latents.
 "sparse" keeps the whitened maps sparse and factors H = J'PJ once (LDL' with AMD, see
 _determinacy); nothing it stores grows with the square of the graph. "auto" picks dense
-up to DENSE_LIMIT packed latent entries, sparse above.
+up to DENSE_LIMIT packed latent entries (NONLINEAR_DENSE_LIMIT with nonlinear means),
+sparse above.
 """
 
 from __future__ import annotations
@@ -57,6 +58,10 @@ class FreeEnergy:
     #: "auto" compiles dense up to this many packed latent entries: the dense maps are
     #: nz x nz, and below it the precomposed products beat sparse ones (docs/large-graphs.md)
     DENSE_LIMIT = 400
+    #: the same limit for a graph with nonlinear means: dense Gauss-Newton re-forms and solves
+    #: the nz x nz Hessian every iteration, and sparse overtook it between 80 and 160 entries
+    #: on a pendulum chain (3x faster at 160, 60x at 400: `fgai bench nonlinear`)
+    NONLINEAR_DENSE_LIMIT = 100
     #: the full covariance on the sparse backend is refused above this many bytes
     FULL_COVARIANCE_LIMIT = 2.0 * 1024**3
 
@@ -71,7 +76,8 @@ class FreeEnergy:
         self.log_norm = asm.log_norm
         self.is_affine = not asm.nonlinear
         if backend == "auto":
-            backend = "dense" if layout.nz <= self.DENSE_LIMIT else "sparse"
+            limit = self.DENSE_LIMIT if self.is_affine else self.NONLINEAR_DENSE_LIMIT
+            backend = "dense" if layout.nz <= limit else "sparse"
         self.backend = backend
         if backend == "dense":
             self._init_dense(asm)
