@@ -45,10 +45,25 @@ class Factorisation:
     def inverse_entries(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """H^{-1}[rows[t], cols[t]] where (rows, cols) lie on the factor's pattern (selected inversion)."""
         if self._selected is None:
-            from ._selinv import selected_inverse
-
-            self._selected = selected_inverse(self.lower, self.pivots)
+            self._selected = _selected_inverse(self.lower, self.pivots)
         return self._selected(self.inverse_perm[rows], self.inverse_perm[cols])
+
+
+#: below this many packed entries (and for a narrow band) selected inversion runs in numpy:
+#: loading numba and its cached loops costs 0.4 to 1 s per process, more than the numpy
+#: block recurrences take up to a 10^4-step smoother; above it numba's loops win (3x at 10^5)
+NUMPY_SELINV_LIMIT = 100_000
+NUMPY_SELINV_MAX_BAND = 64
+
+
+def _selected_inverse(lower, pivots: np.ndarray):
+    from ._selinv_band import band_width, banded_selected_inverse
+
+    if pivots.shape[0] <= NUMPY_SELINV_LIMIT and band_width(lower) <= NUMPY_SELINV_MAX_BAND:
+        return banded_selected_inverse(lower, pivots)
+    from ._selinv import selected_inverse
+
+    return selected_inverse(lower, pivots)
 
 
 def factorise(hessian: sp.csc_matrix) -> tuple[Factorisation | None, np.ndarray]:
