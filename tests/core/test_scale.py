@@ -30,22 +30,11 @@ def test_hundred_thousand_steps_in_two_gigabytes():
     assert done.returncode == 0 and done.stdout.strip().endswith("ok"), done.stderr[-2000:]
 
 
-def test_numpy_band_selected_inversion_equals_the_numba_loops():
-    """The two selected inversions (numpy blocks for small graphs, numba above) agree."""
-    from factorgraph_ai._selinv import selected_inverse
-    from factorgraph_ai._selinv_band import banded_selected_inverse
-    from factorgraph_ai._sparse import member_blocks
+def test_block_selected_inversion_equals_the_dense_inverse():
+    """Marginals of a mid-size smoother (the numpy block recurrences) equal the dense backend's."""
+    from factorgraph_ai.benchmarks.bench_scale import declare, problem
 
-    fe = smoother_graph_for_selinv(300).compile("sparse")
-    f = fe._factorisation
-    rows, cols, _ = member_blocks(fe.layout, fe.layout.latents[0])
-    rows, cols = f.inverse_perm[rows], f.inverse_perm[cols]
-    numba = selected_inverse(f.lower, f.pivots)(rows, cols)
-    band = banded_selected_inverse(f.lower, f.pivots)(rows, cols)
-    assert np.allclose(band, numba, rtol=0, atol=1e-13)
-
-
-def smoother_graph_for_selinv(n: int):
-    from factorgraph_ai.benchmarks.bench_scale import declare
-
-    return declare(n)
+    ys = {"y": problem(300)[-1]}
+    sparse = declare(300).compile("sparse").covariance(ys)["x"]
+    dense = declare(300).compile("dense").covariance(ys)["x"]
+    assert np.allclose(sparse, dense, rtol=0, atol=1e-12)
