@@ -4,6 +4,8 @@ import subprocess
 import sys
 import textwrap
 
+import numpy as np
+
 SCRIPT = textwrap.dedent(
     """
     import resource
@@ -26,3 +28,13 @@ SCRIPT = textwrap.dedent(
 def test_hundred_thousand_steps_in_two_gigabytes():
     done = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0 and done.stdout.strip().endswith("ok"), done.stderr[-2000:]
+
+
+def test_block_selected_inversion_equals_the_dense_inverse():
+    """Marginals of a mid-size smoother (the numpy block recurrences) equal the dense backend's."""
+    from factorgraph_ai.benchmarks.bench_scale import declare, problem
+
+    ys = {"y": problem(300)[-1]}
+    sparse = declare(300).compile("sparse").covariance(ys)["x"]
+    dense = declare(300).compile("dense").covariance(ys)["x"]
+    assert np.allclose(sparse, dense, rtol=0, atol=1e-12)
