@@ -216,6 +216,37 @@ class InteractionScript:
             self._released = True
 
 
+def _scripted(
+    name: str,
+    q0: np.ndarray,
+    reference: np.ndarray,
+    T: float,
+    model: Any,
+    noise_q: Any,
+    noise_dq: Any,
+    script: Any,
+    info: dict,
+) -> Experiment:
+    """An experiment driven by a disturbance script, which is reset with the run (so one
+    Experiment can be run again) and is kept in ``info["script"]``."""
+
+    def setup(sim: PandaSim) -> None:
+        script.reset()
+
+    return Experiment(
+        q0=q0,
+        reference=reference,
+        T=T,
+        name=name,
+        model=model,
+        noise_q=noise_q,
+        noise_dq=noise_dq,
+        disturbance=script,
+        setup=setup,
+        info=dict(script=script, **info),
+    )
+
+
 def interaction_experiment(
     q_set: Sequence[float] | np.ndarray = TRACKING_BASE_POSE,
     T: float = 15.0,
@@ -237,22 +268,16 @@ def interaction_experiment(
     if force is None:  # horizontal, perpendicular to the vertical plane of the arm (joint 1 angle)
         force = force_newton * np.array([-np.sin(q_set[0]), np.cos(q_set[0]), 0.0])
     script = InteractionScript(q_set, link, force, push, pull, hold, hold_offset, hold_ramp)
-
-    def setup(sim: PandaSim) -> None:
-        script.reset()
-
-    return Experiment(
-        q0=q_set,
-        reference=q_set,
-        T=T,
-        name="interaction",
-        model=model,
-        noise_q=noise_q,
-        noise_dq=noise_dq,
-        disturbance=script,
-        setup=setup,
+    return _scripted(
+        "interaction",
+        q_set,
+        q_set,
+        T,
+        model,
+        noise_q,
+        noise_dq,
+        script,
         info=dict(
-            script=script,
             push=tuple(push),
             pull=tuple(pull),
             hold=tuple(hold),
@@ -365,22 +390,16 @@ def collision_experiment(
     if obstacle_pos is None:
         obstacle_pos, _ = obstacle_in_path(q_start, goal, obstacle_fraction, obstacle_size, model)
     script = CollisionScript(obstacle_pos, obstacle_size, obstacle_window)
-
-    def setup(sim: PandaSim) -> None:
-        script.reset()
-
-    return Experiment(
-        q0=q_start,
-        reference=goal,
-        T=T,
-        name="collision",
-        model=model,
-        noise_q=noise_q,
-        noise_dq=noise_dq,
-        disturbance=script,
-        setup=setup,
+    return _scripted(
+        "collision",
+        q_start,
+        goal,
+        T,
+        model,
+        noise_q,
+        noise_dq,
+        script,
         info=dict(
-            script=script,
             goal=goal,
             obstacle_window=tuple(obstacle_window),
             obstacle_pos=np.asarray(obstacle_pos, float),

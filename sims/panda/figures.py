@@ -137,6 +137,23 @@ def _belief_band(ax: Any, t: np.ndarray, mu: np.ndarray, traj: dict, j: int) -> 
         ax.fill_between(t, mu - 2 * std[j], mu + 2 * std[j], alpha=0.2, lw=0, label=r"belief $\pm 2\sigma$")
 
 
+def _shade(column: np.ndarray, windows: Sequence[tuple[str, float, float]]) -> None:
+    """Shade each ``(label, start, end)`` window down a column, labelled above its top row."""
+    for label, a, b in windows:
+        for row in column:
+            row.axvspan(a, b, color=WINDOW_COLOR, alpha=WINDOW_ALPHA, lw=0)
+        _label_above(column[0], label, 0.5 * (a + b))
+    for row in column:
+        row.grid(alpha=0.3)
+
+
+def _finish(fig: Any, axes: np.ndarray, title: str, path: str | os.PathLike) -> Path:
+    fig.suptitle(title)
+    _fit_to_lines(axes[0])
+    fig.tight_layout()
+    return save_figure(fig, path, dpi=fig.dpi)
+
+
 def _fit_to_lines(row: np.ndarray) -> None:
     """Set a row's shared y-range from its curves alone, so a wide belief band stays behind them."""
     data = [np.asarray(line.get_ydata(), float) for ax in row for line in ax.get_lines()]
@@ -208,16 +225,9 @@ def draw_interaction_figure(
             for s in (-1, 1):
                 tq.axhline(s * limit, color="tab:red", ls="--", lw=0.8)
         tq.legend(loc="lower left", fontsize=8)
-        for label, a, b in interaction_windows(traj) if windows is None else windows:
-            for row in axes[:, col]:
-                row.axvspan(a, b, color=WINDOW_COLOR, alpha=WINDOW_ALPHA, lw=0)
-            _label_above(ax, label, 0.5 * (a + b))
-        for row in axes[:, col]:
-            row.grid(alpha=0.3)
-    fig.suptitle(f"Panda interaction: push, pull and hold away from the set point (orange), joint {joint}")
-    _fit_to_lines(axes[0])
-    fig.tight_layout()
-    return save_figure(fig, path, dpi=fig.dpi)
+        _shade(axes[:, col], interaction_windows(traj) if windows is None else windows)
+    title = f"Panda interaction: push, pull and hold away from the set point (orange), joint {joint}"
+    return _finish(fig, axes, title, path)
 
 
 def _label_above(ax: Any, text: str, x: float) -> None:
@@ -266,13 +276,7 @@ def draw_collision_figure(runs: dict, path: str | os.PathLike, joint: int = 1) -
         )
         dt = float(traj.get("dt", t[1] - t[0] if len(t) > 1 else 1e-3))
         tq.legend(loc="best", fontsize=8)
-        for a, b in _intervals(np.asarray(traj.get("obstacle_enabled", np.zeros(len(t), bool)), bool)):
-            for row in axes[:, col]:
-                row.axvspan(t[a], t[b - 1] + dt, color=WINDOW_COLOR, alpha=WINDOW_ALPHA, lw=0)
-            _label_above(ax, "obstacle", 0.5 * (t[a] + t[b - 1] + dt))
-        for row in axes[:, col]:
-            row.grid(alpha=0.3)
-    fig.suptitle(f"Panda step reach with an obstacle in the way (orange: present), joint {joint}")
-    _fit_to_lines(axes[0])
-    fig.tight_layout()
-    return save_figure(fig, path, dpi=fig.dpi)
+        present = _intervals(np.asarray(traj.get("obstacle_enabled", np.zeros(len(t), bool)), bool))
+        _shade(axes[:, col], [("obstacle", float(t[a]), float(t[b - 1] + dt)) for a, b in present])
+    title = f"Panda step reach with an obstacle in the way (orange: present), joint {joint}"
+    return _finish(fig, axes, title, path)
