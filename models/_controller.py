@@ -1,19 +1,20 @@
 """What every controller shares: the tick-by-tick interface, input checks, and the
 read-outs (free energy, sensory prediction error) taken from the compiled graph.
 
-A controller holds its packed beliefs z and a buffer v = [z, w] of this tick's beliefs
-and inputs. A tick writes the inputs into v and applies one precomposed affine map built
-from the compiled free energy, so no gradient is ever written by hand here.
+A controller's tick is one precomposed affine map of v = [z, w] (its beliefs and this
+tick's inputs) built from the compiled free energy, with the read-outs folded in: one
+product gives the new beliefs, the command and every factor's whitened residual (see
+models/_tick.py). No gradient is ever written by hand here.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from factorgraph_ai import DataError, DimensionError, FactorGraph
+
+from ._tick import FusedTick, TickMaps, TickSlots
 
 
 def per_joint(value: ArrayLike, n: int, what: str, allow_matrix: bool = False) -> np.ndarray:
@@ -30,10 +31,14 @@ def per_joint(value: ArrayLike, n: int, what: str, allow_matrix: bool = False) -
 
 
 class Controller:
-    """Base class: reset(q0, dq0), then step(y_q, y_dq, goal, goal_velocity=None) -> u."""
+    """Base class: reset(q0, dq0), then step(y_q, y_dq, goal, goal_velocity=None) -> u.
+
+    The arrays step() returns and the beliefs (mu, mu_p, z) are views of the tick's buffers,
+    valid until the step after next: copy them to keep them longer."""
 
     #: the u-AIC uses a velocity reference; the AIC only the position goal
     uses_velocity_reference = False
+    _tick: FusedTick  # built by the subclass's _build_tick (see _install_tick)
 
     def __init__(self, graph: FactorGraph, n_joints: int, dt: float, sensor_factor: str) -> None:
         if not np.isfinite(dt) or dt <= 0:
@@ -43,24 +48,46 @@ class Controller:
         self.n = int(n_joints)
         self.dt = float(dt)
         self._sensor_factor = sensor_factor
-        self._sensor_rows = self.fe.term_rows(sensor_factor)
         lay = self.fe.layout
         self._nz, self._nw = lay.nz, lay.nw
         self._w = {name: slice(lay.nz + sl.start, lay.nz + sl.stop) for name, sl in lay.w_slices.items()}
-        self._buffers = None
-        self._batch = None
+        self._batch: int | None = None
+        self._input_shape: tuple[int, ...] = (self.n,)
+
+    # -- the fused tick ------------------------------------------------------------------------
+    def _readout_maps(self, step: np.ndarray, step0: np.ndarray, inputs_of_v: np.ndarray) -> TickMaps:
+        """The tick's maps with the read-outs folded in: rw = z_new @ A'L + w @ B'L + cL, where
+        z_new = v @ step[:, :nz] + step0[:nz] and w = v @ inputs_of_v (the inputs the graph sees,
+        from v), so rw = v @ R + r0 with R and r0 below."""
+        nz = self._nz
+        wz, ww, wc = self.fe.whitened_maps(None)
+        readout = step[:, :nz] @ wz + inputs_of_v @ ww
+        readout0 = step0[:nz] @ wz + wc
+        rows = self.fe.term_rows(self._sensor_factor)
+        return TickMaps(step, step0, readout, readout0, rows, self.fe.log_norm)
+
+    def _plain_inputs(self) -> np.ndarray:
+        """v -> w when the graph sees w as it is in v: [0; I]."""
+        return np.vstack([np.zeros((self._nz, self._nw)), np.eye(self._nw)])
+
+    def _install_tick(self, maps: TickMaps, slots: TickSlots) -> None:
+        """Build the fused tick, or give the one in use its new maps (a rebuilt graph)."""
+        if getattr(self, "_tick", None) is None:
+            self._tick = FusedTick(self._nz, self._nw, slots, maps)
+        else:
+            self._tick.set_maps(maps)
+
+    @property
+    def kernel(self) -> str:
+        """Which implementation runs the tick: ``numba`` (the ``fast`` extra) or ``numpy``."""
+        return self._tick.kernel
 
     # -- state -------------------------------------------------------------------------------
-    def _allocate(self, batch: int | None, z0: np.ndarray) -> None:
-        """Two buffers v = [z, w], used in turn, so last tick's inputs stay readable."""
-        shape = (self._nz + self._nw,) if batch is None else (batch, self._nz + self._nw)
-        self._buffers = [np.zeros(shape), np.zeros(shape)]
-        self._turn = 0
+    def _allocate(self, batch: int | None, z0: np.ndarray, integral0: np.ndarray | None = None) -> None:
+        """The tick's buffers for this run (see models/_tick.py)."""
         self._batch = batch
-        self._z = np.broadcast_to(z0, shape[:-1] + (self._nz,)).copy()
-        self._v_used = self._buffers[1]
-        self._v_used[..., : self._nz] = self._z
-        self._ticks, self._readout_tick = 0, -1
+        self._input_shape = (self.n,) if batch is None else (batch, self.n)
+        self._tick.allocate(batch, z0, integral0)
 
     def _shape(self, arr: ArrayLike, what: str) -> np.ndarray:
         arr = np.asarray(arr, dtype=float)
@@ -77,26 +104,28 @@ class Controller:
                 batch = arr.shape[0]
         return batch
 
-    def _begin_tick(self) -> np.ndarray:
-        """The buffer for this tick, holding the current beliefs; the step writes the inputs."""
-        if self._buffers is None:
+    def _begin_tick(self) -> FusedTick:
+        """The tick, checked to have been reset."""
+        tick = self._tick
+        if not tick.allocated:
             raise DataError(f"{type(self).__name__}: call reset(q0, dq0) before step()")
-        v = self._buffers[self._turn]
-        v[..., : self._nz] = self._z
-        return v
+        return tick
 
-    def _check_tick(self, v: np.ndarray, inputs: dict) -> None:
-        """One finiteness check of the whole buffer per tick; the diagnosis only on failure.
-
-        The sum is NaN or inf whenever an entry is (and, rarely, when finite entries overflow:
-        then the full check below finds nothing and the tick goes on)."""
-        if not math.isfinite(v.sum()) and not np.isfinite(v).all():
-            if not np.isfinite(self._z).all():
-                raise DataError(
-                    f"{type(self).__name__}: the beliefs became NaN or inf; "
-                    f"the rates are too large for dt={self.dt}"
-                )
-            self._raise_nonfinite(inputs, v)
+    def _fit_inputs(self, inputs: dict) -> list:
+        """The step's inputs as float arrays of the tick's shape (broadcast views), or a
+        DimensionError naming the one that does not fit. The fast path skips this when every
+        input already is an array of that shape."""
+        out = []
+        for value in inputs.values():
+            if value is None:
+                out.append(None)
+                continue
+            arr = np.asarray(value, dtype=float)
+            try:
+                out.append(np.broadcast_to(arr, self._input_shape))
+            except ValueError:
+                self._raise_bad_shape(inputs)
+        return out
 
     def _raise_bad_shape(self, inputs: dict) -> None:
         """A step input that does not fit the controller: name it, with the shape it needs."""
@@ -117,7 +146,12 @@ class Controller:
                 ) from None
         raise DimensionError(f"{type(self).__name__}.step: the inputs do not fit the controller's shape")
 
-    def _raise_nonfinite(self, inputs: dict, v: np.ndarray) -> None:
+    def _raise_nonfinite(self, inputs: dict) -> None:
+        """The tick found NaN or inf in v: in the beliefs (the rates are too large), or in an input."""
+        if not np.isfinite(self.z).all():
+            raise DataError(
+                f"{type(self).__name__}: the beliefs became NaN or inf; the rates are too large for dt={self.dt}"
+            )
         for name, value in inputs.items():
             if value is None:
                 continue
@@ -130,14 +164,6 @@ class Controller:
                     "the controller's beliefs were left as they were"
                 )
         raise DataError(f"{type(self).__name__}.step: an input (or a feed-forward f_ol) gave NaN or inf")
-
-    def _finish_tick(self, v: np.ndarray, z_new: np.ndarray) -> None:
-        """Keep the new beliefs (checked with next tick's buffer), and this tick's buffer for the
-        read-outs."""
-        self._z = z_new
-        self._v_used = v
-        self._turn = 1 - self._turn
-        self._ticks += 1
 
     # -- precision learning ------------------------------------------------------------------
     def _learn_precision(self, v: np.ndarray, sensors: tuple[tuple[str, str, slice], ...]) -> None:
@@ -154,6 +180,18 @@ class Controller:
             self.fe = self.graph.compile()
             self._build_tick()
 
+    def _learning_inputs(self, tick: FusedTick, inputs: dict) -> np.ndarray:
+        """This tick's v with the sensors written and checked, for a learner to read before the
+        tick runs (the kernel writes them again: same values)."""
+        v = tick.now_v()
+        v[..., self._w["y_q"]] = inputs["y_q"]
+        v[..., self._w["y_dq"]] = inputs["y_dq"]
+        if not np.isfinite(v[..., : self._nz]).all() or not all(
+            np.isfinite(x).all() for x in inputs.values() if x is not None
+        ):
+            self._raise_nonfinite(inputs)
+        return v
+
     @property
     def sigma_y(self) -> np.ndarray:
         """The current sensory variances [position, velocity] per joint (learned if enabled)."""
@@ -163,38 +201,33 @@ class Controller:
     @property
     def z(self) -> np.ndarray:
         """The packed beliefs after the last tick (see graph.compile().layout)."""
-        return self._z
+        return self._tick.z()
+
+    @property
+    def u(self) -> np.ndarray:
+        """The last command (zero after reset)."""
+        return self._tick.u_views[self._tick.turn]
 
     def beliefs(self) -> dict:
         """The current beliefs by latent name."""
-        return self.fe.layout.unpack(self._z)
+        return self.fe.layout.unpack(self.z)
 
     def _tick_inputs(self) -> np.ndarray:
-        """This tick's packed inputs w (controllers that fold an input into their tick map fill it here)."""
-        return self._v_used[..., self._nz :]
+        """The last tick's packed inputs w (controllers that fold an input into their tick map fill it here)."""
+        return self._tick.last_inputs()
 
     def tick_data(self) -> dict:
         """This tick's inputs by name: the data the graph saw (e.g. for gtsam_check)."""
         return self.fe.layout.unpack(self._tick_inputs(), "data")
 
-    def _whitened_residual(self) -> np.ndarray:
-        """This tick's whitened residuals L'r (F = 1/2 |L'r|^2 + const), computed once per tick
-        and shared by the read-outs: P is block-diagonal, so a factor's rows are its own term."""
-        if self._readout_tick != self._ticks:
-            wz, ww, wc = self.fe.whitened_maps(None)
-            self._rw = self._z @ wz + self._tick_inputs() @ ww + wc
-            self._readout_tick = self._ticks
-        return self._rw
-
     @property
     def free_energy(self) -> float | np.ndarray:
-        """F at this tick's updated beliefs and this tick's inputs."""
-        rw = self._whitened_residual()
-        f = 0.5 * np.sum(rw * rw, axis=-1) + self.fe.log_norm
-        return float(f) if np.ndim(f) == 0 else f
+        """F at this tick's updated beliefs and this tick's inputs (computed by the tick itself)."""
+        f = self._tick.readout_views[self._tick.turn][..., 0]
+        return float(f) if f.ndim == 0 else f
 
     @property
-    def spe(self) -> np.ndarray:
+    def spe(self) -> float | np.ndarray:
         """The sensory prediction error eps_y0' Pi_y0 eps_y0 at the updated beliefs."""
-        rw = self._whitened_residual()[..., self._sensor_rows]
-        return np.sum(rw * rw, axis=-1)
+        s = self._tick.readout_views[self._tick.turn][..., 1]
+        return float(s) if s.ndim == 0 else s

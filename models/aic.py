@@ -21,6 +21,7 @@ import factorgraph_ai as fgai
 from factorgraph_ai import DataError
 
 from ._controller import Controller, per_joint
+from ._tick import TickSlots
 from .precision import make_learners
 from .presets import resolve_settings
 
@@ -128,7 +129,8 @@ class AIC(Controller):
         return aic_graph(self.settings["n_joints"], self.orders, tau=self.tau, **self.sigma)
 
     def _build_tick(self) -> None:
-        """One affine map [z, w] -> [z_new, du], both from tick-k values."""
+        """One affine map [z, w] -> [z_new, du], both from tick-k values, with F and the
+        sensor factor's residual folded in (see Controller._readout_maps)."""
         fe, n, dt = self.fe, self.settings["n_joints"], self.dt
         descent = fe.descent_step({"mu": self.kappa_mu}, dt)
         maps = fe.gradient_maps()
@@ -141,8 +143,21 @@ class AIC(Controller):
         grad_y0 = maps.w0 @ pick
         step_t, step_0 = descent.fused()
         scale = -dt * self.kappa_a
-        self._T = np.hstack([step_t, grad_y * scale])
-        self._t0 = np.concatenate([step_0, grad_y0 * scale])
+        step = np.hstack([step_t, grad_y * scale])
+        step0 = np.concatenate([step_0, grad_y0 * scale])
+        w = lay.w_slices
+        slots = TickSlots(
+            n,
+            y_q=w["y_q"].start,
+            y_dq=w["y_dq"].start,
+            goal=w["mu_g"].start,
+            goal_velocity=None,
+            u_from=slice(0, n),
+            u_from_extra=True,
+            accumulate=True,  # u <- u + du
+            limits=self.torque_limits,
+        )
+        self._install_tick(self._readout_maps(step, step0, self._plain_inputs()), slots)
 
     # -- interface ----------------------------------------------------------------------------
     def reset(self, q0: ArrayLike, dq0: ArrayLike | None = None) -> AIC:
@@ -154,35 +169,35 @@ class AIC(Controller):
                 "precision learning runs one trial at a time (each trial learns its own sigma_y); "
                 "drop the batch axis"
             )
-        shape = q0.shape[:-1]
+        shape = q0.shape[:-1] if batch is None else (batch,)
         orders = [q0, dq0] + [np.zeros_like(q0)] * (self.orders - 2)  # mu = q(0), mu' = dq(0), higher = 0
         z0 = np.concatenate([np.broadcast_to(o, shape + (self.n,)) for o in orders], axis=-1)
-        self._allocate(batch, z0)
-        self.u = np.zeros(shape + (self.n,))
+        self._allocate(batch, z0)  # u starts at zero
+        lay = self.fe.layout
+        self._mu_views = self._tick.z_views(lay.slot_slices[("mu", 0)])
+        self._mu_p_views = self._tick.z_views(lay.slot_slices[("mu", 1)])
         return self
 
     def step(
         self, y_q: ArrayLike, y_dq: ArrayLike, goal: ArrayLike, goal_velocity: ArrayLike | None = None
     ) -> np.ndarray:
-        w = self._w
-        v = self._begin_tick()
-        inputs = {"y_q": y_q, "y_dq": y_dq, "goal": goal}
-        try:
-            v[..., w["y_q"]] = y_q
-            v[..., w["y_dq"]] = y_dq
-            v[..., w["mu_g"]] = goal
-        except ValueError:
-            self._raise_bad_shape(inputs)
-        self._check_tick(v, inputs)
-        out = v @ self._T + self._t0
-        nz = self._nz
-        if self._learners is not None:
-            self._learn(v)
-        self.u = self.u + out[..., nz:]
-        if self.torque_limits is not None:
-            self.u = np.clip(self.u, -self.torque_limits, self.torque_limits)
-        self._finish_tick(v, out[..., :nz])
-        return self.u
+        # the hot path (a Panda ticks at 1 kHz): arrays that fit go straight to the fused tick
+        tick = self._begin_tick()
+        shape = self._input_shape
+        if not (
+            type(y_q) is np.ndarray
+            and type(y_dq) is np.ndarray
+            and type(goal) is np.ndarray
+            and y_q.shape == shape
+            and y_dq.shape == shape
+            and goal.shape == shape
+        ):
+            y_q, y_dq, goal = self._fit_inputs({"y_q": y_q, "y_dq": y_dq, "goal": goal})
+        if not tick.tick(y_q, y_dq, goal, None):
+            self._raise_nonfinite({"y_q": y_q, "y_dq": y_dq, "goal": goal})
+        if self._learners is not None:  # after the tick, as the update used the old variances
+            self._learn(tick.v_views(slice(0, self._nz + self._nw), of="last")[tick.turn])
+        return tick.u_views[tick.turn]
 
     def _learn(self, v: np.ndarray) -> None:
         lay = self.fe.layout
@@ -196,8 +211,8 @@ class AIC(Controller):
 
     @property
     def mu(self) -> np.ndarray:
-        return self._z[..., self.fe.layout.slot_slices[("mu", 0)]]
+        return self._mu_views[self._tick.turn]
 
     @property
     def mu_p(self) -> np.ndarray:
-        return self._z[..., self.fe.layout.slot_slices[("mu", 1)]]
+        return self._mu_p_views[self._tick.turn]

@@ -33,6 +33,7 @@ import factorgraph_ai as fgai
 from factorgraph_ai import AffineStep, DataError, Expr
 
 from ._controller import Controller, per_joint
+from ._tick import TickSlots
 from .precision import make_learners
 from .presets import resolve_settings
 
@@ -272,7 +273,8 @@ class UAIC(Controller):
         return [f.name for f in self.graph.factors if "u" not in f.node_names()]
 
     def _build_tick(self) -> None:
-        """The whole tick as one affine map of v = [z, w] (see the module docstring).
+        """The whole tick as one affine map of v = [z, w] (see the module docstring), with F
+        and the sensor factor's residual folded in (see Controller._readout_maps).
 
         The state belief descends the gradient of the state terms (sensors and prediction),
         so the action's priors never bias the estimate (the paper's architecture: estimation
@@ -292,19 +294,43 @@ class UAIC(Controller):
             tick = mode_u.then(descent).then(mode_u)  # the paper acts on the updated belief
         else:
             tick = mode_u.then(descent)  # the script acts on the tick-k belief
-        self._T, self._t0 = tick.fused()
+        step, step0 = tick.fused()
+        inputs_of_v = self._plain_inputs()
         if self.variant == "paper":
             # x_hat = z @ predict is linear in z: fold it into the map instead of writing it each tick
             rows = np.arange(self._nz + fe.layout.nw)[self._w["x_hat"]]
-            self._T = self._T.copy()
-            self._T[: self._nz] += self._predict @ self._T[rows]
-            self._T[rows] = 0.0
+            step = step.copy()
+            step[: self._nz] += self._predict @ step[rows]
+            step[rows] = 0.0
+            inputs_of_v[: self._nz, rows - self._nz] = self._predict
+            inputs_of_v[rows] = 0.0
+        self._install_tick(self._readout_maps(step, step0, inputs_of_v), self._tick_slots())
+
+    def _tick_slots(self) -> TickSlots:
+        """Where the tick's inputs, the integral and the command sit (see models/_tick.py)."""
+        w = self.fe.layout.w_slices
+        clamp_mode = 0 if self.integral_clamp is None else (2 if self.variant == "paper" else 1)
+        return TickSlots(
+            self.n,
+            y_q=w["y_q"].start,
+            y_dq=w["y_dq"].start,
+            goal=w["mu_g"].start,
+            goal_velocity=w["mu_g_dot"].start,
+            u_from=self._u,
+            u_from_extra=False,
+            accumulate=False,
+            integral=w["I"].start,
+            integral_of=self._q.start,  # a plain per-tick sum of (mu_g - mu), as in the authors' code
+            clamp_mode=clamp_mode,  # the script clamps from above only
+            clamp=self.integral_clamp,
+            limits=self.torque_limits,
+        )
 
     def _tick_inputs(self) -> np.ndarray:
-        v = self._v_used
-        if self.variant == "paper":
-            v[..., self._w["x_hat"]] = v[..., : self._nz] @ self._predict
-        return v[..., self._nz :]
+        w = self._tick.last_inputs()
+        if self.variant == "paper":  # the prediction the graph saw, folded into the map
+            w[..., self.fe.layout.w_slices["x_hat"]] = self._tick.last_z() @ self._predict
+        return w
 
     def _cross_term(self) -> AffineStep:
         """The script's mu' update also takes -kappa_mu P_mu0 (mu_k - mu_{k-1})."""
@@ -323,75 +349,92 @@ class UAIC(Controller):
         if self._learners is not None and batch is not None:
             raise DataError("precision learning runs one trial at a time; drop the batch axis")
         shape = q0.shape[:-1] if batch is None else (batch,)
-        state = np.concatenate(
-            [np.broadcast_to(q0, shape + (self.n,)), np.broadcast_to(dq0, shape + (self.n,))], -1
-        )
         z0 = np.zeros(shape + (self._nz,))
-        z0[..., self._q], z0[..., self._dq] = state[..., : self.n], state[..., self.n :]
-        self._allocate(batch, z0)
+        z0[..., self._q], z0[..., self._dq] = np.broadcast_to(q0, shape + (self.n,)), dq0
         # the integral a run starts from: zero, or ``integral0`` (the authors' Table I script
         # carries each trial's final integral into the next trial)
-        start = (
-            np.zeros(shape + (self.n,)) if self.integral0 is None else np.asarray(self.integral0, dtype=float)
-        )
-        self.integral = np.broadcast_to(start, shape + (self.n,)).copy()
-        self._previous = state.copy()  # the MATLAB variant's prior: last tick's belief
-        self.u = np.zeros(shape + (self.n,))
+        start = 0.0 if self.integral0 is None else np.asarray(self.integral0, dtype=float)
+        self._allocate(batch, z0, np.broadcast_to(start, shape + (self.n,)))  # u starts at zero
+        self._views_for_step()
         return self
+
+    def _views_for_step(self) -> None:
+        """Per-turn views the step and the read-outs use every tick."""
+        tick, w = self._tick, self._w
+        self._mu_views, self._mu_p_views = tick.z_views(self._q), tick.z_views(self._dq)
+        self._mu_u_views = tick.z_views(self._u)
+        self._integral_views = tick.v_views(w["I"], of="last")
+        self._extra_inputs = self._f_ol is not None or "u_p" in w or self.variant == "matlab"
+        if self.variant == "matlab":  # the script's prior: the belief the last tick started from
+            state = slice(int(self._state[0]), int(self._state[-1]) + 1)
+            self._x_hat_pairs = list(zip(tick.v_views(w["x_hat"]), tick.v_views(state, of="last")))
+
+    @property
+    def integral(self) -> np.ndarray:
+        """The integral of (mu_g - mu) after the last tick (``integral0`` or zero before the first)."""
+        return self._integral_views[self._tick.turn]
 
     def step(
         self, y_q: ArrayLike, y_dq: ArrayLike, goal: ArrayLike, goal_velocity: ArrayLike | None = None
     ) -> np.ndarray:
-        # written for speed (a Panda ticks at 1 kHz): slice writes into a preallocated buffer,
-        # in-place integral, one finiteness check, one matrix product
-        v = self._begin_tick()
-        w, z = self._w, self._z
-        inputs = {"y_q": y_q, "y_dq": y_dq, "goal": goal, "goal_velocity": goal_velocity}
-        try:
-            v[..., w["y_q"]] = y_q
-            v[..., w["y_dq"]] = y_dq
-            v[..., w["mu_g"]] = goal
-            v[..., w["mu_g_dot"]] = 0.0 if goal_velocity is None else goal_velocity
-            if self._f_ol is not None:
-                inputs["f_ol"] = self._f_ol(z[..., self._q], z[..., self._dq], goal, goal_velocity)
-                v[..., w["u_ol"]] = inputs["f_ol"]
-        except ValueError:
-            self._raise_bad_shape(inputs)
-        if "u_p" in w:
-            v[..., w["u_p"]] = self.u
-        self._check_tick(v, inputs)
-        integral = self.integral
-        integral += v[..., w["mu_g"]]  # a plain per-tick sum of (mu_g - mu), as in the authors' code
-        integral -= z[..., self._q]
-        if self.integral_clamp is not None:
-            np.minimum(integral, self.integral_clamp, out=integral)
-            if self.variant == "paper":  # the script clamps from above only
-                np.maximum(integral, -self.integral_clamp, out=integral)
-        v[..., w["I"]] = integral
-        if self.variant == "matlab":  # the script's prior: last tick's belief
-            # (the paper's x_hat = [[I, I dt], [0, I]] mu_x is folded into the tick map)
-            v[..., w["x_hat"]] = self._previous
-            self._previous = v[..., self._state].copy()
+        # the hot path (a Panda ticks at 1 kHz): arrays that fit go straight to the fused tick
+        tick = self._begin_tick()
+        shape = self._input_shape
+        if not (
+            type(y_q) is np.ndarray
+            and type(y_dq) is np.ndarray
+            and type(goal) is np.ndarray
+            and y_q.shape == shape
+            and y_dq.shape == shape
+            and goal.shape == shape
+            and (goal_velocity is None or (type(goal_velocity) is np.ndarray and goal_velocity.shape == shape))
+        ):
+            inputs = {"y_q": y_q, "y_dq": y_dq, "goal": goal, "goal_velocity": goal_velocity}
+            y_q, y_dq, goal, goal_velocity = self._fit_inputs(inputs)
+        if self._extra_inputs:
+            self._write_extra_inputs(tick, y_q, y_dq, goal, goal_velocity)
         if self._learners is not None:
-            self._learn(v)
-        z_new = v @ self._T + self._t0
-        self._finish_tick(v, z_new)
-        self.u = z_new[..., self._u]
-        if self.torque_limits is not None:
-            self.u = np.maximum(np.minimum(self.u, self.torque_limits), -self.torque_limits)
-        return self.u
+            self._learn(self._learning_inputs(tick, self._named(y_q, y_dq, goal, goal_velocity)))
+        if not tick.tick(y_q, y_dq, goal, goal_velocity):
+            self._raise_nonfinite(self._named(y_q, y_dq, goal, goal_velocity))
+        return tick.u_views[tick.turn]
+
+    def _named(self, y_q: np.ndarray, y_dq: np.ndarray, goal: np.ndarray, goal_velocity: np.ndarray | None) -> dict:
+        inputs = {"y_q": y_q, "y_dq": y_dq, "goal": goal, "goal_velocity": goal_velocity}
+        if self._f_ol is not None:
+            inputs["f_ol"] = self._last_f_ol
+        return inputs
+
+    def _write_extra_inputs(
+        self, tick: Any, y_q: np.ndarray, y_dq: np.ndarray, goal: np.ndarray, goal_velocity: np.ndarray | None
+    ) -> None:
+        """The inputs the fused tick does not write itself: the feed-forward f_ol (from the
+        beliefs the tick starts from), the previous command u_p, the MATLAB variant's x_hat."""
+        v, w, turn = tick.now_v(), self._w, tick.turn
+        if self._f_ol is not None:
+            z = tick.z()
+            self._last_f_ol = self._f_ol(z[..., self._q], z[..., self._dq], goal, goal_velocity)
+            try:
+                v[..., w["u_ol"]] = self._last_f_ol
+            except ValueError:
+                self._raise_bad_shape(self._named(y_q, y_dq, goal, goal_velocity))
+        if "u_p" in w:
+            v[..., w["u_p"]] = tick.u_views[turn]
+        if self.variant == "matlab":
+            x_hat, previous = self._x_hat_pairs[turn]
+            x_hat[...] = previous
 
     def _learn(self, v: np.ndarray) -> None:
         self._learn_precision(v, (("sigma_y0", "y_q", self._q), ("sigma_y1", "y_dq", self._dq)))
 
     @property
     def mu(self) -> np.ndarray:
-        return self._z[..., self._q]
+        return self._mu_views[self._tick.turn]
 
     @property
     def mu_p(self) -> np.ndarray:
-        return self._z[..., self._dq]
+        return self._mu_p_views[self._tick.turn]
 
     @property
     def mu_u(self) -> np.ndarray:
-        return self._z[..., self._u]
+        return self._mu_u_views[self._tick.turn]
