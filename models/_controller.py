@@ -77,11 +77,6 @@ class Controller:
         else:
             self._tick.set_maps(maps)
 
-    @property
-    def kernel(self) -> str:
-        """Which implementation runs the tick: ``numba`` (the ``fast`` extra) or ``numpy``."""
-        return self._tick.kernel
-
     # -- state -------------------------------------------------------------------------------
     def _allocate(self, batch: int | None, z0: np.ndarray, integral0: np.ndarray | None = None) -> None:
         """The tick's buffers for this run (see models/_tick.py)."""
@@ -182,7 +177,7 @@ class Controller:
 
     def _learning_inputs(self, tick: FusedTick, inputs: dict) -> np.ndarray:
         """This tick's v with the sensors written and checked, for a learner to read before the
-        tick runs (the kernel writes them again: same values)."""
+        tick runs (the tick writes them again: the same values)."""
         v = tick.now_v()
         v[..., self._w["y_q"]] = inputs["y_q"]
         v[..., self._w["y_dq"]] = inputs["y_dq"]

@@ -153,7 +153,6 @@ class AIC(Controller):
             goal=w["mu_g"].start,
             goal_velocity=None,
             u_from=slice(0, n),
-            u_from_extra=True,
             accumulate=True,  # u <- u + du
             limits=self.torque_limits,
         )

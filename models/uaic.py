@@ -317,7 +317,6 @@ class UAIC(Controller):
             goal=w["mu_g"].start,
             goal_velocity=w["mu_g_dot"].start,
             u_from=self._u,
-            u_from_extra=False,
             accumulate=False,
             integral=w["I"].start,
             integral_of=self._q.start,  # a plain per-tick sum of (mu_g - mu), as in the authors' code
