@@ -82,13 +82,19 @@ class FusedTick:
     # -- the maps ------------------------------------------------------------------------------
     def set_maps(self, maps: TickMaps) -> None:
         """Keep the tick map as compiled, and [R; r0] for the read-outs; a rebuilt graph
-        (precision learning) calls this again (same layout, new numbers)."""
+        (precision learning) calls this again (same layout, new numbers).
+
+        The read-out product carries one more column, the sum of the entries of v that the
+        tick uses but no residual depends on (the u-AIC's goal and integral: at the action's
+        mode, p(u|x)'s residual does not depend on them): NaN or inf there reaches the check
+        too, so F and that column are the tick's one finiteness check."""
         self.T, self.t0 = maps.step, maps.step0
-        self.R1 = np.ascontiguousarray(np.vstack([maps.readout, maps.readout0]))
+        used = np.any(maps.step != 0.0, axis=1)
+        blind = used & ~np.any(maps.readout != 0.0, axis=1)
+        check = np.append(blind.astype(float), 0.0)[:, None]
+        self.R1 = np.ascontiguousarray(np.hstack([np.vstack([maps.readout, maps.readout0]), check]))
         self.log_norm = float(maps.log_norm)
         self.sensor_rows = maps.sensor_rows
-        # entries of v that no read-out depends on: checked apart from F
-        self.blind = np.flatnonzero(~np.any(maps.readout != 0.0, axis=1))
         self.nrw = maps.readout.shape[1]
         self.ne = maps.step.shape[1] - self.nz
         self._lay_out()
@@ -98,7 +104,7 @@ class FusedTick:
         self.nv = self.nz + self.nw
         self.one = self.nv
         self.rw = self.one + 1
-        self.scratch = self.rw + self.nrw
+        self.scratch = self.rw + self.nrw + 1  # rw, then the check column
         self.u_out = self.scratch + (self.nz + self.ne if self.ne else 0)
         self.fe = self.u_out + self.n
         self.width = self.fe + 2
@@ -154,7 +160,7 @@ class FusedTick:
             at(now, 0, self.nv + 1),
             product,
             at(nxt, 0, nz),
-            at(nxt, self.rw, self.nrw),
+            at(nxt, self.rw, self.nrw + 1),
             at(nxt, self.rw + self.sensor_rows.start, self.sensor_rows.stop - self.sensor_rows.start),
             nxt,
             at(now, self.u_out),
@@ -200,7 +206,7 @@ class FusedTick:
         the command; True and the turn advances, or False (v held NaN or inf) and nothing is
         committed. The arithmetic of the tick itself is the compiled map's, as before: v @ T + t0.
         """
-        y_q_in, y_dq_in, goal_in, gv_in, integral, v, v1, product, z_next, rw, sensor, nxt, u_now, u_next, u_src = (
+        y_q_in, y_dq_in, goal_in, gv_in, integral, v, v1, product, z_next, rw1, sensor, nxt, u_now, u_next, u_src = (
             self._turns[self.turn]
         )
         y_q_in[...] = y_q
@@ -212,14 +218,25 @@ class FusedTick:
             self._integrate(*integral, goal_in)
         if self.batch is None:
             np.dot(v, self.T, out=product)
-            np.dot(v1, self.R1, out=rw)
+            np.dot(v1, self.R1, out=rw1)
+            rw = rw1[: self.nrw]
+            f, spe = np.dot(rw, rw), np.dot(sensor, sensor)
+            finite = math.isfinite(f + rw1[self.nrw])
         else:
             np.matmul(v, self.T, out=product)
-            np.matmul(v1, self.R1, out=rw)
-        np.add(product, self.t0, out=product)
-        if not self._readouts(rw, sensor, v, nxt):
+            np.matmul(v1, self.R1, out=rw1)
+            rw = rw1[..., : self.nrw]
+            f, spe = np.einsum("bi,bi->b", rw, rw), np.einsum("bi,bi->b", sensor, sensor)
+            finite = math.isfinite(f.sum() + rw1[..., self.nrw].sum())
+        # the one finiteness check: F (and the check column) are NaN or inf when an entry of v
+        # is; a finite v whose F overflows goes on, as the check of v's sum did before
+        if not finite and not np.isfinite(v).all():
             return False
-        self._command(product, z_next, u_now, u_next, u_src)
+        np.add(product, self.t0, out=product)
+        nxt[..., self.fe] = 0.5 * f + self.log_norm
+        nxt[..., self.fe + 1] = spe
+        if self.ne or self.slots.accumulate or self.slots.limits is not None:
+            self._command(product, z_next, u_now, u_next, u_src)
         self.turn = (self.turn + 1) % 3
         return True
 
@@ -232,24 +249,6 @@ class FusedTick:
             np.minimum(i_now, s.clamp, out=i_now)
         if s.clamp_mode == 2:
             np.maximum(i_now, -s.clamp, out=i_now)  # type: ignore[operator]
-
-    def _readouts(self, rw: np.ndarray, sensor: np.ndarray, v: np.ndarray, nxt: np.ndarray) -> bool:
-        """F and the SPE into the next buffer. The one finiteness check of the tick: F is NaN or
-        inf when an entry of v is (every entry but the ``blind`` ones enters some residual);
-        a finite v whose F overflows goes on, as the check of v's sum did before."""
-        if self.batch is None:
-            f, spe = np.dot(rw, rw), np.dot(sensor, sensor)
-            finite = math.isfinite(f)
-        else:
-            f, spe = np.einsum("bi,bi->b", rw, rw), np.einsum("bi,bi->b", sensor, sensor)
-            finite = math.isfinite(f.sum())
-        if self.blind.size:
-            finite = finite and math.isfinite(v[..., self.blind].sum())
-        if not finite and not np.isfinite(v).all():
-            return False
-        nxt[..., self.fe] = 0.5 * f + self.log_norm
-        nxt[..., self.fe + 1] = spe
-        return True
 
     def _command(
         self, product: np.ndarray, z_next: np.ndarray, u_now: np.ndarray, u_next: np.ndarray, u_src: np.ndarray
