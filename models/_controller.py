@@ -145,7 +145,8 @@ class Controller:
         """The tick found NaN or inf in v: in the beliefs (the rates are too large), or in an input."""
         if not np.isfinite(self.z).all():
             raise DataError(
-                f"{type(self).__name__}: the beliefs became NaN or inf; the rates are too large for dt={self.dt}"
+                f"{type(self).__name__}: the beliefs became NaN or inf; "
+                f"the rates are too large for dt={self.dt}"
             )
         for name, value in inputs.items():
             if value is None:
@@ -208,7 +209,7 @@ class Controller:
         return self.fe.layout.unpack(self.z)
 
     def _tick_inputs(self) -> np.ndarray:
-        """The last tick's packed inputs w (controllers that fold an input into their tick map fill it here)."""
+        """The last tick's packed inputs w (a controller that folds an input into its map fills it here)."""
         return self._tick.last_inputs()
 
     def tick_data(self) -> dict:
@@ -218,11 +219,13 @@ class Controller:
     @property
     def free_energy(self) -> float | np.ndarray:
         """F at this tick's updated beliefs and this tick's inputs (computed by the tick itself)."""
-        f = self._tick.readout_views[self._tick.turn][..., 0]
+        tick = self._tick
+        f = (tick.readout_views[tick.turn] if tick.batch is None else tick.readouts())[..., 0]
         return float(f) if f.ndim == 0 else f
 
     @property
     def spe(self) -> float | np.ndarray:
         """The sensory prediction error eps_y0' Pi_y0 eps_y0 at the updated beliefs."""
-        s = self._tick.readout_views[self._tick.turn][..., 1]
+        tick = self._tick
+        s = (tick.readout_views[tick.turn] if tick.batch is None else tick.readouts())[..., 1]
         return float(s) if s.ndim == 0 else s

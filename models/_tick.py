@@ -122,6 +122,7 @@ class FusedTick:
         if integral0 is not None and s.integral is not None:
             self.buffers[2, ..., self.nz + s.integral : self.nz + s.integral + self.n] = integral0
         self.turn = 0
+        self.ticks, self._read_tick = 0, 0
         self.allocated = True
         self._turns = [self._views_of(t) for t in range(3)]
         # per-turn views of what the controller reads every tick (indexing a list is cheap)
@@ -206,9 +207,8 @@ class FusedTick:
         the command; True and the turn advances, or False (v held NaN or inf) and nothing is
         committed. The arithmetic of the tick itself is the compiled map's, as before: v @ T + t0.
         """
-        y_q_in, y_dq_in, goal_in, gv_in, integral, v, v1, product, z_next, rw1, sensor, nxt, u_now, u_next, u_src = (
-            self._turns[self.turn]
-        )
+        (y_q_in, y_dq_in, goal_in, gv_in, integral, v, v1, product) = self._turns[self.turn][:8]
+        (z_next, rw1, sensor, nxt, u_now, u_next, u_src) = self._turns[self.turn][8:]
         y_q_in[...] = y_q
         y_dq_in[...] = y_dq
         goal_in[...] = goal
@@ -216,21 +216,15 @@ class FusedTick:
             gv_in[...] = 0.0 if goal_velocity is None else goal_velocity
         if integral is not None:
             self._integrate(*integral, goal_in)
-        if self.batch is None:
-            np.dot(v, self.T, out=product)
-            np.dot(v1, self.R1, out=rw1)
-            rw = rw1[: self.nrw]
-            f, spe = np.dot(rw, rw), np.dot(sensor, sensor)
-            finite = math.isfinite(f + rw1[self.nrw])
-        else:
-            np.matmul(v, self.T, out=product)
-            np.matmul(v1, self.R1, out=rw1)
-            rw = rw1[..., : self.nrw]
-            f, spe = np.einsum("bi,bi->b", rw, rw), np.einsum("bi,bi->b", sensor, sensor)
-            finite = math.isfinite(f.sum() + rw1[..., self.nrw].sum())
+        if self.batch is not None:
+            return self._batch_tick(v, product, z_next, u_now, u_next, u_src)
+        np.dot(v, self.T, out=product)
+        np.dot(v1, self.R1, out=rw1)
+        rw = rw1[: self.nrw]
+        f, spe = np.dot(rw, rw), np.dot(sensor, sensor)
         # the one finiteness check: F (and the check column) are NaN or inf when an entry of v
         # is; a finite v whose F overflows goes on, as the check of v's sum did before
-        if not finite and not np.isfinite(v).all():
+        if not math.isfinite(f + rw1[self.nrw]) and not np.isfinite(v).all():
             return False
         np.add(product, self.t0, out=product)
         nxt[..., self.fe] = 0.5 * f + self.log_norm
@@ -238,7 +232,41 @@ class FusedTick:
         if self.ne or self.slots.accumulate or self.slots.limits is not None:
             self._command(product, z_next, u_now, u_next, u_src)
         self.turn = (self.turn + 1) % 3
+        self.ticks += 1
         return True
+
+    def _batch_tick(
+        self,
+        v: np.ndarray,
+        product: np.ndarray,
+        z_next: np.ndarray,
+        u_now: np.ndarray,
+        u_next: np.ndarray,
+        u_src: np.ndarray,
+    ) -> bool:
+        """A batch's tick: the product, checked by v's sum; the read-outs are left to
+        :meth:`readouts` (a Table I run never reads them, and B x nrw squares a tick add up)."""
+        if not math.isfinite(v.sum()) and not np.isfinite(v).all():
+            return False
+        np.matmul(v, self.T, out=product)
+        np.add(product, self.t0, out=product)
+        self._command(product, z_next, u_now, u_next, u_src)
+        self.turn = (self.turn + 1) % 3
+        self.ticks += 1
+        return True
+
+    def readouts(self) -> np.ndarray:
+        """[..., 2]: F and the SPE of the last tick (NaN before the first). A batch computes
+        them here, once per tick, from the last tick's v: rw = [v, 1] @ [R; r0]."""
+        out = self.readout_views[self.turn]
+        if self.batch is None or self._read_tick == self.ticks or self.ticks == 0:
+            return out
+        rw = (self.last()[..., : self.nv + 1] @ self.R1)[..., : self.nrw]
+        sensor = rw[..., self.sensor_rows]
+        out[..., 0] = 0.5 * np.einsum("bi,bi->b", rw, rw) + self.log_norm
+        out[..., 1] = np.einsum("bi,bi->b", sensor, sensor)
+        self._read_tick = self.ticks
+        return out
 
     def _integrate(self, i_now: np.ndarray, i_last: np.ndarray, q_now: np.ndarray, goal: np.ndarray) -> None:
         """I = (I_last + goal) - mu, clamped, in place in this tick's input slot."""
@@ -251,7 +279,12 @@ class FusedTick:
             np.maximum(i_now, -s.clamp, out=i_now)  # type: ignore[operator]
 
     def _command(
-        self, product: np.ndarray, z_next: np.ndarray, u_now: np.ndarray, u_next: np.ndarray, u_src: np.ndarray
+        self,
+        product: np.ndarray,
+        z_next: np.ndarray,
+        u_now: np.ndarray,
+        u_next: np.ndarray,
+        u_src: np.ndarray,
     ) -> None:
         """z_new into place (the AIC's product sits in the scratch), then u: u_now + du (AIC)
         or mu_u (u-AIC), clipped to the torque limits when there are any."""

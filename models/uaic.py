@@ -386,7 +386,8 @@ class UAIC(Controller):
             and y_q.shape == shape
             and y_dq.shape == shape
             and goal.shape == shape
-            and (goal_velocity is None or (type(goal_velocity) is np.ndarray and goal_velocity.shape == shape))
+            and (goal_velocity is None or type(goal_velocity) is np.ndarray)
+            and (goal_velocity is None or goal_velocity.shape == shape)
         ):
             inputs = {"y_q": y_q, "y_dq": y_dq, "goal": goal, "goal_velocity": goal_velocity}
             y_q, y_dq, goal, goal_velocity = self._fit_inputs(inputs)
@@ -398,7 +399,9 @@ class UAIC(Controller):
             self._raise_nonfinite(self._named(y_q, y_dq, goal, goal_velocity))
         return tick.u_views[tick.turn]
 
-    def _named(self, y_q: np.ndarray, y_dq: np.ndarray, goal: np.ndarray, goal_velocity: np.ndarray | None) -> dict:
+    def _named(
+        self, y_q: np.ndarray, y_dq: np.ndarray, goal: np.ndarray, goal_velocity: np.ndarray | None
+    ) -> dict:
         inputs = {"y_q": y_q, "y_dq": y_dq, "goal": goal, "goal_velocity": goal_velocity}
         if self._f_ol is not None:
             inputs["f_ol"] = self._last_f_ol

@@ -178,6 +178,8 @@ def make_plant(
 
 def _belief(controller: Any, name: str, B: int, shape: tuple[int, ...], required: bool = True) -> np.ndarray:
     v = getattr(controller, name, None)
+    if type(v) is np.ndarray and v.shape == (B,) + shape:  # a batched controller's own array: as it is
+        return v
     if v is None:
         if required:
             raise AttributeError(f"the controller has no attribute {name!r} (needed by simulate)")
