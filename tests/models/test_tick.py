@@ -11,7 +11,9 @@ CONTROLLERS = {
     "AIC": lambda: AIC(preset="paper-panda"),
     "u-AIC paper": lambda: UAIC(preset="paper-panda"),
     "u-AIC matlab, clipped": lambda: UAIC(preset="paper-2dof", torque_limits=5.0),
-    "u-AIC smoothing, control cost": lambda: UAIC(2, Kp=50.0, Kd=10.0, Ki=0.1, smoothing=0.5, control_cost=2.0),
+    "u-AIC smoothing, control cost": lambda: UAIC(
+        2, Kp=50.0, Kd=10.0, Ki=0.1, smoothing=0.5, control_cost=2.0
+    ),
 }
 
 
