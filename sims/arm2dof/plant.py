@@ -40,6 +40,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import _plant_kernel
+
 __all__ = [
     "Arm2DofParams",
     "Arm2Dof",
@@ -203,19 +205,20 @@ class SensorNoise:
             np.random.Generator(np.random.PCG64(np.random.SeedSequence(self.seed, spawn_key=(int(k),))))
             for k in trial_ids
         ]
-        self._buf = np.empty((self.chunk, self.batch, 4))
+        # trial-major, so each generator fills its own contiguous block in place
+        self._buf = np.empty((self.batch, self.chunk, 4))
         self._pos = self.chunk
 
     def _refill(self) -> None:
         for b, gen in enumerate(self._gens):
-            self._buf[:, b, :] = gen.standard_normal((self.chunk, 4))
+            gen.standard_normal(out=self._buf[b])
         self._pos = 0
 
     def draw(self) -> np.ndarray:
         """The next tick's standard-normal draws, [B, 4] (a view valid until the next call)."""
         if self._pos >= self.chunk:
             self._refill()
-        out = self._buf[self._pos]
+        out = self._buf[:, self._pos]
         self._pos += 1
         return out
 
@@ -274,6 +277,8 @@ class Arm2Dof:
         self._g1 = p.g * (p.m1 * p.Lg1 + p.m2 * p.L1)
         self._g2 = p.g * p.m2 * p.Lg2
         self._D = np.asarray(p.D, dtype=float)
+        self._consts = np.array([p.a, p.b, p.d, self._ad_dd, self._g1, self._g2, *p.D, self.dt])
+        self._no_block = np.zeros(self.batch, dtype=bool)
         self.q = np.empty((self.batch, 2))
         self.dq = np.empty((self.batch, 2))
         self.reset(q0, dq0)
@@ -289,6 +294,10 @@ class Arm2Dof:
         if self._noise is None:
             return self.q.copy(), self.dq.copy()
         z = self._noise.draw()
+        if _plant_kernel.SENSE is not None:
+            y_q, y_dq = np.empty((self.batch, 2)), np.empty((self.batch, 2))
+            _plant_kernel.SENSE(self.q, self.dq, z, self.noise_std[0], self.noise_std[1], y_q, y_dq)
+            return y_q, y_dq
         return self.q + self.noise_std[0] * z[:, 0:2], self.dq + self.noise_std[1] * z[:, 2:4]
 
     # -- dynamics -----------------------------------------------------------------------
@@ -336,14 +345,23 @@ class Arm2Dof:
         """Advance one Euler step of h with torque tau [B, 2] (or [2]), applied now.
 
         ``blocked`` (bool [B] or None): trials frozen during this step keep q and get q' = 0.
+        With numba installed the step runs compiled (:mod:`._plant_kernel`, the same arithmetic).
         """
-        qdd = self.acceleration(tau)
-        qdd *= self.dt
-        idx = None
         if blocked is not None:
             blocked = np.asarray(blocked, dtype=bool)
             if blocked.shape != (self.batch,):
                 raise ValueError(f"blocked must have shape ({self.batch},), got {blocked.shape}")
+        if _plant_kernel.STEP is not None:
+            tau = np.asarray(tau, dtype=float)
+            if tau.shape != self.q.shape or not tau.flags.c_contiguous:
+                tau = np.ascontiguousarray(np.broadcast_to(tau, self.q.shape))
+            mask = self._no_block if blocked is None else blocked
+            _plant_kernel.STEP(self.q, self.dq, tau, mask, blocked is not None, self._consts)
+            return
+        qdd = self.acceleration(tau)
+        qdd *= self.dt
+        idx = None
+        if blocked is not None:
             if blocked.any():
                 idx = np.flatnonzero(blocked)
                 q_keep = self.q[idx]

@@ -308,3 +308,26 @@ def test_mujoco_obstacle_at_rest_goes_to_the_goal_side():
     assert np.sum(pos[:, 2] < 1.0) == 2  # two spheres in the plane ("path" mode)
     mj.step(u_prev, np.array([False]))
     assert np.all(mj.obstacle_positions(0)[:, 2] >= 50.0)
+
+
+def test_the_compiled_plant_step_matches_the_numpy_step():
+    """With numba (the ``fast`` extra) the step runs compiled; both paths agree to 1e-12."""
+    from factorgraph_ai.sims.arm2dof import _plant_kernel
+    from factorgraph_ai.sims.arm2dof.plant import Arm2Dof
+
+    if not _plant_kernel.available():
+        pytest.skip("numba is not installed: only the numpy step runs")
+    rng = np.random.default_rng(3)
+    fast, slow = Arm2Dof(8, noise_std=0.0), Arm2Dof(8, noise_std=0.0)
+    compiled = _plant_kernel.STEP
+    for i in range(300):
+        tau = rng.normal(scale=20.0, size=(8, 2))
+        blocked = (np.arange(8) % 3 == 0) if 100 <= i < 150 else None
+        fast.step(tau, blocked)
+        _plant_kernel.STEP = None
+        try:
+            slow.step(tau, blocked)
+        finally:
+            _plant_kernel.STEP = compiled
+    np.testing.assert_allclose(fast.q, slow.q, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(fast.dq, slow.dq, rtol=1e-12, atol=1e-12)
