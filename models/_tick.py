@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import _tick_kernel
+
 
 @dataclass(frozen=True)
 class TickMaps:
@@ -108,6 +110,55 @@ class FusedTick:
         self.u_out = self.scratch + (self.nz + self.ne if self.ne else 0)
         self.fe = self.u_out + self.n
         self.width = self.fe + 2
+        self._plan = self._kernel_plan()
+
+    def _kernel_plan(self) -> np.ndarray:
+        """The offsets the compiled tick reads (see ``_tick_kernel.PLAN`` for their order)."""
+        s = self.slots
+        known = {
+            "nz": self.nz,
+            "nv": self.nv,
+            "n": self.n,
+            "y_q": s.y_q,
+            "y_dq": s.y_dq,
+            "goal": s.goal,
+            "goal_velocity": -1 if s.goal_velocity is None else s.goal_velocity,
+            "integral": -1 if s.integral is None else s.integral,
+            "integral_of": -1 if s.integral_of is None else s.integral_of,
+            "clamp_mode": s.clamp_mode,
+            "accumulate": int(s.accumulate),
+            "ne": self.ne,
+            "scratch": self.scratch,
+            "rw": self.rw,
+            "nrw": self.nrw,
+            "sensor_start": self.sensor_rows.start,
+            "sensor_stop": self.sensor_rows.stop,
+            "u_out": self.u_out,
+            "fe": self.fe,
+            "u_from": s.u_from.start,
+            "has_limits": int(s.limits is not None),
+        }
+        clamp = np.zeros(self.n) if s.clamp is None else s.clamp
+        limits = np.zeros(self.n) if s.limits is None else s.limits
+        self._bounds = np.array([np.broadcast_to(clamp, (self.n,)), np.broadcast_to(limits, (self.n,))])
+        self._no_velocity = np.zeros(self.n)
+        self._columns = self._compressed_columns()
+        return np.array([known[name] for name in _tick_kernel.PLAN], dtype=np.int64)
+
+    def _compressed_columns(self) -> tuple[np.ndarray, ...]:
+        """[[T; t0], [R; r0]] compressed by column (pointers, rows, values) and each column's
+        place in the next buffer (the tick's product, then rw), for the compiled tick."""
+        both = np.hstack([np.vstack([self.T, self.t0]), self.R1])
+        columns, rows = np.nonzero(both.T)  # by column, then by row
+        ptr = np.r_[0, np.cumsum(np.bincount(columns, minlength=both.shape[1]))]
+        start = self.scratch if self.ne else 0
+        dest = np.r_[np.arange(self.T.shape[1]) + start, np.arange(self.R1.shape[1]) + self.rw]
+        return (
+            ptr.astype(np.int64),
+            rows.astype(np.int64),
+            both[rows, columns].astype(float),
+            dest.astype(np.int64),
+        )
 
     # -- buffers -------------------------------------------------------------------------------
     def allocate(self, batch: int | None, z0: np.ndarray, integral0: np.ndarray | None = None) -> None:
@@ -206,7 +257,10 @@ class FusedTick:
         """Write the inputs, the tick's product and the read-outs' into the next buffer, then
         the command; True and the turn advances, or False (v held NaN or inf) and nothing is
         committed. The arithmetic of the tick itself is the compiled map's, as before: v @ T + t0.
+        An unbatched tick runs compiled when numba is installed (``_tick_kernel``).
         """
+        if self.batch is None and _tick_kernel.TICK is not None:
+            return self._compiled_tick(y_q, y_dq, goal, goal_velocity)
         (y_q_in, y_dq_in, goal_in, gv_in, integral, v, v1, product) = self._turns[self.turn][:8]
         (z_next, rw1, sensor, nxt, u_now, u_next, u_src) = self._turns[self.turn][8:]
         y_q_in[...] = y_q
@@ -234,6 +288,20 @@ class FusedTick:
         self.turn = (self.turn + 1) % 3
         self.ticks += 1
         return True
+
+    def _compiled_tick(
+        self, y_q: np.ndarray, y_dq: np.ndarray, goal: np.ndarray, goal_velocity: np.ndarray | None
+    ) -> bool:
+        """:meth:`tick` for one row, in ``_tick_kernel`` (inputs of the row's shape, [n])."""
+        gv = self._no_velocity if goal_velocity is None else goal_velocity
+        ok = _tick_kernel.TICK(
+            self.buffers, self.turn, y_q, y_dq, goal, gv, self._plan, *self._columns,
+            self._bounds, self.log_norm,
+        )  # fmt: skip
+        if ok:
+            self.turn = (self.turn + 1) % 3
+            self.ticks += 1
+        return ok
 
     def _batch_tick(
         self,

@@ -70,3 +70,29 @@ def test_a_batch_reads_out_what_single_trials_do():
             c.step(y_q + off, y_dq, goal)
         np.testing.assert_allclose(batched.free_energy, [c.free_energy for c in singles], rtol=1e-12)
         np.testing.assert_allclose(batched.spe, [c.spe for c in singles], rtol=1e-9, atol=1e-15)
+
+
+@pytest.mark.parametrize("name", list(CONTROLLERS))
+def test_the_compiled_tick_matches_the_numpy_tick(name):
+    """With numba (the ``fast`` extra) an unbatched tick runs compiled; both agree to 1e-12."""
+    from factorgraph_ai.models import _tick_kernel
+
+    if not _tick_kernel.available():
+        pytest.skip("numba is not installed: only the numpy tick runs")
+    fast, slow = CONTROLLERS[name](), CONTROLLERS[name]()
+    for c in (fast, slow):
+        c.reset(np.linspace(-0.5, 0.5, c.n))
+    rng = np.random.default_rng(4)
+    compiled = _tick_kernel.TICK
+    for k in range(200):
+        inputs = _inputs(fast.n, k, rng)
+        u_fast = fast.step(*inputs).copy()
+        _tick_kernel.TICK = None
+        try:
+            u_slow = slow.step(*inputs).copy()
+        finally:
+            _tick_kernel.TICK = compiled
+        np.testing.assert_allclose(u_fast, u_slow, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(fast.z, slow.z, rtol=1e-12, atol=1e-12)
+        assert fast.free_energy == pytest.approx(slow.free_energy, rel=1e-12, abs=1e-12)
+        assert fast.spe == pytest.approx(slow.spe, rel=1e-12, abs=1e-12)
