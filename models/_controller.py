@@ -220,12 +220,14 @@ class Controller:
     def free_energy(self) -> float | np.ndarray:
         """F at this tick's updated beliefs and this tick's inputs (computed by the tick itself)."""
         tick = self._tick
-        f = (tick.readout_views[tick.turn] if tick.batch is None else tick.readouts())[..., 0]
-        return float(f) if f.ndim == 0 else f
+        if tick.batch is None:
+            return float(tick.readout_views[tick.turn][0])
+        return tick.readouts()[..., 0]
 
     @property
     def spe(self) -> float | np.ndarray:
         """The sensory prediction error eps_y0' Pi_y0 eps_y0 at the updated beliefs."""
         tick = self._tick
-        s = (tick.readout_views[tick.turn] if tick.batch is None else tick.readouts())[..., 1]
-        return float(s) if s.ndim == 0 else s
+        if tick.batch is None:
+            return float(tick.readout_views[tick.turn][1])
+        return tick.readouts()[..., 1]

@@ -128,8 +128,9 @@ def _sensor_noise(sim: PandaSim, N: int) -> np.ndarray:
 
 @dataclass
 class _Tape:
-    """The per-tick recording, preallocated: true state S and readings Y as (q, dq) [2, N, n],
-    commands U, beliefs MU and MUP [N, n], free energy FE and SPE [N] (NaN when not read)."""
+    """The per-tick recording, preallocated: true state S and readings Y as (q, dq) [N, 2, n]
+    (a tick's pair side by side, the layout of the noise, so that one addition gives a tick's
+    readings), commands U, beliefs MU and MUP [N, n], free energy FE and SPE [N] (NaN when not read)."""
 
     S: np.ndarray
     Y: np.ndarray
@@ -142,8 +143,8 @@ class _Tape:
     @classmethod
     def empty(cls, N: int, n: int) -> _Tape:
         return cls(
-            S=np.empty((2, N, n)),
-            Y=np.empty((2, N, n)),
+            S=np.empty((N, 2, n)),
+            Y=np.empty((N, 2, n)),
             U=np.empty((N, n)),
             MU=np.empty((N, n)),
             MUP=np.empty((N, n)),
@@ -177,21 +178,19 @@ def _tick_loop(
     nsub, mj_step, add = sim._nsub, mujoco.mj_step, np.add
     ctrl_step = controller.step
     # per-tick row views, built once (indexing a list is cheaper than indexing an array)
-    q_rows, dq_rows, yq_rows, ydq_rows = list(tape.S[0]), list(tape.S[1]), list(tape.Y[0]), list(tape.Y[1])
-    nq_rows, ndq_rows = list(noise[:, 0]), list(noise[:, 1])
+    s_rows, y_rows, noise_rows = list(tape.S), list(tape.Y), list(noise)
+    yq_rows, ydq_rows = list(tape.Y[:, 0]), list(tape.Y[:, 1])
     goal_rows = list(goal)
     gv_rows = [None] * N if goal_v is None else list(goal_v)
     for k in range(N):
+        s_k = s_rows[k]
         if views:
-            q_k, dq_k = q_rows[k], dq_rows[k]
-            q_k[:] = qv
-            dq_k[:] = dv
+            s_k[0] = qv
+            s_k[1] = dv
         else:
-            q_k, dq_k = d.qpos[sim._qadr], d.qvel[sim._dadr]
-            q_rows[k][:], dq_rows[k][:] = q_k, dq_k
+            s_k[0], s_k[1] = d.qpos[sim._qadr], d.qvel[sim._dadr]
+        add(s_k, noise_rows[k], out=y_rows[k])  # y = state + noise, q and dq at once
         y_q, y_dq = yq_rows[k], ydq_rows[k]
-        add(q_k, nq_rows[k], out=y_q)
-        add(dq_k, ndq_rows[k], out=y_dq)
         if disturb is not None:
             sim.tick = k
             disturb(sim, k * dt)
@@ -240,10 +239,10 @@ def _trajectory(
         "seed": seed,
         "dt": dt,
         "t": t,
-        "q": tape.S[0],
-        "dq": tape.S[1],
-        "y_q": tape.Y[0],
-        "y_dq": tape.Y[1],
+        "q": np.ascontiguousarray(tape.S[:, 0]),
+        "dq": np.ascontiguousarray(tape.S[:, 1]),
+        "y_q": np.ascontiguousarray(tape.Y[:, 0]),
+        "y_dq": np.ascontiguousarray(tape.Y[:, 1]),
         "u": U,
         "tau": np.clip(U, -lim, lim),
         "clipped": clipped,
