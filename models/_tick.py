@@ -141,7 +141,6 @@ class FusedTick:
         clamp = np.zeros(self.n) if s.clamp is None else s.clamp
         limits = np.zeros(self.n) if s.limits is None else s.limits
         self._bounds = np.array([np.broadcast_to(clamp, (self.n,)), np.broadcast_to(limits, (self.n,))])
-        self._no_velocity = np.zeros(self.n)
         self._columns = self._compressed_columns()
         return np.array([known[name] for name in _tick_kernel.PLAN], dtype=np.int64)
 
@@ -180,6 +179,7 @@ class FusedTick:
         self.u_views = [self._u_view(b) for b in self.buffers]
         self.readout_views = [b[..., self.fe : self.fe + 2] for b in self.buffers]
         self._zeros = np.zeros(self.n if batch is None else (batch, self.n))
+        self._no_velocity = self._zeros
 
     def _u_view(self, row: np.ndarray) -> np.ndarray:
         """Where a buffer holds its command: z's mu_u itself when nothing is added or clipped."""
@@ -261,6 +261,8 @@ class FusedTick:
         """
         if self.batch is None and _tick_kernel.TICK is not None:
             return self._compiled_tick(y_q, y_dq, goal, goal_velocity)
+        if self.batch is not None and _tick_kernel.TICK_BATCH is not None:
+            return self._compiled_batch_tick(y_q, y_dq, goal, goal_velocity)
         (y_q_in, y_dq_in, goal_in, gv_in, integral, v, v1, product) = self._turns[self.turn][:8]
         (z_next, rw1, sensor, nxt, u_now, u_next, u_src) = self._turns[self.turn][8:]
         y_q_in[...] = y_q
@@ -292,11 +294,26 @@ class FusedTick:
     def _compiled_tick(
         self, y_q: np.ndarray, y_dq: np.ndarray, goal: np.ndarray, goal_velocity: np.ndarray | None
     ) -> bool:
-        """:meth:`tick` for one row, in ``_tick_kernel`` (inputs of the row's shape, [n])."""
+        """:meth:`tick` for one row in ``_tick_kernel`` (inputs of the row's shape, [n])."""
         gv = self._no_velocity if goal_velocity is None else goal_velocity
         ok = _tick_kernel.TICK(
             self.buffers, self.turn, y_q, y_dq, goal, gv, self._plan, *self._columns,
             self._bounds, self.log_norm,
+        )  # fmt: skip
+        if ok:
+            self.turn = (self.turn + 1) % 3
+            self.ticks += 1
+        return ok
+
+    def _compiled_batch_tick(
+        self, y_q: np.ndarray, y_dq: np.ndarray, goal: np.ndarray, goal_velocity: np.ndarray | None
+    ) -> bool:
+        """:meth:`tick` for a batch in ``_tick_kernel`` (inputs [B, n]); F and the SPE stay on
+        demand (:meth:`readouts`)."""
+        gv = self._no_velocity if goal_velocity is None else goal_velocity
+        ok = _tick_kernel.TICK_BATCH(
+            self.buffers, self.turn, y_q, y_dq, goal, gv, self._plan, *self._columns,
+            self._bounds, self.T.shape[1],
         )  # fmt: skip
         if ok:
             self.turn = (self.turn + 1) % 3

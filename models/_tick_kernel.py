@@ -1,12 +1,14 @@
-"""One row's fused tick (:meth:`FusedTick.tick` for an unbatched controller) compiled by numba,
-when it is installed (the ``fast`` extra); ``TICK`` is None otherwise and numpy runs the tick.
+"""The fused tick (:meth:`FusedTick.tick`) compiled by numba when it is installed (the ``fast``
+extra): ``TICK`` one row's whole tick, ``TICK_BATCH`` a batch's, row by row. None without
+numba: numpy runs the tick.
 
 The same steps as the numpy tick, in the same order: the inputs into ``now``, the integral,
 the products v @ T and [v, 1] @ [R; r0] into ``next``, F and the SPE, the one finiteness
 check, the command. The products sum in loop order rather than in BLAS's (and skip the maps'
-zero entries), so the
-results agree with the numpy tick to rounding (the pinned runs hold them to 1e-12), not
-bit for bit.
+zero entries): a row's results agree with numpy's (a BLAS gemv, which sums in blocks) to
+rounding (the pinned runs hold them to 1e-12); a batch's, summed with fused multiply-adds, are
+its BLAS matmul's bit for bit on the machines we run (a gemm kernel sums each entry in row
+order with FMAs), as the pinned Table I run checks.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["TICK", "PLAN", "available"]
+__all__ = ["TICK", "TICK_BATCH", "PLAN", "available"]
 
 #: the names of the int plan's entries, in order (offsets within one buffer row)
 PLAN = (
@@ -28,14 +30,20 @@ PLAN = (
 
 
 def _products(v: np.ndarray, out: np.ndarray, ptr: np.ndarray, idx: np.ndarray, vals: np.ndarray,
-              dest: np.ndarray) -> None:  # fmt: skip
-    """Every column of [[T; t0], [R; r0]] (compressed by column: ``ptr``, ``idx``, ``vals``)
-    dotted with [v, 1], into out[dest[j]]; a column sums its nonzero rows in order, so the
-    tick's t0 (the last row) is added last, as ``v @ T + t0`` adds it."""
-    for j in range(dest.shape[0]):
+              dest: np.ndarray, columns: int, fused: bool) -> None:  # fmt: skip
+    """The first ``columns`` columns of [[T; t0], [R; r0]] (compressed by column: ``ptr``,
+    ``idx``, ``vals``) dotted with [v, 1], into out[dest[j]]. A column sums its nonzero rows
+    in order; ``fused``: with fused multiply-adds, as the BLAS kernel of a batch's matmul does
+    (bit for bit, checked by the pinned Table I run). t0, the last row, comes last: 1 * t0 + s
+    is the rounded s + t0 of ``v @ T + t0``."""
+    for j in range(columns):
         s = 0.0
-        for k in range(ptr[j], ptr[j + 1]):
-            s += v[idx[k]] * vals[k]
+        if fused:
+            for k in range(ptr[j], ptr[j + 1]):
+                s = _fma(v[idx[k]], vals[k], s)
+        else:
+            for k in range(ptr[j], ptr[j + 1]):
+                s += v[idx[k]] * vals[k]
         out[dest[j]] = s
 
 
@@ -77,15 +85,11 @@ def _command(now: np.ndarray, nxt: np.ndarray, p: np.ndarray, limits: np.ndarray
         nxt[u_out + j] = u
 
 
-def _tick(buffers: np.ndarray, turn: int, y_q: np.ndarray, y_dq: np.ndarray, goal: np.ndarray,
-          gv: np.ndarray, p: np.ndarray, ptr: np.ndarray, idx: np.ndarray, vals: np.ndarray,
-          dest: np.ndarray, bounds: np.ndarray, log_norm: float) -> bool:  # fmt: skip
-    """The whole tick on buffers [3, width]; False (nothing committed) when v is not finite.
-    ``bounds``: [integral clamp, torque limits], [2, n]."""
-    now, nxt, last = buffers[turn], buffers[(turn + 1) % 3], buffers[(turn + 2) % 3]
-    _inputs(now, last, p, y_q, y_dq, goal, gv, bounds[0])
+def _outputs(now: np.ndarray, nxt: np.ndarray, p: np.ndarray, ptr: np.ndarray, idx: np.ndarray,
+             vals: np.ndarray, dest: np.ndarray, limits: np.ndarray, log_norm: float) -> bool:  # fmt: skip
+    """The products, F and the SPE into ``next``, then (F finite, or v) the command."""
     nv, rw, nrw = p[1], p[13], p[14]
-    _products(now, nxt, ptr, idx, vals, dest)
+    _products(now, nxt, ptr, idx, vals, dest, dest.shape[0], False)
     f = 0.0
     for j in range(nrw):
         f += nxt[rw + j] * nxt[rw + j]
@@ -98,24 +102,86 @@ def _tick(buffers: np.ndarray, turn: int, y_q: np.ndarray, y_dq: np.ndarray, goa
                 return False
     nxt[p[18]] = 0.5 * f + log_norm
     nxt[p[18] + 1] = spe
-    _command(now, nxt, p, bounds[1])
+    _command(now, nxt, p, limits)
     return True
 
 
-def _compile() -> Callable | None:
+def _tick(buffers: np.ndarray, turn: int, y_q: np.ndarray, y_dq: np.ndarray, goal: np.ndarray,
+          gv: np.ndarray, p: np.ndarray, ptr: np.ndarray, idx: np.ndarray, vals: np.ndarray,
+          dest: np.ndarray, bounds: np.ndarray, log_norm: float) -> bool:  # fmt: skip
+    """The whole tick on buffers [3, width]; False (nothing committed) when v is not finite.
+    ``bounds``: [integral clamp, torque limits], [2, n]."""
+    now, nxt, last = buffers[turn], buffers[(turn + 1) % 3], buffers[(turn + 2) % 3]
+    _inputs(now, last, p, y_q, y_dq, goal, gv, bounds[0])
+    return _outputs(now, nxt, p, ptr, idx, vals, dest, bounds[1], log_norm)
+
+
+def _batch_inputs(buffers: np.ndarray, turn: int, y_q: np.ndarray, y_dq: np.ndarray, goal: np.ndarray,
+                  gv: np.ndarray, p: np.ndarray, clamp: np.ndarray) -> bool:  # fmt: skip
+    """A batch's inputs and integrals into ``now`` [B, width], row by row; whether every entry
+    of every v is finite (the numpy batch's check)."""
+    ok = True
+    for b in range(buffers.shape[1]):
+        now = buffers[turn, b]
+        _inputs(now, buffers[(turn + 2) % 3, b], p, y_q[b], y_dq[b], goal[b], gv[b], clamp)
+        for i in range(p[1]):
+            ok = ok and math.isfinite(now[i])
+    return ok
+
+
+def _tick_batch(buffers: np.ndarray, turn: int, y_q: np.ndarray, y_dq: np.ndarray, goal: np.ndarray,
+                gv: np.ndarray, p: np.ndarray, ptr: np.ndarray, idx: np.ndarray, vals: np.ndarray,
+                dest: np.ndarray, bounds: np.ndarray, columns: int) -> bool:  # fmt: skip
+    """A batch's tick on buffers [3, B, width]: every row's inputs and the check, then each
+    row's product (the tick map's ``columns`` only: a batch reads F and the SPE on demand)
+    and command."""
+    if not _batch_inputs(buffers, turn, y_q, y_dq, goal, gv, p, bounds[0]):
+        return False
+    for b in range(buffers.shape[1]):
+        now, nxt = buffers[turn, b], buffers[(turn + 1) % 3, b]
+        _products(now, nxt, ptr, idx, vals, dest, columns, True)
+        _command(now, nxt, p, bounds[1])
+    return True
+
+
+def _fma_intrinsic() -> Callable:
+    """x * y + z rounded once (LLVM's fma; Python 3.11's math has none)."""
+    from llvmlite import ir
+    from numba import types
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def fma(typingctx, x, y, z):  # type: ignore[no-untyped-def]
+        def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+            d = ir.DoubleType()
+            fn = builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d, d, d]))
+            return builder.call(fn, args)
+
+        return types.float64(types.float64, types.float64, types.float64), codegen
+
+    return fma
+
+
+def _fma(x: float, y: float, z: float) -> float:
+    """x * y + z (numpy fallback, never called on the hot path: numba replaces it)."""
+    return x * y + z
+
+
+def _compile() -> tuple[Callable | None, Callable | None]:
     if os.environ.get("FACTORGRAPH_AI_KERNEL", "numba") == "numpy":
-        return None
+        return None, None
     try:
         import numba
     except ImportError:
-        return None
+        return None, None
     jit = numba.njit(cache=True, nogil=True)
-    for name in ("_products", "_inputs", "_command"):
+    globals()["_fma"] = _fma_intrinsic()
+    for name in ("_products", "_inputs", "_command", "_outputs", "_batch_inputs"):
         globals()[name] = jit(globals()[name])
-    return jit(_tick)
+    return jit(_tick), jit(_tick_batch)
 
 
-TICK = _compile()
+TICK, TICK_BATCH = _compile()
 
 
 def available() -> bool:

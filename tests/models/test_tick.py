@@ -96,3 +96,30 @@ def test_the_compiled_tick_matches_the_numpy_tick(name):
         np.testing.assert_allclose(fast.z, slow.z, rtol=1e-12, atol=1e-12)
         assert fast.free_energy == pytest.approx(slow.free_energy, rel=1e-12, abs=1e-12)
         assert fast.spe == pytest.approx(slow.spe, rel=1e-12, abs=1e-12)
+
+
+def test_the_compiled_batch_tick_matches_the_numpy_batch_tick():
+    """A batch ticks compiled too (row by row, FMAs as BLAS's matmul); it agrees to 1e-12."""
+    from factorgraph_ai.models import _tick_kernel
+
+    if not _tick_kernel.available():
+        pytest.skip("numba is not installed: only the numpy tick runs")
+    rng = np.random.default_rng(5)
+    offsets = np.array([0.0, 0.05, -0.1, 0.2])[:, None]
+    for make in (lambda: UAIC(preset="paper-2dof"), lambda: AIC(preset="paper-2dof")):
+        fast, slow = make(), make()
+        for c in (fast, slow):
+            c.reset(np.full((4, 2), -np.pi / 2))
+        compiled = _tick_kernel.TICK_BATCH
+        for k in range(200):
+            y_q, y_dq, goal, _ = _inputs(2, k, rng)
+            inputs = (y_q + offsets, np.tile(y_dq, (4, 1)), np.tile(goal, (4, 1)))
+            u_fast = fast.step(*inputs).copy()
+            _tick_kernel.TICK_BATCH = None
+            try:
+                u_slow = slow.step(*inputs).copy()
+            finally:
+                _tick_kernel.TICK_BATCH = compiled
+            np.testing.assert_allclose(u_fast, u_slow, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(fast.z, slow.z, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(fast.free_energy, slow.free_energy, rtol=1e-12)
