@@ -59,6 +59,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import _metrics_kernel
+
 __all__ = [
     "SETTLING_THRESHOLD",
     "trial_metrics",
@@ -264,15 +266,16 @@ class MetricAccumulator:
         self.threshold = float(threshold)
         self.n = 0
         self._t0 = self._t1 = None
-        self._q_last = np.zeros((self.B, 2))
-        self._sq = np.zeros((self.B, 2))
-        self._y0 = np.zeros(self.B)
-        self._yf = np.zeros(self.B)
-        self._sign = np.zeros(self.B)
-        self._tol = np.zeros(self.B)
-        self._peak = np.full(self.B, -np.inf)
-        self._peak_error = np.zeros(self.B)  # running max |y - y_f|, for the "peak" band
-        self._settle = np.zeros(self.B)  # time of the first sample after the last outside one
+        # the running state, rows of one array (the compiled update takes it whole):
+        # sq (2), q_last (2), y0, yf, sign, peak, peak_error, tol, settle
+        self._state = np.zeros((11, self.B))
+        self._sq = self._state[0:2].T
+        self._q_last = self._state[2:4].T
+        self._y0, self._yf, self._sign, self._peak = self._state[4:8]
+        self._peak[:] = -np.inf
+        self._peak_error = self._state[8]  # running max |y - y_f|, for the "peak" band
+        self._tol = self._state[9]
+        self._settle = self._state[10]  # time of the first sample after the last outside one
         self._pending = np.zeros(self.B, dtype=bool)  # last sample seen was outside the band
 
     def update(
@@ -294,6 +297,10 @@ class MetricAccumulator:
         elif self.n == 1:
             self._t1 = t
         self.n += 1
+        self._t_last = t
+        if _metrics_kernel.UPDATE is not None:
+            _metrics_kernel.UPDATE(q, mu, self._state, self._pending, t, self.threshold, self.band == "peak")
+            return
         d = q - mu
         d *= d
         self._sq += d
@@ -311,8 +318,7 @@ class MetricAccumulator:
         # A sample inside the band right after an outside one starts the final stretch.
         start = self._pending & ~outside
         self._settle[start] = t
-        self._pending = outside
-        self._t_last = t
+        self._pending[:] = outside
 
     def _start(self, t: float, q: np.ndarray) -> None:
         """The first tick: the step response starts from q1(0), towards y_f = mu_g1 - q1(0)."""

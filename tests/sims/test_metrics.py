@@ -205,3 +205,31 @@ def test_accumulator_default_T_and_errors():
         acc.update(0.1, q[:, 0])
     with pytest.raises(ValueError, match="collision_start"):
         MetricAccumulator(np.zeros((3, 2)), collision_start=[0.0, 1.0])
+
+
+@pytest.mark.parametrize("band", ["step", "peak"])
+def test_the_compiled_accumulator_matches_the_numpy_one(band):
+    """With numba (the ``fast`` extra) MetricAccumulator.update runs compiled: the same numbers."""
+    from factorgraph_ai.sims import _metrics_kernel
+    from factorgraph_ai.sims.metrics import MetricAccumulator
+
+    if _metrics_kernel.UPDATE is None:
+        pytest.skip("numba is not installed: only the numpy update runs")
+    rng = np.random.default_rng(6)
+    goal = np.array([[0.5, 0.1], [-0.3, 0.2], [0.0, 0.0], [1.0, -1.0]])
+    fast, slow = (MetricAccumulator(goal, [0.5, 0.2, 0.0, 1.0], T=1.0, band=band) for _ in range(2))
+    compiled = _metrics_kernel.UPDATE
+    q = np.zeros((4, 2))
+    for k in range(1000):
+        q += rng.normal(0, 0.01, (4, 2)) + 0.002 * (goal - q)
+        mu = q + rng.normal(0, 1e-3, (4, 2))
+        fast.update(k * 1e-3, q, None, None, mu)
+        _metrics_kernel.UPDATE = None
+        try:
+            slow.update(k * 1e-3, q, None, None, mu)
+        finally:
+            _metrics_kernel.UPDATE = compiled
+    a, b = fast.result(), slow.result()
+    assert a.keys() == b.keys()
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
