@@ -141,8 +141,12 @@ class FusedTick:
         clamp = np.zeros(self.n) if s.clamp is None else s.clamp
         limits = np.zeros(self.n) if s.limits is None else s.limits
         self._bounds = np.array([np.broadcast_to(clamp, (self.n,)), np.broadcast_to(limits, (self.n,))])
-        self._columns = self._compressed_columns()
-        return np.array([known[name] for name in _tick_kernel.PLAN], dtype=np.int64)
+        self._columns = ptr, idx, vals, dest = self._compressed_columns()
+        known["columns"], known["nnz"] = len(dest), len(idx)
+        plan = np.array([known[name] for name in _tick_kernel.PLAN], dtype=np.int64)
+        self._ints = np.concatenate([plan, ptr, idx, dest])  # the row kernel's packed arguments
+        self._floats = np.concatenate([vals, self._bounds.ravel(), [self.log_norm]])
+        return plan
 
     def _compressed_columns(self) -> tuple[np.ndarray, ...]:
         """[[T; t0], [R; r0]] compressed by column (pointers, rows, values) and each column's
@@ -259,8 +263,13 @@ class FusedTick:
         committed. The arithmetic of the tick itself is the compiled map's, as before: v @ T + t0.
         An unbatched tick runs compiled when numba is installed (``_tick_kernel``).
         """
-        if self.batch is None and _tick_kernel.TICK is not None:
-            return self._compiled_tick(y_q, y_dq, goal, goal_velocity)
+        if self.batch is None and _tick_kernel.TICK is not None:  # one row, compiled
+            gv = self._no_velocity if goal_velocity is None else goal_velocity
+            if not _tick_kernel.TICK(self.buffers, self.turn, y_q, y_dq, goal, gv, self._ints, self._floats):
+                return False
+            self.turn = (self.turn + 1) % 3
+            self.ticks += 1
+            return True
         if self.batch is not None and _tick_kernel.TICK_BATCH is not None:
             return self._compiled_batch_tick(y_q, y_dq, goal, goal_velocity)
         (y_q_in, y_dq_in, goal_in, gv_in, integral, v, v1, product) = self._turns[self.turn][:8]
@@ -290,20 +299,6 @@ class FusedTick:
         self.turn = (self.turn + 1) % 3
         self.ticks += 1
         return True
-
-    def _compiled_tick(
-        self, y_q: np.ndarray, y_dq: np.ndarray, goal: np.ndarray, goal_velocity: np.ndarray | None
-    ) -> bool:
-        """:meth:`tick` for one row in ``_tick_kernel`` (inputs of the row's shape, [n])."""
-        gv = self._no_velocity if goal_velocity is None else goal_velocity
-        ok = _tick_kernel.TICK(
-            self.buffers, self.turn, y_q, y_dq, goal, gv, self._plan, *self._columns,
-            self._bounds, self.log_norm,
-        )  # fmt: skip
-        if ok:
-            self.turn = (self.turn + 1) % 3
-            self.ticks += 1
-        return ok
 
     def _compiled_batch_tick(
         self, y_q: np.ndarray, y_dq: np.ndarray, goal: np.ndarray, goal_velocity: np.ndarray | None

@@ -25,8 +25,9 @@ __all__ = ["TICK", "TICK_BATCH", "PLAN", "available"]
 PLAN = (
     "nz", "nv", "n", "y_q", "y_dq", "goal", "goal_velocity", "integral", "integral_of",
     "clamp_mode", "accumulate", "ne", "scratch", "rw", "nrw", "sensor_start", "sensor_stop",
-    "u_out", "fe", "u_from", "has_limits",
+    "u_out", "fe", "u_from", "has_limits", "columns", "nnz",
 )  # fmt: skip
+_P = len(PLAN)
 
 
 def _products(v: np.ndarray, out: np.ndarray, ptr: np.ndarray, idx: np.ndarray, vals: np.ndarray,
@@ -107,13 +108,20 @@ def _outputs(now: np.ndarray, nxt: np.ndarray, p: np.ndarray, ptr: np.ndarray, i
 
 
 def _tick(buffers: np.ndarray, turn: int, y_q: np.ndarray, y_dq: np.ndarray, goal: np.ndarray,
-          gv: np.ndarray, p: np.ndarray, ptr: np.ndarray, idx: np.ndarray, vals: np.ndarray,
-          dest: np.ndarray, bounds: np.ndarray, log_norm: float) -> bool:  # fmt: skip
+          gv: np.ndarray, ints: np.ndarray, floats: np.ndarray) -> bool:  # fmt: skip
     """The whole tick on buffers [3, width]; False (nothing committed) when v is not finite.
-    ``bounds``: [integral clamp, torque limits], [2, n]."""
+
+    Packed (few arguments: each costs the call time): ``ints`` = [plan | ptr | idx | dest],
+    ``floats`` = [vals | integral clamp (n) | torque limits (n) | log_norm]."""
+    p = ints[:_P]
+    n, columns, nnz = p[2], p[21], p[22]
+    ptr = ints[_P : _P + columns + 1]
+    idx = ints[_P + columns + 1 : _P + columns + 1 + nnz]
+    dest = ints[_P + columns + 1 + nnz : _P + 2 * columns + 1 + nnz]
     now, nxt, last = buffers[turn], buffers[(turn + 1) % 3], buffers[(turn + 2) % 3]
-    _inputs(now, last, p, y_q, y_dq, goal, gv, bounds[0])
-    return _outputs(now, nxt, p, ptr, idx, vals, dest, bounds[1], log_norm)
+    _inputs(now, last, p, y_q, y_dq, goal, gv, floats[nnz : nnz + n])
+    limits = floats[nnz + n : nnz + 2 * n]
+    return _outputs(now, nxt, p, ptr, idx, floats[:nnz], dest, limits, floats[nnz + 2 * n])
 
 
 def _batch_inputs(buffers: np.ndarray, turn: int, y_q: np.ndarray, y_dq: np.ndarray, goal: np.ndarray,
