@@ -31,6 +31,9 @@ What lives where:
 
 Everything works on arrays [B, 2] with a fixed handful of numpy operations per tick; the
 2x2 mass matrix is inverted in closed form (det = M11 M22 - M12^2 = a d - d^2 - b^2 c2^2 > 0).
+With numba installed (the ``fast`` extra) :meth:`Arm2Dof.step` and :meth:`Arm2Dof.sense` run
+as one compiled loop over the batch each (``_plant_kernel``: the same operations in the same
+order; only sin and cos may round differently); ``FACTORGRAPH_AI_KERNEL=numpy`` forces numpy.
 """
 
 from __future__ import annotations
@@ -40,6 +43,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
+
+from . import _plant_kernel
 
 __all__ = [
     "Arm2DofParams",
@@ -204,19 +209,20 @@ class SensorNoise:
             np.random.Generator(np.random.PCG64(np.random.SeedSequence(self.seed, spawn_key=(int(k),))))
             for k in trial_ids
         ]
-        self._buf = np.empty((self.chunk, self.batch, 4))
+        # trial-major, so each generator fills its own contiguous block in place
+        self._buf = np.empty((self.batch, self.chunk, 4))
         self._pos = self.chunk
 
     def _refill(self) -> None:
         for b, gen in enumerate(self._gens):
-            self._buf[:, b, :] = gen.standard_normal((self.chunk, 4))
+            gen.standard_normal(out=self._buf[b])
         self._pos = 0
 
     def draw(self) -> np.ndarray:
         """The next tick's standard-normal draws, [B, 4] (a view valid until the next call)."""
         if self._pos >= self.chunk:
             self._refill()
-        out = self._buf[self._pos]
+        out = self._buf[:, self._pos]
         self._pos += 1
         return out
 
@@ -294,6 +300,8 @@ class Arm2Dof:
         any_noise = any(np.any(level > 0) for level in self.noise_std)
         self._noise = SensorNoise(self.batch, seed, trial_ids) if any_noise else None
         self._precompute(self.params)
+        self._consts = self._kernel_constants()
+        self._no_block = np.zeros(self.batch, dtype=bool)
         self.q = np.empty((self.batch, 2))
         self.dq = np.empty((self.batch, 2))
         self.reset(q0, dq0)
@@ -317,6 +325,14 @@ class Arm2Dof:
         D = np.array([p.D for p in arms], dtype=float)
         self._D = D if isinstance(params, tuple) else D[0]
 
+    def _kernel_constants(self) -> np.ndarray | None:
+        """The compiled step's constants, for one arm shared by the batch; None when every trial
+        has its own arm (a sweep's model errors), which the numpy step handles elementwise."""
+        if np.ndim(self._a) != 0:
+            return None
+        D = np.asarray(self._D, dtype=float)
+        return np.array([self._a, self._b, self._d, self._ad_dd, self._g1, self._g2, *D, self.dt])
+
     # -- state --------------------------------------------------------------------------
     def reset(self, q0: ArrayLike | None = None, dq0: ArrayLike | None = None) -> None:
         """Set the state (q0, dq0 broadcast to [B, 2]; defaults: hanging down, at rest)."""
@@ -328,6 +344,10 @@ class Arm2Dof:
         if self._noise is None:
             return self.q.copy(), self.dq.copy()
         z = self._noise.draw()
+        if _plant_kernel.SENSE is not None and isinstance(self.noise_std[0], float):
+            y_q, y_dq = np.empty((self.batch, 2)), np.empty((self.batch, 2))
+            _plant_kernel.SENSE(self.q, self.dq, z, self.noise_std[0], self.noise_std[1], y_q, y_dq)
+            return y_q, y_dq
         return self.q + self.noise_std[0] * z[:, 0:2], self.dq + self.noise_std[1] * z[:, 2:4]
 
     # -- dynamics -----------------------------------------------------------------------
@@ -375,14 +395,23 @@ class Arm2Dof:
         """Advance one Euler step of h with torque tau [B, 2] (or [2]), applied now.
 
         ``blocked`` (bool [B] or None): trials frozen during this step keep q and get q' = 0.
+        With numba installed the step runs compiled (:mod:`._plant_kernel`, the same arithmetic).
         """
-        qdd = self.acceleration(tau)
-        qdd *= self.dt
-        idx = None
         if blocked is not None:
             blocked = np.asarray(blocked, dtype=bool)
             if blocked.shape != (self.batch,):
                 raise ValueError(f"blocked must have shape ({self.batch},), got {blocked.shape}")
+        if _plant_kernel.STEP is not None and self._consts is not None:
+            tau = np.asarray(tau, dtype=float)
+            if tau.shape != self.q.shape or not tau.flags.c_contiguous:
+                tau = np.ascontiguousarray(np.broadcast_to(tau, self.q.shape))
+            mask = self._no_block if blocked is None else blocked
+            _plant_kernel.STEP(self.q, self.dq, tau, mask, blocked is not None, self._consts)
+            return
+        qdd = self.acceleration(tau)
+        qdd *= self.dt
+        idx = None
+        if blocked is not None:
             if blocked.any():
                 idx = np.flatnonzero(blocked)
                 q_keep = self.q[idx]
