@@ -13,15 +13,18 @@ from ._compile import FreeEnergy, GradientMaps
 from ._descent import AffineStep
 from ._errors import (
     BackendError,
+    ConvergenceError,
     CovarianceTooLargeError,
     DataError,
     DimensionError,
     DivergenceError,
     DuplicateNameError,
+    FolderBusyError,
     ForeignNodeError,
     IndeterminateError,
     ModelError,
     NoiseError,
+    OutputFolderError,
     UnknownNodeError,
 )
 from ._expr import Expr, Nonlinear, constant, stack
@@ -81,13 +84,16 @@ __all__ = [
     "save_drawing",
     "ModelError",
     "BackendError",
+    "ConvergenceError",
     "CovarianceTooLargeError",
     "DataError",
     "DimensionError",
     "DivergenceError",
     "DuplicateNameError",
+    "FolderBusyError",
     "ForeignNodeError",
     "IndeterminateError",
     "NoiseError",
+    "OutputFolderError",
     "UnknownNodeError",
 ]

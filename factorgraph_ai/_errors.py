@@ -47,3 +47,15 @@ class CovarianceTooLargeError(ModelError):
 
 class BackendError(ModelError):
     """An operation the chosen compile backend does not offer (dense maps of a sparse graph)."""
+
+
+class FolderBusyError(ModelError):
+    """Another run holds the lock of the output folder (two runs writing one folder)."""
+
+
+class ConvergenceError(ModelError):
+    """An iterative solver stopped before converging (Gauss-Newton's steps stalled)."""
+
+
+class OutputFolderError(ModelError):
+    """An output folder that would be replaced holds files that are not a previous run's."""

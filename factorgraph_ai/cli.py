@@ -41,7 +41,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"fgai: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("fgai: interrupted; nothing half-written was left behind", file=sys.stderr)
+        # true because every file goes through factorgraph_ai.files: a file is replaced only
+        # once it is whole, and a folder (fgai reproduce) only once every file in it is
+        print(
+            "fgai: interrupted; every file is as it was or complete (the one being written was "
+            "discarded, and a folder under way was not put in place)",
+            file=sys.stderr,
+        )
         return 130
 
 

@@ -1,6 +1,8 @@
 """``fgai reproduce``: every result of the paper that this repository computes, into one
-folder with a report. Each figure and table is written under a temporary name and renamed,
-and report.md is written last the same way, so an interrupted run leaves no half report."""
+folder with a report. The run writes into a staging folder beside ``--out`` and swaps it into
+place at the end (factorgraph_ai.files.staged_folder), so the folder always holds one whole
+run: an interrupted run leaves the previous folder as it was, and a second run into the same
+folder while one is under way fails at once with one line."""
 
 from __future__ import annotations
 
@@ -11,7 +13,7 @@ from typing import Any
 import numpy as np
 
 import factorgraph_ai as fgai
-from factorgraph_ai.files import write_json, write_text
+from factorgraph_ai.files import staged_folder, write_json, write_text
 from factorgraph_ai.models import AIC, UAIC, aic_graph, draw_blocks, uaic_graph
 from factorgraph_ai.provenance import provenance, stamp
 
@@ -245,9 +247,19 @@ def _provenance_section() -> list[str]:
 
 def reproduce(out: Path, quick: bool = False, progress: bool = True) -> Path:
     """Compute every result into ``out`` and write ``out/report.md`` last; returns its path.
-    ``quick`` runs 10 Table I trials per row instead of 100 (and the Panda's quick settings)."""
+    ``quick`` runs 10 Table I trials per row instead of 100 (and the Panda's quick settings).
+    The files are built in a staging folder and replace ``out`` as a whole at the end."""
+    out = Path(out)
+    with staged_folder(out) as staging:
+        _build(staging, quick, progress)
+    report = out / "report.md"
+    if progress:
+        print(f"wrote {report}", flush=True)
+    return report
+
+
+def _build(out: Path, quick: bool, progress: bool) -> None:
     start = time.perf_counter()
-    out.mkdir(parents=True, exist_ok=True)
     sections = _header(quick)
     _progress("collision figure (AIC and u-AIC, 10 s at 1 kHz)", start)
     sections += _collision_section(out)
@@ -261,6 +273,4 @@ def reproduce(out: Path, quick: bool = False, progress: bool = True) -> Path:
     _progress("Panda experiments", start)
     sections += panda_sections(out, quick=quick)
     sections += [f"Total time: {time.perf_counter() - start:.1f} s.", ""] + _provenance_section()
-    report = write_text(out / "report.md", "\n".join(sections))
-    _progress(f"wrote {report}", start)
-    return report
+    write_text(out / "report.md", "\n".join(sections))
