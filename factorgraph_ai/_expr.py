@@ -14,7 +14,8 @@ from numbers import Number
 
 import numpy as np
 
-from ._errors import DimensionError, ForeignNodeError, ModelError
+from ._errors import DataError, DimensionError, ForeignNodeError, ModelError
+from ._values import finite_array
 
 Slot = tuple[str, int]
 
@@ -65,7 +66,7 @@ class Expr:
                     "slice, stack or multiply by a matrix so the dimensions match"
                 )
             return other
-        value = np.asarray(other, dtype=float)
+        value = finite_array(other, f"the constant to {op} with '{self.label}'")
         if value.ndim == 0:
             value = np.full(self.dim, float(value))
         if value.ndim != 1 or value.shape[0] != self.dim:
@@ -138,7 +139,7 @@ class Expr:
             raise ModelError(
                 f"'{self.label}' * '{other.label}' is not affine; use fgai.Nonlinear for products of nodes"
             )
-        value = np.asarray(other, dtype=float)
+        value = finite_array(other, f"the coefficient of '{self.label}'")
         if value.ndim == 0:
             return self._linear_map(
                 float(value) * np.eye(self.dim), f"{_fmt(float(value))}*{self._wrapped_label()}"
@@ -154,13 +155,13 @@ class Expr:
     __rmul__ = __mul__
 
     def __truediv__(self, other):
-        value = np.asarray(other, dtype=float)
-        if value.ndim == 0 and float(value) == 0.0:
-            raise ModelError(f"division of '{self.label}' by zero")
+        value = finite_array(other, f"the divisor of '{self.label}'")
+        if np.any(value == 0.0):
+            raise DataError(f"division of '{self.label}' by zero; every divisor must be non-zero")
         return self * (1.0 / value)
 
     def __rmatmul__(self, matrix):
-        matrix = np.asarray(matrix, dtype=float)
+        matrix = finite_array(matrix, f"the matrix multiplying '{self.label}'")
         if matrix.ndim == 1:
             matrix = matrix[None, :]
         if matrix.ndim != 2 or matrix.shape[1] != self.dim:
@@ -174,8 +175,17 @@ class Expr:
         raise ModelError(f"write matrix @ '{self.label}', not '{self.label}' @ matrix")
 
     def __getitem__(self, index):
-        rows = np.arange(self.dim)[index]
-        rows = np.atleast_1d(rows)
+        try:
+            rows = np.atleast_1d(np.arange(self.dim)[index])
+        except (IndexError, TypeError):
+            raise DimensionError(
+                f"'{self.label}' has dim {self.dim} (components 0 to {self.dim - 1}); "
+                f"[{_fmt_index(index)}] is not a component, slice or integer array of it"
+            ) from None
+        if rows.size == 0:
+            raise DimensionError(
+                f"'{self.label}'[{_fmt_index(index)}] selects no component of dim {self.dim}"
+            )
         selector = np.eye(self.dim)[rows]
         return self._linear_map(selector, f"{self._wrapped_label()}[{_fmt_index(index)}]")
 
@@ -204,8 +214,8 @@ class Expr:
         return found
 
 
-def constant(value) -> Expr:
-    value = np.atleast_1d(np.asarray(value, dtype=float))
+def constant(value, what: str = "constant") -> Expr:
+    value = np.atleast_1d(finite_array(value, what))
     label = _fmt(float(value[0])) if np.all(value == value[0]) else _fmt_vec(value)
     return Expr(None, value.shape[0], {}, value, (), label, True)
 
@@ -215,12 +225,12 @@ def as_expr(value, dim: int | None = None, what: str = "expression") -> Expr:
     if isinstance(value, Expr):
         return value
     if isinstance(value, (Number, np.ndarray, list, tuple)):
-        arr = np.asarray(value, dtype=float)
+        arr = finite_array(value, what)
         if arr.ndim == 0 and dim is not None:
             arr = np.full(dim, float(arr))
         if arr.ndim > 1:
             raise DimensionError(f"{what} must be a vector, not an array of shape {arr.shape}")
-        return constant(arr)
+        return constant(arr, what)
     raise ModelError(
         f"{what} must be a node, an affine expression of nodes or a constant, not {type(value).__name__}"
     )

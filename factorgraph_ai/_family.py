@@ -21,6 +21,7 @@ import numpy as np
 
 from ._errors import DimensionError, ForeignNodeError, ModelError
 from ._expr import Expr, _fmt_index, _fmt_mat, as_expr, order_label
+from ._values import finite_array
 
 Slot = tuple[str, int]
 
@@ -76,7 +77,7 @@ class FamilyExpr:
             return other
         if isinstance(other, Expr):
             return broadcast(other, self.count, self.dim, op, self.label)
-        value = np.asarray(other, dtype=float)
+        value = finite_array(other, f"the constant to {op} with '{self.label}'")
         if value.shape in ((), (self.dim,), (self.count, self.dim)):
             value = np.broadcast_to(value, (self.count, self.dim))
             return FamilyExpr(None, self.count, self.dim, (), value, (), _const_label(value))
@@ -124,7 +125,7 @@ class FamilyExpr:
     def __mul__(self, other):
         if isinstance(other, (Expr, FamilyExpr)):
             raise ModelError(f"'{self.label}' * '{other.label}' is not affine; use fgai.Nonlinear")
-        value = np.asarray(other, dtype=float)
+        value = finite_array(other, f"the coefficient of '{self.label}'")
         if value.ndim == 0:
             return self._linear_map(float(value) * np.eye(self.dim), f"{float(value):g}*({self.label})")
         if value.shape == (self.dim,):
@@ -137,7 +138,7 @@ class FamilyExpr:
     __rmul__ = __mul__
 
     def __rmatmul__(self, matrix):
-        matrix = np.asarray(matrix, dtype=float)
+        matrix = finite_array(matrix, f"the matrix multiplying '{self.label}'")
         if matrix.ndim == 1:
             matrix = matrix[None, :]
         if matrix.ndim == 3 and matrix.shape[0] != self.count:
@@ -311,7 +312,7 @@ def as_family(value, count: int, dim: int, what: str) -> FamilyExpr:
         return value
     if isinstance(value, Expr):
         return broadcast(value, count, dim, "pair", what)
-    arr = np.asarray(value, dtype=float)
+    arr = finite_array(value, what)
     if arr.shape in ((), (dim,), (count, dim)):
         arr = np.broadcast_to(arr, (count, dim))
         return FamilyExpr(None, count, dim, (), arr, (), _const_label(arr))

@@ -13,6 +13,7 @@ import scipy.sparse as sp
 
 from ._errors import DataError, DimensionError
 from ._expr import Expr, order_label
+from ._values import float_array
 
 
 class Layout:
@@ -107,7 +108,7 @@ class Layout:
         arrays = []
         batch = None
         for node in nodes:
-            arr = np.asarray(values[node.name], dtype=float)
+            arr = float_array(values[node.name], f"{what}['{node.name}']")
             if node.is_family:
                 arr = _flatten_family(arr, node, what)
             elif arr.ndim == 0 and node.size == 1:
@@ -177,7 +178,7 @@ class Layout:
             if missing:
                 raise DataError(f"rate misses latent(s) {missing}; give a rate for every latent")
             for node in self.latents:
-                value = np.asarray(rate[node.name], dtype=float)
+                value = float_array(rate[node.name], f"rate['{node.name}']")
                 if value.ndim == 0:
                     value = np.full(node.size, float(value))
                 elif value.shape == (node.dim,):
@@ -189,7 +190,7 @@ class Layout:
                     )
                 out[self.z_slices[node.name]] = np.tile(value, _count(node))
         else:
-            value = np.asarray(rate, dtype=float)
+            value = float_array(rate, "rate")
             if value.ndim != 0:
                 raise DimensionError("rate must be a scalar or a dict of per-latent rates")
             out[:] = float(value)

@@ -6,7 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._errors import DimensionError, NoiseError
+from ._errors import DataError, DimensionError, NoiseError
+from ._values import float_array
 
 
 @dataclass(frozen=True)
@@ -42,7 +43,7 @@ def parse_noise(factor: str, dim: int, variance=None, precision=None, covariance
             f"factor '{factor}': give exactly one of variance=, precision=, covariance= (got {names})"
         )
     kind, value = given[0]
-    arr = np.asarray(value, dtype=float)
+    arr = _noise_array(factor, kind, value)
     if not np.all(np.isfinite(arr)):
         raise NoiseError(f"factor '{factor}': {kind} contains NaN or inf")
     if arr.ndim == 0 or (arr.ndim == 1 and arr.shape[0] == 1 and dim != 1):
@@ -123,7 +124,7 @@ def is_per_member(value, dim: int, count: int) -> bool:
 
 def parse_family_noise(factor: str, dim: int, count: int, kind: str, value) -> FamilyNoise:
     """Per-member variance ([count, d]), precision or covariance ([count, d, d])."""
-    arr = np.asarray(value, dtype=float)
+    arr = _noise_array(factor, kind, value)
     if not np.all(np.isfinite(arr)):
         raise NoiseError(f"factor '{factor}': {kind} contains NaN or inf")
     if arr.shape not in ((count, dim), (count, dim, dim)):
@@ -163,3 +164,11 @@ def member_whitening(noise, count: int) -> np.ndarray:
     if isinstance(noise, FamilyNoise):
         return np.swapaxes(np.linalg.cholesky(noise.precision), 1, 2)
     return np.broadcast_to(np.linalg.cholesky(noise.precision).T, (count,) + noise.precision.shape)
+
+
+def _noise_array(factor: str, kind: str, value) -> np.ndarray:
+    """The noise as floats; text, None, complex or ragged values raise a NoiseError naming the factor."""
+    try:
+        return float_array(value, f"factor '{factor}': {kind}")
+    except DataError as exc:
+        raise NoiseError(str(exc)) from None

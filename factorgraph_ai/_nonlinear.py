@@ -11,28 +11,71 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._determinacy import factorise
-from ._errors import IndeterminateError
+from ._errors import DataError, DimensionError, IndeterminateError
 from ._sparse import apply, gauss_newton_hessian
+from ._values import float_array
+
+
+def _batch_shape(inputs: list, count) -> tuple:
+    """The batch axes the function is called with (inputs are [..., d] or [..., count, d])."""
+    trail = 1 if count is None else 2
+    return np.broadcast_shapes(*[np.shape(x)[:-trail] for x in inputs])
+
+
+def checked_output(part, value, inputs: list, count=None) -> np.ndarray:
+    """The user's fn(*inputs) as floats of exactly the expected shape, and finite; else an error
+    naming the Nonlinear (never silent broadcasting of a function that ignores the batch axis)."""
+    out = float_array(value, f"the output of Nonlinear {part.label}")
+    batch = _batch_shape(inputs, count)
+    want = batch + ((part.dim,) if count is None else (count, part.dim))
+    if out.shape != want:
+        got = ", ".join(str(np.shape(x)) for x in inputs)
+        raise DimensionError(
+            f"Nonlinear {part.label} returned shape {out.shape} for inputs of shape {got}; it must "
+            f"return {want} (keep the leading batch axes, e.g. index with x[..., 0])"
+        )
+    if not np.isfinite(out).all():
+        raise DataError(f"Nonlinear {part.label} returned NaN or inf; check its domain at these inputs")
+    return out
 
 
 def call_part(part, count, inputs: list) -> np.ndarray:
     """fn on flattened inputs [..., members*d]; returns [..., members*out]."""
     if count is None:
-        return np.asarray(part.fn(*inputs), dtype=float)
+        return checked_output(part, part.fn(*inputs), inputs)
     shaped = [x.reshape(x.shape[:-1] + (count, -1)) for x in inputs]
-    out = np.asarray(part.fn(*shaped), dtype=float)
+    out = checked_output(part, part.fn(*shaped), shaped, count)
     return out.reshape(out.shape[:-2] + (count * part.dim,))
+
+
+def _checked_jacobians(part, jac, inputs: list) -> list:
+    """The user's Jacobians, one [..., out, d_k] per input, checked for count, shape and finiteness."""
+    jacs = [jac] if len(inputs) == 1 and not isinstance(jac, (list, tuple)) else list(jac)
+    if len(jacs) != len(inputs):
+        raise DimensionError(
+            f"the jacobian of Nonlinear {part.label} returned {len(jacs)} matrices for {len(inputs)} inputs; "
+            "return one per input"
+        )
+    checked = []
+    for k, (j, x) in enumerate(zip(jacs, inputs)):
+        arr = float_array(j, f"the Jacobian of Nonlinear {part.label} for input {k}")
+        want = np.shape(x)[:-1] + (part.dim, np.shape(x)[-1])
+        if arr.shape != want:
+            raise DimensionError(
+                f"the Jacobian of Nonlinear {part.label} for input {k} has shape {arr.shape}; for an "
+                f"input of shape {np.shape(x)} it must be {want}"
+            )
+        if not np.isfinite(arr).all():
+            raise DataError(f"the Jacobian of Nonlinear {part.label} for input {k} contains NaN or inf")
+        checked.append(arr)
+    return checked
 
 
 def input_jacobians(part, inputs: list) -> list:
     """d fn / d input_k for each input, [..., out, d_k]: the user's, or central differences."""
     if part.jacobian is not None:
-        jac = part.jacobian(*inputs)
-        jacs = [jac] if len(inputs) == 1 and not isinstance(jac, (list, tuple)) else list(jac)
-        return [
-            np.asarray(j, dtype=float).reshape(np.shape(x)[:-1] + (part.dim, np.shape(x)[-1]))
-            for j, x in zip(jacs, inputs)
-        ]
+        return _checked_jacobians(part, part.jacobian(*inputs), inputs)
+    count = getattr(part, "count", None)  # a family's part sees [..., count, d] inputs
     out = []
     for k, x in enumerate(inputs):
         cols = []
@@ -42,7 +85,9 @@ def input_jacobians(part, inputs: list) -> list:
             minus = [v.copy() for v in inputs]
             plus[k][..., i] += h
             minus[k][..., i] -= h
-            diff = np.asarray(part.fn(*plus), dtype=float) - np.asarray(part.fn(*minus), dtype=float)
+            diff = checked_output(part, part.fn(*plus), plus, count) - checked_output(
+                part, part.fn(*minus), minus, count
+            )
             cols.append(diff / (2.0 * h)[..., None])
         out.append(np.stack(cols, axis=-1))
     return out

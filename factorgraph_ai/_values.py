@@ -1,0 +1,50 @@
+"""Numbers from the user: one conversion that names the input instead of failing in numpy.
+
+``np.asarray(value, dtype=float)`` turns a complex array into its real part with only a
+warning, and fails on strings, ``None`` or ragged lists with messages that name no input.
+Every number the toolkit takes (data, beliefs, noises, rates, coefficients) comes through
+:func:`float_array`, which raises a DataError naming the input instead.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ._errors import DataError
+
+_NUMERIC_KINDS = "fiub"  # float, signed and unsigned integer, bool
+
+
+def float_array(value: Any, what: str) -> np.ndarray:
+    """``value`` as a float array, or a DataError naming ``what`` and what is wrong with it."""
+    if value is None:
+        raise DataError(f"{what} is None; give a number or an array of numbers")
+    if isinstance(value, (str, bytes)):
+        raise DataError(f"{what} is the text {value!r}; give a number or an array of numbers")
+    try:
+        arr = np.asarray(value)
+    except ValueError:  # numpy refuses ragged nested lists
+        raise DataError(
+            f"{what} is a ragged list (its rows differ in length); give a rectangular array"
+        ) from None
+    if arr.dtype.kind in _NUMERIC_KINDS:
+        return arr.astype(float, copy=False)
+    if arr.dtype.kind == "c":
+        raise DataError(f"{what} is complex; the toolkit works with real numbers (take .real if meant)")
+    if arr.dtype.kind == "O":
+        try:
+            return arr.astype(float)
+        except (TypeError, ValueError):
+            kinds = sorted({type(v).__name__ for v in arr.ravel()})
+            raise DataError(f"{what} holds entries of type {', '.join(kinds)}; give numbers only") from None
+    raise DataError(f"{what} has dtype {arr.dtype}; give numbers, not text or dates")
+
+
+def finite_array(value: Any, what: str) -> np.ndarray:
+    """:func:`float_array`, also refusing NaN and inf (naming ``what``)."""
+    arr = float_array(value, what)
+    if not np.isfinite(arr).all():
+        raise DataError(f"{what} contains NaN or inf; give finite numbers")
+    return arr
