@@ -25,7 +25,7 @@ from ._descent import AffineStep, conditional_mode, descend, descent_step
 from ._determinacy import check_determined, factorise, undetermined_labels
 from ._errors import BackendError, DataError
 from ._layout import Layout
-from ._nonlinear import SparseNonlinear, call_part, input_jacobians, shaped_inputs
+from ._nonlinear import SparseNonlinear, call_part, dense_gauss_newton, input_jacobians, shaped_inputs
 from ._sparse import SparseAffine, apply, check_full_size, gauss_newton_hessian, joint_block, marginals
 
 BACKENDS = ("auto", "dense", "sparse")
@@ -336,24 +336,7 @@ class FreeEnergy:
 
     def _gauss_newton(self, z, w, tol, max_iter):
         z = np.broadcast_to(z, np.broadcast_shapes(z.shape[:-1], w.shape[:-1]) + (self.layout.nz,)).copy()
-        f = np.asarray(self._value(z, w))
-        for _ in range(max_iter):
-            r = self.residual(z, w)
-            jz, _ = self.jacobians(z, w)
-            jtp = np.swapaxes(jz, -1, -2) @ self.P
-            step = np.linalg.solve(jtp @ jz, (jtp @ r[..., None]))[..., 0]
-            scale = np.ones(f.shape)
-            for _ in range(40):  # backtrack where the full step does not lower F
-                trial = z - scale[..., None] * step
-                f_trial = np.asarray(self._value(trial, w))
-                worse = ~(f_trial <= f + 1e-15 * np.abs(f))
-                if not worse.any():
-                    break
-                scale = np.where(worse, 0.5 * scale, scale)
-            z, f = trial, f_trial
-            if np.max(np.abs(scale[..., None] * step)) <= tol * (1.0 + np.max(np.abs(z))):
-                break
-        return z
+        return dense_gauss_newton(self, z, w, tol, max_iter)
 
     def covariance(
         self, data: dict | None = None, joint: bool = False, beliefs: dict | None = None

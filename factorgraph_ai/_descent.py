@@ -11,6 +11,11 @@ import numpy as np
 from ._errors import DataError, DivergenceError, IndeterminateError
 
 _CHECK_EVERY = 50  # steps between finiteness checks: cheap, and early enough to name the culprit
+#: a step map whose spectral radius exceeds 1 by more than this grows some direction every step
+#: (rounding leaves a neutral direction, e.g. a latent of rate 0, at about 1e-15 from 1)
+STABLE_RADIUS = 1.0 + 1e-9
+#: a nonlinear descent whose step grew this many times beyond its first step is diverging
+GROWTH_LIMIT = 1e3
 
 
 @dataclass(frozen=True)
@@ -41,6 +46,43 @@ class AffineStep:
         return AffineStep(self.MT @ other.MT, self.NT @ other.MT + other.NT, self.n0 @ other.MT + other.n0)
 
 
+def spectral_radius(matrix: np.ndarray) -> tuple[float, int]:
+    """(largest |eigenvalue| of a square map, the entry its eigenvector moves most)."""
+    values, vectors = np.linalg.eig(matrix)
+    k = int(np.argmax(np.abs(values)))
+    return float(np.abs(values[k])), int(np.argmax(np.abs(vectors[:, k])))
+
+
+def largest_stable_dt(flow: np.ndarray) -> float:
+    """The largest dt with spectral radius of I + dt * flow at most 1 (0 if the flow itself grows).
+
+    An eigenvalue l = a + ib of the flow gives |1 + dt l|^2 <= 1 exactly when dt <= -2a / |l|^2."""
+    values = np.linalg.eigvals(flow)
+    if np.any(values.real > 1e-12 * max(1.0, float(np.max(np.abs(values))))):
+        return 0.0
+    moving = values[np.abs(values) > 0]
+    return float(np.min(-2.0 * moving.real / np.abs(moving) ** 2)) if moving.size else np.inf
+
+
+def check_stable_step(fe, step: AffineStep, rate, dt) -> None:
+    """DivergenceError naming the latent when dt is too large for the affine descent step.
+
+    Only the step's own instability is an error here: a flow that grows in continuous time
+    (generalised coordinates whose motion term D outruns the precisions) is the model's
+    dynamics, which a finite descend reproduces; its overflow is still caught by check_bounded."""
+    radius, entry = spectral_radius(step.MT.T)
+    if radius <= STABLE_RADIUS:
+        return
+    limit = largest_stable_dt((step.MT.T - np.eye(step.MT.shape[0])) / dt)
+    if limit == 0.0:
+        return
+    raise DivergenceError(
+        f"descent would diverge: latent '{fe.layout.slot_label(entry)}' grows by a factor {radius:.6g} "
+        f"every step (rate={rate!r}, dt={dt!r}); the largest stable dt is {limit:.4g} at this rate. "
+        "Use a smaller rate or dt: dt * rate * (largest curvature of F) must stay below 2"
+    )
+
+
 def descent_step(fe, rate, dt, terms=None) -> AffineStep:
     _check_dt(dt)
     _require_affine(fe, "descent_step")
@@ -62,7 +104,9 @@ def conditional_mode(fe, free) -> AffineStep:
     idx = np.concatenate([np.arange(lay.nz)[lay.z_slices[n]] for n in free])
     rest = np.setdiff1d(np.arange(lay.nz), idx)
     h_ff = fe.maps.zz[np.ix_(idx, idx)]
-    if np.linalg.matrix_rank(h_ff) < len(idx):
+    from ._nonlinear import undetermined_rows  # scale-aware: judged after Jacobi scaling
+
+    if undetermined_rows(h_ff).size:
         raise IndeterminateError(
             f"graph '{fe.graph.name}': {free} are not determined by the factors when the other "
             "latents are held; "
@@ -91,21 +135,60 @@ def descend(fe: Any, z: np.ndarray, w: np.ndarray, rate: Any, dt: float, steps: 
             z = _sparse_descend(fe, z, w, rate, dt, steps, bound)
         elif fe.is_affine:
             step = descent_step(fe, rate, dt)
+            check_stable_step(fe, step, rate, dt)
             forcing = w @ step.NT + step.n0  # the data are fixed during one descend call
             for i in range(steps):
                 z = z @ step.MT + forcing
                 if (i + 1) % _CHECK_EVERY == 0:
                     check_bounded(fe, z, bound, rate, dt, i + 1)
         else:
-            r = fe.layout.rate_vector(rate)
-            d = fe.layout.motion_matrix()
-            for i in range(steps):
-                gz, _ = fe._gradient(z, w)
-                z = z + dt * (z @ d.T - r * gz)
-                if (i + 1) % _CHECK_EVERY == 0:
-                    check_bounded(fe, z, bound, rate, dt, i + 1)
+            z = _nonlinear_descend(fe, z, w, rate, dt, steps, bound)
     check_bounded(fe, z, bound, rate, dt, steps)
     return z
+
+
+def _nonlinear_descend(fe, z, w, rate, dt, steps, bound):
+    """The flow relinearised every step, watched for growth (see :class:`GrowthWatch`)."""
+    r = fe.layout.rate_vector(rate)
+    d = fe.layout.motion_matrix()
+    watch = GrowthWatch(fe, rate, dt)
+    for i in range(steps):
+        gz, _ = fe._gradient(z, w)
+        change = dt * (z @ d.T - r * gz)
+        z = z + change
+        if i == 0 or (i + 1) % _CHECK_EVERY == 0:
+            check_bounded(fe, z, bound, rate, dt, i + 1)
+            watch.check(change, z, i + 1)
+    return z
+
+
+class GrowthWatch:
+    """Divergence of a nonlinear descent, caught by growth rather than by overflow.
+
+    A stable flow's steps shrink or stay level; once a step is GROWTH_LIMIT times the first
+    (or than the belief's own scale, when the first step was zero) and still growing at the
+    next check, the descent is diverging, and the latent whose entry moved most is named."""
+
+    def __init__(self, fe, rate, dt):
+        self.fe, self.rate, self.dt = fe, rate, dt
+        self.first: float | None = None
+        self.last = 0.0
+
+    def check(self, change: np.ndarray, z: np.ndarray, step: int) -> None:
+        size = float(np.max(np.abs(change), initial=0.0))
+        if self.first is None:
+            self.first = max(size, 1e-9 * (1.0 + float(np.max(np.abs(z), initial=0.0))))
+        growing = size > GROWTH_LIMIT * self.first and size > self.last
+        self.last = size
+        if not growing:
+            return
+        entry = int(np.argmax(np.max(np.abs(change.reshape(-1, change.shape[-1])), axis=0)))
+        raise DivergenceError(
+            f"descent diverged at step {step}: latent '{self.fe.layout.slot_label(entry)}' moves "
+            f"{size / self.first:.3g} times as far per step as at the start and still more each check "
+            f"(rate={self.rate!r}, dt={self.dt!r}). Use a smaller rate or dt: dt * rate * (largest "
+            "curvature of F) must stay below 2"
+        )
 
 
 def _sparse_descend(fe, z, w, rate, dt, steps, bound):
@@ -115,11 +198,14 @@ def _sparse_descend(fe, z, w, rate, dt, steps, bound):
     r = fe.layout.rate_vector(rate)
     d = fe.layout.motion_matrix(sparse=True)
     hessian, forcing = fe.gradient_step_parts(w) if fe.is_affine else (None, None)
+    watch = GrowthWatch(fe, rate, dt)
     for i in range(steps):
         gz = apply(hessian, z) + forcing if fe.is_affine else fe._gradient(z, w)[0]
-        z = z + dt * (apply(d, z) - r * gz)
-        if (i + 1) % _CHECK_EVERY == 0:
+        change = dt * (apply(d, z) - r * gz)
+        z = z + change
+        if i == 0 or (i + 1) % _CHECK_EVERY == 0:
             check_bounded(fe, z, bound, rate, dt, i + 1)
+            watch.check(change, z, i + 1)
     return z
 
 

@@ -15,7 +15,7 @@ from numbers import Number
 import numpy as np
 
 from ._errors import DataError, DimensionError, ForeignNodeError, ModelError
-from ._values import finite_array
+from .values import finite_array
 
 Slot = tuple[str, int]
 

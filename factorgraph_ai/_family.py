@@ -21,7 +21,7 @@ import numpy as np
 
 from ._errors import DimensionError, ForeignNodeError, ModelError
 from ._expr import Expr, _fmt_index, _fmt_mat, as_expr, order_label
-from ._values import finite_array
+from .values import finite_array
 
 Slot = tuple[str, int]
 

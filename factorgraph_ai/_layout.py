@@ -13,7 +13,7 @@ import scipy.sparse as sp
 
 from ._errors import DataError, DimensionError
 from ._expr import Expr, order_label
-from ._values import float_array
+from .values import float_array
 
 
 class Layout:

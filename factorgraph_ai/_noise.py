@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._errors import DataError, DimensionError, NoiseError
-from ._values import float_array
+from .values import float_array
 
 
 @dataclass(frozen=True)

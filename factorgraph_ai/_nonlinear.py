@@ -11,9 +11,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._determinacy import factorise
-from ._errors import DataError, DimensionError, IndeterminateError
+from ._errors import ConvergenceError, DataError, DimensionError, IndeterminateError
 from ._sparse import apply, gauss_newton_hessian
-from ._values import float_array
+from .values import float_array
 
 
 def _batch_shape(inputs: list, count) -> tuple:
@@ -189,15 +189,105 @@ class SparseNonlinear:
             factor = factorise(gauss_newton_hessian(jw, self.layout))[0]
             if factor is None:
                 factor = self.factorisation(z, w, graph_name)  # raises, naming the latents
-            step = factor.solve(jw.T @ rw)
-            scale = 1.0
-            for _ in range(40):  # backtrack where the full step does not lower F
-                trial = z - scale * step
-                f_trial = float(self.value(trial, w))
-                if f_trial <= f + 1e-15 * abs(f):
-                    break
-                scale *= 0.5
-            z, f = trial, f_trial
+            gradient = jw.T @ rw
+            step = factor.solve(gradient)
+            scale, f_trial = backtrack(lambda t: float(self.value(t, w)), z, step, f)
+            if scale == 0.0:  # no step lowers F: converged to rounding, or stuck
+                check_stationary(graph_name, step, gradient, z)
+                return z
+            z, f = z - scale * step, f_trial
             if np.max(np.abs(scale * step)) <= tol * (1.0 + np.max(np.abs(z))):
-                break
+                return z
+        check_stationary(graph_name, step, gradient, z, max_iter)
         return z
+
+
+#: halvings of a Gauss-Newton step before it counts as not lowering F at all
+BACKTRACKS = 40
+#: a Newton step this small against the beliefs' scale means the point is stationary: F can no
+#: longer be lowered in float64, and the mode is reached to about this relative accuracy
+STATIONARY = 1e-6
+
+
+def backtrack(value, z, step, f):
+    """(scale, F there) of the first of step, step/2, ... that does not raise F; (0, f) if none."""
+    scale = 1.0
+    for _ in range(BACKTRACKS):
+        f_trial = value(z - scale * step)
+        if f_trial <= f + 1e-15 * abs(f):
+            return scale, f_trial
+        scale *= 0.5
+    return 0.0, f
+
+
+def check_stationary(graph_name: str, step, gradient, z, iterations: int | None = None) -> None:
+    """ConvergenceError, with the gradient norm reached, unless the Newton step is negligible."""
+    size = float(np.max(np.abs(step), initial=0.0))
+    if size <= STATIONARY * (1.0 + float(np.max(np.abs(z), initial=0.0))):
+        return
+    why = f"after {iterations} iterations" if iterations else "when no step along its direction lowered F"
+    raise ConvergenceError(
+        f"graph '{graph_name}': Gauss-Newton stopped {why} without converging: gradient norm "
+        f"{float(np.linalg.norm(gradient)):.3g}, Newton step {size:.3g}. Raise max_iter, start from a "
+        "closer init=, or check the Nonlinear means and Jacobians"
+    )
+
+
+def _solve_rows(fe, hessian: np.ndarray, rhs: np.ndarray, z) -> np.ndarray:
+    """H^{-1} rhs per batch row, or IndeterminateError naming the latents H leaves free there."""
+    free = undetermined_rows(hessian)
+    if free.size:
+        from ._determinacy import undetermined_labels
+
+        names = ", ".join(f"'{n}'" for n in undetermined_labels(fe.layout, free))
+        raise IndeterminateError(
+            f"graph '{fe.graph.name}': latent(s) {names} are not determined by the factors at this "
+            "point (the Gauss-Newton Hessian is singular along them); add a factor on each, or start "
+            "from another init="
+        )
+    return np.linalg.solve(hessian, rhs[..., None])[..., 0]
+
+
+def undetermined_rows(hessian: np.ndarray) -> np.ndarray:
+    """Entries of z along which a dense [..., n, n] Hessian is singular, judged scale-aware:
+    after Jacobi scaling D^-1/2 H D^-1/2 (unit diagonal), so a 1e-6 variance beside a 1e6 prior
+    is well posed, and only a direction free to rounding (about 1e-12) counts as undetermined."""
+    diag = np.diagonal(hessian, axis1=-2, axis2=-1)
+    if np.any(diag <= 0):
+        return np.unique(np.nonzero(diag <= 0)[-1])
+    root = np.sqrt(diag)
+    scaled = hessian / (root[..., :, None] * root[..., None, :])
+    values, vectors = np.linalg.eigh(scaled)
+    weak = values < 1e-12 * scaled.shape[-1]
+    if not weak.any():
+        return np.zeros(0, dtype=int)
+    moved = np.abs(vectors) > 1e-6
+    return np.unique(np.nonzero(moved & weak[..., None, :])[-2])
+
+
+def dense_gauss_newton(fe, z, w, tol, max_iter) -> np.ndarray:
+    """Damped Gauss-Newton on the dense backend, all batch rows at once; rows stop on their own."""
+    f = np.asarray(fe._value(z, w))
+    for _ in range(max_iter):
+        r = fe.residual(z, w)
+        jz, _ = fe.jacobians(z, w)
+        jtp = np.swapaxes(jz, -1, -2) @ fe.P
+        gradient = (jtp @ r[..., None])[..., 0]
+        step = _solve_rows(fe, jtp @ jz, gradient, z)
+        scale = np.ones(f.shape)
+        for _ in range(BACKTRACKS):  # backtrack where the full step does not lower F
+            f_trial = np.asarray(fe._value(z - scale[..., None] * step, w))
+            worse = ~(f_trial <= f + 1e-15 * np.abs(f))
+            if not worse.any():
+                break
+            scale = np.where(worse, 0.5 * scale, scale)
+        stuck = worse  # rows no halving helped keep their point
+        if stuck.any():
+            check_stationary(fe.graph.name, step[stuck] if step.ndim > 1 else step, gradient, z)
+            scale = np.where(stuck, 0.0, scale)
+            f_trial = np.where(stuck, f, f_trial)
+        z, f = z - scale[..., None] * step, f_trial
+        if np.max(np.abs(scale[..., None] * step)) <= tol * (1.0 + np.max(np.abs(z))) or stuck.all():
+            return z
+    check_stationary(fe.graph.name, step, gradient, z, max_iter)
+    return z
