@@ -13,12 +13,16 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from factorgraph_ai import DataError, DimensionError, FactorGraph
+from factorgraph_ai import DataError, DimensionError, DivergenceError, FactorGraph
+from factorgraph_ai.values import finite_array
+
+#: a tick map whose spectral radius exceeds this grows some belief every tick
+STABLE_RADIUS = 1.0 + 1e-9
 
 
 def per_joint(value: ArrayLike, n: int, what: str, allow_matrix: bool = False) -> np.ndarray:
-    """A scalar or a per-joint vector (or, where allowed, an n x n matrix) as float array."""
-    arr = np.asarray(value, dtype=float)
+    """A scalar or a per-joint vector (or, where allowed, an n x n matrix) as a finite float array."""
+    arr = finite_array(value, what)
     if arr.ndim == 0:
         return np.full(n, float(arr))
     if arr.shape == (n,):
@@ -27,6 +31,19 @@ def per_joint(value: ArrayLike, n: int, what: str, allow_matrix: bool = False) -
         return arr.copy()
     shapes = f"a scalar or {n} per-joint values" + (f" or an {n}x{n} matrix" if allow_matrix else "")
     raise DimensionError(f"{what} has shape {arr.shape}; give {shapes}")
+
+
+def torque_limits_of(value: ArrayLike | None, n: int) -> np.ndarray | None:
+    """None (no limit) or a positive, finite limit per joint: a NaN limit would clip every torque
+    to NaN, and a negative one would pin the torque to a constant."""
+    if value is None:
+        return None
+    limits = per_joint(value, n, "torque_limits")
+    if np.any(limits <= 0):
+        raise DataError(
+            f"torque_limits must be positive (N m per joint), got {limits.tolist()}; pass None for no limit"
+        )
+    return limits
 
 
 class Controller:
@@ -63,7 +80,7 @@ class Controller:
         self._ticks, self._readout_tick = 0, -1
 
     def _shape(self, arr: ArrayLike, what: str) -> np.ndarray:
-        arr = np.asarray(arr, dtype=float)
+        arr = finite_array(arr, f"{type(self).__name__}.reset: {what}")
         if arr.shape == (self.n,) or (arr.ndim == 2 and arr.shape[1] == self.n):
             return arr
         raise DimensionError(
@@ -139,6 +156,61 @@ class Controller:
         self._turn = 1 - self._turn
         self._ticks += 1
 
+    # -- stability of the tick map ------------------------------------------------------------
+    def _rebuild_tick(self, learned: list[str] | None = None) -> None:
+        """Build the tick map and check it: finite, and no belief growing tick by tick."""
+        self._build_tick()
+        if not (np.isfinite(self._T).all() and np.isfinite(self._t0).all()):
+            raise DivergenceError(
+                f"{type(self).__name__}: the tick map has NaN or inf entries; check the settings"
+            )
+        radius, entry = self._radius()
+        if radius > STABLE_RADIUS:
+            self._raise_unstable(radius, entry, learned)
+
+    def _recursion(self) -> np.ndarray:
+        """R with z_next = z @ R + (terms of the inputs): the beliefs' own recursion, tick by tick."""
+        return self._T[: self._nz, : self._nz]
+
+    def _radius(self) -> tuple[float, int]:
+        values, vectors = np.linalg.eig(self._recursion().T)
+        k = int(np.argmax(np.abs(values)))
+        return float(np.abs(values[k])), int(np.argmax(np.abs(vectors[:, k])))
+
+    def _largest_stable_dt(self) -> float:
+        """Bisection on dt (only when building failed): the tick map is rebuilt at each trial dt."""
+        saved, low, high = self.dt, 0.0, self.dt
+        try:
+            for _ in range(30):
+                self.dt = 0.5 * (low + high)
+                if hasattr(self, "_locate_state"):
+                    self._locate_state()  # the u-AIC's prediction map depends on dt
+                self._build_tick()
+                low, high = (self.dt, high) if self._radius()[0] <= STABLE_RADIUS else (low, self.dt)
+        finally:
+            self.dt = saved
+        return low
+
+    def _raise_unstable(self, radius: float, entry: int, learned: list[str] | None) -> None:
+        lay = self.fe.layout
+        latent = lay.slot_label(entry) if entry < lay.nz else "a fed-back input"
+        if learned:
+            shown = ", ".join(
+                f"{k}={np.array2string(np.asarray(self.sigma[k]), precision=3)}" for k in learned
+            )
+            raise DivergenceError(
+                f"{type(self).__name__}: precision learning made the tick map unstable (spectral radius "
+                f"{radius:.6g} > 1, latent '{latent}'): the learned sensor variances {shown} are too small "
+                f"for dt={self.dt}; narrow the learned range (learn_precision=dict(span=...)), "
+                "lower the rates, or learn more slowly"
+            )
+        limit = self._largest_stable_dt()
+        raise DivergenceError(
+            f"{type(self).__name__}: the tick map grows latent '{latent}' by a factor {radius:.6g} every "
+            f"tick at dt={self.dt}: the beliefs would diverge. The largest stable dt with these rates is "
+            f"about {limit:.3g} s; use a smaller dt or smaller rates (kappa_mu, kappa_u)"
+        )
+
     # -- precision learning ------------------------------------------------------------------
     def _learn_precision(self, v: np.ndarray, sensors: tuple[tuple[str, str, slice], ...]) -> None:
         """Fold this tick's squared sensory errors into the running estimates; every
@@ -149,10 +221,10 @@ class Controller:
             rebuild |= self._learners[key].update((v[..., self._w[y]] - v[..., belief]) ** 2)
         if rebuild:
             for key, _, _ in sensors:
-                self.sigma[key] = np.maximum(self._learners[key].estimate, 1e-12)
+                self.sigma[key] = self._learners[key].held()
             self.graph = self._build_graph()
             self.fe = self.graph.compile()
-            self._build_tick()
+            self._rebuild_tick(learned=[key for key, _, _ in sensors])
 
     @property
     def sigma_y(self) -> np.ndarray:

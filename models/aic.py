@@ -20,7 +20,7 @@ from numpy.typing import ArrayLike
 import factorgraph_ai as fgai
 from factorgraph_ai import DataError
 
-from ._controller import Controller, per_joint
+from ._controller import Controller, per_joint, torque_limits_of
 from .precision import make_learners
 from .presets import resolve_settings
 
@@ -109,7 +109,7 @@ class AIC(Controller):
             learn_precision, {"sigma_y0": self.sigma["sigma_y0"], "sigma_y1": self.sigma["sigma_y1"]}
         )
         super().__init__(self._build_graph(), settings["n_joints"], settings["dt"], sensor_factor="p(y_q|mu)")
-        self._build_tick()
+        self._rebuild_tick()
 
     def _take_settings(self, settings: dict, torque_limits: ArrayLike | None) -> None:
         """Keep the resolved settings, the variances and rates per joint."""
@@ -122,7 +122,7 @@ class AIC(Controller):
         self.kappa_mu = per_joint(settings["kappa_mu"], n, "kappa_mu")
         self.kappa_a = per_joint(settings["kappa_a"], n, "kappa_a")
         self.tau = float(settings["tau"])
-        self.torque_limits = None if torque_limits is None else per_joint(torque_limits, n, "torque_limits")
+        self.torque_limits = torque_limits_of(torque_limits, n)
 
     def _build_graph(self) -> fgai.FactorGraph:
         return aic_graph(self.settings["n_joints"], self.orders, tau=self.tau, **self.sigma)

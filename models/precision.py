@@ -6,6 +6,12 @@ the stationary point of F summed over recent ticks with exponential forgetting:
 sigma_y = sum_k lambda^(t-k) (y_k - mu_k)^2 / sum_k lambda^(t-k). The forgetting factor
 lambda sets the memory: about 1 / (1 - lambda) ticks (0.999 at 1 kHz: one second).
 The estimate starts from the configured variance, weighted as one window of samples.
+
+The variance the model is rebuilt with is held to a documented range: within a factor
+``span`` (default 100) of the configured variance either way. A variance learned far below
+its configuration raises that sensor's precision until the tick map is no longer stable at
+the controller's dt; the controller then raises a DivergenceError naming the learned sensors
+(models/_controller.py) rather than return growing numbers.
 """
 
 from __future__ import annotations
@@ -18,11 +24,20 @@ from factorgraph_ai import DataError
 class PrecisionLearner:
     """One sensor's variance estimate, with exponential forgetting (see the module docstring)."""
 
-    def __init__(self, initial: np.ndarray, forgetting: float = 0.999, every: int = 100) -> None:
+    #: the learned variance stays within [configured / span, configured * span]
+    SPAN = 100.0
+
+    def __init__(
+        self, initial: np.ndarray, forgetting: float = 0.999, every: int = 100, span: float = SPAN
+    ) -> None:
         if not 0.0 < forgetting < 1.0:
             raise DataError(f"precision learning: forgetting must be in (0, 1), got {forgetting!r}")
         if int(every) < 1:
             raise DataError(f"precision learning: every must be a positive number of ticks, got {every!r}")
+        if not (isinstance(span, (int, float)) and np.isfinite(span) and span >= 1.0):
+            raise DataError(f"precision learning: span must be a number >= 1, got {span!r}")
+        self.span = float(span)
+        self.configured = np.asarray(initial, dtype=float).copy()
         self.forgetting = float(forgetting)
         self.every = int(every)
         self.estimate = np.asarray(initial, dtype=float).copy()
@@ -35,13 +50,17 @@ class PrecisionLearner:
         self.ticks += 1
         return self.ticks % self.every == 0
 
+    def held(self) -> np.ndarray:
+        """The estimate held to [configured / span, configured * span] (see the module docstring)."""
+        return np.clip(self.estimate, self.configured / self.span, self.configured * self.span)
+
 
 def make_learners(option: bool | dict, initial: dict) -> dict[str, PrecisionLearner] | None:
     """None, or one learner per sensor from ``learn_precision=True | dict(forgetting=, every=)``."""
     if not option:
         return None
     kwargs = option if isinstance(option, dict) else {}
-    unknown = set(kwargs) - {"forgetting", "every"}
+    unknown = set(kwargs) - {"forgetting", "every", "span"}
     if unknown:
-        raise DataError(f"learn_precision takes forgetting= and every=, not {sorted(unknown)}")
+        raise DataError(f"learn_precision takes forgetting=, every= and span=, not {sorted(unknown)}")
     return {name: PrecisionLearner(value, **kwargs) for name, value in initial.items()}

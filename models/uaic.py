@@ -37,7 +37,7 @@ from numpy.typing import ArrayLike
 import factorgraph_ai as fgai
 from factorgraph_ai import AffineStep, DataError, Expr
 
-from ._controller import Controller, per_joint
+from ._controller import Controller, per_joint, torque_limits_of
 from .precision import make_learners
 from .presets import resolve_settings
 
@@ -233,7 +233,7 @@ class UAIC(Controller):
         )
         super().__init__(self._build_graph(), settings["n_joints"], settings["dt"], sensor_factor="p(y_q|x)")
         self._locate_state()
-        self._build_tick()
+        self._rebuild_tick()
 
     def _take_settings(self, s: dict, action: str, torque_limits: ArrayLike | None) -> None:
         """Check the resolved settings and keep them per joint (gains may be full matrices)."""
@@ -258,7 +258,7 @@ class UAIC(Controller):
         self.kappa_u = per_joint(s["kappa_u"], n, "kappa_u")
         clamp = s["integral_clamp"]
         self.integral_clamp = None if clamp is None else per_joint(clamp, n, "integral_clamp")
-        self.torque_limits = None if torque_limits is None else per_joint(torque_limits, n, "torque_limits")
+        self.torque_limits = torque_limits_of(torque_limits, n)
 
     def _locate_state(self) -> None:
         """Where q, q' and u sit in the packed beliefs z, and the map z @ predict = [mu + dt mu', mu']."""
@@ -343,6 +343,24 @@ class UAIC(Controller):
         route[lay.slot_slices[("mu", 1)], lay.slot_slices[("mu", 0)]] = np.diag(self.kappa_mu)
         scale = -self.dt * route
         return AffineStep(np.eye(lay.nz) + (scale @ maps.zz).T, (scale @ maps.zw).T, scale @ maps.z0)
+
+    def _recursion(self) -> np.ndarray:
+        """The beliefs' recursion with what the tick feeds back from them (for the stability check
+        at build time): the previous action u_p and, in the MATLAB variant, x_hat = last tick's
+        state belief, carried as extra state. The integral is left out: it integrates the goal
+        error by design, and the plant, not the controller alone, closes that loop."""
+        nz, T, rows = self._nz, self._T, np.arange(self._nz)
+        M = T[:nz].copy()
+        if "u_p" in self._w:
+            M[rows[self._u]] += T[self._w["u_p"]]
+        if self.variant != "matlab":
+            return M
+        k = self._state.size
+        R = np.zeros((nz + k, nz + k))
+        R[:nz, :nz] = M
+        R[self._state, nz + np.arange(k)] = 1.0
+        R[nz:, :nz] = T[self._w["x_hat"]]
+        return R
 
     # -- interface ----------------------------------------------------------------------------
     def reset(self, q0: ArrayLike, dq0: ArrayLike | None = None) -> UAIC:
