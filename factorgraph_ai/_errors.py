@@ -59,3 +59,7 @@ class ConvergenceError(ModelError):
 
 class OutputFolderError(ModelError):
     """An output folder that would be replaced holds files that are not a previous run's."""
+
+
+class GtsamError(ModelError):
+    """GTSAM itself failed on a graph that our checks passed; names the factors of the variable."""

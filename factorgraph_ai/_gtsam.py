@@ -8,13 +8,14 @@ three keys), become CustomFactors in a NonlinearFactorGraph solved by Levenberg-
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ._determinacy import check_determined
-from ._errors import ModelError
+from ._errors import GtsamError, ModelError
 
 _MAX_JACOBIAN_KEYS = 3
 
@@ -213,10 +214,31 @@ def _build(fe, w, linear: bool, z0) -> GtsamProblem:
 
 
 def _solve(fe, w, linear: bool, z0):
-    problem = _build(fe, w, linear, z0)
-    if linear:
-        return _solve_linear(fe, problem.graph)
-    return _solve_nonlinear(fe, problem)
+    try:
+        problem = _build(fe, w, linear, z0)
+        if linear:
+            return _solve_linear(fe, problem.graph)
+        return _solve_nonlinear(fe, problem)
+    except ModelError:
+        raise
+    except Exception as exc:  # GTSAM's own exceptions, in our terms
+        raise GtsamError(_gtsam_failure(fe, exc)) from exc
+
+
+def _gtsam_failure(fe, exc: Exception) -> str:
+    """GTSAM's message with the latent and the factors on it, when it names a variable key."""
+    keys, _ = _key_map(fe)
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    found = re.search(r"variable (\d+)", text)
+    latent = next((n for n, ks in keys.items() if found and int(found.group(1)) in ks), None)
+    if latent is None:
+        names = ", ".join(f"'{f.name}'" for f, _ in fe.terms)
+        return f"GTSAM could not solve graph '{fe.graph.name}' (factors {names}): {text}"
+    factors = ", ".join(f"'{f.name}'" for f, _ in fe.terms if latent in f.node_names())
+    return (
+        f"GTSAM could not solve graph '{fe.graph.name}' near latent '{latent}' (factors on it: "
+        f"{factors or 'none'}): {text}"
+    )
 
 
 def _jacobian_factor(gtsam, member):
@@ -323,11 +345,8 @@ def _solve_nonlinear(fe, problem):
     params.setRelativeErrorTol(1e-15)
     params.setAbsoluteErrorTol(1e-15)
     params.setMaxIterations(200)
-    try:
-        result = gtsam.LevenbergMarquardtOptimizer(nfg, initial, params).optimize()
-        marginals = gtsam.Marginals(nfg, result)
-    except RuntimeError as exc:  # GTSAM's own failure, in our terms
-        raise ModelError(f"GTSAM could not solve graph '{fe.graph.name}': {exc}") from exc
+    result = gtsam.LevenbergMarquardtOptimizer(nfg, initial, params).optimize()
+    marginals = gtsam.Marginals(nfg, result)
     return _collect(fe, lambda k: result.atVector(k), marginals)
 
 

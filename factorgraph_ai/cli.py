@@ -20,9 +20,16 @@ from .provenance import set_command
 ENTRY_POINT_GROUP = "factorgraph_ai.cli"
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse whose errors are one line naming the flag (``fgai table1 --help`` shows the usage)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``fgai`` parser with every registered package's subcommands."""
-    parser = argparse.ArgumentParser(prog="fgai", description="Active inference control as factor graphs")
+    parser = OneLineParser(prog="fgai", description="Active inference control as factor graphs")
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     for entry in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):

@@ -11,7 +11,7 @@ from factorgraph_ai.provenance import stamp
 
 from .arm2dof.figure import PAPER_BELIEF_AT_4S, belief_at, draw_collision_figure, run_figure_case
 from .arm2dof.table1 import format_claims, format_table, run_table1, write_csv
-from .outputs import add_run_outputs, check_run_outputs, save_runs
+from .outputs import add_run_outputs, check_run_outputs, save_runs, seed_flag
 from .panda.cli import register_panda_cli
 from .reproduce import reproduce
 from .sweeps import load_config
@@ -43,6 +43,7 @@ def _table1_options(path: str | None) -> dict:
 
 
 def _table1(args: argparse.Namespace) -> int:
+    check_run_outputs(args)
     options = _table1_options(args.config)
     result = run_table1(
         args.trials,
@@ -85,6 +86,7 @@ def _figure(args: argparse.Namespace) -> int:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
+    check_run_outputs(args)
     reproduce(Path(args.out), quick=args.quick, progress=not args.no_progress)
     return 0
 
@@ -105,7 +107,7 @@ def _add_table1_command(sub: argparse._SubParsersAction) -> None:
         f"'predict-correct' (descend from x_hat); default {UAIC.DEFAULTS['prediction']}",
     )
     p.add_argument("--plant", choices=["analytic", "mujoco"], default="analytic")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed_flag, default=0)
     p.add_argument("--json", help="write the table as JSON here")
     p.add_argument("--out", help="also write table1.json and table1.csv into this folder")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -132,7 +134,7 @@ def _add_figure_command(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--out", default="results")
     c.add_argument("--variant", choices=["paper", "matlab"], default="matlab")
     c.add_argument("--plant", choices=["analytic", "mujoco"], default="analytic")
-    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--seed", type=seed_flag, default=0)
     add_run_outputs(c)
     c.set_defaults(func=_figure)
 

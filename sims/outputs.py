@@ -16,7 +16,7 @@ import numpy as np
 
 from factorgraph_ai.files import save_arrays
 
-__all__ = ["check_output", "save_runs", "add_run_outputs", "check_run_outputs"]
+__all__ = ["check_output", "check_folder", "seed_flag", "save_runs", "add_run_outputs", "check_run_outputs"]
 
 FIGURE_SUFFIXES = (".png", ".svg")
 
@@ -31,6 +31,28 @@ def check_output(path: str | os.PathLike, suffixes: tuple[str, ...], flag: str) 
     if not existing.is_dir() or not os.access(existing, os.W_OK):
         raise ValueError(f"{flag} {path}: the folder {existing} cannot be written")
     return path
+
+
+def check_folder(path: str | os.PathLike, flag: str) -> Path:
+    """``path`` as a Path, or a ValueError naming ``flag`` when it is a file or cannot be written."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{flag} {path}: this is a file, not a folder; give a folder to write into")
+    existing = next((p for p in (path, *path.parents) if p.exists()), Path("."))
+    if not existing.is_dir() or not os.access(existing, os.W_OK):
+        raise ValueError(f"{flag} {path}: the folder {existing} cannot be written")
+    return path
+
+
+def seed_flag(text: str) -> int:
+    """--seed: a whole number from 0 to 2**32 - 1 (what numpy's generators take), naming the flag."""
+    try:
+        seed = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seed takes a whole number, not {text!r}") from None
+    if not 0 <= seed < 2**32:
+        raise argparse.ArgumentTypeError(f"--seed must be between 0 and 2**32 - 1, not {seed}")
+    return seed
 
 
 def save_runs(path: str | os.PathLike, runs: dict[str, Any]) -> Path:
@@ -58,7 +80,11 @@ def add_run_outputs(parser: argparse.ArgumentParser) -> None:
 
 
 def check_run_outputs(args: argparse.Namespace) -> None:
-    """Check --plot and --save before the run."""
+    """Check --plot, --save, --json and --out (a folder) before the run."""
+    if getattr(args, "json", None):
+        check_output(args.json, (".json",), "--json")
+    if getattr(args, "out", None):
+        check_folder(args.out, "--out")
     if getattr(args, "plot", None):
         check_output(args.plot, FIGURE_SUFFIXES, "--plot")
     if getattr(args, "save", None):

@@ -64,6 +64,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..mujoco_health import CHECK_EVERY, check_torque, check_warnings
 from .plant import Q0, Arm2DofParams, SensorNoise
 
 __all__ = ["mjcf_xml", "build_model", "MujocoArm2Dof", "LINK_RADIUS", "OBSTACLE_RADIUS"]
@@ -189,6 +190,7 @@ class MujocoArm2Dof:
             self._park(d)
             mujoco.mj_forward(self.model, d)
         self._active[:] = False
+        self._ticks = 0  # for the periodic read of MuJoCo's warning counters
 
     def set_goal(self, goal: ArrayLike | None) -> None:
         """Goal [2] or [B, 2]: the side an obstacle goes to for a joint at rest at window start."""
@@ -246,6 +248,7 @@ class MujocoArm2Dof:
         trial on (where it is false -> true) and off (true -> false, or None).
         """
         tau = np.broadcast_to(np.asarray(tau, dtype=float), (self.batch, 2))
+        check_torque(tau, "the 2-DOF arm's MJCF", self.data[0].time)
         if blocked is None and self._active.any():
             blocked = np.zeros(self.batch, dtype=bool)  # None means: nothing blocked now
         if blocked is not None:
@@ -275,6 +278,10 @@ class MujocoArm2Dof:
                 mujoco.mj_step(m, d)
             self.q[b] = d.qpos
             self.dq[b] = d.qvel
+        self._ticks += 1
+        if not self._ticks % CHECK_EVERY:
+            for d in self.data:
+                check_warnings(d, "the 2-DOF arm's MJCF", d.time)
 
     def contact_count(self, b: int) -> int:
         """Number of active contacts of trial b (after the last step)."""

@@ -21,7 +21,7 @@ from factorgraph_ai.models import CONTROLLERS, UAIC, make_controller
 from ..metrics import MetricAccumulator, table_row
 from ..table import Column, Table
 from .simulate import simulate
-from .trials import load_trials
+from .trials import load_trial_pair
 
 if TYPE_CHECKING:
     from factorgraph_ai.models import AIC
@@ -68,7 +68,7 @@ def table1_controller(
 def _row_draws(trials: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """The goals, collision starts and durations of both rows of a controller as one batch
     of 2n trials (no collision first, durations 0), and n."""
-    free, coll = load_trials(collision=False), load_trials(collision=True)
+    free, coll = load_trial_pair()
     n = min(trials, len(free["goal"]))
     goal = np.concatenate([free["goal"][:n], coll["goal"][:n]])
     start = np.concatenate([np.zeros(n), coll["collision_start"][:n]])

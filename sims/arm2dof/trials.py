@@ -19,13 +19,16 @@ from importlib import resources
 
 import numpy as np
 
-__all__ = ["load_trials", "trials_filename", "TrialsFileError"]
+from factorgraph_ai import ModelError
+
+__all__ = ["load_trials", "load_trial_pair", "trials_filename", "TrialsFileError"]
 
 _COLUMNS = ("trial", "goal_q1_rad", "goal_q2_rad", "collision_start_s", "collision_duration_s")
 
 
-class TrialsFileError(RuntimeError):
-    """A packaged trial file is missing or not in the expected form."""
+class TrialsFileError(ModelError, RuntimeError):
+    """A packaged trial file is missing or not in the expected form (a ModelError, so the command
+    line reports it in one line; still a RuntimeError for code that caught it as one)."""
 
 
 def trials_filename(collision: bool) -> str:
@@ -88,3 +91,16 @@ def load_trials(collision: bool) -> dict[str, np.ndarray]:
         "collision_start": np.ascontiguousarray(a[:, 3]),
         "collision_duration": np.ascontiguousarray(a[:, 4]),
     }
+
+
+def load_trial_pair() -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """Both files' trials (without, with collision); they pair row by row, so their row counts
+    and trial numbers must agree, else TrialsFileError naming both files."""
+    free, coll = load_trials(collision=False), load_trials(collision=True)
+    if len(free["trial"]) != len(coll["trial"]) or np.any(free["trial"] != coll["trial"]):
+        raise TrialsFileError(
+            f"the trial files {trials_filename(False)} ({len(free['trial'])} rows) and "
+            f"{trials_filename(True)} ({len(coll['trial'])} rows) do not pair row by row; Table I "
+            "runs trial k of both, so both must hold the same trial numbers"
+        )
+    return free, coll

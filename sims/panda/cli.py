@@ -22,7 +22,7 @@ from factorgraph_ai.files import write_json
 from factorgraph_ai.models import CONTROLLERS, controller_names
 from factorgraph_ai.provenance import stamp
 
-from ..outputs import add_run_outputs, check_run_outputs, save_runs
+from ..outputs import add_run_outputs, check_run_outputs, save_runs, seed_flag
 from .claims import STUDIES
 from .compare import compare, format_compare
 from .controllers import panda_controller
@@ -187,6 +187,7 @@ def _experiment(args) -> int:
 
 
 def _compare(args) -> int:
+    check_run_outputs(args)
     result = compare(args.seed)
     print(format_compare(result))
     if args.json:
@@ -240,4 +241,4 @@ def register_panda_cli(sub: argparse._SubParsersAction) -> None:
     studies = [_add_study(psub, name) for name in STUDIES]
     for q in (*parsers, c, *studies):
         q.add_argument("--json", help="write the metrics here")
-        q.add_argument("--seed", type=int, default=0)
+        q.add_argument("--seed", type=seed_flag, default=0)

@@ -8,6 +8,7 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
+from ..mujoco_health import CHECK_EVERY, check_torque, check_warnings
 from .model import (
     CONTROL_DT,
     N_JOINTS,
@@ -105,6 +106,7 @@ class PandaSim:
         command was beyond its limit.
         """
         u = np.asarray(tau, float)
+        check_torque(u, self.panda.source, self.t)  # the one finiteness check per tick
         applied = np.minimum(np.maximum(u, self._neg_limits), self.torque_limits)
         over = np.abs(u) > self.torque_limits
         if over.any():
@@ -112,7 +114,13 @@ class PandaSim:
         self.data.ctrl[self._asl] = applied
         mujoco.mj_step(self.model, self.data, self._nsub)
         self.tick += 1
+        if not self.tick % CHECK_EVERY:
+            self.check_health()
         return applied
+
+    def check_health(self) -> None:
+        """Raise SimulationError if MuJoCo counted an instability so far (see sims/mujoco_health)."""
+        check_warnings(self.data, f"the Panda model '{self.panda.source}'", self.t)
 
     # ---- disturbances
     def apply_force(
