@@ -151,14 +151,14 @@ def _nonlinear_descend(fe, z, w, rate, dt, steps, bound):
     """The flow relinearised every step, watched for growth (see :class:`GrowthWatch`)."""
     r = fe.layout.rate_vector(rate)
     d = fe.layout.motion_matrix()
-    watch = GrowthWatch(fe, rate, dt)
+    watch = GrowthWatch(fe, rate, dt, z, w)
     for i in range(steps):
         gz, _ = fe._gradient(z, w)
         change = dt * (z @ d.T - r * gz)
         z = z + change
-        if i == 0 or (i + 1) % _CHECK_EVERY == 0:
+        watch.check(change, z, i + 1)  # every step: one max beside a relinearisation
+        if (i + 1) % _CHECK_EVERY == 0:
             check_bounded(fe, z, bound, rate, dt, i + 1)
-            watch.check(change, z, i + 1)
     return z
 
 
@@ -166,11 +166,13 @@ class GrowthWatch:
     """Divergence of a nonlinear descent, caught by growth rather than by overflow.
 
     A stable flow's steps shrink or stay level; once a step is GROWTH_LIMIT times the first
-    (or than the belief's own scale, when the first step was zero) and still growing at the
-    next check, the descent is diverging, and the latent whose entry moved most is named."""
+    (or than the belief's own scale, when the first step was zero), still growing, and F has
+    risen above its starting value (a flow leaving a saddle grows its steps too, but lowers F),
+    the descent is diverging, and the latent whose entry moved most is named."""
 
-    def __init__(self, fe, rate, dt):
-        self.fe, self.rate, self.dt = fe, rate, dt
+    def __init__(self, fe, rate, dt, z0, w):
+        self.fe, self.rate, self.dt, self.w = fe, rate, dt, w
+        self.f0 = np.asarray(fe._value(z0, w))
         self.first: float | None = None
         self.last = 0.0
 
@@ -180,7 +182,7 @@ class GrowthWatch:
             self.first = max(size, 1e-9 * (1.0 + float(np.max(np.abs(z), initial=0.0))))
         growing = size > GROWTH_LIMIT * self.first and size > self.last
         self.last = size
-        if not growing:
+        if not growing or not np.any(np.asarray(self.fe._value(z, self.w)) > self.f0):
             return
         entry = int(np.argmax(np.max(np.abs(change.reshape(-1, change.shape[-1])), axis=0)))
         raise DivergenceError(
@@ -198,14 +200,15 @@ def _sparse_descend(fe, z, w, rate, dt, steps, bound):
     r = fe.layout.rate_vector(rate)
     d = fe.layout.motion_matrix(sparse=True)
     hessian, forcing = fe.gradient_step_parts(w) if fe.is_affine else (None, None)
-    watch = GrowthWatch(fe, rate, dt)
+    watch = GrowthWatch(fe, rate, dt, z, w)
     for i in range(steps):
         gz = apply(hessian, z) + forcing if fe.is_affine else fe._gradient(z, w)[0]
         change = dt * (apply(d, z) - r * gz)
         z = z + change
-        if i == 0 or (i + 1) % _CHECK_EVERY == 0:
-            check_bounded(fe, z, bound, rate, dt, i + 1)
+        if not fe.is_affine or i == 0 or (i + 1) % _CHECK_EVERY == 0:
             watch.check(change, z, i + 1)
+        if (i + 1) % _CHECK_EVERY == 0:
+            check_bounded(fe, z, bound, rate, dt, i + 1)
     return z
 
 
