@@ -213,7 +213,11 @@ class FreeEnergy:
     def value(self, beliefs: dict, data: dict) -> float | np.ndarray:
         """F = sum over factors of 1/2 r' Pi r + 1/2 ln|Sigma|; a float, or [B] for batches."""
         z, w = self._pack(beliefs, data)
-        return self._value(z, w)
+        with np.errstate(over="ignore", invalid="ignore"):
+            f = self._value(z, w)
+        if not np.all(np.isfinite(f)):
+            raise DataError(_overflow(self.graph.name, "F"))
+        return f
 
     def _value(self, z, w):
         if self.is_sparse:
@@ -252,7 +256,10 @@ class FreeEnergy:
         names = self.layout.latent_names if wrt is None else list(wrt)
         for name in names:
             self.graph.node(name)
-        gz, gw = self._gradient(z, w)
+        with np.errstate(over="ignore", invalid="ignore"):
+            gz, gw = self._gradient(z, w)
+        if not (np.all(np.isfinite(gz)) and np.all(np.isfinite(gw))):
+            raise DataError(_overflow(self.graph.name, "dF"))
         out = {}
         for name in names:
             if name in self.layout.z_slices:
@@ -481,6 +488,13 @@ class FreeEnergy:
 
     def __repr__(self):
         return f"<FreeEnergy '{self.graph.name}': {len(self.terms)} terms>"
+
+
+def _overflow(graph: str, what: str) -> str:
+    return (
+        f"graph '{graph}': {what} overflowed to inf at these beliefs and data (some entries are near "
+        "1e308); rescale the units so the numbers stay far from the float64 limit"
+    )
 
 
 def _paren(target, mean) -> str:

@@ -213,6 +213,8 @@ def _sparse_descend(fe, z, w, rate, dt, steps, bound):
 
 
 def _check_dt(dt):
+    if not isinstance(dt, (int, float, np.integer, np.floating)) or isinstance(dt, bool):
+        raise DataError(f"dt must be a positive number, got {dt!r}")
     if not np.isfinite(dt) or dt <= 0:
         raise DataError(f"dt must be a positive number, got {dt!r}")
 

@@ -216,6 +216,8 @@ class Expr:
 
 def constant(value, what: str = "constant") -> Expr:
     value = np.atleast_1d(finite_array(value, what))
+    if value.size == 0:
+        raise DimensionError(f"{what} is empty; give a scalar or a vector of numbers")
     label = _fmt(float(value[0])) if np.all(value == value[0]) else _fmt_vec(value)
     return Expr(None, value.shape[0], {}, value, (), label, True)
 

@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from factorgraph_ai import DataError, DimensionError, DivergenceError, FactorGraph
-from factorgraph_ai.values import finite_array
+from factorgraph_ai.values import finite_array, float_array
 
 #: a tick map whose spectral radius exceeds this grows some belief every tick
 STABLE_RADIUS = 1.0 + 1e-9
@@ -53,7 +53,7 @@ class Controller:
     uses_velocity_reference = False
 
     def __init__(self, graph: FactorGraph, n_joints: int, dt: float, sensor_factor: str) -> None:
-        if not np.isfinite(dt) or dt <= 0:
+        if not isinstance(dt, (int, float, np.integer, np.floating)) or not np.isfinite(dt) or dt <= 0:
             raise DataError(f"dt must be a positive number of seconds, got {dt!r}")
         self.graph = graph
         self.fe = graph.compile()
@@ -119,9 +119,9 @@ class Controller:
         """A step input that does not fit the controller: name it, with the shape it needs."""
         batch = () if self._batch is None else (self._batch,)
         for name, value in inputs.items():
-            if value is None:
+            if value is None and name in ("goal_velocity", "f_ol"):
                 continue
-            arr = np.asarray(value, dtype=float)
+            arr = float_array(value, f"{type(self).__name__}.step: input '{name}'")
             try:
                 np.broadcast_to(arr, batch + (self.n,))
             except ValueError:
@@ -138,7 +138,7 @@ class Controller:
         for name, value in inputs.items():
             if value is None:
                 continue
-            arr = np.asarray(value, dtype=float)
+            arr = float_array(value, f"{type(self).__name__}.step: input '{name}'")
             if not np.isfinite(arr).all():
                 rows = np.flatnonzero(~np.isfinite(arr).all(axis=-1)) if arr.ndim == 2 else []
                 where = f" in batch row(s) {', '.join(map(str, rows[:5]))}" if len(rows) else ""
@@ -148,13 +148,25 @@ class Controller:
                 )
         raise DataError(f"{type(self).__name__}.step: an input (or a feed-forward f_ol) gave NaN or inf")
 
-    def _finish_tick(self, v: np.ndarray, z_new: np.ndarray) -> None:
-        """Keep the new beliefs (checked with next tick's buffer), and this tick's buffer for the
-        read-outs."""
+    def _finish_tick(self, v: np.ndarray, z_new: np.ndarray, out: np.ndarray | None = None) -> None:
+        """Keep the new beliefs, and this tick's buffer for the read-outs. ``out`` (default the
+        beliefs, which hold the u-AIC's action) is this tick's output, checked finite here: the
+        one cheap check that a returned action is never NaN or inf."""
+        if not math.isfinite((z_new if out is None else out).sum()):
+            self._raise_overflow(z_new if out is None else out)
         self._z = z_new
         self._v_used = v
         self._turn = 1 - self._turn
         self._ticks += 1
+
+    def _raise_overflow(self, out: np.ndarray) -> None:
+        """Only on failure: the inputs and beliefs were finite, so the product overflowed."""
+        if np.isfinite(out).all():
+            return  # the sum alone overflowed; every entry is a number
+        raise DivergenceError(
+            f"{type(self).__name__}: this tick's beliefs or action overflowed to NaN or inf (tick "
+            f"{self._ticks}); the states or sensor readings are too large (near 1e308) for float64"
+        )
 
     # -- stability of the tick map ------------------------------------------------------------
     def _rebuild_tick(self, learned: list[str] | None = None) -> None:

@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike
 
 import factorgraph_ai as fgai
 from factorgraph_ai import DataError
+from factorgraph_ai.values import finite_array
 
 from ._controller import Controller, per_joint, torque_limits_of
 from .precision import make_learners
@@ -121,7 +122,7 @@ class AIC(Controller):
         }
         self.kappa_mu = per_joint(settings["kappa_mu"], n, "kappa_mu")
         self.kappa_a = per_joint(settings["kappa_a"], n, "kappa_a")
-        self.tau = float(settings["tau"])
+        self.tau = _one_number(settings["tau"], "tau (the sensors' time constant)")
         self.torque_limits = torque_limits_of(torque_limits, n)
 
     def _build_graph(self) -> fgai.FactorGraph:
@@ -171,7 +172,7 @@ class AIC(Controller):
             v[..., w["y_q"]] = y_q
             v[..., w["y_dq"]] = y_dq
             v[..., w["mu_g"]] = goal
-        except ValueError:
+        except (ValueError, TypeError):
             self._raise_bad_shape(inputs)
         self._check_tick(v, inputs)
         out = v @ self._T + self._t0
@@ -181,7 +182,7 @@ class AIC(Controller):
         self.u = self.u + out[..., nz:]
         if self.torque_limits is not None:
             self.u = np.clip(self.u, -self.torque_limits, self.torque_limits)
-        self._finish_tick(v, out[..., :nz])
+        self._finish_tick(v, out[..., :nz], out)
         return self.u
 
     def _learn(self, v: np.ndarray) -> None:
@@ -204,3 +205,10 @@ class AIC(Controller):
     @property
     def mu_p(self) -> np.ndarray:
         return self._z[..., self.fe.layout.slot_slices[("mu", 1)]]
+
+
+def _one_number(value: object, what: str) -> float:
+    arr = finite_array(value, f"AIC: {what}")
+    if arr.ndim != 0:
+        raise DataError(f"AIC: {what} must be one number, got shape {arr.shape}")
+    return float(arr)

@@ -116,4 +116,7 @@ def resolve_settings(controller: str, defaults: dict, preset: str | None, **give
     settings.update({k: v for k, v in given.items() if v is not None})
     if settings.get("n_joints") is None:
         raise ModelError(f"{controller} needs n_joints (or a preset)")
+    joints = settings["n_joints"]
+    if isinstance(joints, bool) or not isinstance(joints, (int, np.integer)) or joints < 1:
+        raise ModelError(f"{controller}: n_joints must be a positive whole number, got {joints!r}")
     return settings

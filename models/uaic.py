@@ -404,7 +404,7 @@ class UAIC(Controller):
             if self._f_ol is not None:
                 inputs["f_ol"] = self._f_ol(z[..., self._q], z[..., self._dq], goal, goal_velocity)
                 v[..., w["u_ol"]] = inputs["f_ol"]
-        except ValueError:
+        except (ValueError, TypeError):
             self._raise_bad_shape(inputs)
         if "u_p" in w:
             v[..., w["u_p"]] = self.u

@@ -31,14 +31,17 @@ def test_mujoco_instability_counters_raise_naming_the_model_and_time():
         sim.step(np.zeros(sim.n))
     # what MuJoCo records when it finds huge accelerations (and then silently resets the state)
     sim.data.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)].number = 1
-    with pytest.raises(SimulationError, match=r"Panda model 'builtin' unstable by t = 0\.100 s.*accelerations"):
+    with pytest.raises(
+        SimulationError, match=r"Panda model 'builtin' unstable by t = 0\.100 s.*accelerations"
+    ):
         sim.step(np.zeros(sim.n))
 
 
 def test_a_truly_unstable_mjcf_is_caught_by_the_counters():
     # a 1 g link driven by a huge torque: MuJoCo finds the accelerations huge and resets
     xml = """<mujoco><option timestep="0.001"/><worldbody><body><joint name="j" type="hinge"/>
-    <geom size="0.01" mass="0.001"/></body></worldbody><actuator><motor joint="j" gear="1"/></actuator></mujoco>"""
+    <geom size="0.01" mass="0.001"/></body></worldbody>
+    <actuator><motor joint="j" gear="1"/></actuator></mujoco>"""
     model = mujoco.MjModel.from_xml_string(xml)
     data = mujoco.MjData(model)
     data.ctrl[:] = 1e30
