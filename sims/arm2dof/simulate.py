@@ -44,6 +44,8 @@ from numpy.typing import ArrayLike
 
 from factorgraph_ai.files import atomic_path
 
+from ..mujoco_health import SimulationError
+
 if TYPE_CHECKING:
     from .mujoco_plant import MujocoArm2Dof
     from .plant import Arm2Dof, Arm2DofParams
@@ -376,7 +378,7 @@ def _run_ticks(
 def _every_1024_ticks(plant: Any, t: float, bar: Any) -> None:
     """The checks too costly for every tick: a finite plant state, and the progress bar."""
     if not np.all(np.isfinite(plant.q)):
-        raise FloatingPointError(f"the plant state became non-finite by t = {t:.3f} s")
+        raise SimulationError(f"the plant state became non-finite by t = {t:.3f} s")
     if bar is not None:
         bar.update(1024)
 

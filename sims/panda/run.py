@@ -18,6 +18,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from ..mujoco_health import SimulationError
 from .model import N_JOINTS, PandaModel
 from .sim import PandaSim
 
@@ -98,6 +99,7 @@ def run(
     tape = _Tape.empty(N, sim.n)
     _tick_loop(sim, controller, exp.disturbance, tape, _sensor_noise(sim, N), goal, passed_v, monitor)
     _check_finite(tape.U, exp.name, sim.dt)
+    sim.check_health()  # MuJoCo's instability counters, read once after the loop
     traj = {**_trajectory(sim, exp, seed, t, tape, goal, goal_v), **_expand_events(sim, N)}
     traj["belief_std"] = _belief_std(controller, sim.n)
     return traj
@@ -226,7 +228,7 @@ def _check_finite(U: np.ndarray, name: str, dt: float) -> None:
     """Stop with the first tick whose commanded torque is not finite."""
     if not np.all(np.isfinite(U)):
         bad = int(np.argmax(~np.isfinite(U).all(axis=1)))
-        raise FloatingPointError(
+        raise SimulationError(
             f"{name}: the controller returned a non-finite torque at tick {bad} "
             f"(t = {bad * dt:.3f} s): {U[bad]}"
         )
