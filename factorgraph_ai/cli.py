@@ -40,9 +40,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Run ``fgai``; errors in the user's input print one line and exit with status 2."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    args = build_parser().parse_args(argv)
-    set_command(argv)
-    try:
+    try:  # loading the commands' entry points imports much: Ctrl-C may arrive there too
+        args = build_parser().parse_args(argv)
+        set_command(argv)
         return int(args.func(args) or 0)
     except (ModelError, ValueError, OSError) as exc:  # our errors name the input or file; no traceback
         print(f"fgai: error: {exc}", file=sys.stderr)

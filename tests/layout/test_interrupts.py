@@ -67,7 +67,9 @@ def test_sigint_during_fgai_draw_leaves_every_file_valid(tmp_path):
         folder = tmp_path / f"run{trial}"
         old = _old_versions(folder, list(new))
         code = _interrupt_after([*cmd, "--out", str(folder)], rng.uniform(0.3, duration))
-        assert code in (0, 130, -signal.SIGINT)  # -SIGINT: before Python's handler was up
+        # 130: fgai's handler; -SIGINT: before Python's handler was up; 1: Python's own report
+        # of a KeyboardInterrupt in the imports before fgai's main() runs (nothing written yet)
+        assert code in (0, 1, 130, -signal.SIGINT)
         _assert_each_old_or_new(folder, old, new)
 
 
@@ -131,7 +133,7 @@ def test_sigint_during_reproduce_leaves_the_previous_folder_whole(tmp_path):
     rng = random.Random(12)
     for _ in range(2):
         code = _interrupt_after([*FGAI, "reproduce", "--quick", "--out", str(out)], rng.uniform(0.5, 4.0))
-        assert code in (130, -signal.SIGINT)
+        assert code in (1, 130, -signal.SIGINT)
         assert _snapshot(out) == before
         assert [p.name for p in tmp_path.iterdir() if "staging" in p.name] == []
 
