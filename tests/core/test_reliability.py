@@ -62,7 +62,7 @@ def test_a_nonlinear_of_the_wrong_dimension_is_a_dimension_error():
 
 def test_nonfinite_nonlinear_outputs_and_jacobians_are_errors():
     with pytest.raises(fgai.DataError, match=r"Nonlinear h\(x\) returned NaN or inf"):
-        _nonlinear_mode(lambda x: np.log(x - 5.0), dim=1)
+        _nonlinear_mode(lambda x: np.full(x.shape, np.nan), dim=1)
     with pytest.raises(fgai.DimensionError, match="Jacobian of Nonlinear h"):
         _nonlinear_mode(np.sin, jacobian=lambda x: np.ones((2, 2)))
     with pytest.raises(fgai.DataError, match="Jacobian of Nonlinear h.*NaN"):
