@@ -278,6 +278,10 @@ class MujocoArm2Dof:
                 mujoco.mj_step(m, d)
             self.q[b] = d.qpos
             self.dq[b] = d.qvel
+        self._check_health()
+
+    def _check_health(self) -> None:
+        """Every CHECK_EVERY ticks, MuJoCo's instability counters of each trial (mujoco_health)."""
         self._ticks += 1
         if not self._ticks % CHECK_EVERY:
             for d in self.data:
