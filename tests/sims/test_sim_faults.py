@@ -37,8 +37,9 @@ def test_mujoco_instability_counters_raise_naming_the_model_and_time():
         sim.step(np.zeros(sim.n))
 
 
-def test_a_truly_unstable_mjcf_is_caught_by_the_counters():
+def test_a_truly_unstable_mjcf_is_caught_by_the_counters(tmp_path, monkeypatch):
     # a 1 g link driven by a huge torque: MuJoCo finds the accelerations huge and resets
+    monkeypatch.chdir(tmp_path)  # MuJoCo appends its warnings to MUJOCO_LOG.TXT in the cwd
     xml = """<mujoco><option timestep="0.001"/><worldbody><body><joint name="j" type="hinge"/>
     <geom size="0.01" mass="0.001"/></body></worldbody>
     <actuator><motor joint="j" gear="1"/></actuator></mujoco>"""
