@@ -92,3 +92,19 @@ def test_bad_flags_fail_in_one_line_before_any_run(argv, words, capsys, tmp_path
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and words in err[0], err
+
+
+def test_a_panda_run_reads_mujocos_counters_after_its_loop():
+    from factorgraph_ai.models import make_controller
+    from factorgraph_ai.sims.panda import Experiment, run
+    from factorgraph_ai.sims.panda.model import TRACKING_BASE_POSE
+
+    def unstable_at_half_a_second(sim, t):
+        if abs(t - 0.5) < 1e-9:  # what MuJoCo records when it resets an unstable state
+            sim.data.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)].number = 1
+
+    exp = Experiment(
+        q0=TRACKING_BASE_POSE, reference=TRACKING_BASE_POSE, T=0.6, disturbance=unstable_at_half_a_second
+    )
+    with pytest.raises(SimulationError, match="Panda model 'builtin' unstable by t = 0.600 s"):
+        run(make_controller("pid", "panda"), exp)
