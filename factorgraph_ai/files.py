@@ -66,15 +66,20 @@ def _fsync_folder(folder: Path) -> None:
 
 
 @contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+def atomic_path(path: str | os.PathLike, scratch: str | os.PathLike | None = None) -> Iterator[Path]:
     """Yield a temporary path to write; on success it replaces ``path`` atomically.
 
     The temporary name keeps the target's suffix, so writers that pick the format from the
     name (matplotlib, imageio, numpy) write the right one. The folder is created if needed.
+    ``scratch``: a folder on the same file system to hold the temporary file instead of the
+    target's folder, so that a process killed outright (SIGKILL, which no cleanup survives)
+    leaves its partial file there and the target's folder holds only whole files.
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(f".{target.stem}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp{target.suffix}")
+    where = target.parent if scratch is None else Path(scratch)
+    where.mkdir(parents=True, exist_ok=True)
+    tmp = where / f".{target.stem}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp{target.suffix}"
     try:
         yield tmp
         if not tmp.exists():

@@ -1,7 +1,8 @@
 """The results folder of a job: its manifest, and one file per finished chunk.
 
 A job writes ``manifest.json`` (its spec) first, then ``chunks/<name>.npz`` as each chunk
-finishes, each through the atomic writer. An interrupted job leaves only whole chunk files;
+finishes, each through the atomic writer (its partial file in ``.partial/``, beside ``chunks/``).
+An interrupted job leaves only whole chunk files;
 ``resume=True`` reads them back and runs the rest. A folder never mixes two jobs: without
 ``resume`` a folder that holds chunks is refused, and with it the manifest must match.
 """
@@ -53,7 +54,12 @@ class ResultsFolder:
         return (self.chunks / f"{name}.npz").is_file()
 
     def save(self, name: str, arrays: dict[str, np.ndarray]) -> None:
-        with atomic_path(self.chunks / f"{name}.npz") as tmp, open(tmp, "wb") as handle:
+        # partial files go to out/.partial, so chunks/ only ever holds whole chunks, even
+        # after a SIGKILL (which leaves its partial file behind)
+        with (
+            atomic_path(self.chunks / f"{name}.npz", scratch=self.out / ".partial") as tmp,
+            open(tmp, "wb") as handle,
+        ):
             np.savez(handle, **arrays)
 
     def load(self, name: str) -> dict[str, np.ndarray]:

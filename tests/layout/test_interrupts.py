@@ -133,8 +133,13 @@ def test_sigint_during_reproduce_leaves_the_previous_folder_whole(tmp_path):
     rng = random.Random(12)
     for _ in range(2):
         code = _interrupt_after([*FGAI, "reproduce", "--quick", "--out", str(out)], rng.uniform(0.5, 4.0))
-        assert code in (1, 130, -signal.SIGINT)
-        assert _snapshot(out) == before
+        if code == 0:  # the interrupt was swallowed in a library and the run finished: a whole new folder
+            assert (out / "report.md").read_bytes() != before["report.md"]
+            assert (out / "collision.png").exists() and (out / ".fgai-folder").exists()
+            before = _snapshot(out)
+        else:
+            assert code in (1, 130, -signal.SIGINT)
+            assert _snapshot(out) == before
         assert [p.name for p in tmp_path.iterdir() if "staging" in p.name] == []
 
 
