@@ -21,6 +21,7 @@ nav:
   - The Panda: panda.md
   - Sweeps and tuning: sweeps.md
   - Metrics: metrics.md
+  - Reliability: reliability.md
   - Performance: performance.md
   - API reference: api.md
 plugins:

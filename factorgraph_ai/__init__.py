@@ -13,15 +13,19 @@ from ._compile import FreeEnergy, GradientMaps
 from ._descent import AffineStep
 from ._errors import (
     BackendError,
+    ConvergenceError,
     CovarianceTooLargeError,
     DataError,
     DimensionError,
     DivergenceError,
     DuplicateNameError,
+    FolderBusyError,
     ForeignNodeError,
+    GtsamError,
     IndeterminateError,
     ModelError,
     NoiseError,
+    OutputFolderError,
     UnknownNodeError,
 )
 from ._expr import Expr, Nonlinear, constant, stack
@@ -83,13 +87,17 @@ __all__ = [
     "math_label",
     "ModelError",
     "BackendError",
+    "ConvergenceError",
     "CovarianceTooLargeError",
     "DataError",
     "DimensionError",
     "DivergenceError",
     "DuplicateNameError",
+    "FolderBusyError",
     "ForeignNodeError",
+    "GtsamError",
     "IndeterminateError",
     "NoiseError",
+    "OutputFolderError",
     "UnknownNodeError",
 ]

@@ -12,14 +12,20 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from factorgraph_ai import DataError, DimensionError, FactorGraph
+from factorgraph_ai import DataError, DimensionError, DivergenceError, FactorGraph
+from factorgraph_ai.values import finite_array, float_array
 
 from ._tick import FusedTick, TickMaps, TickSlots
 
+#: the one dtype the fused tick (and its compiled kernel) takes without a conversion
+F64 = np.dtype(np.float64)
+#: a tick map whose spectral radius exceeds this grows some belief every tick
+STABLE_RADIUS = 1.0 + 1e-9
+
 
 def per_joint(value: ArrayLike, n: int, what: str, allow_matrix: bool = False) -> np.ndarray:
-    """A scalar or a per-joint vector (or, where allowed, an n x n matrix) as float array."""
-    arr = np.asarray(value, dtype=float)
+    """A scalar or a per-joint vector (or, where allowed, an n x n matrix) as a finite float array."""
+    arr = finite_array(value, what)
     if arr.ndim == 0:
         return np.full(n, float(arr))
     if arr.shape == (n,):
@@ -28,6 +34,19 @@ def per_joint(value: ArrayLike, n: int, what: str, allow_matrix: bool = False) -
         return arr.copy()
     shapes = f"a scalar or {n} per-joint values" + (f" or an {n}x{n} matrix" if allow_matrix else "")
     raise DimensionError(f"{what} has shape {arr.shape}; give {shapes}")
+
+
+def torque_limits_of(value: ArrayLike | None, n: int) -> np.ndarray | None:
+    """None (no limit) or a positive, finite limit per joint: a NaN limit would clip every torque
+    to NaN, and a negative one would pin the torque to a constant."""
+    if value is None:
+        return None
+    limits = per_joint(value, n, "torque_limits")
+    if np.any(limits <= 0):
+        raise DataError(
+            f"torque_limits must be positive (N m per joint), got {limits.tolist()}; pass None for no limit"
+        )
+    return limits
 
 
 class Controller:
@@ -41,7 +60,7 @@ class Controller:
     _tick: FusedTick  # built by the subclass's _build_tick (see _install_tick)
 
     def __init__(self, graph: FactorGraph, n_joints: int, dt: float, sensor_factor: str) -> None:
-        if not np.isfinite(dt) or dt <= 0:
+        if not isinstance(dt, (int, float, np.integer, np.floating)) or not np.isfinite(dt) or dt <= 0:
             raise DataError(f"dt must be a positive number of seconds, got {dt!r}")
         self.graph = graph
         self.fe = graph.compile()
@@ -85,7 +104,7 @@ class Controller:
         self._tick.allocate(batch, z0, integral0)
 
     def _shape(self, arr: ArrayLike, what: str) -> np.ndarray:
-        arr = np.asarray(arr, dtype=float)
+        arr = finite_array(arr, f"{type(self).__name__}.reset: {what}")
         if arr.shape == (self.n,) or (arr.ndim == 2 and arr.shape[1] == self.n):
             return arr
         raise DimensionError(
@@ -111,11 +130,11 @@ class Controller:
         DimensionError naming the one that does not fit. The fast path skips this when every
         input already is an array of that shape."""
         out = []
-        for value in inputs.values():
-            if value is None:
+        for name, value in inputs.items():
+            if value is None and name in ("goal_velocity", "f_ol"):  # the optional ones
                 out.append(None)
                 continue
-            arr = np.asarray(value, dtype=float)
+            arr = float_array(value, f"{type(self).__name__}.step: input '{name}'")  # text, None, ragged
             try:
                 out.append(np.broadcast_to(arr, self._input_shape))
             except ValueError:
@@ -126,9 +145,9 @@ class Controller:
         """A step input that does not fit the controller: name it, with the shape it needs."""
         batch = () if self._batch is None else (self._batch,)
         for name, value in inputs.items():
-            if value is None:
+            if value is None and name in ("goal_velocity", "f_ol"):
                 continue
-            arr = np.asarray(value, dtype=float)
+            arr = float_array(value, f"{type(self).__name__}.step: input '{name}'")
             try:
                 np.broadcast_to(arr, batch + (self.n,))
             except ValueError:
@@ -151,7 +170,7 @@ class Controller:
         for name, value in inputs.items():
             if value is None:
                 continue
-            arr = np.asarray(value, dtype=float)
+            arr = float_array(value, f"{type(self).__name__}.step: input '{name}'")
             if not np.isfinite(arr).all():
                 rows = np.flatnonzero(~np.isfinite(arr).all(axis=-1)) if arr.ndim == 2 else []
                 where = f" in batch row(s) {', '.join(map(str, rows[:5]))}" if len(rows) else ""
@@ -159,7 +178,65 @@ class Controller:
                     f"{type(self).__name__}.step: input '{name}' contains NaN or inf{where}; "
                     "the controller's beliefs were left as they were"
                 )
-        raise DataError(f"{type(self).__name__}.step: an input (or a feed-forward f_ol) gave NaN or inf")
+        raise DivergenceError(
+            f"{type(self).__name__}: this tick's beliefs or action overflowed to NaN or inf (tick "
+            f"{self._tick.ticks}); the states or sensor readings are too large (near 1e308) for float64"
+        )
+
+    # -- stability of the tick map ------------------------------------------------------------
+    def _rebuild_tick(self, learned: list[str] | None = None) -> None:
+        """Build the tick map and check it: finite, and no belief growing tick by tick."""
+        self._build_tick()
+        if not (np.isfinite(self._tick.T).all() and np.isfinite(self._tick.t0).all()):
+            raise DivergenceError(
+                f"{type(self).__name__}: the tick map has NaN or inf entries; check the settings"
+            )
+        radius, entry = self._radius()
+        if radius > STABLE_RADIUS:
+            self._raise_unstable(radius, entry, learned)
+
+    def _recursion(self) -> np.ndarray:
+        """R with z_next = z @ R + (terms of the inputs): the beliefs' own recursion, tick by tick."""
+        return self._tick.T[: self._nz, : self._nz]
+
+    def _radius(self) -> tuple[float, int]:
+        values, vectors = np.linalg.eig(self._recursion().T)
+        k = int(np.argmax(np.abs(values)))
+        return float(np.abs(values[k])), int(np.argmax(np.abs(vectors[:, k])))
+
+    def _largest_stable_dt(self) -> float:
+        """Bisection on dt (only when building failed): the tick map is rebuilt at each trial dt."""
+        saved, low, high = self.dt, 0.0, self.dt
+        try:
+            for _ in range(30):
+                self.dt = 0.5 * (low + high)
+                if hasattr(self, "_locate_state"):
+                    self._locate_state()  # the u-AIC's prediction map depends on dt
+                self._build_tick()
+                low, high = (self.dt, high) if self._radius()[0] <= STABLE_RADIUS else (low, self.dt)
+        finally:
+            self.dt = saved
+        return low
+
+    def _raise_unstable(self, radius: float, entry: int, learned: list[str] | None) -> None:
+        lay = self.fe.layout
+        latent = lay.slot_label(entry) if entry < lay.nz else "a fed-back input"
+        if learned:
+            shown = ", ".join(
+                f"{k}={np.array2string(np.asarray(self.sigma[k]), precision=3)}" for k in learned
+            )
+            raise DivergenceError(
+                f"{type(self).__name__}: precision learning made the tick map unstable (spectral radius "
+                f"{radius:.6g} > 1, latent '{latent}'): the learned sensor variances {shown} are too small "
+                f"for dt={self.dt}; narrow the learned range (learn_precision=dict(span=...)), "
+                "lower the rates, or learn more slowly"
+            )
+        limit = self._largest_stable_dt()
+        raise DivergenceError(
+            f"{type(self).__name__}: the tick map grows latent '{latent}' by a factor {radius:.6g} every "
+            f"tick at dt={self.dt}: the beliefs would diverge. The largest stable dt with these rates is "
+            f"about {limit:.3g} s; use a smaller dt or smaller rates (kappa_mu, kappa_u)"
+        )
 
     # -- precision learning ------------------------------------------------------------------
     def _learn_precision(self, v: np.ndarray, sensors: tuple[tuple[str, str, slice], ...]) -> None:
@@ -171,10 +248,10 @@ class Controller:
             rebuild |= self._learners[key].update((v[..., self._w[y]] - v[..., belief]) ** 2)
         if rebuild:
             for key, _, _ in sensors:
-                self.sigma[key] = np.maximum(self._learners[key].estimate, 1e-12)
+                self.sigma[key] = self._learners[key].held()
             self.graph = self._build_graph()
             self.fe = self.graph.compile()
-            self._build_tick()
+            self._rebuild_tick(learned=[key for key, _, _ in sensors])
 
     def _learning_inputs(self, tick: FusedTick, inputs: dict) -> np.ndarray:
         """This tick's v with the sensors written and checked, for a learner to read before the

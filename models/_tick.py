@@ -291,8 +291,8 @@ class FusedTick:
         rw = rw1[: self.nrw]
         f, spe = np.dot(rw, rw), np.dot(sensor, sensor)
         # the one finiteness check: F (and the check column) are NaN or inf when an entry of v
-        # is; a finite v whose F overflows goes on, as the check of v's sum did before
-        if not math.isfinite(f + rw1[self.nrw]) and not np.isfinite(v).all():
+        # is, or when the product overflowed; either way nothing is committed
+        if not math.isfinite(f + rw1[self.nrw]):
             return False
         np.add(product, self.t0, out=product)
         nxt[..., self.fe] = 0.5 * f + self.log_norm

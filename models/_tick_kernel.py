@@ -89,7 +89,7 @@ def _command(now: np.ndarray, nxt: np.ndarray, p: np.ndarray, limits: np.ndarray
 def _outputs(now: np.ndarray, nxt: np.ndarray, p: np.ndarray, ptr: np.ndarray, idx: np.ndarray,
              vals: np.ndarray, dest: np.ndarray, limits: np.ndarray, log_norm: float) -> bool:  # fmt: skip
     """The products, F and the SPE into ``next``, then (F finite, or v) the command."""
-    nv, rw, nrw = p[1], p[13], p[14]
+    rw, nrw = p[13], p[14]
     _products(now, nxt, ptr, idx, vals, dest, dest.shape[0], False)
     f = 0.0
     for j in range(nrw):
@@ -98,9 +98,7 @@ def _outputs(now: np.ndarray, nxt: np.ndarray, p: np.ndarray, ptr: np.ndarray, i
     for j in range(p[15], p[16]):
         spe += nxt[rw + j] * nxt[rw + j]
     if not math.isfinite(f + nxt[rw + nrw]):
-        for i in range(nv):
-            if not math.isfinite(now[i]):
-                return False
+        return False  # NaN or inf in v, or a product that overflowed: nothing is committed
     nxt[p[18]] = 0.5 * f + log_norm
     nxt[p[18] + 1] = spe
     _command(now, nxt, p, limits)

@@ -19,8 +19,9 @@ from numpy.typing import ArrayLike
 
 import factorgraph_ai as fgai
 from factorgraph_ai import DataError
+from factorgraph_ai.values import finite_array
 
-from ._controller import Controller, per_joint
+from ._controller import F64, Controller, per_joint, torque_limits_of
 from ._tick import TickSlots
 from .precision import make_learners
 from .presets import resolve_settings
@@ -110,7 +111,7 @@ class AIC(Controller):
             learn_precision, {"sigma_y0": self.sigma["sigma_y0"], "sigma_y1": self.sigma["sigma_y1"]}
         )
         super().__init__(self._build_graph(), settings["n_joints"], settings["dt"], sensor_factor="p(y_q|mu)")
-        self._build_tick()
+        self._rebuild_tick()
 
     def _take_settings(self, settings: dict, torque_limits: ArrayLike | None) -> None:
         """Keep the resolved settings, the variances and rates per joint."""
@@ -122,8 +123,8 @@ class AIC(Controller):
         }
         self.kappa_mu = per_joint(settings["kappa_mu"], n, "kappa_mu")
         self.kappa_a = per_joint(settings["kappa_a"], n, "kappa_a")
-        self.tau = float(settings["tau"])
-        self.torque_limits = None if torque_limits is None else per_joint(torque_limits, n, "torque_limits")
+        self.tau = _one_number(settings["tau"], "tau (the sensors' time constant)")
+        self.torque_limits = torque_limits_of(torque_limits, n)
 
     def _build_graph(self) -> fgai.FactorGraph:
         return aic_graph(self.settings["n_joints"], self.orders, tau=self.tau, **self.sigma)
@@ -190,6 +191,9 @@ class AIC(Controller):
             and y_q.shape == shape
             and y_dq.shape == shape
             and goal.shape == shape
+            and y_q.dtype is F64  # the kernel takes float64 only: anything else is converted first
+            and y_dq.dtype is F64
+            and goal.dtype is F64
         ):
             y_q, y_dq, goal = self._fit_inputs({"y_q": y_q, "y_dq": y_dq, "goal": goal})
         if not tick.tick(y_q, y_dq, goal, None):
@@ -218,3 +222,10 @@ class AIC(Controller):
     @property
     def mu_p(self) -> np.ndarray:
         return self._mu_p_views[self._tick.turn]
+
+
+def _one_number(value: object, what: str) -> float:
+    arr = finite_array(value, f"AIC: {what}")
+    if arr.ndim != 0:
+        raise DataError(f"AIC: {what} must be one number, got shape {arr.shape}")
+    return float(arr)

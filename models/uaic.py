@@ -37,7 +37,7 @@ from numpy.typing import ArrayLike
 import factorgraph_ai as fgai
 from factorgraph_ai import AffineStep, DataError, Expr
 
-from ._controller import Controller, per_joint
+from ._controller import F64, Controller, per_joint, torque_limits_of
 from ._tick import TickSlots
 from .precision import make_learners
 from .presets import resolve_settings
@@ -234,7 +234,7 @@ class UAIC(Controller):
         )
         super().__init__(self._build_graph(), settings["n_joints"], settings["dt"], sensor_factor="p(y_q|x)")
         self._locate_state()
-        self._build_tick()
+        self._rebuild_tick()
 
     def _take_settings(self, s: dict, action: str, torque_limits: ArrayLike | None) -> None:
         """Check the resolved settings and keep them per joint (gains may be full matrices)."""
@@ -259,7 +259,7 @@ class UAIC(Controller):
         self.kappa_u = per_joint(s["kappa_u"], n, "kappa_u")
         clamp = s["integral_clamp"]
         self.integral_clamp = None if clamp is None else per_joint(clamp, n, "integral_clamp")
-        self.torque_limits = None if torque_limits is None else per_joint(torque_limits, n, "torque_limits")
+        self.torque_limits = torque_limits_of(torque_limits, n)
 
     def _locate_state(self) -> None:
         """Where q, q' and u sit in the packed beliefs z, and the map z @ predict = [mu + dt mu', mu']."""
@@ -372,6 +372,24 @@ class UAIC(Controller):
         scale = -self.dt * route
         return AffineStep(np.eye(lay.nz) + (scale @ maps.zz).T, (scale @ maps.zw).T, scale @ maps.z0)
 
+    def _recursion(self) -> np.ndarray:
+        """The beliefs' recursion with what the tick feeds back from them (for the stability check
+        at build time): the previous action u_p and, in the MATLAB variant, x_hat = last tick's
+        state belief, carried as extra state. The integral is left out: it integrates the goal
+        error by design, and the plant, not the controller alone, closes that loop."""
+        nz, T, rows = self._nz, self._tick.T, np.arange(self._nz)
+        M = T[:nz, :nz].copy()
+        if "u_p" in self._w:
+            M[rows[self._u]] += T[self._w["u_p"], :nz]
+        if self.variant != "matlab":
+            return M
+        k = self._state.size
+        R = np.zeros((nz + k, nz + k))
+        R[:nz, :nz] = M
+        R[self._state, nz + np.arange(k)] = 1.0
+        R[nz:, :nz] = T[self._w["x_hat"], :nz]
+        return R
+
     # -- interface ----------------------------------------------------------------------------
     def reset(self, q0: ArrayLike, dq0: ArrayLike | None = None) -> UAIC:
         q0 = self._shape(q0, "q0")
@@ -420,8 +438,11 @@ class UAIC(Controller):
             and y_q.shape == shape
             and y_dq.shape == shape
             and goal.shape == shape
+            and y_q.dtype is F64  # the kernel takes float64 only: anything else is converted first
+            and y_dq.dtype is F64
+            and goal.dtype is F64
             and (goal_velocity is None or type(goal_velocity) is np.ndarray)
-            and (goal_velocity is None or goal_velocity.shape == shape)
+            and (goal_velocity is None or (goal_velocity.shape == shape and goal_velocity.dtype is F64))
         ):
             inputs = {"y_q": y_q, "y_dq": y_dq, "goal": goal, "goal_velocity": goal_velocity}
             y_q, y_dq, goal, goal_velocity = self._fit_inputs(inputs)
@@ -452,7 +473,7 @@ class UAIC(Controller):
             self._last_f_ol = self._f_ol(z[..., self._q], z[..., self._dq], goal, goal_velocity)
             try:
                 v[..., w["u_ol"]] = self._last_f_ol
-            except ValueError:
+            except (ValueError, TypeError):
                 self._raise_bad_shape(self._named(y_q, y_dq, goal, goal_velocity))
         if "u_p" in w:
             v[..., w["u_p"]] = tick.u_views[turn]
