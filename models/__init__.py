@@ -5,6 +5,7 @@
   optional feed-forward, control-cost and smoothing priors, in the paper's or the authors'
   MATLAB variant.
 - ``PID``, ``Impedance``, ``ZeroTorque``: classical baselines on the raw sensors.
+- ``Sensor``: an extra sensor p(y_s | q) for the AIC and the u-AIC (``sensors=[...]``).
 - ``CONTROLLERS`` / ``make_controller``: the one registry every command builds controllers from.
 """
 
@@ -13,7 +14,9 @@ from .baselines import PID, Impedance, ZeroTorque
 from .blocks import block_diagram, blocks_to_dot, draw_blocks
 from .presets import PRESETS, load_preset
 from .protocol import ControllerProtocol
+from .multisensor import ENCODER
 from .registry import CONTROLLERS, PLANTS, ControllerEntry, controller_names, make_controller
+from .sensors import ObservabilityError, Sensor, SensorBank, SensorError
 from .uaic import PREDICTIONS, UAIC, uaic_graph
 
 __all__ = [
@@ -36,4 +39,9 @@ __all__ = [
     "block_diagram",
     "blocks_to_dot",
     "draw_blocks",
+    "Sensor",
+    "SensorBank",
+    "SensorError",
+    "ObservabilityError",
+    "ENCODER",
 ]

@@ -14,6 +14,8 @@ where dF/dy comes from the compiled graph's gradient with respect to its observe
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -21,8 +23,10 @@ import factorgraph_ai as fgai
 from factorgraph_ai import DataError
 
 from ._controller import Controller, per_joint
+from .multisensor import MultiSensor
 from .precision import make_learners
 from .presets import resolve_settings
+from .sensors import Sensor
 
 
 def aic_graph(
@@ -57,8 +61,10 @@ def aic_graph(
     return g
 
 
-class AIC(Controller):
-    """The AIC. ``AIC(2, preset="paper-2dof")`` loads the Table I tuning; keywords override it."""
+class AIC(MultiSensor, Controller):
+    """The AIC. ``AIC(2, preset="paper-2dof")`` loads the Table I tuning; keywords override it.
+
+    ``sensors=[Sensor(...), ...]`` adds sensors beside the joint encoders (see multisensor.py)."""
 
     DEFAULTS = dict(
         orders=3,
@@ -88,6 +94,7 @@ class AIC(Controller):
         dt: float | None = None,
         torque_limits: ArrayLike | None = None,
         learn_precision: bool | dict = False,
+        sensors: Sequence[Sensor] = (),
     ) -> None:
         settings = resolve_settings(
             "AIC",
@@ -110,6 +117,7 @@ class AIC(Controller):
         )
         super().__init__(self._build_graph(), settings["n_joints"], settings["dt"], sensor_factor="p(y_q|mu)")
         self._build_tick()
+        self._attach_sensors(sensors)
 
     def _take_settings(self, settings: dict, torque_limits: ArrayLike | None) -> None:
         """Keep the resolved settings, the variances and rates per joint."""
@@ -159,6 +167,7 @@ class AIC(Controller):
         z0 = np.concatenate([np.broadcast_to(o, shape + (self.n,)) for o in orders], axis=-1)
         self._allocate(batch, z0)
         self.u = np.zeros(shape + (self.n,))
+        self._reset_gates(shape)
         return self
 
     def step(
@@ -175,6 +184,8 @@ class AIC(Controller):
             self._raise_bad_shape(inputs)
         self._check_tick(v, inputs)
         out = v @ self._T + self._t0
+        if self.bank is not None:
+            self._add_sensors(v, out)
         nz = self._nz
         if self._learners is not None:
             self._learn(v)
@@ -183,6 +194,12 @@ class AIC(Controller):
             self.u = np.clip(self.u, -self.torque_limits, self.torque_limits)
         self._finish_tick(v, out[..., :nz])
         return self.u
+
+    def _add_sensors(self, v: np.ndarray, out: np.ndarray) -> None:
+        """The gates' and extra sensors' gradient terms, taken at the tick-k values as the rest."""
+        dq, dy = self._sensor_terms(v)
+        out[..., self._position_slice()] -= self.dt * self.kappa_mu * dq
+        out[..., self._nz :] -= self.dt * self.kappa_a * dy
 
     def _learn(self, v: np.ndarray) -> None:
         lay = self.fe.layout

@@ -29,6 +29,7 @@ gradient flow on mu_u with rate kappa_u (``action="descend"``).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -38,8 +39,10 @@ import factorgraph_ai as fgai
 from factorgraph_ai import AffineStep, DataError, Expr
 
 from ._controller import Controller, per_joint
+from .multisensor import MultiSensor
 from .precision import make_learners
 from .presets import resolve_settings
+from .sensors import Sensor, SensorError
 
 VARIANTS = ("paper", "matlab")
 ACTIONS = ("mode", "descend")
@@ -150,8 +153,10 @@ def uaic_graph(
     return g
 
 
-class UAIC(Controller):
-    """The u-AIC. ``UAIC(2, preset="paper-2dof")`` loads the Table I tuning (MATLAB variant)."""
+class UAIC(MultiSensor, Controller):
+    """The u-AIC. ``UAIC(2, preset="paper-2dof")`` loads the Table I tuning (MATLAB variant).
+
+    ``sensors=[Sensor(...), ...]`` adds sensors beside the joint encoders (see multisensor.py)."""
 
     uses_velocity_reference = True
     DEFAULTS = dict(
@@ -197,6 +202,7 @@ class UAIC(Controller):
         torque_limits: ArrayLike | None = None,
         learn_precision: bool | dict = False,
         couple_action_to_state: bool = False,
+        sensors: Sequence[Sensor] = (),
     ) -> None:
         self.couple_action_to_state = bool(couple_action_to_state)
         self.integral0 = None
@@ -234,6 +240,8 @@ class UAIC(Controller):
         super().__init__(self._build_graph(), settings["n_joints"], settings["dt"], sensor_factor="p(y_q|x)")
         self._locate_state()
         self._build_tick()
+        if sensors:
+            self._prepare_sensors(sensors)
 
     def _take_settings(self, s: dict, action: str, torque_limits: ArrayLike | None) -> None:
         """Check the resolved settings and keep them per joint (gains may be full matrices)."""
@@ -368,6 +376,7 @@ class UAIC(Controller):
         if hasattr(self._f_ol, "reset"):  # a feed-forward that keeps state across ticks starts afresh
             self._f_ol.reset()
         self.u = np.zeros(shape + (self.n,))
+        self._reset_gates(shape)
         return self
 
     def step(
@@ -406,11 +415,32 @@ class UAIC(Controller):
         if self._learners is not None:
             self._learn(v)
         z_new = v @ self._T + self._t0
+        if self.bank is not None:
+            self._add_sensors(v, z_new)
         self._finish_tick(v, z_new)
         self.u = z_new[..., self._u]
         if self.torque_limits is not None:
             self.u = np.maximum(np.minimum(self.u, self.torque_limits), -self.torque_limits)
         return self.u
+
+    def _prepare_sensors(self, sensors: Sequence[Sensor]) -> None:
+        """The bank, where the tick starts (the paper variant's prediction), and du/dq of the
+        action's mode (the paper variant acts on the updated belief)."""
+        if self.action != "mode" or self.couple_action_to_state:
+            raise SensorError("extra sensors need action='mode' and couple_action_to_state=False")
+        self._attach_sensors(sensors)
+        self._start_map = self._prediction_map() if self.variant == "paper" else None
+        mode = self.fe.conditional_mode(["u"]).MT
+        self._du_dq = mode[self._q][:, self._u] if self.variant == "paper" else None
+
+    def _add_sensors(self, v: np.ndarray, z_new: np.ndarray) -> None:
+        """The gates' and extra sensors' gradient terms, at the point the state's descent starts from."""
+        start = v if self._start_map is None else v @ self._start_map
+        dq, _ = self._sensor_terms(start)
+        change = -self.dt * self.kappa_mu * dq
+        z_new[..., self._q] += change
+        if self._du_dq is not None:
+            z_new[..., self._u] += change @ self._du_dq
 
     def _learn(self, v: np.ndarray) -> None:
         self._learn_precision(v, (("sigma_y0", "y_q", self._q), ("sigma_y1", "y_dq", self._dq)))

@@ -1,0 +1,127 @@
+"""Extra sensors and run-time sensor gates for the AIC and the u-AIC (a mixin of both).
+
+Without ``sensors=`` a controller has no bank and its tick is untouched (every number as
+before). With them, each tick adds to the compiled tick's result the change the gates and
+the extra sensors make to the free energy's gradient:
+
+- the joint encoders' term p(y_q | mu), scaled per joint by its gate g_e (1: in, 0: out),
+  adds (g_e - 1) dF_e/dmu, taken from that factor's compiled gradient maps;
+- each extra sensor s adds g_s dF_s/dq from its own compiled graph (:class:`SensorBank`);
+- the AIC's action adds the same terms' (dy/dmu)' dF/dy: the paper's chain rule, with
+  dy_s/du taken as dy_s/dmu (the identity for an encoder, the Jacobian for a camera).
+
+Because F is a sum of terms, a gate is a precision scale given at run time: excluding a
+sensor (g = 0) or learning its precision (0 < g <= 1) needs no re-compile.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from .sensors import ObservabilityError, Sensor, SensorBank, SensorError
+
+#: the name the joint position sensors go by in gates, faults and residuals
+ENCODER = "encoder"
+
+
+class MultiSensor:
+    """Mixin: ``read(**readings)``, ``exclude``, ``set_precision_scale``, ``sensor_residuals``."""
+
+    bank: SensorBank | None = None
+
+    def _attach_sensors(self, sensors: Sequence[Sensor]) -> None:
+        """Compile the bank and the encoder factor's gradient maps (once, at construction)."""
+        if not sensors:
+            return
+        if getattr(self, "_learners", None) is not None:
+            raise SensorError("extra sensors and learn_precision=... do not combine; use the gates' learning")
+        self.bank = SensorBank(sensors, self.n, reserved=(ENCODER, "y_q", "y_dq"))
+        maps = self.fe.gradient_maps([self._sensor_factor])
+        pos, y_q = self._position_slice(), self.fe.layout.w_slices["y_q"]
+        self._encoder_dq = (np.vstack([maps.zz.T, maps.zw.T])[:, pos], maps.z0[pos])
+        self._encoder_dy = (np.vstack([maps.wz.T, maps.ww.T])[:, y_q], maps.w0[y_q])
+
+    def _reset_gates(self, shape: tuple[int, ...]) -> None:
+        if self.bank is not None:
+            self.gate_encoder = np.ones(shape + (self.n,))
+            self.gate_sensors = np.ones(shape + (len(self.bank.names),))
+
+    @property
+    def sensor_names(self) -> tuple[str, ...]:
+        """The sensors this controller reads: the encoders, then the extra ones."""
+        return (ENCODER,) + (() if self.bank is None else self.bank.names)
+
+    def read(self, **readings: np.ndarray) -> None:
+        """This tick's readings of the extra sensors, e.g. ``read(camera=y)``, before ``step``."""
+        if self.bank is None:
+            raise SensorError("this controller has no extra sensors; give sensors=[...] to its constructor")
+        self.bank.read(readings)
+
+    def _gate(self, sensor: str) -> tuple[np.ndarray, int | None]:
+        if self.bank is None or sensor not in self.sensor_names:
+            raise SensorError(f"no sensor '{sensor}'; this controller's sensors: {list(self.sensor_names)}")
+        if sensor == ENCODER:
+            return self.gate_encoder, None
+        return self.gate_sensors, self.bank.names.index(sensor)
+
+    def set_precision_scale(self, sensor: str, scale: np.ndarray, joint: int | None = None) -> None:
+        """Scale a sensor's precision (0 <= scale <= 1) at run time, per batch row."""
+        gates, column = self._gate(sensor)
+        index = (..., column if column is not None else (slice(None) if joint is None else joint))
+        gates[index] = np.clip(scale, 0.0, 1.0)
+
+    def exclude(self, sensor: str, joint: int | None = None, rows: np.ndarray | slice = slice(None)) -> None:
+        """Leave a sensor (an encoder: one joint, 0-based) out of the given batch rows; raises
+        :class:`ObservabilityError` (gates unchanged) when a joint's position would be lost."""
+        gates, column = self._gate(sensor)
+        before = gates.copy()
+        col = column if column is not None else (slice(None) if joint is None else joint)
+        if gates.ndim == 1:
+            gates[col] = 0.0
+        else:
+            gates[rows, col] = 0.0
+        lost = ~self.observable()
+        if np.any(lost):
+            gates[...] = before
+            raise ObservabilityError(
+                f"leaving out '{sensor}'" + ("" if joint is None else f" joint {joint + 1}")
+                + f" loses the position of joint(s) {sorted(set((np.argwhere(lost)[:, -1] + 1).tolist()))}; "
+                "no sensor left sees them, so the controller must stop rather than drive on its prior"
+            )
+
+    def observable(self, tolerance: float = 1e-6) -> np.ndarray:
+        """Per joint [..., n]: does the gated sensor information still pin its position down?"""
+        q = self._z[..., self._position_slice()]
+        pi_e = 1.0 / np.asarray(self.sigma["sigma_y0"], dtype=float)
+        info = self.bank.information(q, self.gate_sensors) if self.bank is not None else 0.0
+        info = info + np.einsum("...n,nm->...nm", self.gate_encoder * pi_e, np.eye(self.n))
+        # a joint is seen when the information, with the other joints known, is not negligible
+        diagonal = np.diagonal(info, axis1=-2, axis2=-1)
+        return diagonal > tolerance * np.max(pi_e)
+
+    def _sensor_terms(self, v_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The gates' change to (dF/dq, sum_s (dy_s/dq)' dF/dy_s) at the tick's start ``v_start``."""
+        (gq, gq0), (gy, gy0) = self._encoder_dq, self._encoder_dy
+        off = self.gate_encoder - 1.0
+        dq = off * (v_start @ gq + gq0)
+        dy = off * (v_start @ gy + gy0)
+        q = v_start[..., self._position_slice()]
+        for k, (grad_q, grad_y) in enumerate(self.bank.gradients(q)):
+            gate = self.gate_sensors[..., k : k + 1]
+            dq = dq + gate * grad_q
+            dy = dy + gate * grad_y
+        return dq, dy
+
+    def sensor_residuals(self) -> dict[str, np.ndarray]:
+        """Each sensor's whitened SPE eps' Pi eps of its own factor at this tick's updated beliefs:
+        ``encoder`` [..., n] (one per joint), each extra sensor [...]."""
+        rw = self._whitened_residual()[..., self._sensor_rows]
+        out = {ENCODER: rw * rw}
+        if self.bank is not None:
+            out.update(self.bank.residuals(self._z[..., self._position_slice()]))
+        return out
+
+
+__all__ = ["MultiSensor", "ENCODER", "ObservabilityError", "SensorError"]

@@ -1,0 +1,176 @@
+"""Extra sensors for the AIC and the u-AIC: each one a factor p(y_s | q) = N(h_s(q), Sigma_s).
+
+A sensor's mean h_s is an affine map (``Sensor.affine``) or a nonlinear function with its
+Jacobian (``Sensor.nonlinear``, declared through ``fgai.Nonlinear``). The controllers keep
+their own compiled graph for the joint sensors; the extra sensors live in a small graph of
+their own over the position q, :class:`SensorBank`, compiled once. Its free energy is a sum
+of terms, so the belief's gradient is the controller's plus the bank's: the tick adds the
+bank's compiled gradient, and nothing here writes a gradient by hand.
+
+>>> import numpy as np
+>>> from factorgraph_ai.models import Sensor
+>>> camera = Sensor.planar_camera(lengths=(1.0446, 1.0111), variance=4e-6)
+>>> camera.dim
+2
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+import factorgraph_ai as fgai
+from factorgraph_ai import DimensionError, ModelError
+
+
+class SensorError(ModelError):
+    """A sensor declaration or a reading that does not fit the controller."""
+
+
+class ObservabilityError(ModelError):
+    """The sensors left in cannot determine a joint's position: the controller must not drive on."""
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """One extra sensor: ``name``, output ``dim``, ``variance`` (scalar or per output), and
+    either ``matrix`` (+ ``offset``): y = matrix @ q + offset, or ``fn`` / ``jacobian``:
+    y = fn(q) with dy/dq = jacobian(q) ([..., dim, n])."""
+
+    name: str
+    dim: int
+    variance: ArrayLike
+    matrix: np.ndarray | None = None
+    offset: ArrayLike = 0.0
+    fn: Callable[[np.ndarray], np.ndarray] | None = None
+    jacobian: Callable[[np.ndarray], np.ndarray] | None = None
+
+    @classmethod
+    def affine(cls, name: str, matrix: ArrayLike, variance: ArrayLike, offset: ArrayLike = 0.0) -> Sensor:
+        a = np.atleast_2d(np.asarray(matrix, dtype=float))
+        return cls(name, a.shape[0], variance, matrix=a, offset=offset)
+
+    @classmethod
+    def nonlinear(
+        cls,
+        name: str,
+        fn: Callable[[np.ndarray], np.ndarray],
+        jacobian: Callable[[np.ndarray], np.ndarray],
+        dim: int,
+        variance: ArrayLike,
+    ) -> Sensor:
+        return cls(name, int(dim), variance, fn=fn, jacobian=jacobian)
+
+    @classmethod
+    def planar_camera(cls, lengths: Sequence[float], variance: ArrayLike, name: str = "camera") -> Sensor:
+        """A camera seeing a planar 2-link arm's end effector: p = forward kinematics of q."""
+        l1, l2 = (float(v) for v in lengths)
+
+        def position(q: np.ndarray) -> np.ndarray:
+            q1, q12 = q[..., 0], q[..., 0] + q[..., 1]
+            return np.stack([l1 * np.cos(q1) + l2 * np.cos(q12), l1 * np.sin(q1) + l2 * np.sin(q12)], -1)
+
+        def jacobian(q: np.ndarray) -> np.ndarray:
+            q1, q12 = q[..., 0], q[..., 0] + q[..., 1]
+            s1, c1, s12, c12 = np.sin(q1), np.cos(q1), np.sin(q12), np.cos(q12)
+            rows = [np.stack([-l1 * s1 - l2 * s12, -l2 * s12], -1), np.stack([l1 * c1 + l2 * c12, l2 * c12], -1)]
+            return np.stack(rows, -2)
+
+        return cls.nonlinear(name, position, jacobian, 2, variance)
+
+    def mean(self, q: np.ndarray) -> np.ndarray:
+        """h_s(q), [..., dim] (what the simulations read before noise)."""
+        if self.fn is not None:
+            return np.asarray(self.fn(q), dtype=float)
+        return q @ np.asarray(self.matrix).T + self.offset
+
+
+def _declare(g: fgai.FactorGraph, q: fgai.Expr, sensor: Sensor) -> str:
+    """One sensor's factor in the bank's graph; returns the factor's name."""
+    y = g.observed(sensor.name, sensor.dim)
+    if sensor.fn is not None:
+        mean: fgai.Expr = fgai.Nonlinear(sensor.fn, [q], sensor.jacobian, name=f"h_{sensor.name}", dim=sensor.dim)
+    else:
+        matrix = np.asarray(sensor.matrix, dtype=float)
+        if matrix.shape[1] != q.dim:
+            raise SensorError(
+                f"sensor '{sensor.name}': its matrix has {matrix.shape[1]} columns, the controller has "
+                f"{q.dim} joints; give a {sensor.dim} x {q.dim} matrix"
+            )
+        mean = matrix @ q + sensor.offset
+    name = f"p({sensor.name}|q)"
+    g.gaussian(y, mean=mean, variance=sensor.variance, name=name)
+    return name
+
+
+class SensorBank:
+    """The extra sensors of a controller as one compiled graph per sensor (so each can be
+    gated on its own) over the joint positions q [n]."""
+
+    def __init__(self, sensors: Sequence[Sensor], n_joints: int, reserved: Sequence[str] = ()) -> None:
+        names = [s.name for s in sensors]
+        clash = sorted(set(names) & set(reserved)) or sorted({n for n in names if names.count(n) > 1})
+        if clash:
+            raise SensorError(f"sensor names must be unique and not {list(reserved)}; got {clash} twice")
+        self.sensors = tuple(sensors)
+        self.n = int(n_joints)
+        self.names = tuple(names)
+        self._fe = []
+        for sensor in self.sensors:
+            g = fgai.FactorGraph(f"sensor {sensor.name}")
+            factor = _declare(g, g.latent("q", self.n), sensor)
+            self._fe.append((g.compile(), factor))
+        self.readings: dict[str, np.ndarray] = {}
+
+    def read(self, readings: dict) -> None:
+        unknown = sorted(set(readings) - set(self.names))
+        if unknown:
+            raise SensorError(f"no sensor named {unknown}; this controller's extra sensors: {list(self.names)}")
+        for sensor in self.sensors:
+            if sensor.name in readings:
+                y = np.asarray(readings[sensor.name], dtype=float)
+                if y.shape[-1] != sensor.dim:
+                    raise DimensionError(f"reading '{sensor.name}' has shape {y.shape}; it needs [..., {sensor.dim}]")
+                self.readings[sensor.name] = y
+
+    def _reading(self, name: str) -> np.ndarray:
+        if name not in self.readings:
+            raise SensorError(f"no reading for sensor '{name}': call controller.read({name}=...) before step()")
+        return self.readings[name]
+
+    def gradients(self, q: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per sensor, from its compiled free energy: (dF_s/dq [..., n], (dy_s/dq)' dF_s/dy_s [..., n])."""
+        out = []
+        for sensor, (fe, _) in zip(self.sensors, self._fe):
+            y = self._reading(sensor.name)
+            grad = fe.gradient({"q": q}, {sensor.name: y}, wrt=["q", sensor.name])
+            jac = self.jacobian(sensor, q)
+            out.append((grad["q"], np.einsum("...dn,...d->...n", jac, grad[sensor.name])))
+        return out
+
+    @staticmethod
+    def jacobian(sensor: Sensor, q: np.ndarray) -> np.ndarray:
+        """dy_s/dq [..., dim, n]: the sensor's Jacobian (the chain rule's dy/dmu)."""
+        if sensor.jacobian is not None:
+            return np.asarray(sensor.jacobian(q), dtype=float)
+        return np.broadcast_to(np.asarray(sensor.matrix, dtype=float), q.shape[:-1] + np.shape(sensor.matrix))
+
+    def residuals(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        """Each sensor's whitened SPE eps' Pi eps at beliefs q [..., n]: its own term of F."""
+        out = {}
+        for sensor, (fe, factor) in zip(self.sensors, self._fe):
+            z, w = fe.pack_beliefs({"q": q})[0], fe.pack_data({sensor.name: self._reading(sensor.name)})[0]
+            out[sensor.name] = fe.term_quadratic(factor, z, w)
+        return out
+
+    def information(self, q: np.ndarray, gates: np.ndarray) -> np.ndarray:
+        """sum_s gate_s J_s' Pi_s J_s [..., n, n]: what the extra sensors tell about q."""
+        total = np.zeros(q.shape[:-1] + (self.n, self.n))
+        for k, sensor in enumerate(self.sensors):
+            jac = self.jacobian(sensor, q)
+            pi = 1.0 / np.broadcast_to(np.asarray(sensor.variance, dtype=float), (sensor.dim,))
+            total += gates[..., k, None, None] * np.einsum("...dn,d,...dm->...nm", jac, pi, jac)
+        return total

@@ -1,0 +1,241 @@
+"""The closed loop with faults: sense, inject, step the controller, detect, isolate, recover.
+
+One batch holds every scenario (row b) and, for isolation, a bank of reduced models: the
+controller's batch is (1 + K) x B rows, group 0 the model that acts, group k (1..K) the same
+controller with candidate k (an encoder joint, the camera) left out, fed the same readings.
+Only group 0's torque reaches the plant. At group 0's first alarm in a row, isolation blames
+the candidate whose reduced model is the most consistent (:func:`~.detect.isolate`): the
+faulty sensor is absent from exactly that model, so the cross-talk a faulty encoder causes in
+the camera's residual (through the shared belief) does not mislead it, where the largest
+residual would (the less precise sensor shows the larger whitened residual).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from factorgraph_ai import ModelError
+from factorgraph_ai.models import ObservabilityError
+
+from ..arm2dof.simulate import make_plant
+from .detect import FALSE_ALARM_RATE, WINDOW, MovingSum, Threshold, isolate, make_threshold
+from .setup import CAMERA_STD, ENCODER_STD, arm_camera, camera_reading, candidates, fault_controller, label
+from .setup import statistic_dims
+from .spec import Fault, FaultInjector, check_fault
+
+RECOVERIES = ("exclude", "precision-learning", "none")
+#: the precision learner's time constant (s): how fast a failing sensor fades out
+LEARNING_TIME = 0.05
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One row: a goal [2], a collision (start, duration) in s, its faults, a name."""
+
+    goal: tuple[float, float]
+    collision: tuple[float, float] = (0.0, 0.0)
+    faults: tuple[Fault, ...] = ()
+    name: str = "healthy"
+
+    @property
+    def onset(self) -> float:
+        return min((f.at for f in self.faults), default=np.inf)
+
+
+@dataclass
+class LoopResult:
+    """Per row: alarm events, the first alarm at or after the onset (NaN: none), the blamed
+    candidate (-1: none) and when, the excluded candidate, loss of observability, the RMS of
+    q - mu after the onset; the threshold; and, when recorded, the moving sums / threshold."""
+
+    alarms: np.ndarray
+    detected_at: np.ndarray
+    blamed: np.ndarray
+    excluded: np.ndarray
+    unobservable: np.ndarray
+    rmse_after_onset: np.ndarray
+    isolated_at: np.ndarray
+    threshold: Threshold
+    candidates: list
+    traces: dict = field(default_factory=dict)
+
+
+@dataclass
+class _State:
+    """What the ticks carry."""
+
+    alarm: np.ndarray
+    alarms: np.ndarray
+    detected_at: np.ndarray
+    blamed: np.ndarray
+    excluded: np.ndarray
+    unobservable: np.ndarray
+    isolated_at: np.ndarray
+    err2: np.ndarray
+    count: np.ndarray
+    ema: np.ndarray
+
+
+def _check_scenarios(scenarios: Sequence[Scenario], recovery: str, T: float) -> None:
+    if recovery not in RECOVERIES:
+        raise ModelError(f"unknown recovery '{recovery}'; choose from {', '.join(RECOVERIES)}")
+    for s in scenarios:
+        for f in s.faults:
+            check_fault(f, {"encoder": 2, "camera": 2}, 2, T)
+
+
+def _decide(ratio: np.ndarray, B: int, K: int) -> tuple[np.ndarray, np.ndarray]:
+    """The blamed candidate per row, and whether the blame is unique: exactly one reduced model
+    (that candidate left out) stays below the threshold on every sensor it keeps. An alarm no
+    single sensor explains (every reduced model alarms too, e.g. a belief that lags the motion)
+    blames nobody, so recovery never drops a healthy sensor for a model error."""
+    consistency = np.empty((K, B))
+    for k in range(K):
+        kept = [s for s in range(K) if s != k]
+        consistency[k] = ratio[(k + 1) * B : (k + 2) * B][:, kept].max(axis=1)
+    unique = np.sum(consistency < 1.0, axis=0) == 1
+    return isolate(consistency), unique
+
+
+def _exclude(controller, cands: list, state: _State, rows: np.ndarray, decision: np.ndarray) -> None:
+    """Recovery: leave the blamed sensor out of the acting model; flag a lost position."""
+    for b in rows:
+        sensor, joint = cands[int(decision[b])]
+        try:
+            controller.exclude(sensor, joint, rows=np.array([b]))
+            state.excluded[b] = decision[b]
+        except ObservabilityError:
+            state.unobservable[b] = True
+
+
+def _learn(controller, state: _State, stats: np.ndarray, dims: np.ndarray, dt: float) -> None:
+    """Precision learning: each sensor's precision follows 1 / (its mean whitened residual per
+    dimension), capped at the nominal one, so a failing sensor fades out (arXiv 2109.05870)."""
+    a = dt / LEARNING_TIME
+    state.ema += a * (stats / dims - state.ema)
+    scale = np.clip(1.0 / np.maximum(state.ema, 1e-12), 0.0, 1.0)
+    n = dims.size - 1
+    controller.set_precision_scale("encoder", scale[:, :n])
+    controller.set_precision_scale("camera", scale[:, n])
+
+
+def _monitor(loop: _Loop, ratio: np.ndarray, t: float) -> None:
+    """Alarms, detection and isolation after the onset, and the recovery of one tick."""
+    state, B = loop.state, loop.B
+    alarm = (ratio[:B] > 1.0).any(axis=1)
+    state.alarms += alarm & ~state.alarm
+    state.alarm = alarm
+    after = t >= loop.onset
+    state.detected_at[alarm & after & np.isnan(state.detected_at)] = t
+    if loop.groups == 1 or not alarm.any():
+        return
+    decision, unique = _decide(ratio, B, loop.K)
+    blame = alarm & unique & after & (state.blamed < 0)
+    state.blamed[blame] = decision[blame]
+    state.isolated_at[blame] = t
+    act = alarm & unique & (state.excluded < 0) & ~state.unobservable
+    if loop.recovery == "exclude" and act.any():
+        _exclude(loop.c, loop.cands, state, np.flatnonzero(act), decision)
+
+
+def _blocked(scenarios: Sequence[Scenario], t: float) -> np.ndarray:
+    return np.array([s.collision[0] < t < s.collision[0] + s.collision[1] for s in scenarios])
+
+
+def run_batch(
+    kind: str,
+    scenarios: Sequence[Scenario],
+    plant: str = "analytic",
+    T: float = 8.0,
+    dt: float = 1e-3,
+    seed: int = 0,
+    recovery: str = "exclude",
+    window: int = WINDOW,
+    rate: float = FALSE_ALARM_RATE,
+    record: bool = False,
+) -> LoopResult:
+    """Every scenario as one batch for controller ``kind`` ("AIC" or "u-AIC")."""
+    _check_scenarios(scenarios, recovery, T)
+    camera = arm_camera()
+    cands = candidates(2, ("camera",))
+    B, K = len(scenarios), len(cands)
+    groups = 1 + K if recovery == "exclude" else 1
+    controller = fault_controller(kind, camera)
+    threshold = make_threshold([label(c) for c in cands], statistic_dims(2, camera), dt, window, rate)
+    loop = _Loop(controller, scenarios, plant, groups, threshold, seed, dt, recovery, cands)
+    loop.run(int(round(T / dt)), record)
+    return loop.result()
+
+
+class _Loop:
+    """One batched run's objects and its ticks."""
+
+    def __init__(self, controller, scenarios, plant: str, groups: int, threshold: Threshold, seed: int, dt: float, recovery: str, cands: list) -> None:
+        self.c, self.scenarios, self.groups, self.th, self.dt = controller, list(scenarios), groups, threshold, dt
+        self.recovery, self.cands = recovery, cands
+        B, K = len(scenarios), len(cands)
+        self.B, self.K = B, K
+        self.goal = np.array([s.goal for s in scenarios], dtype=float)
+        self.onset = np.array([s.onset for s in scenarios])
+        self.plant = make_plant(plant, B, dt=dt, noise_std=ENCODER_STD, seed=seed)
+        if hasattr(self.plant, "set_goal"):
+            self.plant.set_goal(self.goal)
+        self.camera = arm_camera()
+        self.rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(104729,)))
+        self.inject = FaultInjector([s.faults for s in scenarios], {"encoder": ENCODER_STD, "camera": CAMERA_STD}, seed)
+        self.detector = MovingSum(threshold.window, (groups * B, K))
+        self.dims = np.asarray(threshold.dims, dtype=float)
+        controller.reset(np.tile(self.plant.q, (groups, 1)), np.tile(self.plant.dq, (groups, 1)))
+        for k in range(1, groups):
+            controller.exclude(*cands[k - 1], rows=slice(k * B, (k + 1) * B))
+        nan = np.full(B, np.nan)
+        self.state = _State(np.zeros(B, bool), np.zeros(B, int), nan.copy(), np.full(B, -1), np.full(B, -1), np.zeros(B, bool), nan.copy(), np.zeros(B), np.zeros(B), np.zeros((B, K)))
+        self.traces: dict = {}
+
+    def _readings(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        y_q, y_dq = self.plant.sense()
+        readings = {"encoder": np.array(y_q, dtype=float), "camera": camera_reading(self.camera, self.plant.q, self.rng, CAMERA_STD)}
+        self.inject.apply(t, readings)
+        return readings["encoder"], np.asarray(y_dq, dtype=float), readings["camera"]
+
+    def tick(self, i: int, u_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t, B, g = i * self.dt, self.B, self.groups
+        y_q, y_dq, y_c = self._readings(t)
+        mu = np.array(self.c.mu[:B])
+        self.c.read(camera=np.tile(y_c, (g, 1)))
+        u = np.array(self.c.step(np.tile(y_q, (g, 1)), np.tile(y_dq, (g, 1)), np.tile(self.goal, (g, 1)))[:B])
+        res = self.c.sensor_residuals()
+        stats = np.concatenate([res["encoder"], res["camera"][:, None]], axis=1)
+        ratio = self.detector.push(stats) / self.th.values
+        _monitor(self, ratio, t)
+        if self.recovery == "precision-learning":
+            _learn(self.c, self.state, stats[:B], self.dims, self.dt)
+        u[self.state.unobservable] = 0.0  # never drive on garbage: a row that lost a joint stops
+        after = t >= self.onset
+        self.state.err2 += after * np.mean((self.plant.q - mu) ** 2, axis=1)
+        self.state.count += after
+        return u, ratio[:B]
+
+    def run(self, ticks: int, record: bool) -> None:
+        u_prev = np.zeros((self.B, 2))
+        if record:
+            self.traces = {k: np.empty((ticks, self.B, n)) for k, n in (("ratio", self.K), ("q", 2), ("mu", 2))}
+        for i in range(ticks):
+            q_now = self.plant.q.copy()
+            mu_now = np.array(self.c.mu[: self.B])
+            u, ratio = self.tick(i, u_prev)
+            if record:
+                self.traces["ratio"][i], self.traces["q"][i], self.traces["mu"][i] = ratio, q_now, mu_now
+            self.plant.step(u_prev, _blocked(self.scenarios, i * self.dt))
+            u_prev = u
+
+    def result(self) -> LoopResult:
+        s = self.state
+        rmse = np.sqrt(s.err2 / np.maximum(s.count, 1))
+        rmse[s.count == 0] = np.nan
+        if self.traces:
+            self.traces["t"] = np.arange(self.traces["q"].shape[0]) * self.dt
+        return LoopResult(s.alarms, s.detected_at, s.blamed, s.excluded, s.unobservable, rmse, s.isolated_at, self.th, self.cands, self.traces)

@@ -1,0 +1,65 @@
+"""The fault-tolerant set-up of the 2-DOF arm: joint encoders plus a camera on the end effector,
+and the Table I controllers with their sensor variances equal to the sensors' noise.
+
+The paper's 2-DOF tuning uses unit variances with readings whose noise is 1e-3 rad: a whitened
+residual would then mean nothing. Scaling every variance by s and every rate by s leaves the
+ticks the same (the gradient scales by 1/s, the rate by s), so :func:`fault_controller` keeps
+the Table I dynamics while the sensor variance is the encoders' real noise variance (s = 1e-6):
+the residuals are calibrated without any tuning.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from factorgraph_ai.models import ENCODER, Sensor, make_controller
+
+from ..arm2dof.plant import Arm2DofParams
+
+#: the plant's encoder noise (rad) and the camera's (m): 1 mrad and 2 mm
+ENCODER_STD = 1e-3
+CAMERA_STD = 2e-3
+#: the registry names of the two controllers, by the rows' titles
+CONTROLLER_NAMES = {"AIC": "aic", "u-AIC": "uaic"}
+
+
+def arm_camera(params: Arm2DofParams | None = None, std: float = CAMERA_STD) -> Sensor:
+    """The camera: the end effector's planar position, link lengths from the authors' arm."""
+    p = params or Arm2DofParams()
+    return Sensor.planar_camera((p.L1, p.L2), variance=std**2)
+
+
+def calibrated_options(kind: str, scale: float = ENCODER_STD**2) -> dict[str, Any]:
+    """The Table I preset with every variance and rate times ``scale`` (the same ticks)."""
+    if kind == "AIC":
+        sig = {k: scale for k in ("sigma_y0", "sigma_y1", "sigma_mu0", "sigma_mu1")}
+        return dict(sig, kappa_mu=200.0 * scale, kappa_a=500.0 * scale)
+    sig = {k: scale for k in ("sigma_y0", "sigma_y1", "sigma_x0", "sigma_x1")}
+    return dict(sig, kappa_mu=200.0 * scale)
+
+
+def fault_controller(kind: str, camera: Sensor | None = None) -> Any:
+    """An AIC or u-AIC ("AIC" / "u-AIC") from the registry, calibrated, with the camera."""
+    return make_controller(
+        CONTROLLER_NAMES[kind], "arm2dof", sensors=[camera or arm_camera()], **calibrated_options(kind)
+    )
+
+
+def candidates(n_joints: int, extra: tuple[str, ...]) -> list[tuple[str, int | None]]:
+    """What isolation can blame: each joint's encoder (0-based joint), then each extra sensor."""
+    return [(ENCODER, j) for j in range(n_joints)] + [(name, None) for name in extra]
+
+
+def label(candidate: tuple[str, int | None]) -> str:
+    sensor, joint = candidate
+    return sensor if joint is None else f"{sensor} joint {joint + 1}"
+
+
+def statistic_dims(n_joints: int, camera: Sensor) -> list[int]:
+    return [1] * n_joints + [camera.dim]
+
+
+def camera_reading(camera: Sensor, q: np.ndarray, rng: np.random.Generator, std: float) -> np.ndarray:
+    return camera.mean(q) + std * rng.standard_normal(q.shape[:-1] + (camera.dim,))
