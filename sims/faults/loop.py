@@ -126,10 +126,12 @@ def _monitor(loop: _Loop, ratio: np.ndarray, t: float) -> None:
     """Alarms, detection and isolation after the onset, and the recovery of one tick."""
     state, B = loop.state, loop.B
     alarm = (ratio[:B] > 1.0).any(axis=1)
-    state.alarms += alarm & ~state.alarm
+    rising = alarm & ~state.alarm
+    state.alarms += rising
     state.alarm = alarm
     after = t >= loop.onset
-    state.detected_at[alarm & after & np.isnan(state.detected_at)] = t
+    # detection is an alarm raised at or after the onset: one already on carries no news
+    state.detected_at[rising & after & np.isnan(state.detected_at)] = t
     if loop.groups == 1 or not alarm.any():
         return
     decision, unique = _decide(ratio, B, loop.K)
@@ -139,10 +141,6 @@ def _monitor(loop: _Loop, ratio: np.ndarray, t: float) -> None:
     act = alarm & unique & (state.excluded < 0) & ~state.unobservable
     if loop.recovery == "exclude" and act.any():
         _exclude(loop.c, loop.cands, state, np.flatnonzero(act), decision)
-
-
-def _blocked(scenarios: Sequence[Scenario], t: float) -> np.ndarray:
-    return np.array([s.collision[0] < t < s.collision[0] + s.collision[1] for s in scenarios])
 
 
 def run_batch(
@@ -188,6 +186,9 @@ class _Loop:
         self.inject = FaultInjector([s.faults for s in scenarios], {"encoder": ENCODER_STD, "camera": CAMERA_STD}, seed)
         self.detector = MovingSum(threshold.window, (groups * B, K))
         self.dims = np.asarray(threshold.dims, dtype=float)
+        self.th_values = threshold.values
+        start = np.array([s.collision[0] for s in scenarios])
+        self.block = (start, start + np.array([s.collision[1] for s in scenarios]))
         controller.reset(np.tile(self.plant.q, (groups, 1)), np.tile(self.plant.dq, (groups, 1)))
         for k in range(1, groups):
             controller.exclude(*cands[k - 1], rows=slice(k * B, (k + 1) * B))
@@ -209,7 +210,7 @@ class _Loop:
         u = np.array(self.c.step(np.tile(y_q, (g, 1)), np.tile(y_dq, (g, 1)), np.tile(self.goal, (g, 1)))[:B])
         res = self.c.sensor_residuals()
         stats = np.concatenate([res["encoder"], res["camera"][:, None]], axis=1)
-        ratio = self.detector.push(stats) / self.th.values
+        ratio = self.detector.push(stats) / self.th_values
         _monitor(self, ratio, t)
         if self.recovery == "precision-learning":
             _learn(self.c, self.state, stats[:B], self.dims, self.dt)
@@ -229,7 +230,8 @@ class _Loop:
             u, ratio = self.tick(i, u_prev)
             if record:
                 self.traces["ratio"][i], self.traces["q"][i], self.traces["mu"][i] = ratio, q_now, mu_now
-            self.plant.step(u_prev, _blocked(self.scenarios, i * self.dt))
+            t = i * self.dt
+            self.plant.step(u_prev, (self.block[0] < t) & (t < self.block[1]))
             u_prev = u
 
     def result(self) -> LoopResult:

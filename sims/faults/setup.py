@@ -40,11 +40,18 @@ def calibrated_options(kind: str, scale: float = ENCODER_STD**2) -> dict[str, An
     return dict(sig, kappa_mu=200.0 * scale)
 
 
-def fault_controller(kind: str, camera: Sensor | None = None) -> Any:
+#: the u-AIC's prediction: the paper's x_hat = [mu + dt mu', mu'] (variant "paper"). The
+#: authors' MATLAB script predicts x_hat = mu_{k-1}, which lags a moving arm by about half a
+#: tick's travel, so its residuals are not those of an unbiased belief (see docs/faults.md).
+UAIC_VARIANT = "paper"
+
+
+def fault_controller(kind: str, camera: Sensor | None = None, variant: str = UAIC_VARIANT) -> Any:
     """An AIC or u-AIC ("AIC" / "u-AIC") from the registry, calibrated, with the camera."""
-    return make_controller(
-        CONTROLLER_NAMES[kind], "arm2dof", sensors=[camera or arm_camera()], **calibrated_options(kind)
-    )
+    options = calibrated_options(kind)
+    if kind == "u-AIC":
+        options["variant"] = variant
+    return make_controller(CONTROLLER_NAMES[kind], "arm2dof", sensors=[camera or arm_camera()], **options)
 
 
 def candidates(n_joints: int, extra: tuple[str, ...]) -> list[tuple[str, int | None]]:

@@ -1,0 +1,158 @@
+"""``run_faults``: false alarms on the healthy Table I trials, detection, isolation and recovery
+on injected faults, for the AIC and the u-AIC with the same threshold rule.
+
+Each controller runs three batches over the same scenarios: recovery by exclusion (with the
+reduced-model bank, which gives detection, isolation and the false alarms), no recovery
+(the faulty sensor left in; its recorded moving sums also give the delay / false-alarm
+curve), and precision learning.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict
+
+import numpy as np
+
+from factorgraph_ai import ModelError
+
+from ..arm2dof.trials import load_trials
+from .detect import FALSE_ALARM_RATE, WINDOW
+from .loop import LoopResult, Scenario, run_batch
+from .setup import label
+from .spec import Fault
+
+PLANTS = ("analytic", "mujoco", "panda")
+CONTROLLERS = ("AIC", "u-AIC")
+#: the faults of the experiment: every kind on every sensor it applies to
+FAULTS = {
+    "encoder": ("stuck", "dropout", "bias", "drift", "noise"),
+    "camera": ("occlusion", "dropout", "bias", "drift", "noise"),
+}
+#: onsets are drawn uniformly here (s): the arm is still moving after the goal step at t = 0
+ONSET_RANGE = (0.5, 2.5)
+
+
+def healthy_scenarios(trials: int) -> list[Scenario]:
+    """The Table I trials' goals, without and with their collisions, and no fault."""
+    free, coll = load_trials(collision=False), load_trials(collision=True)
+    out = [Scenario(tuple(free["goal"][k]), name=f"healthy {k + 1}") for k in range(trials)]
+    for k in range(trials):
+        blocked = (float(coll["collision_start"][k]), float(coll["collision_duration"][k]))
+        out.append(Scenario(tuple(coll["goal"][k]), blocked, name=f"healthy + coll. {k + 1}"))
+    return out
+
+
+def fault_scenarios(draws: int, seed: int) -> list[Scenario]:
+    """Every kind on each encoder joint and on the camera, ``draws`` times, at random goals
+    (uniform in [-1.57, 1.57]^2, as Table I's) and random onsets in ONSET_RANGE."""
+    rng = np.random.default_rng(seed)
+    targets = [("encoder", 1), ("encoder", 2), ("camera", None)]
+    out = []
+    for _ in range(draws):
+        for sensor, joint in targets:
+            for kind in FAULTS[sensor]:
+                fault = Fault(sensor, joint, kind, at=float(np.round(rng.uniform(*ONSET_RANGE), 3)))
+                goal = tuple(np.round(rng.uniform(-1.57, 1.57, 2), 4))
+                out.append(Scenario(goal, faults=(fault,), name=fault.label))
+    return out
+
+
+def _truth(scenarios: list[Scenario], cands: list) -> np.ndarray:
+    """The candidate index each scenario's fault is on (-1: healthy)."""
+    index = {c: k for k, c in enumerate(cands)}
+    out = []
+    for s in scenarios:
+        f = s.faults[0] if s.faults else None
+        out.append(-1 if f is None else index[(f.sensor, None if f.joint is None else f.joint - 1)])
+    return np.array(out)
+
+
+def _row(runs: dict[str, LoopResult], faulty: np.ndarray, truth: np.ndarray, onset: np.ndarray) -> dict:
+    """One controller's row of the results table."""
+    main = runs["exclude"]
+    detected = faulty & np.isfinite(main.detected_at)
+    delays = (main.detected_at - onset)[detected]
+    return {
+        "false_alarms": int(main.alarms[~faulty].sum()),
+        "injected": int(faulty.sum()),
+        "detected": int(detected.sum()),
+        "isolated": int((faulty & (main.blamed == truth)).sum()),
+        "detection_delay_s": float(delays.mean()) if delays.size else float("nan"),
+        "rmse_after_fault": float(np.nanmean(main.rmse_after_onset[faulty])),
+        "rmse_after_fault_no_recovery": float(np.nanmean(runs["none"].rmse_after_onset[faulty])),
+        "rmse_after_fault_precision_learning": float(np.nanmean(runs["precision-learning"].rmse_after_onset[faulty])),
+        "lost_observability": int(main.unobservable.sum()),
+    }
+
+
+def _scenario_rows(scenarios: list[Scenario], results: dict, truth: np.ndarray) -> list[dict]:
+    out = []
+    for b, s in enumerate(scenarios):
+        row: dict = {"name": s.name, "goal": list(s.goal), "collision": list(s.collision)}
+        row["fault"] = asdict(s.faults[0]) if s.faults else None
+        for kind, runs in results.items():
+            main = runs["exclude"]
+            blamed = int(main.blamed[b])
+            row[kind] = {
+                "alarms": int(main.alarms[b]),
+                "detected_at_s": _finite(main.detected_at[b]),
+                "isolated_as": label(main.candidates[blamed]) if blamed >= 0 else None,
+                "isolated_correctly": bool(truth[b] >= 0 and blamed == truth[b]),
+                "rmse_after_fault": _finite(main.rmse_after_onset[b]),
+                "rmse_after_fault_no_recovery": _finite(runs["none"].rmse_after_onset[b]),
+            }
+        out.append(row)
+    return out
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
+def run_faults(
+    plant: str = "analytic",
+    seed: int = 0,
+    quick: bool = False,
+    T: float | None = None,
+    window: int = WINDOW,
+    rate: float = FALSE_ALARM_RATE,
+) -> dict:
+    """The fault experiment (see the module docstring); the JSON of ``fgai faults --json``."""
+    if plant not in PLANTS:
+        raise ModelError(f"unknown plant '{plant}'; choose from {', '.join(PLANTS)}")
+    if plant == "panda":
+        raise ModelError(
+            "the fault experiment runs on the 2-DOF arm only for now (plant analytic or mujoco); "
+            "the Panda's camera (mj_jacSite) is not built yet"
+        )
+    start = time.perf_counter()
+    T = (3.5 if quick else 6.0) if T is None else float(T)
+    scenarios = healthy_scenarios(1 if quick else 8) + fault_scenarios(1 if quick else 2, seed)
+    onset = np.array([s.onset for s in scenarios])
+    faulty = np.isfinite(onset)
+    results: dict[str, dict[str, LoopResult]] = {}
+    for kind in CONTROLLERS:
+        results[kind] = {
+            rec: run_batch(kind, scenarios, plant, T, seed=seed, recovery=rec, window=window, rate=rate, record=rec != "precision-learning")
+            for rec in ("exclude", "none", "precision-learning")
+        }
+    main = results["u-AIC"]["exclude"]
+    truth = _truth(scenarios, main.candidates)
+    return {
+        "plant": plant,
+        "seed": seed,
+        "quick": quick,
+        "T": T,
+        "rows": {kind: _row(runs, faulty, truth, onset) for kind, runs in results.items()},
+        "threshold": main.threshold.as_dict(),
+        "scenarios": _scenario_rows(scenarios, results, truth),
+        "seconds": time.perf_counter() - start,
+        "_runs": results,
+        "_onset": onset,
+    }
+
+
+def public(result: dict) -> dict:
+    """The result without its in-memory runs: what --json writes."""
+    return {k: v for k, v in result.items() if not k.startswith("_")}
