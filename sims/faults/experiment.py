@@ -18,6 +18,7 @@ from factorgraph_ai import ModelError
 
 from ..arm2dof.trials import load_trials
 from .detect import FALSE_ALARM_RATE, WINDOW
+from .figures import delay_curve
 from .loop import LoopResult, Scenario, run_batch
 from .setup import label
 from .spec import Fault
@@ -83,6 +84,7 @@ def _row(runs: dict[str, LoopResult], faulty: np.ndarray, truth: np.ndarray, ons
         "rmse_after_fault_no_recovery": float(np.nanmean(runs["none"].rmse_after_onset[faulty])),
         "rmse_after_fault_precision_learning": float(np.nanmean(runs["precision-learning"].rmse_after_onset[faulty])),
         "lost_observability": int(main.unobservable.sum()),
+        "false_alarm_times_s": sorted(round(t, 3) for b in np.flatnonzero(~faulty) for t in main.alarm_times[b]),
     }
 
 
@@ -139,7 +141,7 @@ def run_faults(
         }
     main = results["u-AIC"]["exclude"]
     truth = _truth(scenarios, main.candidates)
-    return {
+    out = {
         "plant": plant,
         "seed": seed,
         "quick": quick,
@@ -151,8 +153,69 @@ def run_faults(
         "_runs": results,
         "_onset": onset,
     }
+    out["curve"] = {kind: delay_curve(out, kind) for kind in CONTROLLERS}
+    out["claims"] = claims(out)
+    out["seconds"] = time.perf_counter() - start
+    return out
+
+
+def claims(result: dict) -> list[dict]:
+    """The issue's claims, measured: (claim, measured, holds)."""
+    a, u = result["rows"]["AIC"], result["rows"]["u-AIC"]
+    ratio = u["rmse_after_fault_no_recovery"] / max(u["rmse_after_fault"], 1e-300)
+    return [
+        {
+            "claim": "same threshold rule: u-AIC 0 false alarms on the healthy trials, the AIC >= 1",
+            "measured": f"u-AIC {u['false_alarms']}, AIC {a['false_alarms']}",
+            "holds": u["false_alarms"] == 0 and a["false_alarms"] >= 1,
+        },
+        {
+            "claim": "the u-AIC detects and isolates every injected fault",
+            "measured": f"detected {u['detected']}/{u['injected']}, isolated {u['isolated']}/{u['injected']}",
+            "holds": u["detected"] == u["injected"] and u["isolated"] == u["injected"],
+        },
+        {
+            "claim": "recovery lowers the u-AIC's post-fault RMSE >= 5x",
+            "measured": f"{ratio:.3g}x ({u['rmse_after_fault_no_recovery']:.3g} -> {u['rmse_after_fault']:.3g} rad)",
+            "holds": bool(ratio >= 5.0),
+        },
+    ]
+
+
+def format_claims(result: dict) -> str:
+    return "\n".join(f"  [{'holds' if c['holds'] else 'FAILS'}] {c['claim']}: {c['measured']}" for c in result["claims"])
+
+
+def format_rows(result: dict) -> str:
+    """The results table (text), one row per controller."""
+    from ..table import Column, Table
+
+    keys = ("false_alarms", "injected", "detected", "isolated", "detection_delay_s", "rmse_after_fault", "rmse_after_fault_no_recovery", "rmse_after_fault_precision_learning")
+    columns = [Column("controller")] + [Column(k) for k in keys]
+    rows = [dict({"controller": kind}, **{k: result["rows"][kind][k] for k in keys}) for kind in CONTROLLERS]
+    return Table(columns, rows, f"fault experiment on the {result['plant']} 2-DOF arm, seed {result['seed']}").text()
 
 
 def public(result: dict) -> dict:
     """The result without its in-memory runs: what --json writes."""
     return {k: v for k, v in result.items() if not k.startswith("_")}
+
+
+def run_scenario(
+    faults: list[Fault], goal: tuple[float, float] = (0.5, 0.3), plant: str = "analytic", T: float = 6.0, seed: int = 0
+) -> dict:
+    """One scenario with the given faults, both controllers, recovery by exclusion."""
+    scenario = Scenario(tuple(float(g) for g in goal), faults=tuple(faults), name="; ".join(f.label for f in faults))
+    rows = {}
+    for kind in CONTROLLERS:
+        r = run_batch(kind, [scenario], plant, T, seed=seed)
+        blamed = int(r.blamed[0])
+        rows[kind] = {
+            "alarms": int(r.alarms[0]),
+            "detected_at_s": _finite(r.detected_at[0]),
+            "isolated_as": label(r.candidates[blamed]) if blamed >= 0 else None,
+            "excluded": label(r.candidates[int(r.excluded[0])]) if r.excluded[0] >= 0 else None,
+            "lost_observability": bool(r.unobservable[0]),
+            "rmse_after_fault": _finite(r.rmse_after_onset[0]),
+        }
+    return {"plant": plant, "seed": seed, "scenario": scenario.name, "rows": rows}

@@ -58,6 +58,7 @@ class LoopResult:
     unobservable: np.ndarray
     rmse_after_onset: np.ndarray
     isolated_at: np.ndarray
+    alarm_times: list
     threshold: Threshold
     candidates: list
     traces: dict = field(default_factory=dict)
@@ -74,6 +75,7 @@ class _State:
     excluded: np.ndarray
     unobservable: np.ndarray
     isolated_at: np.ndarray
+    alarm_times: list
     err2: np.ndarray
     count: np.ndarray
     ema: np.ndarray
@@ -125,9 +127,14 @@ def _learn(controller, state: _State, stats: np.ndarray, dims: np.ndarray, dt: f
 def _monitor(loop: _Loop, ratio: np.ndarray, t: float) -> None:
     """Alarms, detection and isolation after the onset, and the recovery of one tick."""
     state, B = loop.state, loop.B
-    alarm = (ratio[:B] > 1.0).any(axis=1)
+    watched = ratio[:B].copy()
+    left_out = np.flatnonzero(state.excluded >= 0)
+    watched[left_out, state.excluded[left_out]] = 0.0  # an excluded sensor's residual no longer counts
+    alarm = (watched > 1.0).any(axis=1)
     rising = alarm & ~state.alarm
     state.alarms += rising
+    for b in np.flatnonzero(rising):
+        state.alarm_times[b].append(t)
     state.alarm = alarm
     after = t >= loop.onset
     # detection is an alarm raised at or after the onset: one already on carries no news
@@ -193,7 +200,7 @@ class _Loop:
         for k in range(1, groups):
             controller.exclude(*cands[k - 1], rows=slice(k * B, (k + 1) * B))
         nan = np.full(B, np.nan)
-        self.state = _State(np.zeros(B, bool), np.zeros(B, int), nan.copy(), np.full(B, -1), np.full(B, -1), np.zeros(B, bool), nan.copy(), np.zeros(B), np.zeros(B), np.zeros((B, K)))
+        self.state = _State(np.zeros(B, bool), np.zeros(B, int), nan.copy(), np.full(B, -1), np.full(B, -1), np.zeros(B, bool), nan.copy(), [[] for _ in range(B)], np.zeros(B), np.zeros(B), np.zeros((B, K)))
         self.traces: dict = {}
 
     def _readings(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -240,4 +247,4 @@ class _Loop:
         rmse[s.count == 0] = np.nan
         if self.traces:
             self.traces["t"] = np.arange(self.traces["q"].shape[0]) * self.dt
-        return LoopResult(s.alarms, s.detected_at, s.blamed, s.excluded, s.unobservable, rmse, s.isolated_at, self.th, self.cands, self.traces)
+        return LoopResult(s.alarms, s.detected_at, s.blamed, s.excluded, s.unobservable, rmse, s.isolated_at, s.alarm_times, self.th, self.cands, self.traces)
