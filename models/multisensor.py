@@ -92,14 +92,17 @@ class MultiSensor:
             )
 
     def observable(self, tolerance: float = 1e-6) -> np.ndarray:
-        """Per joint [..., n]: does the gated sensor information still pin its position down?"""
+        """Per joint [..., n]: does the gated sensor information still pin its position down?
+        A joint is lost when the information matrix sum_s g_s J_s' Pi_s J_s has a direction
+        with (relatively) no information that moves that joint."""
         q = self._z[..., self._position_slice()]
         pi_e = 1.0 / np.asarray(self.sigma["sigma_y0"], dtype=float)
         info = self.bank.information(q, self.gate_sensors) if self.bank is not None else 0.0
         info = info + np.einsum("...n,nm->...nm", self.gate_encoder * pi_e, np.eye(self.n))
-        # a joint is seen when the information, with the other joints known, is not negligible
-        diagonal = np.diagonal(info, axis1=-2, axis2=-1)
-        return diagonal > tolerance * np.max(pi_e)
+        values, vectors = np.linalg.eigh(info)
+        blind = values < tolerance * np.max(pi_e)  # [..., n] directions nothing sees
+        moved = np.abs(vectors) > 0.1  # [..., joint, direction]
+        return ~np.any(moved & blind[..., None, :], axis=-1)
 
     def _sensor_terms(self, v_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The gates' change to (dF/dq, sum_s (dy_s/dq)' dF/dy_s) at the tick's start ``v_start``."""
