@@ -1,0 +1,105 @@
+"""Faults: the threshold's false-alarm rate, isolation, recovery, the experiment and bad inputs."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from factorgraph_ai import ModelError
+from factorgraph_ai.sims.faults import Fault, FaultError, MovingSum, Scenario, make_threshold, run_batch
+from factorgraph_ai.sims.faults.cli import parse_fault
+from factorgraph_ai.sims.faults.experiment import run_faults
+
+
+def test_the_threshold_keeps_its_false_alarm_rate_on_healthy_noise():
+    """Whitened residuals of a healthy 2-d sensor are chi-square(2) per tick; their moving sum
+    must exceed the threshold at about the per-tick probability it was set for."""
+    th = make_threshold(["camera"], [2], dt=1e-3, window=20, rate=2.0)  # p = 2e-3 per tick
+    rng = np.random.default_rng(0)
+    ticks, rows = 20000, 50
+    sums = MovingSum(th.window, (rows, 1))
+    exceed = 0
+    for i in range(ticks):
+        s = sums.push(np.sum(rng.standard_normal((rows, 1, 2)) ** 2, axis=-1))
+        if i >= th.window:
+            exceed += int(np.sum(s > th.values))
+    rate = exceed / ((ticks - th.window) * rows)
+    p = th.per_tick_probability
+    assert 0.7 * p < rate < 1.3 * p
+    assert th.values[0] == pytest.approx(chi2.isf(p, 40))
+
+
+def test_the_threshold_rule_checks_its_inputs():
+    with pytest.raises(ModelError, match="window"):
+        make_threshold(["a"], [1], 1e-3, window=0)
+    with pytest.raises(ModelError, match="rate"):
+        make_threshold(["a"], [1], 1e-3, rate=-1.0)
+
+
+SCENARIOS = [
+    Scenario((0.4, -0.3)),
+    Scenario((0.4, -0.3), faults=(Fault("encoder", 1, "bias", at=1.0),)),
+    Scenario((0.4, -0.3), faults=(Fault("encoder", 2, "dropout", at=1.0),)),
+    Scenario((0.4, -0.3), faults=(Fault("camera", kind="occlusion", at=1.0),)),
+]
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return {rec: run_batch("u-AIC", SCENARIOS, T=2.5, recovery=rec) for rec in ("exclude", "none")}
+
+
+def test_the_u_aic_detects_and_isolates_each_fault(runs):
+    r = runs["exclude"]
+    assert np.isnan(r.detected_at[0]) and r.blamed[0] == -1
+    assert np.all((r.detected_at[1:] >= 1.0) & (r.detected_at[1:] < 1.1))
+    assert r.blamed[1:].tolist() == [0, 1, 2]  # encoder joint 1, encoder joint 2, camera
+    assert r.excluded[1:].tolist() == [0, 1, 2]
+
+
+def test_excluding_the_isolated_sensor_recovers_the_belief(runs):
+    with_recovery, without = runs["exclude"].rmse_after_onset[1:], runs["none"].rmse_after_onset[1:]
+    assert np.all(with_recovery * 5 < without)
+
+
+def test_precision_learning_fades_a_dropped_out_encoder():
+    r = run_batch("u-AIC", SCENARIOS[2:3], T=2.0, recovery="precision-learning")
+    none = run_batch("u-AIC", SCENARIOS[2:3], T=2.0, recovery="none")
+    assert r.rmse_after_onset[0] * 5 < none.rmse_after_onset[0]
+
+
+def test_bad_faults_are_named():
+    with pytest.raises(FaultError, match=r"sensors here are \['camera', 'encoder'\]"):
+        run_batch("u-AIC", [Scenario((0, 0), faults=(Fault("lidar", kind="stuck", at=1.0),))], T=2.0)
+    with pytest.raises(FaultError, match="outside the run"):
+        run_batch("u-AIC", [Scenario((0, 0), faults=(Fault("encoder", 1, "stuck", at=5.0),))], T=2.0)
+    with pytest.raises(FaultError, match="unknown fault kind 'melt'"):
+        run_batch("u-AIC", [Scenario((0, 0), faults=(Fault("encoder", 1, "melt", at=1.0),))], T=2.0)
+    with pytest.raises(FaultError, match="joint=1..2"):
+        run_batch("u-AIC", [Scenario((0, 0), faults=(Fault("encoder", 3, "stuck", at=1.0),))], T=2.0)
+    with pytest.raises(FaultError, match="no joints"):
+        run_batch("u-AIC", [Scenario((0, 0), faults=(Fault("camera", 1, "bias", at=1.0),))], T=2.0)
+    with pytest.raises(ModelError, match="recovery"):
+        run_batch("u-AIC", SCENARIOS[:1], T=1.0, recovery="pray")
+    with pytest.raises(FaultError, match="SENSOR"):
+        parse_fault("encoder:stuck")
+    assert parse_fault("encoder:1:stuck:4.0") == Fault("encoder", 1, "stuck", 4.0)
+    assert parse_fault("camera:bias:2:0.1") == Fault("camera", None, "bias", 2.0, 0.1)
+    with pytest.raises(ModelError, match="plant"):
+        run_faults(plant="moon")
+
+
+def test_fgai_faults_quick_writes_the_json_and_figures(tmp_path):
+    from factorgraph_ai.cli import main
+
+    path = tmp_path / "faults.json"
+    assert main(["faults", "--quick", "--json", str(path), "--plot", str(tmp_path)]) == 0
+    data = json.loads(path.read_text())
+    assert {"plant", "seed", "rows", "threshold", "scenarios", "seconds"} <= set(data)
+    keys = {"false_alarms", "injected", "detected", "isolated", "detection_delay_s", "rmse_after_fault", "rmse_after_fault_no_recovery"}
+    for kind in ("AIC", "u-AIC"):
+        assert keys <= set(data["rows"][kind])
+    assert data["rows"]["u-AIC"]["injected"] == 15
+    assert (tmp_path / "faults_residuals.png").stat().st_size > 0
+    assert (tmp_path / "faults_delay_vs_false_alarms.png").stat().st_size > 0
