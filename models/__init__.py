@@ -12,9 +12,9 @@
 from .aic import AIC, aic_graph
 from .baselines import PID, Impedance, ZeroTorque
 from .blocks import block_diagram, blocks_to_dot, draw_blocks
+from .multisensor import ENCODER
 from .presets import PRESETS, load_preset
 from .protocol import ControllerProtocol
-from .multisensor import ENCODER
 from .registry import CONTROLLERS, PLANTS, ControllerEntry, controller_names, make_controller
 from .sensors import ObservabilityError, Sensor, SensorBank, SensorError
 from .uaic import PREDICTIONS, UAIC, uaic_graph

@@ -86,7 +86,8 @@ class MultiSensor:
         if np.any(lost):
             gates[...] = before
             raise ObservabilityError(
-                f"leaving out '{sensor}'" + ("" if joint is None else f" joint {joint + 1}")
+                f"leaving out '{sensor}'"
+                + ("" if joint is None else f" joint {joint + 1}")
                 + f" loses the position of joint(s) {sorted(set((np.argwhere(lost)[:, -1] + 1).tolist()))}; "
                 "no sensor left sees them, so the controller must stop rather than drive on its prior"
             )

@@ -76,7 +76,10 @@ class Sensor:
         def jacobian(q: np.ndarray) -> np.ndarray:
             q1, q12 = q[..., 0], q[..., 0] + q[..., 1]
             s1, c1, s12, c12 = np.sin(q1), np.cos(q1), np.sin(q12), np.cos(q12)
-            rows = [np.stack([-l1 * s1 - l2 * s12, -l2 * s12], -1), np.stack([l1 * c1 + l2 * c12, l2 * c12], -1)]
+            rows = [
+                np.stack([-l1 * s1 - l2 * s12, -l2 * s12], -1),
+                np.stack([l1 * c1 + l2 * c12, l2 * c12], -1),
+            ]
             return np.stack(rows, -2)
 
         return cls.nonlinear(name, position, jacobian, 2, variance)
@@ -92,7 +95,9 @@ def _declare(g: fgai.FactorGraph, q: fgai.Expr, sensor: Sensor) -> str:
     """One sensor's factor in the bank's graph; returns the factor's name."""
     y = g.observed(sensor.name, sensor.dim)
     if sensor.fn is not None:
-        mean: fgai.Expr = fgai.Nonlinear(sensor.fn, [q], sensor.jacobian, name=f"h_{sensor.name}", dim=sensor.dim)
+        mean: fgai.Expr = fgai.Nonlinear(
+            sensor.fn, [q], sensor.jacobian, name=f"h_{sensor.name}", dim=sensor.dim
+        )
     else:
         matrix = np.asarray(sensor.matrix, dtype=float)
         if matrix.shape[1] != q.dim:
@@ -128,17 +133,23 @@ class SensorBank:
     def read(self, readings: dict) -> None:
         unknown = sorted(set(readings) - set(self.names))
         if unknown:
-            raise SensorError(f"no sensor named {unknown}; this controller's extra sensors: {list(self.names)}")
+            raise SensorError(
+                f"no sensor named {unknown}; this controller's extra sensors: {list(self.names)}"
+            )
         for sensor in self.sensors:
             if sensor.name in readings:
                 y = np.asarray(readings[sensor.name], dtype=float)
                 if y.shape[-1] != sensor.dim:
-                    raise DimensionError(f"reading '{sensor.name}' has shape {y.shape}; it needs [..., {sensor.dim}]")
+                    raise DimensionError(
+                        f"reading '{sensor.name}' has shape {y.shape}; it needs [..., {sensor.dim}]"
+                    )
                 self.readings[sensor.name] = y
 
     def _reading(self, name: str) -> np.ndarray:
         if name not in self.readings:
-            raise SensorError(f"no reading for sensor '{name}': call controller.read({name}=...) before step()")
+            raise SensorError(
+                f"no reading for sensor '{name}': call controller.read({name}=...) before step()"
+            )
         return self.readings[name]
 
     def gradients(self, q: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:

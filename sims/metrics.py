@@ -97,6 +97,18 @@ METRICS = {
     "time_at_limit_s": Metric("s", "time the command was beyond the torque limit"),
     "contact_time_s": Metric("s", "time in contact with the obstacle"),
     "realtime_factor": Metric("", "simulated seconds per wall-clock second"),
+    "false_alarms": Metric("", "alarms raised on the healthy (fault-free) runs, summed over the runs"),
+    "injected": Metric("", "fault scenarios run (one fault each)"),
+    "detected": Metric("", "fault scenarios with an alarm raised at or after the onset"),
+    "isolated": Metric("", "fault scenarios whose faulty sensor (and joint) the reduced-model bank named"),
+    "detection_delay_s": Metric(
+        "s", "first alarm after the onset minus the onset, mean over detected faults"
+    ),
+    "rmse_after_fault": Metric(
+        "rad", "RMS of q - mu from the fault's onset on, with recovery (mean over faults)"
+    ),
+    "rmse_after_fault_no_recovery": Metric("rad", "rmse_after_fault with the faulty sensor left in"),
+    "rmse_after_fault_precision_learning": Metric("rad", "rmse_after_fault with learned sensor precisions"),
 }
 
 #: MATLAB ``stepinfo`` SettlingTimeThreshold used for Table I.

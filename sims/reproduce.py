@@ -18,6 +18,7 @@ from factorgraph_ai.provenance import provenance, stamp
 from .arm2dof import belief_at, draw_collision_figure, run_figure_case, run_table1, simulate
 from .arm2dof.figure import COLLISION, GOAL, PAPER_BELIEF_AT_4S
 from .arm2dof.table1 import claims, format_table, table1_table, write_csv
+from .faults.report import faults_section
 from .panda.report import panda_sections
 from .table import Column, Table
 
@@ -258,6 +259,8 @@ def reproduce(out: Path, quick: bool = False, progress: bool = True) -> Path:
     sections += _drawings_section(out)
     _progress("GTSAM cross-check at ticks of the closed-loop run", start)
     sections += _gtsam_section(out)
+    _progress("sensor faults on the 2-DOF arm", start)
+    sections += faults_section(out, quick=quick)
     _progress("Panda experiments", start)
     sections += panda_sections(out, quick=quick)
     sections += [f"Total time: {time.perf_counter() - start:.1f} s.", ""] + _provenance_section()

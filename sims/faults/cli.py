@@ -24,19 +24,24 @@ def parse_fault(text: str) -> Fault:
         return Fault(sensor, None, kind, float(at), float(size[0]) if size else None)
     except ValueError:
         raise FaultError(
-            f"--fault {text!r}: write SENSOR[:JOINT]:KIND:AT[:SIZE], e.g. encoder:1:stuck:4.0 or camera:occlusion:2.5"
+            f"--fault {text!r}: write SENSOR[:JOINT]:KIND:AT[:SIZE], "
+            "e.g. encoder:1:stuck:4.0 or camera:occlusion:2.5"
         ) from None
 
 
 def _faults(args: argparse.Namespace) -> int:
     if args.fault:
-        result = run_scenario([parse_fault(f) for f in args.fault], tuple(args.goal), args.plant, args.T or 6.0, args.seed)
+        result = run_scenario(
+            [parse_fault(f) for f in args.fault], tuple(args.goal), args.plant, args.T or 6.0, args.seed
+        )
         for kind, row in result["rows"].items():
             print(f"{kind}: {row}")
     else:
         result = run_faults(args.plant, args.seed, quick=args.quick, T=args.T)
         print(format_rows(result))
-        print(f"threshold: {result['threshold']['values']} (window {result['threshold']['window_ticks']} ticks)")
+        print(
+            f"threshold: {result['threshold']['values']} (window {result['threshold']['window_ticks']} ticks)"
+        )
         print("the claims:")
         print(format_claims(result))
         if args.plot:
@@ -50,12 +55,16 @@ def _faults(args: argparse.Namespace) -> int:
 
 
 def register_faults_cli(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("faults", help="sensor faults: detection, isolation and recovery with the AIC and u-AIC")
+    p = sub.add_parser(
+        "faults", help="sensor faults: detection, isolation and recovery with the AIC and u-AIC"
+    )
     p.add_argument("--plant", choices=list(PLANTS), default="analytic")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", help="write the results as JSON here")
     p.add_argument("--plot", help="write the two figures into this folder")
-    p.add_argument("--quick", action="store_true", help="one healthy trial of each kind and one draw per fault (tests)")
+    p.add_argument(
+        "--quick", action="store_true", help="one healthy trial of each kind and one draw per fault (tests)"
+    )
     p.add_argument("--T", type=float, help="run length in s (default 6, quick 3.5)")
     p.add_argument(
         "--fault",

@@ -57,7 +57,11 @@ class Threshold:
 
 
 def make_threshold(
-    labels: Sequence[str], dims: Sequence[int], dt: float, window: int = WINDOW, rate: float = FALSE_ALARM_RATE
+    labels: Sequence[str],
+    dims: Sequence[int],
+    dt: float,
+    window: int = WINDOW,
+    rate: float = FALSE_ALARM_RATE,
 ) -> Threshold:
     if int(window) < 1:
         raise ModelError(f"the detection window must be at least 1 tick, got {window!r}")

@@ -82,9 +82,13 @@ def _row(runs: dict[str, LoopResult], faulty: np.ndarray, truth: np.ndarray, ons
         "detection_delay_s": float(delays.mean()) if delays.size else float("nan"),
         "rmse_after_fault": float(np.nanmean(main.rmse_after_onset[faulty])),
         "rmse_after_fault_no_recovery": float(np.nanmean(runs["none"].rmse_after_onset[faulty])),
-        "rmse_after_fault_precision_learning": float(np.nanmean(runs["precision-learning"].rmse_after_onset[faulty])),
+        "rmse_after_fault_precision_learning": float(
+            np.nanmean(runs["precision-learning"].rmse_after_onset[faulty])
+        ),
         "lost_observability": int(main.unobservable.sum()),
-        "false_alarm_times_s": sorted(round(t, 3) for b in np.flatnonzero(~faulty) for t in main.alarm_times[b]),
+        "false_alarm_times_s": sorted(
+            round(t, 3) for b in np.flatnonzero(~faulty) for t in main.alarm_times[b]
+        ),
     }
 
 
@@ -136,7 +140,17 @@ def run_faults(
     results: dict[str, dict[str, LoopResult]] = {}
     for kind in CONTROLLERS:
         results[kind] = {
-            rec: run_batch(kind, scenarios, plant, T, seed=seed, recovery=rec, window=window, rate=rate, record=rec != "precision-learning")
+            rec: run_batch(
+                kind,
+                scenarios,
+                plant,
+                T,
+                seed=seed,
+                recovery=rec,
+                window=window,
+                rate=rate,
+                record=rec != "precision-learning",
+            )
             for rec in ("exclude", "none", "precision-learning")
         }
     main = results["u-AIC"]["exclude"]
@@ -176,24 +190,39 @@ def claims(result: dict) -> list[dict]:
         },
         {
             "claim": "recovery lowers the u-AIC's post-fault RMSE >= 5x",
-            "measured": f"{ratio:.3g}x ({u['rmse_after_fault_no_recovery']:.3g} -> {u['rmse_after_fault']:.3g} rad)",
+            "measured": (
+                f"{ratio:.3g}x ({u['rmse_after_fault_no_recovery']:.3g} -> {u['rmse_after_fault']:.3g} rad)"
+            ),
             "holds": bool(ratio >= 5.0),
         },
     ]
 
 
 def format_claims(result: dict) -> str:
-    return "\n".join(f"  [{'holds' if c['holds'] else 'FAILS'}] {c['claim']}: {c['measured']}" for c in result["claims"])
+    return "\n".join(
+        f"  [{'holds' if c['holds'] else 'FAILS'}] {c['claim']}: {c['measured']}" for c in result["claims"]
+    )
 
 
 def format_rows(result: dict) -> str:
     """The results table (text), one row per controller."""
     from ..table import Column, Table
 
-    keys = ("false_alarms", "injected", "detected", "isolated", "detection_delay_s", "rmse_after_fault", "rmse_after_fault_no_recovery", "rmse_after_fault_precision_learning")
+    keys = (
+        "false_alarms",
+        "injected",
+        "detected",
+        "isolated",
+        "detection_delay_s",
+        "rmse_after_fault",
+        "rmse_after_fault_no_recovery",
+        "rmse_after_fault_precision_learning",
+    )
     columns = [Column("controller")] + [Column(k) for k in keys]
     rows = [dict({"controller": kind}, **{k: result["rows"][kind][k] for k in keys}) for kind in CONTROLLERS]
-    return Table(columns, rows, f"fault experiment on the {result['plant']} 2-DOF arm, seed {result['seed']}").text()
+    return Table(
+        columns, rows, f"fault experiment on the {result['plant']} 2-DOF arm, seed {result['seed']}"
+    ).text()
 
 
 def public(result: dict) -> dict:
@@ -202,10 +231,16 @@ def public(result: dict) -> dict:
 
 
 def run_scenario(
-    faults: list[Fault], goal: tuple[float, float] = (0.5, 0.3), plant: str = "analytic", T: float = 6.0, seed: int = 0
+    faults: list[Fault],
+    goal: tuple[float, float] = (0.5, 0.3),
+    plant: str = "analytic",
+    T: float = 6.0,
+    seed: int = 0,
 ) -> dict:
     """One scenario with the given faults, both controllers, recovery by exclusion."""
-    scenario = Scenario(tuple(float(g) for g in goal), faults=tuple(faults), name="; ".join(f.label for f in faults))
+    scenario = Scenario(
+        tuple(float(g) for g in goal), faults=tuple(faults), name="; ".join(f.label for f in faults)
+    )
     rows = {}
     for kind in CONTROLLERS:
         r = run_batch(kind, [scenario], plant, T, seed=seed)

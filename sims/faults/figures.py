@@ -75,7 +75,14 @@ def delay_curve(result: dict, kind: str) -> list[dict]:
             hits = np.flatnonzero(rising[:, b] & (tr["t"] >= onset[b]))
             if hits.size:
                 delays.append(tr["t"][hits[0]] - onset[b])
-        out.append({"rate_per_s": rate, "false_alarms_per_s": float(fa), "detected": len(delays), "detection_delay_s": float(np.mean(delays)) if delays else None})
+        out.append(
+            {
+                "rate_per_s": rate,
+                "false_alarms_per_s": float(fa),
+                "detected": len(delays),
+                "detection_delay_s": float(np.mean(delays)) if delays else None,
+            }
+        )
     return out
 
 
@@ -85,7 +92,13 @@ def draw_delay_curve(result: dict, path: str | os.PathLike) -> Path:
     fig, ax = plt.subplots(figsize=(5, 3.5))
     for kind, style in (("AIC", "r-o"), ("u-AIC", "b-s")):
         pts = [p for p in result["curve"][kind] if p["detection_delay_s"] is not None]
-        ax.plot([max(p["false_alarms_per_s"], 1e-5) for p in pts], [p["detection_delay_s"] for p in pts], style, ms=3, label=kind)
+        ax.plot(
+            [max(p["false_alarms_per_s"], 1e-5) for p in pts],
+            [p["detection_delay_s"] for p in pts],
+            style,
+            ms=3,
+            label=kind,
+        )
     ax.set_xscale("log")
     ax.set_xlabel("false alarms per second on healthy runs (1e-5: none)")
     ax.set_ylabel("mean detection delay [s]")

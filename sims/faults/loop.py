@@ -22,8 +22,16 @@ from factorgraph_ai.models import ObservabilityError
 
 from ..arm2dof.simulate import make_plant
 from .detect import FALSE_ALARM_RATE, WINDOW, MovingSum, Threshold, isolate, make_threshold
-from .setup import CAMERA_STD, ENCODER_STD, arm_camera, camera_reading, candidates, fault_controller, label
-from .setup import statistic_dims
+from .setup import (
+    CAMERA_STD,
+    ENCODER_STD,
+    arm_camera,
+    camera_reading,
+    candidates,
+    fault_controller,
+    label,
+    statistic_dims,
+)
 from .spec import Fault, FaultInjector, check_fault
 
 RECOVERIES = ("exclude", "precision-learning", "none")
@@ -166,8 +174,7 @@ def run_batch(
     _check_scenarios(scenarios, recovery, T)
     camera = arm_camera()
     cands = candidates(2, ("camera",))
-    B, K = len(scenarios), len(cands)
-    groups = 1 + K if recovery == "exclude" else 1
+    groups = 1 + len(cands) if recovery == "exclude" else 1
     controller = fault_controller(kind, camera)
     threshold = make_threshold([label(c) for c in cands], statistic_dims(2, camera), dt, window, rate)
     loop = _Loop(controller, scenarios, plant, groups, threshold, seed, dt, recovery, cands)
@@ -178,8 +185,25 @@ def run_batch(
 class _Loop:
     """One batched run's objects and its ticks."""
 
-    def __init__(self, controller, scenarios, plant: str, groups: int, threshold: Threshold, seed: int, dt: float, recovery: str, cands: list) -> None:
-        self.c, self.scenarios, self.groups, self.th, self.dt = controller, list(scenarios), groups, threshold, dt
+    def __init__(
+        self,
+        controller,
+        scenarios,
+        plant: str,
+        groups: int,
+        threshold: Threshold,
+        seed: int,
+        dt: float,
+        recovery: str,
+        cands: list,
+    ) -> None:
+        self.c, self.scenarios, self.groups, self.th, self.dt = (
+            controller,
+            list(scenarios),
+            groups,
+            threshold,
+            dt,
+        )
         self.recovery, self.cands = recovery, cands
         B, K = len(scenarios), len(cands)
         self.B, self.K = B, K
@@ -190,7 +214,9 @@ class _Loop:
             self.plant.set_goal(self.goal)
         self.camera = arm_camera()
         self.rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(104729,)))
-        self.inject = FaultInjector([s.faults for s in scenarios], {"encoder": ENCODER_STD, "camera": CAMERA_STD}, seed)
+        self.inject = FaultInjector(
+            [s.faults for s in scenarios], {"encoder": ENCODER_STD, "camera": CAMERA_STD}, seed
+        )
         self.detector = MovingSum(threshold.window, (groups * B, K))
         self.dims = np.asarray(threshold.dims, dtype=float)
         self.th_values = threshold.values
@@ -200,12 +226,27 @@ class _Loop:
         for k in range(1, groups):
             controller.exclude(*cands[k - 1], rows=slice(k * B, (k + 1) * B))
         nan = np.full(B, np.nan)
-        self.state = _State(np.zeros(B, bool), np.zeros(B, int), nan.copy(), np.full(B, -1), np.full(B, -1), np.zeros(B, bool), nan.copy(), [[] for _ in range(B)], np.zeros(B), np.zeros(B), np.zeros((B, K)))
+        self.state = _State(
+            np.zeros(B, bool),
+            np.zeros(B, int),
+            nan.copy(),
+            np.full(B, -1),
+            np.full(B, -1),
+            np.zeros(B, bool),
+            nan.copy(),
+            [[] for _ in range(B)],
+            np.zeros(B),
+            np.zeros(B),
+            np.zeros((B, K)),
+        )
         self.traces: dict = {}
 
     def _readings(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         y_q, y_dq = self.plant.sense()
-        readings = {"encoder": np.array(y_q, dtype=float), "camera": camera_reading(self.camera, self.plant.q, self.rng, CAMERA_STD)}
+        readings = {
+            "encoder": np.array(y_q, dtype=float),
+            "camera": camera_reading(self.camera, self.plant.q, self.rng, CAMERA_STD),
+        }
         self.inject.apply(t, readings)
         return readings["encoder"], np.asarray(y_dq, dtype=float), readings["camera"]
 
@@ -230,7 +271,9 @@ class _Loop:
     def run(self, ticks: int, record: bool) -> None:
         u_prev = np.zeros((self.B, 2))
         if record:
-            self.traces = {k: np.empty((ticks, self.B, n)) for k, n in (("ratio", self.K), ("q", 2), ("mu", 2))}
+            self.traces = {
+                k: np.empty((ticks, self.B, n)) for k, n in (("ratio", self.K), ("q", 2), ("mu", 2))
+            }
         for i in range(ticks):
             q_now = self.plant.q.copy()
             mu_now = np.array(self.c.mu[: self.B])
@@ -247,4 +290,16 @@ class _Loop:
         rmse[s.count == 0] = np.nan
         if self.traces:
             self.traces["t"] = np.arange(self.traces["q"].shape[0]) * self.dt
-        return LoopResult(s.alarms, s.detected_at, s.blamed, s.excluded, s.unobservable, rmse, s.isolated_at, s.alarm_times, self.th, self.cands, self.traces)
+        return LoopResult(
+            s.alarms,
+            s.detected_at,
+            s.blamed,
+            s.excluded,
+            s.unobservable,
+            rmse,
+            s.isolated_at,
+            s.alarm_times,
+            self.th,
+            self.cands,
+            self.traces,
+        )

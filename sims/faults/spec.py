@@ -69,7 +69,9 @@ class FaultInjector:
 
     ``faults[b]`` is row b's list; ``noise_std`` maps each sensor to its noise sigma."""
 
-    def __init__(self, faults: Sequence[Sequence[Fault]], noise_std: Mapping[str, float], seed: int = 0) -> None:
+    def __init__(
+        self, faults: Sequence[Sequence[Fault]], noise_std: Mapping[str, float], seed: int = 0
+    ) -> None:
         self.rows = [(b, f) for b, row in enumerate(faults) for f in row]
         self.noise_std = dict(noise_std)
         self._rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(7919,)))

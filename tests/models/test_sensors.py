@@ -15,7 +15,9 @@ GOAL = np.array([[0.2, 0.3], [0.5, -0.2]])
 
 def _pair(name, **options):
     options = dict(calibrated_options("AIC" if name == "aic" else "u-AIC"), **options)
-    return make_controller(name, "arm2dof", sensors=[CAMERA], **options), make_controller(name, "arm2dof", **options)
+    return make_controller(name, "arm2dof", sensors=[CAMERA], **options), make_controller(
+        name, "arm2dof", **options
+    )
 
 
 def _ticks(controllers, ticks=30, seed=0):

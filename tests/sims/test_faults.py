@@ -97,7 +97,15 @@ def test_fgai_faults_quick_writes_the_json_and_figures(tmp_path):
     assert main(["faults", "--quick", "--json", str(path), "--plot", str(tmp_path)]) == 0
     data = json.loads(path.read_text())
     assert {"plant", "seed", "rows", "threshold", "scenarios", "seconds"} <= set(data)
-    keys = {"false_alarms", "injected", "detected", "isolated", "detection_delay_s", "rmse_after_fault", "rmse_after_fault_no_recovery"}
+    keys = {
+        "false_alarms",
+        "injected",
+        "detected",
+        "isolated",
+        "detection_delay_s",
+        "rmse_after_fault",
+        "rmse_after_fault_no_recovery",
+    }
     for kind in ("AIC", "u-AIC"):
         assert keys <= set(data["rows"][kind])
     assert data["rows"]["u-AIC"]["injected"] == 15

@@ -1,0 +1,66 @@
+"""The fault experiment's section of ``fgai reproduce``'s report."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from factorgraph_ai.files import write_json
+from factorgraph_ai.provenance import stamp
+
+from .experiment import CONTROLLERS, public, run_faults
+from .figures import draw_delay_curve, draw_residuals
+
+_KEYS = (
+    "false_alarms",
+    "injected",
+    "detected",
+    "isolated",
+    "detection_delay_s",
+    "rmse_after_fault",
+    "rmse_after_fault_no_recovery",
+)
+
+
+def _markdown_rows(result: dict) -> list[str]:
+    lines = ["| controller | " + " | ".join(_KEYS) + " |", "| --- " * (len(_KEYS) + 1) + "|"]
+    for kind in CONTROLLERS:
+        row = result["rows"][kind]
+        lines.append(
+            f"| {kind} | "
+            + " | ".join(f"{row[k]:.4g}" if isinstance(row[k], float) else str(row[k]) for k in _KEYS)
+            + " |"
+        )
+    return lines
+
+
+def faults_section(out: Path, quick: bool = False) -> list[str]:
+    """Run the 2-DOF fault experiment (its quick mode with ``quick``), write faults.json and
+    the two figures into ``out``, and return the report's lines."""
+    result = run_faults("analytic", 0, quick=quick)
+    write_json(out / "faults.json", stamp(public(result), seed=0))
+    draw_residuals(result, out / "faults_residuals.png")
+    draw_delay_curve(result, out / "faults_delay_vs_false_alarms.png")
+    th = result["threshold"]
+    claims = [
+        f"- [{'holds' if c['holds'] else 'FAILS'}] {c['claim']}: {c['measured']}" for c in result["claims"]
+    ]
+    return [
+        "## Sensor faults (2-DOF arm, encoders + camera)" + (" (quick)" if quick else ""),
+        "",
+        f"Threshold: moving sum over {th['window_ticks']} ticks of each sensor's eps' Pi eps against the "
+        f"chi-square quantile for {th['false_alarm_rate_per_s']:g} false alarms per s; the same rule "
+        "for both controllers (docs/faults.md). Data: [faults.json](faults.json).",
+        "",
+        *_markdown_rows(result),
+        "",
+        *claims,
+        "- [not measured] the same on the Panda: the Panda's camera sensor is not built (docs/faults.md)",
+        "",
+        f"u-AIC false alarms start at t = {result['rows']['u-AIC']['false_alarm_times_s']} s "
+        "(the goal step is at t = 0).",
+        "",
+        "![residuals against thresholds](faults_residuals.png)",
+        "",
+        "![detection delay against false-alarm rate](faults_delay_vs_false_alarms.png)",
+        "",
+    ]
