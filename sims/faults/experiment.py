@@ -20,7 +20,7 @@ from ..arm2dof.trials import load_trials
 from .detect import FALSE_ALARM_RATE, WINDOW
 from .figures import delay_curve
 from .loop import LoopResult, Scenario, run_batch
-from .setup import label
+from .setup import UAIC_VARIANT, label
 from .spec import Fault
 
 PLANTS = ("analytic", "mujoco", "panda")
@@ -123,6 +123,7 @@ def run_faults(
     T: float | None = None,
     window: int = WINDOW,
     rate: float = FALSE_ALARM_RATE,
+    variant: str = UAIC_VARIANT,
 ) -> dict:
     """The fault experiment (see the module docstring); the JSON of ``fgai faults --json``."""
     if plant not in PLANTS:
@@ -149,6 +150,7 @@ def run_faults(
                 recovery=rec,
                 window=window,
                 rate=rate,
+                variant=variant,
                 record=rec != "precision-learning",
             )
             for rec in ("exclude", "none", "precision-learning")
@@ -159,6 +161,7 @@ def run_faults(
         "plant": plant,
         "seed": seed,
         "quick": quick,
+        "uaic_variant": variant,
         "T": T,
         "rows": {kind: _row(runs, faulty, truth, onset) for kind, runs in results.items()},
         "threshold": main.threshold.as_dict(),

@@ -25,6 +25,7 @@ from .detect import FALSE_ALARM_RATE, WINDOW, MovingSum, Threshold, isolate, mak
 from .setup import (
     CAMERA_STD,
     ENCODER_STD,
+    UAIC_VARIANT,
     arm_camera,
     camera_reading,
     candidates,
@@ -169,13 +170,15 @@ def run_batch(
     window: int = WINDOW,
     rate: float = FALSE_ALARM_RATE,
     record: bool = False,
+    variant: str = UAIC_VARIANT,
 ) -> LoopResult:
-    """Every scenario as one batch for controller ``kind`` ("AIC" or "u-AIC")."""
+    """Every scenario as one batch for controller ``kind`` ("AIC" or "u-AIC"; ``variant``: the
+    u-AIC's)."""
     _check_scenarios(scenarios, recovery, T)
     camera = arm_camera()
     cands = candidates(2, ("camera",))
     groups = 1 + len(cands) if recovery == "exclude" else 1
-    controller = fault_controller(kind, camera)
+    controller = fault_controller(kind, camera, variant)
     threshold = make_threshold([label(c) for c in cands], statistic_dims(2, camera), dt, window, rate)
     loop = _Loop(controller, scenarios, plant, groups, threshold, seed, dt, recovery, cands)
     loop.run(int(round(T / dt)), record)
