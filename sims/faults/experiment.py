@@ -116,6 +116,16 @@ def _finite(x: float) -> float | None:
     return float(x) if np.isfinite(x) else None
 
 
+def _check_plant(plant: str) -> None:
+    if plant not in PLANTS:
+        raise ModelError(f"unknown plant '{plant}'; choose from {', '.join(PLANTS)}")
+    if plant == "panda":
+        raise ModelError(
+            "the fault experiment runs on the 2-DOF arm only for now (plant analytic or mujoco): "
+            "the Panda has a camera sensor (sims/faults/site_camera.py) but no batched fault runs yet"
+        )
+
+
 def run_faults(
     plant: str = "analytic",
     seed: int = 0,
@@ -126,35 +136,14 @@ def run_faults(
     variant: str = UAIC_VARIANT,
 ) -> dict:
     """The fault experiment (see the module docstring); the JSON of ``fgai faults --json``."""
-    if plant not in PLANTS:
-        raise ModelError(f"unknown plant '{plant}'; choose from {', '.join(PLANTS)}")
-    if plant == "panda":
-        raise ModelError(
-            "the fault experiment runs on the 2-DOF arm only for now (plant analytic or mujoco); "
-            "the Panda's camera (mj_jacSite) is not built yet"
-        )
+    _check_plant(plant)
     start = time.perf_counter()
     T = (3.5 if quick else 6.0) if T is None else float(T)
     scenarios = healthy_scenarios(1 if quick else 8) + fault_scenarios(1 if quick else 2, seed)
     onset = np.array([s.onset for s in scenarios])
     faulty = np.isfinite(onset)
-    results: dict[str, dict[str, LoopResult]] = {}
-    for kind in CONTROLLERS:
-        results[kind] = {
-            rec: run_batch(
-                kind,
-                scenarios,
-                plant,
-                T,
-                seed=seed,
-                recovery=rec,
-                window=window,
-                rate=rate,
-                variant=variant,
-                record=rec != "precision-learning",
-            )
-            for rec in ("exclude", "none", "precision-learning")
-        }
+    options = dict(seed=seed, window=window, rate=rate, variant=variant)
+    results = {kind: _three_runs(kind, scenarios, plant, T, options) for kind in CONTROLLERS}
     main = results["u-AIC"]["exclude"]
     truth = _truth(scenarios, main.candidates)
     out = {
@@ -166,7 +155,6 @@ def run_faults(
         "rows": {kind: _row(runs, faulty, truth, onset) for kind, runs in results.items()},
         "threshold": main.threshold.as_dict(),
         "scenarios": _scenario_rows(scenarios, results, truth),
-        "seconds": time.perf_counter() - start,
         "_runs": results,
         "_onset": onset,
     }
@@ -174,6 +162,14 @@ def run_faults(
     out["claims"] = claims(out)
     out["seconds"] = time.perf_counter() - start
     return out
+
+
+def _three_runs(kind: str, scenarios: list[Scenario], plant: str, T: float, options: dict) -> dict:
+    """Recovery by exclusion, none and precision learning (the first two recorded, for the figures)."""
+    return {
+        rec: run_batch(kind, scenarios, plant, T, recovery=rec, record=rec != "precision-learning", **options)
+        for rec in ("exclude", "none", "precision-learning")
+    }
 
 
 def claims(result: dict) -> list[dict]:

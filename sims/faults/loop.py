@@ -89,6 +89,23 @@ class _State:
     count: np.ndarray
     ema: np.ndarray
 
+    @classmethod
+    def start(cls, B: int, K: int) -> _State:
+        nan, none = np.full(B, np.nan), np.full(B, -1)
+        return cls(
+            alarm=np.zeros(B, bool),
+            alarms=np.zeros(B, int),
+            detected_at=nan.copy(),
+            blamed=none.copy(),
+            excluded=none.copy(),
+            unobservable=np.zeros(B, bool),
+            isolated_at=nan.copy(),
+            alarm_times=[[] for _ in range(B)],
+            err2=np.zeros(B),
+            count=np.zeros(B),
+            ema=np.zeros((B, K)),
+        )
+
 
 def _check_scenarios(scenarios: Sequence[Scenario], recovery: str, T: float) -> None:
     if recovery not in RECOVERIES:
@@ -208,41 +225,30 @@ class _Loop:
             dt,
         )
         self.recovery, self.cands = recovery, cands
-        B, K = len(scenarios), len(cands)
-        self.B, self.K = B, K
+        self.B, self.K = len(scenarios), len(cands)
         self.goal = np.array([s.goal for s in scenarios], dtype=float)
         self.onset = np.array([s.onset for s in scenarios])
-        self.plant = make_plant(plant, B, dt=dt, noise_std=ENCODER_STD, seed=seed)
+        start = np.array([s.collision[0] for s in scenarios])
+        self.block = (start, start + np.array([s.collision[1] for s in scenarios]))
+        self.dims = np.asarray(threshold.dims, dtype=float)
+        self.th_values = threshold.values
+        self.detector = MovingSum(threshold.window, (groups * self.B, self.K))
+        self._make_sensing(plant, seed)
+        controller.reset(np.tile(self.plant.q, (groups, 1)), np.tile(self.plant.dq, (groups, 1)))
+        for k in range(1, groups):  # the reduced models: candidate k - 1 left out
+            controller.exclude(*cands[k - 1], rows=slice(k * self.B, (k + 1) * self.B))
+        self.state = _State.start(self.B, self.K)
+        self.traces: dict = {}
+
+    def _make_sensing(self, plant: str, seed: int) -> None:
+        """The plant (its encoders), the camera and its noise stream, and the fault injector."""
+        self.plant = make_plant(plant, self.B, dt=self.dt, noise_std=ENCODER_STD, seed=seed)
         if hasattr(self.plant, "set_goal"):
             self.plant.set_goal(self.goal)
         self.camera = arm_camera()
         self.rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(104729,)))
-        self.inject = FaultInjector(
-            [s.faults for s in scenarios], {"encoder": ENCODER_STD, "camera": CAMERA_STD}, seed
-        )
-        self.detector = MovingSum(threshold.window, (groups * B, K))
-        self.dims = np.asarray(threshold.dims, dtype=float)
-        self.th_values = threshold.values
-        start = np.array([s.collision[0] for s in scenarios])
-        self.block = (start, start + np.array([s.collision[1] for s in scenarios]))
-        controller.reset(np.tile(self.plant.q, (groups, 1)), np.tile(self.plant.dq, (groups, 1)))
-        for k in range(1, groups):
-            controller.exclude(*cands[k - 1], rows=slice(k * B, (k + 1) * B))
-        nan = np.full(B, np.nan)
-        self.state = _State(
-            np.zeros(B, bool),
-            np.zeros(B, int),
-            nan.copy(),
-            np.full(B, -1),
-            np.full(B, -1),
-            np.zeros(B, bool),
-            nan.copy(),
-            [[] for _ in range(B)],
-            np.zeros(B),
-            np.zeros(B),
-            np.zeros((B, K)),
-        )
-        self.traces: dict = {}
+        noise = {"encoder": ENCODER_STD, "camera": CAMERA_STD}
+        self.inject = FaultInjector([s.faults for s in self.scenarios], noise, seed)
 
     def _readings(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         y_q, y_dq = self.plant.sense()
