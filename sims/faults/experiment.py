@@ -86,6 +86,7 @@ def _row(runs: dict[str, LoopResult], faulty: np.ndarray, truth: np.ndarray, ons
             np.nanmean(runs["precision-learning"].rmse_after_onset[faulty])
         ),
         "lost_observability": int(main.unobservable.sum()),
+        "lost_observability_precision_learning": int(runs["precision-learning"].unobservable.sum()),
         "false_alarm_times_s": sorted(
             round(t, 3) for b in np.flatnonzero(~faulty) for t in main.alarm_times[b]
         ),

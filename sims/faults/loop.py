@@ -148,6 +148,8 @@ def _learn(controller, state: _State, stats: np.ndarray, dims: np.ndarray, dt: f
     n = dims.size - 1
     controller.set_precision_scale("encoder", scale[:, :n])
     controller.set_precision_scale("camera", scale[:, n])
+    # every sensor of a joint faded out: that row has lost the joint's position and stops
+    state.unobservable |= ~controller.observable().all(axis=-1)
 
 
 def _monitor(loop: _Loop, ratio: np.ndarray, t: float) -> None:

@@ -111,3 +111,17 @@ def test_fgai_faults_quick_writes_the_json_and_figures(tmp_path):
     assert data["rows"]["u-AIC"]["injected"] == 15
     assert (tmp_path / "faults_residuals.png").stat().st_size > 0
     assert (tmp_path / "faults_delay_vs_false_alarms.png").stat().st_size > 0
+
+
+def test_a_row_that_would_lose_a_joint_is_flagged_and_stops():
+    from factorgraph_ai.sims.faults.loop import _exclude, _State
+    from factorgraph_ai.sims.faults.setup import candidates, fault_controller
+
+    c = fault_controller("u-AIC")
+    c.reset(np.array([[-1.0, 0.5], [-1.0, 0.5]]))
+    c.exclude("encoder", rows=np.array([0]))  # row 0 runs on the camera alone
+    state = _State.start(2, 3)
+    _exclude(c, candidates(2, ("camera",)), state, np.array([0, 1]), np.array([2, 2]))
+    assert state.unobservable.tolist() == [True, False]  # row 0 would see nothing: flagged
+    assert state.excluded.tolist() == [-1, 2]
+    assert c.gate_sensors[:, 0].tolist() == [1.0, 0.0]
