@@ -92,6 +92,10 @@ def draw_delay_curve(result: dict, path: str | os.PathLike) -> Path:
     fig, ax = plt.subplots(figsize=(5, 3.5))
     for kind, style in (("AIC", "r-o"), ("u-AIC", "b-s")):
         pts = [p for p in result["curve"][kind] if p["detection_delay_s"] is not None]
+        if not pts:  # an alarm already on at every onset: nothing newly detected at any rate
+            ax.text(
+                0.05, 0.05, f"{kind}: no fault detected at any rate", transform=ax.transAxes, color=style[0]
+            )
         ax.plot(
             [max(p["false_alarms_per_s"], 1e-5) for p in pts],
             [p["detection_delay_s"] for p in pts],
