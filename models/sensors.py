@@ -120,6 +120,11 @@ class SensorBank:
         clash = sorted(set(names) & set(reserved)) or sorted({n for n in names if names.count(n) > 1})
         if clash:
             raise SensorError(f"sensor names must be unique and not {list(reserved)}; got {clash} twice")
+        odd = [n for n in names if not n.isidentifier()]
+        if odd:
+            raise SensorError(
+                f"sensor names are read(...)'s keywords, so identifiers; rename {odd} (e.g. 'q_sum')"
+            )
         self.sensors = tuple(sensors)
         self.n = int(n_joints)
         self.names = tuple(names)

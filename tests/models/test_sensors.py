@@ -101,6 +101,8 @@ def test_bad_sensor_inputs_say_what_to_do():
         c.exclude("lidar")
     with pytest.raises(SensorError, match="unique"):
         make_controller("aic", "arm2dof", sensors=[CAMERA, CAMERA])
+    with pytest.raises(SensorError, match="identifiers"):
+        make_controller("aic", "arm2dof", sensors=[Sensor.affine("q1+q2", np.ones((1, 2)), 1.0)])
 
 
 def test_an_affine_sensor_needs_a_matrix_that_fits():
