@@ -125,3 +125,31 @@ def test_a_row_that_would_lose_a_joint_is_flagged_and_stops():
     assert state.unobservable.tolist() == [True, False]  # row 0 would see nothing: flagged
     assert state.excluded.tolist() == [-1, 2]
     assert c.gate_sensors[:, 0].tolist() == [1.0, 0.0]
+
+
+def test_the_u_aic_residuals_stay_within_the_chi_square_bound_when_healthy():
+    """The derivation on the controller itself: a still arm, healthy noise, the paper's
+    prediction; each statistic's moving sum exceeds its threshold no more often than the
+    per-tick probability it was set for (a high stated rate, so that it can be counted)."""
+    from factorgraph_ai.sims.faults.setup import CAMERA_STD, ENCODER_STD, arm_camera, fault_controller
+
+    camera, rows, ticks = arm_camera(), 20, 4000
+    th = make_threshold(
+        ["encoder joint 1", "encoder joint 2", "camera"], [1, 1, 2], 1e-3, window=20, rate=30.0
+    )
+    c = fault_controller("u-AIC", camera)
+    q = np.tile([-1.0, 0.6], (rows, 1))
+    c.reset(q)
+    rng = np.random.default_rng(3)
+    sums, exceed = MovingSum(th.window, (rows, 3)), 0
+    for i in range(ticks):
+        c.read(camera=camera.mean(q) + CAMERA_STD * rng.standard_normal((rows, 2)))
+        c.step(
+            q + ENCODER_STD * rng.standard_normal((rows, 2)), ENCODER_STD * rng.standard_normal((rows, 2)), q
+        )
+        res = c.sensor_residuals()
+        s = sums.push(np.concatenate([res["encoder"], res["camera"][:, None]], axis=1))
+        if i >= 200:  # past the belief's start-up
+            exceed += int(np.sum(s > th.values))
+    measured = exceed / ((ticks - 200) * rows * 3)
+    assert measured <= th.per_tick_probability
