@@ -20,16 +20,13 @@ import numpy as np
 from factorgraph_ai import ModelError
 from factorgraph_ai.models import ObservabilityError
 
-from ..arm2dof.simulate import make_plant
 from .detect import FALSE_ALARM_RATE, WINDOW, MovingSum, Threshold, isolate, make_threshold
 from .setup import (
-    CAMERA_STD,
-    ENCODER_STD,
     UAIC_VARIANT,
-    arm_camera,
+    Rig,
+    arm_rig,
     camera_reading,
     candidates,
-    fault_controller,
     label,
     statistic_dims,
 )
@@ -107,12 +104,12 @@ class _State:
         )
 
 
-def _check_scenarios(scenarios: Sequence[Scenario], recovery: str, T: float) -> None:
+def _check_scenarios(scenarios: Sequence[Scenario], recovery: str, T: float, rig: Rig) -> None:
     if recovery not in RECOVERIES:
         raise ModelError(f"unknown recovery '{recovery}'; choose from {', '.join(RECOVERIES)}")
     for s in scenarios:
         for f in s.faults:
-            check_fault(f, {"encoder": 2, "camera": 2}, 2, T)
+            check_fault(f, {"encoder": rig.n_joints, "camera": rig.camera.dim}, rig.n_joints, T)
 
 
 def _decide(ratio: np.ndarray, B: int, K: int) -> tuple[np.ndarray, np.ndarray]:
@@ -181,7 +178,7 @@ def _monitor(loop: _Loop, ratio: np.ndarray, t: float) -> None:
 def run_batch(
     kind: str,
     scenarios: Sequence[Scenario],
-    plant: str = "analytic",
+    plant: str | Rig = "analytic",
     T: float = 8.0,
     dt: float = 1e-3,
     seed: int = 0,
@@ -193,13 +190,14 @@ def run_batch(
 ) -> LoopResult:
     """Every scenario as one batch for controller ``kind`` ("AIC" or "u-AIC"; ``variant``: the
     u-AIC's)."""
-    _check_scenarios(scenarios, recovery, T)
-    camera = arm_camera()
-    cands = candidates(2, ("camera",))
+    rig = plant if isinstance(plant, Rig) else arm_rig(plant)
+    _check_scenarios(scenarios, recovery, T, rig)
+    cands = candidates(rig.n_joints, ("camera",))
     groups = 1 + len(cands) if recovery == "exclude" else 1
-    controller = fault_controller(kind, camera, variant)
-    threshold = make_threshold([label(c) for c in cands], statistic_dims(2, camera), dt, window, rate)
-    loop = _Loop(controller, scenarios, plant, groups, threshold, seed, dt, recovery, cands)
+    controller = rig.make_controller(kind, variant)
+    dims = statistic_dims(rig.n_joints, rig.camera)
+    threshold = make_threshold([label(c) for c in cands], dims, dt, window, rate)
+    loop = _Loop(controller, scenarios, rig, groups, threshold, seed, dt, recovery, cands)
     loop.run(int(round(T / dt)), record)
     return loop.result()
 
@@ -211,7 +209,7 @@ class _Loop:
         self,
         controller,
         scenarios,
-        plant: str,
+        rig: Rig,
         groups: int,
         threshold: Threshold,
         seed: int,
@@ -235,28 +233,29 @@ class _Loop:
         self.dims = np.asarray(threshold.dims, dtype=float)
         self.th_values = threshold.values
         self.detector = MovingSum(threshold.window, (groups * self.B, self.K))
-        self._make_sensing(plant, seed)
+        self.rig = rig
+        self._make_sensing(seed)
         controller.reset(np.tile(self.plant.q, (groups, 1)), np.tile(self.plant.dq, (groups, 1)))
         for k in range(1, groups):  # the reduced models: candidate k - 1 left out
             controller.exclude(*cands[k - 1], rows=slice(k * self.B, (k + 1) * self.B))
         self.state = _State.start(self.B, self.K)
         self.traces: dict = {}
 
-    def _make_sensing(self, plant: str, seed: int) -> None:
+    def _make_sensing(self, seed: int) -> None:
         """The plant (its encoders), the camera and its noise stream, and the fault injector."""
-        self.plant = make_plant(plant, self.B, dt=self.dt, noise_std=ENCODER_STD, seed=seed)
+        self.plant = self.rig.make_plant(self.B, seed, self.dt)
         if hasattr(self.plant, "set_goal"):
             self.plant.set_goal(self.goal)
-        self.camera = arm_camera()
+        self.camera = self.rig.camera
         self.rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(104729,)))
-        noise = {"encoder": ENCODER_STD, "camera": CAMERA_STD}
+        noise = {"encoder": self.rig.encoder_std, "camera": self.rig.camera_std}
         self.inject = FaultInjector([s.faults for s in self.scenarios], noise, seed)
 
     def _readings(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         y_q, y_dq = self.plant.sense()
         readings = {
             "encoder": np.array(y_q, dtype=float),
-            "camera": camera_reading(self.camera, self.plant.q, self.rng, CAMERA_STD),
+            "camera": camera_reading(self.camera, self.plant.q, self.rng, self.rig.camera_std),
         }
         self.inject.apply(t, readings)
         return readings["encoder"], np.asarray(y_dq, dtype=float), readings["camera"]
@@ -280,10 +279,10 @@ class _Loop:
         return u, ratio[:B]
 
     def run(self, ticks: int, record: bool) -> None:
-        u_prev = np.zeros((self.B, 2))
+        u_prev, n = np.zeros((self.B, self.rig.n_joints)), self.rig.n_joints
         if record:
             self.traces = {
-                k: np.empty((ticks, self.B, n)) for k, n in (("ratio", self.K), ("q", 2), ("mu", 2))
+                k: np.empty((ticks, self.B, n)) for k, n in (("ratio", self.K), ("q", n), ("mu", n))
             }
         for i in range(ticks):
             q_now = self.plant.q.copy()

@@ -10,6 +10,8 @@ the residuals are calibrated without any tuning.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -52,6 +54,35 @@ def fault_controller(kind: str, camera: Sensor | None = None, variant: str = UAI
     if kind == "u-AIC":
         options["variant"] = variant
     return make_controller(CONTROLLER_NAMES[kind], "arm2dof", sensors=[camera or arm_camera()], **options)
+
+
+@dataclass(frozen=True)
+class Rig:
+    """What a fault run needs of a robot: its joints, its camera and the noise of each sensor,
+    a batch of plants ``make_plant(batch, seed, dt)`` (with ``q``, ``dq``, ``sense()``,
+    ``step(u, blocked)``) and the calibrated controllers ``make_controller(kind, variant)``."""
+
+    n_joints: int
+    camera: Sensor
+    encoder_std: float | np.ndarray
+    camera_std: float
+    make_plant: Callable[[int, int, float], Any]
+    make_controller: Callable[[str, str], Any]
+
+
+def arm_rig(plant: str = "analytic") -> Rig:
+    """The 2-DOF arm (analytic or MuJoCo plant) with its encoders and the camera."""
+    from ..arm2dof.simulate import make_plant
+
+    camera = arm_camera()
+
+    def plants(batch: int, seed: int, dt: float) -> Any:
+        return make_plant(plant, batch, dt=dt, noise_std=ENCODER_STD, seed=seed)
+
+    def controllers(kind: str, variant: str) -> Any:
+        return fault_controller(kind, camera, variant)
+
+    return Rig(2, camera, ENCODER_STD, CAMERA_STD, plants, controllers)
 
 
 def candidates(n_joints: int, extra: tuple[str, ...]) -> list[tuple[str, int | None]]:

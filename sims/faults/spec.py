@@ -85,9 +85,10 @@ class FaultInjector:
             if t < f.at:
                 self._last[(index, b)] = y[b, col].copy()
                 continue
-            y[b, col] = self._faulty(f, y[b, col], t, self._last.get((index, b), y[b, col]))
+            sigma = np.broadcast_to(np.asarray(self.noise_std[f.sensor], dtype=float), y.shape[1:])[col]
+            y[b, col] = self._faulty(f, y[b, col], t, self._last.get((index, b), y[b, col]), sigma)
 
-    def _faulty(self, f: Fault, y: np.ndarray, t: float, last: np.ndarray) -> np.ndarray:
+    def _faulty(self, f: Fault, y: np.ndarray, t: float, last: np.ndarray, sigma: np.ndarray) -> np.ndarray:
         if f.kind in _FROZEN:
             return last
         if f.kind == "dropout":
@@ -97,5 +98,5 @@ class FaultInjector:
         if f.kind == "drift":
             return y + f.magnitude * (t - f.at)
         # noise burst: the reading's own noise sigma becomes magnitude x sigma
-        extra = np.sqrt(max(f.magnitude**2 - 1.0, 0.0)) * self.noise_std[f.sensor]
+        extra = np.sqrt(max(f.magnitude**2 - 1.0, 0.0)) * sigma
         return y + extra * self._rng.standard_normal(y.shape)
