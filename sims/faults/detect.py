@@ -50,6 +50,7 @@ class Threshold:
         return {
             "rule": "moving sum over the window of eps' Pi eps; upper chi-square(d x window) quantile",
             "window_ticks": self.window,
+            "dims": list(self.dims),
             "false_alarm_rate_per_s": self.rate,
             "per_tick_probability": self.per_tick_probability,
             "values": dict(zip(self.labels, map(float, self.values))),

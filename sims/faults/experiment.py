@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict
+from typing import Any
 
 import numpy as np
 
@@ -120,11 +121,42 @@ def _finite(x: float) -> float | None:
 def _check_plant(plant: str) -> None:
     if plant not in PLANTS:
         raise ModelError(f"unknown plant '{plant}'; choose from {', '.join(PLANTS)}")
+
+
+def panda_scenarios(healthy: int, draws: int, seed: int) -> list[Scenario]:
+    """The Panda: holding the start pose, and goal steps of up to 0.3 rad on joints 1-4 from
+    it; every kind on the encoders of joints 1 and 4 and on the flange camera, onsets in
+    [0.5, 1.5] s. (Joint 7 turns the flange about its own axis: no camera can replace its
+    encoder, so it is not a fault target.)"""
+    from .panda_rig import POSE
+
+    rng = np.random.default_rng(seed)
+
+    def goal() -> tuple[float, ...]:
+        return tuple(np.round(POSE + np.r_[rng.uniform(-0.3, 0.3, 4), np.zeros(3)], 4))
+
+    out = [Scenario(tuple(POSE), name="healthy hold")]
+    out += [Scenario(goal(), name=f"healthy step {k + 1}") for k in range(healthy - 1)]
+    for _ in range(draws):
+        for sensor, joint in (("encoder", 1), ("encoder", 4), ("camera", None)):
+            for kind in FAULTS[sensor]:
+                fault = Fault(sensor, joint, kind, at=float(np.round(rng.uniform(0.5, 1.5), 3)))
+                out.append(Scenario(goal(), faults=(fault,), name=fault.label))
+    return out
+
+
+def _setup(plant: str, quick: bool, seed: int, T: float | None) -> tuple[object, list[Scenario], float]:
+    """The rig (or plant name), the scenarios and the run length of a plant's experiment."""
     if plant == "panda":
-        raise ModelError(
-            "the fault experiment runs on the 2-DOF arm only for now (plant analytic or mujoco): "
-            "the Panda has a camera sensor (sims/faults/site_camera.py) but no batched fault runs yet"
+        from .panda_rig import panda_rig
+
+        return (
+            panda_rig(),
+            panda_scenarios(2 if quick else 4, 1, seed),
+            (2.0 if quick else 3.0) if T is None else T,
         )
+    scenarios = healthy_scenarios(1 if quick else 8) + fault_scenarios(1 if quick else 2, seed)
+    return plant, scenarios, (3.5 if quick else 6.0) if T is None else float(T)
 
 
 def run_faults(
@@ -139,12 +171,11 @@ def run_faults(
     """The fault experiment (see the module docstring); the JSON of ``fgai faults --json``."""
     _check_plant(plant)
     start = time.perf_counter()
-    T = (3.5 if quick else 6.0) if T is None else float(T)
-    scenarios = healthy_scenarios(1 if quick else 8) + fault_scenarios(1 if quick else 2, seed)
+    rig, scenarios, T = _setup(plant, quick, seed, T)
     onset = np.array([s.onset for s in scenarios])
     faulty = np.isfinite(onset)
     options = dict(seed=seed, window=window, rate=rate, variant=variant)
-    results = {kind: _three_runs(kind, scenarios, plant, T, options) for kind in CONTROLLERS}
+    results = {kind: _three_runs(kind, scenarios, rig, T, options) for kind in CONTROLLERS}
     main = results["u-AIC"]["exclude"]
     truth = _truth(scenarios, main.candidates)
     out = {
@@ -165,7 +196,7 @@ def run_faults(
     return out
 
 
-def _three_runs(kind: str, scenarios: list[Scenario], plant: str, T: float, options: dict) -> dict:
+def _three_runs(kind: str, scenarios: list[Scenario], plant: Any, T: float, options: dict) -> dict:
     """Recovery by exclusion, none and precision learning (the first two recorded, for the figures)."""
     return {
         rec: run_batch(kind, scenarios, plant, T, recovery=rec, record=rec != "precision-learning", **options)
@@ -221,7 +252,7 @@ def format_rows(result: dict) -> str:
     columns = [Column("controller")] + [Column(k) for k in keys]
     rows = [dict({"controller": kind}, **{k: result["rows"][kind][k] for k in keys}) for kind in CONTROLLERS]
     return Table(
-        columns, rows, f"fault experiment on the {result['plant']} 2-DOF arm, seed {result['seed']}"
+        columns, rows, f"fault experiment on the {result['plant']} plant, seed {result['seed']}"
     ).text()
 
 

@@ -60,7 +60,7 @@ def delay_curve(result: dict, kind: str) -> list[dict]:
     the false alarms per second on the healthy rows and the mean delay on the faulty rows."""
     tr = result["_runs"][kind]["none"].traces
     th = result["threshold"]
-    dims = np.array([1, 1, 2])
+    dims = np.array(th["dims"])
     window, dt = th["window_ticks"], float(tr["t"][1] - tr["t"][0])
     sums = tr["ratio"] * np.array(list(th["values"].values()))
     onset = result["_onset"]

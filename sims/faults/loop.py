@@ -112,7 +112,7 @@ def _check_scenarios(scenarios: Sequence[Scenario], recovery: str, T: float, rig
             check_fault(f, {"encoder": rig.n_joints, "camera": rig.camera.dim}, rig.n_joints, T)
 
 
-def _decide(ratio: np.ndarray, B: int, K: int) -> tuple[np.ndarray, np.ndarray]:
+def _decide(ratio: np.ndarray, B: int, K: int, blind: Sequence[int] = ()) -> tuple[np.ndarray, np.ndarray]:
     """The blamed candidate per row, and whether the blame is unique: exactly one reduced model
     (that candidate left out) stays below the threshold on every sensor it keeps. An alarm no
     single sensor explains (every reduced model alarms too, e.g. a belief that lags the motion)
@@ -121,6 +121,7 @@ def _decide(ratio: np.ndarray, B: int, K: int) -> tuple[np.ndarray, np.ndarray]:
     for k in range(K):
         kept = [s for s in range(K) if s != k]
         consistency[k] = ratio[(k + 1) * B : (k + 2) * B][:, kept].max(axis=1)
+    consistency[list(blind)] = np.inf  # the Panda's joint 7: the flange camera cannot replace it
     unique = np.sum(consistency < 1.0, axis=0) == 1
     return isolate(consistency), unique
 
@@ -166,7 +167,7 @@ def _monitor(loop: _Loop, ratio: np.ndarray, t: float) -> None:
     state.detected_at[rising & after & np.isnan(state.detected_at)] = t
     if loop.groups == 1 or not alarm.any():
         return
-    decision, unique = _decide(ratio, B, loop.K)
+    decision, unique = _decide(ratio, B, loop.K, loop.blind)
     blame = alarm & unique & after & (state.blamed < 0)
     state.blamed[blame] = decision[blame]
     state.isolated_at[blame] = t
@@ -236,8 +237,12 @@ class _Loop:
         self.rig = rig
         self._make_sensing(seed)
         controller.reset(np.tile(self.plant.q, (groups, 1)), np.tile(self.plant.dq, (groups, 1)))
+        self.blind: list[int] = []  # candidates no reduced model can leave out (nothing else sees them)
         for k in range(1, groups):  # the reduced models: candidate k - 1 left out
-            controller.exclude(*cands[k - 1], rows=slice(k * self.B, (k + 1) * self.B))
+            try:
+                controller.exclude(*cands[k - 1], rows=slice(k * self.B, (k + 1) * self.B))
+            except ObservabilityError:
+                self.blind.append(k - 1)
         self.state = _State.start(self.B, self.K)
         self.traces: dict = {}
 

@@ -1,0 +1,84 @@
+"""The Panda as a fault rig: a batch of MuJoCo Pandas (gravity compensated, as the robot's
+torque interface is), the flange camera, and the paper's Panda tunings calibrated as the
+2-DOF ones are (every variance and rate times s = 1e-6, so the sensor variances are the
+sensors' noise variances and the ticks are the paper's)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from factorgraph_ai.models import make_controller
+
+from ..panda.model import load_panda
+from ..panda.sim import PandaSim
+from .setup import CAMERA_STD, CONTROLLER_NAMES, UAIC_VARIANT, Rig
+from .site_camera import site_camera
+
+SCALE = 1e-6
+#: the start pose of the paper's Panda experiments (rad)
+POSE = np.array([0.5, 0.1, 0.0, -1.501, 0.0, 1.8675, 0.0])
+
+
+class PandaBatch:
+    """B Pandas stepped side by side: ``q``, ``dq`` [B, 7], ``sense()``, ``step(u, blocked)``."""
+
+    def __init__(self, batch: int, seed: int, noise_q: np.ndarray) -> None:
+        panda = load_panda()
+        self.sims = [
+            PandaSim(panda, noise_q=noise_q, noise_dq=noise_q, seed=seed * 1000 + b) for b in range(batch)
+        ]
+        for sim in self.sims:
+            sim.reset(POSE)
+        self.batch = batch
+
+    @property
+    def q(self) -> np.ndarray:
+        return np.stack([s.q for s in self.sims])
+
+    @property
+    def dq(self) -> np.ndarray:
+        return np.stack([s.dq for s in self.sims])
+
+    def sense(self) -> tuple[np.ndarray, np.ndarray]:
+        readings = [s.sense() for s in self.sims]
+        return np.stack([r[0] for r in readings]), np.stack([r[1] for r in readings])
+
+    def step(self, u: np.ndarray, blocked: Any = None) -> None:
+        for sim, tau in zip(self.sims, u):
+            sim.step(tau)
+
+
+def _options(kind: str) -> dict:
+    from factorgraph_ai.models import load_preset
+
+    preset = load_preset("AIC" if kind == "AIC" else "UAIC", "paper-panda")
+    keys = (
+        ("sigma_y0", "sigma_y1", "sigma_mu0", "sigma_mu1")
+        if kind == "AIC"
+        else ("sigma_y0", "sigma_y1", "sigma_x0", "sigma_x1")
+    )
+    rates = ("kappa_mu", "kappa_a") if kind == "AIC" else ("kappa_mu",)
+    return {k: np.asarray(preset[k]) * SCALE for k in keys + rates}
+
+
+def panda_rig() -> Rig:
+    panda = load_panda()
+    camera = site_camera(panda, "flange", variance=CAMERA_STD**2)
+    variance = np.asarray(make_controller("uaic", "panda").sigma["sigma_y0"]) * SCALE
+    noise = np.sqrt(variance)  # each joint's noise, as its (calibrated) sensor variance says
+
+    def plants(batch: int, seed: int, dt: float) -> PandaBatch:
+        return PandaBatch(batch, seed, noise)
+
+    def controllers(kind: str, variant: str) -> Any:
+        options = _options(kind)
+        if kind == "u-AIC":
+            options["variant"] = variant
+        return make_controller(CONTROLLER_NAMES[kind], "panda", sensors=[camera], **options)
+
+    return Rig(7, camera, noise, CAMERA_STD, plants, controllers)
+
+
+__all__ = ["panda_rig", "PandaBatch", "POSE", "UAIC_VARIANT"]
