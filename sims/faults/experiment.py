@@ -107,6 +107,8 @@ def _scenario_rows(scenarios: list[Scenario], results: dict, truth: np.ndarray) 
                 "detected_at_s": _finite(main.detected_at[b]),
                 "isolated_as": label(main.candidates[blamed]) if blamed >= 0 else None,
                 "isolated_correctly": bool(truth[b] >= 0 and blamed == truth[b]),
+                "excluded": label(main.candidates[int(main.excluded[b])]) if main.excluded[b] >= 0 else None,
+                "first_alarms_s": [round(t, 3) for t in main.alarm_times[b][:3]],
                 "rmse_after_fault": _finite(main.rmse_after_onset[b]),
                 "rmse_after_fault_no_recovery": _finite(runs["none"].rmse_after_onset[b]),
             }

@@ -153,3 +153,18 @@ def test_the_u_aic_residuals_stay_within_the_chi_square_bound_when_healthy():
             exceed += int(np.sum(s > th.values))
     measured = exceed / ((ticks - 200) * rows * 3)
     assert measured <= th.per_tick_probability
+
+
+def test_the_panda_rig_detects_and_isolates_a_camera_bias():
+    from factorgraph_ai.sims.faults.panda_rig import POSE, panda_rig
+
+    hold = tuple(POSE)
+    scenarios = [Scenario(hold), Scenario(hold, faults=(Fault("camera", kind="bias", at=0.5),))]
+    r = run_batch("u-AIC", scenarios, panda_rig(), T=1.0)
+    assert r.alarms[0] == 0 and np.isnan(r.detected_at[0])  # holding still: no alarm
+    assert 0.5 <= r.detected_at[1] < 0.6
+    assert r.candidates[r.blamed[1]] == ("camera", None)
+    with pytest.raises(FaultError, match="joint=1..7"):
+        run_batch(
+            "u-AIC", [Scenario(hold, faults=(Fault("encoder", 8, "bias", at=0.5),))], panda_rig(), T=1.0
+        )
