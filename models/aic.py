@@ -14,6 +14,8 @@ where dF/dy comes from the compiled graph's gradient with respect to its observe
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -23,8 +25,10 @@ from factorgraph_ai.values import finite_array
 
 from ._controller import F64, Controller, per_joint, torque_limits_of
 from ._tick import TickSlots
+from .multisensor import MultiSensor
 from .precision import make_learners
 from .presets import resolve_settings
+from .sensors import Sensor
 
 
 def aic_graph(
@@ -59,8 +63,10 @@ def aic_graph(
     return g
 
 
-class AIC(Controller):
-    """The AIC. ``AIC(2, preset="paper-2dof")`` loads the Table I tuning; keywords override it."""
+class AIC(MultiSensor, Controller):
+    """The AIC. ``AIC(2, preset="paper-2dof")`` loads the Table I tuning; keywords override it.
+
+    ``sensors=[Sensor(...), ...]`` adds sensors beside the joint encoders (see multisensor.py)."""
 
     DEFAULTS = dict(
         orders=3,
@@ -90,6 +96,7 @@ class AIC(Controller):
         dt: float | None = None,
         torque_limits: ArrayLike | None = None,
         learn_precision: bool | dict = False,
+        sensors: Sequence[Sensor] = (),
     ) -> None:
         settings = resolve_settings(
             "AIC",
@@ -112,6 +119,7 @@ class AIC(Controller):
         )
         super().__init__(self._build_graph(), settings["n_joints"], settings["dt"], sensor_factor="p(y_q|mu)")
         self._rebuild_tick()
+        self._attach_sensors(sensors)
 
     def _take_settings(self, settings: dict, torque_limits: ArrayLike | None) -> None:
         """Keep the resolved settings, the variances and rates per joint."""
@@ -176,6 +184,7 @@ class AIC(Controller):
         lay = self.fe.layout
         self._mu_views = self._tick.z_views(lay.slot_slices[("mu", 0)])
         self._mu_p_views = self._tick.z_views(lay.slot_slices[("mu", 1)])
+        self._reset_gates(shape)
         return self
 
     def step(
@@ -198,9 +207,21 @@ class AIC(Controller):
             y_q, y_dq, goal = self._fit_inputs({"y_q": y_q, "y_dq": y_dq, "goal": goal})
         if not tick.tick(y_q, y_dq, goal, None):
             self._raise_nonfinite({"y_q": y_q, "y_dq": y_dq, "goal": goal})
+        if self.bank is not None:
+            self._correct_for_sensors()
         if self._learners is not None:  # after the tick, as the update used the old variances
             self._learn(tick.v_views(slice(0, self._nz + self._nw), of="last")[tick.turn])
         return tick.u_views[tick.turn]
+
+    def _add_sensors(self, v: np.ndarray, z_new: np.ndarray) -> None:
+        """The gates' and extra sensors' gradient terms, taken at the tick-k values as the rest:
+        on the belief's position (kappa_mu) and, by the chain rule, on the action (kappa_a)."""
+        dq, dy = self._sensor_terms(v)
+        z_new[..., self._position_slice()] -= self.dt * self.kappa_mu * dq
+        u = self._tick.u_views[self._tick.turn]
+        u -= self.dt * self.kappa_a * dy
+        if self.torque_limits is not None:
+            np.clip(u, -self.torque_limits, self.torque_limits, out=u)
 
     def _learn(self, v: np.ndarray) -> None:
         lay = self.fe.layout

@@ -1,0 +1,289 @@
+"""``run_faults``: false alarms on the healthy Table I trials, detection, isolation and recovery
+on injected faults, for the AIC and the u-AIC with the same threshold rule.
+
+Each controller runs three batches over the same scenarios: recovery by exclusion (with the
+reduced-model bank, which gives detection, isolation and the false alarms), no recovery
+(the faulty sensor left in; its recorded moving sums also give the delay / false-alarm
+curve), and precision learning.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict
+from typing import Any
+
+import numpy as np
+
+from factorgraph_ai import ModelError
+
+from ..arm2dof.trials import load_trials
+from .detect import FALSE_ALARM_RATE, WINDOW
+from .figures import delay_curve
+from .loop import LoopResult, Scenario, run_batch
+from .setup import UAIC_VARIANT, label
+from .spec import Fault
+
+PLANTS = ("analytic", "mujoco", "panda")
+CONTROLLERS = ("AIC", "u-AIC")
+#: the faults of the experiment: every kind on every sensor it applies to
+FAULTS = {
+    "encoder": ("stuck", "dropout", "bias", "drift", "noise"),
+    "camera": ("occlusion", "dropout", "bias", "drift", "noise"),
+}
+#: onsets are drawn uniformly here (s): the arm is still moving after the goal step at t = 0
+ONSET_RANGE = (0.5, 2.5)
+
+
+def healthy_scenarios(trials: int) -> list[Scenario]:
+    """The Table I trials' goals, without and with their collisions, and no fault."""
+    free, coll = load_trials(collision=False), load_trials(collision=True)
+    out = [Scenario(tuple(free["goal"][k]), name=f"healthy {k + 1}") for k in range(trials)]
+    for k in range(trials):
+        blocked = (float(coll["collision_start"][k]), float(coll["collision_duration"][k]))
+        out.append(Scenario(tuple(coll["goal"][k]), blocked, name=f"healthy + coll. {k + 1}"))
+    return out
+
+
+def fault_scenarios(draws: int, seed: int) -> list[Scenario]:
+    """Every kind on each encoder joint and on the camera, ``draws`` times, at random goals
+    (uniform in [-1.57, 1.57]^2, as Table I's) and random onsets in ONSET_RANGE."""
+    rng = np.random.default_rng(seed)
+    targets = [("encoder", 1), ("encoder", 2), ("camera", None)]
+    out = []
+    for _ in range(draws):
+        for sensor, joint in targets:
+            for kind in FAULTS[sensor]:
+                fault = Fault(sensor, joint, kind, at=float(np.round(rng.uniform(*ONSET_RANGE), 3)))
+                goal = tuple(np.round(rng.uniform(-1.57, 1.57, 2), 4))
+                out.append(Scenario(goal, faults=(fault,), name=fault.label))
+    return out
+
+
+def _truth(scenarios: list[Scenario], cands: list) -> np.ndarray:
+    """The candidate index each scenario's fault is on (-1: healthy)."""
+    index = {c: k for k, c in enumerate(cands)}
+    out = []
+    for s in scenarios:
+        f = s.faults[0] if s.faults else None
+        out.append(-1 if f is None else index[(f.sensor, None if f.joint is None else f.joint - 1)])
+    return np.array(out)
+
+
+def _row(runs: dict[str, LoopResult], faulty: np.ndarray, truth: np.ndarray, onset: np.ndarray) -> dict:
+    """One controller's row of the results table."""
+    main = runs["exclude"]
+    detected = faulty & np.isfinite(main.detected_at)
+    delays = (main.detected_at - onset)[detected]
+    return {
+        "false_alarms": int(main.alarms[~faulty].sum()),
+        "injected": int(faulty.sum()),
+        "detected": int(detected.sum()),
+        "isolated": int((faulty & (main.blamed == truth)).sum()),
+        "detection_delay_s": float(delays.mean()) if delays.size else float("nan"),
+        "rmse_after_fault": float(np.nanmean(main.rmse_after_onset[faulty])),
+        "rmse_after_fault_no_recovery": float(np.nanmean(runs["none"].rmse_after_onset[faulty])),
+        "rmse_after_fault_precision_learning": float(
+            np.nanmean(runs["precision-learning"].rmse_after_onset[faulty])
+        ),
+        "lost_observability": int(main.unobservable.sum()),
+        "lost_observability_precision_learning": int(runs["precision-learning"].unobservable.sum()),
+        "false_alarm_times_s": sorted(
+            round(t, 3) for b in np.flatnonzero(~faulty) for t in main.alarm_times[b]
+        ),
+    }
+
+
+def _scenario_rows(scenarios: list[Scenario], results: dict, truth: np.ndarray) -> list[dict]:
+    out = []
+    for b, s in enumerate(scenarios):
+        row: dict = {"name": s.name, "goal": list(s.goal), "collision": list(s.collision)}
+        row["fault"] = asdict(s.faults[0]) if s.faults else None
+        for kind, runs in results.items():
+            main = runs["exclude"]
+            blamed = int(main.blamed[b])
+            row[kind] = {
+                "alarms": int(main.alarms[b]),
+                "detected_at_s": _finite(main.detected_at[b]),
+                "isolated_as": label(main.candidates[blamed]) if blamed >= 0 else None,
+                "isolated_correctly": bool(truth[b] >= 0 and blamed == truth[b]),
+                "excluded": label(main.candidates[int(main.excluded[b])]) if main.excluded[b] >= 0 else None,
+                "first_alarms_s": [round(t, 3) for t in main.alarm_times[b][:3]],
+                "rmse_after_fault": _finite(main.rmse_after_onset[b]),
+                "rmse_after_fault_no_recovery": _finite(runs["none"].rmse_after_onset[b]),
+            }
+        out.append(row)
+    return out
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
+def _check_plant(plant: str) -> None:
+    if plant not in PLANTS:
+        raise ModelError(f"unknown plant '{plant}'; choose from {', '.join(PLANTS)}")
+
+
+def panda_scenarios(healthy: int, draws: int, seed: int) -> list[Scenario]:
+    """The Panda: holding the start pose, and goal steps of up to 0.3 rad on joints 1-4 from
+    it; every kind on the encoders of joints 1 and 4 and on the flange camera, onsets in
+    [0.5, 1.5] s. (Joint 7 turns the flange about its own axis: no camera can replace its
+    encoder, so it is not a fault target.)"""
+    from .panda_rig import POSE
+
+    rng = np.random.default_rng(seed)
+
+    def goal() -> tuple[float, ...]:
+        return tuple(np.round(POSE + np.r_[rng.uniform(-0.3, 0.3, 4), np.zeros(3)], 4))
+
+    out = [Scenario(tuple(POSE), name="healthy hold")]
+    out += [Scenario(goal(), name=f"healthy step {k + 1}") for k in range(healthy - 1)]
+    for _ in range(draws):
+        for sensor, joint in (("encoder", 1), ("encoder", 4), ("camera", None)):
+            for kind in FAULTS[sensor]:
+                fault = Fault(sensor, joint, kind, at=float(np.round(rng.uniform(0.5, 1.5), 3)))
+                out.append(Scenario(goal(), faults=(fault,), name=fault.label))
+    return out
+
+
+def _setup(plant: str, quick: bool, seed: int, T: float | None) -> tuple[object, list[Scenario], float]:
+    """The rig (or plant name), the scenarios and the run length of a plant's experiment."""
+    if plant == "panda":
+        from .panda_rig import panda_rig
+
+        return (
+            panda_rig(),
+            panda_scenarios(2 if quick else 4, 1, seed),
+            (2.0 if quick else 3.0) if T is None else T,
+        )
+    scenarios = healthy_scenarios(1 if quick else 8) + fault_scenarios(1 if quick else 2, seed)
+    return plant, scenarios, (3.5 if quick else 6.0) if T is None else float(T)
+
+
+def run_faults(
+    plant: str = "analytic",
+    seed: int = 0,
+    quick: bool = False,
+    T: float | None = None,
+    window: int = WINDOW,
+    rate: float = FALSE_ALARM_RATE,
+    variant: str = UAIC_VARIANT,
+) -> dict:
+    """The fault experiment (see the module docstring); the JSON of ``fgai faults --json``."""
+    _check_plant(plant)
+    start = time.perf_counter()
+    rig, scenarios, T = _setup(plant, quick, seed, T)
+    onset = np.array([s.onset for s in scenarios])
+    faulty = np.isfinite(onset)
+    options = dict(seed=seed, window=window, rate=rate, variant=variant)
+    results = {kind: _three_runs(kind, scenarios, rig, T, options) for kind in CONTROLLERS}
+    main = results["u-AIC"]["exclude"]
+    truth = _truth(scenarios, main.candidates)
+    out = {
+        "plant": plant,
+        "seed": seed,
+        "quick": quick,
+        "uaic_variant": variant,
+        "T": T,
+        "rows": {kind: _row(runs, faulty, truth, onset) for kind, runs in results.items()},
+        "threshold": main.threshold.as_dict(),
+        "scenarios": _scenario_rows(scenarios, results, truth),
+        "_runs": results,
+        "_onset": onset,
+    }
+    out["curve"] = {kind: delay_curve(out, kind) for kind in CONTROLLERS}
+    out["claims"] = claims(out)
+    out["seconds"] = time.perf_counter() - start
+    return out
+
+
+def _three_runs(kind: str, scenarios: list[Scenario], plant: Any, T: float, options: dict) -> dict:
+    """Recovery by exclusion, none and precision learning (the first two recorded, for the figures)."""
+    return {
+        rec: run_batch(kind, scenarios, plant, T, recovery=rec, record=rec != "precision-learning", **options)
+        for rec in ("exclude", "none", "precision-learning")
+    }
+
+
+def claims(result: dict) -> list[dict]:
+    """The issue's claims, measured: (claim, measured, holds)."""
+    a, u = result["rows"]["AIC"], result["rows"]["u-AIC"]
+    ratio = u["rmse_after_fault_no_recovery"] / max(u["rmse_after_fault"], 1e-300)
+    return [
+        {
+            "claim": "same threshold rule: u-AIC 0 false alarms on the healthy trials, the AIC >= 1",
+            "measured": f"u-AIC {u['false_alarms']}, AIC {a['false_alarms']}",
+            "holds": u["false_alarms"] == 0 and a["false_alarms"] >= 1,
+        },
+        {
+            "claim": "the u-AIC detects and isolates every injected fault",
+            "measured": f"detected {u['detected']}/{u['injected']}, isolated {u['isolated']}/{u['injected']}",
+            "holds": u["detected"] == u["injected"] and u["isolated"] == u["injected"],
+        },
+        {
+            "claim": "recovery lowers the u-AIC's post-fault RMSE >= 5x",
+            "measured": (
+                f"{ratio:.3g}x ({u['rmse_after_fault_no_recovery']:.3g} -> {u['rmse_after_fault']:.3g} rad)"
+            ),
+            "holds": bool(ratio >= 5.0),
+        },
+    ]
+
+
+def format_claims(result: dict) -> str:
+    return "\n".join(
+        f"  [{'holds' if c['holds'] else 'FAILS'}] {c['claim']}: {c['measured']}" for c in result["claims"]
+    )
+
+
+def format_rows(result: dict) -> str:
+    """The results table (text), one row per controller."""
+    from ..table import Column, Table
+
+    keys = (
+        "false_alarms",
+        "injected",
+        "detected",
+        "isolated",
+        "detection_delay_s",
+        "rmse_after_fault",
+        "rmse_after_fault_no_recovery",
+        "rmse_after_fault_precision_learning",
+    )
+    columns = [Column("controller")] + [Column(k) for k in keys]
+    rows = [dict({"controller": kind}, **{k: result["rows"][kind][k] for k in keys}) for kind in CONTROLLERS]
+    return Table(
+        columns, rows, f"fault experiment on the {result['plant']} plant, seed {result['seed']}"
+    ).text()
+
+
+def public(result: dict) -> dict:
+    """The result without its in-memory runs: what --json writes."""
+    return {k: v for k, v in result.items() if not k.startswith("_")}
+
+
+def run_scenario(
+    faults: list[Fault],
+    goal: tuple[float, float] = (0.5, 0.3),
+    plant: str = "analytic",
+    T: float = 6.0,
+    seed: int = 0,
+) -> dict:
+    """One scenario with the given faults, both controllers, recovery by exclusion."""
+    scenario = Scenario(
+        tuple(float(g) for g in goal), faults=tuple(faults), name="; ".join(f.label for f in faults)
+    )
+    rows = {}
+    for kind in CONTROLLERS:
+        r = run_batch(kind, [scenario], plant, T, seed=seed)
+        blamed = int(r.blamed[0])
+        rows[kind] = {
+            "alarms": int(r.alarms[0]),
+            "detected_at_s": _finite(r.detected_at[0]),
+            "isolated_as": label(r.candidates[blamed]) if blamed >= 0 else None,
+            "excluded": label(r.candidates[int(r.excluded[0])]) if r.excluded[0] >= 0 else None,
+            "lost_observability": bool(r.unobservable[0]),
+            "rmse_after_fault": _finite(r.rmse_after_onset[0]),
+        }
+    return {"plant": plant, "seed": seed, "scenario": scenario.name, "rows": rows}
