@@ -36,6 +36,17 @@ def per_joint(value: ArrayLike, n: int, what: str, allow_matrix: bool = False) -
     raise DimensionError(f"{what} has shape {arr.shape}; give {shapes}")
 
 
+def fits_tick(shape: tuple[int, ...], *arrays: object) -> bool:
+    """Whether every array can go to the fused tick as it is: a float64 ndarray of the tick's
+    shape (None, an absent optional input, fits). The hot path's test, so it stays this plain."""
+    for arr in arrays:
+        if arr is None:
+            continue
+        if type(arr) is not np.ndarray or arr.shape != shape or arr.dtype is not F64:
+            return False
+    return True
+
+
 def torque_limits_of(value: ArrayLike | None, n: int) -> np.ndarray | None:
     """None (no limit) or a positive, finite limit per joint: a NaN limit would clip every torque
     to NaN, and a negative one would pin the torque to a constant."""

@@ -14,10 +14,11 @@ order with FMAs), as the pinned Table I run checks.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable
 
 import numpy as np
+
+from factorgraph_ai import kernels
 
 __all__ = ["TICK", "TICK_BATCH", "PLAN", "available"]
 
@@ -174,13 +175,9 @@ def _fma(x: float, y: float, z: float) -> float:
 
 
 def _compile() -> tuple[Callable | None, Callable | None]:
-    if os.environ.get("FACTORGRAPH_AI_KERNEL", "numba") == "numpy":
+    jit = kernels.jit()  # None: FACTORGRAPH_AI_KERNEL=numpy, or no numba
+    if jit is None:
         return None, None
-    try:
-        import numba
-    except ImportError:
-        return None, None
-    jit = numba.njit(cache=True, nogil=True)
     globals()["_fma"] = _fma_intrinsic()
     for name in ("_products", "_inputs", "_command", "_outputs", "_batch_inputs"):
         globals()[name] = jit(globals()[name])

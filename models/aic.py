@@ -23,7 +23,7 @@ import factorgraph_ai as fgai
 from factorgraph_ai import DataError
 from factorgraph_ai.values import finite_array
 
-from ._controller import F64, Controller, per_joint, torque_limits_of
+from ._controller import Controller, fits_tick, per_joint, torque_limits_of
 from ._tick import TickSlots
 from .multisensor import MultiSensor
 from .precision import make_learners
@@ -193,17 +193,7 @@ class AIC(MultiSensor, Controller):
         # the hot path (a Panda ticks at 1 kHz): arrays that fit go straight to the fused tick
         tick = self._begin_tick()
         shape = self._input_shape
-        if not (
-            type(y_q) is np.ndarray
-            and type(y_dq) is np.ndarray
-            and type(goal) is np.ndarray
-            and y_q.shape == shape
-            and y_dq.shape == shape
-            and goal.shape == shape
-            and y_q.dtype is F64  # the kernel takes float64 only: anything else is converted first
-            and y_dq.dtype is F64
-            and goal.dtype is F64
-        ):
+        if not fits_tick(shape, y_q, y_dq, goal):
             y_q, y_dq, goal = self._fit_inputs({"y_q": y_q, "y_dq": y_dq, "goal": goal})
         if not tick.tick(y_q, y_dq, goal, None):
             self._raise_nonfinite({"y_q": y_q, "y_dq": y_dq, "goal": goal})

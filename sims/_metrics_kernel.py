@@ -6,10 +6,11 @@ numbers are the same to the bit (NaN propagates through the running maxima as np
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 
 import numpy as np
+
+from factorgraph_ai import kernels
 
 __all__ = ["UPDATE"]
 
@@ -42,13 +43,9 @@ def _update(q: np.ndarray, mu: np.ndarray, state: np.ndarray, pending: np.ndarra
 
 
 def _compile() -> Callable | None:
-    if os.environ.get("FACTORGRAPH_AI_KERNEL", "numba") == "numpy":
+    jit = kernels.jit()  # None: FACTORGRAPH_AI_KERNEL=numpy, or no numba
+    if jit is None:
         return None
-    try:
-        import numba
-    except ImportError:
-        return None
-    jit = numba.njit(cache=True, nogil=True)
     globals()["_nan_max"] = jit(_nan_max)
     return jit(_update)
 

@@ -9,10 +9,11 @@ differ from numpy's in the last bit. ``STEP`` is None without numba.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable
 
 import numpy as np
+
+from factorgraph_ai import kernels
 
 __all__ = ["STEP", "SENSE", "available"]
 
@@ -68,13 +69,9 @@ def _sense(
 
 
 def _compile() -> tuple[Callable | None, Callable | None]:
-    if os.environ.get("FACTORGRAPH_AI_KERNEL", "numba") == "numpy":
+    jit = kernels.jit()  # None: FACTORGRAPH_AI_KERNEL=numpy, or no numba
+    if jit is None:
         return None, None
-    try:
-        import numba
-    except ImportError:
-        return None, None
-    jit = numba.njit(cache=True, nogil=True)
     return jit(_step), jit(_sense)
 
 

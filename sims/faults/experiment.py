@@ -18,6 +18,7 @@ import numpy as np
 from factorgraph_ai import ModelError
 
 from ..arm2dof.trials import load_trials
+from ..table import Column, Table
 from .detect import FALSE_ALARM_RATE, WINDOW
 from .figures import delay_curve
 from .loop import LoopResult, Scenario, run_batch
@@ -237,25 +238,31 @@ def format_claims(result: dict) -> str:
     )
 
 
+#: The columns of the results table, in the order the JSON rows hold them.
+ROW_KEYS = (
+    "false_alarms",
+    "injected",
+    "detected",
+    "isolated",
+    "detection_delay_s",
+    "rmse_after_fault",
+    "rmse_after_fault_no_recovery",
+    "rmse_after_fault_precision_learning",
+)
+
+
+def rows_table(result: dict) -> Table:
+    """The results as a :class:`~factorgraph_ai.sims.table.Table`, one row per controller."""
+    columns = [Column("controller")] + [Column(k) for k in ROW_KEYS]
+    rows = [
+        dict({"controller": kind}, **{k: result["rows"][kind][k] for k in ROW_KEYS}) for kind in CONTROLLERS
+    ]
+    return Table(columns, rows, f"fault experiment on the {result['plant']} plant, seed {result['seed']}")
+
+
 def format_rows(result: dict) -> str:
     """The results table (text), one row per controller."""
-    from ..table import Column, Table
-
-    keys = (
-        "false_alarms",
-        "injected",
-        "detected",
-        "isolated",
-        "detection_delay_s",
-        "rmse_after_fault",
-        "rmse_after_fault_no_recovery",
-        "rmse_after_fault_precision_learning",
-    )
-    columns = [Column("controller")] + [Column(k) for k in keys]
-    rows = [dict({"controller": kind}, **{k: result["rows"][kind][k] for k in keys}) for kind in CONTROLLERS]
-    return Table(
-        columns, rows, f"fault experiment on the {result['plant']} plant, seed {result['seed']}"
-    ).text()
+    return rows_table(result).text()
 
 
 def public(result: dict) -> dict:

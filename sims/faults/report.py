@@ -7,30 +7,12 @@ from pathlib import Path
 from factorgraph_ai.files import write_json
 from factorgraph_ai.provenance import stamp
 
-from .experiment import CONTROLLERS, public, run_faults
+from .experiment import public, rows_table, run_faults
 from .figures import draw_delay_curve, draw_residuals
-
-_KEYS = (
-    "false_alarms",
-    "injected",
-    "detected",
-    "isolated",
-    "detection_delay_s",
-    "rmse_after_fault",
-    "rmse_after_fault_no_recovery",
-)
 
 
 def _markdown_rows(result: dict) -> list[str]:
-    lines = ["| controller | " + " | ".join(_KEYS) + " |", "| --- " * (len(_KEYS) + 1) + "|"]
-    for kind in CONTROLLERS:
-        row = result["rows"][kind]
-        lines.append(
-            f"| {kind} | "
-            + " | ".join(f"{row[k]:.4g}" if isinstance(row[k], float) else str(row[k]) for k in _KEYS)
-            + " |"
-        )
-    return lines
+    return rows_table(result).markdown().splitlines()
 
 
 def _claims(result: dict, where: str) -> list[str]:
