@@ -9,6 +9,8 @@ models/_tick.py). No gradient is ever written by hand here.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -60,7 +62,7 @@ def torque_limits_of(value: ArrayLike | None, n: int) -> np.ndarray | None:
     return limits
 
 
-class Controller:
+class Controller(ABC):
     """Base class: reset(q0, dq0), then step(y_q, y_dq, goal, goal_velocity=None) -> u.
 
     The arrays step() returns and the beliefs (mu, mu_p, z) are views of the tick's buffers,
@@ -312,8 +314,17 @@ class Controller:
         var = np.diagonal(cov, axis1=-2, axis2=-1)[..., self._position_slice()]
         return np.sqrt(var)
 
+    @abstractmethod
     def _position_slice(self) -> slice:
-        raise NotImplementedError  # each controller knows where its position belief sits in z
+        """Where the position belief sits in the packed beliefs z (each controller's own layout)."""
+
+    @abstractmethod
+    def _build_graph(self) -> FactorGraph:
+        """The controller's generative model with its current settings (rebuilt by precision learning)."""
+
+    @abstractmethod
+    def _build_tick(self) -> None:
+        """Compose the tick's maps from the compiled graph and install them (``_install_tick``)."""
 
     @property
     def free_energy(self) -> float | np.ndarray:

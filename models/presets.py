@@ -12,6 +12,23 @@ from factorgraph_ai import ModelError
 # Panda: sensory precisions on joints 5, 6, 7 scaled by 0.1, 0.5, 0.01 (variance = 1 / scale)
 _PANDA_SENSOR_VARIANCE = 1.0 / np.array([1.0, 1.0, 1.0, 1.0, 0.1, 0.5, 0.01])
 
+#: the u-AIC of the authors' 2-DOF MATLAB script; the collision figure changes two settings of it
+_UAIC_2DOF = dict(
+    n_joints=2,
+    variant="matlab",
+    sigma_y0=1.0,
+    sigma_y1=1.0,
+    sigma_x0=1.0,
+    sigma_x1=1.0,
+    sigma_u=1.0,
+    kappa_mu=200.0,
+    Kp=250.0,
+    Kd=[[100.0, 0.0], [20.0, 0.0]],
+    Ki=1.5,
+    integral_clamp=[30.0, 3.0],
+    dt=1e-3,
+)
+
 PRESETS = {
     "AIC": {
         # Table I and the collision figure: identity precisions, kappa_mu 200, kappa_a 500
@@ -43,37 +60,9 @@ PRESETS = {
     },
     "UAIC": {
         # Table I: the authors' 2-DOF MATLAB script (Kd as written, Ki 1.5, upper clamp [30, 3])
-        "paper-2dof": dict(
-            n_joints=2,
-            variant="matlab",
-            sigma_y0=1.0,
-            sigma_y1=1.0,
-            sigma_x0=1.0,
-            sigma_x1=1.0,
-            sigma_u=1.0,
-            kappa_mu=200.0,
-            Kp=250.0,
-            Kd=[[100.0, 0.0], [20.0, 0.0]],
-            Ki=1.5,
-            integral_clamp=[30.0, 3.0],
-            dt=1e-3,
-        ),
+        "paper-2dof": _UAIC_2DOF,
         # the collision figure of the same script: effective Ki 0.05, upper clamp [1000, 100]
-        "paper-2dof-figure": dict(
-            n_joints=2,
-            variant="matlab",
-            sigma_y0=1.0,
-            sigma_y1=1.0,
-            sigma_x0=1.0,
-            sigma_x1=1.0,
-            sigma_u=1.0,
-            kappa_mu=200.0,
-            Kp=250.0,
-            Kd=[[100.0, 0.0], [20.0, 0.0]],
-            Ki=0.05,
-            integral_clamp=[1000.0, 100.0],
-            dt=1e-3,
-        ),
+        "paper-2dof-figure": {**_UAIC_2DOF, "Ki": 0.05, "integral_clamp": [1000.0, 100.0]},
         # Panda: var_mu 10, var_mu' 20, Kp, Kd (joint 6 = 10), Ki 0.01, integral clamped to +-200.
         # Kp is config/config_iros_tracking.yaml of cpezzato/unbiased_aic (commit 4962fab), the
         # file launch/unbiased_aic.launch loads: k_p5 (joint 6) = 4; uAIC_tuning.yaml's 12 is not loaded
