@@ -6,19 +6,28 @@ Both register when :mod:`factorgraph_ai.sims` is imported and Gymnasium is insta
     import gymnasium as gym
     import factorgraph_ai.sims  # registers the environments
 
-    env = gym.make("fgai/Panda-v0")
+    env = gym.make("fgai/Panda-v0", render_mode="rgb_array")
     obs, info = env.reset(seed=0, options={"goal": goal})   # obs = [y_q (7), y_dq (7)]
     obs, reward, terminated, truncated, info = env.step(torque)
+    frame = env.render()                                     # [300, 400, 3] uint8
 
 - Observation: the noisy sensor readings ``[q (n), dq (n)]``, as the controllers see them.
-- Action: the joint torques, bounded by the model's torque limits (the Panda's 87/12 N m;
-  the paper's 2-DOF arm has none, so its Box is unbounded).
+- Action: the joint torques [N m] in a bounded Box: the Panda's torque limits (87/12 N m); for
+  the 2-DOF arm, which has no limit in the paper, +-:data:`ARM_TORQUE_BOUND` (1000 N m), a bound
+  above every torque the paper's Table I controllers command (806 N m at most, the u-AIC's step
+  response). A torque outside the Box is clipped into it, as MuJoCo clips to a ctrlrange, and
+  ``info["action_clipped"]`` says so.
 - Reward: minus the squared position error to the goal, ``-|q - q_goal|^2`` (rad^2).
-- ``info``: the true state ``q``, ``dq``, the ``goal``, the time ``t``, and the contacts
-  (the Panda's ``contact_force`` in N, the 2-DOF arm's ``blocked`` flag of the collision).
-- An episode is truncated at ``T`` seconds (20 s for the arm, as in Table I; 10 s for the
-  Panda); it never terminates on its own. A torque is applied in the step it is given:
-  the one-tick delay of :func:`factorgraph_ai.sims.arm2dof.simulate` is the caller's choice.
+- ``info`` (the same keys after reset and every step, arrays copied): the true state ``q``,
+  ``dq``, the ``goal``, the time ``t``, the contact (the Panda's ``contact_force`` in N, the
+  2-DOF arm's ``blocked`` flag of the collision) and ``action_clipped``.
+- Episodes never terminate on their own; they are truncated by Gymnasium's ``TimeLimit`` at the
+  registered ``max_episode_steps`` (20000 ticks = 20 s for the arm, as in Table I; 10000 = 10 s
+  for the Panda); ``gym.make(id, max_episode_steps=N)`` changes it. A torque is applied in the
+  step it is given: the one-tick delay of :func:`factorgraph_ai.sims.arm2dof.simulate` is the
+  caller's choice.
+- ``render_mode``: None, ``"rgb_array"`` (frames for ``gymnasium.wrappers.RecordVideo``) or
+  ``"human"`` (a window; needs a display), at ``metadata["render_fps"]`` = 30.
 
 Any :class:`factorgraph_ai.models.ControllerProtocol` drives them:
 ``u = controller.step(obs[:n], obs[n:], goal)``.
@@ -33,17 +42,30 @@ import numpy as np
 from gymnasium import spaces
 
 from .arm2dof import make_plant
+from .arm2dof.plant import Arm2DofParams
+from .env_render import (
+    RENDER_FPS,
+    ArmDrawer,
+    HumanWindow,
+    PandaDrawer,
+    available_render_modes,
+    check_render_mode,
+)
 from .panda import TRACKING_BASE_POSE, PandaSim, load_panda
 
-__all__ = ["Arm2DofEnv", "PandaEnv", "register_environments", "ENV_IDS"]
+__all__ = ["Arm2DofEnv", "PandaEnv", "register_environments", "ENV_IDS", "ARM_TORQUE_BOUND"]
 
 ENV_IDS = ("fgai/Arm2Dof-v0", "fgai/Panda-v0")
+#: The 2-DOF arm's action bound [N m per joint] (the paper's arm has no torque limit).
+ARM_TORQUE_BOUND = 1000.0
+#: Ticks per episode at 1 kHz, given to Gymnasium's TimeLimit at registration.
+MAX_EPISODE_STEPS = {"fgai/Arm2Dof-v0": 20_000, "fgai/Panda-v0": 10_000}
 
 
 class _JointEnv(gym.Env):
-    """Shared bookkeeping: goal, observation of noisy readings, reward, truncation."""
+    """Shared bookkeeping: goal, observation of noisy readings, bounded actions, reward, frames."""
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": available_render_modes(), "render_fps": RENDER_FPS}
     n: int
 
     def _spaces(self, limits: np.ndarray) -> None:
@@ -60,13 +82,33 @@ class _JointEnv(gym.Env):
         u = np.asarray(action, dtype=np.float64)
         if u.shape != (self.n,) or not np.all(np.isfinite(u)):
             raise ValueError(f"the action must be {self.n} finite torques [N m], got {u!r}")
-        return u
+        clipped = np.clip(u, self.action_space.low, self.action_space.high)
+        self._clipped = bool(np.any(clipped != u))
+        return clipped
 
     def _observation(self, y_q: np.ndarray, y_dq: np.ndarray) -> np.ndarray:
         return np.concatenate([y_q, y_dq]).astype(np.float64)
 
     def _reward(self, q: np.ndarray) -> float:
         return -float(np.sum((q - self.goal) ** 2))
+
+    def render(self) -> np.ndarray | None:
+        """The current frame [height, width, 3] (``"rgb_array"``), or shown in a window (``"human"``)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() was called with render_mode=None; pass render_mode='rgb_array'")
+            return None
+        frame = self._frame()
+        if self.render_mode == "human":
+            self._window.show(frame)
+            return None
+        return frame
+
+    def _frame(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _after_step(self) -> None:
+        if self.render_mode == "human":
+            self.render()
 
 
 class Arm2DofEnv(_JointEnv):
@@ -80,16 +122,21 @@ class Arm2DofEnv(_JointEnv):
     def __init__(
         self,
         plant: str = "analytic",
-        T: float = 20.0,
         noise_std: float = 1e-3,
         collision: tuple[float, float] | None = None,
+        render_mode: str | None = None,
     ) -> None:
-        self.plant_name, self.T, self.noise_std = plant, float(T), noise_std
+        self.plant_name, self.noise_std = plant, noise_std
         self.collision = collision
+        self.render_mode = check_render_mode(render_mode)
         self.dt = 1e-3
-        self._spaces(np.full(2, np.inf))
+        self._spaces(np.full(2, ARM_TORQUE_BOUND))
         self.plant: Any = None
         self.goal = np.zeros(2)
+        self.tick, self._clipped = 0, False
+        params = Arm2DofParams()
+        self._drawer = ArmDrawer(params.L1, params.L2) if render_mode else None
+        self._window = HumanWindow()
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
@@ -99,7 +146,8 @@ class Arm2DofEnv(_JointEnv):
         self.plant = make_plant(self.plant_name, 1, dt=self.dt, noise_std=self.noise_std, seed=noise_seed)
         if self.plant_name == "mujoco":
             self.plant.set_goal(self.goal[None])
-        self.tick = 0
+        self.tick, self._clipped = 0, False
+        self._after_step()
         return self._observation(*self._sense()), self._info(False)
 
     def _sense(self) -> tuple[np.ndarray, np.ndarray]:
@@ -114,16 +162,35 @@ class Arm2DofEnv(_JointEnv):
 
     def _info(self, blocked: bool) -> dict:
         q, dq = self.plant.q[0].copy(), self.plant.dq[0].copy()
-        return {"q": q, "dq": dq, "goal": self.goal.copy(), "t": self.tick * self.dt, "blocked": blocked}
+        t = self.tick * self.dt
+        return {
+            "q": q,
+            "dq": dq,
+            "goal": self.goal.copy(),
+            "t": t,
+            "blocked": blocked,
+            "action_clipped": self._clipped,
+        }
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        if self.plant is None:
+            raise RuntimeError("call reset() before step()")
         u = self._action(action)
         blocked = self._blocked()
         self.plant.step(u[None], np.array([blocked]))
         self.tick += 1
         obs = self._observation(*self._sense())
-        truncated = self.tick * self.dt >= self.T - 1e-12
-        return obs, self._reward(self.plant.q[0]), False, truncated, self._info(blocked)
+        self._after_step()
+        return obs, self._reward(self.plant.q[0]), False, False, self._info(blocked)
+
+    def _frame(self) -> np.ndarray:
+        if self.plant is None:
+            raise RuntimeError("call reset() before render()")
+        assert self._drawer is not None
+        return self._drawer.frame(self.plant.q[0], self.goal, self.tick * self.dt)
+
+    def close(self) -> None:
+        self._window.close()
 
 
 class PandaEnv(_JointEnv):
@@ -132,13 +199,23 @@ class PandaEnv(_JointEnv):
     n = 7
 
     def __init__(
-        self, model: str = "builtin", T: float = 10.0, noise_q: float = 1e-4, noise_dq: float = 2e-3
+        self,
+        model: str = "builtin",
+        noise_q: float = 1e-4,
+        noise_dq: float = 2e-3,
+        render_mode: str | None = None,
+        width: int = 400,
+        height: int = 300,
     ) -> None:
         self.panda = load_panda(model)
-        self.T, self.noise_q, self.noise_dq = float(T), noise_q, noise_dq
+        self.noise_q, self.noise_dq = noise_q, noise_dq
+        self.render_mode = check_render_mode(render_mode)
         self._spaces(np.asarray(self.panda.torque_limits, dtype=np.float64))
         self.sim: PandaSim | None = None
         self.goal = np.asarray(TRACKING_BASE_POSE, dtype=np.float64)
+        self._clipped = False
+        self._drawer = PandaDrawer(width, height)
+        self._window = HumanWindow()
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
@@ -147,17 +224,20 @@ class PandaEnv(_JointEnv):
         noise_seed = int(self.np_random.integers(2**31))
         self.sim = PandaSim(self.panda, noise_q=self.noise_q, noise_dq=self.noise_dq, seed=noise_seed)
         self.sim.reset(q0)
+        self._clipped = False
+        self._after_step()
         return self._observation(*self.sim.sense()), self._info()
 
     def _info(self) -> dict:
         sim = self.sim
         assert sim is not None
         return {
-            "q": sim.q,
-            "dq": sim.dq,
+            "q": np.array(sim.q),
+            "dq": np.array(sim.dq),
             "goal": self.goal.copy(),
             "t": sim.t,
             "contact_force": sim.contact_force(),
+            "action_clipped": self._clipped,
         }
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
@@ -165,12 +245,26 @@ class PandaEnv(_JointEnv):
             raise RuntimeError("call reset() before step()")
         self.sim.step(self._action(action))
         obs = self._observation(*self.sim.sense())
-        truncated = self.sim.t >= self.T - 1e-12
-        return obs, self._reward(self.sim.q), False, truncated, self._info()
+        self._after_step()
+        return obs, self._reward(self.sim.q), False, False, self._info()
+
+    def _frame(self) -> np.ndarray:
+        if self.sim is None:
+            raise RuntimeError("call reset() before render()")
+        return self._drawer.frame(self.sim)
+
+    def close(self) -> None:
+        self._drawer.close()
+        self._window.close()
 
 
 def register_environments() -> None:
-    """Register ``fgai/Arm2Dof-v0`` and ``fgai/Panda-v0`` with Gymnasium (idempotent)."""
+    """Register ``fgai/Arm2Dof-v0`` and ``fgai/Panda-v0`` with Gymnasium (idempotent), each with
+    its TimeLimit (``max_episode_steps``) so that wrappers and vector envs see the truncation."""
     for env_id, entry in zip(ENV_IDS, ("Arm2DofEnv", "PandaEnv")):
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=f"factorgraph_ai.sims.envs:{entry}")
+            gym.register(
+                id=env_id,
+                entry_point=f"factorgraph_ai.sims.envs:{entry}",
+                max_episode_steps=MAX_EPISODE_STEPS[env_id],
+            )

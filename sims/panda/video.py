@@ -33,7 +33,14 @@ import numpy as np
 
 from factorgraph_ai.files import atomic_path
 
-__all__ = ["render_video", "render_frames", "gl_backend", "check_video_path", "VIDEO_FORMATS"]
+__all__ = [
+    "render_video",
+    "render_frames",
+    "gl_backend",
+    "check_video_path",
+    "gif_frame_durations",
+    "VIDEO_FORMATS",
+]
 
 ARROW_RGBA = np.array([0.95, 0.15, 0.1, 1.0], np.float32)
 HOLD_RGBA = np.array([0.1, 0.75, 0.3, 0.8], np.float32)
@@ -325,8 +332,21 @@ def _write_gif(frames: list[np.ndarray], path: Path, fps: float) -> None:
         colors=128, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE
     )
     images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
-    duration = max(1, int(round(1000 / fps)))
-    images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=duration, loop=0)
+    durations = gif_frame_durations(len(images), fps)
+    images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=durations, loop=0)
+
+
+def gif_frame_durations(n_frames: int, fps: float) -> list[int]:
+    """Per-frame durations in ms for a GIF of ``n_frames`` at ``fps``.
+
+    GIF stores delays in whole centiseconds, so 30 fps cannot be one delay (33.3 ms is written as
+    30 ms: a 3 s clip plays in 2.7 s). Rounding the cumulative time instead (30, 40, 30, 30, 40, ...
+    ms) keeps every frame within 10 ms of its due time and the clip exactly ``n_frames / fps`` long.
+    """
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a positive number of frames per second, got {fps!r}")
+    due_cs = np.round(np.arange(n_frames + 1) * 100.0 / fps).astype(int)
+    return [10 * max(1, int(d)) for d in np.diff(due_cs)]
 
 
 def _write_mp4(frames: list[np.ndarray], path: Path, fps: float) -> None:
