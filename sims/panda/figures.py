@@ -30,6 +30,8 @@ import numpy as np
 
 from factorgraph_ai.files import save_figure
 
+from ..figure_style import free_energy, log_axis_if_wide, styled
+
 __all__ = [
     "draw_tracking_figure",
     "draw_interaction_figure",
@@ -100,18 +102,15 @@ def _figure_grid(runs: dict) -> tuple[Any, np.ndarray]:
 
 
 def _monitor_rows(column: np.ndarray, traj: dict) -> None:
-    """The free energy and the sensory prediction error each tick, on log scales; empty for
-    controllers that have neither (the baselines record NaN)."""
+    """The free energy (linear, with an offset) and the sensory prediction error (log when it
+    spans decades) each tick; a note for controllers that have neither (the baselines record NaN)."""
     t = np.asarray(traj["t"], float)
     for ax, key, label, color in (
         (column[2], "free_energy", "free energy F", "tab:purple"),
         (column[3], "spe", "SPE", "tab:red"),
     ):
         values = np.asarray(traj.get(key, np.full(len(t), np.nan)), float)
-        if np.any(np.isfinite(values) & (values > 0)):
-            ax.plot(t, values, color=color, lw=0.8, label=label)
-            ax.set_yscale("log", nonpositive="mask")
-        else:
+        if not np.any(np.isfinite(values)):
             ax.text(
                 0.5,
                 0.5,
@@ -122,19 +121,32 @@ def _monitor_rows(column: np.ndarray, traj: dict) -> None:
                 fontsize=8,
                 color="0.4",
             )
-        ax.set_ylabel(label)
+            ax.set_ylabel(f"{label} [nats]" if key == "free_energy" else f"{label} [-]")
+        elif key == "free_energy":
+            free_energy(ax, t, values, color)
+        else:
+            ax.plot(t, values, color=color, lw=0.8, label=label)
+            log_axis_if_wide(ax, values)
+            ax.set_ylabel(f"{label} [-]")
     column[1].set_xlabel("")
     column[3].set_xlabel("time [s]")
 
 
 def _belief_band(ax: Any, t: np.ndarray, mu: np.ndarray, traj: dict, j: int) -> None:
-    """+-2 sigma of the position belief, from the toolkit's Laplace covariance (when recorded).
-
-    With the paper's precisions (unit sensor variances: tuning weights, not the encoders' noise)
-    the band is about a radian wide, so it is drawn behind the curves without rescaling the axis."""
+    """+-2 sigma of the position belief, from the toolkit's Laplace covariance (when recorded),
+    drawn only when it is narrower than half the panel's curves span. With the paper's
+    precisions (unit sensor variances: tuning weights, not the encoders' noise) it is about a
+    radian wide and would tint the whole panel, so its width is stated in the legend instead."""
     std = np.asarray(traj.get("belief_std", np.full(7, np.nan)), float)
-    if std.ndim == 1 and np.isfinite(std[j]):
+    if not (std.ndim == 1 and np.isfinite(std[j])):
+        return
+    curves = [np.asarray(line.get_ydata(), float) for line in ax.get_lines()]
+    span = float(np.ptp(np.concatenate(curves))) if curves else 0.0
+    if 4 * std[j] < 0.5 * span:
         ax.fill_between(t, mu - 2 * std[j], mu + 2 * std[j], alpha=0.2, lw=0, label=r"belief $\pm 2\sigma$")
+    else:
+        note = rf"belief $\pm 2\sigma$ = $\pm${2 * std[j]:.2g} rad: wider than the panel, not drawn"
+        ax.text(0.99, 0.03, note, ha="right", va="bottom", transform=ax.transAxes, fontsize=8, color="0.35")
 
 
 def _shade(column: np.ndarray, windows: Sequence[tuple[str, float, float]]) -> None:
@@ -164,6 +176,7 @@ def _fit_to_lines(row: np.ndarray) -> None:
         row[0].set_ylim(lo - pad, hi + pad)
 
 
+@styled
 def draw_tracking_figure(
     runs: dict, path: str | os.PathLike, joint: int = 1, plot_start: float = PAPER_PLOT_START
 ) -> Path:
@@ -203,6 +216,7 @@ def draw_tracking_figure(
     return save_figure(fig, path, dpi=fig.dpi)
 
 
+@styled
 def draw_interaction_figure(
     runs: dict,
     path: str | os.PathLike,
@@ -266,6 +280,7 @@ def _state_and_torque_rows(
     return t, u, ax, tq
 
 
+@styled
 def draw_collision_figure(runs: dict, path: str | os.PathLike, joint: int = 1) -> Path:
     """Goal, position, belief and commanded torque of ``joint`` (1-based) for each run, with the
     obstacle's presence (the trajectory's ``obstacle_enabled`` rows) shaded orange."""
