@@ -14,6 +14,7 @@ import numpy as np
 
 from factorgraph_ai.files import save_figure
 
+from ..figure_style import controller_color, free_energy, styled
 from .simulate import Trajectory, simulate
 
 GOAL = np.array([-0.2, 0.3])
@@ -45,6 +46,7 @@ def belief_at(traj: Trajectory, t: float, joint: int = 0) -> float:
     return float(traj.mu[int(round(t / (traj.t[1] - traj.t[0]))), joint])
 
 
+@styled
 def draw_collision_figure(runs: dict[str, Trajectory], path: str | os.PathLike) -> Path:
     """The figure of :func:`run_figure_case`'s runs, one column each, saved to ``path``."""
     from matplotlib.figure import Figure
@@ -60,7 +62,7 @@ def draw_collision_figure(runs: dict[str, Trajectory], path: str | os.PathLike) 
         ax.plot(t, traj.mu[:, 0], label=r"belief $\mu_1$")
         ax.plot(t, traj.q[:, 0], "--", label=r"position $q_1$")
         ax.plot(t, np.full_like(t, GOAL[0]), ":", color="k", label=r"goal $\mu_{g,1}$")
-        ax.set_title(name)
+        ax.set_title(name, color=controller_color(name, "k"))
         ax.set_ylabel("joint 1 [rad]")
         ax.legend(loc="lower right", fontsize=8)
         axes[1, col].plot(t, traj.u[:, 0], label="$u_1$")
@@ -70,9 +72,8 @@ def draw_collision_figure(runs: dict[str, Trajectory], path: str | os.PathLike) 
         axes[2, col].plot(t, traj.spe, color="tab:red")
         # log scale: the u-AIC's SPE sits orders of magnitude below the AIC's, not at zero
         axes[2, col].set_yscale("log", nonpositive="mask")
-        axes[2, col].set_ylabel("sensory prediction error")
-        axes[3, col].plot(t, traj.free_energy, color="tab:purple")
-        axes[3, col].set_ylabel("free energy")
+        axes[2, col].set_ylabel("sensory prediction error [-]")
+        free_energy(axes[3, col], t, traj.free_energy, "tab:purple")
         axes[3, col].set_xlabel("time [s]")
         for row in axes[:, col]:
             row.axvspan(start, start + duration, color="orange", alpha=0.25, lw=0)

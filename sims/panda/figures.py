@@ -145,7 +145,7 @@ def _belief_band(ax: Any, t: np.ndarray, mu: np.ndarray, traj: dict, j: int) -> 
     if 4 * std[j] < 0.5 * span:
         ax.fill_between(t, mu - 2 * std[j], mu + 2 * std[j], alpha=0.2, lw=0, label=r"belief $\pm 2\sigma$")
     else:
-        note = rf"belief $\pm 2\sigma$ = $\pm${2 * std[j]:.2g} rad: wider than the panel, not drawn"
+        note = rf"belief $\pm 2\sigma$ = $\pm${2 * std[j]:.2f} rad: wider than the panel, not drawn"
         ax.text(0.99, 0.03, note, ha="right", va="bottom", transform=ax.transAxes, fontsize=8, color="0.35")
 
 

@@ -11,7 +11,6 @@ import factorgraph_ai.sims  # noqa: F401 - registers the environments
 from factorgraph_ai.models import ControllerProtocol, make_controller
 from factorgraph_ai.sims.arm2dof import simulate
 
-
 #: The two pieces of advice gymnasium's own MuJoCo envs also get: torques are physical, not
 #: normalised to [-1, 1], and sensor readings have no natural bound.
 ALLOWED_ADVICE = (

@@ -66,3 +66,11 @@ def test_the_panda_figures_pass_the_audit(monkeypatch, tmp_path, experiment, dra
     runs = {name: experiment(make_controller(name, "panda"), T=T)[0] for name in ("aic", "uaic")}
     draw({"AIC": runs["aic"], "u-AIC": runs["uaic"]}, tmp_path / "f.png")
     assert S.audit(figs[0]) == []
+
+
+def test_the_2dof_collision_figure_passes_the_audit(monkeypatch, tmp_path):
+    from factorgraph_ai.sims.arm2dof import figure as AF
+
+    figs = _captured(monkeypatch, AF)
+    AF.draw_collision_figure(AF.run_figure_case(), tmp_path / "c.png")
+    assert S.audit(figs[0]) == []
