@@ -248,7 +248,8 @@ def _box_text(diagram: nx.DiGraph, name: str) -> tuple[str, int]:
     attrs = diagram.nodes[name]
     if attrs.get("law"):
         return r"$\dot u = -\kappa_a \sum_y \partial F / \partial y$", 1
-    return "\n".join(attrs["factors"]), len(attrs["factors"])
+    # in the paper's notation, as every other label of the drawing (was ASCII p(mu''|mu'))
+    return "\n".join(fgai.math_label(f) for f in attrs["factors"]), len(attrs["factors"])
 
 
 @dataclass(frozen=True)
@@ -348,7 +349,7 @@ def _draw_input_labels(ax: Axes, diagram: nx.DiGraph, lay: _Layout) -> None:
             ax.text(
                 pos[n][0],
                 pos[n][1] + 0.3,
-                "(" + ", ".join(members) + ")",
+                "(" + ", ".join(fgai.math_label(m) for m in members) + ")",
                 ha="center",
                 va="center",
                 fontsize=7,
