@@ -6,6 +6,7 @@
   MATLAB variant.
 - ``PID``, ``Impedance``, ``ZeroTorque``: classical baselines on the raw sensors.
 - ``Sensor``: an extra sensor p(y_s | q) for the AIC and the u-AIC (``sensors=[...]``).
+- ``AICSettings`` / ``UAICSettings``: the settings as frozen dataclasses; ``PRESETS`` holds instances.
 - ``CONTROLLERS`` / ``make_controller``: the one registry every command builds controllers from.
 """
 
@@ -13,11 +14,13 @@ from .aic import AIC, aic_graph
 from .baselines import PID, Impedance, ZeroTorque
 from .blocks import block_diagram, blocks_to_dot, draw_blocks
 from .multisensor import ENCODER
-from .presets import PRESETS, load_preset
+from .presets import PRESETS, load_preset, preset_settings
 from .protocol import ControllerProtocol
 from .registry import CONTROLLERS, PLANTS, ControllerEntry, controller_names, make_controller
 from .sensors import ObservabilityError, Sensor, SensorBank, SensorError
+from .settings import AICSettings, UAICSettings, setting_names
 from .uaic import PREDICTIONS, UAIC, uaic_graph
+from .uaic_variants import DEFAULT_PREDICTION, UAICVariant
 
 __all__ = [
     "AIC",
@@ -31,6 +34,13 @@ __all__ = [
     "uaic_graph",
     "PRESETS",
     "load_preset",
+    "preset_settings",
+    "AICSettings",
+    "UAICSettings",
+    "UAICVariant",
+    "DEFAULT_PREDICTION",
+    "UAICVariant",
+    "setting_names",
     "CONTROLLERS",
     "PLANTS",
     "ControllerEntry",

@@ -15,6 +15,7 @@ where dF/dy comes from the compiled graph's gradient with respect to its observe
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -29,6 +30,7 @@ from .multisensor import MultiSensor
 from .precision import make_learners
 from .presets import resolve_settings
 from .sensors import Sensor
+from .settings import AICSettings, setting_names
 
 
 def aic_graph(
@@ -64,83 +66,65 @@ def aic_graph(
 
 
 class AIC(MultiSensor, Controller):
-    """The AIC. ``AIC(2, preset="paper-2dof")`` loads the Table I tuning; keywords override it.
+    """The AIC. ``AIC(2, preset="paper-2dof")`` loads the Table I tuning; keywords override it
+    (any field of :class:`AICSettings`), or ``AIC(settings=AICSettings(...))``.
 
     ``sensors=[Sensor(...), ...]`` adds sensors beside the joint encoders (see multisensor.py)."""
 
-    DEFAULTS = dict(
-        orders=3,
-        sigma_y0=1.0,
-        sigma_y1=1.0,
-        sigma_mu0=1.0,
-        sigma_mu1=1.0,
-        kappa_mu=200.0,
-        kappa_a=500.0,
-        tau=1.0,
-        dt=1e-3,
-    )
+    #: the settings' type; presets are instances of it (models/presets.py)
+    Settings = AICSettings
+    #: keywords of the constructor that are not settings (they configure the run, not the model)
+    RUN_OPTIONS = ("torque_limits", "learn_precision", "sensors")
 
     def __init__(
         self,
         n_joints: int | None = None,
         *,
         preset: str | None = None,
-        orders: int | None = None,
-        sigma_y0: ArrayLike | None = None,
-        sigma_y1: ArrayLike | None = None,
-        sigma_mu0: ArrayLike | None = None,
-        sigma_mu1: ArrayLike | None = None,
-        kappa_mu: ArrayLike | None = None,
-        kappa_a: ArrayLike | None = None,
-        tau: float | None = None,
-        dt: float | None = None,
+        settings: AICSettings | None = None,
         torque_limits: ArrayLike | None = None,
         learn_precision: bool | dict = False,
         sensors: Sequence[Sensor] = (),
+        **overrides: Any,
     ) -> None:
-        settings = resolve_settings(
-            "AIC",
-            self.DEFAULTS,
-            preset,
-            n_joints=n_joints,
-            orders=orders,
-            sigma_y0=sigma_y0,
-            sigma_y1=sigma_y1,
-            sigma_mu0=sigma_mu0,
-            sigma_mu1=sigma_mu1,
-            kappa_mu=kappa_mu,
-            kappa_a=kappa_a,
-            tau=tau,
-            dt=dt,
-        )
-        self._take_settings(settings, torque_limits)
+        """``overrides``: any field of :class:`AICSettings` (``kappa_mu=100``, ...), over the
+        preset's (or ``settings``') values."""
+        resolved = resolve_settings(AICSettings, "AIC", preset, settings, dict(overrides, n_joints=n_joints))
+        self._take_settings(resolved, torque_limits)
         self._learners = make_learners(
             learn_precision, {"sigma_y0": self.sigma["sigma_y0"], "sigma_y1": self.sigma["sigma_y1"]}
         )
-        super().__init__(self._build_graph(), settings["n_joints"], settings["dt"], sensor_factor="p(y_q|mu)")
+        super().__init__(self._build_graph(), resolved.n_joints, resolved.dt, sensor_factor="p(y_q|mu)")
         self._rebuild_tick()
         self._attach_sensors(sensors)
 
-    def _take_settings(self, settings: dict, torque_limits: ArrayLike | None) -> None:
+    @classmethod
+    def option_names(cls) -> tuple[str, ...]:
+        """What ``--set`` and the registry accept: the settings' fields and the run options."""
+        return setting_names(cls.Settings) + cls.RUN_OPTIONS
+
+    def _take_settings(self, settings: AICSettings, torque_limits: ArrayLike | None) -> None:
         """Keep the resolved settings, the variances and rates per joint."""
-        n = settings["n_joints"]
+        n = settings.n_joints
+        assert n is not None  # resolve_settings checked it
         self.settings = settings
-        self.orders = settings["orders"]
+        self.orders = settings.orders
         self.sigma = {
-            k: per_joint(settings[k], n, k) for k in ("sigma_y0", "sigma_y1", "sigma_mu0", "sigma_mu1")
+            k: per_joint(getattr(settings, k), n, k)
+            for k in ("sigma_y0", "sigma_y1", "sigma_mu0", "sigma_mu1")
         }
-        self.kappa_mu = per_joint(settings["kappa_mu"], n, "kappa_mu")
-        self.kappa_a = per_joint(settings["kappa_a"], n, "kappa_a")
-        self.tau = _one_number(settings["tau"], "tau (the sensors' time constant)")
+        self.kappa_mu = per_joint(settings.kappa_mu, n, "kappa_mu")
+        self.kappa_a = per_joint(settings.kappa_a, n, "kappa_a")
+        self.tau = _one_number(settings.tau, "tau (the sensors' time constant)")
         self.torque_limits = torque_limits_of(torque_limits, n)
 
     def _build_graph(self) -> fgai.FactorGraph:
-        return aic_graph(self.settings["n_joints"], self.orders, tau=self.tau, **self.sigma)
+        return aic_graph(self.settings.n_joints, self.orders, tau=self.tau, **self.sigma)
 
     def _build_tick(self) -> None:
         """One affine map [z, w] -> [z_new, du], both from tick-k values, with F and the
         sensor factor's residual folded in (see Controller._readout_maps)."""
-        fe, n, dt = self.fe, self.settings["n_joints"], self.dt
+        fe, n, dt = self.fe, self.n, self.dt
         descent = fe.descent_step({"mu": self.kappa_mu}, dt)
         maps = fe.gradient_maps()
         lay = fe.layout

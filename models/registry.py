@@ -50,6 +50,9 @@ class ControllerEntry:
 
     def option_names(self) -> tuple[str, ...]:
         """The settings this controller takes as options (its constructor's keywords but the preset)."""
+        declared = getattr(self.factory, "option_names", None)
+        if callable(declared):  # the paper's controllers: their settings' fields and run options
+            return tuple(declared())
         params = inspect.signature(self.factory).parameters
         return tuple(name for name in params if name not in ("self", "preset"))
 

@@ -44,8 +44,9 @@ from .multisensor import MultiSensor
 from .precision import make_learners
 from .presets import resolve_settings
 from .sensors import Sensor, SensorError
+from .settings import UAICSettings, setting_names
+from .uaic_variants import UAICVariant, variant_named
 
-VARIANTS = ("paper", "matlab")
 ACTIONS = ("mode", "descend")
 #: How the paper variant reads its prediction step (see the module docstring).
 PREDICTIONS = ("belief", "predict-correct")
@@ -55,40 +56,6 @@ def _gain(value: ArrayLike, node: Expr) -> Expr:
     """A per-joint gain times an expression, or a full gain matrix @ it."""
     value = np.asarray(value, dtype=float)
     return value @ node if value.ndim == 2 else value * node
-
-
-def _declare_state(g: fgai.FactorGraph, variant: str, n: int) -> tuple[Expr, Expr, Expr]:
-    """The state latent and its position and velocity parts: x = [q, q'] in the paper, mu
-    with two generalised orders (mu, mu') in the MATLAB variant."""
-    if variant == "paper":
-        x = g.latent("x", 2 * n)
-        return x, x[:n], x[n:]
-    mu = g.latent("mu", n, orders=2)
-    return mu, mu, mu.d(1)
-
-
-def _add_state_prior(
-    g: fgai.FactorGraph,
-    variant: str,
-    state: tuple[Expr, Expr, Expr],
-    x_hat: Expr,
-    sigma_x0: ArrayLike,
-    sigma_x1: ArrayLike,
-) -> None:
-    """The prior from the prediction x_hat: one factor on x = [q, q'] (paper), or one per
-    generalised order (MATLAB variant)."""
-    x, q, dq = state
-    n = q.dim
-    if variant == "paper":
-        g.gaussian(
-            x,
-            mean=x_hat,
-            variance=np.concatenate([per_joint(sigma_x0, n, "sigma_x0"), per_joint(sigma_x1, n, "sigma_x1")]),
-            name="p(x)",
-        )
-    else:  # two factors, so the script's cross term can take the position prior's gradient alone
-        g.gaussian(q, mean=x_hat[:n], variance=sigma_x0, name="p(mu)")
-        g.gaussian(dq, mean=x_hat[n:], variance=sigma_x1, name="p(mu')")
 
 
 def _add_action_priors(
@@ -135,11 +102,9 @@ def uaic_graph(
     """The u-AIC generative model. ``feedforward`` is (f_ol, sigma_ol): f_ol callable makes
     the mean a given input 'u_ol'; f_ol an (A, b) pair or an n x 2n matrix A makes it the
     affine expression A @ mu_x + b inside the graph."""
-    n = n_joints
-    if variant not in VARIANTS:
-        raise DataError(f"variant must be one of {VARIANTS}, got {variant!r}")
-    g = fgai.FactorGraph(name or ("u-AIC" if variant == "paper" else "u-AIC (MATLAB variant)"))
-    state = _declare_state(g, variant, n)
+    n, rule = n_joints, variant_named(variant)
+    g = fgai.FactorGraph(name or rule.graph_title)
+    state = rule.declare_state(g, n)
     _, q, dq = state
     u = g.latent("u", n)
     y_q, y_dq = g.observed("y_q", n), g.observed("y_dq", n)
@@ -147,7 +112,7 @@ def uaic_graph(
     mu_g, mu_g_dot, integral = g.given("mu_g", n), g.given("mu_g_dot", n), g.given("I", n)
     g.gaussian(y_q, mean=q, variance=sigma_y0, name="p(y_q|x)")
     g.gaussian(y_dq, mean=dq, variance=sigma_y1, name="p(y_dq|x)")
-    _add_state_prior(g, variant, state, x_hat, sigma_x0, sigma_x1)
+    rule.add_state_prior(g, state, x_hat, sigma_x0, sigma_x1)
     f_star = _gain(Kp, mu_g - q) + _gain(Kd, mu_g_dot - dq) + _gain(Ki, integral)
     g.gaussian(u, mean=f_star, variance=sigma_u, name="p(u|x)")
     _add_action_priors(g, u, q, dq, feedforward, control_cost, smoothing)
@@ -160,21 +125,19 @@ class UAIC(MultiSensor, Controller):
     ``sensors=[Sensor(...), ...]`` adds sensors beside the joint encoders (see multisensor.py)."""
 
     uses_velocity_reference = True
-    DEFAULTS = dict(
-        variant="paper",
-        prediction="predict-correct",
-        sigma_y0=1.0,
-        sigma_y1=1.0,
-        sigma_x0=1.0,
-        sigma_x1=1.0,
-        sigma_u=1.0,
-        kappa_mu=200.0,
-        kappa_u=100.0,
-        Kp=1.0,
-        Kd=0.0,
-        Ki=0.0,
-        integral_clamp=None,
-        dt=1e-3,
+    #: the settings' type; presets are instances of it (models/presets.py)
+    Settings = UAICSettings
+    #: keywords of the constructor that are not settings: how the tick acts, the extension
+    #: priors (which change the graph's shape), the torque limits, learning, extra sensors
+    RUN_OPTIONS = (
+        "action",
+        "feedforward",
+        "control_cost",
+        "smoothing",
+        "torque_limits",
+        "learn_precision",
+        "couple_action_to_state",
+        "sensors",
     )
 
     def __init__(
@@ -182,21 +145,8 @@ class UAIC(MultiSensor, Controller):
         n_joints: int | None = None,
         *,
         preset: str | None = None,
-        variant: str | None = None,
-        prediction: str | None = None,
+        settings: UAICSettings | None = None,
         action: str = "mode",
-        sigma_y0: ArrayLike | None = None,
-        sigma_y1: ArrayLike | None = None,
-        sigma_x0: ArrayLike | None = None,
-        sigma_x1: ArrayLike | None = None,
-        sigma_u: ArrayLike | None = None,
-        kappa_mu: ArrayLike | None = None,
-        kappa_u: ArrayLike | None = None,
-        Kp: ArrayLike | None = None,
-        Kd: ArrayLike | None = None,
-        Ki: ArrayLike | None = None,
-        integral_clamp: ArrayLike | None = None,
-        dt: float | None = None,
         feedforward: tuple[Any, ArrayLike] | None = None,
         control_cost: ArrayLike | None = None,
         smoothing: ArrayLike | None = None,
@@ -204,79 +154,62 @@ class UAIC(MultiSensor, Controller):
         learn_precision: bool | dict = False,
         couple_action_to_state: bool = False,
         sensors: Sequence[Sensor] = (),
+        **overrides: Any,
     ) -> None:
+        """``overrides``: any field of :class:`UAICSettings` (``Kp=300``, ``variant="matlab"``, ...),
+        over the preset's (or ``settings``') values."""
         self.couple_action_to_state = bool(couple_action_to_state)
         self.integral0 = None
-        settings = resolve_settings(
-            "UAIC",
-            self.DEFAULTS,
-            preset,
-            n_joints=n_joints,
-            variant=variant,
-            prediction=prediction,
-            sigma_y0=sigma_y0,
-            sigma_y1=sigma_y1,
-            sigma_x0=sigma_x0,
-            sigma_x1=sigma_x1,
-            sigma_u=sigma_u,
-            kappa_mu=kappa_mu,
-            kappa_u=kappa_u,
-            Kp=Kp,
-            Kd=Kd,
-            Ki=Ki,
-            integral_clamp=integral_clamp,
-            dt=dt,
+        resolved = resolve_settings(
+            UAICSettings, "UAIC", preset, settings, dict(overrides, n_joints=n_joints)
         )
-        if prediction is not None and settings["variant"] != "paper":
-            raise DataError(
-                f"prediction={prediction!r} applies to variant='paper' only; the MATLAB variant's "
-                "prior is last tick's belief"
-            )
-        self._take_settings(settings, action, torque_limits)
+        self._take_settings(resolved, action, torque_limits)
         self.extensions = dict(feedforward=feedforward, control_cost=control_cost, smoothing=smoothing)
         self._f_ol = feedforward[0] if feedforward is not None and callable(feedforward[0]) else None
         self._learners = make_learners(
             learn_precision, {"sigma_y0": self.sigma["sigma_y0"], "sigma_y1": self.sigma["sigma_y1"]}
         )
-        super().__init__(self._build_graph(), settings["n_joints"], settings["dt"], sensor_factor="p(y_q|x)")
+        super().__init__(self._build_graph(), resolved.n_joints, resolved.dt, sensor_factor="p(y_q|x)")
         self._locate_state()
         self._rebuild_tick()
         if sensors:
             self._prepare_sensors(sensors)
 
-    def _take_settings(self, s: dict, action: str, torque_limits: ArrayLike | None) -> None:
+    @classmethod
+    def option_names(cls) -> tuple[str, ...]:
+        """What ``--set`` and the registry accept: the settings' fields and the run options."""
+        return setting_names(cls.Settings) + cls.RUN_OPTIONS
+
+    def _take_settings(self, s: UAICSettings, action: str, torque_limits: ArrayLike | None) -> None:
         """Check the resolved settings and keep them per joint (gains may be full matrices)."""
-        n = s["n_joints"]
-        if s["variant"] not in VARIANTS:
-            raise DataError(f"variant must be one of {VARIANTS}, got {s['variant']!r}")
+        n = s.n_joints
+        assert n is not None  # resolve_settings checked it
+        rule: UAICVariant = variant_named(s.variant)
         if action not in ACTIONS:
             raise DataError(f"action must be one of {ACTIONS}, got {action!r}")
-        if s["prediction"] not in PREDICTIONS:
-            raise DataError(f"prediction must be one of {PREDICTIONS}, got {s['prediction']!r}")
-        self.settings, self.variant, self.action = s, s["variant"], action
-        self.prediction = s["prediction"] if self.variant == "paper" else None
+        if s.prediction is not None and s.prediction not in PREDICTIONS:
+            raise DataError(f"prediction must be one of {PREDICTIONS}, got {s.prediction!r}")
+        self.settings, self.variant, self.action, self._rule = s, s.variant, action, rule
+        self.prediction = rule.prediction(s.prediction)
         self.sigma = {
-            k: per_joint(s[k], n, k) for k in ("sigma_y0", "sigma_y1", "sigma_x0", "sigma_x1", "sigma_u")
+            k: per_joint(getattr(s, k), n, k)
+            for k in ("sigma_y0", "sigma_y1", "sigma_x0", "sigma_x1", "sigma_u")
         }
         self.gains = dict(
-            Kp=per_joint(s["Kp"], n, "Kp", allow_matrix=True),
-            Kd=per_joint(s["Kd"], n, "Kd", allow_matrix=True),
-            Ki=per_joint(s["Ki"], n, "Ki", allow_matrix=True),
+            Kp=per_joint(s.Kp, n, "Kp", allow_matrix=True),
+            Kd=per_joint(s.Kd, n, "Kd", allow_matrix=True),
+            Ki=per_joint(s.Ki, n, "Ki", allow_matrix=True),
         )
-        self.kappa_mu = per_joint(s["kappa_mu"], n, "kappa_mu")
-        self.kappa_u = per_joint(s["kappa_u"], n, "kappa_u")
-        clamp = s["integral_clamp"]
+        self.kappa_mu = per_joint(s.kappa_mu, n, "kappa_mu")
+        self.kappa_u = per_joint(s.kappa_u, n, "kappa_u")
+        clamp = s.integral_clamp
         self.integral_clamp = None if clamp is None else per_joint(clamp, n, "integral_clamp")
         self.torque_limits = torque_limits_of(torque_limits, n)
 
     def _locate_state(self) -> None:
         """Where q, q' and u sit in the packed beliefs z, and the map z @ predict = [mu + dt mu', mu']."""
-        n, lay = self.settings["n_joints"], self.fe.layout
-        if self.variant == "paper":
-            x = lay.z_slices["x"]
-            self._q, self._dq = slice(x.start, x.start + n), slice(x.start + n, x.stop)
-        else:
-            self._q, self._dq = lay.slot_slices[("mu", 0)], lay.slot_slices[("mu", 1)]
+        n, lay = self.n, self.fe.layout
+        self._q, self._dq = self._rule.state_slices(lay, n)
         self._u = lay.z_slices["u"]
         rows = np.arange(lay.nz)
         self._state = np.r_[rows[self._q], rows[self._dq]]
@@ -287,12 +220,10 @@ class UAIC(MultiSensor, Controller):
         self._predict = predict
 
     def _build_graph(self) -> fgai.FactorGraph:
-        return uaic_graph(
-            self.settings["n_joints"], self.variant, **self.sigma, **self.gains, **self.extensions
-        )
+        return uaic_graph(self.settings.n_joints, self.variant, **self.sigma, **self.gains, **self.extensions)
 
     def _state_name(self) -> str:
-        return "x" if self.variant == "paper" else "mu"
+        return self._rule.state_name
 
     def _state_terms(self) -> list[str]:
         """The estimation block's factors: those that do not involve the action."""
@@ -308,21 +239,19 @@ class UAIC(MultiSensor, Controller):
         """
         fe, dt = self.fe, self.dt
         state = self._state_name()
-        kappa_x = self.kappa_mu if self.variant == "matlab" else np.tile(self.kappa_mu, 2)
+        kappa_x = self._rule.state_rates(self.kappa_mu)
         state_terms = None if self.couple_action_to_state else self._state_terms()
         descent = fe.descent_step({state: kappa_x, "u": 0.0}, dt, terms=state_terms)
-        if self.variant == "matlab":
+        if self._rule.carries_previous_state:
             descent = descent.alongside(self._cross_term())
         mode_u = fe.conditional_mode(["u"])
         if self.action == "descend":
             tick = descent.alongside(fe.descent_step({state: 0.0, "u": self.kappa_u}, dt))
-        elif self.variant == "paper":
-            tick = mode_u.then(descent).then(mode_u)  # the paper acts on the updated belief
         else:
-            tick = mode_u.then(descent)  # the script acts on the tick-k belief
+            tick = self._rule.mode_tick(mode_u, descent)
         step, step0 = tick.fused()
         inputs_of_v = self._plain_inputs()
-        if self.variant == "paper":
+        if self._rule.folds_prediction:
             # x_hat = z @ predict is linear in z: fold it (and, for predict-correct, the descent's
             # start) into the map instead of writing it each tick
             rows = np.arange(self._nz + fe.layout.nw)[self._w["x_hat"]]
@@ -349,7 +278,7 @@ class UAIC(MultiSensor, Controller):
     def _tick_slots(self) -> TickSlots:
         """Where the tick's inputs, the integral and the command sit (see models/_tick.py)."""
         w = self.fe.layout.w_slices
-        clamp_mode = 0 if self.integral_clamp is None else (2 if self.variant == "paper" else 1)
+        clamp_mode = 0 if self.integral_clamp is None else self._rule.clamp_mode
         return TickSlots(
             self.n,
             y_q=w["y_q"].start,
@@ -367,7 +296,7 @@ class UAIC(MultiSensor, Controller):
 
     def _tick_inputs(self) -> np.ndarray:
         w = self._tick.last_inputs()
-        if self.variant == "paper":  # the prediction the graph saw, folded into the map
+        if self._rule.folds_prediction:  # the prediction the graph saw, folded into the map
             w[..., self.fe.layout.w_slices["x_hat"]] = self._tick.last_z() @ self._predict
         return w
 
@@ -389,7 +318,7 @@ class UAIC(MultiSensor, Controller):
         M = T[:nz, :nz].copy()
         if "u_p" in self._w:
             M[rows[self._u]] += T[self._w["u_p"], :nz]
-        if self.variant != "matlab":
+        if not self._rule.carries_previous_state:
             return M
         k = self._state.size
         R = np.zeros((nz + k, nz + k))
@@ -424,8 +353,8 @@ class UAIC(MultiSensor, Controller):
         self._mu_views, self._mu_p_views = tick.z_views(self._q), tick.z_views(self._dq)
         self._mu_u_views = tick.z_views(self._u)
         self._integral_views = tick.v_views(w["I"], of="last")
-        self._extra_inputs = self._f_ol is not None or "u_p" in w or self.variant == "matlab"
-        if self.variant == "matlab":  # the script's prior: the belief the last tick started from
+        self._extra_inputs = self._f_ol is not None or "u_p" in w or self._rule.carries_previous_state
+        if self._rule.carries_previous_state:  # the script's prior: the belief the last tick started from
             state = slice(int(self._state[0]), int(self._state[-1]) + 1)
             self._x_hat_pairs = list(zip(tick.v_views(w["x_hat"]), tick.v_views(state, of="last")))
 
@@ -476,7 +405,7 @@ class UAIC(MultiSensor, Controller):
                 self._raise_bad_shape(self._named(y_q, y_dq, goal, goal_velocity))
         if "u_p" in w:
             v[..., w["u_p"]] = tick.u_views[turn]
-        if self.variant == "matlab":
+        if self._rule.carries_previous_state:
             x_hat, previous = self._x_hat_pairs[turn]
             x_hat[...] = previous
 
@@ -486,9 +415,10 @@ class UAIC(MultiSensor, Controller):
         if self.action != "mode" or self.couple_action_to_state:
             raise SensorError("extra sensors need action='mode' and couple_action_to_state=False")
         self._attach_sensors(sensors)
-        self._start_map = self._prediction_map() if self.variant == "paper" else None
+        folds = self._rule.folds_prediction  # the paper variant also acts on the updated belief
+        self._start_map = self._prediction_map() if folds else None
         mode = self.fe.conditional_mode(["u"]).MT
-        self._du_dq = mode[self._q][:, self._u] if self.variant == "paper" else None
+        self._du_dq = mode[self._q][:, self._u] if folds else None
 
     def _add_sensors(self, v: np.ndarray, z_new: np.ndarray) -> None:
         """The gates' and extra sensors' gradient terms, at the point the state's descent starts

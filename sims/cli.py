@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from factorgraph_ai.files import write_json
-from factorgraph_ai.models import PREDICTIONS, UAIC
+from factorgraph_ai.models import DEFAULT_PREDICTION, PREDICTIONS
 from factorgraph_ai.provenance import stamp
 
 from .arm2dof.figure import PAPER_BELIEF_AT_4S, belief_at, draw_collision_figure, run_figure_case
@@ -108,7 +108,7 @@ def _add_table1_command(sub: argparse._SubParsersAction) -> None:
         "--prediction",
         choices=list(PREDICTIONS),
         help="paper variant: how its prediction step is read, 'belief' (descend from the belief) or "
-        f"'predict-correct' (descend from x_hat); default {UAIC.DEFAULTS['prediction']}",
+        f"'predict-correct' (descend from x_hat); default {DEFAULT_PREDICTION}",
     )
     p.add_argument("--plant", choices=["analytic", "mujoco"], default="analytic")
     p.add_argument("--seed", type=seed_flag, default=0)

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from factorgraph_ai.files import write_text
-from factorgraph_ai.models import CONTROLLERS, UAIC, make_controller
+from factorgraph_ai.models import CONTROLLERS, DEFAULT_PREDICTION, UAIC, make_controller
 
 from ..metrics import MetricAccumulator, table_row
 from ..table import Column, Table
@@ -191,7 +191,7 @@ def _prediction_used(variant: str, prediction: str | None) -> str | None:
     """How the u-AIC read its prediction step: the paper variant's reading, None for the MATLAB variant."""
     if variant != "paper":
         return None
-    return prediction if prediction is not None else str(UAIC.DEFAULTS["prediction"])
+    return prediction if prediction is not None else DEFAULT_PREDICTION
 
 
 def relative_difference(ours: float, paper: float) -> float:

@@ -192,10 +192,8 @@ def load_sweep_spec(path: str | os.PathLike) -> SweepSpec:
 def check_options(controller: str, options: Mapping[str, Any], where: str) -> dict:
     """Registry options the controller's constructor takes, or a :class:`SpecError` naming the
     first unknown one and listing the known ones."""
-    import inspect
 
-    factory = CONTROLLERS[controller].factory
-    known = [p for p in inspect.signature(factory).parameters if p not in ("self", "preset")]
+    known = CONTROLLERS[controller].option_names()
     for key in options:
         if key not in known:
             raise SpecError(

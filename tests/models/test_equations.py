@@ -4,7 +4,7 @@ ticks of a random, noisy input sequence."""
 import numpy as np
 import pytest
 
-from factorgraph_ai.models import AIC, UAIC
+from factorgraph_ai.models import AIC, DEFAULT_PREDICTION, UAIC
 
 from .reference import aic_reference, uaic_matlab_reference, uaic_paper_reference
 
@@ -105,7 +105,7 @@ def test_batched_controller_equals_loop():
 def test_prediction_is_a_paper_variant_option_with_a_clear_error():
     from factorgraph_ai import DataError
 
-    assert UAIC(2).prediction == UAIC.DEFAULTS["prediction"]
+    assert UAIC(2).prediction == DEFAULT_PREDICTION
     with pytest.raises(DataError, match="prediction must be one of"):
         UAIC(2, prediction="kalman")
     with pytest.raises(DataError, match="variant='paper' only"):

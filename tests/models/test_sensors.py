@@ -62,7 +62,7 @@ def test_the_aic_camera_terms_are_the_paper_chain_rule():
     jac = CAMERA.jacobian(Q0)
     err = np.einsum("bdn,bd->bn", jac, (y_c - CAMERA.mean(Q0)) / 4e-6)
     s = with_camera.settings
-    dt, kappa_mu, kappa_a = s["dt"], s["kappa_mu"], s["kappa_a"]
+    dt, kappa_mu, kappa_a = s.dt, s.kappa_mu, s.kappa_a
     np.testing.assert_allclose(with_camera.mu - without.mu, dt * kappa_mu * err, rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(u1 - u0, -dt * kappa_a * err, rtol=1e-9, atol=1e-15)
 
