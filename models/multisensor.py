@@ -16,7 +16,8 @@ sensor (g = 0) or learning its precision (0 < g <= 1) needs no re-compile.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -27,9 +28,26 @@ ENCODER = "encoder"
 
 
 class MultiSensor:
-    """Mixin: ``read(**readings)``, ``exclude``, ``set_precision_scale``, ``sensor_residuals``."""
+    """Mixin: ``read(**readings)``, ``exclude``, ``set_precision_scale``, ``sensor_residuals``.
+
+    Its host is a :class:`~._controller.Controller` subclass (the AIC, the u-AIC); the names
+    below are the interface the mixin reads from it, declared here (annotations only, so the
+    host's definitions are the ones that run) so that the mixin's contract is explicit."""
 
     bank: SensorBank | None = None
+    gate_encoder: np.ndarray
+    gate_sensors: np.ndarray
+    # -- provided by the host
+    n: int
+    dt: float
+    fe: Any  # the host's compiled FreeEnergy
+    sigma: dict[str, np.ndarray]
+    _sensor_factor: str
+    _tick: Any
+    _position_slice: Callable[[], slice]
+    _tick_inputs: Callable[[], np.ndarray]
+    _add_sensors: Callable[[np.ndarray, np.ndarray], None]
+    z: np.ndarray  # the host's packed beliefs (Controller.z)
 
     def _attach_sensors(self, sensors: Sequence[Sensor]) -> None:
         """Compile the bank and the encoder factor's gradient maps (once, at construction)."""
