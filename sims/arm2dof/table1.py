@@ -18,6 +18,7 @@ import numpy as np
 from factorgraph_ai.files import write_text
 from factorgraph_ai.models import CONTROLLERS, UAIC, make_controller
 
+from ..claims import Claim, judge, not_comparable
 from ..metrics import MetricAccumulator, table_row
 from ..table import Column, Table
 from .simulate import simulate
@@ -198,21 +199,29 @@ def relative_difference(ours: float, paper: float) -> float:
     return (ours - paper) / abs(paper)
 
 
-def table1_table(result: dict) -> Table:
-    """Table I as a :class:`Table`: per metric our value, the paper's and the difference in percent."""
+def _diff_cell(value: Any) -> str:
+    """A difference in percent, or a pre-formatted cell (the value and its footnote mark)."""
+    return value if isinstance(value, str) else f"{value:+.1f}"
+
+
+def table1_table(result: dict, marks: Mapping[tuple[str, str], str] | None = None) -> Table:
+    """Table I as a :class:`Table`: per metric our value, the paper's and the difference in percent.
+    ``marks`` maps (row, metric) to a footnote mark written after that difference (markdown)."""
     columns = [Column("row")]
     for m in METRICS:
         columns += [
             Column(m, unit=UNITS[m]),
             Column(f"{m}_paper", f"{m} paper", UNITS[m]),
-            Column(f"{m}_diff", f"{m} diff", "%", format=lambda v: f"{v:+.1f}"),
+            Column(f"{m}_diff", f"{m} diff", "%", format=_diff_cell),
         ]
     rows = []
     for name in ROWS:
         row = {"row": name}
         for m in METRICS:
             ours, paper = result["rows"][name][m], result["paper"][name][m]
-            row.update({m: ours, f"{m}_paper": paper, f"{m}_diff": 100 * relative_difference(ours, paper)})
+            diff = 100 * relative_difference(ours, paper)
+            mark = (marks or {}).get((name, m))
+            row.update({m: ours, f"{m}_paper": paper, f"{m}_diff": f"{diff:+.1f} {mark}" if mark else diff})
         rows.append(row)
     variant = result["variant"] + (f" ({result['prediction']})" if result.get("prediction") else "")
     title = (
@@ -222,29 +231,82 @@ def table1_table(result: dict) -> Table:
     return Table(columns, rows, title)
 
 
+#: A Table I cell further than this from the paper's (relative) gets a note saying why.
+GAP = 0.10
+#: Cells whose gap docs/reproduction.md explains: (row, metric) -> the cause.
+GAP_CAUSES = {
+    ("AIC + coll.", "rmse"): "the paper's cell matches joint 1's RMSE alone, while every other RMSE cell "
+    "(and this table) is the mean over both joints; the authors' own script gives about 0.12 too "
+    "(docs/reproduction.md)",
+}
+#: Cells so close to zero that they are compared in absolute terms: (row, metric) -> (tolerance, unit).
+TINY_CELLS = {("AIC", "os"): (0.1, "percentage points"), ("AIC + coll.", "e_ss"): (1e-4, "rad")}
+
+
+def _gap_cause(result: dict, row: str, metric: str) -> str:
+    ours, paper = result["rows"][row][metric], result["paper"][row][metric]
+    if (row, metric) in TINY_CELLS:
+        tol, unit = TINY_CELLS[(row, metric)]
+        within = "within" if abs(ours - paper) <= tol else "outside"
+        return (
+            f"a number this close to zero is compared in absolute terms: {abs(ours - paper):.2g} {unit} "
+            f"from the paper's, {within} the {tol:g} {unit} allowed (docs/reproduction.md)"
+        )
+    if (row, metric) in GAP_CAUSES:
+        return GAP_CAUSES[(row, metric)]
+    if result["trials"] < PAPER_TRIALS:
+        return f"{result['trials']} trials per row, not the paper's {PAPER_TRIALS}: not comparable"
+    return "not explained: no cause is known for this gap"
+
+
+def gap_notes(result: dict) -> list[tuple[str, str, float, str]]:
+    """Every cell more than :data:`GAP` from the paper's: (row, metric, difference in %, its cause)."""
+    notes = []
+    for row in ROWS:
+        for m in METRICS:
+            diff = relative_difference(result["rows"][row][m], result["paper"][row][m])
+            if abs(diff) > GAP:
+                notes.append((row, m, 100 * diff, _gap_cause(result, row, m)))
+    return notes
+
+
 def format_table(result: dict) -> str:
     return table1_table(result).text()
 
 
-def claims(result: dict) -> list[tuple[str, float, bool]]:
-    """The paper's claims on Table I, measured: (claim, measured ratio or value, holds)."""
+#: Trials per row of the paper's Table I: with fewer, the claims are measured but not comparable.
+PAPER_TRIALS = 100
+
+
+def _judged(result: dict, statement: str, passed: bool, measured: str, criterion: str, **values: Any) -> Claim:
+    """A Table I claim: judged on the paper's 100 trials per row, not comparable on fewer."""
+    if result["trials"] < PAPER_TRIALS:
+        cause = f"{result['trials']} trials per row, not the paper's {PAPER_TRIALS}"
+        return not_comparable(statement, cause, measured=measured, criterion=criterion, values=values)
+    return judge(statement, passed, measured, criterion, values=values)
+
+
+def claims(result: dict) -> list[Claim]:
+    """The paper's claims on Table I, measured (see :mod:`factorgraph_ai.sims.claims`)."""
     r = result["rows"]
     out = []
     for suffix in ("", " + coll."):
         ratio = r["AIC" + suffix]["rmse"] / r["u-AIC" + suffix]["rmse"]
-        out.append((f"AIC RMSE >= 50 x u-AIC RMSE{suffix or ' (no collision)'}", ratio, ratio >= 50))
+        text = f"AIC RMSE >= 50 x u-AIC RMSE{suffix or ' (no collision)'}"
+        out.append(_judged(result, text, ratio >= 50, f"AIC / u-AIC = {ratio:.3g}", ">= 50", ratio=ratio))
     ratio = r["AIC + coll."]["os"] / max(r["u-AIC + coll."]["os"], 1e-12)
-    out.append(("AIC overshoot after a collision >= 3 x the u-AIC's", ratio, ratio >= 3))
+    text = "AIC overshoot after a collision >= 3 x the u-AIC's"
+    out.append(_judged(result, text, ratio >= 3, f"AIC / u-AIC = {ratio:.3g}", ">= 3", ratio=ratio))
     for suffix in ("", " + coll."):
         a, u = r["AIC" + suffix]["e_ss"], r["u-AIC" + suffix]["e_ss"]
-        out.append((f"AIC has the lower e_ss{suffix or ' (no collision)'} (u-AIC / AIC)", u / a, a < u))
+        text = f"AIC has the lower e_ss{suffix or ' (no collision)'}"
+        measured = f"u-AIC / AIC = {u / a:.3g}"
+        out.append(_judged(result, text, a < u, measured, "> 1", ratio=u / a))
     return out
 
 
 def format_claims(result: dict) -> str:
-    return "\n".join(
-        f"  [{'holds' if ok else 'FAILS'}] {text}: {value:.3g}" for text, value, ok in claims(result)
-    )
+    return "\n".join(f"  {c.text()}" for c in claims(result))
 
 
 def write_csv(result: dict, path: str | os.PathLike) -> None:
