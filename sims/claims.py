@@ -25,13 +25,24 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["HOLDS", "FAILS", "NOT_COMPARABLE", "VERDICTS", "Claim", "judge", "not_comparable", "markdown_lines"]
+__all__ = [
+    "HOLDS",
+    "FAILS",
+    "NOT_COMPARABLE",
+    "VERDICTS",
+    "Claim",
+    "judge",
+    "not_comparable",
+    "markdown_lines",
+]
 
 HOLDS = "holds"
 FAILS = "FAILS"
 NOT_COMPARABLE = "not comparable"
 #: The one verdict vocabulary of every claim, report and command.
 VERDICTS = (HOLDS, FAILS, NOT_COMPARABLE)
+#: The cause :func:`judge` gives a FAILS whose cause nobody has found yet.
+NO_CAUSE_YET = "not identified yet"
 
 
 @dataclass(frozen=True)
@@ -72,8 +83,8 @@ class Claim:
 
     def markdown(self) -> str:
         """One markdown bullet: ``- **verdict**: statement: measured (criterion ...). Cause: ...``."""
-        cause = f" Cause: {self.cause}" if self.cause else ""
-        return f"- **{self.verdict}**: {self._body()}.{cause}"
+        cause = f" Cause: {_sentence(self.cause)}" if self.cause else ""
+        return f"- **{self.verdict}**: {_sentence(self._body())}{cause}"
 
     def text(self) -> str:
         """One console line: ``[verdict] statement: measured (criterion ...); cause``."""
@@ -94,6 +105,10 @@ class Claim:
         return {**dict(self.values), **fixed}
 
 
+def _sentence(text: str) -> str:
+    return text if text.endswith((".", "!", "?")) else text + "."
+
+
 def judge(
     statement: str,
     passed: bool,
@@ -103,11 +118,11 @@ def judge(
     cause: str = "",
     values: Mapping[str, Any] | None = None,
 ) -> Claim:
-    """A claim judged by its test: holds when ``passed``, else FAILS. A FAILS without a
-    ``cause`` gets the plain one: the measurement misses the criterion."""
+    """A claim judged by its test: holds when ``passed``, else FAILS. A FAILS without a known
+    ``cause`` says so (:data:`NO_CAUSE_YET`), so that the report shows what is left to explain."""
     verdict = HOLDS if passed else FAILS
     if verdict == FAILS and not cause:
-        cause = f"the measured value misses the criterion {criterion}"
+        cause = NO_CAUSE_YET
     return Claim(statement, measured, criterion, verdict, cause, dict(values or {}))
 
 

@@ -278,7 +278,9 @@ def format_table(result: dict) -> str:
 PAPER_TRIALS = 100
 
 
-def _judged(result: dict, statement: str, passed: bool, measured: str, criterion: str, **values: Any) -> Claim:
+def _judged(
+    result: dict, statement: str, passed: bool, measured: str, criterion: str, **values: Any
+) -> Claim:
     """A Table I claim: judged on the paper's 100 trials per row, not comparable on fewer."""
     if result["trials"] < PAPER_TRIALS:
         cause = f"{result['trials']} trials per row, not the paper's {PAPER_TRIALS}"
@@ -307,6 +309,42 @@ def claims(result: dict) -> list[Claim]:
 
 def format_claims(result: dict) -> str:
     return "\n".join(f"  {c.text()}" for c in claims(result))
+
+
+def settling_bands(step: dict, peak: dict) -> tuple[Table, str]:
+    """Table I's t_s under both settling bands (``step``: a run with the default band, ``peak``:
+    the same with ``settling_band="peak"``), and a sentence saying which band the paper's follow."""
+    rows = list(step["rows"])
+    columns = [
+        Column("row"),
+        Column("step", "t_s, step band (default)", "s"),
+        Column("settled_step", "settled, step band"),
+        Column("peak", "t_s, peak band", "s"),
+        Column("settled_peak", "settled, peak band"),
+        Column("paper", "t_s paper", "s"),
+    ]
+    cells = [
+        {
+            "row": r,
+            "step": step["rows"][r]["t_s"],
+            "settled_step": f"{step['settled'][r]} / {step['trials']}",
+            "peak": peak["rows"][r]["t_s"],
+            "settled_peak": f"{peak['settled'][r]} / {peak['trials']}",
+            "paper": step["paper"][r]["t_s"],
+        }
+        for r in rows
+    ]
+    worst = {
+        band: max(abs(result["rows"][r]["t_s"] / step["paper"][r]["t_s"] - 1) for r in rows)
+        for band, result in (("step", step), ("peak", peak))
+    }
+    follows = min(worst, key=lambda band: worst[band])
+    other = "peak" if follows == "step" else "step"
+    finding = (
+        f"The paper's t_s follow the **{follows}** band: its largest difference from the paper is "
+        f"{100 * worst[follows]:.2f} % (the {other} band's {100 * worst[other]:.2f} %)."
+    )
+    return Table(columns, cells, "Settling time under both bands"), finding
 
 
 def write_csv(result: dict, path: str | os.PathLike) -> None:

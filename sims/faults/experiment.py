@@ -18,6 +18,7 @@ import numpy as np
 from factorgraph_ai import ModelError
 
 from ..arm2dof.trials import load_trials
+from ..claims import Claim, judge
 from ..table import Column, Table
 from .detect import FALSE_ALARM_RATE, WINDOW
 from .figures import delay_curve
@@ -194,7 +195,7 @@ def run_faults(
         "_onset": onset,
     }
     out["curve"] = {kind: delay_curve(out, kind) for kind in CONTROLLERS}
-    out["claims"] = claims(out)
+    out["claims"] = [c.as_dict() for c in claims(out)]
     out["seconds"] = time.perf_counter() - start
     return out
 
@@ -207,35 +208,35 @@ def _three_runs(kind: str, scenarios: list[Scenario], plant: Any, T: float, opti
     }
 
 
-def claims(result: dict) -> list[dict]:
-    """The issue's claims, measured: (claim, measured, holds)."""
+def claims(result: dict) -> list[Claim]:
+    """The issue's claims, measured (see :mod:`factorgraph_ai.sims.claims`)."""
     a, u = result["rows"]["AIC"], result["rows"]["u-AIC"]
     ratio = u["rmse_after_fault_no_recovery"] / max(u["rmse_after_fault"], 1e-300)
     return [
-        {
-            "claim": "same threshold rule: u-AIC 0 false alarms on the healthy trials, the AIC >= 1",
-            "measured": f"u-AIC {u['false_alarms']}, AIC {a['false_alarms']}",
-            "holds": u["false_alarms"] == 0 and a["false_alarms"] >= 1,
-        },
-        {
-            "claim": "the u-AIC detects and isolates every injected fault",
-            "measured": f"detected {u['detected']}/{u['injected']}, isolated {u['isolated']}/{u['injected']}",
-            "holds": u["detected"] == u["injected"] and u["isolated"] == u["injected"],
-        },
-        {
-            "claim": "recovery lowers the u-AIC's post-fault RMSE >= 5x",
-            "measured": (
-                f"{ratio:.3g}x ({u['rmse_after_fault_no_recovery']:.3g} -> {u['rmse_after_fault']:.3g} rad)"
-            ),
-            "holds": bool(ratio >= 5.0),
-        },
+        judge(
+            "same threshold rule: u-AIC 0 false alarms on the healthy trials, the AIC >= 1",
+            u["false_alarms"] == 0 and a["false_alarms"] >= 1,
+            f"u-AIC {u['false_alarms']}, AIC {a['false_alarms']}",
+            "u-AIC 0, AIC >= 1",
+        ),
+        judge(
+            "the u-AIC detects and isolates every injected fault",
+            u["detected"] == u["injected"] and u["isolated"] == u["injected"],
+            f"detected {u['detected']}/{u['injected']}, isolated {u['isolated']}/{u['injected']}",
+            "all of them",
+        ),
+        judge(
+            "recovery lowers the u-AIC's post-fault RMSE >= 5x",
+            bool(ratio >= 5.0),
+            f"{ratio:.3g}x ({u['rmse_after_fault_no_recovery']:.3g} -> {u['rmse_after_fault']:.3g} rad)",
+            ">= 5x",
+            values=dict(ratio=ratio),
+        ),
     ]
 
 
 def format_claims(result: dict) -> str:
-    return "\n".join(
-        f"  [{'holds' if c['holds'] else 'FAILS'}] {c['claim']}: {c['measured']}" for c in result["claims"]
-    )
+    return "\n".join(f"  {c.text()}" for c in claims(result))
 
 
 #: The columns of the results table, in the order the JSON rows hold them.

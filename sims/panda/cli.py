@@ -1,6 +1,6 @@
 """``fgai panda tracking | interaction | collision | compare``: the Panda experiments from the
 command line, and ``fgai panda <study> --json PATH [--plot PATH] [--quick]`` for each study of
-a paper claim (:data:`~factorgraph_ai.sims.panda.claims.STUDIES`: feedforward, disturbance,
+a paper claim (:data:`~factorgraph_ai.sims.panda.studies.STUDIES`: feedforward, disturbance,
 aic-tuning, integral, initial-conditions, observability, jerk).
 
 The three experiment commands are one table (:data:`EXPERIMENTS`): each row says how to run
@@ -24,13 +24,12 @@ from factorgraph_ai.provenance import stamp
 
 from ..options import add_settings_flag, parse_settings, settings_for
 from ..outputs import add_run_outputs, check_run_outputs, save_runs, seed_flag
-from .claims import STUDIES
 from .compare import compare, format_compare
 from .controllers import panda_controller
 from .experiments import collision, interaction, tracking
 from .figures import draw_collision_figure, draw_interaction_figure, draw_tracking_figure
 from .model import load_panda
-from .study_figures import draw_study
+from .studies import STUDIES
 from .video import check_video_path
 
 MODEL_HELP = (
@@ -203,11 +202,12 @@ def _study(args) -> int:
     check_run_outputs(args)
     result = study.run(args.seed, args.quick)
     print(f"{args.experiment}: {study.words}")
-    print("  " + study.verdict(result).replace("**", ""))
+    for claim in study.claims(result):
+        print("  " + claim.text())
     if args.json:
         write_json(args.json, stamp(result, seed=args.seed))
     if args.plot:
-        print(f"wrote {draw_study(args.experiment, result, args.plot)}")
+        print(f"wrote {study.draw(result, args.plot)}")
     return 0
 
 

@@ -7,9 +7,12 @@ from pathlib import Path
 
 import pytest
 
+from .packages import package_roots, source_packages
+
 ROOT = Path(__file__).resolve().parents[2]
-PACKAGES = ("factorgraph_ai", "models", "sims", "benchmarks")
-OUTSIDE_CORE = ("models", "sims", "benchmarks", "tests", "docs")
+#: The source folders of the installed packages (pyproject's package-dir), the core first.
+PACKAGES = tuple(package_roots().values())
+OUTSIDE_CORE = (*(f for f in PACKAGES if f != "factorgraph_ai"), "tests", "docs")
 
 
 def _python_files(*folders):
@@ -47,7 +50,7 @@ def test_nothing_outside_the_core_imports_a_private_core_module():
 def test_no_private_core_attribute_is_used_outside_the_core():
     # fe._something or fgai._something: the public API only across package lines
     offenders = []
-    for p in _python_files("models", "sims", "benchmarks"):
+    for p in _python_files(*(f for f in PACKAGES if f != "factorgraph_ai")):
         for node in ast.walk(ast.parse(p.read_text())):
             if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Attribute):
                 if node.value.attr == "fe" and node.attr.startswith("_"):
@@ -70,18 +73,9 @@ def test_no_function_is_over_80_lines():
     assert _long_functions(80) == []
 
 
-@pytest.mark.parametrize(
-    "module",
-    [
-        "factorgraph_ai",
-        "factorgraph_ai.models",
-        "factorgraph_ai.sims",
-        "factorgraph_ai.sims.arm2dof",
-        "factorgraph_ai.sims.panda",
-        "factorgraph_ai.sims.sweeps",
-    ],
-)
+@pytest.mark.parametrize("module", sorted(source_packages()))
 def test_every_name_in_all_exists(module):
     mod = importlib.import_module(module)
+    assert hasattr(mod, "__all__"), f"{module} declares no __all__"
     missing = [name for name in mod.__all__ if not hasattr(mod, name)]
     assert missing == []

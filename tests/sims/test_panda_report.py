@@ -1,4 +1,5 @@
-"""The Panda part of ``fgai reproduce`` (sims/panda_report.py) and its figures (sims/panda_figures.py)."""
+"""The Panda part of ``fgai reproduce`` (sims/panda/reproduction.py), its claims (sims/panda/claims.py)
+and its figures (sims/panda/figures.py)."""
 
 import json
 import re
@@ -6,15 +7,12 @@ import re
 import numpy as np
 import pytest
 
-from factorgraph_ai.sims.panda.claims import STUDIES
+from factorgraph_ai.sims.claims import FAILS, HOLDS, NOT_COMPARABLE, Claim
+from factorgraph_ai.sims.panda.claims import CLAIM_RATIO, extension_claims, interaction_claim, tracking_claim
 from factorgraph_ai.sims.panda.figures import interaction_windows
-from factorgraph_ai.sims.panda.report import (
-    CLAIM_RATIO,
-    extension_claims,
-    interaction_claim,
-    panda_sections,
-    tracking_claim,
-)
+from factorgraph_ai.sims.panda.reproduction import panda_sections
+from factorgraph_ai.sims.panda.studies import STUDIES
+from factorgraph_ai.sims.report import Section, render
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -22,8 +20,8 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 @pytest.fixture(scope="module")
 def quick_report(tmp_path_factory):
     out = tmp_path_factory.mktemp("panda_report")
-    lines = panda_sections(out, quick=True)
-    return out, lines, "\n".join(lines)
+    sections = panda_sections(out, quick=True)
+    return out, sections, render("Panda", sections)
 
 
 def _links(markdown: str) -> list[str]:
@@ -31,10 +29,10 @@ def _links(markdown: str) -> list[str]:
     return [t for t in re.findall(r"\]\(([^)\s]+)\)", markdown) if not re.match(r"[a-z]+://", t)]
 
 
-def test_returns_markdown_lines_with_a_heading(quick_report):
-    _, lines, md = quick_report
-    assert all(isinstance(line, str) for line in lines)
-    assert lines[0].startswith("## ")
+def test_returns_sections_under_one_heading(quick_report):
+    _, sections, md = quick_report
+    assert all(isinstance(s, Section) for s in sections)
+    assert sections[0].level == 2 and all(s.level > 2 for s in sections[1:])
     assert "Quick mode" in md
 
 
@@ -102,7 +100,10 @@ def test_json_files_are_strict_and_hold_the_claims(quick_report):
     assert [w[0] for w in inter["experiment"]["windows"]] == ["push", "pull", "hold"]
     assert set(coll["metrics"]) == {"AIC", "u-AIC"}
     assert comp["quick"] is True and comp["controllers"] == ["uaic", "uaic-smooth", "uaic-cc"]
-    assert [c["measured"] for c in comp["claims"]] == [False, True, True]
+    assert [c["verdict"] != NOT_COMPARABLE for c in comp["claims"]] == [False, True, True]
+    for record in (track["claim"], inter["claim"], *comp["claims"]):
+        assert record["verdict"] in (HOLDS, FAILS, NOT_COMPARABLE)
+        assert record["holds"] == {HOLDS: True, FAILS: False, NOT_COMPARABLE: None}[record["verdict"]]
 
 
 def test_csv_matches_the_json(quick_report):
@@ -128,8 +129,11 @@ def test_every_claim_is_reported_with_a_verdict(quick_report):
     ):
         line = next((row for row in md.splitlines() if text in row), None)
         assert line is not None, f"no line for the claim {text!r}"
-        assert re.search(r"\*\*(holds|FAILS|not measured)\*\*", line), line
-    assert re.search(r"\*\*not measured\*\* \(quick mode\): the inverse-dynamics feed-forward", md)
+        assert re.search(r"\*\*(holds|FAILS|not comparable)\*\*", line), line
+    assert re.search(
+        r"\*\*not comparable\*\*: the inverse-dynamics feed-forward.*Cause: uaic-ff was not run", md
+    )
+    assert "not measured" not in md  # one vocabulary: holds / FAILS / not comparable
 
 
 def test_the_paper_claims_hold_with_the_default_settings():
@@ -143,17 +147,17 @@ def test_the_paper_claims_hold_with_the_default_settings():
         inter[name] = interaction(cls(preset="paper-panda"))[1]
     t, i = tracking_claim(track), interaction_claim(inter)
     assert CLAIM_RATIO == 5.0
-    assert t["ratio"] >= 5.0 and t["holds"], t
-    assert i["ratio"] >= 5.0 and i["holds"], i
+    assert t.values["ratio"] >= 5.0 and t.holds, t
+    assert i.values["ratio"] >= 5.0 and i.holds, i
 
 
 def test_extension_claims_read_the_rows():
     base = dict(tracking_rmse=1.0, rms_jerk=2.0, effort=4.0, overshoot_rad=0.1, peak_torque=10.0)
     rows = {"uaic": base, "uaic-ff": dict(base, tracking_rmse=2.0), "uaic-smooth": dict(base, rms_jerk=1.0)}
     ff, smooth, cc = extension_claims(rows)
-    assert ff["measured"] and ff["ratio"] == 2.0 and ff["holds"] is False
-    assert smooth["ratio"] == 0.5 and smooth["holds"] is True
-    assert cc["measured"] is False and cc["holds"] is None
+    assert ff.values["ratio"] == 2.0 and ff.verdict == FAILS and "halves the tuned PID term" in ff.cause
+    assert smooth.values["ratio"] == 0.5 and smooth.holds is True and smooth.cause == ""
+    assert cc.verdict == NOT_COMPARABLE and cc.holds is None and "uaic-cc was not run" in cc.cause
 
 
 def test_interaction_windows_from_a_trajectory():
@@ -173,5 +177,16 @@ def test_every_study_has_its_claim_and_a_verdict(quick_report):
     _, _, md = quick_report
     for name, study in STUDIES.items():
         assert f"#### {name}" in md and study.words in md
-    verdicts = re.findall(r"- measured \(\[panda_[\w-]+\.json\].*?\*\*(holds|FAILS|not comparable)\*\*", md)
-    assert len(verdicts) >= len(STUDIES)
+        part = md.split(f"#### {name}\n", 1)[1].split("\n#", 1)[0]
+        assert f"panda_{name}.json" in part and f"![{name}](panda_{name}.png)" in part
+        verdicts = re.findall(r"^- \*\*(holds|FAILS|not comparable)\*\*: ", part, re.M)
+        assert verdicts, f"study {name} reports no verdict"
+        assert "Cause: " in part or set(verdicts) == {"holds"}, f"study {name}: a FAILS without its cause"
+
+
+def test_a_claim_always_says_its_verdict_and_the_cause_of_a_fail():
+    with pytest.raises(ValueError, match="verdict 'maybe'"):
+        Claim("x", "1", "> 0", "maybe")
+    with pytest.raises(ValueError, match="needs its cause"):
+        Claim("x", "1", "> 2", FAILS)
+    assert Claim("x", "3", "> 2", HOLDS).as_dict()["holds"] is True

@@ -1,4 +1,4 @@
-"""The studies of the paper's Panda claims (sims/panda/claims.py): the JSON contracts of
+"""The studies of the paper's Panda claims (sims/panda/studies/): the JSON contracts of
 ``fgai panda feedforward`` and ``fgai panda disturbance``, the feed-forward's derived
 reference acceleration and its full-feedback weighting. The other studies run in the
 report's quick mode (tests/sims/test_panda_report.py)."""
@@ -11,8 +11,8 @@ import pytest
 from factorgraph_ai.cli import main
 from factorgraph_ai.models import make_controller
 from factorgraph_ai.sims.panda import TRACKING_BASE_POSE
-from factorgraph_ai.sims.panda.claims import STUDIES
 from factorgraph_ai.sims.panda.controllers import InverseDynamicsFeedforward
+from factorgraph_ai.sims.panda.studies import STUDIES
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -21,7 +21,8 @@ def _study(tmp_path, name, capsys):
     path, png = tmp_path / f"{name}.json", tmp_path / f"{name}.png"
     assert main(["panda", name, "--quick", "--json", str(path), "--plot", str(png)]) == 0
     out = capsys.readouterr().out
-    assert STUDIES[name].words in out and any(w in out for w in ("holds", "FAILS", "not comparable"))
+    assert STUDIES[name].words in out
+    assert any(f"[{w}] " in out for w in ("holds", "FAILS", "not comparable"))
     assert png.read_bytes()[:8] == PNG_MAGIC
     return json.loads(path.read_text())
 

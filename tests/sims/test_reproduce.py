@@ -6,20 +6,52 @@ import re
 import pytest
 
 from factorgraph_ai.cli import main
+from factorgraph_ai.sims.report import anchor
+
+
+@pytest.fixture(scope="module")
+def quick_report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    assert main(["reproduce", "--quick", "--out", str(out)]) == 0
+    return out, (out / "report.md").read_text()
 
 
 @pytest.mark.slow
-def test_reproduce_quick_writes_a_complete_report(tmp_path):
-    assert main(["reproduce", "--quick", "--out", str(tmp_path)]) == 0
-    report = (tmp_path / "report.md").read_text()
-    for link in re.findall(r"\]\(([^)]+)\)", report):
-        assert (tmp_path / link).exists(), f"report links missing {link}"
+def test_reproduce_quick_writes_a_complete_report(quick_report):
+    out, report = quick_report
+    for link in re.findall(r"\]\(([^)#]+)\)", report):
+        assert (out / link).exists(), f"report links missing {link}"
     assert "collision.png" in report and "table1.csv" in report and "GTSAM" in report
     assert "-0.30" in report  # the AIC belief at 4 s, computed in the run
 
 
+@pytest.mark.slow
+def test_the_report_reads_as_one_document(quick_report):
+    """One verdict vocabulary, a contents list whose links reach headings, a caption under
+    every figure, and a note beside every Table I gap over 10 %."""
+    _, report = quick_report
+    lines = report.splitlines()
+    verdicts = re.findall(r"^- \*\*([^*]+)\*\*: ", report, re.M)
+    assert verdicts and set(verdicts) <= {"holds", "FAILS", "not comparable"}
+    for old in ("[holds]", "[FAILS]", "holds:", "not measured", "not judged"):
+        assert old not in report, old
+    for line in lines:  # a FAILS or a not comparable gives its cause
+        if line.startswith(("- **FAILS**", "- **not comparable**")):
+            assert "Cause: " in line, line
+    headings = {anchor(line.lstrip("#").strip()) for line in lines if line.startswith("#")}
+    contents = re.findall(r"^\s*- \[[^\]]+\]\(#([^)]+)\)", report, re.M)
+    assert len(contents) >= 8 and set(contents) <= headings
+    for k, line in enumerate(lines):
+        if line.startswith("!["):
+            assert lines[k + 2].startswith("*") and len(lines[k + 2]) > 40, f"no caption under {line}"
+    table1 = report.split("## Table I", 1)[1].split("\n## ", 1)[0]
+    for cell in re.findall(r"\| ([+-]\d+\.\d) ?(\[\d+\])? ", table1):
+        if abs(float(cell[0])) > 10:
+            assert cell[1] and f"- {cell[1]} " in table1, f"a Table I gap of {cell[0]} % without its note"
+
+
 def test_interrupted_reproduce_leaves_no_report(tmp_path, monkeypatch):
-    import factorgraph_ai.sims.reproduce as table1  # reproduce holds its own reference to run_table1
+    import factorgraph_ai.sims.arm2dof.reproduction as table1  # the report's Table I runs from here
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt

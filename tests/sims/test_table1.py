@@ -40,8 +40,14 @@ def test_matlab_variant_matches_table1(table, row, metric):
 
 @pytest.mark.slow
 def test_the_papers_claims_hold_for_the_matlab_variant(table):
-    for text, value, holds in claims(table):
-        assert holds, f"{text}: {value:.3g}"
+    for claim in claims(table):
+        assert claim.holds, claim.text()
+
+
+def test_claims_on_fewer_trials_than_the_papers_are_not_comparable():
+    few = run_table1(3)
+    assert {c.verdict for c in claims(few)} == {"not comparable"}
+    assert all("3 trials per row, not the paper's 100" in c.cause for c in claims(few))
 
 
 def test_collision_figure_belief_at_4s_is_the_papers_worked_example():

@@ -22,12 +22,24 @@ from typing import Any
 
 import numpy as np
 
-from .experiments import NOISE_DQ, NOISE_Q, InteractionScript
-from .model import TRACKING_BASE_POSE
-from .run import Experiment, run
-from .sim import PandaSim
+from ...claims import Claim, judge
+from ..claims import CLAIM_RATIO
+from ..controllers import panda_controller
+from ..experiments import NOISE_DQ, NOISE_Q, InteractionScript
+from ..model import TRACKING_BASE_POSE
+from ..run import Experiment, run
+from ..sim import PandaSim
+from .base import Study
+from .figures import two_metric_bars
 
-__all__ = ["TrajectoryDisturbance", "disturbance_experiment", "disturbance_metrics", "disturbance"]
+__all__ = [
+    "TrajectoryDisturbance",
+    "disturbance_experiment",
+    "disturbance_metrics",
+    "disturbance",
+    "disturbance_claims",
+    "STUDY",
+]
 
 #: The moving joints (1-based) and, per sinusoid, amplitude [rad] and angular frequency [rad/s].
 MOVING = (1, 2, 3, 4)
@@ -111,3 +123,50 @@ def disturbance(makers: dict, seed: int = 0, quick: bool = False) -> dict:
         traj, twin = run(make(), exp, seed=seed), run(make(), calm, seed=seed)
         rows[title] = disturbance_metrics(traj, twin, exp)
     return {"rows": rows, "T": exp.T, "seed": seed, "quick": quick, **exp.info}
+
+
+def _run(seed: int, quick: bool) -> dict:
+    makers = {"AIC": lambda: panda_controller("aic"), "u-AIC": lambda: panda_controller("uaic")}
+    return disturbance(makers, seed=seed, quick=quick)
+
+
+def disturbance_claims(r: dict) -> list[Claim]:
+    """The interaction claim's criterion, on the disturbed trajectory: AIC / u-AIC overshoot."""
+    a, u = r["rows"]["AIC"], r["rows"]["u-AIC"]
+    ratio = a["overshoot_rad"] / u["overshoot_rad"]
+    measured = (
+        f"overshoot after the release, AIC / u-AIC = {ratio:.3g}; overshoot {a['overshoot_rad']:.3g} / "
+        f"{u['overshoot_rad']:.3g} rad, tracking RMSE {a['tracking_rmse']:.3g} / {u['tracking_rmse']:.3g} "
+        "rad, "
+        f"peak torque {a['peak_torque']:.3g} / {u['peak_torque']:.3g} N m"
+    )
+    cause = (
+        "the arm held against a moving reference leaves the u-AIC's PD term a large error to close at the "
+        "release, so the u-AIC overshoots too"
+        if ratio < CLAIM_RATIO
+        else ""
+    )
+    return [
+        judge(
+            STUDY.words,
+            ratio >= CLAIM_RATIO,
+            measured,
+            f">= {CLAIM_RATIO:g}, as the interaction run",
+            cause=cause,
+            values=dict(ratio=ratio),
+        )
+    ]
+
+
+STUDY = Study(
+    name="disturbance",
+    help="joints 1-4 follow a sum of sinusoids while the scripted person pushes, pulls and holds",
+    words="the same behavior is observed when the robot is disturbed while performing a complicated "
+    "trajectory",
+    run=_run,
+    claims=disturbance_claims,
+    draw=lambda r, p: two_metric_bars(r, p, "tracking_rmse", "overshoot_rad"),
+    caption="AIC and u-AIC on the disturbed trajectory: tracking RMSE of joints 1-4 (left) and the "
+    "largest overshoot past the undisturbed run after the release (right), log axes. Look at the ratio "
+    "of the two right-hand bars: the claim asks for the AIC's to be at least 5x the u-AIC's.",
+)

@@ -1,6 +1,8 @@
 """The Panda part of ``fgai reproduce``: :func:`panda_sections` runs the experiments of the
 paper's "7-DOF Panda arm" section in MuJoCo, writes their figures, metrics and a short video
-into the output folder, and returns the report's markdown lines.
+into the output folder, and returns the report's sections
+(:class:`~factorgraph_ai.sims.report.Section`; the claims are judged in
+:mod:`~factorgraph_ai.sims.panda.claims` and the studies, :mod:`~factorgraph_ai.sims.panda.studies`).
 
 What it runs (seed 0, the paper's Panda tunings ``AIC(preset="paper-panda")`` and
 ``UAIC(preset="paper-panda")``, the experiments of :mod:`factorgraph_ai.sims.panda.experiments`
@@ -20,14 +22,13 @@ with their default settings):
   the inverse-dynamics feed-forward lowers the tracking RMSE, smoothing lowers rms_jerk, the
   control cost lowers the effort, each against the plain u-AIC.
 
-A claim is reported as it is measured ("holds" or "FAILS"), with its ratio; nothing is tuned
-to make it hold. The two paper claims hold when the ratio is at least :data:`CLAIM_RATIO`;
-an extension claim holds when its ratio to the plain u-AIC is below 1.
+A claim is reported as it is measured (holds, FAILS or not comparable), with its ratio;
+nothing is tuned to make it hold.
 
 ``quick=True`` (``fgai reproduce --quick``): tracking and collision run for 6 s, the
 interaction on a compressed script (push 0.5-1.5 s, pull 2-3 s, hold 3.5-5.5 s, 8 s in all),
 compare runs only u-AIC, u-AIC + smoothing and u-AIC + control cost (so the feed-forward claim
-is not measured), and the video is 1 s long. The report says so.
+is not comparable), and the video is 1 s long. The report says so.
 """
 
 from __future__ import annotations
@@ -46,9 +47,10 @@ from factorgraph_ai.files import write_json, write_text
 from factorgraph_ai.models import CONTROLLERS, make_controller
 from factorgraph_ai.provenance import stamp
 
+from ..report import Figure, Section
 from ..table import Column, Table, format_number
-from .claims import CLAIM_RATIO, STUDIES
-from .compare import COMPARE_COLUMNS, COMPARE_UNITS, compare, compare_table
+from .claims import extension_claims, interaction_claim, tracking_claim
+from .compare import COMPARE_UNITS, compare, compare_table
 from .experiments import (
     NOISE_DQ,
     NOISE_Q,
@@ -62,18 +64,10 @@ from .experiments import (
 from .figures import draw_collision_figure, draw_interaction_figure, draw_tracking_figure, interaction_windows
 from .model import TORQUE_LIMITS, TRACKING_BASE_POSE, load_panda
 from .run import Experiment, run
-from .study_figures import draw_study
+from .studies import STUDIES
 from .video import render_video
 
-__all__ = [
-    "panda_sections",
-    "CLAIM_RATIO",
-    "FULL",
-    "QUICK",
-    "tracking_claim",
-    "interaction_claim",
-    "extension_claims",
-]
+__all__ = ["panda_sections", "FULL", "QUICK", "QUICK_COMPARE_CONTROLLERS"]
 
 QUICK_COMPARE_CONTROLLERS = ("uaic", "uaic-smooth", "uaic-cc")
 
@@ -92,88 +86,6 @@ QUICK = dict(
     compare_controllers=QUICK_COMPARE_CONTROLLERS,
     video=dict(seconds=1.0, fps=30, width=320, height=240, t_range=(0.0, 3.0)),
 )
-
-
-# --------------------------------------------------------------------------- claims
-
-
-def _aic_over_uaic_claim(metrics: dict, key: str, joint: int, claim: str, measure: str) -> dict:
-    """The ratio AIC / u-AIC of ``metrics[...][key]`` on ``joint`` (1-based), against CLAIM_RATIO."""
-    a, u = (float(np.asarray(metrics[k][key])[joint - 1]) for k in ("AIC", "u-AIC"))
-    ratio = a / u if u > 0 else math.inf
-    return dict(
-        claim=claim,
-        measure=f"{measure}, AIC / u-AIC",
-        aic=a,
-        uaic=u,
-        ratio=ratio,
-        criterion=f">= {CLAIM_RATIO:g}",
-        holds=bool(ratio >= CLAIM_RATIO),
-    )
-
-
-def tracking_claim(metrics: dict, joint: int = 1) -> dict:
-    """AIC / u-AIC RMSE of ``joint`` over t >= 4 s; ``metrics`` maps "AIC" and "u-AIC" to tracking metrics."""
-    return _aic_over_uaic_claim(
-        metrics,
-        "rmse_after_4s",
-        joint,
-        "AIC does not converge to the reference, u-AIC tracks it",
-        f"tracking RMSE of joint {joint} over t >= 4 s",
-    )
-
-
-def interaction_claim(metrics: dict, joint: int = 3) -> dict:
-    """AIC / u-AIC overshoot of ``joint`` after the release.
-
-    ``metrics`` maps "AIC" and "u-AIC" to interaction metrics."""
-    return _aic_over_uaic_claim(
-        metrics,
-        "overshoot_rad",
-        joint,
-        "AIC overshoots much more than the u-AIC after the interaction",
-        f"overshoot of joint {joint} after the release",
-    )
-
-
-#: (controller, the metric it should lower, the claim) of each u-AIC extension.
-EXTENSION_SPECS = (
-    (
-        "uaic-ff",
-        "tracking_rmse",
-        "the inverse-dynamics feed-forward, at sigma_ol = sigma_u = 1 (the registry's uaic-ff), lowers the "
-        "tracking RMSE vs the plain u-AIC (the weight's effect: see the feed-forward study below)",
-    ),
-    ("uaic-smooth", "rms_jerk", "smoothing lowers rms_jerk vs the plain u-AIC"),
-    ("uaic-cc", "effort", "the control cost lowers the effort vs the plain u-AIC"),
-)
-
-
-def extension_claims(rows: dict) -> list[dict]:
-    """The three extension claims from compare()'s rows; one entry per claim, measured or not."""
-    found = []
-    for name, key, text in EXTENSION_SPECS:
-        entry: dict[str, Any] = dict(claim=text, controller=name, metric=key, criterion="< 1")
-        if name in rows and "uaic" in rows:
-            entry.update(_measured_extension(rows, name, key))
-        else:
-            entry.update(measured=False, holds=None)
-        found.append(entry)
-    return found
-
-
-def _measured_extension(rows: dict, name: str, key: str) -> dict:
-    """``name``'s ``key`` against the plain u-AIC's, and the ratios of its other columns."""
-    base, value = float(rows["uaic"][key]), float(rows[name][key])
-    ratio = value / base if base > 0 else math.inf
-    side = {
-        k: float(rows[name][k]) / float(rows["uaic"][k])
-        for k in COMPARE_COLUMNS
-        if k != key and float(rows["uaic"][k]) > 0
-    }
-    return dict(
-        measured=True, uaic=base, value=value, ratio=ratio, holds=bool(ratio < 1.0), other_ratios=side
-    )
 
 
 # --------------------------------------------------------------------------- helpers
@@ -196,30 +108,6 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
-def _verdict(holds: bool | None) -> str:
-    return "not measured" if holds is None else ("holds" if holds else "FAILS")
-
-
-def _claim_line(claim: dict) -> str:
-    """One paper claim as a markdown bullet: verdict, claim, measured ratio, criterion."""
-    return (
-        f"- **{_verdict(claim['holds'])}**: {claim['claim']}: {claim['measure']} = "
-        f"**{claim['ratio']:.3g}** (criterion {claim['criterion']})."
-    )
-
-
-def _extension_claim_line(claim: dict) -> str:
-    """One extension claim as a markdown bullet; unmeasured ones (quick mode) say so."""
-    if not claim["measured"]:
-        return f"- **not measured** (quick mode): {claim['claim']}."
-    side = ", ".join(f"{k} x{v:.3g}" for k, v in claim["other_ratios"].items())
-    return (
-        f"- **{_verdict(claim['holds'])}**: {claim['claim']}: "
-        f"{claim['metric']} {claim['controller']} / uaic = **{claim['ratio']:.3g}** "
-        f"(criterion {claim['criterion']}); the other columns change by {side}."
-    )
-
-
 #: Times at the torque limit and contact times are shown to 3 significant digits, the rest to 4.
 _three_digits = partial(format_number, digits=3)
 
@@ -230,11 +118,6 @@ def _yes_no(flag: bool) -> str:
 
 def _slash_pair(pair: tuple) -> str:
     return " / ".join(format_number(v) for v in pair)
-
-
-def _table_lines(table: Table) -> list[str]:
-    """A table's markdown, one report line per table row."""
-    return table.markdown().splitlines()
 
 
 def _torque_limits_text() -> str:
@@ -282,71 +165,63 @@ class _ReportRun:
 # --------------------------------------------------------------------------- the sections
 
 
-def panda_sections(out: Path, quick: bool = False) -> list[str]:
-    """Run the Panda experiments, write their files into ``out`` and return markdown lines."""
+def panda_sections(out: Path, quick: bool = False) -> list[Section]:
+    """Run the Panda experiments, write their files into ``out`` and return the report's sections."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     report = _ReportRun(out, quick, _controllers())
-    lines = _intro_lines(quick)
-    lines += _tracking_section(report)
-    lines += _interaction_section(report)
-    lines += _collision_section(report)
-    lines += _compare_section(report)
-    lines += _studies_section(report)
-    lines += _closing_lines(report)
+    sections = [_intro_section(quick)]
+    sections += [_tracking_section(report), _interaction_section(report), _collision_section(report)]
+    sections += [_compare_section(report), *_studies_sections(report), _closing_section(report)]
     report.progress("done")
-    return lines
+    return sections
 
 
-def _intro_lines(quick: bool) -> list[str]:
+def _intro_section(quick: bool) -> Section:
     """The section heading, how the runs are set up and, in quick mode, what is cut short."""
-    lines = [
-        "## Panda (7-DOF) in MuJoCo",
-        "",
+    section = Section("Panda (7-DOF) in MuJoCo").add(
         "The paper's real-robot experiments, reproduced in simulation: the built-in Panda MJCF (Franka's DH "
         "kinematics, Gaz et al.'s identified inertias), torque control at 1 kHz, gravity compensated by "
         "MuJoCo (`gravcomp`, as the robot's torque interface does), torques clipped at "
         f"{_torque_limits_text()} N m, sensor noise "
         f'{NOISE_Q:g} rad / {NOISE_DQ:g} rad/s. Controllers: `AIC(preset="paper-panda")` and '
         '`UAIC(preset="paper-panda")` (the paper\'s Panda tunings), seed 0. Each claim is reported as '
-        "measured; nothing was tuned to make it hold.",
-        "",
-    ]
+        "measured; nothing was tuned to make it hold."
+    )
     if quick:
-        lines += [
+        section.add(
             "**Quick mode**: tracking and collision run for 6 s, the interaction on a compressed script "
             "(push 0.5-1.5 s, pull 2-3 s, hold 3.5-5.5 s, 8 s), the comparison runs only "
-            f"{', '.join(QUICK_COMPARE_CONTROLLERS)} (the feed-forward claim is not measured), the video "
-            "is 1 s long. Run `fgai reproduce` without `--quick` for the full experiments.",
-            "",
-        ]
-    return lines
+            f"{', '.join(QUICK_COMPARE_CONTROLLERS)} (the feed-forward claim is not comparable), the video "
+            "is 1 s long. Run `fgai reproduce` without `--quick` for the full experiments."
+        )
+    return section
 
 
 # ---- 1. tracking
 
 
-def _tracking_section(report: _ReportRun) -> list[str]:
+def _tracking_section(report: _ReportRun) -> Section:
     """Joint 1 follows 0.3 cos t: figure, JSON record, metrics table and the paper's claim."""
     exp = tracking_experiment((1,), **report.settings["tracking"])
     report.progress(f"tracking, joint 1 follows 0.3 cos t ({exp.T:.1f} s): AIC, u-AIC")
     runs, metrics = _run_each(report.makers, exp, tracking_metrics)
     draw_tracking_figure(runs, report.out / "panda_tracking.png")
     claim = tracking_claim(metrics)
-    _write_tracking_json(report, exp, metrics, claim)
-    return [
-        "### Reference tracking (joint 1)",
-        "",
-        "![Panda tracking: joint 1, AIC and u-AIC](panda_tracking.png)",
-        "",
-        f"The whole {exp.T:.1f} s run; the paper plots the response after the controllers have run for 4 s "
-        "(dashed line). Metrics of joint 1:",
-        "",
-        *_table_lines(_tracking_table(metrics)),
-        "",
-        _claim_line(claim),
-        "",
-    ]
+    _write_tracking_json(report, exp, metrics, claim.as_dict())
+    return Section("Reference tracking (joint 1)", 3).add(
+        Figure(
+            "panda_tracking.png",
+            f"Joint 1 following 0.3 cos t, AIC and u-AIC, the whole {exp.T:.1f} s run (the paper plots the "
+            "response after the controllers have run for 4 s: the dashed line). Top: reference (dotted), "
+            "position and belief; bottom: the tracking error q - q_ref and the belief error mu - q. Look "
+            "for the AIC's position lagging the reference by a steady amount while the u-AIC's sits on it.",
+            alt="Panda tracking: joint 1, AIC and u-AIC",
+        ),
+        "Metrics of joint 1:",
+        _tracking_table(metrics),
+        claim,
+    )
 
 
 def _write_tracking_json(report: _ReportRun, exp: Experiment, metrics: dict, claim: dict) -> None:
@@ -381,23 +256,17 @@ def _tracking_table(metrics: dict, joint: int = 1) -> Table:
 # ---- 2. interaction
 
 
-def _interaction_section(report: _ReportRun) -> list[str]:
+def _interaction_section(report: _ReportRun) -> Section:
     """Push, pull, hold, let go: figure, JSON record, the AIC's video, metrics table and claim."""
     exp = interaction_experiment(**report.settings["interaction"])
     report.progress(f"interaction, push / pull / hold ({exp.T:.1f} s): AIC, u-AIC")
     runs, metrics = _run_each(report.makers, exp, lambda traj: interaction_metrics(traj, exp))
     draw_interaction_figure(runs, report.out / "panda_interaction.png")
     claim = interaction_claim(metrics)
-    _write_interaction_json(report, exp, runs["AIC"], metrics, claim)
-    video_lines = _interaction_video(report, runs["AIC"], exp.T)
-    return [
-        *_interaction_intro(exp.info),
-        *_table_lines(_interaction_table(metrics)),
-        "",
-        _claim_line(claim),
-        "",
-        *video_lines,
-    ]
+    _write_interaction_json(report, exp, runs["AIC"], metrics, claim.as_dict())
+    section = Section("Interaction (joint 3)", 3)
+    section.add(*_interaction_intro(exp.info), _interaction_table(metrics), claim)
+    return section.add(*_interaction_video(report, runs["AIC"], exp.T))
 
 
 def _write_interaction_json(
@@ -420,20 +289,23 @@ def _write_interaction_json(
     write_json(report.out / "panda_interaction.json", stamp(_jsonable(record), seed=0))
 
 
-def _interaction_intro(info: dict) -> list[str]:
-    """The heading, the figure and what the scripted person does, from the experiment's info."""
+def _interaction_intro(info: dict) -> list[Any]:
+    """The figure and what the scripted person does, from the experiment's info."""
     return [
-        "### Interaction (joint 3)",
-        "",
-        "![Panda interaction: joint 3, AIC and u-AIC](panda_interaction.png)",
-        "",
+        Figure(
+            "panda_interaction.png",
+            "Joint 3 of AIC and u-AIC while a scripted person pushes, pulls and holds the arm (orange: "
+            "the interaction windows). Top: set point, position and belief; bottom: the commanded torque. "
+            "Look at the moment the hold ends: the AIC swings far past the set point, the u-AIC returns "
+            "with a small overshoot.",
+            alt="Panda interaction: joint 3, AIC and u-AIC",
+        ),
         f"A scripted person pushes link {info['link']} with {np.linalg.norm(info['force']):.0f} N "
         f"({info['push'][0]:g}-{info['push'][1]:g} s), pulls it ({info['pull'][0]:g}-{info['pull'][1]:g} s), "
         f"moves joint 3 by {info['hold_offset'][2]:g} rad and holds the arm there "
-        f"({info['hold'][0]:g}-{info['hold'][1]:g} s), then lets go (orange: the interaction windows). "
+        f"({info['hold'][0]:g}-{info['hold'][1]:g} s), then lets go. "
         "Metrics of joint 3 (overshoot: after the release, past the set point on the side opposite to the "
         "hold):",
-        "",
     ]
 
 
@@ -463,8 +335,8 @@ def _interaction_table(metrics: dict, joint: int = 3) -> Table:
     return Table([Column("controller"), *columns], rows, title=f"Interaction (joint {joint})")
 
 
-def _interaction_video(report: _ReportRun, aic_run: dict, T: float) -> list[str]:
-    """Render the AIC's interaction run to a GIF; return the lines that show it."""
+def _interaction_video(report: _ReportRun, aic_run: dict, T: float) -> list[Any]:
+    """Render the AIC's interaction run to a GIF; return the items that show it."""
     vid = report.settings["video"]
     report.progress(
         f"video of the AIC's interaction run ({vid['seconds']:g} s at {vid['fps']} fps, "
@@ -483,19 +355,20 @@ def _interaction_video(report: _ReportRun, aic_run: dict, T: float) -> list[str]
     span = (0.0, T) if vid["t_range"] is None else vid["t_range"]
     speed = (span[1] - span[0]) / vid["seconds"]
     return [
-        f"The AIC's run as a video ({vid['seconds']:g} s, {speed:.3g}x real time, "
-        f"t = {span[0]:g}-{span[1]:g} s; "
-        "red arrow: the applied force, green ball: the arm is held, translucent blue: the set point):",
-        "",
-        f"![AIC interaction video]({gif.name})",
-        "",
+        Figure(
+            gif.name,
+            f"The AIC's run as a video ({vid['seconds']:g} s, {speed:.3g}x real time, "
+            f"t = {span[0]:g}-{span[1]:g} s). Red arrow: the applied force, green ball: the arm is held, "
+            "translucent blue: the set point; look for the arm's distance from the blue ghost.",
+            alt="AIC interaction video",
+        )
     ]
 
 
 # ---- 3. collision
 
 
-def _collision_section(report: _ReportRun) -> list[str]:
+def _collision_section(report: _ReportRun) -> Section:
     """A step reach with a post in the way: figure, JSON record and Table I-style metrics."""
     exp = collision_experiment(**report.settings["collision"])
     report.progress(f"collision, step reach with a post in the way ({exp.T:.1f} s): AIC, u-AIC")
@@ -503,19 +376,19 @@ def _collision_section(report: _ReportRun) -> list[str]:
     draw_collision_figure(runs, report.out / "panda_collision.png")
     _write_collision_json(report, exp, metrics)
     w0, w1 = exp.info["obstacle_window"]
-    return [
-        "### Collision (an obstacle in the path of a step reach)",
-        "",
-        "![Panda step reach with an obstacle: joint 1, AIC and u-AIC](panda_collision.png)",
-        "",
+    return Section("Collision (an obstacle in the path of a step reach)", 3).add(
+        Figure(
+            "panda_collision.png",
+            f"Joint 1 of AIC and u-AIC reaching a step goal with a post in the forearm's path from {w0:g} s "
+            f"to {w1:g} s (orange). Look at what each controller does once the post is removed: how far it "
+            "overshoots the goal and how soon it settles.",
+            alt="Panda step reach with an obstacle: joint 1, AIC and u-AIC",
+        ),
         f"Not a figure of the paper: a Table I-style check on the Panda. A step reach (joint 1 by -0.8 rad, "
-        f"joints 2 and 4 by 0.1 and 0.2 rad) with a box post in the forearm's path from {w0:g} s to "
-        f"{w1:g} s; {exp.T:g} s. Settling on joint {metrics['AIC']['joint']} (0.5 % band); t_s is the "
-        "settling time after the obstacle appears (T - t_c when it never settles).",
-        "",
-        *_table_lines(_collision_table(metrics)),
-        "",
-    ]
+        f"joints 2 and 4 by 0.1 and 0.2 rad), {exp.T:g} s. Settling on joint {metrics['AIC']['joint']} "
+        "(0.5 % band); t_s is the settling time after the obstacle appears (T - t_c when it never settles).",
+        _collision_table(metrics),
+    )
 
 
 def _write_collision_json(report: _ReportRun, exp: Experiment, metrics: dict) -> None:
@@ -553,7 +426,7 @@ def _collision_table(metrics: dict) -> Table:
 # ---- 4. compare
 
 
-def _compare_section(report: _ReportRun) -> list[str]:
+def _compare_section(report: _ReportRun) -> Section:
     """Every controller (quick: three) on tracking and interaction, and the three extension claims."""
     names = report.settings["compare_controllers"]
     report.progress(
@@ -564,64 +437,61 @@ def _compare_section(report: _ReportRun) -> list[str]:
     result = compare(seed=0) if names is None else compare(seed=0, controllers=tuple(names))
     rows = result["rows"]
     claims = extension_claims(rows)
-    record = dict(result, controllers=list(rows), quick=report.quick, units=COMPARE_UNITS, claims=claims)
+    record = dict(
+        result,
+        controllers=list(rows),
+        quick=report.quick,
+        units=COMPARE_UNITS,
+        claims=[c.as_dict() for c in claims],
+    )
     write_json(report.out / "panda_compare.json", stamp(_jsonable(record), seed=0))
     table = compare_table(result)
     write_text(report.out / "panda_compare.csv", table.csv())
-    return [
-        "### Controller comparison",
-        "",
+    return Section("Controller comparison", 3).add(
         "`compare()` of `fgai panda compare`: each controller on the default tracking and interaction runs. "
         "tracking_rmse: joint-1 RMSE over t >= 4 s; rms_jerk: joint-1 RMS of the commanded torque's rate "
         "(tracking); effort: mean of u^2 over ticks and joints (interaction); overshoot: the largest "
         "overshoot of any joint after the release; peak_torque: the largest |u| during the hold."
         + ("" if names is None else f" **Quick mode: only {', '.join(names)}.**"),
-        "",
-        *_table_lines(table),
-        "",
+        table,
         "The u-AIC's extensions, each against the plain u-AIC:",
-        "",
-        *(_extension_claim_line(c) for c in claims),
-    ]
+        claims,
+    )
 
 
-def _studies_section(report: _ReportRun) -> list[str]:
-    """Each study of :data:`~factorgraph_ai.sims.panda.claims.STUDIES`: its JSON, figure and verdict line."""
-    lines = [
-        "",
-        "### The paper's claims, study by study",
-        "",
-        "Each `fgai panda <study> --json PATH --plot PATH` (here seed 0"
-        + (", **quick mode**: short runs, fewer values" if report.quick else "")
-        + "); the criterion is fixed beside each claim in `sims/panda/claims.py`.",
-        "",
+# ---- 5. the studies
+
+
+def _studies_sections(report: _ReportRun) -> list[Section]:
+    """Each study of :data:`~factorgraph_ai.sims.panda.studies.STUDIES`: its JSON, figure and claims."""
+    sections = [
+        Section("The paper's claims, study by study", 3).add(
+            "Each `fgai panda <study> --json PATH --plot PATH` (here seed 0"
+            + (", **quick mode**: short runs, fewer values" if report.quick else "")
+            + "); the criterion is fixed beside each claim in its module of `sims/panda/studies/`."
+        )
     ]
     for name, study in STUDIES.items():
         report.progress(f"study {name}: {study.help}")
         result = study.run(0, report.quick)
         write_json(report.out / f"panda_{name}.json", stamp(_jsonable(result), seed=0))
-        draw_study(name, result, report.out / f"panda_{name}.png")
-        lines += [
-            f"#### {name}",
-            "",
-            f"![{name}](panda_{name}.png)",
-            "",
-            f'- the paper: "{study.words}"',
-            f"- measured ([panda_{name}.json](panda_{name}.json)): {study.verdict(result)}",
-            "",
-        ]
-    return lines
+        study.draw(result, report.out / f"panda_{name}.png")
+        sections.append(
+            Section(name, 4).add(
+                Figure(f"panda_{name}.png", study.caption, alt=name),
+                f'The paper: "{study.words}". Measured ([panda_{name}.json](panda_{name}.json)):',
+                study.claims(result),
+            )
+        )
+    return sections
 
 
-def _closing_lines(report: _ReportRun) -> list[str]:
+def _closing_section(report: _ReportRun) -> Section:
     """Links to the files the section wrote, and how long it took."""
-    return [
-        "",
+    return Section("Panda files", 3).add(
         "Files: [panda_tracking.json](panda_tracking.json), "
         "[panda_interaction.json](panda_interaction.json), "
         "[panda_collision.json](panda_collision.json), [panda_compare.csv](panda_compare.csv), "
         "[panda_compare.json](panda_compare.json).",
-        "",
         f"Panda time: {time.perf_counter() - report.start:.1f} s.",
-        "",
-    ]
+    )
