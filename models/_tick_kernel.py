@@ -1,6 +1,6 @@
-"""The fused tick (:meth:`FusedTick.tick`) compiled by numba when it is installed (the ``fast``
-extra): ``TICK`` one row's whole tick, ``TICK_BATCH`` a batch's, row by row. None without
-numba: numpy runs the tick.
+"""The fused tick (:meth:`FusedTick.tick`) compiled by numba (a core dependency, through
+:func:`factorgraph_ai.kernels.jit`): ``TICK`` one row's whole tick, ``TICK_BATCH`` a batch's,
+row by row. None with ``FACTORGRAPH_AI_KERNEL=numpy`` (or no numba): numpy runs the tick.
 
 The same steps as the numpy tick, in the same order: the inputs into ``now``, the integral,
 the products v @ T and [v, 1] @ [R; r0] into ``next``, F and the SPE, the one finiteness

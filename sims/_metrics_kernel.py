@@ -1,5 +1,5 @@
 """One tick of :class:`~factorgraph_ai.sims.metrics.MetricAccumulator` as a loop over the batch,
-compiled by numba when it is installed (the ``fast`` extra); ``UPDATE`` is None otherwise and
+compiled by numba (:func:`factorgraph_ai.kernels.jit`); ``UPDATE`` is None otherwise and
 numpy runs the update. Every step is elementwise, in the numpy update's order, so the
 numbers are the same to the bit (NaN propagates through the running maxima as np.maximum's).
 """

@@ -1,5 +1,5 @@
 """The analytic plant's Euler step and sensor read-out as loops over the batch, compiled by
-numba when it is installed (the ``fast`` extra), plain numpy in :mod:`.plant` otherwise.
+numba (:func:`factorgraph_ai.kernels.jit`), plain numpy in :mod:`.plant` otherwise.
 
 The arithmetic is :meth:`Arm2Dof.acceleration` and :meth:`Arm2Dof.step` operation for
 operation, in the same order (no fast-math, so no reassociation): only sin and cos may

@@ -31,7 +31,7 @@ What lives where:
 
 Everything works on arrays [B, 2] with a fixed handful of numpy operations per tick; the
 2x2 mass matrix is inverted in closed form (det = M11 M22 - M12^2 = a d - d^2 - b^2 c2^2 > 0).
-With numba installed (the ``fast`` extra) :meth:`Arm2Dof.step` and :meth:`Arm2Dof.sense` run
+With numba (a core dependency) :meth:`Arm2Dof.step` and :meth:`Arm2Dof.sense` run
 as one compiled loop over the batch each (``_plant_kernel``: the same operations in the same
 order; only sin and cos may round differently); ``FACTORGRAPH_AI_KERNEL=numpy`` forces numpy.
 """

@@ -115,15 +115,17 @@ def run_controller(
     if carry_integral is None:
         carry_integral = kind == "u-AIC"
     controller = table1_controller(kind, variant, prediction, options)
-    run = dict(  # what both passes share: the batch of both rows, streamed (no per-tick record)
-        plant=plant,
-        goal=goal,
-        T=T,
-        dt=DT,
-        collision=(start, duration),
-        seed=seed,
-        record=False,
-        progress=progress,
+    run: dict[str, Any] = (
+        dict(  # what both passes share: the batch of both rows, streamed (no per-tick record)
+            plant=plant,
+            goal=goal,
+            T=T,
+            dt=DT,
+            collision=(start, duration),
+            seed=seed,
+            record=False,
+            progress=progress,
+        )
     )
     if carry_integral:
         _carry_integral(controller, n, run)
@@ -216,7 +218,7 @@ def table1_table(result: dict, marks: Mapping[tuple[str, str], str] | None = Non
         ]
     rows = []
     for name in ROWS:
-        row = {"row": name}
+        row: dict[str, Any] = {"row": name}
         for m in METRICS:
             ours, paper = result["rows"][name][m], result["paper"][name][m]
             diff = 100 * relative_difference(ours, paper)

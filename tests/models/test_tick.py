@@ -74,7 +74,7 @@ def test_a_batch_reads_out_what_single_trials_do():
 
 @pytest.mark.parametrize("name", list(CONTROLLERS))
 def test_the_compiled_tick_matches_the_numpy_tick(name):
-    """With numba (the ``fast`` extra) an unbatched tick runs compiled; both agree to 1e-12."""
+    """With numba (a core dependency) an unbatched tick runs compiled; both agree to 1e-12."""
     from factorgraph_ai.models import _tick_kernel
 
     if not _tick_kernel.available():

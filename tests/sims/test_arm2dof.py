@@ -311,7 +311,7 @@ def test_mujoco_obstacle_at_rest_goes_to_the_goal_side():
 
 
 def test_the_compiled_plant_step_matches_the_numpy_step():
-    """With numba (the ``fast`` extra) the step runs compiled; both paths agree to 1e-12."""
+    """With numba (a core dependency) the step runs compiled; both paths agree to 1e-12."""
     from factorgraph_ai.sims.arm2dof import _plant_kernel
     from factorgraph_ai.sims.arm2dof.plant import Arm2Dof
 

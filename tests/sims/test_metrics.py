@@ -209,7 +209,7 @@ def test_accumulator_default_T_and_errors():
 
 @pytest.mark.parametrize("band", ["step", "peak"])
 def test_the_compiled_accumulator_matches_the_numpy_one(band):
-    """With numba (the ``fast`` extra) MetricAccumulator.update runs compiled: the same numbers."""
+    """With numba (a core dependency) MetricAccumulator.update runs compiled: the same numbers."""
     from factorgraph_ai.sims import _metrics_kernel
     from factorgraph_ai.sims.metrics import MetricAccumulator
 

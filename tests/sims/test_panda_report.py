@@ -25,8 +25,8 @@ def quick_report(tmp_path_factory):
 
 
 def _links(markdown: str) -> list[str]:
-    """Targets of every markdown link and image, without external URLs."""
-    return [t for t in re.findall(r"\]\(([^)\s]+)\)", markdown) if not re.match(r"[a-z]+://", t)]
+    """Targets of every markdown link and image, without external URLs and in-page anchors."""
+    return [t for t in re.findall(r"\]\(([^)\s#]+)\)", markdown) if not re.match(r"[a-z]+://", t)]
 
 
 def test_returns_sections_under_one_heading(quick_report):

@@ -31,8 +31,8 @@ __all__ = [
 ]
 
 #: Quick runs: tracking and interaction shortened as in ``fgai reproduce --quick``.
-QUICK_TRACKING = dict(T=5.0)
-QUICK_INTERACTION = dict(T=8.0, push=(0.5, 1.5), pull=(2.0, 3.0), hold=(3.5, 5.5))
+QUICK_TRACKING: dict[str, Any] = dict(T=5.0)
+QUICK_INTERACTION: dict[str, Any] = dict(T=8.0, push=(0.5, 1.5), pull=(2.0, 3.0), hold=(3.5, 5.5))
 
 
 @dataclass(frozen=True)

@@ -61,7 +61,7 @@ def _tracking_rmse(controller: Any, T: float, seed: int) -> float:
 def _full_feedback_controller() -> Any:
     """Gains and f_ol doubled at sigma_ol = sigma_u: mu_u = (2 f* + 2 f_ol) / 2 = f* + f_ol."""
     plain = panda_controller("uaic")
-    gains = {key: 2.0 * np.asarray(value) for key, value in plain.gains.items()}
+    gains: dict[str, Any] = {key: 2.0 * np.asarray(value) for key, value in plain.gains.items()}
     return panda_controller(
         "uaic-ff", feedforward=(inverse_dynamics_feedforward(scale=2.0), SIGMA_U), **gains
     )

@@ -5,6 +5,8 @@ models) on tracking and interaction."""
 
 from __future__ import annotations
 
+from typing import Any
+
 from ...claims import Claim, judge
 from ..claims import CLAIM_RATIO
 from ..controllers import panda_controller
@@ -32,10 +34,11 @@ def observability_study(seed: int = 0, quick: bool = False) -> dict:
     track, inter = tracking(quick), interaction(quick)
     rows = {}
     for title, name in (("AIC", "aic"), ("u-AIC", "uaic")):
-        for sensors, change in (
+        sensors_removed: tuple[tuple[str, dict[str, Any]], ...] = (
             ("both sensors", {}),
             ("no velocity sensor", dict(sigma_y1=NO_SENSOR_VARIANCE)),
-        ):
+        )
+        for sensors, change in sensors_removed:
             rows[f"{title}, {sensors}"] = dict(
                 tracking_rmse=tracking_rmse(panda_controller(name, **change), track, seed),
                 overshoot_rad=overshoot(panda_controller(name, **change), inter, seed),
