@@ -6,11 +6,11 @@ The compiled tick is affine: v = [z, w] (this tick's beliefs and inputs) -> [z_n
 the whitened residual rw = z_new @ A'L + w @ B'L + cL (F = 1/2 |rw|^2 + log_norm, and a
 sensor factor's SPE is |rw|^2 over its rows) folds into rw = [v, 1] @ [R; r0], one product
 for every factor's residual. In numpy the two products stay apart (stacking R beside T
-would change the order in which BLAS sums T's columns). With numba (a core dependency;
-``FACTORGRAPH_AI_KERNEL=numpy`` turns it off) the tick runs compiled (models/_tick_kernel.py):
-one row's whole tick, both maps as one column-compressed product, agreeing with the numpy
-tick to rounding (the pinned runs hold every result to 1e-12); a batch's tick row by row, its product bit-identical to the
-BLAS matmul here. ``FACTORGRAPH_AI_KERNEL=numpy`` forces numpy.
+would change the order in which BLAS sums T's columns). With numba (a core dependency) the
+tick runs compiled (models/_tick_kernel.py): one row's whole tick, both maps as one
+column-compressed product, agreeing with the numpy tick to rounding (the pinned runs hold
+every result to 1e-12); a batch's tick row by row, its product bit-identical to the BLAS
+matmul here. ``FACTORGRAPH_AI_KERNEL=numpy`` forces numpy.
 
 Buffers: three rows ``[z | w | 1 | rw | scratch | u | F, SPE]``, used in turn (the
 scratch holds the AIC's product [z_new, du]; the u-AIC's product lands on z itself). The tick reads
