@@ -15,8 +15,8 @@ from .faults.cli import register_faults_cli
 from .options import add_settings_flag, parse_settings, settings_for
 from .outputs import add_run_outputs, check_run_outputs, save_runs, seed_flag
 from .panda.cli import register_panda_cli
+from .presets import load_config
 from .reproduce import reproduce
-from .sweeps import load_config
 from .sweeps.cli import register_sweeps_cli
 
 

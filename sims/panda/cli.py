@@ -24,6 +24,7 @@ from factorgraph_ai.provenance import stamp
 
 from ..options import add_settings_flag, parse_settings, settings_for
 from ..outputs import add_run_outputs, check_run_outputs, save_runs, seed_flag
+from ..presets import load_config
 from .compare import compare, format_compare
 from .controllers import panda_controller
 from .experiments import collision, interaction, tracking
@@ -160,8 +161,6 @@ def _tuned_controller(args):
     """--controller with its Panda preset, or --config PATH: a preset file's controller and options."""
     options: dict = {}
     if args.config is not None:
-        from ..sweeps import load_config  # the preset files of fgai tune
-
         config = load_config(args.config, plant="panda")
         if args.controller not in (None, config.controller):
             raise ValueError(

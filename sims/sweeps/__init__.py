@@ -8,16 +8,17 @@ registry controllers, chunk by chunk on Dask workers (or in this process).
 - ``engine``: Dask (embedded LocalCluster or an existing scheduler) or in-process;
   ``folder``: the results folder, its finished chunks and ``--resume``.
 - ``sweep``: :func:`run_sweep`; ``outputs``: the trial table, the summary, the figures.
-- ``tune``: :func:`run_tune` (Optuna ask/tell); ``preset_file``: the best parameters as a
-  preset file that ``--config`` and :func:`load_config` read; ``cli``: ``fgai sweep``, ``fgai tune``.
+- ``tune``: :func:`run_tune` (Optuna ask/tell), the best parameters written as a preset file
+  (:mod:`factorgraph_ai.sims.presets`) that ``--config`` and :func:`load_config` read;
+  ``cli``: ``fgai sweep``, ``fgai tune``.
 """
 
 from __future__ import annotations
 
+from ..presets import Config, load_config, write_config
 from .engine import EngineError, EngineOptions, open_engine
 from .folder import FolderError
 from .perturbations import PERTURBATIONS, Perturbation, register_perturbation
-from .preset_file import Config, load_config, write_config
 from .spec import SpecError, SweepSpec, load_sweep_spec, sweep_spec
 from .sweep import Chunk, SweepResult, plan_chunks, run_sweep
 from .tune import TuneResult, run_tune

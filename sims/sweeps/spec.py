@@ -32,8 +32,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from factorgraph_ai.models import CONTROLLERS, controller_names
+from factorgraph_ai.models import CONTROLLERS
 
+from ..presets import SpecError, check_controller, check_options
 from .perturbations import PERTURBATIONS, check_tables
 
 __all__ = [
@@ -51,10 +52,6 @@ PLANTS = ("arm2dof", "panda")
 PANDA_EXPERIMENTS = ("tracking", "interaction", "collision")
 FORMATS = ("csv", "parquet")
 _TOP = ("plant", "controllers", "trials", "seed", "chunk", "duration", "experiment", "threads", "format")
-
-
-class SpecError(ValueError):
-    """A spec that cannot run: the message names the field and how to fix it."""
 
 
 @dataclass(frozen=True)
@@ -90,18 +87,6 @@ def read_toml(path: str | os.PathLike) -> dict:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(f"spec file {path} is not valid TOML: {exc}") from None
-
-
-def check_controller(name: Any, plant: str, where: str) -> str:
-    """A registry name with a tuning for ``plant``, or a :class:`SpecError` listing the choices."""
-    names = controller_names(plant)
-    if name not in CONTROLLERS:
-        raise SpecError(f"{where}: unknown controller {name!r}; choose from {', '.join(names)}")
-    if name not in names:
-        raise SpecError(
-            f"{where}: controller {name!r} has no tuning for {plant}; choose from {', '.join(names)}"
-        )
-    return str(name)
 
 
 def positive_int(data: Mapping[str, Any], key: str, default: int | None = None) -> int:
@@ -187,21 +172,6 @@ def load_sweep_spec(path: str | os.PathLike) -> SweepSpec:
         return sweep_spec(read_toml(path))
     except SpecError as exc:
         raise SpecError(f"{path}: {exc}") from None
-
-
-def check_options(controller: str, options: Mapping[str, Any], where: str) -> dict:
-    """Registry options the controller's constructor takes, or a :class:`SpecError` naming the
-    first unknown one and listing the known ones."""
-    import inspect
-
-    factory = CONTROLLERS[controller].factory
-    known = [p for p in inspect.signature(factory).parameters if p not in ("self", "preset")]
-    for key in options:
-        if key not in known:
-            raise SpecError(
-                f"{where}: unknown parameter {key!r} for {controller}; it takes {', '.join(known)}"
-            )
-    return dict(options)
 
 
 def preset_values(controller: str, plant: str) -> dict:

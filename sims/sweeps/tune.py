@@ -22,11 +22,11 @@ import numpy as np
 
 from factorgraph_ai.files import save_figure, write_text
 
+from ..presets import Config, write_config
 from ..table import Column, Table
 from .engine import EngineOptions, open_engine
 from .folder import ResultsFolder
 from .outputs import metric_names
-from .preset_file import Config, write_config
 from .spec import preset_values
 from .sweep import chunk_call, plan_chunks
 from .tune_spec import Param, TuneSpec

@@ -79,3 +79,31 @@ def test_every_name_in_all_exists(module):
     assert hasattr(mod, "__all__"), f"{module} declares no __all__"
     missing = [name for name in mod.__all__ if not hasattr(mod, name)]
     assert missing == []
+
+
+def _imported_modules(path: Path, package: str) -> list[str]:
+    """Every module ``path`` (a module of ``package``) imports, relative imports resolved."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found += [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = package.split(".")[: len(package.split(".")) - node.level + 1] if node.level else []
+            found.append(".".join([*base, *([node.module] if node.module else [])]))
+    return found
+
+
+#: The robots' packages and the applications built on top of them: a robot never imports one.
+ROBOTS = ("factorgraph_ai.sims.arm2dof", "factorgraph_ai.sims.panda")
+APPLICATIONS = ("factorgraph_ai.sims.sweeps", "factorgraph_ai.sims.faults", "factorgraph_ai.sims.reproduce")
+
+
+def test_no_import_runs_back_up_from_a_robot_to_an_application():
+    offenders = []
+    for name, folder in source_packages().items():
+        if not name.startswith(ROBOTS):
+            continue
+        for p in sorted(folder.glob("*.py")):
+            bad = [m for m in _imported_modules(p, name) if m.startswith(APPLICATIONS)]
+            offenders += [f"{p.relative_to(ROOT)} imports {m}" for m in bad]
+    assert offenders == []

@@ -3,6 +3,7 @@
 The wheel is built as a user would (``pip wheel --no-deps``); ``.ci/run`` also installs it
 non-editable into a fresh venv and runs ``fgai`` from it."""
 
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -11,12 +12,26 @@ import pytest
 
 from .packages import ROOT, data_files, source_packages
 
+#: What a clean checkout does not hold: a build from a copy without them sees what CI sees (a
+#: stale build/lib would otherwise slip old modules into the wheel).
+NOT_IN_A_CHECKOUT = (
+    ".git",
+    ".venv",
+    "build",
+    "*.egg-info",
+    "__pycache__",
+    ".pytest_cache",
+    ".hypothesis",
+    "results",
+)
+
 
 @pytest.fixture(scope="module")
 def wheel_names(tmp_path_factory):
-    out = tmp_path_factory.mktemp("wheel")
+    source, out = tmp_path_factory.mktemp("source") / "tree", tmp_path_factory.mktemp("wheel")
+    shutil.copytree(ROOT, source, ignore=shutil.ignore_patterns(*NOT_IN_A_CHECKOUT))
     subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(out), str(ROOT)],
+        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(out), str(source)],
         check=True,
         capture_output=True,
     )

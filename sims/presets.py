@@ -1,5 +1,7 @@
-"""Preset files: a controller's tuning as JSON, written by ``fgai tune`` and read by
-``--config PATH`` (``fgai table1``, ``fgai panda ...``) and :func:`load_config`::
+"""Preset files, shared by every robot's commands: a controller's tuning as JSON, written by
+``fgai tune`` and read by ``--config PATH`` (``fgai table1``, ``fgai panda ...``) and
+:func:`load_config`; with them, the checks of a registry name and its options
+(:func:`check_controller`, :func:`check_options`) that the sweep and tuning specs share::
 
     {"controller": "uaic", "plant": "panda", "options": {"kappa_mu": 48.2, "Kp": [...]}, "source": "..."}
 
@@ -19,6 +21,7 @@ from __future__ import annotations
 import json
 import os
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,12 +29,41 @@ from typing import Any
 import numpy as np
 
 from factorgraph_ai.files import write_json
-from factorgraph_ai.models import make_controller
+from factorgraph_ai.models import CONTROLLERS, controller_names, make_controller
 from factorgraph_ai.provenance import stamp
 
-from .spec import SpecError, check_controller, check_options
+__all__ = ["SpecError", "Config", "load_config", "write_config", "check_controller", "check_options"]
 
-__all__ = ["Config", "load_config", "write_config"]
+
+class SpecError(ValueError):
+    """A spec or preset file that cannot run: the message names the field and how to fix it."""
+
+
+def check_controller(name: Any, plant: str, where: str) -> str:
+    """A registry name with a tuning for ``plant``, or a :class:`SpecError` listing the choices."""
+    names = controller_names(plant)
+    if name not in CONTROLLERS:
+        raise SpecError(f"{where}: unknown controller {name!r}; choose from {', '.join(names)}")
+    if name not in names:
+        raise SpecError(
+            f"{where}: controller {name!r} has no tuning for {plant}; choose from {', '.join(names)}"
+        )
+    return str(name)
+
+
+def check_options(controller: str, options: Mapping[str, Any], where: str) -> dict:
+    """Registry options the controller's constructor takes, or a :class:`SpecError` naming the
+    first unknown one and listing the known ones."""
+    import inspect
+
+    factory = CONTROLLERS[controller].factory
+    known = [p for p in inspect.signature(factory).parameters if p not in ("self", "preset")]
+    for key in options:
+        if key not in known:
+            raise SpecError(
+                f"{where}: unknown parameter {key!r} for {controller}; it takes {', '.join(known)}"
+            )
+    return dict(options)
 
 
 @dataclass(frozen=True)
