@@ -7,6 +7,8 @@ import argparse
 
 from . import bench_core, bench_nonlinear, bench_panda, bench_scale, bench_sweep, bench_table1
 
+__all__ = ["BENCHMARKS", "register_cli"]
+
 #: name -> module; each module has HELP, add_arguments(parser) and run(args)
 BENCHMARKS = {
     "core": bench_core,

@@ -87,8 +87,8 @@ class Claim:
         return f"- **{self.verdict}**: {_sentence(self._body())}{cause}"
 
     def text(self) -> str:
-        """One console line: ``[verdict] statement: measured (criterion ...); cause``."""
-        cause = f"; {self.cause}" if self.cause else ""
+        """One console line: ``[verdict] statement: measured (criterion ...); cause: ...``."""
+        cause = f"; cause: {self.cause}" if self.cause else ""
         return f"[{self.verdict}] {self._body()}{cause}"
 
     def as_dict(self) -> dict[str, Any]:
