@@ -23,10 +23,14 @@ from factorgraph_ai.sims import panda
 
 from ._timing import write_json
 
-HELP = "real-time factor of the 1 kHz MuJoCo Panda with the paper's controllers, pid, impedance, zero"
+HELP = (
+    "real-time factor of the 1 kHz MuJoCo Panda with the paper's controllers, the horizon u-AIC, "
+    "pid, impedance, zero"
+)
 
-#: the rows, the paper's controllers first; ``zero`` is the yardstick
-ROWS = ("uaic", "aic", "pid", "impedance", "zero")
+#: the rows, the paper's controllers first, then the horizon u-AIC (H = 20, issue 22); ``zero`` is
+#: the yardstick
+ROWS = ("uaic", "aic", "uaic-horizon", "pid", "impedance", "zero")
 GOAL, FLOOR = 100.0, 70.0
 
 
@@ -35,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--controller",
         choices=controller_names("panda"),
         default=None,
-        help="also measure this controller (the rows are always uaic, aic, pid, impedance, zero)",
+        help="also measure this controller (the rows are always uaic, aic, uaic-horizon, pid, impedance, zero)",
     )
     parser.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per run (default 10)")
     parser.add_argument(

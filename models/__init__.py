@@ -6,7 +6,11 @@
   MATLAB variant.
 - ``PID``, ``Impedance``, ``ZeroTorque``: classical baselines on the raw sensors.
 - ``Sensor``: an extra sensor p(y_s | q) for the AIC and the u-AIC (``sensors=[...]``).
-- ``CONTROLLERS`` / ``make_controller``: the one registry every command builds controllers from.
+- ``GraphController``: any declared graph as a controller, by naming its nodes' roles;
+  ``uaic_as_graph`` / ``aic_as_graph`` the paper's two re-declared through it.
+- ``uaic_horizon``: the u-AIC with a planning horizon (docs/horizon.md).
+- ``CONTROLLERS`` / ``make_controller`` / ``register_controller``: the one registry every
+  command builds controllers from.
 """
 
 from .aic import AIC, aic_graph
@@ -15,7 +19,19 @@ from .blocks import block_diagram, blocks_to_dot, draw_blocks
 from .multisensor import ENCODER
 from .presets import PRESETS, load_preset
 from .protocol import ControllerProtocol
-from .registry import CONTROLLERS, PLANTS, ControllerEntry, controller_names, make_controller
+from .graph_controller import GraphController
+from .graph_paper import aic_as_graph, uaic_as_graph
+from .graph_roles import ActionDescent, ActionMode, Descent, Exact, Integral, RoleError, SensorReflex
+from .horizon import JointDynamics, horizon_graph, uaic_horizon
+from .registry import (
+    CONTROLLERS,
+    PLANTS,
+    ControllerEntry,
+    controller_names,
+    make_controller,
+    register_controller,
+    resolve_controller,
+)
 from .sensors import ObservabilityError, Sensor, SensorBank, SensorError
 from .uaic import PREDICTIONS, UAIC, uaic_graph
 
@@ -36,6 +52,21 @@ __all__ = [
     "ControllerEntry",
     "controller_names",
     "make_controller",
+    "register_controller",
+    "resolve_controller",
+    "GraphController",
+    "RoleError",
+    "Exact",
+    "Descent",
+    "ActionMode",
+    "ActionDescent",
+    "SensorReflex",
+    "Integral",
+    "uaic_as_graph",
+    "aic_as_graph",
+    "JointDynamics",
+    "horizon_graph",
+    "uaic_horizon",
     "block_diagram",
     "blocks_to_dot",
     "draw_blocks",

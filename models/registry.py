@@ -12,6 +12,7 @@ to :data:`CONTROLLERS`.
 
 from __future__ import annotations
 
+import importlib
 import inspect
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -22,9 +23,18 @@ from factorgraph_ai import ModelError
 
 from .aic import AIC
 from .baselines import PID, Impedance, ZeroTorque
+from .horizon import uaic_horizon
 from .uaic import UAIC
 
-__all__ = ["ControllerEntry", "CONTROLLERS", "PLANTS", "make_controller", "controller_names"]
+__all__ = [
+    "ControllerEntry",
+    "CONTROLLERS",
+    "PLANTS",
+    "make_controller",
+    "controller_names",
+    "register_controller",
+    "resolve_controller",
+]
 
 #: The plants the registry knows presets for.
 PLANTS = ("arm2dof", "panda")
@@ -112,6 +122,15 @@ _ENTRIES = (
         fixed=MappingProxyType({"control_cost": 1.0}),
     ),
     ControllerEntry(
+        "uaic-horizon",
+        "u-AIC + horizon",
+        "the u-AIC planning H=20 actions 10 ms apart through the plant's linearised dynamics "
+        "(docs/horizon.md); give dynamics=JointDynamics(...) (the Panda's is filled in)",
+        uaic_horizon,
+        _PAPER,
+        requires=("dynamics",),
+    ),
+    ControllerEntry(
         "pid", "PID", "the u-AIC's PID law on the raw sensors (paper's Panda gains)", PID, {"panda": None}
     ),
     ControllerEntry(
@@ -130,8 +149,64 @@ _ENTRIES = (
     ),
 )
 
-#: name -> entry, in the order the tables list them.
-CONTROLLERS: Mapping[str, ControllerEntry] = MappingProxyType({entry.name: entry for entry in _ENTRIES})
+_REGISTRY: dict[str, ControllerEntry] = {entry.name: entry for entry in _ENTRIES}
+#: name -> entry, in the order the tables list them (a read-only view: register_controller adds)
+CONTROLLERS: Mapping[str, ControllerEntry] = MappingProxyType(_REGISTRY)
+
+
+def register_controller(
+    name: str,
+    factory: Callable[..., Any],
+    presets: Mapping[str, str | None] | None = None,
+    title: str | None = None,
+    description: str = "a registered controller",
+    replace: bool = False,
+) -> ControllerEntry:
+    """Add ``factory`` to the registry under ``name``, so every command builds it by name.
+
+    ``presets`` maps each plant it runs on to the preset passed as ``preset=`` (None: the
+    factory's defaults; default: every plant, no preset). A taken name is refused unless
+    ``replace=True`` (the built-in names never are replaced)."""
+    if not isinstance(name, str) or not name or not callable(factory):
+        raise ModelError(f"register_controller needs a name and a callable factory, got {name!r}, {factory!r}")
+    if name in _REGISTRY and (not replace or name in _BUILT_IN):
+        raise ModelError(f"controller '{name}' is registered already; choose another name")
+    plants = dict.fromkeys(PLANTS) if presets is None else dict(presets)
+    unknown = [p for p in plants if p not in PLANTS]
+    if unknown:
+        raise ModelError(f"register_controller('{name}'): unknown plant(s) {unknown}; plants: {', '.join(PLANTS)}")
+    entry = ControllerEntry(name, title or name, description, factory, MappingProxyType(plants))
+    _REGISTRY[name] = entry
+    return entry
+
+
+_BUILT_IN = frozenset(_REGISTRY)
+
+
+def resolve_controller(spec: str) -> str:
+    """A registered name as it is, or ``module:factory`` (a callable on the Python path, found by
+    importlib and getattr; nothing is evaluated from the string) registered under ``spec``."""
+    if spec in _REGISTRY:
+        return spec
+    module_name, colon, attribute = spec.partition(":")
+    if not colon:
+        raise ModelError(
+            f"unknown controller '{spec}'; choose from {', '.join(_REGISTRY)} or give module:factory"
+        )
+    if not module_name or not attribute or not all(p.isidentifier() for p in (module_name + "." + attribute).split(".")):
+        raise ModelError(f"--controller {spec!r}: write module:factory, e.g. my_models:make_controller")
+    try:
+        target: Any = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ModelError(f"--controller {spec}: cannot import module '{module_name}' ({exc})") from None
+    for part in attribute.split("."):
+        if not hasattr(target, part):
+            raise ModelError(f"--controller {spec}: module '{module_name}' has no '{attribute}'")
+        target = getattr(target, part)
+    if not callable(target):
+        raise ModelError(f"--controller {spec}: '{attribute}' is not callable; give a factory")
+    register_controller(spec, target, title=spec, description=f"{attribute} from {module_name}")
+    return spec
 
 
 def controller_names(plant: str | None = None) -> tuple[str, ...]:

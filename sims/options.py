@@ -14,9 +14,10 @@ import tomllib
 from collections.abc import Iterable, Sequence
 from typing import Any
 
-from factorgraph_ai.models import CONTROLLERS
+from factorgraph_ai import ModelError
+from factorgraph_ai.models import CONTROLLERS, controller_names, resolve_controller
 
-__all__ = ["parse_settings", "settings_for", "add_settings_flag"]
+__all__ = ["parse_settings", "settings_for", "add_settings_flag", "add_controller_flag"]
 
 
 def _value(text: str) -> Any:
@@ -70,4 +71,37 @@ def add_settings_flag(parser: argparse.ArgumentParser) -> None:
         action="append",
         metavar="KEY=VALUE",
         help="override a controller setting, e.g. --set Kp=300 --set sigma_u=0.5 (repeatable)",
+    )
+
+
+class _ControllerChoices:
+    """``--controller``'s choices: the registry's names for the plant (listed in the help), and
+    any ``module:factory`` (resolved by :func:`_controller_spec` before argparse checks it)."""
+
+    def __init__(self, plant: str) -> None:
+        self.plant = plant
+
+    def __iter__(self):  # type: ignore[no-untyped-def]
+        return iter(controller_names(self.plant))
+
+    def __contains__(self, spec: object) -> bool:
+        return isinstance(spec, str) and (spec in controller_names(self.plant) or ":" in spec)
+
+
+def _controller_spec(text: str) -> str:
+    """A registered name, or module:factory imported (importlib) and registered under it."""
+    try:
+        return resolve_controller(text)
+    except ModelError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_controller_flag(parser: argparse.ArgumentParser, plant: str, help_default: str = "uaic") -> None:
+    """``--controller NAME`` (a registry name) or ``--controller module:factory`` (a factory on the
+    Python path returning a ControllerProtocol; nothing is evaluated from the string)."""
+    parser.add_argument(
+        "--controller",
+        type=_controller_spec,
+        choices=_ControllerChoices(plant),
+        help=f"registry name (default {help_default}) or module:factory, a factory on the Python path",
     )

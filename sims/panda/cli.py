@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 
 from factorgraph_ai.files import write_json
-from factorgraph_ai.models import CONTROLLERS, controller_names
+from factorgraph_ai.models import CONTROLLERS
 from factorgraph_ai.provenance import stamp
 
-from ..options import add_settings_flag, parse_settings, settings_for
+from ..options import add_controller_flag, add_settings_flag, parse_settings, settings_for
 from ..outputs import add_run_outputs, check_run_outputs, save_runs, seed_flag
 from .claims import STUDIES
 from .compare import compare, format_compare
@@ -221,7 +221,7 @@ def _add_study(psub, name: str) -> argparse.ArgumentParser:
 
 def _add_experiment(psub, name: str, spec: ExperimentCommand) -> argparse.ArgumentParser:
     q = psub.add_parser(name, help=spec.help)
-    q.add_argument("--controller", choices=controller_names("panda"), help="registry name (default uaic)")
+    add_controller_flag(q, "panda")
     q.add_argument(
         "--config", help="a preset file (fgai tune's best.json, or TOML): its controller and options"
     )

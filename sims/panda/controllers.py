@@ -9,15 +9,16 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from factorgraph_ai.models import CONTROLLERS, make_controller
+from factorgraph_ai.models import CONTROLLERS, JointDynamics, make_controller
 
-from .model import CONTROL_DT, load_panda
+from .model import CONTROL_DT, TRACKING_BASE_POSE, load_panda
 
 __all__ = [
     "FEEDFORWARD_SOURCES",
     "InverseDynamicsFeedforward",
     "inverse_dynamics_feedforward",
     "panda_controller",
+    "panda_dynamics",
 ]
 
 
@@ -84,6 +85,21 @@ def inverse_dynamics_feedforward(
     return InverseDynamicsFeedforward(model, source, scale)
 
 
+def panda_dynamics(
+    model: str | os.PathLike = "builtin", pose: Sequence[float] | np.ndarray = TRACKING_BASE_POSE
+) -> JointDynamics:
+    """The arm's joint-space inertia (armature included) and joint damping at ``pose``: the
+    linearisation the horizon u-AIC plans with (gravity is compensated by the model)."""
+    panda = load_panda(model)
+    data = mujoco.MjData(panda.model)
+    data.qpos[panda.qpos_adr] = np.asarray(pose, float)
+    mujoco.mj_forward(panda.model, data)
+    full = np.zeros((panda.model.nv, panda.model.nv))
+    mujoco.mj_fullM(panda.model, data, full)
+    dofs = panda.dof_adr
+    return JointDynamics(full[np.ix_(dofs, dofs)], panda.model.dof_damping[dofs].copy())
+
+
 def panda_controller(
     name: str,
     *,
@@ -100,4 +116,6 @@ def panda_controller(
     entry = CONTROLLERS.get(name)
     if entry is not None and "feedforward" in entry.requires and options.get("feedforward") is None:
         options["feedforward"] = (inverse_dynamics_feedforward(model=model), 1.0)
+    if entry is not None and "dynamics" in entry.requires and options.get("dynamics") is None:
+        options["dynamics"] = panda_dynamics(model)
     return make_controller(name, "panda", **options)
