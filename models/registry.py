@@ -12,6 +12,7 @@ to :data:`CONTROLLERS`.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import inspect
 from collections.abc import Callable, Mapping
@@ -24,6 +25,7 @@ from factorgraph_ai import ModelError
 from .aic import AIC
 from .baselines import PID, Impedance, ZeroTorque
 from .horizon import uaic_horizon
+from .protocol import ControllerProtocol
 from .uaic import UAIC
 
 __all__ = [
@@ -175,9 +177,31 @@ def register_controller(
     unknown = [p for p in plants if p not in PLANTS]
     if unknown:
         raise ModelError(f"register_controller('{name}'): unknown plant(s) {unknown}; plants: {', '.join(PLANTS)}")
-    entry = ControllerEntry(name, title or name, description, factory, MappingProxyType(plants))
+    entry = ControllerEntry(name, title or name, description, _checked(name, factory), MappingProxyType(plants))
     _REGISTRY[name] = entry
     return entry
+
+
+#: what a ControllerProtocol has (looked up statically: the beliefs exist only after reset)
+_MEMBERS = tuple(m for m in ControllerProtocol.__dict__ if not m.startswith("_")) + ("uses_velocity_reference",)
+_ABSENT = object()
+
+
+def _checked(name: str, factory: Callable[..., Any]) -> Callable[..., Any]:
+    """The factory, its result checked to be a ControllerProtocol (its signature kept for the options)."""
+
+    @functools.wraps(factory)
+    def build(*args: Any, **kwargs: Any) -> Any:
+        controller = factory(*args, **kwargs)
+        missing = [m for m in _MEMBERS if inspect.getattr_static(controller, m, _ABSENT) is _ABSENT]
+        if missing:
+            raise ModelError(
+                f"controller '{name}': the factory returned a {type(controller).__name__}, which lacks the "
+                f"ControllerProtocol's {', '.join(missing)}"
+            )
+        return controller
+
+    return build
 
 
 _BUILT_IN = frozenset(_REGISTRY)
