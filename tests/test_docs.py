@@ -1,5 +1,7 @@
 """Every python example in README.md and docs/*.md runs as written (each page in its own
-namespace, its blocks in order, from a scratch folder with an img/ subfolder)."""
+namespace, its blocks in order, from a scratch folder with an img/ subfolder). A block that
+opens with ``# file: NAME.py`` is also saved as that file in the scratch folder, which is on
+the Python path, as a user would save it (docs/custom-model.md's module for --controller)."""
 
 import re
 from pathlib import Path
@@ -19,8 +21,12 @@ def test_page_examples_run(page, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "img").mkdir()
     monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.syspath_prepend(str(tmp_path))
     scope = {"__name__": f"docs_{page.stem}"}
     for i, block in enumerate(python_blocks(page)):
+        saved = re.match(r"# file: (\w+\.py)\n", block)
+        if saved:
+            (tmp_path / saved.group(1)).write_text(block)
         exec(compile(block, f"{page.name} block {i + 1}", "exec"), scope)
 
 

@@ -8,7 +8,16 @@ import pytest
 
 from factorgraph_ai import ModelError
 from factorgraph_ai.cli import build_parser
-from factorgraph_ai.models import AIC, CONTROLLERS, PID, UAIC, controller_names, load_preset, make_controller
+from factorgraph_ai.models import (
+    AIC,
+    CONTROLLERS,
+    PID,
+    UAIC,
+    JointDynamics,
+    controller_names,
+    load_preset,
+    make_controller,
+)
 
 
 def _choices(argv_prefix):
@@ -49,6 +58,8 @@ def test_every_entry_builds_on_every_plant_it_names():
     for name, entry in CONTROLLERS.items():
         for plant in entry.presets:
             extra = {"feedforward": (f_ol, 1.0)} if "feedforward" in entry.requires else {}
+            if "dynamics" in entry.requires:  # the horizon u-AIC plans with the plant's inertia
+                extra["dynamics"] = JointDynamics(np.eye(7 if plant == "panda" else 2))
             assert make_controller(name, plant, **extra) is not None, (name, plant)
 
 
