@@ -16,6 +16,7 @@ nav:
   - Drawing: drawing.md
   - The paper's models: models.md
   - Tutorial, a custom model: custom-model.md
+  - A planning horizon: horizon.md
   - Reproduction: reproduction.md
   - The 2-DOF plants: reproduction-plants.md
   - The Panda: panda.md

@@ -137,6 +137,7 @@ def _plan_factors(g, u, x, goal: Expr, ki: Expr, G, A, B, n, H, plan_dt, sigma_d
         g.gaussian(s[1:], mean=A @ s[:-1] + B @ u[1 : H - 1], variance=var_dyn, name="p(s[k]|s[k-1],u[k])")
     ahead = np.stack([euler_prediction(n, (k + 1) * plan_dt) for k in range(H - 1)])  # [H-1, 2n, 2n]
     each = 0.0 * s + goal  # the goal once per member (the zero term only pairs it with s)
+    each.label = goal.label  # printed as the goal it is
     reference = ahead @ each  # the set point moved on at the goal velocity
     var_ref = np.asarray(sigma_ref, float)
     var_ref = var_ref.repeat(n) if var_ref.shape == (2,) else var_ref

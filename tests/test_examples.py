@@ -23,6 +23,8 @@ def test_every_example_is_tested():
         "03_smoother",
         "04_gymnasium_loop",
         "05_gtsam_handoff",
+        "07_horizon",
+        "mass_spring",
     ]
 
 
@@ -63,3 +65,17 @@ def test_gtsam_handoff_matches_our_mode():
 def test_examples_open_with_a_drawing_of_their_graph(name):
     doc = _load(name).__doc__
     assert doc and ("--" in doc or "|" in doc)
+
+
+def test_mass_spring_model_drives_the_arm_in_simulate_and_in_the_gym_env():
+    out = _load("mass_spring").main(seconds=5.0)
+    goal = out["goal"]
+    # from hanging down (-pi/2, 0), 5 s: the integral has taken up most of the gravity sag
+    assert np.max(np.abs(out["simulate"].q[-1] - goal)) < 0.03
+    assert np.max(np.abs(out["gym_q"] - goal)) < 0.03
+    assert np.max(np.abs(out["gym_mu"] - out["gym_q"])) < 0.01  # its beliefs track the arm
+
+
+def test_horizon_example_at_one_step_is_the_uaic(tmp_path):
+    out = _load("07_horizon").main(T=5.0, horizons=(1,), figure=str(tmp_path / "h.png"))
+    assert out["rmse"]["horizon H=1"] == out["rmse"]["u-AIC"] and (tmp_path / "h.png").exists()

@@ -77,15 +77,6 @@ def test_one_tick_is_the_paper_update_written_by_hand():
     np.testing.assert_allclose(u, 3.0 * x[0] + 7.0 * (0.5 - x[0]) + 1.5 * (0.0 - x[1]) + 0.0 * integral, atol=1e-12)
 
 
-def test_a_users_mass_spring_model_drives_the_arm_in_simulate_and_in_the_gym_env():
-    out = _mass_spring().main(seconds=5.0)
-    goal = out["goal"]
-    # from hanging down (-pi/2, 0), 5 s: the integral has taken up most of the gravity sag
-    assert np.max(np.abs(out["simulate"].q[-1] - goal)) < 0.03
-    assert np.max(np.abs(out["gym_q"] - goal)) < 0.03
-    assert np.max(np.abs(out["gym_mu"] - out["gym_q"])) < 0.01  # its beliefs track the arm
-
-
 def test_a_nonlinear_graph_gets_a_gauss_newton_tick():
     g = fgai.FactorGraph("pendulum")
     x, u = g.latent("x", 2), g.latent("u", 1)
