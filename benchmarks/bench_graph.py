@@ -13,6 +13,7 @@ row alike:
 from __future__ import annotations
 
 import argparse
+import functools
 import time
 from collections.abc import Callable
 from typing import Any
@@ -41,7 +42,7 @@ def _makers(horizons: list[int]) -> dict[str, Callable[[], Any]]:
         "uaic as graph": lambda: uaic_as_graph("paper-panda"),
     }
     for H in horizons:
-        makers[f"horizon H={H}"] = lambda H=H: uaic_horizon(H, dynamics=dyn)
+        makers[f"horizon H={H}"] = functools.partial(uaic_horizon, H, dynamics=dyn)
     return makers
 
 
@@ -58,7 +59,8 @@ def tick_times(horizons: list[int], repeat: int) -> tuple[dict, dict]:
     best = dict.fromkeys(controllers, float("inf"))
     for _ in range(max(1, repeat)):
         for name, ctrl in controllers.items():
-            best[name] = min(best[name], best_per_call_us(lambda c=ctrl: c.step(y, dy, goal, gv), repeat=1))
+            step = functools.partial(ctrl.step, y, dy, goal, gv)
+            best[name] = min(best[name], best_per_call_us(step, repeat=1))
     return best, build
 
 
@@ -71,6 +73,8 @@ def run(args: argparse.Namespace) -> int:
     for name, us in best.items():
         print(f"{name:>16}{us:>13.2f}{us / base:>9.2f}{build[name]:>9.2f}")
     ratio = best["uaic as graph"] / base
-    print(f"uaic as graph: {ratio:.2f}x the u-AIC's tick ({'within' if ratio <= GOAL else 'OUTSIDE'} {GOAL}x)")
+    print(
+        f"uaic as graph: {ratio:.2f}x the u-AIC's tick ({'within' if ratio <= GOAL else 'OUTSIDE'} {GOAL}x)"
+    )
     write_json(getattr(args, "json", None), {"us_per_tick": best, "build_s": build, "ratio_graph": ratio})
     return 0

@@ -39,7 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--controller",
         choices=controller_names("panda"),
         default=None,
-        help="also measure this controller (the rows are always uaic, aic, uaic-horizon, pid, impedance, zero)",
+        help="also measure this controller (the rows are always uaic, aic, uaic-horizon, pid, "
+        "impedance, zero)",
     )
     parser.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per run (default 10)")
     parser.add_argument(

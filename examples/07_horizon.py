@@ -18,7 +18,9 @@ from factorgraph_ai.sims import panda
 from factorgraph_ai.sims.panda.controllers import panda_dynamics
 
 
-def main(T: float = 4.0 + 2.0 * np.pi, horizons: tuple[int, ...] = (1, 20), figure: str | None = None) -> dict:
+def main(
+    T: float = 4.0 + 2.0 * np.pi, horizons: tuple[int, ...] = (1, 20), figure: str | None = None
+) -> dict:
     dyn = panda_dynamics()
     runs = {"u-AIC": panda.tracking(make_controller("uaic", "panda"), T=T)}
     for H in horizons:

@@ -35,7 +35,9 @@ def mass_spring_matrices(mass, damping, stiffness, dt: float) -> tuple[np.ndarra
     return A, B
 
 
-def mass_spring_graph(n: int, stiffness, Kp, Kd, Ki, sigma_y=1e-3, sigma_x=1e-3, sigma_u=1.0) -> fgai.FactorGraph:
+def mass_spring_graph(
+    n: int, stiffness, Kp, Kd, Ki, sigma_y=1e-3, sigma_x=1e-3, sigma_u=1.0
+) -> fgai.FactorGraph:
     g = fgai.FactorGraph("mass-spring-damper")
     x, u = g.latent("x", 2 * n), g.latent("u", n)
     y_q, y_dq = g.observed("y_q", n), g.observed("y_dq", n)

@@ -16,13 +16,13 @@
 from .aic import AIC, aic_graph
 from .baselines import PID, Impedance, ZeroTorque
 from .blocks import block_diagram, blocks_to_dot, draw_blocks
-from .multisensor import ENCODER
-from .presets import PRESETS, load_preset
-from .protocol import ControllerProtocol
 from .graph_controller import GraphController
 from .graph_paper import aic_as_graph, uaic_as_graph
 from .graph_roles import ActionDescent, ActionMode, Descent, Exact, Integral, RoleError, SensorReflex
 from .horizon import JointDynamics, horizon_graph, uaic_horizon
+from .multisensor import ENCODER
+from .presets import PRESETS, load_preset
+from .protocol import ControllerProtocol
 from .registry import (
     CONTROLLERS,
     PLANTS,

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from factorgraph_ai import AffineStep, DataError, FactorGraph, IndeterminateError
+from factorgraph_ai import AffineStep, FactorGraph, IndeterminateError
 
 from ._controller import Controller, fits_tick, per_joint, torque_limits_of
 from ._tick import TickSlots
@@ -91,7 +91,9 @@ class GraphController(Controller):
         check_strategy(action, (ActionMode, ActionDescent, SensorReflex), "action")
         self.inference, self.action_rule, self.couple = inference, action, bool(couple)
         self.integral_role = integral
-        self._roles(graph, sensors, actions, beliefs, plan, command, inputs or {}, predict or {}, starts or {})
+        self._roles(
+            graph, sensors, actions, beliefs, plan, command, inputs or {}, predict or {}, starts or {}
+        )
         n = int(self._sensors["y_q"].entries.size)
         super().__init__(graph, n, dt, sensor_factor=self._sensors["y_q"].factor)
         self._dense_maps()
@@ -129,7 +131,8 @@ class GraphController(Controller):
 
     @property
     def _integral_node(self) -> str | None:
-        return None if getattr(self, "integral_role", None) is None else self.integral_role.node
+        integral = getattr(self, "integral_role", None)
+        return None if integral is None else integral.node
 
     def _check_action_rule(self, command: str | None) -> None:
         if isinstance(self.action_rule, SensorReflex):
@@ -178,8 +181,9 @@ class GraphController(Controller):
         self._rules = {name: probe_rule(rule, self.fe, name) for name, rule in self._predict.items()}
 
     def _command_slice(self) -> slice:
-        node = self.fe.layout.nodes[self.command]
-        start = self.fe.layout.z_slices[self.command].start
+        command = str(self.command)
+        node = self.fe.layout.nodes[command]
+        start = self.fe.layout.z_slices[command].start
         if node.dim != self.n:
             raise RoleError(f"command '{self.command}' has {node.dim} entries; the plant takes {self.n}")
         return slice(start, start + self.n)
@@ -216,6 +220,7 @@ class GraphController(Controller):
                     f"the plan is undetermined: {exc}; give every future state and action a factor "
                     "(dynamics, a prior) that pins it"
                 ) from None
+        assert isinstance(rule, ActionDescent)  # SensorReflex has no control step (see _tick_map)
         zero = dict.fromkeys(fe.layout.latent_names, 0.0)
         rates = {**zero, **_belief_rates(rule.rate, self.actions, fe.layout.latent_names)}
         return fe.descent_step(rates, self.dt)
@@ -236,7 +241,8 @@ class GraphController(Controller):
         pick = np.zeros((lay.nw, n))
         for sensor in self._sensors.values():
             pick[lay.w_slices[sensor.node]] = np.eye(n)
-        scale = -self.dt * per_joint(self.action_rule.rate, n, "SensorReflex.rate")
+        rate = getattr(self.action_rule, "rate", 0.0)  # SensorReflex's (see _tick_map)
+        scale = -self.dt * per_joint(rate, n, "SensorReflex.rate")
         step_t, step_0 = est.fused()
         grad_y = np.vstack([maps.wz.T, maps.ww.T]) @ pick
         return np.hstack([step_t, grad_y * scale]), np.concatenate([step_0, maps.w0 @ pick * scale])
@@ -282,7 +288,7 @@ class GraphController(Controller):
             y_dq=lay.w_slices[self._sensors["y_dq"].node].start,
             goal=offset["goal"],
             goal_velocity=offset.get("goal_velocity"),
-            u_from=slice(0, self.n) if reflex else self._u,
+            u_from=slice(0, self.n) if reflex or self._u is None else self._u,
             accumulate=reflex,
             integral=None if integral is None else w[integral.node].start - self._nz,
             integral_of=None if integral is None else self._pos.start,
@@ -339,7 +345,7 @@ class GraphController(Controller):
             y_q, y_dq, goal, goal_velocity = self._fit_inputs(inputs)
         if self._python_rules:
             self._write_predictions(tick)
-        if not tick.tick(y_q, y_dq, goal, goal_velocity):
+        if not tick.tick(y_q, y_dq, goal, goal_velocity):  # type: ignore[arg-type]
             self._raise_nonfinite({"y_q": y_q, "y_dq": y_dq, "goal": goal, "goal_velocity": goal_velocity})
         return tick.u_views[tick.turn]
 
@@ -382,7 +388,9 @@ def _is_nonlinear(graph: FactorGraph) -> bool:
 def _contiguous(entries: np.ndarray, what: str) -> slice:
     if entries.size and np.array_equal(entries, np.arange(entries[0], entries[0] + entries.size)):
         return slice(int(entries[0]), int(entries[0]) + entries.size)
-    raise RoleError(f"{what} reads entries {entries.tolist()} of the beliefs; it must read one contiguous block")
+    raise RoleError(
+        f"{what} reads entries {entries.tolist()} of the beliefs; it must read one contiguous block"
+    )
 
 
 def _belief_rates(rate: Any, names: Sequence[str], latents: Sequence[str]) -> dict:

@@ -173,7 +173,9 @@ class NonlinearGraphController(GraphController):
         return float(s) if np.ndim(s) == 0 else s
 
     def position_std(self) -> np.ndarray:
-        raise DataError("a nonlinear graph's covariance depends on the point: use fe.covariance(data, beliefs=...)")
+        raise DataError(
+            "a nonlinear graph's covariance depends on the point: use fe.covariance(data, beliefs=...)"
+        )
 
     def _build_graph(self) -> FactorGraph:
         return self.graph

@@ -44,7 +44,9 @@ def uaic_as_graph(
     the preset as for ``UAIC`` (sigma_*, Kp, Kd, Ki, kappa_mu, integral_clamp, dt, prediction)."""
     s = resolve_settings("UAIC", UAIC.DEFAULTS, preset, **settings)
     if s["variant"] != "paper":
-        raise DataError("uaic_as_graph declares the paper variant; the MATLAB variant's cross term is no graph")
+        raise DataError(
+            "uaic_as_graph declares the paper variant; the MATLAB variant's cross term is no graph"
+        )
     n, dt = s["n_joints"], s["dt"]
     sigmas = {k: s[k] for k in ("sigma_y0", "sigma_y1", "sigma_x0", "sigma_x1", "sigma_u")}
     graph = uaic_graph(n, "paper", **sigmas, Kp=s["Kp"], Kd=s["Kd"], Ki=s["Ki"])

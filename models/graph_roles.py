@@ -128,7 +128,8 @@ def resolve_sensors(graph: FactorGraph, fe: FreeEnergy, sensors: Mapping[str, st
         kind = node_kind(graph, node, "sensors")
         if kind != "observed":
             raise RoleError(
-                f"sensors: node '{node}' is {kind}, not observed; declare it with graph.observed('{node}', dim)"
+                f"sensors: node '{node}' is {kind}, not observed; "
+                f"declare it with graph.observed('{node}', dim)"
             )
         if reading not in READINGS or reading in out:
             raise RoleError(f"sensors: '{node}' -> {reading!r}; map one node to each of {READINGS}")
@@ -147,7 +148,8 @@ def _sensor_factor(graph: FactorGraph, fe: FreeEnergy, node: str) -> tuple[str, 
     factors = [f for f in graph.factors if node in f.node_names()]
     if len(factors) != 1:
         raise RoleError(
-            f"sensors: '{node}' is in {len(factors)} factors; a sensor needs exactly one, y ~ N(mean(beliefs))"
+            f"sensors: '{node}' is in {len(factors)} factors; "
+            "a sensor needs exactly one, y ~ N(mean(beliefs))"
         )
     rows = fe.term_rows(factors[0].name)
     coef = -fe.assembly.A[rows].toarray()
@@ -166,7 +168,9 @@ def probe_rule(rule: Callable, fe: FreeEnergy, target: str) -> tuple[np.ndarray,
     lay = fe.layout
     dim = lay.w_slices[target].stop - lay.w_slices[target].start
     m0 = call_rule(rule, lay.unpack(np.zeros(lay.nz)), target, dim)
-    M = np.stack([call_rule(rule, lay.unpack(e), target, dim) - m0 for e in np.eye(lay.nz)]).reshape(lay.nz, dim)
+    M = np.stack([call_rule(rule, lay.unpack(e), target, dim) - m0 for e in np.eye(lay.nz)]).reshape(
+        lay.nz, dim
+    )
     z = np.random.default_rng(0).normal(size=lay.nz)
     if np.allclose(call_rule(rule, lay.unpack(z), target, dim), z @ M + m0, rtol=1e-9, atol=1e-9):
         return M, m0
@@ -178,9 +182,7 @@ def call_rule(rule: Callable, beliefs: dict, target: str, dim: int) -> np.ndarra
     try:
         value = np.asarray(rule(beliefs), dtype=float)
     except (TypeError, ValueError, KeyError, IndexError) as exc:
-        raise RoleError(
-            f"predict['{target}']: the rule failed on beliefs {sorted(beliefs)}: {exc}"
-        ) from None
+        raise RoleError(f"predict['{target}']: the rule failed on beliefs {sorted(beliefs)}: {exc}") from None
     if value.shape != (dim,):
         raise RoleError(
             f"predict['{target}']: the rule returns shape {value.shape}; '{target}' takes {dim} values"

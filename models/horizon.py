@@ -43,10 +43,10 @@ from .graph_roles import ActionMode, Descent, Integral, RoleError
 from .presets import resolve_settings
 from .uaic import UAIC
 
-__all__ = ["JointDynamics", "horizon_graph", "uaic_horizon", "HORIZON_DEFAULTS"]
+__all__ = ["JointDynamics", "horizon_graph", "uaic_horizon", "PLAN_DT", "SIGMA_DYN", "SIGMA_REF"]
 
 #: the plan's own settings: plan step [s], dynamics and reference variances (position, velocity)
-HORIZON_DEFAULTS = dict(plan_dt=0.01, sigma_dyn=1e-6, sigma_ref=(1e-4, 1e-2))
+PLAN_DT, SIGMA_DYN, SIGMA_REF = 0.01, 1e-6, (1e-4, 1e-2)
 
 
 @dataclass(frozen=True)
@@ -104,7 +104,9 @@ def horizon_graph(
         raise RoleError(f"the horizon H must be a whole number >= 1 of planned actions, got {H!r}")
     A, B = np.asarray(A, float), np.asarray(B, float)
     if A.shape != (2 * n, 2 * n) or B.shape != (2 * n, n):
-        raise RoleError(f"dynamics: A must be [{2 * n}, {2 * n}] and B [{2 * n}, {n}], got {A.shape}, {B.shape}")
+        raise RoleError(
+            f"dynamics: A must be [{2 * n}, {2 * n}] and B [{2 * n}, {n}], got {A.shape}, {B.shape}"
+        )
     g = fgai.FactorGraph(f"u-AIC, horizon {H}")
     x = g.latent("x", 2 * n)
     u = g.latent("u", n, count=H)
@@ -113,7 +115,9 @@ def horizon_graph(
     mu_g, mu_g_dot, integral = g.given("mu_g", n), g.given("mu_g_dot", n), g.given("I", n)
     g.gaussian(y_q, mean=x[:n], variance=sigmas["sigma_y0"], name="p(y_q|x)")
     g.gaussian(y_dq, mean=x[n:], variance=sigmas["sigma_y1"], name="p(y_dq|x)")
-    var_x = np.concatenate([per_joint(sigmas["sigma_x0"], n, "sigma_x0"), per_joint(sigmas["sigma_x1"], n, "sigma_x1")])
+    var_x = np.concatenate(
+        [per_joint(sigmas["sigma_x0"], n, "sigma_x0"), per_joint(sigmas["sigma_x1"], n, "sigma_x1")]
+    )
     g.gaussian(x, mean=x_hat, variance=var_x, name="p(x)")
     ki = _gain(per_joint(gains["Ki"], n, "Ki", allow_matrix=True), integral)
     G = _pid_matrix(gains, n)
@@ -128,10 +132,14 @@ def horizon_graph(
     return g
 
 
-def _plan_factors(g, u, x, goal: Expr, ki: Expr, G, A, B, n, H, plan_dt, sigma_dyn, sigma_ref, sigma_u) -> None:
+def _plan_factors(
+    g, u, x, goal: Expr, ki: Expr, G, A, B, n, H, plan_dt, sigma_dyn, sigma_ref, sigma_u
+) -> None:
     """The future states: dynamics, the reference moved on at the goal velocity, the action law."""
     s = g.latent("s", 2 * n, count=H - 1)
-    var_dyn = np.broadcast_to(np.asarray(sigma_dyn, float), (2,)).repeat(n) if np.ndim(sigma_dyn) < 2 else sigma_dyn
+    var_dyn = (
+        np.broadcast_to(np.asarray(sigma_dyn, float), (2,)).repeat(n) if np.ndim(sigma_dyn) < 2 else sigma_dyn
+    )
     g.gaussian(s[0:1], mean=A @ x + B @ u[0:1], variance=var_dyn, name="p(s[0]|x,u[0])")
     if H > 2:
         g.gaussian(s[1:], mean=A @ s[:-1] + B @ u[1 : H - 1], variance=var_dyn, name="p(s[k]|s[k-1],u[k])")
@@ -162,16 +170,18 @@ def uaic_horizon(
     a MATLAB-variant preset, the 2-DOF Table I tuning, keeps its gains and variances) and the
     plant's ``dynamics`` (a :class:`JointDynamics`, or (A, B) already discrete at ``plan_dt``)."""
     if dynamics is None:
-        raise DataError("uaic_horizon needs dynamics=JointDynamics(inertia, damping) (the plant's linearisation)")
+        raise DataError(
+            "uaic_horizon needs dynamics=JointDynamics(inertia, damping) (the plant's linearisation)"
+        )
     s = resolve_settings("UAIC", UAIC.DEFAULTS, preset, **settings)
     n, dt = s["n_joints"], s["dt"]
-    plan_dt = HORIZON_DEFAULTS["plan_dt"] if plan_dt is None else float(plan_dt)
+    plan_dt = PLAN_DT if plan_dt is None else float(plan_dt)
     A, B = dynamics.discrete(plan_dt) if isinstance(dynamics, JointDynamics) else dynamics
     sigmas = {k: s[k] for k in ("sigma_y0", "sigma_y1", "sigma_x0", "sigma_x1", "sigma_u")}
     graph = horizon_graph(
         n, int(H), A, B, plan_dt, sigmas, {k: s[k] for k in ("Kp", "Kd", "Ki")},
-        sigma_dyn=HORIZON_DEFAULTS["sigma_dyn"] if sigma_dyn is None else sigma_dyn,
-        sigma_ref=HORIZON_DEFAULTS["sigma_ref"] if sigma_ref is None else sigma_ref,
+        sigma_dyn=SIGMA_DYN if sigma_dyn is None else sigma_dyn,
+        sigma_ref=SIGMA_REF if sigma_ref is None else sigma_ref,
         control_cost=control_cost, smoothing=smoothing,
     )  # fmt: skip
     F = euler_prediction(n, dt)

@@ -170,20 +170,28 @@ def register_controller(
     factory's defaults; default: every plant, no preset). A taken name is refused unless
     ``replace=True`` (the built-in names never are replaced)."""
     if not isinstance(name, str) or not name or not callable(factory):
-        raise ModelError(f"register_controller needs a name and a callable factory, got {name!r}, {factory!r}")
+        raise ModelError(
+            f"register_controller needs a name and a callable factory, got {name!r}, {factory!r}"
+        )
     if name in _REGISTRY and (not replace or name in _BUILT_IN):
         raise ModelError(f"controller '{name}' is registered already; choose another name")
     plants = dict.fromkeys(PLANTS) if presets is None else dict(presets)
     unknown = [p for p in plants if p not in PLANTS]
     if unknown:
-        raise ModelError(f"register_controller('{name}'): unknown plant(s) {unknown}; plants: {', '.join(PLANTS)}")
-    entry = ControllerEntry(name, title or name, description, _checked(name, factory), MappingProxyType(plants))
+        raise ModelError(
+            f"register_controller('{name}'): unknown plant(s) {unknown}; plants: {', '.join(PLANTS)}"
+        )
+    entry = ControllerEntry(
+        name, title or name, description, _checked(name, factory), MappingProxyType(plants)
+    )
     _REGISTRY[name] = entry
     return entry
 
 
 #: what a ControllerProtocol has (looked up statically: the beliefs exist only after reset)
-_MEMBERS = tuple(m for m in ControllerProtocol.__dict__ if not m.startswith("_")) + ("uses_velocity_reference",)
+_MEMBERS = tuple(m for m in ControllerProtocol.__dict__ if not m.startswith("_")) + (
+    "uses_velocity_reference",
+)
 _ABSENT = object()
 
 
@@ -217,7 +225,11 @@ def resolve_controller(spec: str) -> str:
         raise ModelError(
             f"unknown controller '{spec}'; choose from {', '.join(_REGISTRY)} or give module:factory"
         )
-    if not module_name or not attribute or not all(p.isidentifier() for p in (module_name + "." + attribute).split(".")):
+    if (
+        not module_name
+        or not attribute
+        or not all(p.isidentifier() for p in (module_name + "." + attribute).split("."))
+    ):
         raise ModelError(f"--controller {spec!r}: write module:factory, e.g. my_models:make_controller")
     try:
         target: Any = importlib.import_module(module_name)

@@ -14,6 +14,7 @@ The docs page docs/horizon.md shows the table measured with :func:`horizon_study
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -75,7 +76,7 @@ def arm_controllers(horizons: Sequence[int]) -> dict[str, Callable[[], Any]]:
     }
     dyn = arm_dynamics()
     for H in horizons:
-        makers[f"horizon H={H}"] = lambda H=H: uaic_horizon(H, preset="paper-2dof", dynamics=dyn)
+        makers[f"horizon H={H}"] = functools.partial(uaic_horizon, H, preset="paper-2dof", dynamics=dyn)
     return makers
 
 
@@ -119,7 +120,7 @@ def panda_rows(horizons: Sequence[int] = HORIZONS, seed: int = 0) -> dict:
         "aic": lambda: make_controller("aic", "panda"),
     }
     for H in horizons:
-        makers[f"horizon H={H}"] = lambda H=H: uaic_horizon(H, dynamics=dyn)
+        makers[f"horizon H={H}"] = functools.partial(uaic_horizon, H, dynamics=dyn)
     return {name: _panda_metrics(make, seed) for name, make in makers.items()}
 
 

@@ -74,13 +74,20 @@ def test_one_tick_is_the_paper_update_written_by_hand():
     x = (y / 0.2 + x_hat / 0.05) / (1 / 0.2 + 1 / 0.05)
     integral = 0.5 - 0.3
     np.testing.assert_allclose(ctrl.mu, x[:1], atol=1e-14)
-    np.testing.assert_allclose(u, 3.0 * x[0] + 7.0 * (0.5 - x[0]) + 1.5 * (0.0 - x[1]) + 0.0 * integral, atol=1e-12)
+    np.testing.assert_allclose(
+        u, 3.0 * x[0] + 7.0 * (0.5 - x[0]) + 1.5 * (0.0 - x[1]) + 0.0 * integral, atol=1e-12
+    )
 
 
 def test_a_nonlinear_graph_gets_a_gauss_newton_tick():
     g = fgai.FactorGraph("pendulum")
     x, u = g.latent("x", 2), g.latent("u", 1)
-    y_q, y_dq, x_hat, goal = g.observed("y_q", 1), g.observed("y_dq", 1), g.given("x_hat", 2), g.given("q_g", 1)
+    y_q, y_dq, x_hat, goal = (
+        g.observed("y_q", 1),
+        g.observed("y_dq", 1),
+        g.given("x_hat", 2),
+        g.given("q_g", 1),
+    )
     g.gaussian(y_q, mean=x[:1], variance=1e-2, name="p(y_q|x)")
     g.gaussian(y_dq, mean=x[1:], variance=1e-2, name="p(y_dq|x)")
     g.gaussian(x, mean=x_hat, variance=1e-2, name="p(x)")
@@ -118,7 +125,9 @@ def _graph(plan_latent=False):
 
 
 def _roles(**change):
-    roles = dict(sensors={"y_q": "y_q", "y_dq": "y_dq"}, actions=("u",), inputs={"goal": "goal"}, inference=Exact())
+    roles = dict(
+        sensors={"y_q": "y_q", "y_dq": "y_dq"}, actions=("u",), inputs={"goal": "goal"}, inference=Exact()
+    )
     roles.update(change)
     return roles
 
@@ -160,7 +169,9 @@ def test_an_action_that_no_factor_touches_is_named():
 def test_a_prediction_rule_of_the_wrong_shape_is_named():
     g = _graph()
     g.gaussian(g["x"], mean=g.given("x_hat", 2), variance=1.0, name="p(x)")
-    with pytest.raises(RoleError, match=r"predict\['x_hat'\]: the rule returns shape \(1,\); 'x_hat' takes 2"):
+    with pytest.raises(
+        RoleError, match=r"predict\['x_hat'\]: the rule returns shape \(1,\); 'x_hat' takes 2"
+    ):
         GraphController(g, **_roles(predict={"x_hat": lambda b: b["x"][:1]}))
 
 
