@@ -27,7 +27,16 @@ def table():
 
 @pytest.mark.slow
 def test_compare_rows_and_the_papers_claims(table):
-    assert set(table) == {"aic", "uaic", "uaic-ff", "uaic-smooth", "uaic-cc", "pid", "impedance"}
+    assert set(table) == {
+        "aic",
+        "uaic",
+        "uaic-ff",
+        "uaic-smooth",
+        "uaic-cc",
+        "uaic-horizon",
+        "pid",
+        "impedance",
+    }
     for row in table.values():
         assert set(row) == {"tracking_rmse", "rms_jerk", "effort", "overshoot_rad", "peak_torque"}
     # the AIC does not converge to the reference; the u-AIC tracks it
