@@ -219,3 +219,15 @@ def test_descent_inference_with_an_unstable_rate_is_refused():
         uaic_as_graph("paper-panda", kappa_mu=1e6)
     ctrl = GraphController(_graph(), **_roles(inference=Descent(100.0), action=ActionMode()))
     assert "registered" not in CONTROLLERS and ctrl.estimation_terms() == ["p(y_q|x)", "p(y_dq|x)"]
+
+
+def test_a_rule_that_is_not_affine_runs_each_tick_on_the_last_beliefs():
+    g = _graph()
+    g.gaussian(g["x"], mean=g.given("x_hat", 2), variance=0.5, name="p(x)")
+    ctrl = GraphController(g, **_roles(predict={"x_hat": lambda b: np.sin(b["x"])})).reset([0.4], [0.2])
+    for y in (0.3, 0.1):
+        before = ctrl.beliefs()["x"]
+        ctrl.step([y], [0.0], [1.0])
+        expected = (np.array([y, 0.0]) / 1.0 + np.sin(before) / 0.5) / (1.0 + 1 / 0.5)
+        np.testing.assert_allclose(ctrl.beliefs()["x"], expected, atol=1e-14)
+        np.testing.assert_allclose(ctrl.tick_data()["x_hat"], np.sin(before), atol=1e-15)
