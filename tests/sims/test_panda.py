@@ -381,7 +381,7 @@ def test_bench_panda_writes_its_figures(tmp_path):
     figures = json.loads(out.read_text())
     assert figures["realtime_factor"] > 0 and figures["realtime_factor_zero_command"] > 0
     # one row per controller, the paper's first, with the controller's share of a tick
-    assert list(figures["rows"]) == ["uaic", "aic", "pid", "impedance", "zero"]
+    assert list(figures["rows"]) == ["uaic", "aic", "uaic-horizon", "pid", "impedance", "zero"]
     for row in figures["rows"].values():
         assert set(row) == {"realtime_factor", "us_per_tick", "controller_us"}
         assert row["realtime_factor"] > 0 and row["us_per_tick"] > 0 and row["controller_us"] >= 0
@@ -396,4 +396,5 @@ def test_bench_panda_adds_a_controller_asked_for(tmp_path):
     out = tmp_path / "panda.json"
     args = types.SimpleNamespace(controller="uaic-cc", seconds=0.05, repeat=1, json=str(out))
     assert bench_panda.run(args) == 0
-    assert list(json.loads(out.read_text())["rows"]) == ["uaic", "aic", "pid", "impedance", "uaic-cc", "zero"]
+    rows = ["uaic", "aic", "uaic-horizon", "pid", "impedance", "uaic-cc", "zero"]
+    assert list(json.loads(out.read_text())["rows"]) == rows
