@@ -37,7 +37,6 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -48,7 +47,6 @@ from factorgraph_ai.models import CONTROLLERS, make_controller
 from factorgraph_ai.provenance import stamp
 
 from ..report import Figure, Section
-from ..table import Column, Table, format_number
 from .claims import extension_claims, interaction_claim, tracking_claim
 from .compare import COMPARE_UNITS, compare, compare_table
 from .experiments import (
@@ -65,6 +63,7 @@ from .figures import draw_collision_figure, draw_interaction_figure, draw_tracki
 from .model import TORQUE_LIMITS, TRACKING_BASE_POSE, load_panda
 from .run import Experiment, run
 from .studies import STUDIES
+from .tables import collision_table, interaction_table, tracking_table
 from .video import render_video
 
 __all__ = ["panda_sections", "FULL", "QUICK", "QUICK_COMPARE_CONTROLLERS"]
@@ -106,18 +105,6 @@ def _jsonable(x: Any) -> Any:
         x = float(x)
         return x if math.isfinite(x) else None  # strict JSON: NaN and inf become null
     return x
-
-
-#: Times at the torque limit and contact times are shown to 3 significant digits, the rest to 4.
-_three_digits = partial(format_number, digits=3)
-
-
-def _yes_no(flag: bool) -> str:
-    return "yes" if flag else "no"
-
-
-def _slash_pair(pair: tuple) -> str:
-    return " / ".join(format_number(v) for v in pair)
 
 
 def _torque_limits_text() -> str:
@@ -219,7 +206,7 @@ def _tracking_section(report: _ReportRun) -> Section:
             alt="Panda tracking: joint 1, AIC and u-AIC",
         ),
         "Metrics of joint 1:",
-        _tracking_table(metrics),
+        tracking_table(metrics),
         claim,
     )
 
@@ -237,22 +224,6 @@ def _write_tracking_json(report: _ReportRun, exp: Experiment, metrics: dict, cla
     write_json(report.out / "panda_tracking.json", stamp(_jsonable(record), seed=0))
 
 
-def _tracking_table(metrics: dict, joint: int = 1) -> Table:
-    """``joint``'s tracking metrics (1-based), one row per controller."""
-    columns = [
-        Column("controller"),
-        Column("rmse_after_4s", "RMSE q - q_ref, t >= 4 s", "rad"),
-        Column("rmse_belief", "RMSE mu - q", "rad"),
-        Column("peak_torque", "peak torque", "N m"),
-        Column("rms_jerk", "rms jerk", "N m/s"),
-    ]
-    rows = [
-        {"controller": title, **{c.key: m[c.key][joint - 1] for c in columns[1:]}}
-        for title, m in metrics.items()
-    ]
-    return Table(columns, rows, title=f"Reference tracking (joint {joint})")
-
-
 # ---- 2. interaction
 
 
@@ -265,7 +236,7 @@ def _interaction_section(report: _ReportRun) -> Section:
     claim = interaction_claim(metrics)
     _write_interaction_json(report, exp, runs["AIC"], metrics, claim.as_dict())
     section = Section("Interaction (joint 3)", 3)
-    section.add(*_interaction_intro(exp.info), _interaction_table(metrics), claim)
+    section.add(*_interaction_intro(exp.info), interaction_table(metrics), claim)
     return section.add(*_interaction_video(report, runs["AIC"], exp.T))
 
 
@@ -307,32 +278,6 @@ def _interaction_intro(info: dict) -> list[Any]:
         "Metrics of joint 3 (overshoot: after the release, past the set point on the side opposite to the "
         "hold):",
     ]
-
-
-def _interaction_table(metrics: dict, joint: int = 3) -> Table:
-    """``joint``'s interaction metrics (1-based) and the worst over all joints, one row per controller."""
-    columns = [
-        Column("overshoot", "overshoot", "rad"),
-        Column("largest_overshoot", "largest overshoot of any joint", "rad"),
-        Column("peak_torque_hold", "peak torque during the hold", "N m"),
-        Column("deviation", "deviation push / pull", "rad", format=_slash_pair),
-        Column("final_error", "final error", "rad"),
-        Column("time_at_limit", "time at a torque limit, any joint", "s", format=_three_digits),
-    ]
-    j = joint - 1
-    rows = [
-        {
-            "controller": title,
-            "overshoot": m["overshoot_rad"][j],
-            "largest_overshoot": np.max(m["overshoot_rad"]),
-            "peak_torque_hold": m["peak_torque_hold"][j],
-            "deviation": (m["deviation_push_rad"][j], m["deviation_pull_rad"][j]),
-            "final_error": m["final_error_rad"][j],
-            "time_at_limit": np.max(m["time_at_limit_s"]),
-        }
-        for title, m in metrics.items()
-    ]
-    return Table([Column("controller"), *columns], rows, title=f"Interaction (joint {joint})")
 
 
 def _interaction_video(report: _ReportRun, aic_run: dict, T: float) -> list[Any]:
@@ -387,7 +332,7 @@ def _collision_section(report: _ReportRun) -> Section:
         f"Not a figure of the paper: a Table I-style check on the Panda. A step reach (joint 1 by -0.8 rad, "
         f"joints 2 and 4 by 0.1 and 0.2 rad), {exp.T:g} s. Settling on joint {metrics['AIC']['joint']} "
         "(0.5 % band); t_s is the settling time after the obstacle appears (T - t_c when it never settles).",
-        _collision_table(metrics),
+        collision_table(metrics),
     )
 
 
@@ -406,21 +351,6 @@ def _write_collision_json(report: _ReportRun, exp: Experiment, metrics: dict) ->
         report.out / "panda_collision.json",
         stamp(_jsonable(dict(experiment=experiment, metrics=metrics)), seed=0),
     )
-
-
-def _collision_table(metrics: dict) -> Table:
-    """Table I's metrics of the step reach, one row per controller."""
-    columns = [
-        Column("controller"),
-        Column("e_ss", unit="rad"),
-        Column("settled", format=_yes_no),
-        Column("t_s", unit="s"),
-        Column("overshoot_pct", "overshoot", "%"),
-        Column("rmse_belief", "RMSE mu - q", "rad"),
-        Column("contact_time_s", "contact time", "s", format=_three_digits),
-    ]
-    rows = [{"controller": title, **m} for title, m in metrics.items()]
-    return Table(columns, rows, title="Collision")
 
 
 # ---- 4. compare

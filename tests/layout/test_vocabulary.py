@@ -26,3 +26,20 @@ def test_the_docs_table_is_the_vocabulary():
 def test_no_alias_is_also_a_name():
     aliases = [a for m in METRICS.values() for a in m.aliases]
     assert len(aliases) == len(set(aliases)) and not set(aliases) & set(METRICS)
+
+
+def test_one_verdict_vocabulary_in_the_code():
+    """Verdicts are made by factorgraph_ai.sims.claims alone: no other module spells a verdict
+    from a boolean, nor uses the retired words ("not measured", "not judged")."""
+    from .packages import source_packages
+
+    root = Path(__file__).resolve().parents[2]
+    pattern = re.compile(r"""["']holds["'] if|["']FAILS["'] if|not measured|not judged|verdict_word""")
+    offenders = [
+        f"{path.relative_to(root)}: {match.group(0)}"
+        for folder in source_packages().values()
+        for path in sorted(folder.glob("*.py"))
+        if path.name != "claims.py" or path.parent.name != "sims"
+        for match in pattern.finditer(path.read_text())
+    ]
+    assert offenders == []
