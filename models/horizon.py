@@ -114,18 +114,18 @@ def horizon_graph(
     y_q, y_dq = g.observed("y_q", n), g.observed("y_dq", n)
     x_hat = g.given("x_hat", 2 * n)
     mu_g, mu_g_dot, integral = g.given("mu_g", n), g.given("mu_g_dot", n), g.given("I", n)
-    g.gaussian(y_q, mean=x[:n], variance=sigmas.sigma_y0, name="p(y_q|x)")
-    g.gaussian(y_dq, mean=x[n:], variance=sigmas.sigma_y1, name="p(y_dq|x)")
+    g.gaussian(y_q, mean=x[:n], variance=sigmas["sigma_y0"], name="p(y_q|x)")
+    g.gaussian(y_dq, mean=x[n:], variance=sigmas["sigma_y1"], name="p(y_dq|x)")
     var_x = np.concatenate(
-        [per_joint(sigmas.sigma_x0, n, "sigma_x0"), per_joint(sigmas.sigma_x1, n, "sigma_x1")]
+        [per_joint(sigmas["sigma_x0"], n, "sigma_x0"), per_joint(sigmas["sigma_x1"], n, "sigma_x1")]
     )
     g.gaussian(x, mean=x_hat, variance=var_x, name="p(x)")
-    ki = _gain(per_joint(gains.Ki, n, "Ki", allow_matrix=True), integral)
+    ki = _gain(per_joint(gains["Ki"], n, "Ki", allow_matrix=True), integral)
     G = _pid_matrix(gains, n)
     goal = fgai.stack([mu_g, mu_g_dot])
-    g.gaussian(u[0:1], mean=G @ (goal - x) + ki, variance=sigmas.sigma_u, name="p(u|x)")
+    g.gaussian(u[0:1], mean=G @ (goal - x) + ki, variance=sigmas["sigma_u"], name="p(u|x)")
     if H > 1:
-        _plan_factors(g, u, x, goal, ki, G, A, B, n, H, plan_dt, sigma_dyn, sigma_ref, sigmas.sigma_u)
+        _plan_factors(g, u, x, goal, ki, G, A, B, n, H, plan_dt, sigma_dyn, sigma_ref, sigmas["sigma_u"])
     if control_cost is not None:
         g.gaussian(u, mean=0.0, variance=control_cost, name="p_cc(u)")
     if smoothing is not None and H > 1:
