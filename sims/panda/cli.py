@@ -1,6 +1,6 @@
 """``fgai panda tracking | interaction | collision | compare``: the Panda experiments from the
 command line, and ``fgai panda <study> --json PATH [--plot PATH] [--quick]`` for each study of
-a paper claim (:data:`~factorgraph_ai.sims.panda.claims.STUDIES`: feedforward, disturbance,
+a paper claim (:data:`~factorgraph_ai.sims.panda.studies.STUDIES`: feedforward, disturbance,
 aic-tuning, integral, initial-conditions, observability, jerk).
 
 The three experiment commands are one table (:data:`EXPERIMENTS`): each row says how to run
@@ -19,18 +19,18 @@ from pathlib import Path
 import numpy as np
 
 from factorgraph_ai.files import write_json
-from factorgraph_ai.models import CONTROLLERS, controller_names
+from factorgraph_ai.models import CONTROLLERS
 from factorgraph_ai.provenance import stamp
 
-from ..options import add_settings_flag, parse_settings, settings_for
+from ..options import add_controller_flag, add_settings_flag, parse_settings, settings_for
 from ..outputs import add_run_outputs, check_run_outputs, save_runs, seed_flag
-from .claims import STUDIES
+from ..presets import load_config
 from .compare import compare, format_compare
 from .controllers import panda_controller
 from .experiments import collision, interaction, tracking
 from .figures import draw_collision_figure, draw_interaction_figure, draw_tracking_figure
 from .model import load_panda
-from .study_figures import draw_study
+from .studies import STUDIES
 from .video import check_video_path
 
 MODEL_HELP = (
@@ -161,8 +161,6 @@ def _tuned_controller(args):
     """--controller with its Panda preset, or --config PATH: a preset file's controller and options."""
     options: dict = {}
     if args.config is not None:
-        from ..sweeps import load_config  # the preset files of fgai tune
-
         config = load_config(args.config, plant="panda")
         if args.controller not in (None, config.controller):
             raise ValueError(
@@ -203,11 +201,12 @@ def _study(args) -> int:
     check_run_outputs(args)
     result = study.run(args.seed, args.quick)
     print(f"{args.experiment}: {study.words}")
-    print("  " + study.verdict(result).replace("**", ""))
+    for claim in study.claims(result):
+        print("  " + claim.text())
     if args.json:
         write_json(args.json, stamp(result, seed=args.seed))
     if args.plot:
-        print(f"wrote {draw_study(args.experiment, result, args.plot)}")
+        print(f"wrote {study.draw(result, args.plot)}")
     return 0
 
 
@@ -221,7 +220,7 @@ def _add_study(psub, name: str) -> argparse.ArgumentParser:
 
 def _add_experiment(psub, name: str, spec: ExperimentCommand) -> argparse.ArgumentParser:
     q = psub.add_parser(name, help=spec.help)
-    q.add_argument("--controller", choices=controller_names("panda"), help="registry name (default uaic)")
+    add_controller_flag(q, "panda")
     q.add_argument(
         "--config", help="a preset file (fgai tune's best.json, or TOML): its controller and options"
     )
