@@ -84,7 +84,7 @@ def bars(
     ax: Any, labels: Sequence[str], values: Sequence[float], ylabel: str, title: str, fmt: str = "{:.3g}"
 ) -> None:
     """A bar chart on a linear axis from zero, each bar's value printed on it, coloured by
-    controller where a label names one. NaN bars (not measured) are marked "n/a"."""
+    controller where a label names one. A NaN bar (no value) is marked "n/a"."""
     v = np.asarray(values, float)
     shown = np.where(np.isfinite(v), v, 0.0)
     colors = [controller_color(label, "tab:blue") for label in labels]
