@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -53,7 +54,7 @@ class ResultsFolder:
     def done(self, name: str) -> bool:
         return (self.chunks / f"{name}.npz").is_file()
 
-    def save(self, name: str, arrays: dict[str, np.ndarray]) -> None:
+    def save(self, name: str, arrays: dict[str, Any]) -> None:
         # partial files go to out/.partial, so chunks/ only ever holds whole chunks, even
         # after a SIGKILL (which leaves its partial file behind)
         with (

@@ -236,7 +236,9 @@ for _entry in (
 
 def tables_for(spec_tables: Mapping[str, Mapping[str, Any]], plant: str) -> dict[str, Mapping[str, Any]]:
     """The tables a trial draws: the spec's, plus the defaults of the plant (the arm's goals)."""
-    out = {name: {} for name, p in PERTURBATIONS.items() if plant in p.default_for}
+    out: dict[str, Mapping[str, Any]] = {
+        name: {} for name, p in PERTURBATIONS.items() if plant in p.default_for
+    }
     out.update(spec_tables)
     return {name: out[name] for name in PERTURBATIONS if name in out}
 

@@ -96,7 +96,7 @@ def objective(spec: TuneSpec, per_scenario: list[dict[str, np.ndarray]]) -> floa
 
 def _evaluate(spec: TuneSpec, proposals: list[dict], engine: Any) -> list[float]:
     calls, labels = _tasks(spec, proposals)
-    parts: dict[tuple[int, int], list[dict]] = {}
+    parts: dict[tuple[int, int], list[tuple[int, dict]]] = {}
     for k, arrays in engine.map(calls[0][0], [args for _, args in calls]):
         parts.setdefault(labels[k], []).append((k, arrays))
     values = []
