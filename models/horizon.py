@@ -153,6 +153,19 @@ def _plan_factors(
     g.gaussian(u[1:], mean=G @ (reference - s) + ki, variance=sigma_u, name="p(u[k]|s[k-1])")
 
 
+def _prediction_rule(n: int, dt: float, dynamics: Any) -> Any:
+    """x_hat from the beliefs: the u-AIC's Euler step, or the dynamics over dt with the command."""
+    if dynamics is None:
+        F = euler_prediction(n, dt)
+        return lambda b: F @ b["x"]
+    if not isinstance(dynamics, JointDynamics):
+        raise DataError(
+            "predict_with_dynamics needs dynamics=JointDynamics(...), not (A, B) at the plan step"
+        )
+    A, B = dynamics.discrete(dt)
+    return lambda b: A @ b["x"] + B @ b["u"][0]
+
+
 def uaic_horizon(
     H: int = 20,
     *,
@@ -164,11 +177,16 @@ def uaic_horizon(
     control_cost: ArrayLike | None = None,
     smoothing: ArrayLike | None = None,
     torque_limits: ArrayLike | None = None,
+    predict_with_dynamics: bool = False,
     **settings: Any,
 ) -> GraphController:
     """The horizon u-AIC (module docstring) with the u-AIC's ``preset`` (its paper variant:
     a MATLAB-variant preset, the 2-DOF Table I tuning, keeps its gains and variances) and the
-    plant's ``dynamics`` (a :class:`JointDynamics`, or (A, B) already discrete at ``plan_dt``)."""
+    plant's ``dynamics`` (a :class:`JointDynamics`, or (A, B) already discrete at ``plan_dt``).
+
+    ``predict_with_dynamics``: the prior x_hat is last tick's belief pushed through the plan's
+    dynamics over one tick, with the command u[0] (a JointDynamics only), instead of the u-AIC's
+    x_hat = [[I, dt I], [0, I]] mu_x, which ignores the action (False keeps H = 1 the u-AIC)."""
     if dynamics is None:
         raise DataError(
             "uaic_horizon needs dynamics=JointDynamics(inertia, damping) (the plant's linearisation)"
@@ -184,14 +202,14 @@ def uaic_horizon(
         sigma_ref=SIGMA_REF if sigma_ref is None else sigma_ref,
         control_cost=control_cost, smoothing=smoothing,
     )  # fmt: skip
-    F = euler_prediction(n, dt)
+    predict = _prediction_rule(n, dt, dynamics if predict_with_dynamics else None)
     return GraphController(
         graph,
         sensors={"y_q": "y_q", "y_dq": "y_dq"},
         actions=("u",),
         plan=("s",) if H > 1 else (),
         inputs={"mu_g": "goal", "mu_g_dot": "goal_velocity"},
-        predict={"x_hat": lambda b: F @ b["x"]},
+        predict={"x_hat": predict},
         starts={"x": "x_hat"} if s.get("prediction", "predict-correct") == "predict-correct" else None,
         integral=Integral("I", clamp=s["integral_clamp"], sides=2),
         inference=Descent({"x": np.tile(per_joint(s["kappa_mu"], n, "kappa_mu"), 2)}),

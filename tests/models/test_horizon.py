@@ -66,3 +66,14 @@ def test_a_horizon_of_no_steps_and_bad_dynamics_are_named():
         horizon_graph(2, 0, A, B, 0.1, sigmas, gains)
     with pytest.raises(RoleError, match=r"A must be \[4, 4\]"):
         horizon_graph(2, 3, A[:2], B, 0.1, sigmas, gains)
+
+
+def test_predicting_with_the_plans_dynamics_pushes_the_belief_and_the_command():
+    dyn = JointDynamics(np.diag([1.0, 2.0]), 0.1)
+    ctrl = uaic_horizon(3, preset="paper-2dof", dynamics=dyn, predict_with_dynamics=True).reset([0.1, 0.2])
+    A, B = dyn.discrete(1e-3)
+    for _ in range(2):
+        before = ctrl.beliefs()
+        ctrl.step(np.array([0.1, 0.2]), np.zeros(2), np.array([0.3, 0.0]), np.zeros(2))
+        expected = A @ before["x"] + B @ before["u"][0]
+        np.testing.assert_allclose(ctrl.tick_data()["x_hat"], expected, atol=1e-12)
