@@ -41,7 +41,8 @@ from .graph_controller import GraphController
 from .graph_paper import euler_prediction
 from .graph_roles import ActionMode, Descent, Integral, RoleError
 from .presets import resolve_settings
-from .uaic import UAIC
+from .settings import UAICSettings
+from .uaic_variants import DEFAULT_PREDICTION
 
 __all__ = ["JointDynamics", "horizon_graph", "uaic_horizon", "PLAN_DT", "SIGMA_DYN", "SIGMA_REF"]
 
@@ -191,13 +192,13 @@ def uaic_horizon(
         raise DataError(
             "uaic_horizon needs dynamics=JointDynamics(inertia, damping) (the plant's linearisation)"
         )
-    s = resolve_settings("UAIC", UAIC.DEFAULTS, preset, **settings)
-    n, dt = s["n_joints"], s["dt"]
+    s = resolve_settings(UAICSettings, "UAIC", preset, None, settings)
+    n, dt = s.n_joints, s.dt
     plan_dt = PLAN_DT if plan_dt is None else float(plan_dt)
     A, B = dynamics.discrete(plan_dt) if isinstance(dynamics, JointDynamics) else dynamics
-    sigmas = {k: s[k] for k in ("sigma_y0", "sigma_y1", "sigma_x0", "sigma_x1", "sigma_u")}
+    sigmas = {k: getattr(s, k) for k in ("sigma_y0", "sigma_y1", "sigma_x0", "sigma_x1", "sigma_u")}
     graph = horizon_graph(
-        n, int(H), A, B, plan_dt, sigmas, {k: s[k] for k in ("Kp", "Kd", "Ki")},
+        n, int(H), A, B, plan_dt, sigmas, {k: getattr(s, k) for k in ("Kp", "Kd", "Ki")},
         sigma_dyn=SIGMA_DYN if sigma_dyn is None else sigma_dyn,
         sigma_ref=SIGMA_REF if sigma_ref is None else sigma_ref,
         control_cost=control_cost, smoothing=smoothing,
@@ -210,9 +211,9 @@ def uaic_horizon(
         plan=("s",) if H > 1 else (),
         inputs={"mu_g": "goal", "mu_g_dot": "goal_velocity"},
         predict={"x_hat": predict},
-        starts={"x": "x_hat"} if s.get("prediction", "predict-correct") == "predict-correct" else None,
-        integral=Integral("I", clamp=s["integral_clamp"], sides=2),
-        inference=Descent({"x": np.tile(per_joint(s["kappa_mu"], n, "kappa_mu"), 2)}),
+        starts={"x": "x_hat"} if (s.prediction or DEFAULT_PREDICTION) == "predict-correct" else None,
+        integral=Integral("I", clamp=s.integral_clamp, sides=2),
+        inference=Descent({"x": np.tile(per_joint(s.kappa_mu, n, "kappa_mu"), 2)}),
         action=ActionMode(),
         dt=dt,
         torque_limits=torque_limits,
