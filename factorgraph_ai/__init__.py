@@ -30,7 +30,9 @@ from ._errors import (
 )
 from ._expr import Expr, Nonlinear, constant, stack
 from ._family import Family, FamilyExpr
+from ._fixed_lag import FixedLagSmoother
 from ._graph import Factor, FactorGraph, Node
+from ._horizon import Plan, RecedingHorizon
 from ._labels import math_label
 
 __version__ = "0.1.0"
@@ -80,6 +82,9 @@ __all__ = [
     "FreeEnergy",
     "GradientMaps",
     "AffineStep",
+    "FixedLagSmoother",
+    "RecedingHorizon",
+    "Plan",
     "gtsam_check",
     "to_gtsam",
     "draw_side_by_side",
