@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from . import bench_core, bench_nonlinear, bench_panda, bench_scale, bench_sweep, bench_table1
+from . import bench_core, bench_nonlinear, bench_online, bench_panda, bench_scale, bench_sweep, bench_table1
 
 #: name -> module; each module has HELP, add_arguments(parser) and run(args)
 BENCHMARKS = {
@@ -15,6 +15,7 @@ BENCHMARKS = {
     "scale": bench_scale,
     "nonlinear": bench_nonlinear,
     "sweep": bench_sweep,
+    "online": bench_online,
 }
 
 
