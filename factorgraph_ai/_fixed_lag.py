@@ -12,8 +12,9 @@ tick 10^6. Per tick:
   asked. No iteration: the result is exact.
 - templates with ``Nonlinear`` means: Gauss-Newton over the whole window, every tick's
   factors relinearised at the current estimate, until the largest step is below ``tol``
-  or ``iterations`` steps were taken. The oldest tick leaves after the tick's solve, its
-  factors linearised at the solution (as GTSAM's BatchFixedLagSmoother does).
+  or ``iterations`` steps were taken. The oldest tick leaves when the new one arrives, its
+  factors linearised at the last solution, as in GTSAM's IncrementalFixedLagSmoother
+  (see _relinearise).
 
 The first tick has no previous tick: its factors that touch carried-in nodes (dynamics)
 are left out, and ``prior`` is the belief about its window nodes before its data.
@@ -60,6 +61,7 @@ class FixedLagSmoother:
         self.tol = float(tol)
         self._prior = prior_information(t, prior)
         self._m = self._prior  # the window's prior on its oldest block (Gauss-Newton path)
+        self._frozen: np.ndarray | None = None  # the oldest block's linearisation point
         self.ticks = 0  # ticks committed
         self.iterations_used = 0  # Gauss-Newton steps of the last update
         self.converged = True

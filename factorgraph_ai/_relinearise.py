@@ -3,9 +3,15 @@ fragments still in the window) relinearised at the current estimate, the block c
 solved exactly (see _chain), repeated until the largest step is below the tolerance.
 
 The window's prior M on its oldest block holds everything marginalised so far; it is a
-fixed quadratic, like GTSAM's LinearContainerFactor. When the oldest tick leaves, the
-factors that touch it (its own, the next tick's link, fragments on it) are linearised at
-the solution and folded into the next prior (a Schur complement).
+fixed quadratic, like GTSAM's LinearContainerFactor. When a new tick pushes the oldest
+out, the oldest leaves first: the factors that touch it (its own, the next tick's link,
+fragments on it) are linearised at the current estimates (the last tick's solution) and
+folded into a prior on the next block (a Schur complement); then the new tick is solved.
+As in GTSAM's fixed-lag smoothers (iSAM2's marginalizeLeaves, BatchFixedLagSmoother's
+enforceConsistency), the block that the prior touches keeps its linearisation point from
+then on: its factors are linearised where the prior was formed, so the two stay
+consistent, and its estimate moves as point + step. This is what
+IncrementalFixedLagSmoother computes when iSAM2 is iterated to convergence each tick.
 """
 
 from __future__ import annotations
@@ -30,24 +36,40 @@ def gauss_newton_tick(sm: FixedLagSmoother, w: np.ndarray, frag: Extra | None) -
     prior = sm._m if sm.ticks else sm._prior
     r = np.vstack([sm._r[: n - 1], _initial_guess(sm, prior)])
     w_all = np.vstack([sm._w[: n - 1], w[None]])
-    extras = sm._extras + ([frag] if frag is not None else [])
+    extras, frozen = list(sm._extras), sm._frozen
+    if n > sm.lag + 1:  # the oldest block leaves first, linearised at the last solution
+        bufs = ChainBuffers(n, t.nr)
+        link = linearise(t, bufs, _points(r, frozen), w_all, extras, first, prior)
+        prior = marginalise(bufs, link, t.nr)
+        _check_finite(prior[0], sm.ticks)
+        # the next block keeps its point; with lag 0 that is the new tick, which has no
+        # solution yet (only a guess), so it is linearised afresh instead
+        frozen = r[1].copy() if n > 2 else None
+        r, w_all, n, first = r[1:], w_all[1:], n - 1, first + 1
+        extras = [e for e in extras if e.ticks[0] >= first]
+    extras += [frag] if frag is not None else []
     bufs = ChainBuffers(n, t.nr)
     iterations, converged = 0, False
     while iterations < sm.iterations and not converged:
-        linearise(t, bufs, r, w_all, extras, first, prior)
+        linearise(t, bufs, _points(r, frozen), w_all, extras, first, prior)
         means = _solve(t, bufs, n, sm.ticks)
         converged = float(np.max(np.abs(means - r))) <= sm.tol
         r, iterations = means, iterations + 1
-    link = linearise(t, bufs, r, w_all, extras, first, prior)
+    linearise(t, bufs, _points(r, frozen), w_all, extras, first, prior)  # covariances at the solution
     bufs.forward(n, 0)
-    if n > sm.lag + 1:
-        prior = marginalise(bufs, link, t.nr)
-        r, w_all, n = r[1:], w_all[1:], n - 1
-        extras = [e for e in extras if e.ticks[0] != first]
-        _check_finite(prior[0], sm.ticks)
     sm._r[:n], sm._w[:n], sm._n = r, w_all, n
-    sm._extras, sm._m, sm._bufs = extras, prior, bufs
+    sm._extras, sm._m, sm._bufs, sm._frozen = extras, prior, bufs, frozen
     sm.iterations_used, sm.converged = iterations, converged
+
+
+def _points(r: np.ndarray, frozen: np.ndarray | None) -> np.ndarray:
+    """Where each block's factors are linearised: its estimate, except the oldest block's,
+    held where it was when the marginal prior was formed (GTSAM's enforceConsistency)."""
+    if frozen is None:
+        return r
+    points = r.copy()
+    points[0] = frozen
+    return points
 
 
 def _initial_guess(sm: FixedLagSmoother, prior) -> np.ndarray:
