@@ -20,7 +20,9 @@ import numpy as np
 from ._timing import write_json
 from .bench_scale import problem
 
-HELP = "a fixed-lag smoother tick by tick (4-D CV track): toolkit vs GTSAM IncrementalFixedLagSmoother and ISAM2"
+HELP = (
+    "a fixed-lag smoother tick by tick (4-D CV track): toolkit vs GTSAM IncrementalFixedLagSmoother and ISAM2"
+)
 STEPS = (2_000, 20_000)
 LAG = 50
 EDGE = 500  # ticks at each end compared by growth
@@ -178,5 +180,7 @@ def run(args) -> None:
             f"{row['max_abs_diff_vs_kf']:>10.1e}"
         )
     load = os.getloadavg()[0]
-    print(f"load average (1 min) {load:.2f}; ratio = toolkit / GTSAM IncrementalFixedLagSmoother, same process")
+    print(
+        f"load average (1 min) {load:.2f}; ratio = toolkit / GTSAM IncrementalFixedLagSmoother, same process"
+    )
     write_json(args.json, {"rows": rows, "load_average_1min": load})

@@ -53,7 +53,9 @@ def _forward(lf0, ef0, hu, ho, hd, gu, gd, start, lf, ef, ainv, xh, xa):
     lf[start] = lf0
     ef[start] = ef0
     for k in range(start + 1, hd.shape[0]):
-        ok = _forward_step(lf[k - 1], ef[k - 1], hu[k], ho[k], hd[k], gu[k], gd[k], lf[k], ef[k], ainv[k], xh[k], xa[k])
+        ok = _forward_step(
+            lf[k - 1], ef[k - 1], hu[k], ho[k], hd[k], gu[k], gd[k], lf[k], ef[k], ainv[k], xh[k], xa[k]
+        )
         if not ok:
             return k - 1
     return -1
@@ -82,7 +84,9 @@ def _affine_tick(mats, vecs, i, consts, gmap, g0, w, mean, cov):
     gd, gu, ef, xa = vecs[0], vecs[1], vecs[2], vecs[3]
     hu[i], ho[i], hd[i] = consts[0], consts[1], consts[2]
     gu[i], gd[i] = q[:nr], q[nr:]
-    ok = _forward_step(lf[i - 1], ef[i - 1], hu[i], ho[i], hd[i], gu[i], gd[i], lf[i], ef[i], ainv[i], xh[i], xa[i])
+    ok = _forward_step(
+        lf[i - 1], ef[i - 1], hu[i], ho[i], hd[i], gu[i], gd[i], lf[i], ef[i], ainv[i], xh[i], xa[i]
+    )
     newest = np.linalg.inv(lf[i])
     cov[:, :] = 0.5 * (newest + newest.T)
     mean[:] = cov @ ef[i]
@@ -136,7 +140,9 @@ class ChainBuffers:
         first block whose elimination failed, or -1."""
         v = [self.view(name, n) for name in _NAMES]
         hd, ho, hu, gd, gu, lf, ef, ainv, xh, xa = v
-        return int(FORWARD(lf[start].copy(), ef[start].copy(), hu, ho, hd, gu, gd, start, lf, ef, ainv, xh, xa))
+        return int(
+            FORWARD(lf[start].copy(), ef[start].copy(), hu, ho, hd, gu, gd, start, lf, ef, ainv, xh, xa)
+        )
 
     def backward(self, n: int, stop: int) -> tuple[np.ndarray, np.ndarray]:
         """Means [n, nr] and covariances [n, nr, nr] of blocks ``stop`` .. n-1 (others zero)."""

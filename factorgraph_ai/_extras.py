@@ -33,7 +33,8 @@ class Extra:
         for node in fragment.inputs:
             if node.name in template.graph.nodes:
                 raise ModelError(
-                    f"extra fragment '{fragment.name}': input '{node.name}' is also a template node; rename it"
+                    f"extra fragment '{fragment.name}': input '{node.name}' is also a template node; "
+                    "rename it"
                 )
         self.ticks = sorted({newest - lag for _, lag, _ in refs})
         if self.ticks[-1] - self.ticks[0] > 1:

@@ -90,9 +90,7 @@ class FixedLagSmoother:
         known = {b.name for b in t.w_blocks} | (frag.input_names() if frag else set())
         unknown = sorted(set(data) - known)
         if unknown:
-            raise DataError(
-                f"{_OWNER}.update: data have unknown key(s) {unknown}; inputs: {sorted(known)}"
-            )
+            raise DataError(f"{_OWNER}.update: data have unknown key(s) {unknown}; inputs: {sorted(known)}")
         if t.is_affine and frag is not None and not frag.part.is_affine:
             raise ModelError(
                 f"{_OWNER}.update: fragment '{frag.name}' has nonlinear means but the template is affine; "
@@ -187,7 +185,8 @@ class FixedLagSmoother:
             raise DataError(f"{_OWNER}: no tick yet; call update() first")
         if not isinstance(lag, (int, np.integer)) or not 0 <= lag < self._n:
             raise ModelError(
-                f"{_OWNER}: lag={lag!r} is outside the window; it holds {self._n} tick(s), lags 0..{self._n - 1}"
+                f"{_OWNER}: lag={lag!r} is outside the window; it holds {self._n} tick(s), "
+                f"lags 0..{self._n - 1}"
             )
         return self._n - 1 - int(lag)
 
@@ -228,14 +227,18 @@ class _AffineTerms:
         return self._own_g @ w + self._own_g0
 
     def check(self, prior_lambda: np.ndarray) -> None:
-        self.t.check_determined(self.own_h + prior_lambda, "at the first tick (its own factors and the prior)")
+        self.t.check_determined(
+            self.own_h + prior_lambda, "at the first tick (its own factors and the prior)"
+        )
         self.t.check_determined(self.hd, "at a later tick, given the previous one")
 
 
 def prior_information(t: StepTemplate, prior) -> tuple[np.ndarray, np.ndarray]:
     """(Lambda [nr, nr], eta [nr]) of ``{node: (mean, covariance)}`` on window nodes."""
     if not isinstance(prior, dict):
-        raise ModelError(f"{_OWNER}: prior must be a dict {{node: (mean, covariance)}}, got {type(prior).__name__}")
+        raise ModelError(
+            f"{_OWNER}: prior must be a dict {{node: (mean, covariance)}}, got {type(prior).__name__}"
+        )
     lam, eta = np.zeros((t.nr, t.nr)), np.zeros(t.nr)
     for name, value in prior.items():
         block = t.window_block(name)
@@ -252,4 +255,3 @@ def _count(what: str, value, least: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
         raise ModelError(f"{_OWNER}: {what} must be an integer >= {least}, got {value!r}")
     return int(value)
-

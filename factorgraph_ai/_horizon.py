@@ -110,7 +110,9 @@ class RecedingHorizon:
         missing = [b.name for b in t.c_blocks if b.name not in initial]
         if missing or set(initial) - set(t.carry):
             raise DataError(f"{_OWNER}.plan: initial needs exactly the carried-in node(s) {list(t.carry)}")
-        return np.concatenate([vector(initial[b.name], b.size, f"{_OWNER}.plan: initial['{b.name}']") for b in t.c_blocks])
+        return np.concatenate(
+            [vector(initial[b.name], b.size, f"{_OWNER}.plan: initial['{b.name}']") for b in t.c_blocks]
+        )
 
     def _inputs(self, given: dict) -> np.ndarray:
         t, h = self.template, self.horizon
@@ -118,7 +120,9 @@ class RecedingHorizon:
             raise DataError(f"{_OWNER}.plan: given must be a dict from input name to array")
         unknown = sorted(set(given) - {b.name for b in t.w_blocks})
         if unknown:
-            raise DataError(f"{_OWNER}.plan: unknown input(s) {unknown}; inputs: {[b.name for b in t.w_blocks]}")
+            raise DataError(
+                f"{_OWNER}.plan: unknown input(s) {unknown}; inputs: {[b.name for b in t.w_blocks]}"
+            )
         w = np.zeros((h, t.nw))
         for b in t.w_blocks:
             if b.name not in given:
@@ -126,7 +130,8 @@ class RecedingHorizon:
             arr = float_array(given[b.name], f"{_OWNER}.plan: given['{b.name}']")
             if arr.shape not in ((b.size,), (h, b.size)) and not (arr.ndim == 0 and b.size == 1):
                 raise DimensionError(
-                    f"{_OWNER}.plan: given['{b.name}'] has shape {arr.shape}; expected [{b.size}] or [{h}, {b.size}]"
+                    f"{_OWNER}.plan: given['{b.name}'] has shape {arr.shape}; "
+                    f"expected [{b.size}] or [{h}, {b.size}]"
                 )
             if not np.isfinite(arr).all():
                 raise DataError(f"{_OWNER}.plan: given['{b.name}'] contains NaN or inf")

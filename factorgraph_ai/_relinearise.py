@@ -89,7 +89,9 @@ def _solve(t: StepTemplate, bufs: ChainBuffers, n: int, tick: int) -> np.ndarray
         np.linalg.cholesky(lf[n - 1])
     except np.linalg.LinAlgError:
         t.check_determined(lf[n - 1], f"at tick {tick}")
-        raise IndeterminateError(f"{t.owner}: the window's Hessian is not positive definite at tick {tick}") from None
+        raise IndeterminateError(
+            f"{t.owner}: the window's Hessian is not positive definite at tick {tick}"
+        ) from None
     means, _ = bufs.backward(n, 0)
     if not np.all(np.isfinite(means)):
         raise ConvergenceError(

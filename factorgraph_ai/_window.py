@@ -135,12 +135,16 @@ class StepTemplate:
     def pack_inputs(self, values: dict, what: str) -> np.ndarray:
         """One step's inputs as w [nw]; a DataError names a missing, misshapen or non-finite one."""
         if not isinstance(values, dict):
-            raise DataError(f"{what}: data must be a dict from input name to array, got {type(values).__name__}")
+            raise DataError(
+                f"{what}: data must be a dict from input name to array, got {type(values).__name__}"
+            )
         parts = []
         for b in self.w_blocks:
             if b.name not in values:
                 known = ", ".join(repr(x.name) for x in self.w_blocks)
-                raise DataError(f"{what}: data miss input '{b.name}' of template '{self.graph.name}' ({known})")
+                raise DataError(
+                    f"{what}: data miss input '{b.name}' of template '{self.graph.name}' ({known})"
+                )
             arr = float_array(values[b.name], f"{what}: data['{b.name}']")
             if arr.shape != (b.size,):
                 parts.append(vector(arr, b.size, f"{what}: data['{b.name}']"))
@@ -218,11 +222,15 @@ def _check_carry(graph: FactorGraph, carry, owner: str) -> dict:
                     f"'{graph.name}' (latents: {', '.join(latents) or 'none'})"
                 )
             if name not in latents:
-                raise ModelError(f"{owner}: carry's '{name}' is a {graph.node(name).kind} input, not a latent")
+                raise ModelError(
+                    f"{owner}: carry's '{name}' is a {graph.node(name).kind} input, not a latent"
+                )
             if graph.node(name).is_family:
                 raise ModelError(f"{owner}: '{name}' is a family; a template declares single nodes")
         if source in carry:
-            raise ModelError(f"{owner}: carry's source '{source}' is itself carried in; chain one step at a time")
+            raise ModelError(
+                f"{owner}: carry's source '{source}' is itself carried in; chain one step at a time"
+            )
         if latents[target].size != latents[source].size:
             raise DimensionError(
                 f"{owner}: carry '{target}' <- '{source}' joins {latents[target].size} entries to "
@@ -231,7 +239,9 @@ def _check_carry(graph: FactorGraph, carry, owner: str) -> dict:
     if len(set(carry.values())) != len(carry):
         raise ModelError(f"{owner}: carry maps two carried-in nodes from one node: {carry}")
     if any(n.is_family for n in graph.nodes.values()):
-        raise ModelError(f"{owner}: template '{graph.name}' has a family; a template declares one step's nodes")
+        raise ModelError(
+            f"{owner}: template '{graph.name}' has a family; a template declares one step's nodes"
+        )
     return dict(carry)
 
 

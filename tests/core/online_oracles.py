@@ -11,7 +11,12 @@ def cv_problem(n: int, seed: int = 0, dt: float = 0.1):
     f = np.array([[1, 0, dt, 0], [0, 1, 0, dt], [0, 0, 1, 0], [0, 0, 0, 1.0]])
     c = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
     q = 0.1 * np.array(
-        [[dt**3 / 3, 0, dt**2 / 2, 0], [0, dt**3 / 3, 0, dt**2 / 2], [dt**2 / 2, 0, dt, 0], [0, dt**2 / 2, 0, dt]]
+        [
+            [dt**3 / 3, 0, dt**2 / 2, 0],
+            [0, dt**3 / 3, 0, dt**2 / 2],
+            [dt**2 / 2, 0, dt, 0],
+            [0, dt**2 / 2, 0, dt],
+        ]
     )
     r = np.array([[0.05, 0.01], [0.01, 0.08]])
     rng = np.random.default_rng(seed)

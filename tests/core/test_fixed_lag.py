@@ -137,7 +137,9 @@ def test_random_templates_and_lags_match_the_kalman_filter_and_rts(case):
     for k in range(min(lag, steps - 1) + 1):
         scale = 1.0 + np.abs(s_means[-1 - k]).max()
         np.testing.assert_allclose(sm.mean("x", lag=k), s_means[-1 - k], atol=1e-9 * scale)
-        np.testing.assert_allclose(sm.covariance("x", lag=k), s_covs[-1 - k], atol=1e-9 * (1 + np.abs(s_covs).max()))
+        np.testing.assert_allclose(
+            sm.covariance("x", lag=k), s_covs[-1 - k], atol=1e-9 * (1 + np.abs(s_covs).max())
+        )
 
 
 _TWIN = """
@@ -165,7 +167,9 @@ def test_numpy_twin_and_compiled_kernels_agree(kernel):
 
     env = dict(os.environ, FACTORGRAPH_AI_KERNEL=kernel)
     root = Path(__file__).resolve().parents[2]
-    done = subprocess.run([sys.executable, "-c", _TWIN], env=env, cwd=root, capture_output=True, text=True, check=True)
+    done = subprocess.run(
+        [sys.executable, "-c", _TWIN], env=env, cwd=root, capture_output=True, text=True, check=True
+    )
     result = json.loads(done.stdout.strip().splitlines()[-1])
     assert result["numpy"] == (kernel == "numpy")
     f, c, q, r, m0, p0, ys = cv_problem(40)

@@ -34,7 +34,9 @@ def _linear_gtsam_factors(t, f, c, q, r, m0, p0, y):
 def test_linear_track_matches_gtsam_incremental_fixed_lag_smoother():
     f, c, q, r, m0, p0, ys = cv_problem(120, seed=7)
     lag = 10
-    sm = fgai.FixedLagSmoother(linear_template(f, c, q, r), carry={"x_prev": "x"}, prior={"x": (m0, p0)}, lag=lag)
+    sm = fgai.FixedLagSmoother(
+        linear_template(f, c, q, r), carry={"x_prev": "x"}, prior={"x": (m0, p0)}, lag=lag
+    )
     ifls = gtsam.IncrementalFixedLagSmoother(float(lag))
     for t, y in enumerate(ys):
         sm.update({"y": y})
@@ -118,7 +120,9 @@ def _isam2_params():
 
 def _run_both(gtsam_smoother, lag, n, extra_updates=0):
     f, q, m0, p0, ys = range_bearing_problem(n)
-    sm = fgai.FixedLagSmoother(range_bearing_template(f, q), carry={"x_prev": "x"}, prior={"x": (m0, p0)}, lag=lag)
+    sm = fgai.FixedLagSmoother(
+        range_bearing_template(f, q), carry={"x_prev": "x"}, prior={"x": (m0, p0)}, lag=lag
+    )
     guess = m0
     worst = 0.0
     for t, y in enumerate(ys):
@@ -180,7 +184,9 @@ def test_nonlinear_filter_is_the_iterated_extended_kalman_filter():
 def test_one_gauss_newton_step_per_tick_is_an_option():
     f, q, m0, p0, ys = range_bearing_problem(30)
     full = fgai.FixedLagSmoother(range_bearing_template(f, q), {"x_prev": "x"}, {"x": (m0, p0)}, lag=5)
-    once = fgai.FixedLagSmoother(range_bearing_template(f, q), {"x_prev": "x"}, {"x": (m0, p0)}, lag=5, iterations=1)
+    once = fgai.FixedLagSmoother(
+        range_bearing_template(f, q), {"x_prev": "x"}, {"x": (m0, p0)}, lag=5, iterations=1
+    )
     for y in ys:
         full.update({"y": y})
         once.update({"y": y})

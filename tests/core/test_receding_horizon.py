@@ -60,7 +60,9 @@ def test_gains_converge_to_the_discrete_are_lqr_as_the_horizon_grows():
     gaps = [np.abs(planned_gain(h) - k_inf).max() for h in (5, 20, 80, 300)]
     assert gaps[0] > gaps[1] > gaps[2] and gaps[-1] < 1e-8  # (80 and 300 both sit at rounding)
     # and the soft dynamics are close to the hard-constrained LQR
-    k_hard = np.linalg.solve(R + B.T @ solve_discrete_are(A, B, Q, R) @ B, B.T @ solve_discrete_are(A, B, Q, R) @ A)
+    k_hard = np.linalg.solve(
+        R + B.T @ solve_discrete_are(A, B, Q, R) @ B, B.T @ solve_discrete_are(A, B, Q, R) @ A
+    )
     assert np.abs(k_inf - k_hard).max() < 1e-3 * np.abs(k_hard).max()
 
 
@@ -98,7 +100,11 @@ def pendulum_template():
     step = fgai.FactorGraph("pendulum step")
     xp, u, x = step.latent("x_prev", 2), step.latent("u", 1), step.latent("x", 2)
     goal = step.given("goal", 2)
-    step.gaussian(x, mean=fgai.Nonlinear(pendulum_dynamics, [xp, u], jacobian=pendulum_jacobian, name="f"), precision=1e4 * np.eye(2))
+    step.gaussian(
+        x,
+        mean=fgai.Nonlinear(pendulum_dynamics, [xp, u], jacobian=pendulum_jacobian, name="f"),
+        precision=1e4 * np.eye(2),
+    )
     step.gaussian(x, mean=goal, precision=np.diag([1.0, 0.05]))
     step.gaussian(u, mean=0.0, precision=PENDULUM_R)
     return step
