@@ -23,6 +23,7 @@ def test_every_example_is_tested():
         "03_smoother",
         "04_gymnasium_loop",
         "05_gtsam_handoff",
+        "06_online_smoother",
     ]
 
 
@@ -59,7 +60,13 @@ def test_gtsam_handoff_matches_our_mode():
     np.testing.assert_allclose(out["isam2"], out["ours"], atol=1e-8)
 
 
-@pytest.mark.parametrize("name", ["01_quickstart", "05_gtsam_handoff"])
+def test_online_smoother_agrees_with_gtsam_fixed_lag():
+    out = _load("06_online_smoother").main(n=80)
+    assert out["gtsam_diff"] < 1e-6 and out["newest"].shape == (80, 4) and out["window"].shape == (11, 4)
+    np.testing.assert_allclose(out["window"][0], out["newest"][-1])
+
+
+@pytest.mark.parametrize("name", ["01_quickstart", "05_gtsam_handoff", "06_online_smoother"])
 def test_examples_open_with_a_drawing_of_their_graph(name):
     doc = _load(name).__doc__
     assert doc and ("--" in doc or "|" in doc)
