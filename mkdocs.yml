@@ -12,6 +12,7 @@ nav:
   - Home: index.md
   - Declaring models: declaring-models.md
   - Large graphs: large-graphs.md
+  - Online inference: online.md
   - GTSAM cross-check: gtsam-cross-check.md
   - Drawing: drawing.md
   - The paper's models: models.md

@@ -194,3 +194,17 @@ def test_one_gauss_newton_step_per_tick_is_an_option():
     # one step per tick trails the converged solution a little, yet stays close on a smooth track
     gap = np.abs(once.mean("x") - full.mean("x")).max()
     assert 0 < gap < 0.05
+
+
+@pytest.mark.parametrize("lag, low, high", [(1, 1e-4, 5e-3), (8, 1e-5, 1e-3)])
+def test_gtsam_batch_fixed_lag_smoother_differs_once_states_are_marginalised(lag, low, high):
+    # BatchFixedLagSmoother keeps the prior's block at the point where its first
+    # Levenberg-Marquardt pass of the update left it, which is not converged (more empty
+    # updates still move the estimate), so it parts from the converged answer that the
+    # toolkit and the iterated IncrementalFixedLagSmoother share; docs/online.md quotes this
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(200)
+    params.setRelativeErrorTol(1e-15)
+    params.setAbsoluteErrorTol(1e-15)
+    gap = _run_both(gtsam.BatchFixedLagSmoother(float(lag), params), lag, 30, extra_updates=4)
+    assert low < gap < high
