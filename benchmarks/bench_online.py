@@ -118,19 +118,20 @@ def run_gtsam(n: int, lag: int | None) -> tuple[np.ndarray, np.ndarray]:
 
     ys = problem(n)[-1]
     factors = [_gtsam_factors(t, ys) for t in range(n)]
-    solver = gtsam.ISAM2() if lag is None else gtsam.IncrementalFixedLagSmoother(float(lag))
+    isam2 = gtsam.ISAM2() if lag is None else None
+    ifls = gtsam.IncrementalFixedLagSmoother(float(lag)) if lag is not None else None
     times, means = np.zeros(n), np.zeros((n, 4))
     clock, guess = time.perf_counter, np.zeros(4)
     for t in range(n):
         start = clock()
         values = gtsam.Values()
         values.insert(t, guess)
-        if lag is None:
-            solver.update(factors[t], values)
-            guess = solver.calculateEstimateVector(t)
-        else:
-            solver.update(factors[t], values, {t: float(t)})
-            guess = solver.calculateEstimateVector(t)
+        if isam2 is not None:
+            isam2.update(factors[t], values)
+            guess = isam2.calculateEstimateVector(t)
+        elif ifls is not None:
+            ifls.update(factors[t], values, {t: float(t)})
+            guess = ifls.calculateEstimateVector(t)
         times[t] = clock() - start
         means[t] = guess
     return times, means
