@@ -23,6 +23,9 @@ def test_every_example_is_tested():
         "03_smoother",
         "04_gymnasium_loop",
         "05_gtsam_handoff",
+        "06_online_smoother",
+        "07_horizon",
+        "mass_spring",
     ]
 
 
@@ -59,7 +62,27 @@ def test_gtsam_handoff_matches_our_mode():
     np.testing.assert_allclose(out["isam2"], out["ours"], atol=1e-8)
 
 
-@pytest.mark.parametrize("name", ["01_quickstart", "05_gtsam_handoff"])
+def test_online_smoother_agrees_with_gtsam_fixed_lag():
+    out = _load("06_online_smoother").main(n=80)
+    assert out["gtsam_diff"] < 1e-6 and out["newest"].shape == (80, 4) and out["window"].shape == (11, 4)
+    np.testing.assert_allclose(out["window"][0], out["newest"][-1])
+
+
+@pytest.mark.parametrize("name", ["01_quickstart", "05_gtsam_handoff", "06_online_smoother"])
 def test_examples_open_with_a_drawing_of_their_graph(name):
     doc = _load(name).__doc__
     assert doc and ("--" in doc or "|" in doc)
+
+
+def test_mass_spring_model_drives_the_arm_in_simulate_and_in_the_gym_env():
+    out = _load("mass_spring").main(seconds=5.0)
+    goal = out["goal"]
+    # from hanging down (-pi/2, 0), 5 s: the integral has taken up most of the gravity sag
+    assert np.max(np.abs(out["simulate"].q[-1] - goal)) < 0.03
+    assert np.max(np.abs(out["gym_q"] - goal)) < 0.03
+    assert np.max(np.abs(out["gym_mu"] - out["gym_q"])) < 0.01  # its beliefs track the arm
+
+
+def test_horizon_example_at_one_step_is_the_uaic(tmp_path):
+    out = _load("07_horizon").main(T=5.0, horizons=(1,), figure=str(tmp_path / "h.png"))
+    assert out["rmse"]["horizon H=1"] == out["rmse"]["u-AIC"] and (tmp_path / "h.png").exists()
