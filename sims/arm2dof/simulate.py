@@ -44,15 +44,15 @@ from numpy.typing import ArrayLike
 
 from factorgraph_ai.files import atomic_path
 
+from ..loop import ClosedLoop, CollisionWindows, Goals, Hooks
 from ..mujoco_health import SimulationError
+from ..plant import PlantRegistry
 
 if TYPE_CHECKING:
     from .mujoco_plant import MujocoArm2Dof
     from .plant import Arm2Dof, Arm2DofParams
 
-__all__ = ["Trajectory", "TrajectoryFileError", "simulate", "make_plant", "PLANTS"]
-
-PLANTS = ("analytic", "mujoco")
+__all__ = ["Trajectory", "TrajectoryFileError", "simulate", "make_plant", "PLANTS", "ARM_PLANTS"]
 
 
 class TrajectoryFileError(ValueError):
@@ -143,6 +143,31 @@ class Trajectory:
         return cls(**kw)
 
 
+def _analytic(batch: int, *, mujoco_mode: str = "path", **options: Any) -> Arm2Dof:
+    from .plant import Arm2Dof
+
+    return Arm2Dof(batch, **options)
+
+
+def _mujoco(batch: int, *, params: Any = None, mujoco_mode: str = "path", **options: Any) -> MujocoArm2Dof:
+    from .mujoco_plant import MujocoArm2Dof
+    from .plant import Arm2DofParams
+
+    if params is not None and not isinstance(params, Arm2DofParams):
+        raise ValueError(
+            "the MuJoCo plant takes one Arm2DofParams for the whole batch; "
+            "one arm per trial needs plant='analytic'"
+        )
+    return MujocoArm2Dof(batch, params=params, mode=mujoco_mode, **options)
+
+
+#: the 2-DOF arm's plants by name (a new plant registers here and every command can run it)
+ARM_PLANTS = PlantRegistry("2-DOF arm")
+ARM_PLANTS.register("analytic", _analytic)
+ARM_PLANTS.register("mujoco", _mujoco)
+PLANTS = ARM_PLANTS.names()
+
+
 def make_plant(
     plant: str,
     batch: int,
@@ -155,33 +180,9 @@ def make_plant(
     q0: ArrayLike | None = None,
     mujoco_mode: str = "path",
 ) -> Arm2Dof | MujocoArm2Dof:
-    """A plant object from its name ("analytic" or "mujoco")."""
-    if plant == "analytic":
-        from .plant import Arm2Dof
-
-        return Arm2Dof(
-            batch, params=params, q0=q0, dt=dt, noise_std=noise_std, seed=seed, trial_ids=trial_ids
-        )
-    if plant == "mujoco":
-        from .mujoco_plant import MujocoArm2Dof
-        from .plant import Arm2DofParams
-
-        if params is not None and not isinstance(params, Arm2DofParams):
-            raise ValueError(
-                "the MuJoCo plant takes one Arm2DofParams for the whole batch; "
-                "one arm per trial needs plant='analytic'"
-            )
-        return MujocoArm2Dof(
-            batch,
-            params=params,
-            q0=q0,
-            dt=dt,
-            noise_std=noise_std,
-            seed=seed,
-            trial_ids=trial_ids,
-            mode=mujoco_mode,
-        )
-    raise ValueError(f"plant must be one of {PLANTS} or a plant object, got {plant!r}")
+    """A plant object from its name in :data:`ARM_PLANTS` ("analytic" or "mujoco")."""
+    options = dict(dt=dt, noise_std=noise_std, seed=seed, trial_ids=trial_ids, params=params, q0=q0)
+    return ARM_PLANTS.make(plant, batch, mujoco_mode=mujoco_mode, **options)  # type: ignore[return-value]
 
 
 def _belief(controller: Any, name: str, B: int, shape: tuple[int, ...], required: bool = True) -> np.ndarray:
@@ -200,21 +201,6 @@ def _belief(controller: Any, name: str, B: int, shape: tuple[int, ...], required
 
 # -- the set-up of a run, done once before the ticks ---------------------------------------
 @dataclass(frozen=True)
-class _CollisionWindows:
-    """Per-trial blocking windows start < t < end, [B] each (zero length without collision).
-
-    ``lo`` and ``hi`` bound all the non-empty windows, so that the ticks outside them (most
-    of a run) skip the per-trial comparison; ``any_blocked`` is False when no trial is."""
-
-    start: np.ndarray
-    duration: np.ndarray
-    end: np.ndarray
-    any_blocked: bool
-    lo: float
-    hi: float
-
-
-@dataclass(frozen=True)
 class _Run:
     """What every tick of a run shares: the batch, the tick count and length, the goal as
     the controller sees it, ``view`` (batch arrays [B, ...] -> the controller's shape: the
@@ -226,7 +212,7 @@ class _Run:
     goal: np.ndarray
     goal_velocity: np.ndarray | None
     view: Callable[[np.ndarray], np.ndarray]
-    windows: _CollisionWindows
+    windows: CollisionWindows
 
 
 @dataclass
@@ -272,26 +258,6 @@ def _tick_count(T: float, dt: float) -> int:
     return N
 
 
-def _collision_windows(collision: tuple[ArrayLike, ArrayLike] | None, B: int) -> _CollisionWindows:
-    if collision is None:
-        tc = np.zeros(B)
-        dur = np.zeros(B)
-    else:
-        try:
-            start, duration = collision
-        except (TypeError, ValueError):
-            raise ValueError("collision must be None or a pair (start, duration)") from None
-        tc = np.broadcast_to(np.asarray(start, dtype=float).reshape(-1), (B,)).copy()
-        dur = np.broadcast_to(np.asarray(duration, dtype=float).reshape(-1), (B,)).copy()
-        if np.any(dur < 0) or not (np.all(np.isfinite(tc)) and np.all(np.isfinite(dur))):
-            raise ValueError("collision start and duration must be finite, durations >= 0")
-    t_end = tc + dur
-    any_block = bool(np.any(dur > 0))
-    block_lo = float(np.min(tc[dur > 0])) if any_block else 0.0
-    block_hi = float(np.max(t_end[dur > 0])) if any_block else 0.0
-    return _CollisionWindows(tc, dur, t_end, any_block, block_lo, block_hi)
-
-
 def _plant_for(plant: str | Any, B: int, **options: Any) -> tuple[Any, str]:
     """The plant object and its name: built by :func:`make_plant` from a name, or checked
     against the batch when the caller passes an object."""
@@ -329,52 +295,75 @@ def _close_bar(bar: Any, N: int) -> None:
         bar.close()
 
 
-# -- the closed loop ------------------------------------------------------------------------
-def _run_ticks(
-    controller: Any, plant: Any, run: _Run, rec: _Record, record: bool, accs: list, callback: Any, bar: Any
-) -> None:
-    """The ticks of the module docstring's protocol. Everything the ticks share is looked
-    up once here, before the loop: this is the hot path of every simulation."""
-    B, dt, view, goal, gv = run.batch, run.dt, run.view, run.goal, run.goal_velocity
-    windows = run.windows
-    tc, t_end = windows.start, windows.end
-    any_block, block_lo, block_hi = windows.any_blocked, windows.lo, windows.hi
-    q_rec, dq_rec, u_rec, mu_rec, mu_p_rec, f_rec, spe_rec = rec.arrays()
-    u_prev = np.zeros((B, 2))
-    for i in range(run.ticks):
-        t = i * dt
-        y_q, y_dq = plant.sense()
+# -- the ticks: the one closed loop (sims/loop.py) with this protocol's hooks --------------
+class _Ticks:
+    """The 2-DOF protocol's hooks on :class:`~factorgraph_ai.sims.loop.ClosedLoop`: the beliefs
+    held before the update, the record, the accumulators and the callback of each tick."""
+
+    def __init__(
+        self, controller: Any, plant: Any, run: _Run, rec: _Record, record: bool, accs: list, callback: Any
+    ) -> None:
+        self.controller, self.plant, self.run, self.record = controller, plant, run, record
+        self.accs, self.callback, self.rec = accs, callback, rec.arrays()
+        self.mu: np.ndarray | None = None
+        self.mu_p: np.ndarray | None = None
+
+    def before(self, i: int) -> None:
         # the belief held at tick i, beside q at tick i (as the authors' script records it):
         # taken before this tick's update, which already uses the reading of q_i
-        mu = _belief(controller, "mu", B, (2,)).copy()
-        mu_p = _belief(controller, "mu_p", B, (2,)).copy() if record else None
-        u = controller.step(view(y_q), view(y_dq), goal, goal_velocity=gv)
+        B, c = self.run.batch, self.controller
+        self.mu = _belief(c, "mu", B, (2,)).copy()
+        self.mu_p = _belief(c, "mu_p", B, (2,)).copy() if self.record else None
+
+    def after(self, i: int, u: Any) -> np.ndarray:
+        B, c, t = self.run.batch, self.controller, i * self.run.dt
         u = np.asarray(u, dtype=float)
         if u.shape != (B, 2):
             u = u.reshape(B, 2)
-        q_now = plant.q
-        dq_now = plant.dq
-        if record:
+        q_now = self.plant.q
+        dq_now = self.plant.dq
+        mu = self.mu
+        if self.record:
+            q_rec, dq_rec, u_rec, mu_rec, mu_p_rec, f_rec, spe_rec = self.rec
             q_rec[:, i] = q_now
             dq_rec[:, i] = dq_now
             u_rec[:, i] = u
             mu_rec[:, i] = mu
-            mu_p_rec[:, i] = mu_p
-            f_rec[:, i] = _belief(controller, "free_energy", B, (), required=False)
-            spe_rec[:, i] = _belief(controller, "spe", B, (), required=False)
-        for acc in accs:
+            mu_p_rec[:, i] = self.mu_p
+            f_rec[:, i] = _belief(c, "free_energy", B, (), required=False)
+            spe_rec[:, i] = _belief(c, "spe", B, (), required=False)
+        for acc in self.accs:
             acc.update(t, q_now, dq_now, u, mu)
-        if callback is not None:
-            callback(i, t, q_now, dq_now, u, controller)
-        if any_block and block_lo < t < block_hi:
-            blocked = (tc < t) & (t < t_end)
-        else:
-            blocked = None
-        plant.step(u_prev, blocked)
-        # Keep our own copy: the controller may reuse its output array.
-        u_prev = u.copy()
-        if (i & 1023) == 1023:
-            _every_1024_ticks(plant, t + dt, bar)
+        if self.callback is not None:
+            self.callback(i, t, q_now, dq_now, u, c)
+        return u
+
+
+def _only_trial_readings(i: int, y_q: np.ndarray, y_dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return y_q[0], y_dq[0]
+
+
+def _run_loop(
+    controller: Any, plant: Any, run: _Run, rec: _Record, record: bool, accs: list, callback: Any, bar: Any
+) -> None:
+    """The ticks of the module docstring's protocol, through the one closed loop."""
+    ticks = _Ticks(controller, plant, run, rec, record, accs, callback)
+    windows = run.windows
+
+    def periodic(i: int) -> None:
+        _every_1024_ticks(plant, i * run.dt + run.dt, bar)
+
+    hooks = Hooks(
+        readings=None if run.view is _whole_batch else _only_trial_readings,
+        before=ticks.before,
+        after=ticks.after,
+        blocked=windows.blocked if windows.any_blocked else None,
+        periodic=periodic,
+    )
+    goals = Goals.constant(run.goal, run.goal_velocity)
+    u0 = np.zeros((run.batch, 2))
+    loop = ClosedLoop(controller, plant, goals, dt=run.dt, hooks=hooks, delay=True, u0=u0)
+    loop.run(run.ticks)
 
 
 def _every_1024_ticks(plant: Any, t: float, bar: Any) -> None:
@@ -460,7 +449,7 @@ def simulate(
     B = goal_b.shape[0]
     N = _tick_count(T, dt)
     gv = None if goal_velocity is None else np.asarray(goal_velocity, dtype=float)
-    windows = _collision_windows(collision, B)
+    windows = CollisionWindows.of(collision, B, dt)
     options = dict(dt=dt, noise_std=noise_std, seed=seed, trial_ids=trial_ids, params=params, q0=q0)
     plant_obj, plant_name = _plant_for(plant, B, mujoco_mode=mujoco_mode, **options)
     if hasattr(plant_obj, "set_goal"):
@@ -472,7 +461,7 @@ def simulate(
     rec = _Record.empty(B, N if record else 0)
     bar = _progress_bar(N, plant_name, B) if progress else None
     try:
-        _run_ticks(controller, plant_obj, run, rec, record, accs, callback, bar)
+        _run_loop(controller, plant_obj, run, rec, record, accs, callback, bar)
     finally:
         _close_bar(bar, N)
     return _trajectory(rec, goal_b, plant_obj, plant_name, run)

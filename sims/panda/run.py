@@ -15,9 +15,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-import mujoco
 import numpy as np
 
+from ..loop import ClosedLoop, Goals, Hooks, SensorTape
 from ..mujoco_health import SimulationError
 from .model import N_JOINTS, PandaModel
 from .sim import PandaSim
@@ -97,7 +97,7 @@ def run(
     # a controller without a velocity reference (the AIC) is given goal_velocity=None
     passed_v = goal_v if getattr(controller, "uses_velocity_reference", True) else None
     tape = _Tape.empty(N, sim.n)
-    _tick_loop(sim, controller, exp.disturbance, tape, _sensor_noise(sim, N), goal, passed_v, monitor)
+    _tick_loop(sim, controller, exp.disturbance, tape, Goals.arrays(goal, passed_v), monitor)
     _check_finite(tape.U, exp.name, sim.dt)
     sim.check_health()  # MuJoCo's instability counters, read once after the loop
     traj = {**_trajectory(sim, exp, seed, t, tape, goal, goal_v), **_expand_events(sim, N)}
@@ -132,14 +132,6 @@ def _reset(sim: PandaSim, controller: Any, exp: Experiment) -> None:
     controller.reset(q0.copy(), dq0.copy())
 
 
-def _sensor_noise(sim: PandaSim, N: int) -> np.ndarray:
-    """Every tick's sensor noise [N, 2, n] (position, velocity), drawn up front in one call."""
-    noise = sim.rng.standard_normal((N, 2, sim.n))
-    noise[:, 0] *= sim.noise_q
-    noise[:, 1] *= sim.noise_dq
-    return noise
-
-
 @dataclass
 class _Tape:
     """The per-tick recording, preallocated: true state S and readings Y as (q, dq) [N, 2, n]
@@ -167,59 +159,66 @@ class _Tape:
         )
 
 
+def _hooks(sim: PandaSim, controller: Any, disturb: Callable | None, tape: _Tape, monitor: bool) -> Hooks:
+    """The Panda protocol's hooks: the disturbance script (with the sim's tick set, as its
+    events are logged by tick), the beliefs before the update, the command and the read-outs."""
+    MU, MUP, U, FE, SPE, dt = tape.MU, tape.MUP, tape.U, tape.FE, tape.SPE, sim.dt
+
+    def disturbance(k: int) -> None:
+        sim.tick = k
+        disturb(sim, k * dt)  # type: ignore[misc]
+
+    def before(k: int) -> None:
+        MU[k] = controller.mu  # the belief held when the sensors are read, before this tick's update
+        MUP[k] = controller.mu_p
+
+    def after(k: int, u: np.ndarray) -> np.ndarray:
+        U[k] = u
+        if monitor:
+            FE[k] = controller.free_energy
+            SPE[k] = controller.spe
+        return u
+
+    return Hooks(disturbance=None if disturb is None else disturbance, before=before, after=after)
+
+
+def _record_readings(sim: PandaSim, tape: _Tape) -> Callable:
+    """Without MuJoCo views (joints at scattered addresses) the tape's state and readings are
+    written from the sim's own ``q``, ``dq`` and ``sense()``."""
+
+    def readings(k: int, y_q: np.ndarray, y_dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        tape.S[k, 0], tape.S[k, 1] = sim.q, sim.dq
+        tape.Y[k, 0], tape.Y[k, 1] = y_q, y_dq
+        return tape.Y[k, 0], tape.Y[k, 1]
+
+    return readings
+
+
 def _tick_loop(
     sim: PandaSim,
     controller: Any,
     disturb: Callable | None,
     tape: _Tape,
-    noise: np.ndarray,
-    goal: np.ndarray,
-    goal_v: np.ndarray | None,
+    goals: Goals,
     monitor: bool,
 ) -> None:
-    """Run the ticks, writing each into ``tape``; ``goal_v`` None passes no velocity reference.
+    """Run the ticks through the one closed loop, writing each into ``tape``.
 
-    The loop is the hot path (the benchmark's subject): preallocated rows, views of MuJoCo's
-    qpos/qvel/ctrl, and no per-tick clipping in Python. MuJoCo clamps ctrl to ctrlrange (set
-    to the torque limits at load), which is exactly PandaSim.step's clip; the applied torque
-    and the time at the limit are computed from the commands after the loop."""
-    N, dt = len(goal), sim.dt
-    U, MU, MUP, FE, SPE = tape.U, tape.MU, tape.MUP, tape.FE, tape.SPE
-    m, d = sim.model, sim.data
-    views = isinstance(sim._qsl, slice) and isinstance(sim._dsl, slice) and isinstance(sim._asl, slice)
-    qv, dv = d.qpos[sim._qsl], d.qvel[sim._dsl]  # views of MuJoCo's memory (contiguous addresses)
-    ctrl_view = d.ctrl[sim._asl]
-    nsub, mj_step, add = sim._nsub, mujoco.mj_step, np.add
-    ctrl_step = controller.step
-    # per-tick row views, built once (indexing a list is cheaper than indexing an array)
-    s_rows, y_rows, noise_rows = list(tape.S), list(tape.Y), list(noise)
-    yq_rows, ydq_rows = list(tape.Y[:, 0]), list(tape.Y[:, 1])
-    goal_rows = list(goal)
-    gv_rows = [None] * N if goal_v is None else list(goal_v)
-    for k in range(N):
-        s_k = s_rows[k]
-        if views:
-            s_k[0] = qv
-            s_k[1] = dv
-        else:
-            s_k[0], s_k[1] = d.qpos[sim._qadr], d.qvel[sim._dadr]
-        add(s_k, noise_rows[k], out=y_rows[k])  # y = state + noise, q and dq at once
-        y_q, y_dq = yq_rows[k], ydq_rows[k]
-        if disturb is not None:
-            sim.tick = k
-            disturb(sim, k * dt)
-        MU[k] = controller.mu  # the belief held when the sensors are read, before this tick's update
-        MUP[k] = controller.mu_p
-        u = ctrl_step(y_q, y_dq, goal_rows[k], gv_rows[k])
-        U[k] = u
-        if views:
-            ctrl_view[:] = u
-        else:
-            d.ctrl[sim._asl] = u
-        mj_step(m, d, nsub)
-        if monitor:
-            FE[k] = controller.free_energy
-            SPE[k] = controller.spe
+    The fast path (the benchmark's subject): preallocated rows, views of MuJoCo's qpos/qvel/ctrl
+    (:meth:`PandaSim.port`), the run's noise drawn in one call, and no per-tick clipping in
+    Python; the applied torque and the time at the limit are computed from the commands after
+    the loop."""
+    N = len(tape.U)
+    hooks = _hooks(sim, controller, disturb, tape, monitor)
+    if sim.port() is not None:
+        sensors = SensorTape(tape.S, tape.Y, sim.sensor_noise(N))
+        loop = ClosedLoop(controller, sim, goals, dt=sim.dt, hooks=hooks, tape=sensors)
+    else:
+        hooks.readings = _record_readings(sim, tape)
+        loop = ClosedLoop(controller, sim, goals, dt=sim.dt, hooks=hooks)
+    counted = sim.time_at_limit.copy()
+    loop.run(N)
+    sim.time_at_limit[:] = counted  # counted from the commands after the run, on either path
     sim.tick = N
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Sequence
 
@@ -9,6 +10,7 @@ import mujoco
 import numpy as np
 
 from ..mujoco_health import CHECK_EVERY, check_torque, check_warnings
+from ..plant import MujocoPort
 from .model import (
     CONTROL_DT,
     N_JOINTS,
@@ -22,7 +24,11 @@ __all__ = ["PandaSim"]
 
 
 class PandaSim:
-    """One simulated Panda: ``reset``, ``sense``, ``step`` once per 1 ms control tick.
+    """One simulated Panda: ``reset``, ``sense``, ``step`` once per 1 ms control tick (a
+    :class:`~factorgraph_ai.sims.plant.Plant` with ``batch`` None: arrays [7]).
+
+    The loop's fast path: :meth:`port` (views of MuJoCo's joint memory and ``mj_step`` with the
+    model's substeps) and :meth:`sensor_noise` (a run's noise drawn in one call).
 
     Disturbances: ``apply_force`` (a force/torque on a link's centre of mass through
     ``xfrc_applied``, kept until changed), ``hold``/``release`` (joint equality constraints
@@ -59,6 +65,7 @@ class PandaSim:
         self._dsl = _as_slice(self._dadr)
         self._asl = _as_slice(self.panda.actuator_ids)
         self._nsub = self.panda.n_substeps
+        self.batch: int | None = None  # one robot: its arrays are [n]
         self.reset(TRACKING_BASE_POSE if self.n == N_JOINTS else np.zeros(self.n))
 
     # ---- state
@@ -86,6 +93,11 @@ class PandaSim:
         return self.tick * self.dt
 
     @property
+    def time(self) -> float:
+        """Simulated seconds since the reset (the Plant interface's name for ``t``)."""
+        return self.t
+
+    @property
     def q(self) -> np.ndarray:
         return self.data.qpos[self._qadr].copy()
 
@@ -99,12 +111,41 @@ class PandaSim:
         y_dq = self.data.qvel[self._dsl] + self.noise_dq * self.rng.standard_normal(self.n)
         return y_q, y_dq
 
-    def step(self, tau: Sequence[float] | np.ndarray) -> np.ndarray:
+    def sensor_noise(self, ticks: int) -> np.ndarray:
+        """Every tick's sensor noise [ticks, 2, n] (position, velocity) for a run, drawn in one
+        call from this sim's generator: the numbers :meth:`sense` would add tick by tick."""
+        noise = self.rng.standard_normal((ticks, 2, self.n))
+        noise[:, 0] *= self.noise_q
+        noise[:, 1] *= self.noise_dq
+        return noise
+
+    def port(self) -> MujocoPort | None:
+        """Views of the joints' qpos, qvel and ctrl and one control period of ``mj_step`` (with
+        the model's substeps), for the loop's fast path; None when the joints' addresses are
+        not contiguous (the loop then calls :meth:`sense` and :meth:`step`).
+
+        Through the port the command is not clipped here: MuJoCo clamps ctrl to ctrlrange
+        (set to the torque limits at load), which is exactly :meth:`step`'s clip; the caller
+        counts the time at the limit from its commands."""
+        if not all(isinstance(s, slice) for s in (self._qsl, self._dsl, self._asl)):
+            return None
+        d = self.data
+        advance = functools.partial(mujoco.mj_step, self.model, d, self._nsub)  # a C call, no Python frame
+        return MujocoPort(d.qpos[self._qsl], d.qvel[self._dsl], d.ctrl[self._asl], advance)
+
+    def contacts(self) -> int:
+        """The number of active contacts after the last step."""
+        return int(self.data.ncon)
+
+    def step(self, tau: Sequence[float] | np.ndarray, blocked: object = None) -> np.ndarray:
         """Apply ``tau`` (clipped to the torque limits) for one 1 ms control period.
 
         Returns the applied torque; ``time_at_limit`` [7] accumulates, per joint, the time the
-        command was beyond its limit.
+        command was beyond its limit. ``blocked`` must be None or false: the Panda's obstacle is
+        a body in the scene (:meth:`set_obstacle`), not a freeze.
         """
+        if blocked is not None and np.any(blocked):
+            raise ValueError("the Panda cannot be blocked: place an obstacle with set_obstacle()")
         u = np.asarray(tau, float)
         check_torque(u, self.panda.source, self.t)  # the one finiteness check per tick
         applied = np.minimum(np.maximum(u, self._neg_limits), self.torque_limits)

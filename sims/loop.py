@@ -1,0 +1,233 @@
+"""The one closed loop: every experiment, sweep and fault run ticks through :class:`ClosedLoop`.
+
+One tick k (t_k = k dt), in this order:
+
+1. **sense**: the plant's readings ``y_q, y_dq = plant.sense()``; on the fast path (a plant with
+   a :meth:`~factorgraph_ai.sims.plant.MujocoPort` and a :class:`SensorTape`) the state is copied
+   from MuJoCo's memory into the tape's row k and the readings are that row plus the tick's
+   noise, drawn up front (the same stream ``sense()`` would draw);
+2. ``hooks.readings(k, y_q, y_dq) -> (y_q, y_dq)``: what the controller is given (faults
+   injected, an unbatched run's row 0, extra sensors read);
+3. ``hooks.disturbance(k)``: pushes, holds, obstacles acting on the plant;
+4. ``hooks.before(k)``: recording of what the controller holds before its update (beliefs);
+5. ``u = controller.step(y_q, y_dq, goal_k, goal_velocity_k)`` with the goals' row k;
+6. ``hooks.after(k, u) -> u``: recording and monitoring of the tick; what it returns goes to
+   the plant (a monitor may stop a row: a fault run zeroes a row that lost a joint);
+7. **act**: with ``delay`` the plant steps with the previous tick's command (u_{-1} = 0, the
+   2-DOF protocol's one-tick actuation delay), else with this one;
+   ``plant.step(u, hooks.blocked(k))`` (the trials that meet an obstacle in this step), or on the
+   fast path the command is written into MuJoCo's controls and ``port.advance()`` steps;
+8. ``hooks.periodic(k)`` every 1024 ticks: the checks too costly for every tick (the plant's
+   health, a progress bar).
+
+Every hook is optional (None: not called). :meth:`ClosedLoop.run` is the hot path of every
+simulation: the hooks and the plant's methods are looked up once before the ticks, and a tick
+allocates nothing beyond what the controller and the hooks do.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+__all__ = ["ClosedLoop", "Goals", "Hooks", "SensorTape", "CollisionWindows", "PERIOD"]
+
+#: ticks between two calls of ``hooks.periodic`` (a power of two: the test is one bit mask)
+PERIOD = 1024
+
+
+class Goals:
+    """A per-tick goal and goal velocity provider: :meth:`rows` gives, for the tick times
+    t [N], the goal and the goal velocity handed to ``controller.step`` at each tick.
+
+    Built by :meth:`constant` (one set point, goal velocity given or None), :meth:`schedule`
+    (a function of the times, evaluated once for the whole run) or :meth:`arrays` (rows given).
+    """
+
+    def __init__(self, rows: Callable[[np.ndarray], tuple[Sequence, Sequence]]) -> None:
+        self._rows = rows
+
+    @classmethod
+    def constant(cls, goal: ArrayLike, goal_velocity: ArrayLike | None = None) -> Goals:
+        def rows(t: np.ndarray) -> tuple[Sequence, Sequence]:
+            return [goal] * len(t), [goal_velocity] * len(t)
+
+        return cls(rows)
+
+    @classmethod
+    def arrays(cls, goal: np.ndarray, goal_velocity: np.ndarray | None) -> Goals:
+        """Row k of ``goal`` [N, ...] and of ``goal_velocity`` [N, ...] (None: no velocity)."""
+
+        def rows(t: np.ndarray) -> tuple[Sequence, Sequence]:
+            if len(goal) != len(t) or (goal_velocity is not None and len(goal_velocity) != len(t)):
+                raise ValueError(f"the goal rows must have one row per tick ({len(t)})")
+            return list(goal), [None] * len(t) if goal_velocity is None else list(goal_velocity)
+
+        return cls(rows)
+
+    @classmethod
+    def schedule(cls, at: Callable[[np.ndarray], tuple[ArrayLike, ArrayLike | None]]) -> Goals:
+        """``at(t)`` with t [N] returns (goal [N, ...], goal velocity [N, ...] or None)."""
+
+        def rows(t: np.ndarray) -> tuple[Sequence, Sequence]:
+            goal, goal_velocity = at(t)
+            gv = None if goal_velocity is None else np.asarray(goal_velocity, dtype=float)
+            return cls.arrays(np.asarray(goal, dtype=float), gv).rows(t)
+
+        return cls(rows)
+
+    def rows(self, t: np.ndarray) -> tuple[Sequence, Sequence]:
+        return self._rows(t)
+
+
+@dataclass
+class Hooks:
+    """The loop's optional calls (see the module docstring for when each runs)."""
+
+    readings: Callable[[int, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
+    disturbance: Callable[[int], object] | None = None
+    before: Callable[[int], object] | None = None
+    after: Callable[[int, np.ndarray], np.ndarray] | None = None
+    blocked: Callable[[int], np.ndarray | None] | None = None
+    periodic: Callable[[int], object] | None = None
+
+
+@dataclass(frozen=True)
+class SensorTape:
+    """The fast path's recording: ``state`` and ``reading`` [N, 2, n] ((q, dq) side by side,
+    the layout of the noise, so that one addition gives a tick's readings), filled by the loop,
+    and ``noise`` [N, 2, n], every tick's sensor noise drawn before the run."""
+
+    state: np.ndarray
+    reading: np.ndarray
+    noise: np.ndarray
+
+
+@dataclass(frozen=True)
+class CollisionWindows:
+    """Per-trial blocking windows start < t < end, [B] each (zero length without collision):
+    :meth:`blocked` is the ``hooks.blocked`` of a run with collisions.
+
+    ``lo`` and ``hi`` bound all the non-empty windows, so that the ticks outside them (most
+    of a run) skip the per-trial comparison; ``any_blocked`` is False when no trial is."""
+
+    start: np.ndarray
+    duration: np.ndarray
+    end: np.ndarray
+    any_blocked: bool
+    lo: float
+    hi: float
+    dt: float = 1e-3
+
+    @classmethod
+    def of(cls, collision: tuple[ArrayLike, ArrayLike] | None, batch: int, dt: float) -> CollisionWindows:
+        """From None or (start, duration), scalars or [B] arrays (s)."""
+        if collision is None:
+            tc, dur = np.zeros(batch), np.zeros(batch)
+        else:
+            try:
+                start, duration = collision
+            except (TypeError, ValueError):
+                raise ValueError("collision must be None or a pair (start, duration)") from None
+            tc = np.broadcast_to(np.asarray(start, dtype=float).reshape(-1), (batch,)).copy()
+            dur = np.broadcast_to(np.asarray(duration, dtype=float).reshape(-1), (batch,)).copy()
+            if np.any(dur < 0) or not (np.all(np.isfinite(tc)) and np.all(np.isfinite(dur))):
+                raise ValueError("collision start and duration must be finite, durations >= 0")
+        end = tc + dur
+        some = dur > 0
+        any_block = bool(np.any(some))
+        lo = float(np.min(tc[some])) if any_block else 0.0
+        hi = float(np.max(end[some])) if any_block else 0.0
+        return cls(tc, dur, end, any_block, lo, hi, float(dt))
+
+    def at(self, t: float) -> np.ndarray | None:
+        """The trials blocked at time t (bool [B]), or None when none can be."""
+        if self.any_blocked and self.lo < t < self.hi:
+            return (self.start < t) & (t < self.end)
+        return None
+
+    def blocked(self, k: int) -> np.ndarray | None:
+        return self.at(k * self.dt)
+
+
+class ClosedLoop:
+    """``controller`` on ``plant`` for a number of ticks (see the module docstring).
+
+    ``goals`` gives the controller's goal rows; ``delay`` the one-tick actuation delay (then
+    ``u0`` is the command of tick -1, [B, n] zeros by default); ``tape`` the fast path's
+    recording, used when the plant offers a :class:`~factorgraph_ai.sims.plant.MujocoPort`.
+    """
+
+    def __init__(
+        self,
+        controller: Any,
+        plant: Any,
+        goals: Goals,
+        *,
+        dt: float,
+        hooks: Hooks | None = None,
+        delay: bool = False,
+        u0: np.ndarray | None = None,
+        tape: SensorTape | None = None,
+    ) -> None:
+        self.controller, self.plant, self.goals, self.dt = controller, plant, goals, float(dt)
+        self.hooks = hooks if hooks is not None else Hooks()
+        self.delay, self.u0, self.tape = bool(delay), u0, tape
+        port = getattr(plant, "port", None)
+        self.port = port() if (tape is not None and port is not None) else None
+        if tape is not None and self.port is None:
+            raise ValueError("a SensorTape needs a plant with a MuJoCo port (plant.port())")
+
+    def run(self, ticks: int) -> None:
+        """Run ``ticks`` ticks (the hot path: everything is looked up once, before the loop)."""
+        goal_rows, gv_rows = self.goals.rows(np.arange(ticks) * self.dt)
+        h = self.hooks
+        readings, disturb, before, after, blocked, periodic = (
+            h.readings, h.disturbance, h.before, h.after, h.blocked, h.periodic
+        )  # fmt: skip
+        ctrl_step, sense, plant_step = self.controller.step, self.plant.sense, self.plant.step
+        port, tape, add, delay, mask = self.port, self.tape, np.add, self.delay, PERIOD - 1
+        if port is not None and tape is not None:
+            qv, dv, ctrl, advance = port.qpos, port.qvel, port.ctrl, port.advance
+            # per-tick row views, built once (indexing a list is cheaper than indexing an array)
+            s_rows, y_rows, noise_rows = list(tape.state), list(tape.reading), list(tape.noise)
+            yq_rows, ydq_rows = list(tape.reading[:, 0]), list(tape.reading[:, 1])
+        u_prev = self._first_command() if delay else None
+        for k in range(ticks):
+            if port is not None:
+                s_k = s_rows[k]
+                s_k[0] = qv
+                s_k[1] = dv
+                add(s_k, noise_rows[k], out=y_rows[k])  # y = state + noise, q and dq at once
+                y_q, y_dq = yq_rows[k], ydq_rows[k]
+            else:
+                y_q, y_dq = sense()
+            if readings is not None:
+                y_q, y_dq = readings(k, y_q, y_dq)
+            if disturb is not None:
+                disturb(k)
+            if before is not None:
+                before(k)
+            u = ctrl_step(y_q, y_dq, goal_rows[k], gv_rows[k])
+            if after is not None:
+                u = after(k, u)
+            if delay:
+                applied, u_prev = u_prev, u.copy()  # our own copy: the controller may reuse its array
+            else:
+                applied = u
+            if port is not None:
+                ctrl[:] = applied
+                advance()
+            else:
+                plant_step(applied, None if blocked is None else blocked(k))
+            if periodic is not None and (k & mask) == mask:
+                periodic(k)
+
+    def _first_command(self) -> np.ndarray:
+        if self.u0 is not None:
+            return self.u0
+        return np.zeros_like(np.asarray(self.plant.q, dtype=float))
