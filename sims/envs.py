@@ -33,6 +33,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .arm2dof import make_plant
+from .loop import CollisionWindows
 from .panda import TRACKING_BASE_POSE, PandaSim, load_panda
 
 __all__ = ["Arm2DofEnv", "PandaEnv", "register_environments", "ENV_IDS"]
@@ -87,6 +88,7 @@ class Arm2DofEnv(_JointEnv):
         self.plant_name, self.T, self.noise_std = plant, float(T), noise_std
         self.collision = collision
         self.dt = 1e-3
+        self._windows = CollisionWindows.of(collision, 1, self.dt)  # the loop's blocking windows
         self._spaces(np.full(2, np.inf))
         self.plant: Any = None
         self.goal = np.zeros(2)
@@ -97,7 +99,7 @@ class Arm2DofEnv(_JointEnv):
         self.goal = self._goal_from(options, default)
         noise_seed = int(self.np_random.integers(2**31))
         self.plant = make_plant(self.plant_name, 1, dt=self.dt, noise_std=self.noise_std, seed=noise_seed)
-        if self.plant_name == "mujoco":
+        if hasattr(self.plant, "set_goal"):  # a plant that places obstacles by the goal (MuJoCo's)
             self.plant.set_goal(self.goal[None])
         self.tick = 0
         return self._observation(*self._sense()), self._info(False)
@@ -107,10 +109,8 @@ class Arm2DofEnv(_JointEnv):
         return y_q[0], y_dq[0]
 
     def _blocked(self) -> bool:
-        if self.collision is None:
-            return False
-        start, duration = self.collision
-        return bool(start < self.tick * self.dt < start + duration)
+        blocked = self._windows.at(self.tick * self.dt)
+        return bool(blocked is not None and blocked[0])
 
     def _info(self, blocked: bool) -> dict:
         q, dq = self.plant.q[0].copy(), self.plant.dq[0].copy()

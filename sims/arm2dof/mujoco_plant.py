@@ -64,7 +64,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..mujoco_health import CHECK_EVERY, check_torque, check_warnings
+from ..mujoco_health import CHECK_EVERY, SimulationError, check_torque, check_warnings
 from .plant import Q0, Arm2DofParams, SensorNoise
 
 __all__ = ["mjcf_xml", "build_model", "MujocoArm2Dof", "LINK_RADIUS", "OBSTACLE_RADIUS"]
@@ -279,6 +279,22 @@ class MujocoArm2Dof:
             self.q[b] = d.qpos
             self.dq[b] = d.qvel
         self._check_health()
+
+    @property
+    def time(self) -> float:
+        """Simulated seconds since the reset (steps times dt)."""
+        return self._ticks * self.dt
+
+    def contacts(self) -> np.ndarray:
+        """Active contacts per trial [B] after the last step."""
+        return np.array([d.ncon for d in self.data])
+
+    def check_health(self) -> None:
+        """SimulationError when a state is not finite or MuJoCo counted an instability."""
+        if not np.all(np.isfinite(self.q)) or not np.all(np.isfinite(self.dq)):
+            raise SimulationError(f"the plant state became non-finite by t = {self.time:.3f} s")
+        for d in self.data:
+            check_warnings(d, "the 2-DOF arm's MJCF", d.time)
 
     def _check_health(self) -> None:
         """Every CHECK_EVERY ticks, MuJoCo's instability counters of each trial (mujoco_health)."""

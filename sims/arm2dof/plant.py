@@ -302,6 +302,7 @@ class Arm2Dof:
         self._precompute(self.params)
         self._consts = self._kernel_constants()
         self._no_block = np.zeros(self.batch, dtype=bool)
+        self.blocked = self._no_block  # the trials frozen in the last step (the Plant's contacts)
         self.q = np.empty((self.batch, 2))
         self.dq = np.empty((self.batch, 2))
         self.reset(q0, dq0)
@@ -338,6 +339,24 @@ class Arm2Dof:
         """Set the state (q0, dq0 broadcast to [B, 2]; defaults: hanging down, at rest)."""
         self.q[...] = np.broadcast_to(np.asarray(Q0 if q0 is None else q0, dtype=float), (self.batch, 2))
         self.dq[...] = np.broadcast_to(np.asarray(0.0 if dq0 is None else dq0, dtype=float), (self.batch, 2))
+        self.steps = 0
+        self.blocked = self._no_block
+
+    @property
+    def time(self) -> float:
+        """Simulated seconds since the reset (steps times h)."""
+        return self.steps * self.dt
+
+    def contacts(self) -> np.ndarray:
+        """Per trial [B]: 1 when it was blocked (frozen) in the last step, else 0."""
+        return self.blocked.astype(int)
+
+    def check_health(self) -> None:
+        """:class:`~factorgraph_ai.sims.mujoco_health.SimulationError` when the state is not finite."""
+        if not np.all(np.isfinite(self.q)) or not np.all(np.isfinite(self.dq)):
+            from ..mujoco_health import SimulationError
+
+            raise SimulationError(f"the plant state became non-finite by t = {self.time:.3f} s")
 
     def sense(self) -> tuple[np.ndarray, np.ndarray]:
         """Noisy readings (y_q, y_q') of the current state, new arrays [B, 2]."""
@@ -401,6 +420,8 @@ class Arm2Dof:
             blocked = np.asarray(blocked, dtype=bool)
             if blocked.shape != (self.batch,):
                 raise ValueError(f"blocked must have shape ({self.batch},), got {blocked.shape}")
+        self.steps += 1
+        self.blocked = self._no_block if blocked is None else blocked
         if _plant_kernel.STEP is not None and self._consts is not None:
             tau = np.asarray(tau, dtype=float)
             if tau.shape != self.q.shape or not tau.flags.c_contiguous:

@@ -20,6 +20,7 @@ import numpy as np
 from factorgraph_ai import ModelError
 from factorgraph_ai.models import ObservabilityError
 
+from ..loop import ClosedLoop, Goals, Hooks
 from .detect import FALSE_ALARM_RATE, WINDOW, MovingSum, Threshold, isolate, make_threshold
 from .setup import (
     UAIC_VARIANT,
@@ -188,9 +189,11 @@ def run_batch(
     rate: float = FALSE_ALARM_RATE,
     record: bool = False,
     variant: str = UAIC_VARIANT,
+    goals: Goals | None = None,
 ) -> LoopResult:
     """Every scenario as one batch for controller ``kind`` ("AIC" or "u-AIC"; ``variant``: the
-    u-AIC's)."""
+    u-AIC's); ``goals``: a per-tick goal schedule of the rows
+    (:class:`~factorgraph_ai.sims.loop.Goals`, [B, n] a tick), default each scenario's goal."""
     rig = plant if isinstance(plant, Rig) else arm_rig(plant)
     _check_scenarios(scenarios, recovery, T, rig)
     cands = candidates(rig.n_joints, ("camera",))
@@ -199,7 +202,7 @@ def run_batch(
     dims = statistic_dims(rig.n_joints, rig.camera)
     threshold = make_threshold([label(c) for c in cands], dims, dt, window, rate)
     loop = _Loop(controller, scenarios, rig, groups, threshold, seed, dt, recovery, cands)
-    loop.run(int(round(T / dt)), record)
+    loop.run(int(round(T / dt)), record, goals)
     return loop.result()
 
 
@@ -245,6 +248,8 @@ class _Loop:
                 self.blind.append(k - 1)
         self.state = _State.start(self.B, self.K)
         self.traces: dict = {}
+        # what one tick's hooks hand on to the next hook (see run)
+        self._camera, self._q, self._mu = np.empty(0), np.empty(0), np.empty(0)
 
     def _make_sensing(self, seed: int) -> None:
         """The plant (its encoders), the camera and its noise stream, and the fault injector."""
@@ -256,21 +261,28 @@ class _Loop:
         noise = {"encoder": self.rig.encoder_std, "camera": self.rig.camera_std}
         self.inject = FaultInjector([s.faults for s in self.scenarios], noise, seed)
 
-    def _readings(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        y_q, y_dq = self.plant.sense()
+    # -- the hooks of the one closed loop (sims/loop.py) ------------------------------------
+    def _readings(self, i: int, y_q: np.ndarray, y_dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The encoders and the camera with the faults injected; every group of the bank gets
+        the same readings (the camera's goes in at :meth:`_before`)."""
         readings = {
             "encoder": np.array(y_q, dtype=float),
             "camera": camera_reading(self.camera, self.plant.q, self.rng, self.rig.camera_std),
         }
-        self.inject.apply(t, readings)
-        return readings["encoder"], np.asarray(y_dq, dtype=float), readings["camera"]
+        self.inject.apply(i * self.dt, readings)
+        self._camera = readings["camera"]
+        g = (self.groups, 1)
+        return np.tile(readings["encoder"], g), np.tile(np.asarray(y_dq, dtype=float), g)
 
-    def tick(self, i: int, u_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        t, B, g = i * self.dt, self.B, self.groups
-        y_q, y_dq, y_c = self._readings(t)
-        mu = np.array(self.c.mu[:B])
-        self.c.read(camera=np.tile(y_c, (g, 1)))
-        u = np.array(self.c.step(np.tile(y_q, (g, 1)), np.tile(y_dq, (g, 1)), np.tile(self.goal, (g, 1)))[:B])
+    def _before(self, i: int) -> None:
+        self._q = self.plant.q.copy()
+        self._mu = np.array(self.c.mu[: self.B])  # the acting model's belief before the update
+        self.c.read(camera=np.tile(self._camera, (self.groups, 1)))
+
+    def _after(self, i: int, u_bank: np.ndarray) -> np.ndarray:
+        """Detection, isolation and recovery of the tick; only group 0's torque reaches the plant."""
+        t, B = i * self.dt, self.B
+        u = np.array(u_bank[:B])
         res = self.c.sensor_residuals()
         stats = np.concatenate([res["encoder"], res["camera"][:, None]], axis=1)
         ratio = self.detector.push(stats) / self.th_values
@@ -279,25 +291,45 @@ class _Loop:
             _learn(self.c, self.state, stats[:B], self.dims, self.dt)
         u[self.state.unobservable] = 0.0  # never drive on garbage: a row that lost a joint stops
         after = t >= self.onset
-        self.state.err2 += after * np.mean((self.plant.q - mu) ** 2, axis=1)
+        self.state.err2 += after * np.mean((self.plant.q - self._mu) ** 2, axis=1)
         self.state.count += after
-        return u, ratio[:B]
+        if self.traces:
+            self.traces["ratio"][i], self.traces["q"][i], self.traces["mu"][i] = ratio[:B], self._q, self._mu
+        return u
 
-    def run(self, ticks: int, record: bool) -> None:
-        u_prev, n = np.zeros((self.B, self.rig.n_joints)), self.rig.n_joints
+    def _blocked(self, i: int) -> np.ndarray:
+        t = i * self.dt
+        return (self.block[0] < t) & (t < self.block[1])
+
+    def _bank_goals(self, goals: Goals | None) -> Goals:
+        """The goal rows of every group of the bank: the scenarios' goals, or ``goals`` [B, n] per tick."""
+        tile = (self.groups, 1)
+        if goals is None:
+            return Goals.constant(np.tile(self.goal, tile))
+
+        def rows(t: np.ndarray) -> tuple[list, list]:
+            goal_rows, velocity_rows = goals.rows(t)
+            return (
+                [np.tile(g, tile) for g in goal_rows],
+                [None if v is None else np.tile(v, tile) for v in velocity_rows],
+            )
+
+        return Goals(rows)
+
+    def run(self, ticks: int, record: bool, goals: Goals | None = None) -> None:
+        """``ticks`` ticks through the one closed loop, the plant one tick behind the controller;
+        ``goals``: a per-tick goal schedule of the rows (default: each scenario's goal)."""
+        n = self.rig.n_joints
         if record:
             self.traces = {
                 k: np.empty((ticks, self.B, n)) for k, n in (("ratio", self.K), ("q", n), ("mu", n))
             }
-        for i in range(ticks):
-            q_now = self.plant.q.copy()
-            mu_now = np.array(self.c.mu[: self.B])
-            u, ratio = self.tick(i, u_prev)
-            if record:
-                self.traces["ratio"][i], self.traces["q"][i], self.traces["mu"][i] = ratio, q_now, mu_now
-            t = i * self.dt
-            self.plant.step(u_prev, (self.block[0] < t) & (t < self.block[1]))
-            u_prev = u
+        hooks = Hooks(readings=self._readings, before=self._before, after=self._after, blocked=self._blocked)
+        u0 = np.zeros((self.B, n))
+        loop = ClosedLoop(
+            self.c, self.plant, self._bank_goals(goals), dt=self.dt, hooks=hooks, delay=True, u0=u0
+        )
+        loop.run(ticks)
 
     def result(self) -> LoopResult:
         s = self.state
