@@ -87,9 +87,10 @@ class PlantRegistry:
 
     def __init__(self, robot: str) -> None:
         self.robot = robot
-        self._factories: dict[str, Callable[..., Plant]] = {}
+        self._factories: dict[str, Callable[..., Any]] = {}
 
-    def register(self, name: str, factory: Callable[..., Plant]) -> None:
+    def register(self, name: str, factory: Callable[..., Any]) -> None:
+        """Add ``factory(batch, **options) -> Plant`` under ``name`` (a name is taken once)."""
         if name in self._factories:
             raise ModelError(f"a {self.robot} plant named {name!r} is already registered")
         self._factories[name] = factory

@@ -8,6 +8,7 @@ from collections.abc import Sequence
 
 import mujoco
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..mujoco_health import CHECK_EVERY, check_torque, check_warnings
 from ..plant import MujocoPort
@@ -137,7 +138,7 @@ class PandaSim:
         """The number of active contacts after the last step."""
         return int(self.data.ncon)
 
-    def step(self, tau: Sequence[float] | np.ndarray, blocked: object = None) -> np.ndarray:
+    def step(self, tau: Sequence[float] | np.ndarray, blocked: ArrayLike | None = None) -> np.ndarray:
         """Apply ``tau`` (clipped to the torque limits) for one 1 ms control period.
 
         Returns the applied torque; ``time_at_limit`` [7] accumulates, per joint, the time the
