@@ -19,6 +19,7 @@ nav:
   - Reproduction: reproduction.md
   - The 2-DOF plants: reproduction-plants.md
   - The Panda: panda.md
+  - Plants and the closed loop: loop.md
   - Sweeps and tuning: sweeps.md
   - Metrics: metrics.md
   - Reliability: reliability.md

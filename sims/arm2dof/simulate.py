@@ -1,5 +1,8 @@
 """Closed-loop simulation of a controller on the 2-DOF arm, and the recorded trajectory.
 
+The ticks run through the one closed loop (:class:`~factorgraph_ai.sims.loop.ClosedLoop`)
+with this protocol's hooks; the plant comes from :data:`ARM_PLANTS` by name.
+
 Protocol per tick i (t_i = i dt), as in the authors' script:
 
 1. the sensors read the current plant state (y_q, y_q' with noise);
@@ -12,7 +15,7 @@ Protocol per tick i (t_i = i dt), as in the authors' script:
    tick's readings and its pre-update beliefs) and handed to the accumulators (which get
    the same pre-update ``mu``) and the callback;
 5. the plant steps with the *previous* torque u_{i-1} (u_{-1} = 0): the one-tick
-   actuation delay lives here, in :func:`simulate`, not in the plants;
+   actuation delay is the loop's (``ClosedLoop(delay=True)``), not the plants';
    trials with t_c < t_i < t_c + duration are blocked for that step (analytic plant:
    frozen; MuJoCo plant: obstacle in place).
 
