@@ -172,7 +172,7 @@ def _tuned_controller(args):
         print(f"--config {args.config}: {config.controller} with {config.options}")
     args.controller = args.controller or "uaic"
     options.update(settings_for(parse_settings(args.set), (args.controller,))[args.controller])
-    return panda_controller(args.controller, model=args.model, joints=_joints(args), **options)
+    return panda_controller(args.controller, model=args.model, **options)
 
 
 def _experiment(args) -> int:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
 from typing import Any
 
 import mujoco
@@ -88,15 +87,14 @@ def panda_controller(
     name: str,
     *,
     model: str | os.PathLike = "builtin",
-    joints: Sequence[int] = (1,),
     **options: Any,
 ) -> Any:
     """The registry's controller ``name`` with its Panda tuning.
 
     A controller that needs a feed-forward (``uaic-ff``) gets the inverse-dynamics torque of
     the reference on ``model``, at sigma_ol = sigma_u (the registry's entry), unless
-    ``feedforward=(f_ol, sigma_ol)`` is given. ``joints`` is kept for the callers that name the
-    moving joints; the feed-forward derives the reference's motion itself."""
+    ``feedforward=(f_ol, sigma_ol)`` is given (it derives the reference's motion itself, so it
+    needs no list of the moving joints)."""
     entry = CONTROLLERS.get(name)
     if entry is not None and "feedforward" in entry.requires and options.get("feedforward") is None:
         options["feedforward"] = (inverse_dynamics_feedforward(model=model), 1.0)
