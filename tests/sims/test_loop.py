@@ -49,7 +49,8 @@ def test_one_tick_runs_its_steps_in_order_and_the_delay_holds_one_command():
     log = Log()
     goals = Goals.arrays(np.array([1.0, 2.0]), np.array([0.1, 0.2]))
     ClosedLoop(_Controller(log), log, goals, dt=log.dt, hooks=_hooks(log), delay=True).run(2)
-    tick = ["sense", ("readings", 0), ("disturbance", 0), ("before", 0), ("controller", 1.0, 0.1), ("after", 0)]
+    tick = ["sense", ("readings", 0), ("disturbance", 0), ("before", 0)]
+    tick += [("controller", 1.0, 0.1), ("after", 0)]
     assert log.events[:7] == tick + [("plant", 0.0, "blocked 0")]  # u_{-1} = 0 reaches the plant
     assert log.events[7:] == [
         "sense", ("readings", 1), ("disturbance", 1), ("before", 1), ("controller", 2.0, 0.2), ("after", 1),
@@ -66,7 +67,8 @@ def test_without_delay_the_plant_gets_this_ticks_command_and_after_can_change_it
 
 def test_periodic_runs_every_1024_ticks():
     log, seen = Log(), []
-    ClosedLoop(_Controller(log), log, Goals.constant(0.0), dt=1.0, hooks=Hooks(periodic=seen.append)).run(2100)
+    hooks = Hooks(periodic=seen.append)
+    ClosedLoop(_Controller(log), log, Goals.constant(0.0), dt=1.0, hooks=hooks).run(2100)
     assert seen == [1023, 2047]
 
 
