@@ -3,16 +3,18 @@
 One tick k (t_k = k dt), in this order:
 
 1. **sense**: the plant's readings ``y_q, y_dq = plant.sense()``; on the fast path (a plant with
-   a :meth:`~factorgraph_ai.sims.plant.MujocoPort` and a :class:`SensorTape`) the state is copied
-   from MuJoCo's memory into the tape's row k and the readings are that row plus the tick's
-   noise, drawn up front (the same stream ``sense()`` would draw);
+   a :class:`~factorgraph_ai.sims.plant.MujocoPort` and a :class:`Tape` with noise) the state is
+   copied from MuJoCo's memory into the tape's row k and the readings are that row plus the
+   tick's noise, drawn up front (the same stream ``sense()`` would draw);
 2. ``hooks.readings(k, y_q, y_dq) -> (y_q, y_dq)``: what the controller is given (faults
    injected, an unbatched run's row 0, extra sensors read);
 3. ``hooks.disturbance(k)``: pushes, holds, obstacles acting on the plant;
 4. ``hooks.before(k)``: recording of what the controller holds before its update (beliefs);
+   with a :class:`Tape` the loop itself writes ``mu``, ``mu_p`` into its row k;
 5. ``u = controller.step(y_q, y_dq, goal_k, goal_velocity_k)`` with the goals' row k;
 6. ``hooks.after(k, u) -> u``: recording and monitoring of the tick; what it returns goes to
-   the plant (a monitor may stop a row: a fault run zeroes a row that lost a joint);
+   the plant (a monitor may stop a row: a fault run zeroes a row that lost a joint); a
+   :class:`Tape` gets ``u`` and, when it keeps them, ``free_energy`` and ``spe``;
 7. **act**: with ``delay`` the plant steps with the previous tick's command (u_{-1} = 0, the
    2-DOF protocol's one-tick actuation delay), else with this one;
    ``plant.step(u, hooks.blocked(k))`` (the trials that meet an obstacle in this step), or on the
@@ -34,7 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["ClosedLoop", "Goals", "Hooks", "SensorTape", "CollisionWindows", "PERIOD"]
+__all__ = ["ClosedLoop", "Goals", "Hooks", "Tape", "CollisionWindows", "PERIOD"]
 
 #: ticks between two calls of ``hooks.periodic`` (a power of two: the test is one bit mask)
 PERIOD = 1024
@@ -97,14 +99,43 @@ class Hooks:
 
 
 @dataclass(frozen=True)
-class SensorTape:
-    """The fast path's recording: ``state`` and ``reading`` [N, 2, n] ((q, dq) side by side,
-    the layout of the noise, so that one addition gives a tick's readings), filled by the loop,
-    and ``noise`` [N, 2, n], every tick's sensor noise drawn before the run."""
+class Tape:
+    """The loop's own recording, one row per tick, written by the loop itself (no hook call):
+    the true ``state`` and the ``reading`` [N, 2, n] ((q, dq) side by side, the layout of the
+    noise, so that one addition gives a tick's readings), the beliefs ``mu``, ``mu_p`` held
+    before the update and the command ``u`` [N, n], and ``free_energy``, ``spe`` [N] (None: not
+    read, the controllers that compute them on demand cost less).
+
+    ``noise`` [N, 2, n], every tick's sensor noise drawn before the run, is the fast path's: with
+    a plant that offers a :class:`~factorgraph_ai.sims.plant.MujocoPort` the readings are the
+    state read from MuJoCo's memory plus this noise; without a port (None) the loop records what
+    ``plant.sense()`` returns."""
 
     state: np.ndarray
     reading: np.ndarray
-    noise: np.ndarray
+    mu: np.ndarray
+    mu_p: np.ndarray
+    u: np.ndarray
+    free_energy: np.ndarray | None = None
+    spe: np.ndarray | None = None
+    noise: np.ndarray | None = None
+
+    @classmethod
+    def empty(cls, ticks: int, n: int, monitor: bool = True, noise: np.ndarray | None = None) -> Tape:
+        """Preallocated rows for ``ticks`` ticks of ``n`` joints (free energy and SPE NaN until read)."""
+        fe, spe = (np.full(ticks, np.nan), np.full(ticks, np.nan)) if monitor else (None, None)
+        pair, one = np.empty((ticks, 2, n)), np.empty((ticks, n))
+        return cls(pair, np.empty_like(pair), one, np.empty_like(one), np.empty_like(one), fe, spe, noise)
+
+    def rows(self) -> tuple[list, ...]:
+        """Per-tick row views, built once (indexing a list is cheaper than indexing an array)."""
+        return (
+            list(self.state),
+            list(self.reading),
+            [None] * len(self.state) if self.noise is None else list(self.noise),
+            list(self.reading[:, 0]),
+            list(self.reading[:, 1]),
+        )
 
 
 @dataclass(frozen=True)
@@ -172,30 +203,32 @@ class ClosedLoop:
         hooks: Hooks | None = None,
         delay: bool = False,
         u0: np.ndarray | None = None,
-        tape: SensorTape | None = None,
+        tape: Tape | None = None,
     ) -> None:
         self.controller, self.plant, self.goals, self.dt = controller, plant, goals, float(dt)
         self.hooks = hooks if hooks is not None else Hooks()
         self.delay, self.u0, self.tape = bool(delay), u0, tape
-        port = getattr(plant, "port", None)
-        self.port = port() if (tape is not None and port is not None) else None
-        if tape is not None and self.port is None:
-            raise ValueError("a SensorTape needs a plant with a MuJoCo port (plant.port())")
+        port, fast = getattr(plant, "port", None), tape is not None and tape.noise is not None
+        self.port = port() if (fast and port is not None) else None
+        if fast and self.port is None:
+            raise ValueError(
+                "a Tape with noise (the fast path) needs a plant with a MuJoCo port (plant.port())"
+            )
 
     def run(self, ticks: int) -> None:
         """Run ``ticks`` ticks (the hot path: everything is looked up once, before the loop)."""
         goal_rows, gv_rows = self.goals.rows(np.arange(ticks) * self.dt)
-        h = self.hooks
+        h, c, plant = self.hooks, self.controller, self.plant
         readings, disturb, before, after, blocked, periodic = (
             h.readings, h.disturbance, h.before, h.after, h.blocked, h.periodic
         )  # fmt: skip
-        ctrl_step, sense, plant_step = self.controller.step, self.plant.sense, self.plant.step
+        ctrl_step, sense, plant_step = c.step, plant.sense, plant.step
         port, tape, add, delay, mask = self.port, self.tape, np.add, self.delay, PERIOD - 1
-        if port is not None and tape is not None:
+        if port is not None:
             qv, dv, ctrl, advance = port.qpos, port.qvel, port.ctrl, port.advance
-            # per-tick row views, built once (indexing a list is cheaper than indexing an array)
-            s_rows, y_rows, noise_rows = list(tape.state), list(tape.reading), list(tape.noise)
-            yq_rows, ydq_rows = list(tape.reading[:, 0]), list(tape.reading[:, 1])
+        if tape is not None:
+            s_rows, y_rows, noise_rows, yq_rows, ydq_rows = tape.rows()
+            MU, MUP, U, FE, SPE = tape.mu, tape.mu_p, tape.u, tape.free_energy, tape.spe
         u_prev = self._first_command() if delay else None
         for k in range(ticks):
             if port is not None:
@@ -206,15 +239,25 @@ class ClosedLoop:
                 y_q, y_dq = yq_rows[k], ydq_rows[k]
             else:
                 y_q, y_dq = sense()
+                if tape is not None:
+                    s_rows[k][0], s_rows[k][1], y_rows[k][0], y_rows[k][1] = plant.q, plant.dq, y_q, y_dq
             if readings is not None:
                 y_q, y_dq = readings(k, y_q, y_dq)
             if disturb is not None:
                 disturb(k)
             if before is not None:
                 before(k)
+            if tape is not None:
+                MU[k] = c.mu  # the belief held when the sensors are read, before this tick's update
+                MUP[k] = c.mu_p
             u = ctrl_step(y_q, y_dq, goal_rows[k], gv_rows[k])
             if after is not None:
                 u = after(k, u)
+            if tape is not None:
+                U[k] = u
+                if FE is not None:
+                    FE[k] = c.free_energy
+                    SPE[k] = c.spe
             if delay:
                 applied, u_prev = u_prev, u.copy()  # our own copy: the controller may reuse its array
             else:

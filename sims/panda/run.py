@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ..loop import ClosedLoop, Goals, Hooks, SensorTape
+from ..loop import ClosedLoop, Goals, Hooks, Tape
 from ..mujoco_health import SimulationError
 from .model import N_JOINTS, PandaModel
 from .sim import PandaSim
@@ -96,9 +96,8 @@ def run(
     goal, goal_v = exp.references(t)
     # a controller without a velocity reference (the AIC) is given goal_velocity=None
     passed_v = goal_v if getattr(controller, "uses_velocity_reference", True) else None
-    tape = _Tape.empty(N, sim.n)
-    _tick_loop(sim, controller, exp.disturbance, tape, Goals.arrays(goal, passed_v), monitor)
-    _check_finite(tape.U, exp.name, sim.dt)
+    tape = _tick_loop(sim, controller, exp.disturbance, Goals.arrays(goal, passed_v), N, monitor)
+    _check_finite(tape.u, exp.name, sim.dt)
     sim.check_health()  # MuJoCo's instability counters, read once after the loop
     traj = {**_trajectory(sim, exp, seed, t, tape, goal, goal_v), **_expand_events(sim, N)}
     traj["belief_std"] = _belief_std(controller, sim.n)
@@ -132,94 +131,32 @@ def _reset(sim: PandaSim, controller: Any, exp: Experiment) -> None:
     controller.reset(q0.copy(), dq0.copy())
 
 
-@dataclass
-class _Tape:
-    """The per-tick recording, preallocated: true state S and readings Y as (q, dq) [N, 2, n]
-    (a tick's pair side by side, the layout of the noise, so that one addition gives a tick's
-    readings), commands U, beliefs MU and MUP [N, n], free energy FE and SPE [N] (NaN when not read)."""
-
-    S: np.ndarray
-    Y: np.ndarray
-    U: np.ndarray
-    MU: np.ndarray
-    MUP: np.ndarray
-    FE: np.ndarray
-    SPE: np.ndarray
-
-    @classmethod
-    def empty(cls, N: int, n: int) -> _Tape:
-        return cls(
-            S=np.empty((N, 2, n)),
-            Y=np.empty((N, 2, n)),
-            U=np.empty((N, n)),
-            MU=np.empty((N, n)),
-            MUP=np.empty((N, n)),
-            FE=np.full(N, np.nan),
-            SPE=np.full(N, np.nan),
-        )
-
-
-def _hooks(sim: PandaSim, controller: Any, disturb: Callable | None, tape: _Tape, monitor: bool) -> Hooks:
-    """The Panda protocol's hooks: the disturbance script (with the sim's tick set, as its
-    events are logged by tick), the beliefs before the update, the command and the read-outs."""
-    MU, MUP, U, FE, SPE, dt = tape.MU, tape.MUP, tape.U, tape.FE, tape.SPE, sim.dt
-
-    def disturbance(k: int) -> None:
-        sim.tick = k
-        disturb(sim, k * dt)  # type: ignore[misc]
-
-    def before(k: int) -> None:
-        MU[k] = controller.mu  # the belief held when the sensors are read, before this tick's update
-        MUP[k] = controller.mu_p
-
-    def after(k: int, u: np.ndarray) -> np.ndarray:
-        U[k] = u
-        if monitor:
-            FE[k] = controller.free_energy
-            SPE[k] = controller.spe
-        return u
-
-    return Hooks(disturbance=None if disturb is None else disturbance, before=before, after=after)
-
-
-def _record_readings(sim: PandaSim, tape: _Tape) -> Callable:
-    """Without MuJoCo views (joints at scattered addresses) the tape's state and readings are
-    written from the sim's own ``q``, ``dq`` and ``sense()``."""
-
-    def readings(k: int, y_q: np.ndarray, y_dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        tape.S[k, 0], tape.S[k, 1] = sim.q, sim.dq
-        tape.Y[k, 0], tape.Y[k, 1] = y_q, y_dq
-        return tape.Y[k, 0], tape.Y[k, 1]
-
-    return readings
-
-
 def _tick_loop(
-    sim: PandaSim,
-    controller: Any,
-    disturb: Callable | None,
-    tape: _Tape,
-    goals: Goals,
-    monitor: bool,
-) -> None:
-    """Run the ticks through the one closed loop, writing each into ``tape``.
+    sim: PandaSim, controller: Any, disturb: Callable | None, goals: Goals, N: int, monitor: bool
+) -> Tape:
+    """Run the ticks through the one closed loop, each written into the loop's tape.
 
-    The fast path (the benchmark's subject): preallocated rows, views of MuJoCo's qpos/qvel/ctrl
-    (:meth:`PandaSim.port`), the run's noise drawn in one call, and no per-tick clipping in
-    Python; the applied torque and the time at the limit are computed from the commands after
-    the loop."""
-    N = len(tape.U)
-    hooks = _hooks(sim, controller, disturb, tape, monitor)
-    if sim.port() is not None:
-        sensors = SensorTape(tape.S, tape.Y, sim.sensor_noise(N))
-        loop = ClosedLoop(controller, sim, goals, dt=sim.dt, hooks=hooks, tape=sensors)
-    else:
-        hooks.readings = _record_readings(sim, tape)
-        loop = ClosedLoop(controller, sim, goals, dt=sim.dt, hooks=hooks)
+    The fast path (the benchmark's subject): preallocated rows written by the loop itself, views
+    of MuJoCo's qpos/qvel/ctrl (:meth:`PandaSim.port`), the run's noise drawn in one call, and no
+    per-tick clipping in Python; the applied torque and the time at the limit are computed from
+    the commands after the loop. ``disturb(sim, t)`` runs with the sim's tick set (its events
+    are logged by tick)."""
+    noise = sim.sensor_noise(N) if sim.port() is not None else None  # else sim.sense() draws it
+    tape = Tape.empty(N, sim.n, monitor, noise)
+    hooks = Hooks()
+    if disturb is not None:
+        dt = sim.dt
+
+        def disturbance(k: int) -> None:
+            sim.tick = k
+            disturb(sim, k * dt)
+
+        hooks.disturbance = disturbance
     counted = sim.time_at_limit.copy()
-    loop.run(N)
+    ClosedLoop(controller, sim, goals, dt=sim.dt, hooks=hooks, tape=tape).run(N)
     sim.time_at_limit[:] = counted  # counted from the commands after the run, on either path
     sim.tick = N
+    return tape
 
 
 def _check_finite(U: np.ndarray, name: str, dt: float) -> None:
@@ -237,14 +174,14 @@ def _trajectory(
     exp: Experiment,
     seed: int | None,
     t: np.ndarray,
-    tape: _Tape,
+    tape: Tape,
     goal: np.ndarray,
     goal_v: np.ndarray | None,
 ) -> dict:
     """The recorded run as run()'s dict; the applied torque and the time at the limit come from
     the commands here, once, instead of per tick."""
     lim, dt = sim.torque_limits, sim.dt
-    U = tape.U
+    U, N = tape.u, len(tape.u)
     clipped = np.abs(U) > lim
     sim.time_at_limit += clipped.sum(axis=0) * dt
     return {
@@ -252,19 +189,19 @@ def _trajectory(
         "seed": seed,
         "dt": dt,
         "t": t,
-        "q": np.ascontiguousarray(tape.S[:, 0]),
-        "dq": np.ascontiguousarray(tape.S[:, 1]),
-        "y_q": np.ascontiguousarray(tape.Y[:, 0]),
-        "y_dq": np.ascontiguousarray(tape.Y[:, 1]),
+        "q": np.ascontiguousarray(tape.state[:, 0]),
+        "dq": np.ascontiguousarray(tape.state[:, 1]),
+        "y_q": np.ascontiguousarray(tape.reading[:, 0]),
+        "y_dq": np.ascontiguousarray(tape.reading[:, 1]),
         "u": U,
         "tau": np.clip(U, -lim, lim),
         "clipped": clipped,
-        "mu": tape.MU,
-        "mu_p": tape.MUP,
+        "mu": tape.mu,
+        "mu_p": tape.mu_p,
         "reference": np.array(goal),
         "reference_velocity": np.zeros(U.shape) if goal_v is None else np.array(goal_v),
-        "free_energy": tape.FE,
-        "spe": tape.SPE,
+        "free_energy": np.full(N, np.nan) if tape.free_energy is None else tape.free_energy,
+        "spe": np.full(N, np.nan) if tape.spe is None else tape.spe,
         "time_at_limit_s": sim.time_at_limit.copy(),
         "joint_names": list(sim.panda.joint_names),
         "torque_limits": lim.copy(),

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from factorgraph_ai.sims import panda
-from factorgraph_ai.sims.loop import ClosedLoop, CollisionWindows, Goals, Hooks, SensorTape
+from factorgraph_ai.sims.loop import ClosedLoop, CollisionWindows, Goals, Hooks, Tape
 
 
 class Log:
@@ -16,7 +16,7 @@ class Log:
     def __init__(self) -> None:
         self.events: list = []
         self.batch, self.dt = 1, 0.5
-        self.q = np.zeros((1, 1))
+        self.q = self.dq = np.zeros((1, 1))
 
     def sense(self):
         self.events.append("sense")
@@ -81,11 +81,22 @@ def test_goals_rows_and_their_errors():
         Goals.arrays(np.zeros((2, 1)), None).rows(t)
 
 
-def test_a_sensor_tape_needs_a_mujoco_port():
+def test_a_tape_with_noise_needs_a_mujoco_port():
     log = Log()
-    tape = SensorTape(np.zeros((1, 2, 1)), np.zeros((1, 2, 1)), np.zeros((1, 2, 1)))
+    tape = Tape.empty(1, 1, noise=np.zeros((1, 2, 1)))
     with pytest.raises(ValueError, match="MuJoCo port"):
         ClosedLoop(_Controller(log), log, Goals.constant(0.0), dt=1.0, tape=tape)
+
+
+def test_a_tape_records_the_readings_beliefs_and_commands_of_a_plant_without_port():
+    log = Log()
+    ctl = _Controller(log)
+    ctl.mu, ctl.mu_p, ctl.free_energy, ctl.spe = np.ones((1, 1)), 2 * np.ones((1, 1)), 3.0, 4.0
+    tape = Tape.empty(2, 1)
+    ClosedLoop(ctl, log, Goals.constant(0.0), dt=1.0, tape=tape).run(2)
+    assert tape.mu.tolist() == [[1.0], [1.0]] and tape.mu_p.tolist() == [[2.0], [2.0]]
+    assert tape.u.tolist() == [[11.0], [12.0]] and tape.free_energy.tolist() == [3.0, 3.0]
+    assert tape.state.tolist() == tape.reading.tolist() == [[[0.0], [0.0]]] * 2
 
 
 @settings(max_examples=60, deadline=None)
