@@ -182,7 +182,11 @@ class CollisionWindows:
         return None
 
     def blocked(self, k: int) -> np.ndarray | None:
-        return self.at(k * self.dt)
+        """:meth:`at` tick k (written out: it runs every tick of a run with collisions)."""
+        t = k * self.dt
+        if self.any_blocked and self.lo < t < self.hi:
+            return (self.start < t) & (t < self.end)
+        return None
 
 
 class ClosedLoop:

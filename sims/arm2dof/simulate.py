@@ -308,18 +308,19 @@ class _Ticks:
     ) -> None:
         self.controller, self.plant, self.run, self.record = controller, plant, run, record
         self.accs, self.callback, self.rec = accs, callback, rec.arrays()
+        self.B, self.dt = run.batch, run.dt
         self.mu: np.ndarray | None = None
         self.mu_p: np.ndarray | None = None
 
     def before(self, i: int) -> None:
         # the belief held at tick i, beside q at tick i (as the authors' script records it):
         # taken before this tick's update, which already uses the reading of q_i
-        B, c = self.run.batch, self.controller
+        B, c = self.B, self.controller
         self.mu = _belief(c, "mu", B, (2,)).copy()
         self.mu_p = _belief(c, "mu_p", B, (2,)).copy() if self.record else None
 
     def after(self, i: int, u: Any) -> np.ndarray:
-        B, c, t = self.run.batch, self.controller, i * self.run.dt
+        B, c, t = self.B, self.controller, i * self.dt
         u = np.asarray(u, dtype=float)
         if u.shape != (B, 2):
             u = u.reshape(B, 2)
