@@ -4,6 +4,8 @@
   ``simulate``, the trials, Table I and the collision figure.
 - :mod:`factorgraph_ai.sims.panda`: the MuJoCo Franka Panda, its run loop, the paper's three
   experiments, baselines, figures, video and report section.
+- :mod:`factorgraph_ai.sims.plant` and :mod:`factorgraph_ai.sims.loop`: the Plant interface the
+  robots implement and the one closed loop every experiment, fault run and sweep ticks through.
 - :mod:`factorgraph_ai.sims.metrics`: the metrics both robots share, and their vocabulary.
 - :mod:`factorgraph_ai.sims.table`: the one table that renders text, markdown and CSV.
 - :mod:`factorgraph_ai.sims.reproduce`: ``fgai reproduce``, the whole report.
@@ -28,8 +30,10 @@ if (
     os.environ["MUJOCO_GL"] = "egl"
 
 from .arm2dof import Arm2Dof, MujocoArm2Dof, Trajectory, run_table1, simulate  # noqa: E402
+from .loop import ClosedLoop, Goals, Hooks  # noqa: E402
 from .metrics import METRICS, step_response_info, trial_metrics  # noqa: E402
 from .panda import PandaSim, collision, compare, interaction, load_panda, run, tracking  # noqa: E402
+from .plant import Plant  # noqa: E402
 from .table import Table  # noqa: E402
 
 if find_spec("gymnasium") is not None:  # the [gym] extra: fgai/Arm2Dof-v0 and fgai/Panda-v0
@@ -54,4 +58,8 @@ __all__ = [
     "step_response_info",
     "trial_metrics",
     "Table",
+    "Plant",
+    "ClosedLoop",
+    "Goals",
+    "Hooks",
 ]

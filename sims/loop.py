@@ -232,7 +232,10 @@ class ClosedLoop:
             qv, dv, ctrl, advance = port.qpos, port.qvel, port.ctrl, port.advance
         if tape is not None:
             s_rows, y_rows, noise_rows, yq_rows, ydq_rows = tape.rows()
-            MU, MUP, U, FE, SPE = tape.mu, tape.mu_p, tape.u, tape.free_energy, tape.spe
+            MU, MUP, U = tape.mu, tape.mu_p, tape.u
+            read_outs = tape.free_energy is not None and tape.spe is not None
+            FE = tape.free_energy if tape.free_energy is not None else np.empty(0)
+            SPE = tape.spe if tape.spe is not None else np.empty(0)
         u_prev = self._first_command() if delay else None
         for k in range(ticks):
             if port is not None:
@@ -259,7 +262,7 @@ class ClosedLoop:
                 u = after(k, u)
             if tape is not None:
                 U[k] = u
-                if FE is not None:
+                if read_outs:
                     FE[k] = c.free_energy
                     SPE[k] = c.spe
             if delay:
