@@ -19,11 +19,13 @@ from numpy.typing import ArrayLike
 from factorgraph_ai import DataError
 
 from ._controller import per_joint
-from .aic import AIC, aic_graph
+from .aic import aic_graph
 from .graph_controller import GraphController
 from .graph_roles import ActionMode, Descent, Integral, SensorReflex
 from .presets import resolve_settings
-from .uaic import UAIC, uaic_graph
+from .settings import AICSettings, UAICSettings
+from .uaic import uaic_graph
+from .uaic_variants import DEFAULT_PREDICTION
 
 __all__ = ["uaic_as_graph", "aic_as_graph", "euler_prediction"]
 
@@ -42,25 +44,25 @@ def uaic_as_graph(
 ) -> GraphController:
     """The u-AIC (paper variant) as a GraphController of ``uaic_graph``; ``settings`` override
     the preset as for ``UAIC`` (sigma_*, Kp, Kd, Ki, kappa_mu, integral_clamp, dt, prediction)."""
-    s = resolve_settings("UAIC", UAIC.DEFAULTS, preset, **settings)
-    if s["variant"] != "paper":
+    s = resolve_settings(UAICSettings, "UAIC", preset, None, settings)
+    if s.variant != "paper":
         raise DataError(
             "uaic_as_graph declares the paper variant; the MATLAB variant's cross term is no graph"
         )
-    n, dt = s["n_joints"], s["dt"]
-    sigmas = {k: s[k] for k in ("sigma_y0", "sigma_y1", "sigma_x0", "sigma_x1", "sigma_u")}
-    graph = uaic_graph(n, "paper", **sigmas, Kp=s["Kp"], Kd=s["Kd"], Ki=s["Ki"])
+    n, dt = s.n_joints, s.dt
+    sigmas = {k: getattr(s, k) for k in ("sigma_y0", "sigma_y1", "sigma_x0", "sigma_x1", "sigma_u")}
+    graph = uaic_graph(n, "paper", **sigmas, Kp=s.Kp, Kd=s.Kd, Ki=s.Ki)
     F = euler_prediction(n, dt)
-    clamp = s["integral_clamp"]
+    clamp = s.integral_clamp
     return GraphController(
         graph,
         sensors=_SENSORS,
         actions=("u",),
         inputs={"mu_g": "goal", "mu_g_dot": "goal_velocity"},
         predict={"x_hat": lambda b: F @ b["x"]},
-        starts={"x": "x_hat"} if s["prediction"] == "predict-correct" else None,
+        starts={"x": "x_hat"} if (s.prediction or DEFAULT_PREDICTION) == "predict-correct" else None,
         integral=Integral("I", clamp=clamp, sides=2),
-        inference=Descent({"x": np.tile(per_joint(s["kappa_mu"], n, "kappa_mu"), 2)}),
+        inference=Descent({"x": np.tile(per_joint(s.kappa_mu, n, "kappa_mu"), 2)}),
         action=ActionMode(),
         dt=dt,
         torque_limits=torque_limits,
@@ -71,16 +73,16 @@ def aic_as_graph(
     preset: str | None = "paper-panda", torque_limits: ArrayLike | None = None, **settings: Any
 ) -> GraphController:
     """The AIC as a GraphController of ``aic_graph`` (settings as for ``AIC``)."""
-    s = resolve_settings("AIC", AIC.DEFAULTS, preset, **settings)
-    n = s["n_joints"]
-    sigmas = {k: s[k] for k in ("sigma_y0", "sigma_y1", "sigma_mu0", "sigma_mu1")}
-    graph = aic_graph(n, s["orders"], tau=float(s["tau"]), **sigmas)
+    s = resolve_settings(AICSettings, "AIC", preset, None, settings)
+    n = s.n_joints
+    sigmas = {k: getattr(s, k) for k in ("sigma_y0", "sigma_y1", "sigma_mu0", "sigma_mu1")}
+    graph = aic_graph(n, s.orders, tau=float(s.tau), **sigmas)
     return GraphController(
         graph,
         sensors=_SENSORS,
         inputs={"mu_g": "goal"},
-        inference=Descent({"mu": per_joint(s["kappa_mu"], n, "kappa_mu")}),
-        action=SensorReflex(s["kappa_a"]),
-        dt=s["dt"],
+        inference=Descent({"mu": per_joint(s.kappa_mu, n, "kappa_mu")}),
+        action=SensorReflex(s.kappa_a),
+        dt=s.dt,
         torque_limits=torque_limits,
     )

@@ -41,7 +41,8 @@ from .graph_controller import GraphController
 from .graph_paper import euler_prediction
 from .graph_roles import ActionMode, Descent, Integral, RoleError
 from .presets import resolve_settings
-from .uaic import UAIC
+from .settings import UAICSettings
+from .uaic_variants import DEFAULT_PREDICTION
 
 __all__ = ["JointDynamics", "horizon_graph", "uaic_horizon", "PLAN_DT", "SIGMA_DYN", "SIGMA_REF"]
 
@@ -153,6 +154,19 @@ def _plan_factors(
     g.gaussian(u[1:], mean=G @ (reference - s) + ki, variance=sigma_u, name="p(u[k]|s[k-1])")
 
 
+def _prediction_rule(n: int, dt: float, dynamics: Any) -> Any:
+    """x_hat from the beliefs: the u-AIC's Euler step, or the dynamics over dt with the command."""
+    if dynamics is None:
+        F = euler_prediction(n, dt)
+        return lambda b: F @ b["x"]
+    if not isinstance(dynamics, JointDynamics):
+        raise DataError(
+            "predict_with_dynamics needs dynamics=JointDynamics(...), not (A, B) at the plan step"
+        )
+    A, B = dynamics.discrete(dt)
+    return lambda b: A @ b["x"] + B @ b["u"][0]
+
+
 def uaic_horizon(
     H: int = 20,
     *,
@@ -164,37 +178,42 @@ def uaic_horizon(
     control_cost: ArrayLike | None = None,
     smoothing: ArrayLike | None = None,
     torque_limits: ArrayLike | None = None,
+    predict_with_dynamics: bool = False,
     **settings: Any,
 ) -> GraphController:
     """The horizon u-AIC (module docstring) with the u-AIC's ``preset`` (its paper variant:
     a MATLAB-variant preset, the 2-DOF Table I tuning, keeps its gains and variances) and the
-    plant's ``dynamics`` (a :class:`JointDynamics`, or (A, B) already discrete at ``plan_dt``)."""
+    plant's ``dynamics`` (a :class:`JointDynamics`, or (A, B) already discrete at ``plan_dt``).
+
+    ``predict_with_dynamics``: the prior x_hat is last tick's belief pushed through the plan's
+    dynamics over one tick, with the command u[0] (a JointDynamics only), instead of the u-AIC's
+    x_hat = [[I, dt I], [0, I]] mu_x, which ignores the action (False keeps H = 1 the u-AIC)."""
     if dynamics is None:
         raise DataError(
             "uaic_horizon needs dynamics=JointDynamics(inertia, damping) (the plant's linearisation)"
         )
-    s = resolve_settings("UAIC", UAIC.DEFAULTS, preset, **settings)
-    n, dt = s["n_joints"], s["dt"]
+    s = resolve_settings(UAICSettings, "UAIC", preset, None, settings)
+    n, dt = s.n_joints, s.dt
     plan_dt = PLAN_DT if plan_dt is None else float(plan_dt)
     A, B = dynamics.discrete(plan_dt) if isinstance(dynamics, JointDynamics) else dynamics
-    sigmas = {k: s[k] for k in ("sigma_y0", "sigma_y1", "sigma_x0", "sigma_x1", "sigma_u")}
+    sigmas = {k: getattr(s, k) for k in ("sigma_y0", "sigma_y1", "sigma_x0", "sigma_x1", "sigma_u")}
     graph = horizon_graph(
-        n, int(H), A, B, plan_dt, sigmas, {k: s[k] for k in ("Kp", "Kd", "Ki")},
+        n, int(H), A, B, plan_dt, sigmas, {k: getattr(s, k) for k in ("Kp", "Kd", "Ki")},
         sigma_dyn=SIGMA_DYN if sigma_dyn is None else sigma_dyn,
         sigma_ref=SIGMA_REF if sigma_ref is None else sigma_ref,
         control_cost=control_cost, smoothing=smoothing,
     )  # fmt: skip
-    F = euler_prediction(n, dt)
+    predict = _prediction_rule(n, dt, dynamics if predict_with_dynamics else None)
     return GraphController(
         graph,
         sensors={"y_q": "y_q", "y_dq": "y_dq"},
         actions=("u",),
         plan=("s",) if H > 1 else (),
         inputs={"mu_g": "goal", "mu_g_dot": "goal_velocity"},
-        predict={"x_hat": lambda b: F @ b["x"]},
-        starts={"x": "x_hat"} if s.get("prediction", "predict-correct") == "predict-correct" else None,
-        integral=Integral("I", clamp=s["integral_clamp"], sides=2),
-        inference=Descent({"x": np.tile(per_joint(s["kappa_mu"], n, "kappa_mu"), 2)}),
+        predict={"x_hat": predict},
+        starts={"x": "x_hat"} if (s.prediction or DEFAULT_PREDICTION) == "predict-correct" else None,
+        integral=Integral("I", clamp=s.integral_clamp, sides=2),
+        inference=Descent({"x": np.tile(per_joint(s.kappa_mu, n, "kappa_mu"), 2)}),
         action=ActionMode(),
         dt=dt,
         torque_limits=torque_limits,
