@@ -23,6 +23,7 @@ nav:
   - The Panda: panda.md
   - Gymnasium environments: environments.md
   - Sensor faults: faults.md
+  - Plants and the closed loop: loop.md
   - Sweeps and tuning: sweeps.md
   - Metrics: metrics.md
   - Reliability: reliability.md

@@ -51,6 +51,7 @@ from .env_render import (
     available_render_modes,
     check_render_mode,
 )
+from .loop import CollisionWindows
 from .panda import TRACKING_BASE_POSE, PandaSim, load_panda
 
 __all__ = ["Arm2DofEnv", "PandaEnv", "register_environments", "ENV_IDS", "ARM_TORQUE_BOUND"]
@@ -130,6 +131,7 @@ class Arm2DofEnv(_JointEnv):
         self.collision = collision
         self.render_mode = check_render_mode(render_mode)
         self.dt = 1e-3
+        self._windows = CollisionWindows.of(collision, 1, self.dt)  # the loop's blocking windows
         self._spaces(np.full(2, ARM_TORQUE_BOUND))
         self.plant: Any = None
         self.goal = np.zeros(2)
@@ -144,7 +146,7 @@ class Arm2DofEnv(_JointEnv):
         self.goal = self._goal_from(options, default)
         noise_seed = int(self.np_random.integers(2**31))
         self.plant = make_plant(self.plant_name, 1, dt=self.dt, noise_std=self.noise_std, seed=noise_seed)
-        if self.plant_name == "mujoco":
+        if hasattr(self.plant, "set_goal"):  # a plant that places obstacles by the goal (MuJoCo's)
             self.plant.set_goal(self.goal[None])
         self.tick, self._clipped = 0, False
         self._after_step()
@@ -155,10 +157,8 @@ class Arm2DofEnv(_JointEnv):
         return y_q[0], y_dq[0]
 
     def _blocked(self) -> bool:
-        if self.collision is None:
-            return False
-        start, duration = self.collision
-        return bool(start < self.tick * self.dt < start + duration)
+        blocked = self._windows.at(self.tick * self.dt)
+        return bool(blocked is not None and blocked[0])
 
     def _info(self, blocked: bool) -> dict:
         q, dq = self.plant.q[0].copy(), self.plant.dq[0].copy()
