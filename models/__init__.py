@@ -21,6 +21,7 @@ from .graph_controller import GraphController
 from .graph_paper import aic_as_graph, uaic_as_graph
 from .graph_roles import ActionDescent, ActionMode, Descent, Exact, Integral, RoleError, SensorReflex
 from .horizon import JointDynamics, horizon_graph, uaic_horizon
+from .horizon_receding import RecedingHorizonUAIC
 from .multisensor import ENCODER
 from .presets import PRESETS, load_preset, preset_settings
 from .protocol import ControllerProtocol
@@ -77,6 +78,7 @@ __all__ = [
     "JointDynamics",
     "horizon_graph",
     "uaic_horizon",
+    "RecedingHorizonUAIC",
     "block_diagram",
     "blocks_to_dot",
     "draw_blocks",

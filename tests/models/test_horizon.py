@@ -77,3 +77,17 @@ def test_predicting_with_the_plans_dynamics_pushes_the_belief_and_the_command():
         ctrl.step(np.array([0.1, 0.2]), np.zeros(2), np.array([0.3, 0.0]), np.zeros(2))
         expected = A @ before["x"] + B @ before["u"][0]
         np.testing.assert_allclose(ctrl.tick_data()["x_hat"], expected, atol=1e-12)
+
+
+def test_the_plan_solved_by_the_cores_receding_horizon_gives_the_same_commands():
+    from factorgraph_ai.models.horizon_receding import RecedingHorizonUAIC
+    from factorgraph_ai.sims import panda
+    from factorgraph_ai.sims.panda.controllers import panda_dynamics
+
+    exp = panda.tracking_experiment((1, 2), T=0.3)
+    dyn = panda_dynamics()
+    a = panda.run(uaic_horizon(5, dynamics=dyn), exp, seed=0)
+    b = panda.run(RecedingHorizonUAIC(5, dynamics=dyn), exp, seed=0)
+    assert np.max(np.abs(a["u"])) > 0.1
+    np.testing.assert_allclose(b["u"], a["u"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b["mu"], a["mu"], rtol=0, atol=1e-12)
