@@ -98,7 +98,7 @@ class RecedingHorizonUAIC:
         x = np.concatenate([self.estimator.mu, self.estimator.mu_p])
         integral = self.estimator.tick_data()["I"]
         self.last_plan = self.mpc.plan(x, {"ref_u": ref[:-1], "ref_x": ref[1:], "I": integral})
-        u = self.last_plan.action
+        u = np.asarray(self.last_plan.action, dtype=float)  # the action node is set: never None
         self._u = u if self.torque_limits is None else np.clip(u, -self.torque_limits, self.torque_limits)
         return self._u
 
