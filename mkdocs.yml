@@ -22,6 +22,7 @@ nav:
   - The 2-DOF plants: reproduction-plants.md
   - The Panda: panda.md
   - Sensor faults: faults.md
+  - Plants and the closed loop: loop.md
   - Sweeps and tuning: sweeps.md
   - Metrics: metrics.md
   - Reliability: reliability.md
