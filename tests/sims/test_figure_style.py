@@ -74,3 +74,43 @@ def test_the_2dof_collision_figure_passes_the_audit(monkeypatch, tmp_path):
     figs = _captured(monkeypatch, AF)
     AF.draw_collision_figure(AF.run_figure_case(), tmp_path / "c.png")
     assert S.audit(figs[0]) == []
+
+
+def _study_result(name):
+    from factorgraph_ai.sims.panda.studies import STUDIES
+
+    study = next(s for s in STUDIES if s.name == name)
+    return study
+
+
+def test_the_bar_studies_pass_the_audit_with_linear_axes_from_zero(monkeypatch, tmp_path):
+    from factorgraph_ai.sims.panda.studies import figures as SF
+
+    figs = _captured(monkeypatch, SF)
+    rows = {
+        "AIC, paper": {"tracking_rmse": 0.118, "overshoot_rad": 0.3},
+        "u-AIC, paper": {"tracking_rmse": 0.085, "overshoot_rad": float("nan")},
+    }
+    SF.two_metric_bars({"rows": rows}, tmp_path / "b.png", "tracking_rmse", "overshoot_rad", "bars")
+    fig = figs[0]
+    assert S.audit(fig) == []
+    for ax in fig.axes:
+        assert ax.get_yscale() == "linear" and ax.get_ylim()[0] == 0.0
+    assert [t.get_text() for t in fig.axes[1].texts] == ["0.3", "n/a"]
+
+
+def test_the_integral_figure_annotates_runs_that_never_settled(monkeypatch, tmp_path):
+    from factorgraph_ai.sims.panda.studies import integral
+
+    figs = _captured(monkeypatch, integral)
+    result = {
+        "Ki": [0.01, 0.1, 1.0],
+        "t_s": [2.0, 5.0, 5.0],
+        "e_ss": [1e-3, 1e-4, 2e-2],
+        "settled": [True, False, False],
+    }
+    integral.draw_integral(result, tmp_path / "i.png")
+    left = figs[0].axes[0]
+    assert S.audit(figs[0]) == []
+    assert [t.get_text() for t in left.texts] == ["did not\nsettle"] * 2
+    assert all(5.0 not in line.get_ydata() for line in left.get_lines())  # no placeholder curve

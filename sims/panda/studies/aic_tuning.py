@@ -77,14 +77,16 @@ def aic_tuning_claims(r: dict) -> list[Claim]:
     ]
 
 
+FIGURE_TITLE = "AIC tunings on the Panda: overshoot after release against tracking error"
 STUDY = Study(
     name="aic-tuning",
     help="the AIC's kappa_mu, kappa_a and precisions raised, on interaction and tracking",
     words="a more aggressive tuning of the AIC would result in high overshoots",
     run=lambda seed, quick: aic_tuning_study(seed, quick),
     claims=aic_tuning_claims,
-    draw=lambda r, p: two_metric_bars(r, p, "overshoot_rad", "tracking_rmse"),
+    draw=lambda r, p: two_metric_bars(r, p, "overshoot_rad", "tracking_rmse", FIGURE_TITLE),
     caption="Each AIC tuning (the paper's first): joint 3's overshoot after the interaction's release "
-    "(left) and joint 1's tracking RMSE (right), log axes. Look for the tunings whose right-hand bar is "
+    "(left) and joint 1's tracking RMSE (right); bars from zero. Look for the tunings whose right-hand bar "
+    "is "
     "below the paper's: the claim holds when each of them has a taller left-hand bar.",
 )

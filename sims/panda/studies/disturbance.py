@@ -158,6 +158,7 @@ def disturbance_claims(r: dict) -> list[Claim]:
     ]
 
 
+FIGURE_TITLE = "Panda disturbed on a sum-of-sinusoids trajectory: AIC against u-AIC"
 STUDY = Study(
     name="disturbance",
     help="joints 1-4 follow a sum of sinusoids while the scripted person pushes, pulls and holds",
@@ -165,8 +166,8 @@ STUDY = Study(
     "trajectory",
     run=_run,
     claims=disturbance_claims,
-    draw=lambda r, p: two_metric_bars(r, p, "tracking_rmse", "overshoot_rad"),
+    draw=lambda r, p: two_metric_bars(r, p, "tracking_rmse", "overshoot_rad", FIGURE_TITLE),
     caption="AIC and u-AIC on the disturbed trajectory: tracking RMSE of joints 1-4 (left) and the "
-    "largest overshoot past the undisturbed run after the release (right), log axes. Look at the ratio "
+    "largest overshoot past the undisturbed run after the release (right); bars from zero. Look at the ratio "
     "of the two right-hand bars: the claim asks for the AIC's to be at least 5x the u-AIC's.",
 )

@@ -13,6 +13,7 @@ import numpy as np
 from factorgraph_ai.files import save_figure
 
 from ...claims import Claim, judge
+from ...figure_style import mark_unsettled, styled
 from ...metrics import SETTLING_THRESHOLD, step_response_info
 from ..controllers import panda_controller
 from ..run import Experiment, run
@@ -88,15 +89,23 @@ def integral_claims(r: dict) -> list[Claim]:
     ]
 
 
+@styled
 def draw_integral(result: dict, path: str | os.PathLike) -> Path:
-    """Settling time and final error of joint 3 after the release, against Ki."""
-    fig, (a, b) = figure(2, 4.0)
-    a.semilogx(result["Ki"], result["t_s"], "o-")
-    a.set_xlabel("Ki")
-    a.set_ylabel("t_s after the release [s]")
-    b.loglog(result["Ki"], result["e_ss"], "o-")
-    b.set_xlabel("Ki")
+    """Settling time and final error of joint 3 after the release, against Ki; a run that never
+    settled is annotated "did not settle" instead of drawn at a placeholder time."""
+    fig, (a, b) = figure(2, 4.4)
+    settled = [t if ok else float("nan") for t, ok in zip(result["t_s"], result["settled"])]
+    ceiling = max([float(t) for t in result["t_s"]] + [1e-3])
+    mark_unsettled(a, result["Ki"], settled, ceiling)
+    a.set_xscale("log")
+    a.set_xlabel("integral gain Ki [N m/rad]")
+    a.set_ylabel("settling time after the release [s]")
+    a.set_title("settling time t_s")
+    b.loglog(result["Ki"], result["e_ss"], "o-", color="tab:blue", label="u-AIC")
+    b.set_xlabel("integral gain Ki [N m/rad]")
     b.set_ylabel("joint-3 final error [rad]")
+    b.set_title("steady-state error e_ss")
+    fig.suptitle("u-AIC on the Panda: the integral gain swept (interaction, joint 3)")
     return save_figure(fig, path)
 
 
@@ -109,6 +118,7 @@ STUDY = Study(
     claims=integral_claims,
     draw=draw_integral,
     caption="The u-AIC's Ki swept (the paper's 0.01 first): joint 3's settling time after the "
-    "interaction's release (left; a run that never settles shows the rest of the run, a flat line) and "
-    "its final error (right). Look for a Ki right of 0.01 that is lower in both panels.",
+    'interaction\'s release (left; a run that never settles is marked "did not settle") and '
+    "its final error (right); Ki multiplies the per-tick sum of (goal - mu), as in the authors' code. "
+    "Look for a Ki right of 0.01 that is lower in both panels.",
 )

@@ -76,6 +76,7 @@ def observability_claims(r: dict) -> list[Claim]:
     ]
 
 
+FIGURE_TITLE = "Panda without the velocity sensor: AIC against u-AIC"
 STUDY = Study(
     name="observability",
     help="AIC and u-AIC without the velocity sensor",
@@ -83,8 +84,9 @@ STUDY = Study(
     "irrespective of the number of sensors",
     run=lambda seed, quick: observability_study(seed, quick),
     claims=observability_claims,
-    draw=lambda r, p: two_metric_bars(r, p, "tracking_rmse", "overshoot_rad"),
+    draw=lambda r, p: two_metric_bars(r, p, "tracking_rmse", "overshoot_rad", FIGURE_TITLE),
     caption="AIC and u-AIC with both sensors and without the velocity sensor: joint 1's tracking RMSE "
-    "(left) and joint 3's overshoot after the interaction's release (right), log axes. Look at how far "
+    "(left) and joint 3's overshoot after the interaction's release (right); bars from "
+    "zero. Look at how far "
     "each controller's bar rises when its velocity sensor is removed.",
 )
