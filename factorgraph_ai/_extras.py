@@ -1,5 +1,7 @@
 """Extra factors for one tick of a windowed graph: a fragment FactorGraph whose latents name
-window nodes, ``x`` for the newest tick's ``x`` and ``x_lag3`` for ``x`` three ticks back.
+window nodes, ``x`` for the newest tick's ``x`` and ``x_lag3`` for ``x`` three ticks back;
+on an affine template a fragment may join any window ticks (a loop closure), on a
+nonlinear one one tick or two neighbouring ticks.
 
 The fragment's observed and given inputs are its own (an occasional measurement, a loop
 closure's relative pose) and come in the tick's data dict beside the template's. Its
@@ -37,11 +39,6 @@ class Extra:
                     "rename it"
                 )
         self.ticks = sorted({newest - lag for _, lag, _ in refs})
-        if self.ticks[-1] - self.ticks[0] > 1:
-            raise ModelError(
-                f"extra fragment '{fragment.name}' joins ticks {self.ticks[-1] - self.ticks[0]} apart; "
-                "a fragment may touch one tick or two neighbouring ticks of the window"
-            )
         z_blocks, offset = [], 0
         for node, _, _ in refs:
             z_blocks.append(Block(node.name, offset, node.size))
@@ -65,15 +62,19 @@ class Extra:
             parts.append(vector(data[b.name], b.size, f"update: data['{b.name}']"))
         self.w = np.concatenate(parts) if parts else np.zeros(0)
 
+    @property
+    def span(self) -> int:
+        """Ticks between the oldest and the newest it touches (0: one tick)."""
+        return self.ticks[-1] - self.ticks[0]
+
     def input_names(self) -> set:
         return {b.name for b in self.coords.w_blocks}
 
     def embedding(self) -> np.ndarray:
         """E [nf, k * nr]: the fragment's latents as entries of its ticks' window blocks."""
-        first = self.ticks[0]
         e = np.zeros((self.coords.n, len(self.ticks) * self._nr))
         for (tick, block), zb in zip(self._refs, self.coords.z_blocks):
-            cols = (tick - first) * self._nr + block.start + np.arange(block.size)
+            cols = self.ticks.index(tick) * self._nr + block.start + np.arange(block.size)
             e[zb.start + np.arange(zb.size), cols] = 1.0
         return e
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._chain import AFFINE_TICK, ChainBuffers
+from ._dense_window import DenseWindow
 from ._errors import DataError, ModelError
 from ._extras import Extra
 from ._graph import FactorGraph
@@ -62,6 +63,7 @@ class FixedLagSmoother:
         self._prior = prior_information(t, prior)
         self._m = self._prior  # the window's prior on its oldest block (Gauss-Newton path)
         self._frozen: np.ndarray | None = None  # the oldest block's linearisation point
+        self._dense: DenseWindow | None = None  # affine: the window while it is not a chain
         self.ticks = 0  # ticks committed
         self.iterations_used = 0  # Gauss-Newton steps of the last update
         self.converged = True
@@ -91,11 +93,8 @@ class FixedLagSmoother:
         unknown = sorted(set(data) - known)
         if unknown:
             raise DataError(f"{_OWNER}.update: data have unknown key(s) {unknown}; inputs: {sorted(known)}")
-        if t.is_affine and frag is not None and not frag.part.is_affine:
-            raise ModelError(
-                f"{_OWNER}.update: fragment '{frag.name}' has nonlinear means but the template is affine; "
-                "the affine smoother folds fragments in exactly, so give an affine fragment"
-            )
+        if frag is not None:
+            _check_fragment(t, frag)
         if t.is_affine:
             self._update_affine(w, frag)
         else:
@@ -104,6 +103,9 @@ class FixedLagSmoother:
         self._cache = None
 
     def _update_affine(self, w: np.ndarray, frag: Extra | None) -> None:
+        if self._dense is not None or (frag is not None and frag.span > 1):
+            self._update_dense(w, frag)
+            return
         b, p, terms = self._bufs, self._n, self._steady
         if self.ticks == 0:
             lam, eta = self._prior
@@ -120,6 +122,26 @@ class FixedLagSmoother:
         if self._n > self.lag + 1:
             b.shift(self._n)
             self._n -= 1
+
+    def _update_dense(self, w: np.ndarray, frag: Extra | None) -> None:
+        """A tick while the window is not a chain (see _dense_window)."""
+        terms, nr = self._steady, self.template.nr
+        if self._dense is None:
+            self._dense = DenseWindow(self._bufs, self._n, nr)
+        dense = self._dense
+        gu, gd = np.split(terms.gmap @ w + terms.g0, 2)
+        dense.add_tick(terms.hu, terms.ho, terms.hd, gu, gd)
+        self._n += 1
+        if frag is not None:
+            positions = [self._n - 1 - (self.ticks - tick) for tick in frag.ticks]
+            dense.add(positions, *frag.quadratic(np.zeros(len(frag.ticks) * nr)))
+        if self._n > self.lag + 1:
+            dense.marginalise_oldest()
+            self._n -= 1
+        if dense.is_chain():  # the loop has left the window: back to the chain
+            dense.to_chain(self._bufs)
+            self._dense = None
+            self._refresh_newest(self._n)
 
     def _refresh_newest(self, n: int) -> None:
         cov = np.linalg.inv(self._bufs.view("lf", n)[n - 1])
@@ -166,7 +188,7 @@ class FixedLagSmoother:
         """The smoothed mean of window node ``name`` ``lag`` ticks before the newest ([size])."""
         block = self.template.window_block(name)
         position = self._position(lag)
-        if position == self._n - 1 and self.template.is_affine:
+        if position == self._n - 1 and self.template.is_affine and self._dense is None:
             return self._newest[0][block.slice].copy()
         means, _ = self._smoothed(position)
         return means[position, block.slice].copy()
@@ -175,7 +197,7 @@ class FixedLagSmoother:
         """The smoothed marginal covariance of ``name`` ``lag`` ticks back ([size, size])."""
         block = self.template.window_block(name)
         position = self._position(lag)
-        if position == self._n - 1 and self.template.is_affine:
+        if position == self._n - 1 and self.template.is_affine and self._dense is None:
             return self._newest[1][block.slice, block.slice].copy()
         _, covs = self._smoothed(position)
         return covs[position][block.slice, block.slice].copy()
@@ -192,6 +214,10 @@ class FixedLagSmoother:
 
     def _smoothed(self, stop: int) -> tuple[np.ndarray, np.ndarray]:
         if self._cache is None or self._cache[0] > stop:
+            if self._dense is not None:
+                means, covs = self._dense.solve()
+                self._cache = (0, means, covs)
+                return means, covs
             means, covs = self._bufs.backward(self._n, stop)
             if not self.template.is_affine:
                 means = self._r[: self._n].copy()  # Gauss-Newton's estimate, not one more step
@@ -231,6 +257,19 @@ class _AffineTerms:
             self.own_h + prior_lambda, "at the first tick (its own factors and the prior)"
         )
         self.t.check_determined(self.hd, "at a later tick, given the previous one")
+
+
+def _check_fragment(t: StepTemplate, frag: Extra) -> None:
+    if t.is_affine and not frag.part.is_affine:
+        raise ModelError(
+            f"{_OWNER}.update: fragment '{frag.name}' has nonlinear means but the template is affine; "
+            "the affine smoother folds fragments in exactly, so give an affine fragment"
+        )
+    if not t.is_affine and frag.span > 1:
+        raise ModelError(
+            f"{_OWNER}.update: fragment '{frag.name}' joins ticks {frag.span} apart; on a nonlinear "
+            "template a fragment may touch one tick or two neighbouring ticks of the window"
+        )
 
 
 def prior_information(t: StepTemplate, prior) -> tuple[np.ndarray, np.ndarray]:

@@ -74,10 +74,11 @@ def test_given_inputs_may_change_every_tick():
         np.testing.assert_allclose(sm.mean("x"), means[t], atol=1e-9)
 
 
-@pytest.mark.parametrize("lags", [(0,), (2,), (3, 4)])
+@pytest.mark.parametrize("lags", [(0,), (2,), (3, 4), (0, 5), (1, 6)])
 def test_extra_factors_on_window_ticks(lags):
-    # an occasional measurement of x (or a relative one between two neighbouring ticks) at tick
-    # 20, naming ticks in the window; checked against the dense batch solve with that factor
+    # an occasional measurement of x, a relative one between two neighbouring ticks, or a loop
+    # closure between ticks 5 apart, at tick 20, naming ticks in the window; checked against
+    # the dense batch solve with that factor, also after the loop has left the window
     f, c, q, r, m0, p0, ys = cv_problem(30, seed=4)
     sm = smoother(f, c, q, r, m0, p0, 6)
     names = [("x" if k == 0 else f"x_lag{k}") for k in lags]
@@ -97,7 +98,7 @@ def test_extra_factors_on_window_ticks(lags):
             factors.append((ticks, a, z_value, cov_z))
         else:
             sm.update({"y": y})
-        if t in (20, 23, 29):
+        if t in (20, 23, 26, 29):
             mean, cov = batch_least_squares(t + 1, 4, [fa for fa in factors if max(fa[0]) <= t])
             for k in range(7):
                 np.testing.assert_allclose(sm.mean("x", lag=k), mean[t - k], atol=1e-9)
@@ -177,3 +178,30 @@ def test_numpy_twin_and_compiled_kernels_agree(kernel):
     s_means, s_covs = rts(f, means, covs, preds)
     expected = [s_means[-1 - k].tolist() + s_covs[-1 - k].ravel().tolist() for k in range(6)]
     np.testing.assert_allclose(result["out"], expected, atol=1e-9)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(1, 6), st.integers(0, 14), st.data())
+def test_random_loop_closures_match_the_batch_solve(lag, when, data):
+    # a relative factor between two random window ticks at a random tick, then more ticks
+    f, c, q, r, m0, p0, ys = cv_problem(18, seed=when)
+    depth = min(lag, when) + 1
+    a = data.draw(st.integers(0, depth - 1))
+    b = data.draw(st.integers(0, depth - 1).filter(lambda k: k != a))
+    sm = smoother(f, c, q, r, m0, p0, lag)
+    loop = fgai.FactorGraph("loop")
+    names = ["x" if k == 0 else f"x_lag{k}" for k in (a, b)]
+    z = loop.observed("z", 4)
+    loop.gaussian(z, mean=loop.latent(names[0], 4) - loop.latent(names[1], 4), variance=0.01)
+    factors = chain_factors(f, c, q, r, m0, p0, ys)
+    z_value = np.array([0.2, -0.1, 0.0, 0.1])
+    for t, y in enumerate(ys):
+        if t == when:
+            sm.update({"y": y, "z": z_value}, extra=loop)
+            factors.append(((t - a, t - b), np.hstack([np.eye(4), -np.eye(4)]), z_value, 0.01 * np.eye(4)))
+        else:
+            sm.update({"y": y})
+    mean, cov = batch_least_squares(len(ys), 4, factors)
+    for k in range(lag + 1):
+        np.testing.assert_allclose(sm.mean("x", lag=k), mean[-1 - k], atol=1e-9)
+        np.testing.assert_allclose(sm.covariance("x", lag=k), cov[-1 - k], atol=1e-9)

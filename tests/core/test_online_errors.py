@@ -105,17 +105,32 @@ def test_a_refused_fragment_commits_nothing():
         with pytest.raises(error, match=match):
             sm.update({"y": YS[6]}, extra=frag)
         _assert_unchanged(sm, before)
-    far = fgai.FactorGraph("loop")
-    a, b = far.latent("x", 4), far.latent("x_lag3", 4)
-    far.gaussian(a, mean=b, variance=1.0)
-    with pytest.raises(fgai.ModelError, match="joins ticks 3 apart"):
-        sm.update({"y": YS[6]}, extra=far)
     fix = fgai.FactorGraph("fix")
     fix.gaussian(fix.observed("z", 4), mean=fix.latent("x", 4), variance=1.0)
     with pytest.raises(fgai.DataError, match="'z'"):
         sm.update({"y": YS[6]}, extra=fix)
     with pytest.raises(fgai.DataError, match="NaN or inf"):
         sm.update({"y": YS[6], "z": [0, 0, np.nan, 0]}, extra=fix)
+    _assert_unchanged(sm, before)
+
+
+def test_a_loop_closure_on_a_nonlinear_template_is_refused():
+    step = fgai.FactorGraph("nonlinear step")
+    xp, x = step.latent("x_prev", 1), step.latent("x", 1)
+    step.gaussian(x, mean=xp, variance=0.1)
+    step.gaussian(
+        step.observed("y", 1),
+        mean=fgai.Nonlinear(np.sin, [x], jacobian=lambda v: np.cos(v)[..., None]),
+        variance=0.01,
+    )
+    sm = fgai.FixedLagSmoother(step, {"x_prev": "x"}, {"x": (0.0, [[1.0]])}, lag=4)
+    for y in (0.1, 0.2, 0.3, 0.4):
+        sm.update({"y": y})
+    before = _state(sm)
+    loop = fgai.FactorGraph("loop")
+    loop.gaussian(loop.latent("x", 1), mean=loop.latent("x_lag3", 1), variance=1.0)
+    with pytest.raises(fgai.ModelError, match="joins ticks 3 apart; on a nonlinear template"):
+        sm.update({"y": 0.5}, extra=loop)
     _assert_unchanged(sm, before)
 
 
