@@ -15,9 +15,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-import mujoco
 import numpy as np
 
+from ..loop import ClosedLoop, Goals, Hooks, Tape
 from ..mujoco_health import SimulationError
 from .model import N_JOINTS, PandaModel
 from .sim import PandaSim
@@ -96,9 +96,8 @@ def run(
     goal, goal_v = exp.references(t)
     # a controller without a velocity reference (the AIC) is given goal_velocity=None
     passed_v = goal_v if getattr(controller, "uses_velocity_reference", True) else None
-    tape = _Tape.empty(N, sim.n)
-    _tick_loop(sim, controller, exp.disturbance, tape, _sensor_noise(sim, N), goal, passed_v, monitor)
-    _check_finite(tape.U, exp.name, sim.dt)
+    tape = _tick_loop(sim, controller, exp.disturbance, Goals.arrays(goal, passed_v), N, monitor)
+    _check_finite(tape.u, exp.name, sim.dt)
     sim.check_health()  # MuJoCo's instability counters, read once after the loop
     traj = {**_trajectory(sim, exp, seed, t, tape, goal, goal_v), **_expand_events(sim, N)}
     traj["belief_std"] = _belief_std(controller, sim.n)
@@ -132,95 +131,32 @@ def _reset(sim: PandaSim, controller: Any, exp: Experiment) -> None:
     controller.reset(q0.copy(), dq0.copy())
 
 
-def _sensor_noise(sim: PandaSim, N: int) -> np.ndarray:
-    """Every tick's sensor noise [N, 2, n] (position, velocity), drawn up front in one call."""
-    noise = sim.rng.standard_normal((N, 2, sim.n))
-    noise[:, 0] *= sim.noise_q
-    noise[:, 1] *= sim.noise_dq
-    return noise
-
-
-@dataclass
-class _Tape:
-    """The per-tick recording, preallocated: true state S and readings Y as (q, dq) [N, 2, n]
-    (a tick's pair side by side, the layout of the noise, so that one addition gives a tick's
-    readings), commands U, beliefs MU and MUP [N, n], free energy FE and SPE [N] (NaN when not read)."""
-
-    S: np.ndarray
-    Y: np.ndarray
-    U: np.ndarray
-    MU: np.ndarray
-    MUP: np.ndarray
-    FE: np.ndarray
-    SPE: np.ndarray
-
-    @classmethod
-    def empty(cls, N: int, n: int) -> _Tape:
-        return cls(
-            S=np.empty((N, 2, n)),
-            Y=np.empty((N, 2, n)),
-            U=np.empty((N, n)),
-            MU=np.empty((N, n)),
-            MUP=np.empty((N, n)),
-            FE=np.full(N, np.nan),
-            SPE=np.full(N, np.nan),
-        )
-
-
 def _tick_loop(
-    sim: PandaSim,
-    controller: Any,
-    disturb: Callable | None,
-    tape: _Tape,
-    noise: np.ndarray,
-    goal: np.ndarray,
-    goal_v: np.ndarray | None,
-    monitor: bool,
-) -> None:
-    """Run the ticks, writing each into ``tape``; ``goal_v`` None passes no velocity reference.
+    sim: PandaSim, controller: Any, disturb: Callable | None, goals: Goals, N: int, monitor: bool
+) -> Tape:
+    """Run the ticks through the one closed loop, each written into the loop's tape.
 
-    The loop is the hot path (the benchmark's subject): preallocated rows, views of MuJoCo's
-    qpos/qvel/ctrl, and no per-tick clipping in Python. MuJoCo clamps ctrl to ctrlrange (set
-    to the torque limits at load), which is exactly PandaSim.step's clip; the applied torque
-    and the time at the limit are computed from the commands after the loop."""
-    N, dt = len(goal), sim.dt
-    U, MU, MUP, FE, SPE = tape.U, tape.MU, tape.MUP, tape.FE, tape.SPE
-    m, d = sim.model, sim.data
-    views = isinstance(sim._qsl, slice) and isinstance(sim._dsl, slice) and isinstance(sim._asl, slice)
-    qv, dv = d.qpos[sim._qsl], d.qvel[sim._dsl]  # views of MuJoCo's memory (contiguous addresses)
-    ctrl_view = d.ctrl[sim._asl]
-    nsub, mj_step, add = sim._nsub, mujoco.mj_step, np.add
-    ctrl_step = controller.step
-    # per-tick row views, built once (indexing a list is cheaper than indexing an array)
-    s_rows, y_rows, noise_rows = list(tape.S), list(tape.Y), list(noise)
-    yq_rows, ydq_rows = list(tape.Y[:, 0]), list(tape.Y[:, 1])
-    goal_rows = list(goal)
-    gv_rows = [None] * N if goal_v is None else list(goal_v)
-    for k in range(N):
-        s_k = s_rows[k]
-        if views:
-            s_k[0] = qv
-            s_k[1] = dv
-        else:
-            s_k[0], s_k[1] = d.qpos[sim._qadr], d.qvel[sim._dadr]
-        add(s_k, noise_rows[k], out=y_rows[k])  # y = state + noise, q and dq at once
-        y_q, y_dq = yq_rows[k], ydq_rows[k]
-        if disturb is not None:
+    The fast path (the benchmark's subject): preallocated rows written by the loop itself, views
+    of MuJoCo's qpos/qvel/ctrl (:meth:`PandaSim.port`), the run's noise drawn in one call, and no
+    per-tick clipping in Python; the applied torque and the time at the limit are computed from
+    the commands after the loop. ``disturb(sim, t)`` runs with the sim's tick set (its events
+    are logged by tick)."""
+    noise = sim.sensor_noise(N) if sim.port() is not None else None  # else sim.sense() draws it
+    tape = Tape.empty(N, sim.n, monitor, noise)
+    hooks = Hooks()
+    if disturb is not None:
+        dt = sim.dt
+
+        def disturbance(k: int) -> None:
             sim.tick = k
             disturb(sim, k * dt)
-        MU[k] = controller.mu  # the belief held when the sensors are read, before this tick's update
-        MUP[k] = controller.mu_p
-        u = ctrl_step(y_q, y_dq, goal_rows[k], gv_rows[k])
-        U[k] = u
-        if views:
-            ctrl_view[:] = u
-        else:
-            d.ctrl[sim._asl] = u
-        mj_step(m, d, nsub)
-        if monitor:
-            FE[k] = controller.free_energy
-            SPE[k] = controller.spe
+
+        hooks.disturbance = disturbance
+    counted = sim.time_at_limit.copy()
+    ClosedLoop(controller, sim, goals, dt=sim.dt, hooks=hooks, tape=tape).run(N)
+    sim.time_at_limit[:] = counted  # counted from the commands after the run, on either path
     sim.tick = N
+    return tape
 
 
 def _check_finite(U: np.ndarray, name: str, dt: float) -> None:
@@ -238,14 +174,14 @@ def _trajectory(
     exp: Experiment,
     seed: int | None,
     t: np.ndarray,
-    tape: _Tape,
+    tape: Tape,
     goal: np.ndarray,
     goal_v: np.ndarray | None,
 ) -> dict:
     """The recorded run as run()'s dict; the applied torque and the time at the limit come from
     the commands here, once, instead of per tick."""
     lim, dt = sim.torque_limits, sim.dt
-    U = tape.U
+    U, N = tape.u, len(tape.u)
     clipped = np.abs(U) > lim
     sim.time_at_limit += clipped.sum(axis=0) * dt
     return {
@@ -253,19 +189,19 @@ def _trajectory(
         "seed": seed,
         "dt": dt,
         "t": t,
-        "q": np.ascontiguousarray(tape.S[:, 0]),
-        "dq": np.ascontiguousarray(tape.S[:, 1]),
-        "y_q": np.ascontiguousarray(tape.Y[:, 0]),
-        "y_dq": np.ascontiguousarray(tape.Y[:, 1]),
+        "q": np.ascontiguousarray(tape.state[:, 0]),
+        "dq": np.ascontiguousarray(tape.state[:, 1]),
+        "y_q": np.ascontiguousarray(tape.reading[:, 0]),
+        "y_dq": np.ascontiguousarray(tape.reading[:, 1]),
         "u": U,
         "tau": np.clip(U, -lim, lim),
         "clipped": clipped,
-        "mu": tape.MU,
-        "mu_p": tape.MUP,
+        "mu": tape.mu,
+        "mu_p": tape.mu_p,
         "reference": np.array(goal),
         "reference_velocity": np.zeros(U.shape) if goal_v is None else np.array(goal_v),
-        "free_energy": tape.FE,
-        "spe": tape.SPE,
+        "free_energy": np.full(N, np.nan) if tape.free_energy is None else tape.free_energy,
+        "spe": np.full(N, np.nan) if tape.spe is None else tape.spe,
         "time_at_limit_s": sim.time_at_limit.copy(),
         "joint_names": list(sim.panda.joint_names),
         "torque_limits": lim.copy(),
