@@ -32,7 +32,7 @@ from pathlib import Path
 from .claims import Claim
 from .table import Table
 
-__all__ = ["Figure", "Notes", "Section", "render", "anchor"]
+__all__ = ["Figure", "Notes", "Section", "render", "anchor", "flatten"]
 
 
 @dataclass(frozen=True)
@@ -106,6 +106,15 @@ def _section_lines(section: Section) -> list[str]:
     for item in section.items:
         lines += _item_lines(item)
     return lines
+
+
+def flatten(section: Section) -> Section:
+    """The same section with its items rendered into one markdown string: what a worker
+    process sends back (a Table's format functions do not pickle); it renders exactly as
+    ``section`` does."""
+    body = [line for item in section.items for line in _item_lines(item)]
+    items: list[Item] = ["\n".join(body[:-1])] if body else []
+    return Section(section.title, section.level, items)
 
 
 def contents(sections: Iterable[Section], deepest: int = 3) -> list[str]:

@@ -20,7 +20,15 @@ from ..report import Figure, Notes, Section
 from ..table import Column, Table
 from .figure import COLLISION, GOAL, PAPER_BELIEF_AT_4S, belief_at, draw_collision_figure, run_figure_case
 from .simulate import simulate
-from .table1 import claims, format_table, gap_notes, run_table1, settling_bands, table1_table, write_csv
+from .table1 import (
+    claims,
+    format_table,
+    gap_notes,
+    run_table1_bands,
+    settling_bands,
+    table1_table,
+    write_csv,
+)
 
 __all__ = ["collision_section", "table1_section", "drawings_section", "gtsam_section"]
 
@@ -57,7 +65,8 @@ def _gap_table(table: dict) -> Notes:
 def table1_section(out: Path, trials: int, progress: bool = True) -> Section:
     """Table I with its gaps explained and its claims; the table also goes to table1.json,
     table1.csv and the console; then t_s under both settling bands."""
-    table = run_table1(trials, progress=progress)
+    tables = run_table1_bands(trials, ("step", "peak"), progress=progress)  # one run read under both bands
+    table = tables["step"]
     write_json(out / "table1.json", stamp(table, seed=0))
     write_csv(table, out / "table1.csv")
     print(format_table(table))
@@ -71,7 +80,7 @@ def table1_section(out: Path, trials: int, progress: bool = True) -> Section:
         "The paper's claims, measured:",
         claims(table),
     )
-    bands, finding = settling_bands(table, run_table1(trials, settling_band="peak"))
+    bands, finding = settling_bands(table, tables["peak"])
     return section.add(
         "Settling time under both bands: 0.5 % of the step size (`step`, the reference settings) and 0.5 % "
         "of the peak error (`peak`, older MATLAB stepinfo); a trial that never settles counts as T - t_c "

@@ -111,6 +111,28 @@ def run_controller(
     A trial's final integral barely depends on its start (at most 1.6e-3 here), so two
     batched passes give it: the first finds each trial's final integral from zero, the
     second starts trial k with trial k-1's. ``options``: see :func:`table1_controller`."""
+    rows, n = _controller_rows(
+        kind, trials, variant, plant, seed, progress, T, carry_integral, (settling_band,), prediction, options
+    )
+    free, collided = rows[settling_band]
+    return free, collided, n
+
+
+def _controller_rows(
+    kind: str,
+    trials: int,
+    variant: str,
+    plant: str,
+    seed: int,
+    progress: bool,
+    T: float,
+    carry_integral: bool | None,
+    bands: tuple[str, ...],
+    prediction: str | None,
+    options: Mapping[str, Mapping[str, Any]] | None,
+) -> tuple[dict[str, tuple[dict, dict]], int]:
+    """:func:`run_controller` for several settling bands at once: one accumulator per band
+    reads the same simulated trials, so a second band costs no second run."""
     goal, start, duration, n = _row_draws(trials)
     if carry_integral is None:
         carry_integral = kind == "u-AIC"
@@ -129,10 +151,13 @@ def run_controller(
     )
     if carry_integral:
         _carry_integral(controller, n, run)
-    acc = MetricAccumulator(goal, start, T=T, band=settling_band)
-    simulate(controller, accumulators=acc, **run)
-    free, collided = _split_rows(acc.result(), n)
-    return table_row(free), table_row(collided), n
+    accs = {band: MetricAccumulator(goal, start, T=T, band=band) for band in dict.fromkeys(bands)}
+    simulate(controller, accumulators=list(accs.values()), **run)
+    rows = {}
+    for band, acc in accs.items():
+        free, collided = _split_rows(acc.result(), n)
+        rows[band] = (table_row(free), table_row(collided))
+    return rows, n
 
 
 def _split_rows(per_trial: dict, n: int) -> tuple[dict, dict]:
@@ -155,38 +180,57 @@ def run_table1(
 ) -> dict:
     """All four rows, the paper's values beside them, and the wall time; ``options`` tunes
     the controllers (see :func:`table1_controller`)."""
+    settings = dict(variant=variant, plant=plant, seed=seed, progress=progress, prediction=prediction)
+    tables = run_table1_bands(trials, (settling_band,), carry_integral, options, **settings)
+    return tables[settling_band]
+
+
+def run_table1_bands(
+    trials: int = 100,
+    bands: tuple[str, ...] = ("step", "peak"),
+    carry_integral: bool = True,
+    options: Mapping[str, Mapping[str, Any]] | None = None,
+    **settings: Any,
+) -> dict[str, dict]:
+    """:func:`run_table1` under each settling band of ``bands``, by band, from one run of the
+    trials (each band's table equals ``run_table1(..., settling_band=band)``; their
+    ``seconds`` is the shared run's); ``settings``: variant, plant, seed, progress, prediction."""
     start = time.perf_counter()
-    rows = {}
+    s = dict(variant="matlab", plant="analytic", seed=0, progress=False, prediction=None, **settings)
+    by_band: dict[str, dict] = {band: {} for band in bands}
     n = trials
     for kind in ("AIC", "u-AIC"):
-        free, coll, n = run_controller(
-            kind,
-            trials,
-            variant,
-            plant,
-            seed,
-            progress,
-            carry_integral=None if carry_integral else False,
-            settling_band=settling_band,
-            prediction=prediction,
-            options=options,
-        )
-        rows[kind], rows[kind + " + coll."] = free, coll
+        rows, n = _controller_rows(
+            kind, trials, s["variant"], s["plant"], s["seed"], s["progress"], T_RUN,
+            None if carry_integral else False, tuple(bands), s["prediction"], options,
+        )  # fmt: skip
+        for band, (free, coll) in rows.items():
+            by_band[band][kind], by_band[band][kind + " + coll."] = free, coll
+    seconds = time.perf_counter() - start
+    return {
+        band: _table(rows, n, s, carry_integral, band, options, seconds) for band, rows in by_band.items()
+    }
+
+
+def _table(
+    rows: dict, n: int, s: dict, carry_integral: bool, band: str, options: Mapping | None, seconds: float
+) -> dict:
+    """One band's Table I record."""
     ordered = {name: {m: rows[name][m] for m in METRICS} for name in ROWS}
     settled = {name: rows[name]["n_settled"] for name in ROWS}
     return {
         "rows": ordered,
         "paper": PAPER,
         "trials": n,
-        "variant": variant,
-        "prediction": _prediction_used(variant, prediction),
-        "plant": plant,
-        "seed": seed,
+        "variant": s["variant"],
+        "prediction": _prediction_used(s["variant"], s["prediction"]),
+        "plant": s["plant"],
+        "seed": s["seed"],
         "integral_carried_between_trials": bool(carry_integral),
-        "settling_band": settling_band,
+        "settling_band": band,
         "options": {name: dict(o) for name, o in (options or {}).items()},
         "settled": settled,
-        "seconds": time.perf_counter() - start,
+        "seconds": seconds,
     }
 
 

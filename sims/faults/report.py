@@ -13,7 +13,7 @@ from .experiment import claims, public, rows_table, run_faults
 from .figures import draw_delay_curve, draw_residuals
 
 
-def _panda_section(out: Path, quick: bool) -> Section:
+def faults_panda_section(out: Path, quick: bool = False) -> Section:
     """The Panda's run (not in --quick, which stays fast: ``fgai faults --plant panda``)."""
     section = Section("Sensor faults on the Panda", level=3)
     if quick:
@@ -28,9 +28,11 @@ def _panda_section(out: Path, quick: bool) -> Section:
     return section.add(claims(result), "Data: [faults_panda.json](faults_panda.json).", rows_table(result))
 
 
-def faults_section(out: Path, quick: bool = False) -> list[Section]:
+def faults_section(out: Path, quick: bool = False, panda: bool = True) -> list[Section]:
     """Run the 2-DOF fault experiment (its quick mode with ``quick``; the Panda's without it),
-    write faults.json and the two figures into ``out``, and return the report's sections."""
+    write faults.json and the two figures into ``out``, and return the report's sections;
+    ``panda=False`` leaves out the Panda's (``fgai reproduce`` runs :func:`faults_panda_section`
+    as its own part, with its own label)."""
     result = run_faults("analytic", 0, quick=quick)
     write_json(out / "faults.json", stamp(public(result), seed=0))
     draw_residuals(result, out / "faults_residuals.png")
@@ -60,4 +62,4 @@ def faults_section(out: Path, quick: bool = False) -> list[Section]:
             alt="detection delay against false-alarm rate",
         ),
     )
-    return [arm, _panda_section(out, quick)]
+    return [arm, faults_panda_section(out, quick)] if panda else [arm]

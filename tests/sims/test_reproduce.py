@@ -56,7 +56,7 @@ def test_interrupted_reproduce_leaves_no_report(tmp_path, monkeypatch):
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(table1, "run_table1", interrupted)
+    monkeypatch.setattr(table1, "run_table1_bands", interrupted)
     assert main(["reproduce", "--quick", "--out", str(tmp_path)]) == 130
     assert not (tmp_path / "report.md").exists()
     assert not list(tmp_path.glob(".report.md*"))
