@@ -20,6 +20,19 @@ from .reproduce import reproduce
 from .sweeps.cli import register_sweeps_cli
 
 
+def _workers(text: str) -> int:
+    """--workers: a whole number >= 1."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--workers takes a whole number, not {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(
+            f"--workers must be at least 1 (1: one part after the other), not {n}"
+        )
+    return n
+
+
 def _trials(text: str) -> int:
     """--trials: 1 to 100, the number of shared draws per row."""
     try:
@@ -91,7 +104,7 @@ def _figure(args: argparse.Namespace) -> int:
 
 def _reproduce(args: argparse.Namespace) -> int:
     check_run_outputs(args)
-    reproduce(Path(args.out), quick=args.quick, progress=not args.no_progress)
+    reproduce(Path(args.out), quick=args.quick, progress=not args.no_progress, workers=args.workers)
     return 0
 
 
@@ -149,6 +162,13 @@ def _add_reproduce_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="results")
     p.add_argument("--quick", action="store_true", help="10 trials per Table I row (for CI)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument(
+        "--workers",
+        type=_workers,
+        default=None,
+        help="processes that run the report's parts side by side (default: one per core, at most 2; "
+        "1: one after the other in this process)",
+    )
     p.set_defaults(func=_reproduce)
 
 

@@ -185,6 +185,10 @@ def run_table1(
     return tables[settling_band]
 
 
+#: run_table1_bands' settings and their defaults (run_table1's).
+_SETTINGS = dict(variant="matlab", plant="analytic", seed=0, progress=False, prediction=None)
+
+
 def run_table1_bands(
     trials: int = 100,
     bands: tuple[str, ...] = ("step", "peak"),
@@ -196,7 +200,10 @@ def run_table1_bands(
     trials (each band's table equals ``run_table1(..., settling_band=band)``; their
     ``seconds`` is the shared run's); ``settings``: variant, plant, seed, progress, prediction."""
     start = time.perf_counter()
-    s = dict(variant="matlab", plant="analytic", seed=0, progress=False, prediction=None, **settings)
+    unknown = set(settings) - set(_SETTINGS)
+    if unknown:
+        raise TypeError(f"run_table1_bands: unknown settings {sorted(unknown)}; known: {sorted(_SETTINGS)}")
+    s = {**_SETTINGS, **settings}
     by_band: dict[str, dict] = {band: {} for band in bands}
     n = trials
     for kind in ("AIC", "u-AIC"):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from factorgraph_ai.sims.arm2dof.table1 import PAPER, ROWS, run_table1
+from factorgraph_ai.sims.arm2dof.table1 import PAPER, ROWS
 from factorgraph_ai.sims.metrics import MetricAccumulator, step_response_info, trial_metrics
 
 
@@ -50,7 +50,7 @@ def test_streaming_accumulator_equals_the_batch_metrics(band):
 
 
 @pytest.mark.slow
-def test_peak_band_settling_times_match_the_paper_within_one_percent():
-    table = run_table1(100, settling_band="peak")
+def test_peak_band_settling_times_match_the_paper_within_one_percent(table1_by_band):
+    table = table1_by_band["peak"]  # run_table1(100, settling_band="peak"), from the shared run
     for row in ROWS:
         assert table["rows"][row]["t_s"] == pytest.approx(PAPER[row]["t_s"], rel=0.01), row

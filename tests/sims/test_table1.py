@@ -11,8 +11,8 @@ from factorgraph_ai.sims.arm2dof.table1 import PAPER, ROWS, claims, run_table1
 
 
 @pytest.fixture(scope="module")
-def table():
-    return run_table1(100, variant="matlab")
+def table(table1_by_band):
+    return table1_by_band["step"]
 
 
 # (row, metric): how close the matlab variant must be; the issue's target
@@ -70,15 +70,31 @@ def test_table1_cli_writes_the_json_shape(tmp_path, capsys):
     assert "paper" in capsys.readouterr().out
 
 
-def test_integral_carried_between_trials_is_what_matches_the_paper():
+def test_integral_carried_between_trials_is_what_matches_the_paper(table):
     """The authors' script never resets the u-AIC integral between trials; with a reset the
     no-collision overshoot falls from about 8.4 % to 7.2 % (paper: 8.44 %)."""
     from factorgraph_ai.sims.arm2dof.table1 import run_controller
 
-    carried, _, _ = run_controller("u-AIC", 100)
+    carried = table["rows"]["u-AIC"]  # run_controller("u-AIC", 100) inside run_table1: the same run
     reset, _, _ = run_controller("u-AIC", 100, carry_integral=False)
     assert abs(carried["os"] - 8.44) < 0.1
     assert reset["os"] < carried["os"] - 1.0
+
+
+@pytest.mark.parametrize("trials", [1, 4])
+def test_both_bands_from_one_run_equal_one_run_per_band(trials):
+    """run_table1_bands reads one run under both bands; each band's rows equal run_table1's
+    with that band exactly (the report and the tests use the shared run)."""
+    from factorgraph_ai.sims.arm2dof.table1 import run_table1_bands
+
+    both = run_table1_bands(trials, ("step", "peak"))
+    for band in ("step", "peak"):
+        alone = run_table1(trials, settling_band=band)
+        assert both[band]["rows"] == alone["rows"] and both[band]["settled"] == alone["settled"], band
+        assert {k: v for k, v in both[band].items() if k != "seconds"} == {
+            k: v for k, v in alone.items() if k != "seconds"
+        }
+    assert both["step"]["rows"] != both["peak"]["rows"]  # the bands do differ: the test can fail
 
 
 def test_table1_prediction_option_reaches_the_paper_variant(tmp_path):
