@@ -22,7 +22,9 @@ POSE = np.array([0.5, 0.1, 0.0, -1.501, 0.0, 1.8675, 0.0])
 
 
 class PandaBatch:
-    """B Pandas stepped side by side: ``q``, ``dq`` [B, 7], ``sense()``, ``step(u, blocked)``."""
+    """B Pandas stepped side by side, a :class:`~factorgraph_ai.sims.plant.Plant`: ``q``, ``dq``
+    [B, 7], ``sense()``, ``step(u, blocked)`` (no trial can be blocked: the Panda's obstacle is
+    a body), ``time``, ``contacts()``, ``check_health()``."""
 
     def __init__(self, batch: int, seed: int, noise_q: np.ndarray) -> None:
         panda = load_panda()
@@ -32,6 +34,7 @@ class PandaBatch:
         for sim in self.sims:
             sim.reset(POSE)
         self.batch = batch
+        self.dt = self.sims[0].dt
 
     @property
     def q(self) -> np.ndarray:
@@ -46,8 +49,20 @@ class PandaBatch:
         return np.stack([r[0] for r in readings]), np.stack([r[1] for r in readings])
 
     def step(self, u: np.ndarray, blocked: Any = None) -> None:
-        for sim, tau in zip(self.sims, u):
-            sim.step(tau)
+        blocked = [None] * self.batch if blocked is None else np.broadcast_to(blocked, (self.batch,))
+        for sim, tau, frozen in zip(self.sims, u, blocked):
+            sim.step(tau, frozen)
+
+    @property
+    def time(self) -> float:
+        return self.sims[0].time
+
+    def contacts(self) -> np.ndarray:
+        return np.array([sim.contacts() for sim in self.sims])
+
+    def check_health(self) -> None:
+        for sim in self.sims:
+            sim.check_health()
 
 
 def _options(kind: str) -> dict:

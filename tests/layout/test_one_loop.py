@@ -80,11 +80,12 @@ def test_no_private_reach_into_a_plant():
     assert offenders == []
 
 
-def test_the_three_robots_are_plants():
+def test_the_robots_are_plants():
     from factorgraph_ai.sims.arm2dof import Arm2Dof, MujocoArm2Dof
+    from factorgraph_ai.sims.faults.panda_rig import PandaBatch
     from factorgraph_ai.sims.panda import PandaSim
 
-    for plant in (Arm2Dof(2), MujocoArm2Dof(2), PandaSim()):
+    for plant in (Arm2Dof(2), MujocoArm2Dof(2), PandaSim(), PandaBatch(2, 0, np.zeros(7))):
         assert isinstance(plant, Plant), type(plant).__name__
         plant.check_health()
         assert plant.time == 0.0
