@@ -9,8 +9,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from ._compile import FreeEnergy, GradientMaps
-from ._descent import AffineStep
+from ._compile import FreeEnergy
+from ._descent import STABLE_RADIUS, AffineStep, spectral_radius
 from ._errors import (
     BackendError,
     ConvergenceError,
@@ -32,6 +32,7 @@ from ._expr import Expr, Nonlinear, constant, stack
 from ._family import Family, FamilyExpr
 from ._graph import Factor, FactorGraph, Node
 from ._labels import math_label
+from ._maps import AffineMaps, GradientMaps
 
 __version__ = "0.1.0"
 
@@ -78,8 +79,11 @@ __all__ = [
     "stack",
     "constant",
     "FreeEnergy",
+    "AffineMaps",
     "GradientMaps",
     "AffineStep",
+    "STABLE_RADIUS",
+    "spectral_radius",
     "gtsam_check",
     "to_gtsam",
     "draw_side_by_side",

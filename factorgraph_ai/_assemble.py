@@ -10,6 +10,7 @@ the residual into rw = W r and the free energy into 1/2 |rw|^2 + 1/2 sum ln|Sigm
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -19,13 +20,15 @@ from ._noise import member_precisions, member_whitening
 
 
 @dataclass
-class SparseNonlinear:
-    """``place @ fn(inputs)`` added to r; inputs are affine maps of (z, w), one per function argument."""
+class NonlinearTerm:
+    """``place @ fn(inputs)`` added to r; inputs are affine maps of (z, w), one per function argument.
+
+    Sparse (CSR) matrices, or dense arrays when the graph was assembled dense."""
 
     part: object  # NonlinearPart or FamilyNonlinearPart
     count: int | None  # members (None: a single-node part, fn takes [din])
-    place: sp.csr_matrix  # [m, members*out]
-    inputs: list  # (Ez csr [members*din, nz], Ew csr [members*din, nw], e [members*din], din)
+    place: Any  # [m, members*out]
+    inputs: list  # (Ez [members*din, nz], Ew [members*din, nw], e [members*din], din)
     factor: str
 
 
@@ -34,7 +37,7 @@ class Assembly:
     A: sp.csr_matrix  # [m, nz]
     B: sp.csr_matrix  # [m, nw]
     c: np.ndarray  # [m]
-    W: sp.csr_matrix  # [m, m] block-diagonal whitening
+    W: sp.csr_matrix | None  # [m, m] block-diagonal whitening (None when assembled dense)
     rows: dict  # factor name -> slice of its rows (all members)
     log_norm: float
     nonlinear: list = field(default_factory=list)
@@ -65,6 +68,18 @@ class _Coo:
         return sp.csr_matrix((v, (r, c)), shape=shape)
 
 
+class _Dense(_Coo):
+    """The same coordinate lists summed into a dense array: for small graphs, building
+    scipy.sparse objects costs more than the whole dense compile (docs/performance.md)."""
+
+    def matrix(self, shape) -> np.ndarray:  # type: ignore[override]
+        if not self.rows:
+            return np.zeros(shape)
+        r, c, v = (np.concatenate(a) for a in (self.rows, self.cols, self.vals))
+        flat = np.bincount(r * shape[1] + c, weights=v, minlength=shape[0] * shape[1])
+        return flat.reshape(shape)
+
+
 def terms_of(expr) -> list:
     """(slot, index, coef) of an Expr (single nodes) or a FamilyExpr."""
     if isinstance(expr, FamilyExpr):
@@ -83,51 +98,59 @@ def place_affine(expr, members: int, layout, row0: int, coo_z: _Coo, coo_w: _Coo
     return np.broadcast_to(expr.const, (members, dim)).ravel()
 
 
-def assemble(graph, layout) -> Assembly:
-    """Stack every factor of ``graph`` (see the module docstring)."""
-    coo_a, coo_b, coo_w = _Coo(), _Coo(), _Coo()
+def assemble(graph, layout, dense: bool = False) -> Assembly:
+    """Stack every factor of ``graph`` (see the module docstring).
+
+    ``dense=True`` gives dense arrays A, B, the placements and input maps (small graphs), and
+    no whitening W (the dense backend keeps the precision P instead)."""
+    acc = _Dense if dense else _Coo
+    coo_a, coo_b, coo_w = acc(), acc(), acc()
     consts, rows, nonlinear = [], {}, []
     m = 0
     for factor in graph.factors:
         members, dim = factor.members, factor.dim
         residual = factor.residual
         consts.append(place_affine(residual, members, layout, m, coo_a, coo_b))
-        block = m + np.arange(members * dim).reshape(members, dim)
-        coo_w.add(block[:, :, None], block[:, None, :], member_whitening(factor.noise, members))
+        if not dense:
+            block = m + np.arange(members * dim).reshape(members, dim)
+            coo_w.add(block[:, :, None], block[:, None, :], member_whitening(factor.noise, members))
         for coef, part in residual.nonlinear:
-            nonlinear.append(_nonlinear(factor, coef, part, layout, m))
+            nonlinear.append(_nonlinear(factor, coef, part, layout, m, acc))
         rows[factor.name] = slice(m, m + members * dim)
         m += members * dim
     for term in nonlinear:  # placed before the total row count was known
-        term.place.resize((m, term.place.shape[1]))
+        if dense:
+            term.place = np.vstack([term.place, np.zeros((m - term.place.shape[0], term.place.shape[1]))])
+        else:
+            term.place.resize((m, term.place.shape[1]))
     return Assembly(
         coo_a.matrix((m, layout.nz)),
         coo_b.matrix((m, layout.nw)),
         np.concatenate(consts) if consts else np.zeros(0),
-        coo_w.matrix((m, m)),
+        None if dense else coo_w.matrix((m, m)),
         rows,
         0.5 * sum(f.logdet_covariance for f in graph.factors),
         nonlinear,
     )
 
 
-def _nonlinear(factor, coef, part, layout, row0: int) -> SparseNonlinear:
+def _nonlinear(factor, coef, part, layout, row0: int, acc=_Coo) -> NonlinearTerm:
     """The placement [m, members*out] of one nonlinear part and the affine maps of its inputs."""
     count = getattr(part, "count", None)
     members, dim, out = factor.members, factor.dim, part.dim
     rows = row0 + np.arange(members * dim).reshape(members, dim, 1)
     cols = (np.arange(members) * out)[:, None, None] + np.arange(out)[None, None, :]
-    place = _Coo()
+    place = acc()
     place.add(rows, cols, np.broadcast_to(coef, (members, dim, out)))
     inputs = []
     for inp in part.inputs:
-        coo_z, coo_w = _Coo(), _Coo()
+        coo_z, coo_w = acc(), acc()
         const = place_affine(inp, members, layout, 0, coo_z, coo_w)
         n_in = members * inp.dim
         inputs.append(
             (coo_z.matrix((n_in, layout.nz)), coo_w.matrix((n_in, layout.nw)), const.copy(), inp.dim)
         )
-    return SparseNonlinear(
+    return NonlinearTerm(
         part, count, place.matrix((row0 + members * dim, members * out)), inputs, factor.name
     )
 

@@ -4,11 +4,17 @@ steps a controller composes into one tick (a descent step, then a conditional mo
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ._errors import DataError, DivergenceError, IndeterminateError
+from ._maps import AffineMaps
+from ._nonlinear import undetermined_rows
+from ._sparse import apply
+
+if TYPE_CHECKING:
+    from ._compile import Backend
 
 _CHECK_EVERY = 50  # steps between finiteness checks: cheap, and early enough to name the culprit
 #: a step map whose spectral radius exceeds 1 by more than this grows some direction every step
@@ -64,7 +70,7 @@ def largest_stable_dt(flow: np.ndarray) -> float:
     return float(np.min(-2.0 * moving.real / np.abs(moving) ** 2)) if moving.size else np.inf
 
 
-def check_stable_step(fe, step: AffineStep, rate, dt) -> None:
+def check_stable_step(layout, step: AffineStep, rate, dt) -> None:
     """DivergenceError naming the latent when dt is too large for the affine descent step.
 
     Only the step's own instability is an error here: a flow that grows in continuous time
@@ -77,88 +83,96 @@ def check_stable_step(fe, step: AffineStep, rate, dt) -> None:
     if limit == 0.0:
         return
     raise DivergenceError(
-        f"descent would diverge: latent '{fe.layout.slot_label(entry)}' grows by a factor {radius:.6g} "
+        f"descent would diverge: latent '{layout.slot_label(entry)}' grows by a factor {radius:.6g} "
         f"every step (rate={rate!r}, dt={dt!r}); the largest stable dt is {limit:.4g} at this rate. "
         "Use a smaller rate or dt: dt * rate * (largest curvature of F) must stay below 2"
     )
 
 
-def descent_step(fe, rate, dt, terms=None) -> AffineStep:
+def descent_step(maps: AffineMaps, layout, rate, dt, terms=None) -> AffineStep:
+    """One precomposed step mu <- mu + dt (D mu - rate dF/dmu) of the named terms (default: all)."""
     _check_dt(dt)
-    _require_affine(fe, "descent_step")
-    r = fe.layout.rate_vector(rate)[:, None]
-    maps = fe.gradient_maps(terms)
-    m = np.eye(fe.layout.nz) + dt * (fe.layout.motion_matrix() - r * maps.zz)
-    return AffineStep(m.T.copy(), (-dt * r * maps.zw).T.copy(), -dt * r[:, 0] * maps.z0)
+    r = layout.rate_vector(rate)[:, None]
+    grad = maps.gradient_maps(terms)
+    m = np.eye(layout.nz) + dt * (layout.motion_matrix() - r * grad.zz)
+    return AffineStep(m.T.copy(), (-dt * r * grad.zw).T.copy(), -dt * r[:, 0] * grad.z0)
 
 
-def conditional_mode(fe, free) -> AffineStep:
+def conditional_mode(maps: AffineMaps, layout, free) -> AffineStep:
     """Replace the ``free`` latents by their exact minimiser given all other latents and inputs."""
-    _require_affine(fe, "conditional_mode")
-    lay = fe.layout
     for name in free:
-        if name not in lay.z_slices:
+        if name not in layout.z_slices:
             raise DataError(
-                f"conditional_mode: '{name}' is not a latent of graph '{fe.graph.name}' ({lay.latent_names})"
+                f"conditional_mode: '{name}' is not a latent of graph '{maps.graph_name}' "
+                f"({layout.latent_names})"
             )
-    idx = np.concatenate([np.arange(lay.nz)[lay.z_slices[n]] for n in free])
-    rest = np.setdiff1d(np.arange(lay.nz), idx)
-    h_ff = fe.maps.zz[np.ix_(idx, idx)]
-    from ._nonlinear import undetermined_rows  # scale-aware: judged after Jacobi scaling
-
-    if undetermined_rows(h_ff).size:
+    idx = np.concatenate([np.arange(layout.nz)[layout.z_slices[n]] for n in free])
+    rest = np.setdiff1d(np.arange(layout.nz), idx)
+    grad = maps.gradient_maps()
+    h_ff = grad.zz[np.ix_(idx, idx)]
+    if undetermined_rows(h_ff).size:  # scale-aware: judged after Jacobi scaling
         raise IndeterminateError(
-            f"graph '{fe.graph.name}': {free} are not determined by the factors when the other "
-            "latents are held; "
-            "add a factor on each"
+            f"graph '{maps.graph_name}': {free} are not determined by the factors when the other "
+            "latents are held; add a factor on each"
         )
     inv = np.linalg.inv(h_ff)
-    m = np.eye(lay.nz)
+    m = np.eye(layout.nz)
     m[idx] = 0.0
-    m[np.ix_(idx, rest)] = -inv @ fe.maps.zz[np.ix_(idx, rest)]
-    n = np.zeros((lay.nz, lay.nw))
-    n[idx] = -inv @ fe.maps.zw[idx]
-    n0 = np.zeros(lay.nz)
-    n0[idx] = -inv @ fe.maps.z0[idx]
+    m[np.ix_(idx, rest)] = -inv @ grad.zz[np.ix_(idx, rest)]
+    n = np.zeros((layout.nz, layout.nw))
+    n[idx] = -inv @ grad.zw[idx]
+    n0 = np.zeros(layout.nz)
+    n0[idx] = -inv @ grad.z0[idx]
     return AffineStep(m.T.copy(), n.T.copy(), n0)
 
 
-def descend(fe: Any, z: np.ndarray, w: np.ndarray, rate: Any, dt: float, steps: int) -> np.ndarray:
+def descend(backend: Backend, z: np.ndarray, w: np.ndarray, rate: Any, dt: float, steps: int) -> np.ndarray:
+    """``steps`` steps of the gradient flow from packed beliefs z with inputs w (batch axes kept)."""
     _check_dt(dt)
-    if not isinstance(steps, (int, np.integer)) or steps < 0:
+    if not isinstance(steps, (int, np.integer)) or isinstance(steps, bool) or steps < 0:
         raise DataError(f"steps must be a non-negative integer, got {steps!r}")
-    shape = np.broadcast_shapes(z.shape[:-1], w.shape[:-1]) + (fe.layout.nz,)
+    layout = backend.layout
+    shape = np.broadcast_shapes(z.shape[:-1], w.shape[:-1]) + (layout.nz,)
     z = np.broadcast_to(z, shape).copy()
     bound = 1e8 * (1.0 + np.max(np.abs(z), initial=0.0) + np.max(np.abs(w), initial=0.0))
     with np.errstate(all="ignore"):
-        if fe.is_sparse:
-            z = _sparse_descend(fe, z, w, rate, dt, steps, bound)
-        elif fe.is_affine:
-            step = descent_step(fe, rate, dt)
-            check_stable_step(fe, step, rate, dt)
-            forcing = w @ step.NT + step.n0  # the data are fixed during one descend call
-            for i in range(steps):
-                z = z @ step.MT + forcing
-                if (i + 1) % _CHECK_EVERY == 0:
-                    check_bounded(fe, z, bound, rate, dt, i + 1)
+        if backend.maps is not None:
+            z = _affine_descend(backend.maps, layout, z, w, rate, dt, steps, bound)
         else:
-            z = _nonlinear_descend(fe, z, w, rate, dt, steps, bound)
-    check_bounded(fe, z, bound, rate, dt, steps)
+            z = _relinearised_descend(backend, z, w, rate, dt, steps, bound)
+    check_bounded(layout, z, bound, rate, dt, steps)
     return z
 
 
-def _nonlinear_descend(fe, z, w, rate, dt, steps, bound):
-    """The flow relinearised every step, watched for growth (see :class:`GrowthWatch`)."""
-    r = fe.layout.rate_vector(rate)
-    d = fe.layout.motion_matrix()
-    watch = GrowthWatch(fe, rate, dt, z, w)
+def _affine_descend(maps, layout, z, w, rate, dt, steps, bound):
+    """The precomposed step, applied ``steps`` times (dense affine graphs)."""
+    step = descent_step(maps, layout, rate, dt)
+    check_stable_step(layout, step, rate, dt)
+    forcing = w @ step.NT + step.n0  # the data are fixed during one descend call
     for i in range(steps):
-        gz, _ = fe._gradient(z, w)
-        change = dt * (z @ d.T - r * gz)
-        z = z + change
-        watch.check(change, z, i + 1)  # every step: one max beside a relinearisation
+        z = z @ step.MT + forcing
         if (i + 1) % _CHECK_EVERY == 0:
-            check_bounded(fe, z, bound, rate, dt, i + 1)
+            check_bounded(layout, z, bound, rate, dt, i + 1)
+    return z
+
+
+def _relinearised_descend(backend, z, w, rate, dt, steps, bound):
+    """The flow with the backend's gradient each step (sparse mat-vecs, or relinearised where
+    nonlinear), watched for growth (see :class:`GrowthWatch`)."""
+    layout = backend.layout
+    r = layout.rate_vector(rate)
+    d = layout.motion_matrix(sparse=True)
+    linear = backend.is_affine
+    hessian, forcing = backend.gradient_parts(w) if linear else (None, None)
+    watch = GrowthWatch(backend, rate, dt, z, w)
+    for i in range(steps):
+        gz = apply(hessian, z) + forcing if linear else backend.gradient(z, w)[0]
+        change = dt * (apply(d, z) - r * gz)
+        z = z + change
+        if not linear or i == 0 or (i + 1) % _CHECK_EVERY == 0:
+            watch.check(change, z, i + 1)  # every step where nonlinear: one max beside a relinearisation
+        if (i + 1) % _CHECK_EVERY == 0:
+            check_bounded(layout, z, bound, rate, dt, i + 1)
     return z
 
 
@@ -170,9 +184,9 @@ class GrowthWatch:
     risen above its starting value (a flow leaving a saddle grows its steps too, but lowers F),
     the descent is diverging, and the latent whose entry moved most is named."""
 
-    def __init__(self, fe, rate, dt, z0, w):
-        self.fe, self.rate, self.dt, self.w = fe, rate, dt, w
-        self.f0 = np.asarray(fe._value(z0, w))
+    def __init__(self, backend: Backend, rate, dt, z0, w):
+        self.backend, self.rate, self.dt, self.w = backend, rate, dt, w
+        self.f0 = np.asarray(backend.value(z0, w))
         self.first: float | None = None
         self.last = 0.0
 
@@ -182,34 +196,15 @@ class GrowthWatch:
             self.first = max(size, 1e-9 * (1.0 + float(np.max(np.abs(z), initial=0.0))))
         growing = size > GROWTH_LIMIT * self.first and size > self.last
         self.last = size
-        if not growing or not np.any(np.asarray(self.fe._value(z, self.w)) > self.f0):
+        if not growing or not np.any(np.asarray(self.backend.value(z, self.w)) > self.f0):
             return
         entry = int(np.argmax(np.max(np.abs(change.reshape(-1, change.shape[-1])), axis=0)))
         raise DivergenceError(
-            f"descent diverged at step {step}: latent '{self.fe.layout.slot_label(entry)}' moves "
+            f"descent diverged at step {step}: latent '{self.backend.layout.slot_label(entry)}' moves "
             f"{size / self.first:.3g} times as far per step as at the start and still more each check "
             f"(rate={self.rate!r}, dt={self.dt!r}). Use a smaller rate or dt: dt * rate * (largest "
             "curvature of F) must stay below 2"
         )
-
-
-def _sparse_descend(fe, z, w, rate, dt, steps, bound):
-    """The same flow with sparse mat-vecs: dF/dz = H z + g0 (affine) or relinearised each step."""
-    from ._sparse import apply
-
-    r = fe.layout.rate_vector(rate)
-    d = fe.layout.motion_matrix(sparse=True)
-    hessian, forcing = fe.gradient_step_parts(w) if fe.is_affine else (None, None)
-    watch = GrowthWatch(fe, rate, dt, z, w)
-    for i in range(steps):
-        gz = apply(hessian, z) + forcing if fe.is_affine else fe._gradient(z, w)[0]
-        change = dt * (apply(d, z) - r * gz)
-        z = z + change
-        if not fe.is_affine or i == 0 or (i + 1) % _CHECK_EVERY == 0:
-            watch.check(change, z, i + 1)
-        if (i + 1) % _CHECK_EVERY == 0:
-            check_bounded(fe, z, bound, rate, dt, i + 1)
-    return z
 
 
 def _check_dt(dt):
@@ -219,20 +214,12 @@ def _check_dt(dt):
         raise DataError(f"dt must be a positive number, got {dt!r}")
 
 
-def _require_affine(fe, what):
-    if not fe.is_affine:
-        raise DataError(
-            f"{what}: graph '{fe.graph.name}' has nonlinear means, so its steps are not fixed maps; "
-            "use descend() or mode(), which relinearise"
-        )
-
-
-def check_bounded(fe: Any, z: np.ndarray, bound: float, rate: Any, dt: float, step: int) -> None:
+def check_bounded(layout, z: np.ndarray, bound: float, rate: Any, dt: float, step: int) -> None:
     """Raise DivergenceError, naming the latent, once beliefs are NaN, inf or beyond ``bound``."""
     bad = ~np.isfinite(z) | (np.abs(z) > bound)
     if not bad.any():
         return
-    worst = {name: int(bad[..., sl].sum()) for name, sl in fe.layout.z_slices.items()}
+    worst = {name: int(bad[..., sl].sum()) for name, sl in layout.z_slices.items()}
     name = max(worst, key=lambda k: worst[k])
     raise DivergenceError(
         f"descent diverged at step {step}: latent '{name}' grew without bound or became NaN "

@@ -40,6 +40,8 @@ class Factorisation:
         """H^{-1} rhs for rhs [n] or [n, k] (columns as multiple right-hand sides)."""
         if rhs.ndim == 1:
             return self._solver.solve(np.ascontiguousarray(rhs))
+        if rhs.shape[1] == 0:  # an empty batch
+            return np.zeros(rhs.shape)
         return np.stack([self._solver.solve(np.ascontiguousarray(col)) for col in rhs.T], axis=1)
 
     def inverse_entries(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
@@ -77,13 +79,42 @@ def factorise(hessian: sp.csc_matrix) -> tuple[Factorisation | None, np.ndarray]
         return None, untouched
     try:
         solver = qdldl.Solver(hessian)
-        lower, pivots, perm = solver.factors()
     except RuntimeError:  # an exact zero pivot
         return None, _free_entries(hessian, diag)
+    return _checked(hessian, diag, solver)
+
+
+def _checked(hessian, diag, solver) -> tuple[Factorisation | None, np.ndarray]:
+    lower, pivots, perm = solver.factors()
     perm = np.asarray(perm, dtype=np.int64)
     if np.any(pivots <= PIVOT_TOLERANCE * diag[perm]):
         return None, _free_entries(hessian, diag)
     return Factorisation(hessian, lower, pivots, perm, solver), np.zeros(0, dtype=int)
+
+
+def refactorise(
+    previous: Factorisation | None, hessian: sp.csc_matrix
+) -> tuple[Factorisation | None, np.ndarray]:
+    """factorise, keeping ``previous``'s AMD ordering and symbolic analysis when H has the same
+    pattern (Gauss-Newton on one structure): only the numeric factorisation is redone, in
+    place, so ``previous`` must not be used afterwards."""
+    old = None if previous is None else previous.hessian
+    same = (
+        old is not None
+        and old.shape == hessian.shape
+        and np.array_equal(old.indptr, hessian.indptr)
+        and np.array_equal(old.indices, hessian.indices)
+    )
+    if not same:
+        return factorise(hessian)
+    diag = hessian.diagonal()
+    if np.any(diag <= 0):
+        return None, np.flatnonzero(diag <= 0)
+    try:
+        previous._solver.update(hessian)  # type: ignore[union-attr]
+    except RuntimeError:
+        return None, _free_entries(hessian, diag)
+    return _checked(hessian, diag, previous._solver)  # type: ignore[union-attr]
 
 
 def _free_entries(hessian, diag) -> np.ndarray:

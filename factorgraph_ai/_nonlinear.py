@@ -7,10 +7,12 @@ flattened inputs, so the sparse Jacobian is assembled factor by factor from thos
 
 from __future__ import annotations
 
+from functools import cached_property
+
 import numpy as np
 import scipy.sparse as sp
 
-from ._determinacy import factorise
+from ._determinacy import factorise, refactorise
 from ._errors import ConvergenceError, DataError, DimensionError, IndeterminateError
 from ._sparse import apply, gauss_newton_hessian
 from .values import float_array
@@ -179,14 +181,35 @@ class SparseNonlinear:
             )
         return factor
 
+    @cached_property
+    def pattern(self) -> sp.coo_matrix:
+        """Every entry the Gauss-Newton Hessian can have, whatever the point (explicit zeros).
+
+        A Jacobian entry that happens to be 0 at some point (sin at 0, say) would otherwise
+        drop out of H's pattern and force a new symbolic analysis; on this fixed pattern the
+        AMD ordering is done once per structure (see _determinacy.refactorise)."""
+        jac = abs(self.asm.A).tocsr()
+        for term in self.asm.nonlinear:
+            members = 1 if term.count is None else term.count
+            for ez, _, _, din in term.inputs:
+                ones = np.ones((members, term.part.dim, din))
+                jac = jac + abs(term.place) @ (
+                    block_diagonal(ones if term.count else ones[0], term.count) @ abs(ez)
+                )
+        jw = (abs(self.asm.W) @ jac).tocsr()
+        product = (jw.T @ jw).tocoo()
+        return sp.coo_matrix((np.zeros(product.nnz), (product.row, product.col)), shape=product.shape)
+
     def gauss_newton(self, z, w, tol: float, max_iter: int, graph_name: str) -> np.ndarray:
-        """The same damped Gauss-Newton as the dense backend, with sparse solves."""
+        """The same damped Gauss-Newton as the dense backend, with sparse solves; the ordering
+        and symbolic analysis of H are reused from one iteration to the next."""
         whiten = self.asm.W
         f = float(self.value(z, w))
+        factor = None
         for _ in range(max_iter):
             rw = whiten @ self.residual(z, w)
             jw = (whiten @ self.jacobian(z, w)).tocsr()
-            factor = factorise(gauss_newton_hessian(jw, self.layout))[0]
+            factor = refactorise(factor, gauss_newton_hessian(jw, self.layout, self.pattern))[0]
             if factor is None:
                 factor = self.factorisation(z, w, graph_name)  # raises, naming the latents
             gradient = jw.T @ rw
@@ -233,21 +256,6 @@ def check_stationary(graph_name: str, step, gradient, z, iterations: int | None 
     )
 
 
-def _solve_rows(fe, hessian: np.ndarray, rhs: np.ndarray, z) -> np.ndarray:
-    """H^{-1} rhs per batch row, or IndeterminateError naming the latents H leaves free there."""
-    free = undetermined_rows(hessian)
-    if free.size:
-        from ._determinacy import undetermined_labels
-
-        names = ", ".join(f"'{n}'" for n in undetermined_labels(fe.layout, free))
-        raise IndeterminateError(
-            f"graph '{fe.graph.name}': latent(s) {names} are not determined by the factors at this "
-            "point (the Gauss-Newton Hessian is singular along them); add a factor on each, or start "
-            "from another init="
-        )
-    return np.linalg.solve(hessian, rhs[..., None])[..., 0]
-
-
 def undetermined_rows(hessian: np.ndarray) -> np.ndarray:
     """Entries of z along which a dense [..., n, n] Hessian is singular, judged scale-aware:
     after Jacobi scaling D^-1/2 H D^-1/2 (unit diagonal), so a 1e-6 variance beside a 1e6 prior
@@ -263,31 +271,3 @@ def undetermined_rows(hessian: np.ndarray) -> np.ndarray:
         return np.zeros(0, dtype=int)
     moved = np.abs(vectors) > 1e-6
     return np.unique(np.nonzero(moved & weak[..., None, :])[-2])
-
-
-def dense_gauss_newton(fe, z, w, tol, max_iter) -> np.ndarray:
-    """Damped Gauss-Newton on the dense backend, all batch rows at once; rows stop on their own."""
-    f = np.asarray(fe._value(z, w))
-    for _ in range(max_iter):
-        r = fe.residual(z, w)
-        jz, _ = fe.jacobians(z, w)
-        jtp = np.swapaxes(jz, -1, -2) @ fe.P
-        gradient = (jtp @ r[..., None])[..., 0]
-        step = _solve_rows(fe, jtp @ jz, gradient, z)
-        scale = np.ones(f.shape)
-        for _ in range(BACKTRACKS):  # backtrack where the full step does not lower F
-            f_trial = np.asarray(fe._value(z - scale[..., None] * step, w))
-            worse = ~(f_trial <= f + 1e-15 * np.abs(f))
-            if not worse.any():
-                break
-            scale = np.where(worse, 0.5 * scale, scale)
-        stuck = worse  # rows no halving helped keep their point
-        if stuck.any():
-            check_stationary(fe.graph.name, step[stuck] if step.ndim > 1 else step, gradient, z)
-            scale = np.where(stuck, 0.0, scale)
-            f_trial = np.where(stuck, f, f_trial)
-        z, f = z - scale[..., None] * step, f_trial
-        if np.max(np.abs(scale[..., None] * step)) <= tol * (1.0 + np.max(np.abs(z))) or stuck.all():
-            return z
-    check_stationary(fe.graph.name, step, gradient, z, max_iter)
-    return z

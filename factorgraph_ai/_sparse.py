@@ -37,13 +37,14 @@ def block_pattern(layout) -> sp.coo_matrix:
     return sp.coo_matrix((np.zeros(r.size), (r, c)), shape=(layout.nz, layout.nz))
 
 
-def gauss_newton_hessian(jac_w: sp.csr_matrix, layout) -> sp.csc_matrix:
-    """J_w' J_w (whitened Jacobian) with every member's block on the pattern, as CSC."""
+def gauss_newton_hessian(jac_w: sp.csr_matrix, layout, extra: sp.coo_matrix | None = None) -> sp.csc_matrix:
+    """J_w' J_w (whitened Jacobian) with every member's block on the pattern, as CSC; ``extra``
+    adds more explicit zeros (a fixed pattern across Gauss-Newton iterations)."""
     product = (jac_w.T @ jac_w).tocoo()
-    pattern = block_pattern(layout)
-    rows = np.concatenate([product.row, pattern.row])
-    cols = np.concatenate([product.col, pattern.col])
-    vals = np.concatenate([product.data, pattern.data])
+    pieces = [product, block_pattern(layout)] + ([extra] if extra is not None else [])
+    rows = np.concatenate([p.row for p in pieces])
+    cols = np.concatenate([p.col for p in pieces])
+    vals = np.concatenate([p.data for p in pieces])
     return sp.csc_matrix((vals, (rows, cols)), shape=product.shape)  # duplicates summed, zeros kept
 
 
@@ -69,6 +70,8 @@ def marginals(factorisation, layout) -> dict:
 
 def joint_block(factorisation, entries: np.ndarray) -> np.ndarray:
     """H^{-1}[entries][:, entries] by solving for those columns (multiple right-hand sides)."""
+    if entries.size == 0:
+        return np.zeros((0, 0))
     unit = np.zeros((factorisation.hessian.shape[0], entries.size))
     unit[entries, np.arange(entries.size)] = 1.0
     block = factorisation.solve(unit)[entries]
@@ -79,14 +82,14 @@ def check_full_size(graph_name: str, n: int, limit_bytes: float) -> None:
     need = 8.0 * n * n
     if need > limit_bytes:
         raise CovarianceTooLargeError(
-            f"the full covariance of graph '{graph_name}' is {n} x {n} entries, {_bytes(need)} of "
-            f"float64, above the limit of {_bytes(limit_bytes)} (FreeEnergy.FULL_COVARIANCE_LIMIT). "
+            f"the full covariance of graph '{graph_name}' is {n} x {n} entries, {byte_size(need)} of "
+            f"float64, above the limit of {byte_size(limit_bytes)} (FreeEnergy.FULL_COVARIANCE_LIMIT). "
             "Ask for each latent's marginal with fe.covariance(data), or for a few latents jointly "
             "with fe.joint_covariance(names, data)"
         )
 
 
-def _bytes(n: float) -> str:
+def byte_size(n: float) -> str:
     for unit in ("B", "KB", "MB", "GB", "TB"):
         if n < 1024 or unit == "TB":
             return f"{n:.3g} {unit}"

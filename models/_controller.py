@@ -14,15 +14,20 @@ from abc import ABC, abstractmethod
 import numpy as np
 from numpy.typing import ArrayLike
 
-from factorgraph_ai import DataError, DimensionError, DivergenceError, FactorGraph
+from factorgraph_ai import (
+    STABLE_RADIUS,
+    DataError,
+    DimensionError,
+    DivergenceError,
+    FactorGraph,
+    spectral_radius,
+)
 from factorgraph_ai.values import finite_array, float_array
 
 from ._tick import FusedTick, TickMaps, TickSlots
 
 #: the one dtype the fused tick (and its compiled kernel) takes without a conversion
 F64 = np.dtype(np.float64)
-#: a tick map whose spectral radius exceeds this grows some belief every tick
-STABLE_RADIUS = 1.0 + 1e-9
 
 
 def per_joint(value: ArrayLike, n: int, what: str, allow_matrix: bool = False) -> np.ndarray:
@@ -92,10 +97,10 @@ class Controller(ABC):
         z_new = v @ step[:, :nz] + step0[:nz] and w = v @ inputs_of_v (the inputs the graph sees,
         from v), so rw = v @ R + r0 with R and r0 below."""
         nz = self._nz
-        wz, ww, wc = self.fe.whitened_maps(None)
+        wz, ww, wc = self.fe.maps.whitened_maps(None)
         readout = step[:, :nz] @ wz + inputs_of_v @ ww
         readout0 = step0[:nz] @ wz + wc
-        rows = self.fe.term_rows(self._sensor_factor)
+        rows = self.fe.maps.term_rows(self._sensor_factor)
         return TickMaps(step, step0, readout, readout0, rows, self.fe.log_norm)
 
     def _plain_inputs(self) -> np.ndarray:
@@ -213,9 +218,7 @@ class Controller(ABC):
         return self._tick.T[: self._nz, : self._nz]
 
     def _radius(self) -> tuple[float, int]:
-        values, vectors = np.linalg.eig(self._recursion().T)
-        k = int(np.argmax(np.abs(values)))
-        return float(np.abs(values[k])), int(np.argmax(np.abs(vectors[:, k])))
+        return spectral_radius(self._recursion().T)
 
     def _largest_stable_dt(self) -> float:
         """Bisection on dt (only when building failed): the tick map is rebuilt at each trial dt."""

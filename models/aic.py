@@ -142,7 +142,7 @@ class AIC(MultiSensor, Controller):
         sensor factor's residual folded in (see Controller._readout_maps)."""
         fe, n, dt = self.fe, self.settings["n_joints"], self.dt
         descent = fe.descent_step({"mu": self.kappa_mu}, dt)
-        maps = fe.gradient_maps()
+        maps = fe.maps.gradient_maps()
         lay = fe.layout
         # sum over the sensors of dF/dy (dy/du taken as the identity)
         pick = np.zeros((lay.nw, n))

@@ -38,7 +38,7 @@ class MultiSensor:
         if getattr(self, "_learners", None) is not None:
             raise SensorError("extra sensors and learn_precision=... do not combine; use the gates' learning")
         self.bank = SensorBank(sensors, self.n, reserved=(ENCODER, "y_q", "y_dq"))
-        maps = self.fe.gradient_maps([self._sensor_factor])
+        maps = self.fe.maps.gradient_maps([self._sensor_factor])
         pos, y_q = self._position_slice(), self.fe.layout.w_slices["y_q"]
         self._encoder_dq = (np.vstack([maps.zz.T, maps.zw.T])[:, pos], maps.z0[pos])
         self._encoder_dy = (np.vstack([maps.wz.T, maps.ww.T])[:, y_q], maps.w0[y_q])
@@ -121,7 +121,7 @@ class MultiSensor:
     def sensor_residuals(self) -> dict[str, np.ndarray]:
         """Each sensor's whitened SPE eps' Pi eps of its own factor at this tick's updated beliefs:
         ``encoder`` [..., n] (one per joint), each extra sensor [...]."""
-        rw = self._whitened_residual()[..., self.fe.term_rows(self._sensor_factor)]
+        rw = self._whitened_residual()[..., self.fe.maps.term_rows(self._sensor_factor)]
         out = {ENCODER: rw * rw}
         if self.bank is not None:
             out.update(self.bank.residuals(self.z[..., self._position_slice()]))
@@ -130,7 +130,7 @@ class MultiSensor:
     def _whitened_residual(self) -> np.ndarray:
         """L'r of every term at the beliefs after the last tick (with the sensors' correction)
         and the inputs the tick saw: F = 1/2 |L'r|^2 + const, a factor's rows its own term."""
-        wz, ww, wc = self.fe.whitened_maps(None)
+        wz, ww, wc = self.fe.maps.whitened_maps(None)
         return self.z @ wz + self._tick_inputs() @ ww + wc
 
     def _correct_for_sensors(self) -> None:

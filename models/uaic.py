@@ -374,7 +374,7 @@ class UAIC(MultiSensor, Controller):
     def _cross_term(self) -> AffineStep:
         """The script's mu' update also takes -kappa_mu P_mu0 (mu_k - mu_{k-1})."""
         lay = self.fe.layout
-        maps = self.fe.gradient_maps(["p(mu)"])
+        maps = self.fe.maps.gradient_maps(["p(mu)"])
         route = np.zeros((lay.nz, lay.nz))
         route[lay.slot_slices[("mu", 1)], lay.slot_slices[("mu", 0)]] = np.diag(self.kappa_mu)
         scale = -self.dt * route
