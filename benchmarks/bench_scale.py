@@ -2,9 +2,12 @@
 toolkit's family API (declare, compile, mode, marginals) against GTSAM used directly
 (JacobianFactors, optimize, Marginals) on the same numbers.
 
-Each side of each N runs in a fresh Python process, so its peak RSS (ru_maxrss) is its
-own; imports are done before the clock starts on both sides. GTSAM's optimize() runs in a
-thread with a 512 MB stack: its recursive elimination overflows the default 8 MB at 1e5.
+Each side of each N runs cold, in a fresh Python process, so its peak RSS (ru_maxrss) is
+its own and its first call pays what a user's first call pays; imports are done before the
+clock starts on both sides. Up to SMALL steps each side is run in ``--repeats`` fresh
+processes, alternating, and the best is kept (a few ms are at the mercy of the scheduler
+on a busy machine); the load average is printed beside every row. GTSAM's optimize() runs
+in a thread with a 512 MB stack: its recursive elimination overflows the default 8 MB at 1e5.
 """
 
 from __future__ import annotations
@@ -18,14 +21,19 @@ import numpy as np
 
 from ._timing import write_json
 
-HELP = "a 4-D constant-velocity smoother, N = 1e2..1e5: toolkit (family API) vs GTSAM, time and peak RSS"
-SIZES = (100, 1_000, 10_000, 100_000)
+HELP = "a 4-D constant-velocity smoother, N = 5..1e5 cold: toolkit (family API) vs GTSAM, time and peak RSS"
+SIZES = (5, 10, 30, 100, 300, 1_000, 10_000, 100_000)
+#: sizes up to this are run in several fresh processes per side (best kept)
+SMALL = 1_000
 DECLARATION_STEPS = (2_000, 20_000)
 DT = 0.1
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("--sizes", type=int, nargs="*", default=list(SIZES), help="steps N to run")
+    parser.add_argument(
+        "--repeats", type=int, default=3, help=f"fresh processes per side up to N = {SMALL} (best kept)"
+    )
 
 
 def problem(n: int, seed: int = 0):
@@ -63,11 +71,17 @@ def run_toolkit(n: int) -> dict:
     import factorgraph_ai  # noqa: F401 (imported before the clock, like gtsam on the other side)
 
     ys = problem(n)[-1]
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     fe = declare(n).compile()
     mode = fe.mode({"y": ys})["x"]
     cov = fe.covariance({"y": ys})["x"]
-    return {"seconds": time.perf_counter() - start, "mode": mode, "cov": cov}
+    return {
+        "seconds": time.perf_counter() - start,
+        "cpu_seconds": time.process_time() - cpu,
+        "backend": fe.backend,
+        "mode": mode,
+        "cov": cov,
+    }
 
 
 def run_gtsam(n: int) -> dict:
@@ -76,7 +90,7 @@ def run_gtsam(n: int) -> dict:
     import gtsam
 
     f, c, q, r, m0, p0, ys = problem(n)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     wq, wr, wp = (np.linalg.cholesky(np.linalg.inv(s)).T for s in (q, r, p0))  # whitening, W'W = inverse
     unit4, unit2 = gtsam.noiseModel.Unit.Create(4), gtsam.noiseModel.Unit.Create(2)
     graph = gtsam.GaussianFactorGraph()
@@ -98,7 +112,8 @@ def run_gtsam(n: int) -> dict:
     threading.stack_size(old)
     mode = np.stack([out["values"].at(t) for t in range(n)])
     cov = np.stack([out["marginals"].marginalCovariance(t) for t in range(n)])
-    return {"seconds": time.perf_counter() - start, "mode": mode, "cov": cov}
+    seconds, cpu_seconds = time.perf_counter() - start, time.process_time() - cpu
+    return {"seconds": seconds, "cpu_seconds": cpu_seconds, "backend": "gtsam", "mode": mode, "cov": cov}
 
 
 def child(side: str, n: int, out_path: str) -> None:
@@ -108,7 +123,8 @@ def child(side: str, n: int, out_path: str) -> None:
     result = run_toolkit(n) if side == "toolkit" else run_gtsam(n)
     np.savez(out_path, mode=result["mode"], cov=result["cov"])
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    print(json.dumps({"seconds": result["seconds"], "rss_mb": rss_mb}))
+    keys = ("seconds", "cpu_seconds", "backend")
+    print(json.dumps({**{k: result[k] for k in keys}, "rss_mb": rss_mb}))
 
 
 def _spawn(side: str, n: int, out_path: str) -> dict:
@@ -117,19 +133,41 @@ def _spawn(side: str, n: int, out_path: str) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def measure(n: int, folder: str) -> dict:
+def _best(runs: list[dict]) -> dict:
+    """The fastest run's figures (wall and CPU best separately), the largest RSS."""
+    return {
+        "seconds": min(r["seconds"] for r in runs),
+        "cpu_seconds": min(r["cpu_seconds"] for r in runs),
+        "rss_mb": max(r["rss_mb"] for r in runs),
+        "backend": runs[0]["backend"],
+    }
+
+
+def measure(n: int, folder: str, repeats: int = 1) -> dict:
+    """Both sides cold, alternating, ``repeats`` fresh processes each; the best of each side."""
+    import os
+
     ours, theirs = f"{folder}/toolkit_{n}.npz", f"{folder}/gtsam_{n}.npz"
-    a, b = _spawn("toolkit", n, ours), _spawn("gtsam", n, theirs)
+    runs: dict[str, list] = {"toolkit": [], "gtsam": []}
+    for _ in range(max(1, repeats)):
+        runs["toolkit"].append(_spawn("toolkit", n, ours))
+        runs["gtsam"].append(_spawn("gtsam", n, theirs))
+    a, b = _best(runs["toolkit"]), _best(runs["gtsam"])
     x, y = np.load(ours), np.load(theirs)
     diff = max(float(np.max(np.abs(x["mode"] - y["mode"]))), float(np.max(np.abs(x["cov"] - y["cov"]))))
     return {
         "N": n,
+        "backend": a["backend"],
         "toolkit_s": a["seconds"],
         "gtsam_s": b["seconds"],
         "ratio": a["seconds"] / b["seconds"],
+        "toolkit_cpu_s": a["cpu_seconds"],
+        "gtsam_cpu_s": b["cpu_seconds"],
+        "cpu_ratio": a["cpu_seconds"] / b["cpu_seconds"],
         "toolkit_rss_mb": a["rss_mb"],
         "gtsam_rss_mb": b["rss_mb"],
         "max_abs_diff": diff,
+        "load_1min": os.getloadavg()[0],
     }
 
 
@@ -156,8 +194,16 @@ def _declare_per_node(steps: int, clock) -> float:
     return (clock() - start) / steps
 
 
+def _declare_family(steps: int, clock) -> float:
+    """Seconds per step to declare the same smoother as one family per kind of node."""
+    start = clock()
+    declare(steps)
+    return (clock() - start) / steps
+
+
 def declaration_figures(sizes=DECLARATION_STEPS, repeats: int = 3) -> dict:
-    """Per-step declaration time, best of ``repeats``, wall clock and this process's CPU time.
+    """Per-step declaration time, best of ``repeats``, wall clock and this process's CPU time,
+    node by node and (``family_cpu_s_per_step``) as families.
 
     The CPU time is what to compare across sizes on a loaded machine: other processes stretch
     the wall clock, not our CPU time. Each repeat drops the previous graph first (gc.collect),
@@ -166,14 +212,32 @@ def declaration_figures(sizes=DECLARATION_STEPS, repeats: int = 3) -> dict:
 
     out: dict = {}
     for steps in sizes:
-        wall, cpu = [], []
+        wall, cpu, family = [], [], []
         for _ in range(repeats):
             gc.collect()
             wall.append(_declare_per_node(steps, time.perf_counter))
             gc.collect()
             cpu.append(_declare_per_node(steps, time.process_time))
-        out[str(steps)] = {"wall_s_per_step": min(wall), "cpu_s_per_step": min(cpu)}
+            gc.collect()
+            family.append(_declare_family(steps, time.process_time))
+        out[str(steps)] = {
+            "wall_s_per_step": min(wall),
+            "cpu_s_per_step": min(cpu),
+            "family_cpu_s_per_step": min(family),
+        }
     return out
+
+
+def _print_row(row: dict) -> None:
+    ms = {k: row[k] * 1e3 for k in ("toolkit_s", "gtsam_s", "toolkit_cpu_s", "gtsam_cpu_s")}
+    print(
+        f"N={row['N']:>7} {row['backend']:>6}  toolkit {ms['toolkit_s']:9.2f} ms  GTSAM "
+        f"{ms['gtsam_s']:9.2f} ms  ratio {row['ratio']:5.2f}  (CPU {ms['toolkit_cpu_s']:8.2f} / "
+        f"{ms['gtsam_cpu_s']:8.2f} ms, ratio {row['cpu_ratio']:5.2f})  RSS "
+        f"{row['toolkit_rss_mb']:6.1f} / {row['gtsam_rss_mb']:6.1f} MB  max |diff| "
+        f"{row['max_abs_diff']:.1e}  load {row['load_1min']:.1f}",
+        flush=True,
+    )
 
 
 def run(args) -> int:
@@ -182,13 +246,8 @@ def run(args) -> int:
     rows = []
     with tempfile.TemporaryDirectory() as folder:
         for n in args.sizes:
-            rows.append(measure(n, folder))
-            row = rows[-1]
-            print(
-                f"N={n:>7}  toolkit {row['toolkit_s']:8.3f} s  GTSAM {row['gtsam_s']:8.3f} s  "
-                f"ratio {row['ratio']:5.2f}  RSS {row['toolkit_rss_mb']:7.1f} / "
-                f"{row['gtsam_rss_mb']:7.1f} MB  max |diff| {row['max_abs_diff']:.2e}"
-            )
+            rows.append(measure(n, folder, args.repeats if n <= SMALL else 1))
+            _print_row(rows[-1])
     if len(rows) >= 2:
         big = [r for r in rows if r["N"] >= 1000] or rows
         ns, ts = np.log([r["N"] for r in big]), np.log([r["toolkit_s"] for r in big])
@@ -197,7 +256,9 @@ def run(args) -> int:
     for steps, sec in declaration.items():
         print(
             f"per-node declaration, {steps:>6} steps: {sec['wall_s_per_step'] * 1e6:6.1f} us per step "
-            f"(CPU {sec['cpu_s_per_step'] * 1e6:6.1f} us, best of 3)"
+            f"(CPU {sec['cpu_s_per_step'] * 1e6:6.1f} us, best of 3); as families "
+            f"{sec['family_cpu_s_per_step'] * 1e6:6.2f} us CPU per step, per-node / family "
+            f"{sec['cpu_s_per_step'] / sec['family_cpu_s_per_step']:.1f}x"
         )
     small, large = (
         declaration[str(s)]["cpu_s_per_step"] for s in (DECLARATION_STEPS[0], DECLARATION_STEPS[-1])
