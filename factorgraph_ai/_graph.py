@@ -13,7 +13,14 @@ import numpy as np
 from ._errors import DimensionError, DuplicateNameError, ForeignNodeError, ModelError, UnknownNodeError
 from ._expr import Expr, as_expr, order_label
 from ._family import Family, FamilyExpr, as_family
-from ._noise import FamilyNoise, Noise, is_per_member, parse_family_noise, parse_noise_cached
+from ._noise import (
+    FamilyNoise,
+    Noise,
+    is_per_member,
+    parse_family_noise,
+    parse_noise_cached,
+    the_one_noise,
+)
 
 if TYPE_CHECKING:  # the compile module imports this one
     import networkx as nx
@@ -189,27 +196,41 @@ class FactorGraph:
 
     # -- factors -----------------------------------------------------------------------------
     def gaussian(
-        self, target, mean=0.0, variance=None, precision=None, covariance=None, name: str | None = None
+        self,
+        target,
+        mean=0.0,
+        variance=None,
+        precision=None,
+        covariance=None,
+        name: str | None = None,
+        sigma=None,
     ) -> Factor:
-        """Add N(target; mean, Sigma); give one of variance=, precision= or covariance=.
+        """Add N(target; mean, Sigma); give exactly one of variance=, precision=, covariance= or
+        sigma= (a standard deviation, as GTSAM's noiseModel.Isotropic.Sigma: variance sigma**2).
 
-        Over a family expression it adds one factor per member, paired by position; the noise
-        may then be per member ([count, d] variances or [count, d, d] matrices)."""
+        Each is a scalar (the same for every component) or a vector (per component);
+        variance, precision and covariance may also be a full matrix. Over a family expression
+        it adds one factor per member, paired by position; the noise may then be per member
+        ([count, d] variances or sigmas, or [count, d, d] matrices). Means, targets and
+        matrices are copied here, so refilling the arrays passed in changes no factor."""
         if name is None:
             name = f"f{len(self.factors)}"
         if name in self._factor_names or name in self.nodes:
             raise DuplicateNameError(f"graph '{self.name}' already has a factor or node named '{name}'")
         if isinstance(target, str):
             target = self.node(target)
+        noise = the_one_noise(
+            name, variance=variance, precision=precision, covariance=covariance, sigma=sigma
+        )
         if isinstance(target, FamilyExpr) or isinstance(mean, FamilyExpr):
-            factor = self._family_factor(name, target, mean, variance, precision, covariance)
+            factor = self._family_factor(name, target, mean, noise)
         else:
-            factor = self._single_factor(name, target, mean, variance, precision, covariance)
+            factor = self._single_factor(name, target, mean, noise)
         self.factors.append(factor)
         self._factor_names.add(name)
         return factor
 
-    def _single_factor(self, name, target, mean, variance, precision, covariance) -> Factor:
+    def _single_factor(self, name, target, mean, noise_given) -> Factor:
         target = as_expr(target, what=f"factor '{name}': target")
         self._check_affine_target(name, target)
         mean = as_expr(mean, dim=target.dim, what=f"factor '{name}': mean")
@@ -220,10 +241,10 @@ class FactorGraph:
                 f"{mean.dim}; slice, stack or multiply by a matrix so they match"
             )
         self._check_nodes(name, target, mean)
-        noise = parse_noise_cached(self._noise_cache, name, target.dim, variance, precision, covariance)
+        noise = parse_noise_cached(self._noise_cache, name, target.dim, *noise_given)
         return Factor(name, target, mean, noise)
 
-    def _family_factor(self, name, target, mean, variance, precision, covariance) -> Factor:
+    def _family_factor(self, name, target, mean, noise_given) -> Factor:
         lead = target if isinstance(target, FamilyExpr) else mean
         dim = (
             lead.dim
@@ -244,17 +265,13 @@ class FactorGraph:
             )
         self._check_affine_target(name, target)
         self._check_nodes(name, target, mean)
-        noise = self._family_noise(name, target.dim, target.count, variance, precision, covariance)
+        noise = self._family_noise(name, target.dim, target.count, noise_given)
         return Factor(name, target, mean, noise, target.count)
 
-    def _family_noise(self, name, dim, count, variance, precision, covariance):
-        given = [
-            (k, v) for k, v in (("variance", variance), ("precision", precision), ("covariance", covariance))
-        ]
-        given = [(k, v) for k, v in given if v is not None]
-        if len(given) == 1 and is_per_member(given[0][1], dim, count):
-            return parse_family_noise(name, dim, count, *given[0])
-        return parse_noise_cached(self._noise_cache, name, dim, variance, precision, covariance)
+    def _family_noise(self, name, dim, count, noise_given):
+        if is_per_member(noise_given[1], dim, count):
+            return parse_family_noise(name, dim, count, *noise_given)
+        return parse_noise_cached(self._noise_cache, name, dim, *noise_given)
 
     @staticmethod
     def _check_affine_target(name, target) -> None:

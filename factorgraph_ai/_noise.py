@@ -1,4 +1,11 @@
-"""Noise of a Gaussian factor: a variance, precision or covariance, as scalar, vector or matrix."""
+"""Noise of a Gaussian factor: a variance, precision, covariance or standard deviation (sigma).
+
+Variance, precision and covariance are a scalar, a vector (diagonal) or a matrix; sigma
+(GTSAM's noiseModel.Isotropic.Sigma and Diagonal.Sigmas) is a scalar or a vector of
+standard deviations, read as the variance sigma**2. Exactly one is given. A noise whose
+precision or covariance leaves the float64 range (a variance of 1e-310 has the precision
+1e310, which is inf) is refused by name, not carried on as inf or NaN.
+"""
 
 from __future__ import annotations
 
@@ -15,13 +22,9 @@ class Noise:
     precision: np.ndarray  # [d, d], symmetric positive definite
     covariance: np.ndarray  # [d, d]
     logdet_covariance: float
-    kind: str  # "variance" | "precision" | "covariance"
+    kind: str  # "variance" | "precision" | "covariance" | "sigma"
     shape: str  # "scalar" | "diagonal" | "full"
     given: object  # what the user passed, for printing
-
-    @property
-    def is_diagonal(self) -> bool:
-        return self.shape != "full"
 
     def describe(self) -> str:
         if self.shape == "scalar":
@@ -31,43 +34,56 @@ class Noise:
         return f"{self.kind}=full {self.precision.shape[0]}x{self.precision.shape[0]}"
 
 
-def parse_noise_cached(
-    cache: dict, factor: str, dim: int, variance=None, precision=None, covariance=None
-) -> Noise:
+KINDS = ("variance", "precision", "covariance", "sigma")
+
+
+def the_one_noise(factor: str, **given) -> tuple[str, object]:
+    """(kind, value) of the one noise keyword given; NoiseError naming them otherwise."""
+    passed = [(k, v) for k, v in given.items() if v is not None]
+    if len(passed) != 1:
+        names = ", ".join(k for k, _ in passed) or "none"
+        raise NoiseError(
+            f"factor '{factor}': give exactly one of variance=, precision=, covariance=, sigma= "
+            f"(got {names}); sigma= is a standard deviation, the others as named"
+        )
+    return passed[0]
+
+
+def parse_noise_cached(cache: dict, factor: str, dim: int, kind: str, value) -> Noise:
     """parse_noise, memoised on the value: a graph declared node by node passes the same Q
     and R to every step, and parsing (symmetry, Cholesky, inverse) was most of the cost of a
     gaussian() call. A cache hit also shares one Noise between the factors, so a long
     per-node graph keeps fewer objects alive for the garbage collector to walk."""
-    given = [
-        (k, v) for k, v in (("variance", variance), ("precision", precision), ("covariance", covariance))
-    ]
-    given = [(k, v) for k, v in given if v is not None]
-    if len(given) != 1:
-        return parse_noise(factor, dim, variance, precision, covariance)  # raises, naming what was given
-    kind, value = given[0]
     arr = _noise_array(factor, kind, value)  # the type checks first: text is not the number 1.0
     key = (kind, dim, arr.shape, arr.tobytes())
     noise = cache.get(key)
     if noise is None:
-        noise = cache[key] = parse_noise(factor, dim, variance, precision, covariance)
+        noise = cache[key] = parse_noise(factor, dim, kind, arr)
     return noise
 
 
-def parse_noise(factor: str, dim: int, variance=None, precision=None, covariance=None) -> Noise:
-    given = [
-        (k, v)
-        for k, v in (("variance", variance), ("precision", precision), ("covariance", covariance))
-        if v is not None
-    ]
-    if len(given) != 1:
-        names = ", ".join(k for k, _ in given) or "none"
-        raise NoiseError(
-            f"factor '{factor}': give exactly one of variance=, precision=, covariance= (got {names})"
+def _as_variance(factor: str, arr: np.ndarray) -> np.ndarray:
+    """sigma (a scalar or a vector of standard deviations) as the variance sigma**2."""
+    if arr.ndim > 1:
+        raise DimensionError(
+            f"factor '{factor}': sigma= takes a scalar or a vector of standard deviations, not a "
+            f"matrix of shape {arr.shape}; give a full matrix as covariance="
         )
-    kind, value = given[0]
-    arr = _noise_array(factor, kind, value)
+    if np.any(arr <= 0):
+        raise NoiseError(f"factor '{factor}': every sigma must be > 0, got {arr.ravel().tolist()}")
+    with np.errstate(over="ignore", under="ignore"):
+        return arr * arr
+
+
+def parse_noise(factor: str, dim: int, kind: str, value) -> Noise:
+    """The Noise of one factor (shared by a family's members) from ``kind`` = ``value``."""
+    arr = _noise_array(factor, kind, value).copy()  # a copy: the user's buffer may be refilled
+    given = arr.copy()
     if not np.all(np.isfinite(arr)):
         raise NoiseError(f"factor '{factor}': {kind} contains NaN or inf")
+    if kind == "sigma":
+        arr = _as_variance(factor, arr)
+        value = given
     if arr.ndim == 0 or (arr.ndim == 1 and arr.shape[0] == 1 and dim != 1):
         shape = "scalar"
         mat = float(arr.reshape(())) * np.eye(dim) if arr.ndim == 0 else float(arr[0]) * np.eye(dim)
@@ -93,7 +109,7 @@ def parse_noise(factor: str, dim: int, variance=None, precision=None, covariance
         )
         mat = arr
         if shape != "full":
-            value = np.diag(arr)
+            given = np.diag(arr)
     else:
         raise DimensionError(
             f"factor '{factor}': {kind} must be a scalar, a vector or a matrix, not shape {arr.shape}"
@@ -102,21 +118,52 @@ def parse_noise(factor: str, dim: int, variance=None, precision=None, covariance
         raise NoiseError(
             f"factor '{factor}': the {kind} matrix is not symmetric; use (S + S.T) / 2 or check it"
         )
+    logdet = _logdet(factor, kind, mat)
+    with np.errstate(all="ignore"):
+        mat = 0.5 * mat + 0.5 * mat.T  # halves first: 1e308 + 1e308 would overflow
+        inverse = np.linalg.inv(mat)
+    if kind == "precision":
+        precision, covariance, logdet_cov = mat, inverse, -logdet
+    else:
+        precision, covariance, logdet_cov = inverse, mat, logdet
+    _check_range(factor, kind, precision, covariance)
+    return Noise(0.5 * (precision + precision.T), covariance, logdet_cov, kind, shape, given)
+
+
+def _logdet(factor: str, kind: str, mat: np.ndarray) -> float:
+    """ln|mat| from its Cholesky factor; NoiseError if it is not positive definite."""
     try:
         chol = np.linalg.cholesky(mat)
     except np.linalg.LinAlgError:
-        eig = np.linalg.eigvalsh(mat)
+        with np.errstate(all="ignore"):
+            eig = np.linalg.eigvalsh(mat) if np.all(np.isfinite(mat)) else np.array([np.nan])
         raise NoiseError(
             f"factor '{factor}': the {kind} is not positive definite (smallest eigenvalue {eig.min():g}); "
             "every variance and precision must be > 0"
         ) from None
-    logdet = 2.0 * float(np.sum(np.log(np.diag(chol))))
-    mat = 0.5 * (mat + mat.T)
-    if kind == "precision":
-        precision, covariance, logdet_cov = mat, np.linalg.inv(mat), -logdet
-    else:
-        precision, covariance, logdet_cov = np.linalg.inv(mat), mat, logdet
-    return Noise(0.5 * (precision + precision.T), covariance, logdet_cov, kind, shape, value)
+    return 2.0 * float(np.sum(np.log(np.diag(chol))))
+
+
+#: a precision or covariance entry beyond this (or a nonzero one below its inverse) leaves too
+#: little float64 range for the products of compiling (r' Pi r, J' Pi J): 1e150 squared is 1e300
+_RANGE = 1e150
+
+
+def _check_range(factor: str, kind: str, precision: np.ndarray, covariance: np.ndarray) -> None:
+    """NoiseError, naming the factor, for a noise whose precision or covariance leaves float64."""
+    for what, mat in (("precision", precision), ("covariance", covariance)):
+        diag = np.abs(np.diagonal(mat, axis1=-2, axis2=-1))
+        with np.errstate(invalid="ignore"):
+            bad = ~np.isfinite(diag) | (diag > _RANGE) | (diag < 1.0 / _RANGE)
+        if np.all(np.isfinite(mat)) and not bad.any():
+            continue
+        given = precision if kind == "precision" else covariance  # what the user wrote
+        entry = np.abs(np.diagonal(given, axis1=-2, axis2=-1))[bad] if bad.any() else given.ravel()
+        raise NoiseError(
+            f"factor '{factor}': a {kind} with the entry {float(entry.ravel()[0]):.3g} gives a {what} "
+            f"outside the float64 range the toolkit computes in (every variance and precision "
+            f"between 1e-150 and 1e150); rescale the units of the factor's nodes"
+        )
 
 
 @dataclass(frozen=True)
@@ -128,10 +175,6 @@ class FamilyNoise:
     logdet_covariance: float  # summed over the members
     kind: str
     shape: str  # "diagonal" | "full"
-
-    @property
-    def is_diagonal(self) -> bool:
-        return self.shape != "full"
 
     def describe(self) -> str:
         count, dim = self.precision.shape[:2]
@@ -145,10 +188,17 @@ def is_per_member(value, dim: int, count: int) -> bool:
 
 
 def parse_family_noise(factor: str, dim: int, count: int, kind: str, value) -> FamilyNoise:
-    """Per-member variance ([count, d]), precision or covariance ([count, d, d])."""
-    arr = _noise_array(factor, kind, value)
+    """Per-member variance or sigma ([count, d]), precision or covariance ([count, d, d])."""
+    arr = _noise_array(factor, kind, value).copy()  # a copy: the user's buffer may be refilled
     if not np.all(np.isfinite(arr)):
         raise NoiseError(f"factor '{factor}': {kind} contains NaN or inf")
+    if kind == "sigma":
+        if arr.ndim != 2:
+            raise DimensionError(
+                f"factor '{factor}': a per-member sigma is [{count}, {dim}] standard deviations, "
+                f"not {arr.shape}; give full matrices as covariance="
+            )
+        arr = _as_variance(factor, arr)
     if arr.shape not in ((count, dim), (count, dim, dim)):
         raise DimensionError(
             f"factor '{factor}' has {count} members of dim {dim}: a per-member {kind} must be "
@@ -168,10 +218,17 @@ def parse_family_noise(factor: str, dim: int, count: int, kind: str, value) -> F
             f"{eig_min[bad]:g}); every variance and precision must be > 0"
         )
     logdet = float(np.sum(np.linalg.slogdet(mat)[1]))
-    inverse = np.linalg.inv(mat)
-    if kind == "precision":
-        return FamilyNoise(mat, inverse, -logdet, kind, "diagonal" if diagonal else "full")
-    return FamilyNoise(inverse, mat, logdet, kind, "diagonal" if diagonal else "full")
+    with np.errstate(all="ignore"):
+        inverse = np.linalg.inv(mat)
+    precision, covariance = (mat, inverse) if kind == "precision" else (inverse, mat)
+    _check_range(factor, kind, precision, covariance)
+    return FamilyNoise(
+        precision,
+        covariance,
+        (-1 if kind == "precision" else 1) * logdet,
+        kind,
+        "diagonal" if diagonal else "full",
+    )
 
 
 def member_precisions(noise, count: int) -> np.ndarray:

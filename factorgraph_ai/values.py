@@ -29,6 +29,8 @@ def float_array(value: Any, what: str) -> np.ndarray:
         raise DataError(
             f"{what} is a ragged list (its rows differ in length); give a rectangular array"
         ) from None
+    except OverflowError:  # a Python int beyond every numpy integer, inside a list
+        raise DataError(f"{what} holds a number beyond the float64 range (about 1.8e308)") from None
     if arr.dtype.kind in _NUMERIC_KINDS:
         return arr.astype(float, copy=False)
     if arr.dtype.kind == "c":
@@ -36,6 +38,8 @@ def float_array(value: Any, what: str) -> np.ndarray:
     if arr.dtype.kind == "O":
         try:
             return arr.astype(float)
+        except OverflowError:  # e.g. 10**400, a Python int no float64 holds
+            raise DataError(f"{what} holds a number beyond the float64 range (about 1.8e308)") from None
         except (TypeError, ValueError):
             kinds = sorted({type(v).__name__ for v in arr.ravel()})
             raise DataError(f"{what} holds entries of type {', '.join(kinds)}; give numbers only") from None
