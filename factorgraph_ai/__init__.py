@@ -36,6 +36,10 @@ from ._maps import AffineMaps, GradientMaps
 
 __version__ = "0.1.0"
 
+from ._warmup import warm_up as _warm_up  # noqa: E402 (after the names it uses)
+
+_warm_up()
+
 
 def gtsam_check(graph: FactorGraph, data: dict, **kwargs: Any) -> Any:
     """Solve the graph with GTSAM and set its MAP and marginals beside ours (see _gtsam)."""

@@ -56,10 +56,10 @@ class _Coo:
         self.vals: list = []
 
     def add(self, rows, cols, vals):
-        rows, cols, vals = np.broadcast_arrays(rows, cols, vals)
-        self.rows.append(rows.ravel())
-        self.cols.append(cols.ravel())
-        self.vals.append(vals.ravel())
+        shape = np.broadcast(rows, cols, vals).shape
+        self.rows.append(expand(rows, shape, np.int64))
+        self.cols.append(expand(cols, shape, np.int64))
+        self.vals.append(expand(vals, shape, np.float64))
 
     def matrix(self, shape) -> sp.csr_matrix:
         if not self.rows:
@@ -80,6 +80,14 @@ class _Dense(_Coo):
         return flat.reshape(shape)
 
 
+def expand(a, shape: tuple, dtype) -> np.ndarray:
+    """``a`` broadcast to ``shape``, as a new flat array (an assignment: np.broadcast_to and
+    np.broadcast_arrays cost several microseconds per call, most of a small graph's assembly)."""
+    out = np.empty(shape, dtype=dtype)
+    out[...] = a
+    return out.reshape(-1)
+
+
 def terms_of(expr) -> list:
     """(slot, index, coef) of an Expr (single nodes) or a FamilyExpr."""
     if isinstance(expr, FamilyExpr):
@@ -93,9 +101,9 @@ def place_affine(expr, members: int, layout, row0: int, coo_z: _Coo, coo_w: _Coo
     rows = row0 + np.arange(members * dim).reshape(members, dim, 1)
     for slot, index, coef in terms_of(expr):
         cols = layout.slot_columns(slot, index)[:, None, :]  # [members or 1, 1, k]
-        vals = np.broadcast_to(coef, (members,) + coef.shape[-2:])
+        vals = coef if coef.ndim == 3 else coef[None]  # [members or 1, dim, k]
         (coo_z if layout.is_latent_slot(slot) else coo_w).add(rows, cols, vals)
-    return np.broadcast_to(expr.const, (members, dim)).ravel()
+    return expand(expr.const, (members, dim), np.float64)
 
 
 def assemble(graph, layout, dense: bool = False) -> Assembly:
@@ -141,7 +149,7 @@ def _nonlinear(factor, coef, part, layout, row0: int, acc=_Coo) -> NonlinearTerm
     rows = row0 + np.arange(members * dim).reshape(members, dim, 1)
     cols = (np.arange(members) * out)[:, None, None] + np.arange(out)[None, None, :]
     place = acc()
-    place.add(rows, cols, np.broadcast_to(coef, (members, dim, out)))
+    place.add(rows, cols, coef if coef.ndim == 3 else coef[None])
     inputs = []
     for inp in part.inputs:
         coo_z, coo_w = acc(), acc()

@@ -130,6 +130,8 @@ class DenseBackend:
             mode_w, mode_0 = self.mode_map
             return w @ mode_w.T + mode_0
         shape = np.broadcast_shapes(z0.shape[:-1], w.shape[:-1]) + (self.layout.nz,)
+        if 0 in shape[:-1]:  # an empty batch
+            return np.zeros(shape)
         with small_products():
             return self.gauss_newton(np.broadcast_to(z0, shape).copy(), w, tol, max_iter)
 

@@ -56,7 +56,10 @@ class FamilyExpr:
         self.count = int(count)
         self.dim = int(dim)
         self.terms: tuple[FamilyTerm, ...] = tuple(terms)
-        self.const = np.broadcast_to(np.asarray(const, dtype=float), (self.count, self.dim))
+        const = np.asarray(const, dtype=float)
+        if const.shape != (self.count, self.dim):  # broadcast_to costs microseconds; skip it when shaped
+            const = np.broadcast_to(const, (self.count, self.dim))
+        self.const = const
         self.nonlinear = tuple(nonlinear)  # (coef [dim, out] or [count, dim, out], part)
         self.label = label
 

@@ -104,8 +104,9 @@ class Factor:
     noise: Noise | FamilyNoise
     count: int | None = None
 
-    @property
+    @functools.cached_property
     def residual(self) -> Expr | FamilyExpr:
+        """target - mean, formed once (compile and the GTSAM bridge read it several times)."""
         return self.target - self.mean
 
     @property

@@ -62,17 +62,22 @@ def parse_noise_cached(cache: dict, factor: str, dim: int, kind: str, value) -> 
     return noise
 
 
-def _as_variance(factor: str, arr: np.ndarray) -> np.ndarray:
-    """sigma (a scalar or a vector of standard deviations) as the variance sigma**2."""
-    if arr.ndim > 1:
+def _as_variance(factor: str, arr: np.ndarray, per_member: bool = False) -> np.ndarray:
+    """sigma (a scalar or a vector of standard deviations; [count, d] per member) as sigma**2."""
+    if arr.ndim > (2 if per_member else 1):
         raise DimensionError(
             f"factor '{factor}': sigma= takes a scalar or a vector of standard deviations, not a "
             f"matrix of shape {arr.shape}; give a full matrix as covariance="
         )
     if np.any(arr <= 0):
         raise NoiseError(f"factor '{factor}': every sigma must be > 0, got {arr.ravel().tolist()}")
-    with np.errstate(over="ignore", under="ignore"):
-        return arr * arr
+    if np.any(arr > _SIGMA_RANGE) or np.any(arr < 1.0 / _SIGMA_RANGE):
+        raise NoiseError(
+            f"factor '{factor}': a sigma of {float(np.max(arr) if np.any(arr > 1) else np.min(arr)):.3g} "
+            "gives a variance outside the float64 range the toolkit computes in (every sigma between "
+            "1e-75 and 1e75); rescale the units of the factor's nodes"
+        )
+    return arr * arr
 
 
 def parse_noise(factor: str, dim: int, kind: str, value) -> Noise:
@@ -114,14 +119,14 @@ def parse_noise(factor: str, dim: int, kind: str, value) -> Noise:
         raise DimensionError(
             f"factor '{factor}': {kind} must be a scalar, a vector or a matrix, not shape {arr.shape}"
         )
-    if not np.allclose(mat, mat.T, rtol=1e-10, atol=1e-12):
+    # np.allclose(mat, mat.T, rtol=1e-10, atol=1e-12), written out: allclose costs ten times more
+    if shape == "full" and (np.abs(mat - mat.T) > 1e-12 + 1e-10 * np.abs(mat.T)).any():
         raise NoiseError(
             f"factor '{factor}': the {kind} matrix is not symmetric; use (S + S.T) / 2 or check it"
         )
     logdet = _logdet(factor, kind, mat)
-    with np.errstate(all="ignore"):
-        mat = 0.5 * mat + 0.5 * mat.T  # halves first: 1e308 + 1e308 would overflow
-        inverse = np.linalg.inv(mat)
+    mat = 0.5 * mat + 0.5 * mat.T  # halves first: 1e308 + 1e308 would overflow
+    inverse = np.linalg.inv(mat)
     if kind == "precision":
         precision, covariance, logdet_cov = mat, inverse, -logdet
     else:
@@ -147,15 +152,16 @@ def _logdet(factor: str, kind: str, mat: np.ndarray) -> float:
 #: a precision or covariance entry beyond this (or a nonzero one below its inverse) leaves too
 #: little float64 range for the products of compiling (r' Pi r, J' Pi J): 1e150 squared is 1e300
 _RANGE = 1e150
+_SIGMA_RANGE = 1e75  # its square is _RANGE
 
 
 def _check_range(factor: str, kind: str, precision: np.ndarray, covariance: np.ndarray) -> None:
     """NoiseError, naming the factor, for a noise whose precision or covariance leaves float64."""
     for what, mat in (("precision", precision), ("covariance", covariance)):
-        diag = np.abs(np.diagonal(mat, axis1=-2, axis2=-1))
-        with np.errstate(invalid="ignore"):
-            bad = ~np.isfinite(diag) | (diag > _RANGE) | (diag < 1.0 / _RANGE)
-        if np.all(np.isfinite(mat)) and not bad.any():
+        finite = np.isfinite(mat)
+        diag = np.abs(np.where(finite, mat, np.inf).diagonal(axis1=-2, axis2=-1))
+        bad = (diag > _RANGE) | (diag < 1.0 / _RANGE)
+        if finite.all() and not bad.any():
             continue
         given = precision if kind == "precision" else covariance  # what the user wrote
         entry = np.abs(np.diagonal(given, axis1=-2, axis2=-1))[bad] if bad.any() else given.ravel()
@@ -198,7 +204,7 @@ def parse_family_noise(factor: str, dim: int, count: int, kind: str, value) -> F
                 f"factor '{factor}': a per-member sigma is [{count}, {dim}] standard deviations, "
                 f"not {arr.shape}; give full matrices as covariance="
             )
-        arr = _as_variance(factor, arr)
+        arr = _as_variance(factor, arr, per_member=True)
     if arr.shape not in ((count, dim), (count, dim, dim)):
         raise DimensionError(
             f"factor '{factor}' has {count} members of dim {dim}: a per-member {kind} must be "

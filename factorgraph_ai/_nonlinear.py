@@ -45,7 +45,7 @@ def call_part(part, count, inputs: list) -> np.ndarray:
     """fn on flattened inputs [..., members*d]; returns [..., members*out]."""
     if count is None:
         return checked_output(part, part.fn(*inputs), inputs)
-    shaped = [x.reshape(x.shape[:-1] + (count, -1)) for x in inputs]
+    shaped = shaped_inputs(count, inputs)
     out = checked_output(part, part.fn(*shaped), shaped, count)
     return out.reshape(out.shape[:-2] + (count * part.dim,))
 
@@ -77,7 +77,9 @@ def input_jacobians(part, inputs: list) -> list:
     """d fn / d input_k for each input, [..., out, d_k]: the user's, or central differences."""
     if part.jacobian is not None:
         return _checked_jacobians(part, part.jacobian(*inputs), inputs)
-    count = getattr(part, "count", None)  # a family's part sees [..., count, d] inputs
+    # a family's part sees [..., count, d] inputs: the count of these inputs, which is 1 when
+    # one member is cut out for GTSAM (see _gtsam_members), not the family's own count
+    count = np.shape(inputs[0])[-2] if hasattr(part, "count") else None
     out = []
     for k, x in enumerate(inputs):
         cols = []
@@ -99,7 +101,7 @@ def shaped_inputs(count, inputs: list) -> list:
     """Flattened [..., members*d] inputs as the function sees them ([..., count, d] for a family)."""
     if count is None:
         return inputs
-    return [x.reshape(x.shape[:-1] + (count, -1)) for x in inputs]
+    return [x.reshape(x.shape[:-1] + (count, x.shape[-1] // count)) for x in inputs]  # 0 rows too
 
 
 def block_diagonal(jac: np.ndarray, count) -> sp.csr_matrix:
@@ -151,6 +153,8 @@ class SparseNonlinear:
             zb = np.broadcast_to(z, shape + z.shape[-1:]).reshape(-1, z.shape[-1])
             wb = np.broadcast_to(w, shape + w.shape[-1:]).reshape(-1, w.shape[-1])
             rows = [self.gradient(a, b) for a, b in zip(zb, wb)]
+            if not rows:  # an empty batch
+                return np.zeros(shape + z.shape[-1:]), np.zeros(shape + w.shape[-1:])
             return (
                 np.stack([r[0] for r in rows]).reshape(shape + z.shape[-1:]),
                 np.stack([r[1] for r in rows]).reshape(shape + w.shape[-1:]),

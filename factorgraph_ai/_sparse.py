@@ -97,6 +97,10 @@ def byte_size(n: float) -> str:
     return f"{n:.3g} TB"
 
 
+#: data larger than this are solved scaled (see SparseAffine.mode)
+_SCALE_ABOVE = 1e100
+
+
 class SparseAffine:
     """F(z, w) = 1/2 |Aw z + Bw w + cw|^2 + log_norm with whitened sparse maps."""
 
@@ -121,8 +125,18 @@ class SparseAffine:
         return apply(self.AwT, rw), apply(self.BwT, rw)
 
     def mode(self, factorisation, w: np.ndarray) -> np.ndarray:
-        """Solve H z = -Aw'(Bw w + cw): one factorisation, each batch row a right-hand side."""
-        rhs = -apply(self.AwT, apply(self.Bw, w) + self.cw)
+        """Solve H z = -Aw'(Bw w + cw): one factorisation, each batch row a right-hand side.
+
+        The mode is linear in (w, cw): data near the float64 limit are solved scaled down by
+        their largest entry and scaled back, so the intermediate products do not overflow
+        where the mode itself is finite (as on the dense backend, whose mode is one map of w)."""
+        scale = max(float(np.max(np.abs(w), initial=0.0)), float(np.max(np.abs(self.cw), initial=0.0)))
+        if scale > _SCALE_ABOVE:
+            return scale * self._solve_mode(factorisation, w / scale, self.cw / scale)
+        return self._solve_mode(factorisation, w, self.cw)
+
+    def _solve_mode(self, factorisation, w: np.ndarray, cw: np.ndarray) -> np.ndarray:
+        rhs = -apply(self.AwT, apply(self.Bw, w) + cw)
         if rhs.ndim == 1:
             return factorisation.solve(rhs)
         flat = rhs.reshape(-1, rhs.shape[-1])
