@@ -28,11 +28,12 @@ from ._errors import (
     OutputFolderError,
     UnknownNodeError,
 )
-from ._expr import Expr, Nonlinear, constant, stack
+from ._expr import Expr, constant, stack
 from ._family import Family, FamilyExpr
 from ._graph import Factor, FactorGraph, Node
 from ._labels import math_label
 from ._maps import AffineMaps, GradientMaps
+from ._mean import Nonlinear
 
 __version__ = "0.1.0"
 

@@ -61,11 +61,11 @@ class FreeEnergy:
 
     #: "auto" compiles dense up to this many packed latent entries, sparse above: where a
     #: one-off declare + compile + mode + marginals costs the same on both (docs/performance.md)
-    DENSE_LIMIT = 64
+    DENSE_LIMIT = 128
     #: the same limit for a graph with nonlinear means: dense Gauss-Newton re-forms and solves
     #: the nz x nz Hessian every iteration, and sparse overtook it between 80 and 160 entries
     #: on a pendulum chain (3x faster at 160, 60x at 400: `fgai bench nonlinear`)
-    NONLINEAR_DENSE_LIMIT = 64
+    NONLINEAR_DENSE_LIMIT = 100
     #: the full covariance (and joint_covariance's work space) is refused above this many bytes
     FULL_COVARIANCE_LIMIT = 2.0 * 1024**3
 

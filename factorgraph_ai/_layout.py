@@ -12,7 +12,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._errors import DataError, DimensionError
-from ._expr import Expr, order_label
+from ._expr import order_label
 from .values import float_array
 
 
@@ -43,7 +43,6 @@ class Layout:
             offset += node.dim * _count(node)
         self.nw = offset
         self.latent_names = [n.name for n in self.latents]
-        self.input_names = [n.name for n in self.inputs]
 
     def is_latent_slot(self, slot) -> bool:
         return slot[0] in self.z_slices
@@ -69,18 +68,6 @@ class Layout:
                 label = node.member_name(member) if node.is_family else name
                 return order_label(label, within // node.dim)
         raise IndexError(index)
-
-    def expr_matrices(self, expr: Expr) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The affine part of expr as (Az [dim, nz], Aw [dim, nw], c [dim])."""
-        az = np.zeros((expr.dim, self.nz))
-        aw = np.zeros((expr.dim, self.nw))
-        for slot, coef in expr.terms.items():
-            sl = self.slot_slices[slot]
-            if self.is_latent_slot(slot):
-                az[:, sl] += coef
-            else:
-                aw[:, sl] += coef
-        return az, aw, expr.const.copy()
 
     # -- packing ------------------------------------------------------------------------------
     def pack(self, values: dict, which: str) -> tuple[np.ndarray, int | None]:

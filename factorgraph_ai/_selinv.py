@@ -74,18 +74,6 @@ def gather(lp, li, zx, zd, rows, cols):
     return out
 
 
-@njit(cache=True)
-def on_pattern(lp, li, rows, cols):
-    """Whether each (rows[t], cols[t]) lies on the pattern of L + L' (or the diagonal)."""
-    out = np.empty(rows.shape[0], dtype=np.bool_)
-    for t in range(rows.shape[0]):
-        i, k = rows[t], cols[t]
-        if i < k:
-            i, k = k, i
-        out[t] = i == k or _find(lp, li, k, i) >= 0
-    return out
-
-
 def selected_inverse(lower, pivots: np.ndarray):
     """Run the recurrences on qdldl's ``L`` (CSC) and ``D``; returns a lookup for Z entries."""
     lower = lower.tocsc()
