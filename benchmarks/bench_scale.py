@@ -122,9 +122,23 @@ def child(side: str, n: int, out_path: str) -> None:
 
     result = run_toolkit(n) if side == "toolkit" else run_gtsam(n)
     np.savez(out_path, mode=result["mode"], cov=result["cov"])
-    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    rss_mb = _peak_rss_mb() or resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     keys = ("seconds", "cpu_seconds", "backend")
     print(json.dumps({**{k: result[k] for k in keys}, "rss_mb": rss_mb}))
+
+
+def _peak_rss_mb() -> float | None:
+    """This process's own peak RSS (VmHWM). Linux carries ru_maxrss across exec, so a child
+    spawned by a large parent (the fgai command line has imported everything) would report
+    the parent's peak instead of its own."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return float(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
 
 
 def _spawn(side: str, n: int, out_path: str) -> dict:

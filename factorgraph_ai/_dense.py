@@ -13,6 +13,7 @@ from __future__ import annotations
 from functools import cached_property
 
 import numpy as np
+from scipy.linalg import lapack
 
 from ._assemble import Assembly, NonlinearTerm, assemble, dense_precision
 from ._determinacy import undetermined_labels
@@ -54,8 +55,9 @@ class DenseBackend:
     def _undetermined(self, asm: Assembly) -> list[str]:
         if self.maps is None:
             return undetermined_labels(self.layout, _untouched(asm))
-        h = self.maps.gradient_maps().zz
-        return [] if _positive_definite(h) else undetermined_labels(self.layout, undetermined_rows(h))
+        h = self.maps.latent_maps()[0]
+        self._cholesky = _scaled_cholesky(h)
+        return [] if self._cholesky is not None else undetermined_labels(self.layout, undetermined_rows(h))
 
     # -- residual and Jacobians -------------------------------------------------------------------
     def residual(self, z: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -98,7 +100,7 @@ class DenseBackend:
     def hessian(self, z: np.ndarray | None = None, w: np.ndarray | None = None) -> np.ndarray:
         """H (affine), or Gauss-Newton J' P J at (z, w)."""
         if self.maps is not None:
-            return self.maps.gradient_maps().zz.copy()
+            return self.maps.latent_maps()[0].copy()
         jz, _ = self.jacobians(z, w)
         return np.swapaxes(jz, -1, -2) @ self.P @ jz
 
@@ -114,16 +116,20 @@ class DenseBackend:
     # -- mode and covariance --------------------------------------------------------------------------
     @cached_property
     def inverse_hessian(self) -> np.ndarray:
+        """H^{-1} from the Cholesky factor of the determinacy check (LAPACK's potri): a third
+        of the work of a general inverse."""
+        chol, root = self._cholesky  # type: ignore[misc]
         with small_products():
-            inv = np.linalg.inv(self.maps.gradient_maps().zz)
-        return 0.5 * (inv + inv.T)
+            inv, info = lapack.dpotri(chol, lower=1)
+        inv = np.tril(inv) + np.tril(inv, -1).T
+        return inv / root[:, None] / root[None, :]
 
     @cached_property
     def mode_map(self) -> tuple[np.ndarray, np.ndarray]:
         """(mode_w, mode_0) with mode(w) = w @ mode_w.T + mode_0: fixed once, on first use."""
-        maps = self.maps.gradient_maps()
+        _, zw, z0 = self.maps.latent_maps()  # type: ignore[union-attr]
         with small_products():
-            return -self.inverse_hessian @ maps.zw, -self.inverse_hessian @ maps.z0
+            return -self.inverse_hessian @ zw, -self.inverse_hessian @ z0
 
     def mode(self, w: np.ndarray, z0: np.ndarray, tol: float, max_iter: int) -> np.ndarray:
         if self.maps is not None:
@@ -203,21 +209,21 @@ def _untouched(asm: Assembly) -> np.ndarray:
 _PIVOT_TOLERANCE = 1e-12
 
 
-def _positive_definite(h: np.ndarray) -> bool:
-    """Whether H is well determined, judged scale-aware (unit diagonal, see undetermined_rows):
-    one Cholesky, so a determined graph never pays for the eigendecomposition that names
-    the free latents."""
+def _scaled_cholesky(h: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(L, sqrt(diag H)) with L L' = D^-1/2 H D^-1/2, or None where H is not well determined.
+
+    Judged scale-aware (unit diagonal, see undetermined_rows): one Cholesky, so a determined
+    graph never pays for the eigendecomposition that names the free latents, and the
+    inverse reuses the factor."""
     diag = np.diagonal(h)
-    if h.shape[0] == 0:
-        return True
     if not np.all(diag > 0) or not np.all(np.isfinite(diag)):
-        return False
+        return None
     root = np.sqrt(diag)
     try:
         chol = np.linalg.cholesky(h / root[:, None] / root[None, :])
     except np.linalg.LinAlgError:
-        return False
-    return bool(np.all(np.diagonal(chol) ** 2 > _PIVOT_TOLERANCE))
+        return None
+    return (chol, root) if bool(np.all(np.diagonal(chol) ** 2 > _PIVOT_TOLERANCE)) else None
 
 
 def _block_diagonal(jac: np.ndarray, count) -> np.ndarray:

@@ -38,6 +38,7 @@ class AffineMaps:
         self.rows = rows  # factor name -> slice of the stacked residual
         self._gradient: dict = {}
         self._whitened: dict = {}
+        self._latent: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def term_rows(self, name: str) -> slice:
         """The rows of the stacked residual that belong to factor ``name`` (its term of F)."""
@@ -57,6 +58,17 @@ class AffineMaps:
             )
             self._gradient[key] = self._maps_of_rows(rows)
         return self._gradient[key]
+
+    def latent_maps(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(zz, zw, z0) of all terms: what mode and covariance need, without the input half
+        (dF/dw) that only a controller reads. The same products as gradient_maps(), bit for bit."""
+        if None in self._gradient:
+            full = self._gradient[None]
+            return full.zz, full.zw, full.z0
+        if self._latent is None:
+            ap = self.A.T @ self.P
+            self._latent = (ap @ self.A, ap @ self.B, ap @ self.c)
+        return self._latent
 
     def _maps_of_rows(self, rows: np.ndarray) -> GradientMaps:
         a, b, c = self.A[rows], self.B[rows], self.c[rows]
