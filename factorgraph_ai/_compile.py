@@ -44,7 +44,9 @@ class Backend(Protocol):
     log_norm: float
     rows: dict
     undetermined: list[str]
-    maps: AffineMaps | None
+
+    @property
+    def maps(self) -> AffineMaps | None: ...
 
     def residual(self, z: np.ndarray, w: np.ndarray) -> np.ndarray: ...
     def jacobians(self, z: np.ndarray, w: np.ndarray) -> tuple: ...
@@ -74,7 +76,6 @@ class FreeEnergy:
             raise BackendError(f"compile(backend={backend!r}): choose one of {', '.join(BACKENDS)}")
         self.graph = graph
         self.layout = layout = Layout(graph)
-        self.terms = [(factor, None) for factor in graph.factors]
         if backend == "auto":
             affine = all(not f.residual.nonlinear for f in graph.factors)
             limit = self.DENSE_LIMIT if affine else self.NONLINEAR_DENSE_LIMIT

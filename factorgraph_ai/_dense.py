@@ -101,8 +101,13 @@ class DenseBackend:
         """H (affine), or Gauss-Newton J' P J at (z, w)."""
         if self.maps is not None:
             return self.maps.latent_maps()[0].copy()
-        jz, _ = self.jacobians(z, w)
+        jz, _ = self.jacobians(z, w)  # type: ignore[arg-type]
         return np.swapaxes(jz, -1, -2) @ self.P @ jz
+
+    def gradient_parts(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(H, g0) with dF/dz = z @ H + g0 (affine graphs; H is symmetric)."""
+        zz, zw, z0 = self.maps.latent_maps()  # type: ignore[union-attr]
+        return zz, w @ zw.T + z0
 
     def term_quadratic(self, name: str, z: np.ndarray, w: np.ndarray) -> np.ndarray:
         if self.maps is not None:

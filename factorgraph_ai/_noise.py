@@ -127,10 +127,8 @@ def parse_noise(factor: str, dim: int, kind: str, value) -> Noise:
     logdet = _logdet(factor, kind, mat)
     mat = 0.5 * mat + 0.5 * mat.T  # halves first: 1e308 + 1e308 would overflow
     inverse = np.linalg.inv(mat)
-    if kind == "precision":
-        precision, covariance, logdet_cov = mat, inverse, -logdet
-    else:
-        precision, covariance, logdet_cov = inverse, mat, logdet
+    precision, covariance = (mat, inverse) if kind == "precision" else (inverse, mat)
+    logdet_cov = -logdet if kind == "precision" else logdet
     _check_range(factor, kind, precision, covariance)
     return Noise(0.5 * (precision + precision.T), covariance, logdet_cov, kind, shape, given)
 

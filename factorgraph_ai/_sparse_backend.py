@@ -73,7 +73,9 @@ class SparseBackend:
 
     def term_quadratic(self, name: str, z: np.ndarray, w: np.ndarray) -> np.ndarray:
         sl = self.rows[name]
-        whitened = apply(self.assembly.W[sl][:, sl], self.residual(z, w)[..., sl])
+        whiten = self.assembly.W
+        assert whiten is not None  # assembled sparse, so the whitening is there
+        whitened = apply(whiten[sl][:, sl], self.residual(z, w)[..., sl])
         return np.sum(whitened * whitened, axis=-1)
 
     def mode(self, w: np.ndarray, z0: np.ndarray, tol: float, max_iter: int) -> np.ndarray:

@@ -15,7 +15,12 @@ import numpy as np
 from ._graph import FactorGraph
 
 
-def warm_up() -> None:
+def warm_up(rounds: int = 1) -> None:
+    for _ in range(rounds):
+        _solve_once()
+
+
+def _solve_once() -> None:
     g = FactorGraph("warm-up")
     x, y = g.latent("x", 2, count=2), g.observed("y", 1, count=2)
     g.gaussian(x[0], mean=np.zeros(2), covariance=np.array([[1.0, 0.1], [0.1, 1.0]]), name="prior")
