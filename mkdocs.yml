@@ -16,9 +16,11 @@ nav:
   - Drawing: drawing.md
   - The paper's models: models.md
   - Tutorial, a custom model: custom-model.md
+  - A planning horizon: horizon.md
   - Reproduction: reproduction.md
   - The 2-DOF plants: reproduction-plants.md
   - The Panda: panda.md
+  - Sensor faults: faults.md
   - Sweeps and tuning: sweeps.md
   - Metrics: metrics.md
   - Reliability: reliability.md
