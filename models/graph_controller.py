@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from factorgraph_ai import AffineStep, FactorGraph, IndeterminateError
+from factorgraph_ai import AffineStep, FactorGraph, IndeterminateError, spectral_radius
 
 from ._controller import Controller, fits_tick, per_joint, torque_limits_of
 from ._tick import TickSlots
@@ -237,7 +237,7 @@ class GraphController(Controller):
 
     def _reflex_map(self, est: AffineStep) -> tuple[np.ndarray, np.ndarray]:
         """[z_new, du] with du = -dt rate sum_s dF/dy_s at the tick-k values (dy/du = I)."""
-        maps, lay, n = self.fe.gradient_maps(), self.fe.layout, self.n
+        maps, lay, n = self.fe.maps.gradient_maps(), self.fe.layout, self.n
         pick = np.zeros((lay.nw, n))
         for sensor in self._sensors.values():
             pick[lay.w_slices[sensor.node]] = np.eye(n)
@@ -255,7 +255,8 @@ class GraphController(Controller):
             step = S @ step
         maps = self._readout_maps(step, step0, inputs_of_v)
         if w0 is not None:  # an affine rule's constant reaches the residuals too
-            maps = dataclasses.replace(maps, readout0=maps.readout0 + w0 @ self.fe.whitened_maps(None)[1])
+            whitened_inputs = self.fe.maps.whitened_maps(None)[1]
+            maps = dataclasses.replace(maps, readout0=maps.readout0 + w0 @ whitened_inputs)
         self._install_tick(maps, self._tick_slots())
 
     def _prediction_maps(self) -> tuple:
@@ -309,9 +310,8 @@ class GraphController(Controller):
         keep = self._fed_back()
         if keep.size == 0:
             return 0.0, 0
-        values, vectors = np.linalg.eig(self._recursion().T)
-        k = int(np.argmax(np.abs(values)))
-        return float(np.abs(values[k])), int(keep[np.argmax(np.abs(vectors[:, k]))])
+        radius, entry = spectral_radius(self._recursion().T)
+        return radius, int(keep[entry])
 
     def _build_graph(self) -> FactorGraph:
         return self.graph
@@ -409,7 +409,7 @@ def _restricted_mode(fe: Any, free: list[str], terms: list[str] | None) -> Affin
     """The step setting ``free`` to the exact minimiser of ``terms`` (all: None) given the rest."""
     if terms is None:
         return fe.conditional_mode(free)
-    lay, maps = fe.layout, fe.gradient_maps(terms)
+    lay, maps = fe.layout, fe.maps.gradient_maps(terms)
     idx = np.concatenate([np.arange(lay.nz)[lay.z_slices[n]] for n in free])
     rest = np.setdiff1d(np.arange(lay.nz), idx)
     h_ff = maps.zz[np.ix_(idx, idx)]
