@@ -151,12 +151,18 @@ class FreeEnergy:
         On the sparse backend: sparse matrices at one point (z [nz], w [nw])."""
         return self.engine.jacobians(z, w)
 
-    def term_quadratic(self, name: str, z: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """r' Pi r of one factor on packed arrays, e.g. the sensory prediction error eps' Pi eps."""
+    def term_rows(self, name: str) -> slice:
+        """The rows of the stacked residual that belong to factor ``name``, on either backend
+        (a graph with nonlinear means has them too; ``maps.term_rows`` is the same for the maps)."""
         if name not in self.engine.rows:
             raise DataError(
                 f"graph '{self.graph.name}' has no factor '{name}'; factors: {list(self.engine.rows)}"
             )
+        return self.engine.rows[name]
+
+    def term_quadratic(self, name: str, z: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """r' Pi r of one factor on packed arrays, e.g. the sensory prediction error eps' Pi eps."""
+        self.term_rows(name)  # a named error for an unknown factor
         return self.engine.term_quadratic(name, z, w)
 
     # -- the free energy and its derivatives ---------------------------------------------------

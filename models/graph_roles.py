@@ -151,7 +151,7 @@ def _sensor_factor(graph: FactorGraph, fe: FreeEnergy, node: str) -> tuple[str, 
             f"sensors: '{node}' is in {len(factors)} factors; "
             "a sensor needs exactly one, y ~ N(mean(beliefs))"
         )
-    rows = fe.maps.term_rows(factors[0].name)
+    rows = fe.term_rows(factors[0].name)
     coef = -fe.assembly.A[rows].toarray()
     picks = [np.flatnonzero(row) for row in coef]
     if not all(p.size == 1 and row[p[0]] == 1.0 for p, row in zip(picks, coef)):
