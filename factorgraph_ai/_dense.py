@@ -28,7 +28,7 @@ from ._nonlinear import (
     shaped_inputs,
     undetermined_rows,
 )
-from ._threads import small_products
+from .threads import small_products
 
 
 class DenseBackend:

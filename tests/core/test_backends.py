@@ -3,14 +3,13 @@ graphs only, the symbolic analysis kept across Gauss-Newton iterations, one BLAS
 
 import numpy as np
 import pytest
+import qdldl
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from threadpoolctl import threadpool_info
 
 import factorgraph_ai as fgai
-import factorgraph_ai._determinacy as determinacy
-import factorgraph_ai._nonlinear as nonlinear
-from factorgraph_ai._threads import small_products
+from factorgraph_ai.threads import small_products
 
 from .graphs import random_affine_graph
 
@@ -96,24 +95,25 @@ def test_auto_picks_dense_for_small_graphs_and_sparse_above_the_limit():
 
 
 def test_gauss_newton_orders_the_hessian_once(monkeypatch):
-    calls = {"factorise": 0, "refactorise": 0}
-    factorise, refactorise = determinacy.factorise, nonlinear.refactorise
+    class CountedSolver(qdldl.Solver):
+        """qdldl's LDL': a new Solver is an AMD ordering and a symbolic analysis; update() is not."""
 
-    def counted_factorise(h):
-        calls["factorise"] += 1
-        return factorise(h)
+        made = updates = 0
 
-    def counted_refactorise(prev, h):
-        calls["refactorise"] += 1
-        return refactorise(prev, h)
+        def __init__(self, *args, **kwargs):
+            CountedSolver.made += 1
+            super().__init__(*args, **kwargs)
 
-    monkeypatch.setattr(determinacy, "factorise", counted_factorise)
-    monkeypatch.setattr(nonlinear, "refactorise", counted_refactorise)
+        def update(self, *args, **kwargs):
+            CountedSolver.updates += 1
+            return super().update(*args, **kwargs)
+
+    monkeypatch.setattr(qdldl, "Solver", CountedSolver)
     g, data = pendulum(60)
     fe = g.compile(backend="sparse")
     mode = fe.mode(data)["x"]
-    assert calls["refactorise"] >= 3  # several Gauss-Newton iterations ...
-    assert calls["factorise"] == 1  # ... one symbolic analysis (AMD ordering)
+    assert CountedSolver.updates >= 2  # several Gauss-Newton iterations ...
+    assert CountedSolver.made == 1  # ... on one ordering and symbolic analysis
     dense = g.compile(backend="dense").mode(data)["x"]
     assert np.allclose(mode, dense, atol=1e-8)
 
