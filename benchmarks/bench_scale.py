@@ -262,8 +262,8 @@ def run(args) -> int:
         for n in args.sizes:
             rows.append(measure(n, folder, args.repeats if n <= SMALL else 1))
             _print_row(rows[-1])
-    if len(rows) >= 2:
-        big = [r for r in rows if r["N"] >= 1000] or rows
+    big = [r for r in rows if r["N"] >= 1000]
+    if len(big) >= 2:
         ns, ts = np.log([r["N"] for r in big]), np.log([r["toolkit_s"] for r in big])
         print(f"toolkit time exponent over N >= 1e3: {np.polyfit(ns, ts, 1)[0]:.2f}")
     declaration = declaration_figures()
