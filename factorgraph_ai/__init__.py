@@ -30,7 +30,9 @@ from ._errors import (
 )
 from ._expr import Expr, constant, stack
 from ._family import Family, FamilyExpr
+from ._fixed_lag import FixedLagSmoother
 from ._graph import Factor, FactorGraph, Node
+from ._horizon import Plan, RecedingHorizon
 from ._labels import math_label
 from ._maps import AffineMaps, GradientMaps
 from ._mean import Nonlinear
@@ -89,6 +91,9 @@ __all__ = [
     "AffineStep",
     "STABLE_RADIUS",
     "spectral_radius",
+    "FixedLagSmoother",
+    "RecedingHorizon",
+    "Plan",
     "gtsam_check",
     "to_gtsam",
     "draw_side_by_side",
