@@ -37,6 +37,6 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     bsub = p.add_subparsers(dest="bench", required=True)
     for name, mod in BENCHMARKS.items():
         bp = bsub.add_parser(name, help=mod.HELP)
-        bp.add_argument("--json", help="write the figures to this JSON file")
+        bp.add_argument("--json", help="write the measured timings and ratios to this JSON file")
         mod.add_arguments(bp)
         bp.set_defaults(func=mod.run)

@@ -11,6 +11,7 @@ from factorgraph_ai.provenance import stamp
 
 from .arm2dof.figure import PAPER_BELIEF_AT_4S, belief_at, draw_collision_figure, run_figure_case
 from .arm2dof.table1 import format_claims, format_table, run_table1, write_csv
+from .cli_help import fill_help
 from .faults.cli import register_faults_cli
 from .options import add_settings_flag, parse_settings, settings_for
 from .outputs import add_run_outputs, check_run_outputs, save_runs, seed_flag
@@ -161,3 +162,4 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     register_panda_cli(sub)
     register_sweeps_cli(sub)
     register_faults_cli(sub)
+    fill_help(sub)  # one help text per shared flag (--seed, --out, --plant, ...)

@@ -1,6 +1,6 @@
 """The files a command writes for a run you can look at: checked before the run, written after.
 
-``--plot PATH`` (a .png or .svg figure), ``--save PATH`` (an .npz of the run's arrays) and
+``--plot PATH`` (a .png, .svg or .pdf figure), ``--save PATH`` (an .npz of the run's arrays) and
 ``--video PATH`` (see :func:`factorgraph_ai.sims.panda.video.check_video_path`) are checked
 for their format and folder before any simulation starts, so a typo never costs a run.
 """
@@ -18,14 +18,15 @@ from factorgraph_ai.files import save_arrays
 
 __all__ = ["check_output", "check_folder", "seed_flag", "save_runs", "add_run_outputs", "check_run_outputs"]
 
-FIGURE_SUFFIXES = (".png", ".svg")
+FIGURE_SUFFIXES = (".png", ".svg", ".pdf")
 
 
 def check_output(path: str | os.PathLike, suffixes: tuple[str, ...], flag: str) -> Path:
     """``path`` as a Path, or a ValueError naming ``flag`` when its suffix or folder is wrong."""
     path = Path(path)
     if path.suffix.lower() not in suffixes:
-        raise ValueError(f"{flag} {path}: use a file name ending in {' or '.join(suffixes)}")
+        names = ", ".join(suffixes[:-1]) + f" or {suffixes[-1]}" if len(suffixes) > 1 else suffixes[0]
+        raise ValueError(f"{flag} {path}: use a file name ending in {names}")
     folder = path.parent if str(path.parent) else Path(".")
     existing = next((p for p in (folder, *folder.parents) if p.exists()), Path("."))
     if not existing.is_dir() or not os.access(existing, os.W_OK):
@@ -75,7 +76,7 @@ def _fields(run: Any) -> dict[str, Any]:
 
 def add_run_outputs(parser: argparse.ArgumentParser) -> None:
     """``--plot PATH`` and ``--save PATH`` on a command that runs experiments."""
-    parser.add_argument("--plot", help="draw the run's figure to this .png or .svg file")
+    parser.add_argument("--plot", help="draw the run's figure to this .png, .svg or .pdf file")
     parser.add_argument("--save", help="write the run's arrays to this .npz file (numpy.load reads it)")
 
 

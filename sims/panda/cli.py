@@ -212,7 +212,7 @@ def _study(args) -> int:
 
 def _add_study(psub, name: str) -> argparse.ArgumentParser:
     q = psub.add_parser(name, help=STUDIES[name].help)
-    q.add_argument("--plot", help="draw the study's figure to this .png or .svg file")
+    q.add_argument("--plot", help="draw the study's figure to this .png, .svg or .pdf file")
     q.add_argument("--quick", action="store_true", help="short runs and fewer values (for tests)")
     q.set_defaults(func=_study)
     return q

@@ -31,7 +31,7 @@ def test_panda_run_writes_its_plot_arrays_video_and_json(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("flag", "value", "message"),
     [
-        ("--plot", "x.jpg", "--plot x.jpg: use a file name ending in .png or .svg"),
+        ("--plot", "x.jpg", "--plot x.jpg: use a file name ending in .png, .svg or .pdf"),
         ("--save", "x.csv", "--save x.csv: use a file name ending in .npz"),
         ("--video", "x.avi", "unknown video format .avi"),
     ],
