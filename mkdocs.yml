@@ -21,6 +21,7 @@ nav:
   - Reproduction: reproduction.md
   - The 2-DOF plants: reproduction-plants.md
   - The Panda: panda.md
+  - Gymnasium environments: environments.md
   - Sensor faults: faults.md
   - Plants and the closed loop: loop.md
   - Sweeps and tuning: sweeps.md
