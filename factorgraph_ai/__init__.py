@@ -9,8 +9,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from ._compile import FreeEnergy, GradientMaps
-from ._descent import AffineStep
+from ._compile import FreeEnergy
+from ._descent import STABLE_RADIUS, AffineStep, spectral_radius
 from ._errors import (
     BackendError,
     ConvergenceError,
@@ -28,14 +28,20 @@ from ._errors import (
     OutputFolderError,
     UnknownNodeError,
 )
-from ._expr import Expr, Nonlinear, constant, stack
+from ._expr import Expr, constant, stack
 from ._family import Family, FamilyExpr
 from ._fixed_lag import FixedLagSmoother
 from ._graph import Factor, FactorGraph, Node
 from ._horizon import Plan, RecedingHorizon
 from ._labels import math_label
+from ._maps import AffineMaps, GradientMaps
+from ._mean import Nonlinear
 
 __version__ = "0.1.0"
+
+from ._warmup import warm_up as _warm_up  # noqa: E402 (after the names it uses)
+
+_warm_up()
 
 
 def gtsam_check(graph: FactorGraph, data: dict, **kwargs: Any) -> Any:
@@ -80,8 +86,11 @@ __all__ = [
     "stack",
     "constant",
     "FreeEnergy",
+    "AffineMaps",
     "GradientMaps",
     "AffineStep",
+    "STABLE_RADIUS",
+    "spectral_radius",
     "FixedLagSmoother",
     "RecedingHorizon",
     "Plan",
