@@ -34,7 +34,7 @@ __all__ = [
 ]
 
 MIN_FONT_PT = 8.0
-STYLE = {
+STYLE: dict[str, Any] = {
     "font.size": 9.0,
     "axes.titlesize": 10.0,
     "axes.labelsize": 9.0,
@@ -74,7 +74,7 @@ def styled(draw: F) -> F:
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         import matplotlib as mpl
 
-        with mpl.rc_context(STYLE):
+        with mpl.rc_context(STYLE):  # type: ignore[arg-type]  # matplotlib types the keys as Literals
             return draw(*args, **kwargs)
 
     return wrapper  # type: ignore[return-value]
