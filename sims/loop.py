@@ -14,7 +14,7 @@ One tick k (t_k = k dt), in this order:
 5. ``u = controller.step(y_q, y_dq, goal_k, goal_velocity_k)`` with the goals' row k;
 6. ``hooks.after(k, u) -> u``: recording and monitoring of the tick; what it returns goes to
    the plant (a monitor may stop a row: a fault run zeroes a row that lost a joint); a
-   :class:`Tape` gets ``u`` and, when it keeps them, ``free_energy`` and ``spe``;
+   :class:`Tape` gets ``u`` (and, after step 7, ``free_energy`` and ``spe`` when it keeps them);
 7. **act**: with ``delay`` the plant steps with the previous tick's command (u_{-1} = 0, the
    2-DOF protocol's one-tick actuation delay), else with this one;
    ``plant.step(u, hooks.blocked(k))`` (the trials that meet an obstacle in this step), or on the
@@ -230,6 +230,7 @@ class ClosedLoop:
         port, tape, add, delay, mask = self.port, self.tape, np.add, self.delay, PERIOD - 1
         if port is not None:
             qv, dv, ctrl, advance = port.qpos, port.qvel, port.ctrl, port.advance
+        read_outs = False
         if tape is not None:
             s_rows, y_rows, noise_rows, yq_rows, ydq_rows = tape.rows()
             MU, MUP, U = tape.mu, tape.mu_p, tape.u
@@ -262,9 +263,6 @@ class ClosedLoop:
                 u = after(k, u)
             if tape is not None:
                 U[k] = u
-                if read_outs:
-                    FE[k] = c.free_energy
-                    SPE[k] = c.spe
             if delay:
                 applied, u_prev = u_prev, u.copy()  # our own copy: the controller may reuse its array
             else:
@@ -274,6 +272,9 @@ class ClosedLoop:
                 advance()
             else:
                 plant_step(applied, None if blocked is None else blocked(k))
+            if read_outs:  # the tape's read-outs of this tick's update (the plant step leaves them)
+                FE[k] = c.free_energy
+                SPE[k] = c.spe
             if periodic is not None and (k & mask) == mask:
                 periodic(k)
 
