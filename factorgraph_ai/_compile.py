@@ -319,9 +319,10 @@ class FreeEnergy:
         """
         return descent_step(self.maps, self.layout, rate, dt, terms)
 
-    def conditional_mode(self, free) -> AffineStep:
-        """The step that sets the ``free`` latents to their exact mode given the rest (affine graphs)."""
-        return conditional_mode(self.maps, self.layout, list(free))
+    def conditional_mode(self, free, terms=None) -> AffineStep:
+        """The step that sets the ``free`` latents to their exact mode given the rest (affine graphs),
+        of all the factors or of those named in ``terms``."""
+        return conditional_mode(self.maps, self.layout, list(free), terms)
 
     # -- printing --------------------------------------------------------------------------------
     def __str__(self):

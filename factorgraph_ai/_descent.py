@@ -98,8 +98,9 @@ def descent_step(maps: AffineMaps, layout, rate, dt, terms=None) -> AffineStep:
     return AffineStep(m.T.copy(), (-dt * r * grad.zw).T.copy(), -dt * r[:, 0] * grad.z0)
 
 
-def conditional_mode(maps: AffineMaps, layout, free) -> AffineStep:
-    """Replace the ``free`` latents by their exact minimiser given all other latents and inputs."""
+def conditional_mode(maps: AffineMaps, layout, free, terms=None) -> AffineStep:
+    """Replace the ``free`` latents by their exact minimiser given all other latents and inputs:
+    of the whole free energy, or of the factors named in ``terms`` only."""
     for name in free:
         if name not in layout.z_slices:
             raise DataError(
@@ -108,7 +109,7 @@ def conditional_mode(maps: AffineMaps, layout, free) -> AffineStep:
             )
     idx = np.concatenate([np.arange(layout.nz)[layout.z_slices[n]] for n in free])
     rest = np.setdiff1d(np.arange(layout.nz), idx)
-    grad = maps.gradient_maps()
+    grad = maps.gradient_maps(terms)
     h_ff = grad.zz[np.ix_(idx, idx)]
     if undetermined_rows(h_ff).size:  # scale-aware: judged after Jacobi scaling
         raise IndeterminateError(

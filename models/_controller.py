@@ -297,6 +297,16 @@ class Controller(ABC):
         """The last command (zero after reset)."""
         return self._tick.u_views[self._tick.turn]
 
+    @property
+    def mu(self) -> np.ndarray:
+        """The position belief after the last tick (views set up by the subclass's reset)."""
+        return self._mu_views[self._tick.turn]
+
+    @property
+    def mu_p(self) -> np.ndarray:
+        """The velocity belief after the last tick."""
+        return self._mu_p_views[self._tick.turn]
+
     def beliefs(self) -> dict:
         """The current beliefs by latent name."""
         return self.fe.layout.unpack(self.z)

@@ -210,14 +210,6 @@ class AIC(MultiSensor, Controller):
     def _position_slice(self) -> slice:
         return self.fe.layout.slot_slices[("mu", 0)]
 
-    @property
-    def mu(self) -> np.ndarray:
-        return self._mu_views[self._tick.turn]
-
-    @property
-    def mu_p(self) -> np.ndarray:
-        return self._mu_p_views[self._tick.turn]
-
 
 def _one_number(value: object, what: str) -> float:
     arr = finite_array(value, f"AIC: {what}")

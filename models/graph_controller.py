@@ -372,14 +372,6 @@ class GraphController(Controller):
         """The current beliefs and plan by latent name (a family: [count, size])."""
         return self.beliefs()
 
-    @property
-    def mu(self) -> np.ndarray:
-        return self._mu_views[self._tick.turn]
-
-    @property
-    def mu_p(self) -> np.ndarray:
-        return self._mu_p_views[self._tick.turn]
-
 
 def _is_nonlinear(graph: FactorGraph) -> bool:
     return any(not f.residual.is_affine for f in graph.factors)
@@ -407,20 +399,9 @@ def _belief_rates(rate: Any, names: Sequence[str], latents: Sequence[str]) -> di
 
 def _restricted_mode(fe: Any, free: list[str], terms: list[str] | None) -> AffineStep:
     """The step setting ``free`` to the exact minimiser of ``terms`` (all: None) given the rest."""
-    if terms is None:
-        return fe.conditional_mode(free)
-    lay, maps = fe.layout, fe.maps.gradient_maps(terms)
-    idx = np.concatenate([np.arange(lay.nz)[lay.z_slices[n]] for n in free])
-    rest = np.setdiff1d(np.arange(lay.nz), idx)
-    h_ff = maps.zz[np.ix_(idx, idx)]
-    if np.linalg.matrix_rank(h_ff) < idx.size:
-        raise RoleError(f"inference=Exact(): the beliefs {free} are not determined by their terms {terms}")
-    inv = np.linalg.inv(h_ff)
-    m = np.eye(lay.nz)
-    m[idx] = 0.0
-    m[np.ix_(idx, rest)] = -inv @ maps.zz[np.ix_(idx, rest)]
-    n = np.zeros((lay.nz, lay.nw))
-    n[idx] = -inv @ maps.zw[idx]
-    n0 = np.zeros(lay.nz)
-    n0[idx] = -inv @ maps.z0[idx]
-    return AffineStep(m.T.copy(), n.T.copy(), n0)
+    try:
+        return fe.conditional_mode(free, terms=terms)
+    except IndeterminateError:
+        raise RoleError(
+            f"inference=Exact(): the beliefs {free} are not determined by their terms {terms}"
+        ) from None

@@ -442,13 +442,5 @@ class UAIC(MultiSensor, Controller):
         return self._q
 
     @property
-    def mu(self) -> np.ndarray:
-        return self._mu_views[self._tick.turn]
-
-    @property
-    def mu_p(self) -> np.ndarray:
-        return self._mu_p_views[self._tick.turn]
-
-    @property
     def mu_u(self) -> np.ndarray:
         return self._mu_u_views[self._tick.turn]
