@@ -260,6 +260,8 @@ class Controller(ABC):
         for key, y, belief in sensors:
             rebuild |= self._learners[key].update((v[..., self._w[y]] - v[..., belief]) ** 2)
         if rebuild:
+            if self._configured_curvature is None:  # the graph as configured, before any learning
+                self._configured_curvature = self._curvature()
             for key, _, _ in sensors:
                 self.sigma[key] = self._learners[key].held()
             self.graph = self._build_graph()
@@ -277,6 +279,47 @@ class Controller(ABC):
         ):
             self._raise_nonfinite(inputs)
         return v
+
+    #: the curvature of the descended terms per entry of z as configured (kept at the first rebuild)
+    _configured_curvature: np.ndarray | None = None
+    _learners: dict | None = None
+
+    def _descended_terms(self) -> list[str] | None:
+        """The factors the beliefs descend (None: all of F); the u-AIC's state descends its own."""
+        return None
+
+    def _curvature(self) -> np.ndarray:
+        """The diagonal of the descended terms' Hessian d2F/dz2, per entry of z."""
+        return np.diagonal(self.fe.gradient_maps(self._descended_terms()).zz).copy()
+
+    def _scaled_rates(self, rates: dict) -> dict:
+        """The descent's rates, per unit of the configured precision once a variance is learned.
+
+        An explicit gradient step moves a belief by dt x rate x curvature of its error; it is
+        stable only while that product stays below 2 (for one belief; the tick map's spectral
+        radius says it in general). Learning a variance below its configuration raises the
+        curvature (the paper presets configure 1 where the encoders' noise is 1e-6: a factor
+        of 1e6), so the fixed rates of the configuration overshoot and the tick map crosses
+        radius 1. Each rate is therefore scaled by configured / current curvature on its
+        entry (a diagonal preconditioner): the step the configuration gave is kept, and what
+        learning changes is how the step is shared between the sensors and the priors. With
+        nothing learned yet the rates are the configured ones exactly."""
+        if self._configured_curvature is None:
+            return rates
+        lay = self.fe.layout
+        current = self._curvature()
+        scale = np.where(current > 0.0, self._configured_curvature / np.maximum(current, 1e-300), 1.0)
+        vector = lay.rate_vector(rates) * scale
+        return {name: vector[lay.z_slices[name]] for name in rates}
+
+    def _action_rate_scale(self) -> np.ndarray | float:
+        """The AIC's action descends dF/du = sum_y dF/dy (dy/du = I), whose curvature is
+        Pi_y0 + Pi_y1: its rate is scaled as the beliefs' are (configured / learned)."""
+        if self._configured_curvature is None or self._learners is None:
+            return 1.0
+        configured = sum(1.0 / self._learners[k].configured for k in ("sigma_y0", "sigma_y1"))
+        learned = sum(1.0 / np.asarray(self.sigma[k]) for k in ("sigma_y0", "sigma_y1"))
+        return configured / learned
 
     @property
     def sigma_y(self) -> np.ndarray:

@@ -141,7 +141,7 @@ class AIC(MultiSensor, Controller):
         """One affine map [z, w] -> [z_new, du], both from tick-k values, with F and the
         sensor factor's residual folded in (see Controller._readout_maps)."""
         fe, n, dt = self.fe, self.settings["n_joints"], self.dt
-        descent = fe.descent_step({"mu": self.kappa_mu}, dt)
+        descent = fe.descent_step(self._scaled_rates({"mu": self.kappa_mu}), dt)
         maps = fe.gradient_maps()
         lay = fe.layout
         # sum over the sensors of dF/dy (dy/du taken as the identity)
@@ -151,7 +151,7 @@ class AIC(MultiSensor, Controller):
         grad_y = np.vstack([maps.wz.T, maps.ww.T]) @ pick
         grad_y0 = maps.w0 @ pick
         step_t, step_0 = descent.fused()
-        scale = -dt * self.kappa_a
+        scale = -dt * self.kappa_a * self._action_rate_scale()
         step = np.hstack([step_t, grad_y * scale])
         step0 = np.concatenate([step_0, grad_y0 * scale])
         w = lay.w_slices

@@ -7,11 +7,16 @@ sigma_y = sum_k lambda^(t-k) (y_k - mu_k)^2 / sum_k lambda^(t-k). The forgetting
 lambda sets the memory: about 1 / (1 - lambda) ticks (0.999 at 1 kHz: one second).
 The estimate starts from the configured variance, weighted as one window of samples.
 
-The variance the model is rebuilt with is held to a documented range: within a factor
-``span`` (default 100) of the configured variance either way. A variance learned far below
-its configuration raises that sensor's precision until the tick map is no longer stable at
-the controller's dt; the controller then raises a DivergenceError naming the learned sensors
-(models/_controller.py) rather than return growing numbers.
+The model is rebuilt with the learned variances, and its descent rates are scaled by the
+configured / learned curvature of each belief's error (``Controller._scaled_rates``): an
+explicit gradient step is stable only while dt x rate x curvature stays below 2, and the
+paper presets configure variance 1 where the encoders' noise variance is 1e-6, so with the
+configured rates a learned variance would make the tick map cross spectral radius 1 (before
+this scaling: 2.0 s into a Table I run for the AIC, 2.1-2.4 s for the u-AIC, 3.7 s on the
+Panda). The AIC's action rate is scaled the same way (its curvature through dy/du = I is
+Pi_y0 + Pi_y1). The learned variance is still held within a factor ``span`` of its
+configuration (default 1e9, wide enough for the presets' 1e6) so that a sensor that stops
+moving (a stuck encoder: zero error) cannot drive a precision to infinity.
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ class PrecisionLearner:
     """One sensor's variance estimate, with exponential forgetting (see the module docstring)."""
 
     #: the learned variance stays within [configured / span, configured * span]
-    SPAN = 100.0
+    SPAN = 1e9
 
     def __init__(
         self, initial: np.ndarray, forgetting: float = 0.999, every: int = 100, span: float = SPAN

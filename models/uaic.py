@@ -294,6 +294,9 @@ class UAIC(MultiSensor, Controller):
     def _state_name(self) -> str:
         return "x" if self.variant == "paper" else "mu"
 
+    def _descended_terms(self) -> list[str] | None:
+        return None if self.couple_action_to_state else self._state_terms()
+
     def _state_terms(self) -> list[str]:
         """The estimation block's factors: those that do not involve the action."""
         return [f.name for f in self.graph.factors if "u" not in f.node_names()]
@@ -310,7 +313,7 @@ class UAIC(MultiSensor, Controller):
         state = self._state_name()
         kappa_x = self.kappa_mu if self.variant == "matlab" else np.tile(self.kappa_mu, 2)
         state_terms = None if self.couple_action_to_state else self._state_terms()
-        descent = fe.descent_step({state: kappa_x, "u": 0.0}, dt, terms=state_terms)
+        descent = fe.descent_step(self._scaled_rates({state: kappa_x, "u": 0.0}), dt, terms=state_terms)
         if self.variant == "matlab":
             descent = descent.alongside(self._cross_term())
         mode_u = fe.conditional_mode(["u"])
@@ -376,7 +379,9 @@ class UAIC(MultiSensor, Controller):
         lay = self.fe.layout
         maps = self.fe.gradient_maps(["p(mu)"])
         route = np.zeros((lay.nz, lay.nz))
-        route[lay.slot_slices[("mu", 1)], lay.slot_slices[("mu", 0)]] = np.diag(self.kappa_mu)
+        rates = lay.rate_vector(self._scaled_rates({"mu": self.kappa_mu, "u": 0.0}))  # see _scaled_rates
+        kappa = rates[lay.slot_slices[("mu", 1)]]
+        route[lay.slot_slices[("mu", 1)], lay.slot_slices[("mu", 0)]] = np.diag(kappa)
         scale = -self.dt * route
         return AffineStep(np.eye(lay.nz) + (scale @ maps.zz).T, (scale @ maps.zw).T, scale @ maps.z0)
 

@@ -19,10 +19,15 @@ from factorgraph_ai import ModelError
 
 from ..arm2dof.trials import load_trials
 from ..table import Column, Table
-from .detect import FALSE_ALARM_RATE, WINDOW
+from .counting import counts
+from .detect import FALSE_ALARM_RATE
 from .figures import delay_curve
+from .goals import make_schedule
 from .loop import LoopResult, Scenario, run_batch
-from .setup import UAIC_VARIANT, label
+from .rules import RULES, rethreshold, rule_window, window_sweep
+from .setup import UAIC_VARIANT, arm_rig, label
+from .supervisor import CONFIRM_TIME
+from .supervisor import RULES as ISOLATION_RULES
 from .spec import Fault
 
 PLANTS = ("analytic", "mujoco", "panda")
@@ -71,31 +76,32 @@ def _truth(scenarios: list[Scenario], cands: list) -> np.ndarray:
     return np.array(out)
 
 
-def _row(runs: dict[str, LoopResult], faulty: np.ndarray, truth: np.ndarray, onset: np.ndarray) -> dict:
-    """One controller's row of the results table."""
+def _row(runs: dict[str, LoopResult], truth: np.ndarray, onset: np.ndarray, setting: dict) -> dict:
+    """One controller's row of the results table (counting.py), with its goal and rule."""
     main = runs["exclude"]
-    detected = faulty & np.isfinite(main.detected_at)
-    delays = (main.detected_at - onset)[detected]
-    return {
-        "false_alarms": int(main.alarms[~faulty].sum()),
-        "injected": int(faulty.sum()),
-        "detected": int(detected.sum()),
-        "isolated": int((faulty & (main.blamed == truth)).sum()),
-        "detection_delay_s": float(delays.mean()) if delays.size else float("nan"),
-        "rmse_after_fault": float(np.nanmean(main.rmse_after_onset[faulty])),
-        "rmse_after_fault_no_recovery": float(np.nanmean(runs["none"].rmse_after_onset[faulty])),
-        "rmse_after_fault_precision_learning": float(
+    faulty = truth >= 0
+    row = counts(main.supervisor, truth, onset)
+    del row["_detected"], row["_isolated"]
+    row.update(
+        rmse_after_fault=float(np.nanmean(main.rmse_after_onset[faulty])),
+        rmse_after_fault_no_recovery=float(np.nanmean(runs["none"].rmse_after_onset[faulty])),
+        rmse_after_fault_precision_learning=float(
             np.nanmean(runs["precision-learning"].rmse_after_onset[faulty])
         ),
-        "lost_observability": int(main.unobservable.sum()),
-        "lost_observability_precision_learning": int(runs["precision-learning"].unobservable.sum()),
-        "false_alarm_times_s": sorted(
-            round(t, 3) for b in np.flatnonzero(~faulty) for t in main.alarm_times[b]
-        ),
-    }
+        lost_observability=int(main.unobservable.sum()),
+        lost_observability_precision_learning=int(runs["precision-learning"].unobservable.sum()),
+        false_alarm_times_s=sorted(round(t, 3) for b in np.flatnonzero(~faulty) for t in main.alarm_times[b]),
+        goal=setting["goal"],
+        rule=setting["rule"],
+    )
+    return row
 
 
-def _scenario_rows(scenarios: list[Scenario], results: dict, truth: np.ndarray) -> list[dict]:
+def _scenario_rows(scenarios: list[Scenario], results: dict, truth: np.ndarray, onset: np.ndarray) -> list[dict]:
+    flags = {}
+    for kind, runs in results.items():
+        c = counts(runs["exclude"].supervisor, truth, onset)
+        flags[kind] = (c["_detected"], c["_isolated"])
     out = []
     for b, s in enumerate(scenarios):
         row: dict = {"name": s.name, "goal": list(s.goal), "collision": list(s.collision)}
@@ -103,11 +109,14 @@ def _scenario_rows(scenarios: list[Scenario], results: dict, truth: np.ndarray) 
         for kind, runs in results.items():
             main = runs["exclude"]
             blamed = int(main.blamed[b])
+            sup = main.supervisor
             row[kind] = {
                 "alarms": int(main.alarms[b]),
                 "detected_at_s": _finite(main.detected_at[b]),
                 "isolated_as": label(main.candidates[blamed]) if blamed >= 0 else None,
-                "isolated_correctly": bool(truth[b] >= 0 and blamed == truth[b]),
+                "isolated_correctly": bool(flags[kind][1][b]),
+                "isolated_by": ISOLATION_RULES[sup.blamed_rule[b]] if blamed >= 0 else None,
+                "isolated_at_s": _finite(sup.isolated_at[b]),
                 "excluded": label(main.candidates[int(main.excluded[b])]) if main.excluded[b] >= 0 else None,
                 "first_alarms_s": [round(t, 3) for t in main.alarm_times[b][:3]],
                 "rmse_after_fault": _finite(main.rmse_after_onset[b]),
@@ -148,18 +157,20 @@ def panda_scenarios(healthy: int, draws: int, seed: int) -> list[Scenario]:
     return out
 
 
-def _setup(plant: str, quick: bool, seed: int, T: float | None) -> tuple[object, list[Scenario], float]:
-    """The rig (or plant name), the scenarios and the run length of a plant's experiment."""
+def _setup(
+    plant: str, quick: bool, seed: int, T: float | None, camera: str
+) -> tuple[object, list[Scenario], float]:
+    """The rig, the scenarios and the run length of a plant's experiment."""
     if plant == "panda":
         from .panda_rig import panda_rig
 
         return (
-            panda_rig(),
+            panda_rig(camera),
             panda_scenarios(2 if quick else 4, 1, seed),
             (2.0 if quick else 3.0) if T is None else T,
         )
     scenarios = healthy_scenarios(1 if quick else 8) + fault_scenarios(1 if quick else 2, seed)
-    return plant, scenarios, (3.5 if quick else 6.0) if T is None else float(T)
+    return arm_rig(plant, camera), scenarios, (3.5 if quick else 6.0) if T is None else float(T)
 
 
 def run_faults(
@@ -167,36 +178,66 @@ def run_faults(
     seed: int = 0,
     quick: bool = False,
     T: float | None = None,
-    window: int = WINDOW,
+    window: int | None = None,
     rate: float = FALSE_ALARM_RATE,
     variant: str = UAIC_VARIANT,
+    goal: str = "reference",
+    rule: str = "per-tick",
+    duration: float | None = None,
+    confirm: float = CONFIRM_TIME,
+    camera: str = "planar",
 ) -> dict:
-    """The fault experiment (see the module docstring); the JSON of ``fgai faults --json``."""
+    """The fault experiment (see the module docstring); the JSON of ``fgai faults --json``.
+
+    ``goal``: ``"reference"`` (a minimum-jerk reference of ``duration`` s, default 1 s on the
+    arm, 2 s on the Panda: the claims are judged on it) or ``"step"`` (Table I's steps: the
+    stress test); ``rule``: ``"per-tick"`` or ``"moving-sum"`` (``window`` ticks, default 50);
+    ``confirm``: how long an isolation holds before recovery acts (s); ``camera``: CAMERAS."""
     _check_plant(plant)
     start = time.perf_counter()
-    rig, scenarios, T = _setup(plant, quick, seed, T)
+    rig, scenarios, T = _setup(plant, quick, seed, T, camera)
+    schedule = make_schedule(goal, "panda" if plant == "panda" else "arm", duration)
+    w = rule_window(rule) if window is None or rule == "per-tick" else int(window)
     onset = np.array([s.onset for s in scenarios])
-    faulty = np.isfinite(onset)
-    options = dict(seed=seed, window=window, rate=rate, variant=variant)
+    options = dict(seed=seed, window=w, rate=rate, variant=variant, schedule=schedule, confirm=confirm)
     results = {kind: _three_runs(kind, scenarios, rig, T, options) for kind in CONTROLLERS}
     main = results["u-AIC"]["exclude"]
     truth = _truth(scenarios, main.candidates)
+    setting = {"goal": goal, "rule": rule}
     out = {
         "plant": plant,
         "seed": seed,
         "quick": quick,
         "uaic_variant": variant,
         "T": T,
-        "rows": {kind: _row(runs, faulty, truth, onset) for kind, runs in results.items()},
+        "goal": goal,
+        "goal_duration_s": getattr(schedule, "duration", None),
+        "rule": rule,
+        "camera": camera,
+        "confirm_s": confirm,
+        "rows": {kind: _row(runs, truth, onset, setting) for kind, runs in results.items()},
         "threshold": main.threshold.as_dict(),
-        "scenarios": _scenario_rows(scenarios, results, truth),
+        "parity": main.parity,
+        "scenarios": _scenario_rows(scenarios, results, truth, onset),
         "_runs": results,
         "_onset": onset,
     }
     out["curve"] = {kind: delay_curve(out, kind) for kind in CONTROLLERS}
+    out["rules"], out["window_sweep"] = _rule_variants(results, main.threshold, rate, onset)
     out["claims"] = claims(out)
     out["seconds"] = time.perf_counter() - start
     return out
+
+
+def _rule_variants(results: dict, threshold: Any, rate: float, onset: np.ndarray) -> tuple[dict, dict]:
+    """Both rules and the window sweep, re-thresholded from each no-recovery run (rules.py)."""
+    dims, dt = np.asarray(threshold.dims), threshold.dt
+    rules, sweep = {}, {}
+    for kind, runs in results.items():
+        stats = runs["none"].traces["stats"]
+        rules[kind] = {name: rethreshold(stats, dims, w, rate, dt, onset) for name, w in RULES.items()}
+        sweep[kind] = window_sweep(stats, dims, rate, dt, onset)
+    return rules, sweep
 
 
 def _three_runs(kind: str, scenarios: list[Scenario], plant: Any, T: float, options: dict) -> dict:
@@ -208,22 +249,30 @@ def _three_runs(kind: str, scenarios: list[Scenario], plant: Any, T: float, opti
 
 
 def claims(result: dict) -> list[dict]:
-    """The issue's claims, measured: (claim, measured, holds)."""
+    """The issue's claims, measured on this result's goal schedule: (claim, measured, holds)."""
     a, u = result["rows"]["AIC"], result["rows"]["u-AIC"]
     ratio = u["rmse_after_fault_no_recovery"] / max(u["rmse_after_fault"], 1e-300)
+    where = f"{result['goal']} goals, {result['rule']} rule"
     return [
         {
-            "claim": "same threshold rule: u-AIC 0 false alarms on the healthy trials, the AIC >= 1",
-            "measured": f"u-AIC {u['false_alarms']}, AIC {a['false_alarms']}",
+            "claim": f"same threshold rule ({where}): u-AIC 0 false alarms on the healthy runs, the AIC >= 1",
+            "measured": (
+                f"u-AIC {u['false_alarms']}, AIC {a['false_alarms']} (AIC alarm on "
+                f"{100 * a['alarm_time_fraction']:.3g} % of healthy time, u-AIC {100 * u['alarm_time_fraction']:.3g} %)"
+            ),
             "holds": u["false_alarms"] == 0 and a["false_alarms"] >= 1,
         },
         {
-            "claim": "the u-AIC detects and isolates every injected fault",
-            "measured": f"detected {u['detected']}/{u['injected']}, isolated {u['isolated']}/{u['injected']}",
+            "claim": f"the u-AIC detects and isolates every injected fault ({where})",
+            "measured": (
+                f"detected {u['detected']}/{u['injected']}, isolated {u['isolated']}/{u['injected']} "
+                f"(by {', '.join(f'{k} {v}' for k, v in u['isolated_by'].items())}), "
+                f"wrong exclusions {u['wrong_exclusions']}"
+            ),
             "holds": u["detected"] == u["injected"] and u["isolated"] == u["injected"],
         },
         {
-            "claim": "recovery lowers the u-AIC's post-fault RMSE >= 5x",
+            "claim": f"recovery lowers the u-AIC's post-fault RMSE >= 5x ({where})",
             "measured": (
                 f"{ratio:.3g}x ({u['rmse_after_fault_no_recovery']:.3g} -> {u['rmse_after_fault']:.3g} rad)"
             ),
@@ -244,6 +293,8 @@ ROW_KEYS = (
     "injected",
     "detected",
     "isolated",
+    "wrong_exclusions",
+    "alarm_time_fraction",
     "detection_delay_s",
     "rmse_after_fault",
     "rmse_after_fault_no_recovery",
@@ -257,7 +308,11 @@ def rows_table(result: dict) -> Table:
     rows = [
         dict({"controller": kind}, **{k: result["rows"][kind][k] for k in ROW_KEYS}) for kind in CONTROLLERS
     ]
-    return Table(columns, rows, f"fault experiment on the {result['plant']} plant, seed {result['seed']}")
+    title = (
+        f"fault experiment on the {result['plant']} plant, seed {result['seed']}, "
+        f"{result['goal']} goals, {result['rule']} rule"
+    )
+    return Table(columns, rows, title)
 
 
 def format_rows(result: dict) -> str:
@@ -276,21 +331,25 @@ def run_scenario(
     plant: str = "analytic",
     T: float = 6.0,
     seed: int = 0,
+    schedule: str = "reference",
+    rule: str = "per-tick",
 ) -> dict:
     """One scenario with the given faults, both controllers, recovery by exclusion."""
     scenario = Scenario(
         tuple(float(g) for g in goal), faults=tuple(faults), name="; ".join(f.label for f in faults)
     )
+    goals = make_schedule(schedule, "arm")
     rows = {}
     for kind in CONTROLLERS:
-        r = run_batch(kind, [scenario], plant, T, seed=seed)
+        r = run_batch(kind, [scenario], plant, T, seed=seed, schedule=goals, window=rule_window(rule))
         blamed = int(r.blamed[0])
         rows[kind] = {
             "alarms": int(r.alarms[0]),
             "detected_at_s": _finite(r.detected_at[0]),
             "isolated_as": label(r.candidates[blamed]) if blamed >= 0 else None,
+            "isolated_by": ISOLATION_RULES[r.supervisor.blamed_rule[0]] if blamed >= 0 else None,
             "excluded": label(r.candidates[int(r.excluded[0])]) if r.excluded[0] >= 0 else None,
             "lost_observability": bool(r.unobservable[0]),
             "rmse_after_fault": _finite(r.rmse_after_onset[0]),
         }
-    return {"plant": plant, "seed": seed, "scenario": scenario.name, "rows": rows}
+    return {"plant": plant, "seed": seed, "goal": schedule, "rule": rule, "scenario": scenario.name, "rows": rows}

@@ -21,6 +21,8 @@ from factorgraph_ai import ModelError
 from factorgraph_ai.models import ObservabilityError
 
 from .detect import FALSE_ALARM_RATE, WINDOW, MovingSum, Threshold, isolate, make_threshold
+from .goals import Step
+from .parity import Parity
 from .setup import (
     UAIC_VARIANT,
     Rig,
@@ -31,6 +33,7 @@ from .setup import (
     statistic_dims,
 )
 from .spec import Fault, FaultInjector, check_fault
+from .supervisor import CONFIRM_TIME, Supervisor
 
 RECOVERIES = ("exclude", "precision-learning", "none")
 #: the precision learner's time constant (s): how fast a failing sensor fades out
@@ -68,40 +71,8 @@ class LoopResult:
     threshold: Threshold
     candidates: list
     traces: dict = field(default_factory=dict)
-
-
-@dataclass
-class _State:
-    """What the ticks carry."""
-
-    alarm: np.ndarray
-    alarms: np.ndarray
-    detected_at: np.ndarray
-    blamed: np.ndarray
-    excluded: np.ndarray
-    unobservable: np.ndarray
-    isolated_at: np.ndarray
-    alarm_times: list
-    err2: np.ndarray
-    count: np.ndarray
-    ema: np.ndarray
-
-    @classmethod
-    def start(cls, B: int, K: int) -> _State:
-        nan, none = np.full(B, np.nan), np.full(B, -1)
-        return cls(
-            alarm=np.zeros(B, bool),
-            alarms=np.zeros(B, int),
-            detected_at=nan.copy(),
-            blamed=none.copy(),
-            excluded=none.copy(),
-            unobservable=np.zeros(B, bool),
-            isolated_at=nan.copy(),
-            alarm_times=[[] for _ in range(B)],
-            err2=np.zeros(B),
-            count=np.zeros(B),
-            ema=np.zeros((B, K)),
-        )
+    supervisor: Supervisor | None = None
+    parity: dict = field(default_factory=dict)
 
 
 def _check_scenarios(scenarios: Sequence[Scenario], recovery: str, T: float, rig: Rig) -> None:
@@ -126,54 +97,61 @@ def _decide(ratio: np.ndarray, B: int, K: int, blind: Sequence[int] = ()) -> tup
     return isolate(consistency), unique
 
 
-def _exclude(controller, cands: list, state: _State, rows: np.ndarray, decision: np.ndarray) -> None:
-    """Recovery: leave the blamed sensor out of the acting model; flag a lost position."""
+def _exclude(controller, cands: list, sup: Supervisor, rows: np.ndarray, t: float) -> None:
+    """Recovery: leave the isolated sensor out of the acting model; flag a lost position."""
     for b in rows:
-        sensor, joint = cands[int(decision[b])]
+        sensor, joint = cands[int(sup.candidate[b])]
         try:
             controller.exclude(sensor, joint, rows=np.array([b]))
-            state.excluded[b] = decision[b]
+            sup.excluded[b], sup.excluded_at[b] = sup.candidate[b], t
         except ObservabilityError:
-            state.unobservable[b] = True
+            sup.unobservable[b] = True
 
 
-def _learn(controller, state: _State, stats: np.ndarray, dims: np.ndarray, dt: float) -> None:
+def _learn(controller, loop: _Loop, stats: np.ndarray) -> None:
     """Precision learning: each sensor's precision follows 1 / (its mean whitened residual per
     dimension), capped at the nominal one, so a failing sensor fades out (arXiv 2109.05870)."""
-    a = dt / LEARNING_TIME
-    state.ema += a * (stats / dims - state.ema)
-    scale = np.clip(1.0 / np.maximum(state.ema, 1e-12), 0.0, 1.0)
-    n = dims.size - 1
+    a = loop.dt / LEARNING_TIME
+    loop.ema += a * (stats / loop.dims - loop.ema)
+    scale = np.clip(1.0 / np.maximum(loop.ema, 1e-12), 0.0, 1.0)
+    n = loop.dims.size - 1
     controller.set_precision_scale("encoder", scale[:, :n])
     controller.set_precision_scale("camera", scale[:, n])
     # every sensor of a joint faded out: that row has lost the joint's position and stops
-    state.unobservable |= ~controller.observable().all(axis=-1)
+    loop.sup.unobservable |= ~controller.observable().all(axis=-1)
 
 
-def _monitor(loop: _Loop, ratio: np.ndarray, t: float) -> None:
-    """Alarms, detection and isolation after the onset, and the recovery of one tick."""
-    state, B = loop.state, loop.B
+def _monitor(loop: _Loop, ratio: np.ndarray, parity, t: float) -> None:
+    """Alarms, isolation (parity, then the bank) and the recovery of one tick (supervisor.py)."""
+    sup, B = loop.sup, loop.B
     watched = ratio[:B].copy()
-    left_out = np.flatnonzero(state.excluded >= 0)
-    watched[left_out, state.excluded[left_out]] = 0.0  # an excluded sensor's residual no longer counts
-    alarm = (watched > 1.0).any(axis=1)
-    rising = alarm & ~state.alarm
-    state.alarms += rising
-    for b in np.flatnonzero(rising):
-        state.alarm_times[b].append(t)
-    state.alarm = alarm
-    after = t >= loop.onset
-    # detection is an alarm raised at or after the onset: one already on carries no news
-    state.detected_at[rising & after & np.isnan(state.detected_at)] = t
-    if loop.groups == 1 or not alarm.any():
-        return
-    decision, unique = _decide(ratio, B, loop.K, loop.blind)
-    blame = alarm & unique & after & (state.blamed < 0)
-    state.blamed[blame] = decision[blame]
-    state.isolated_at[blame] = t
-    act = alarm & unique & (state.excluded < 0) & ~state.unobservable
-    if loop.recovery == "exclude" and act.any():
-        _exclude(loop.c, loop.cands, state, np.flatnonzero(act), decision)
+    left_out = np.flatnonzero(sup.excluded >= 0)
+    watched[left_out, sup.excluded[left_out]] = 0.0  # an excluded sensor's residual no longer counts
+    sup.alarms_from(watched, t)
+    sup.parity_from(parity)
+    if loop.groups > 1:
+        bank, unique = _decide(ratio, B, loop.K, loop.blind)
+    else:
+        bank, unique = np.full(B, -1), np.zeros(B, bool)
+    sup.candidates_from(bank, unique, t)
+    if loop.recovery == "exclude":
+        act = sup.to_exclude()
+        if act.any():
+            _exclude(loop.c, loop.cands, sup, np.flatnonzero(act), t)
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How a batch runs: the residual rule (``window`` ticks, 1: per tick), the stated
+    false-alarm rate, the goal ``schedule`` (goals.py), the confirmation time of an isolation
+    (s), the u-AIC's ``variant``, and whether to record traces."""
+
+    window: int = WINDOW
+    rate: float = FALSE_ALARM_RATE
+    schedule: object = Step()
+    confirm: float = CONFIRM_TIME
+    variant: str = UAIC_VARIANT
+    record: bool = False
 
 
 def run_batch(
@@ -188,17 +166,22 @@ def run_batch(
     rate: float = FALSE_ALARM_RATE,
     record: bool = False,
     variant: str = UAIC_VARIANT,
+    schedule: object | None = None,
+    confirm: float = CONFIRM_TIME,
 ) -> LoopResult:
     """Every scenario as one batch for controller ``kind`` ("AIC" or "u-AIC"; ``variant``: the
-    u-AIC's)."""
+    u-AIC's), tracking ``schedule`` (goals.py; default the Table I step)."""
     rig = plant if isinstance(plant, Rig) else arm_rig(plant)
     _check_scenarios(scenarios, recovery, T, rig)
+    if not (np.isfinite(confirm) and confirm >= 0.0):
+        raise ModelError(f"the confirmation time must be >= 0 s, got {confirm!r}")
+    options = RunOptions(window, rate, schedule or Step(), float(confirm), variant, record)
     cands = candidates(rig.n_joints, ("camera",))
     groups = 1 + len(cands) if recovery == "exclude" else 1
     controller = rig.make_controller(kind, variant)
     dims = statistic_dims(rig.n_joints, rig.camera)
     threshold = make_threshold([label(c) for c in cands], dims, dt, window, rate)
-    loop = _Loop(controller, scenarios, rig, groups, threshold, seed, dt, recovery, cands)
+    loop = _Loop(controller, scenarios, rig, groups, threshold, seed, dt, recovery, cands, options)
     loop.run(int(round(T / dt)), record)
     return loop.result()
 
@@ -217,15 +200,10 @@ class _Loop:
         dt: float,
         recovery: str,
         cands: list,
+        options: RunOptions,
     ) -> None:
-        self.c, self.scenarios, self.groups, self.th, self.dt = (
-            controller,
-            list(scenarios),
-            groups,
-            threshold,
-            dt,
-        )
-        self.recovery, self.cands = recovery, cands
+        self.c, self.scenarios, self.groups, self.th, self.dt = controller, list(scenarios), groups, threshold, dt
+        self.recovery, self.cands, self.options = recovery, cands, options
         self.B, self.K = len(scenarios), len(cands)
         self.goal = np.array([s.goal for s in scenarios], dtype=float)
         self.onset = np.array([s.onset for s in scenarios])
@@ -236,6 +214,7 @@ class _Loop:
         self.detector = MovingSum(threshold.window, (groups * self.B, self.K))
         self.rig = rig
         self._make_sensing(seed)
+        self.q0 = np.array(self.plant.q, dtype=float)
         controller.reset(np.tile(self.plant.q, (groups, 1)), np.tile(self.plant.dq, (groups, 1)))
         self.blind: list[int] = []  # candidates no reduced model can leave out (nothing else sees them)
         for k in range(1, groups):  # the reduced models: candidate k - 1 left out
@@ -243,7 +222,12 @@ class _Loop:
                 controller.exclude(*cands[k - 1], rows=slice(k * self.B, (k + 1) * self.B))
             except ObservabilityError:
                 self.blind.append(k - 1)
-        self.state = _State.start(self.B, self.K)
+        self.sup = Supervisor(self.onset, rig.n_joints, options.confirm)
+        self.parity = Parity(
+            rig.camera, rig.n_joints, dt, rig.encoder_std, rig.camera_variance, options.rate, rig.velocity_sum
+        )
+        self.ema = np.zeros((self.B, self.K))
+        self.err2, self.count = np.zeros(self.B), np.zeros(self.B)
         self.traces: dict = {}
 
     def _make_sensing(self, seed: int) -> None:
@@ -260,49 +244,57 @@ class _Loop:
         y_q, y_dq = self.plant.sense()
         readings = {
             "encoder": np.array(y_q, dtype=float),
-            "camera": camera_reading(self.camera, self.plant.q, self.rng, self.rig.camera_std),
+            "camera": camera_reading(self.rig, self.plant.q, self.rng),
         }
         self.inject.apply(t, readings)
         return readings["encoder"], np.asarray(y_dq, dtype=float), readings["camera"]
 
-    def tick(self, i: int, u_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _goal_at(self, t: float) -> tuple[np.ndarray, np.ndarray | None]:
+        """The hook the goal schedule fills: this tick's goal (and velocity, for the u-AIC)."""
+        goal, velocity = self.options.schedule.at(t, self.q0, self.goal)
+        g = self.groups
+        velocity = np.tile(velocity, (g, 1)) if self.c.uses_velocity_reference else None
+        return np.tile(goal, (g, 1)), velocity
+
+    def tick(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t, B, g = i * self.dt, self.B, self.groups
         y_q, y_dq, y_c = self._readings(t)
         mu = np.array(self.c.mu[:B])
         self.c.read(camera=np.tile(y_c, (g, 1)))
-        u = np.array(self.c.step(np.tile(y_q, (g, 1)), np.tile(y_dq, (g, 1)), np.tile(self.goal, (g, 1)))[:B])
+        goal, velocity = self._goal_at(t)
+        u = np.array(self.c.step(np.tile(y_q, (g, 1)), np.tile(y_dq, (g, 1)), goal, velocity)[:B])
         res = self.c.sensor_residuals()
         stats = np.concatenate([res["encoder"], res["camera"][:, None]], axis=1)
         ratio = self.detector.push(stats) / self.th_values
-        _monitor(self, ratio, t)
+        _monitor(self, ratio, self.parity.push(y_q, y_dq, y_c), t)
         if self.recovery == "precision-learning":
-            _learn(self.c, self.state, stats[:B], self.dims, self.dt)
-        u[self.state.unobservable] = 0.0  # never drive on garbage: a row that lost a joint stops
+            _learn(self.c, self, stats[:B])
+        u[self.sup.unobservable] = 0.0  # never drive on garbage: a row that lost a joint stops
         after = t >= self.onset
-        self.state.err2 += after * np.mean((self.plant.q - mu) ** 2, axis=1)
-        self.state.count += after
-        return u, ratio[:B]
+        self.err2 += after * np.mean((self.plant.q - mu) ** 2, axis=1)
+        self.count += after
+        return u, ratio[:B], stats[:B]
 
     def run(self, ticks: int, record: bool) -> None:
         u_prev, n = np.zeros((self.B, self.rig.n_joints)), self.rig.n_joints
         if record:
-            self.traces = {
-                k: np.empty((ticks, self.B, n)) for k, n in (("ratio", self.K), ("q", n), ("mu", n))
-            }
+            shapes = (("ratio", self.K), ("stats", self.K), ("q", n), ("mu", n))
+            self.traces = {k: np.empty((ticks, self.B, m)) for k, m in shapes}
         for i in range(ticks):
             q_now = self.plant.q.copy()
             mu_now = np.array(self.c.mu[: self.B])
-            u, ratio = self.tick(i, u_prev)
+            u, ratio, stats = self.tick(i)
             if record:
-                self.traces["ratio"][i], self.traces["q"][i], self.traces["mu"][i] = ratio, q_now, mu_now
+                tr = self.traces
+                tr["ratio"][i], tr["stats"][i], tr["q"][i], tr["mu"][i] = ratio, stats, q_now, mu_now
             t = i * self.dt
             self.plant.step(u_prev, (self.block[0] < t) & (t < self.block[1]))
             u_prev = u
 
     def result(self) -> LoopResult:
-        s = self.state
-        rmse = np.sqrt(s.err2 / np.maximum(s.count, 1))
-        rmse[s.count == 0] = np.nan
+        s = self.sup
+        rmse = np.sqrt(self.err2 / np.maximum(self.count, 1))
+        rmse[self.count == 0] = np.nan
         if self.traces:
             self.traces["t"] = np.arange(self.traces["q"].shape[0]) * self.dt
         return LoopResult(
@@ -317,4 +309,6 @@ class _Loop:
             self.th,
             self.cands,
             self.traces,
+            s,
+            self.parity.as_dict(),
         )

@@ -13,7 +13,7 @@ from factorgraph_ai.models import make_controller
 
 from ..panda.model import load_panda
 from ..panda.sim import PandaSim
-from .setup import CAMERA_STD, CONTROLLER_NAMES, UAIC_VARIANT, Rig
+from .setup import AUTHORS_CAMERA_HALF_WIDTH, CAMERA_STD, CONTROLLER_NAMES, UAIC_VARIANT, Rig, check_camera
 from .site_camera import site_camera
 
 SCALE = 1e-6
@@ -63,9 +63,13 @@ def _options(kind: str) -> dict:
     return {k: np.asarray(preset[k]) * SCALE for k in keys + rates}
 
 
-def panda_rig() -> Rig:
+def panda_rig(camera: str = "planar") -> Rig:
+    """The Panda rig; ``camera``: ``"planar"`` (the present one: the flange's 3-D position,
+    Gaussian 2 mm) or ``"authors"`` (the same position with uniform +-1 cm noise)."""
+    check_camera(camera)
     panda = load_panda()
-    camera = site_camera(panda, "flange", variance=CAMERA_STD**2)
+    std = CAMERA_STD if camera == "planar" else AUTHORS_CAMERA_HALF_WIDTH / np.sqrt(3.0)
+    flange = site_camera(panda, "flange", variance=std**2)
     variance = np.asarray(make_controller("uaic", "panda").sigma["sigma_y0"]) * SCALE
     noise = np.sqrt(variance)  # each joint's noise, as its (calibrated) sensor variance says
 
@@ -76,9 +80,10 @@ def panda_rig() -> Rig:
         options = _options(kind)
         if kind == "u-AIC":
             options["variant"] = variant
-        return make_controller(CONTROLLER_NAMES[kind], "panda", sensors=[camera], **options)
+        return make_controller(CONTROLLER_NAMES[kind], "panda", sensors=[flange], **options)
 
-    return Rig(7, camera, noise, CAMERA_STD, plants, controllers)
+    camera_noise = "gaussian" if camera == "planar" else "uniform"
+    return Rig(7, flange, noise, float(std), plants, controllers, camera_noise, "trapezoid", "panda")
 
 
 __all__ = ["panda_rig", "PandaBatch", "POSE", "UAIC_VARIANT"]

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from factorgraph_ai import ModelError
 from factorgraph_ai.models import ENCODER, Sensor, make_controller
 
 from ..arm2dof.plant import Arm2DofParams
@@ -56,11 +57,20 @@ def fault_controller(kind: str, camera: Sensor | None = None, variant: str = UAI
     return make_controller(CONTROLLER_NAMES[kind], "arm2dof", sensors=[camera or arm_camera()], **options)
 
 
+#: the cameras a rig can have: the present planar one (2-D, Gaussian 2 mm) and the authors'
+#: (ECC 2021): the 3-D flange position through forward kinematics with uniform +-1 cm noise
+CAMERAS = ("planar", "authors")
+#: the authors' camera noise: uniform on [-1 cm, +1 cm] per axis (variance a^2 / 3)
+AUTHORS_CAMERA_HALF_WIDTH = 0.01
+
+
 @dataclass(frozen=True)
 class Rig:
     """What a fault run needs of a robot: its joints, its camera and the noise of each sensor,
     a batch of plants ``make_plant(batch, seed, dt)`` (with ``q``, ``dq``, ``sense()``,
-    ``step(u, blocked)``) and the calibrated controllers ``make_controller(kind, variant)``."""
+    ``step(u, blocked)``) and the calibrated controllers ``make_controller(kind, variant)``;
+    how its camera's noise is drawn (``"gaussian"`` with ``camera_std``, or ``"uniform"`` on
+    +-``camera_std`` x sqrt 3) and how its position integrates velocity (parity.py)."""
 
     n_joints: int
     camera: Sensor
@@ -68,21 +78,55 @@ class Rig:
     camera_std: float
     make_plant: Callable[[int, int, float], Any]
     make_controller: Callable[[str, str], Any]
+    camera_noise: str = "gaussian"
+    velocity_sum: str = "left"
+    robot: str = "arm"
+
+    @property
+    def camera_variance(self) -> float:
+        return float(self.camera_std**2)
 
 
-def arm_rig(plant: str = "analytic") -> Rig:
-    """The 2-DOF arm (analytic or MuJoCo plant) with its encoders and the camera."""
+def check_camera(camera: str) -> None:
+    if camera not in CAMERAS:
+        raise ModelError(f"unknown camera '{camera}'; choose from {', '.join(CAMERAS)}")
+
+
+def arm_3d_camera(params: Arm2DofParams | None = None, variance: float = 1.0) -> Sensor:
+    """The authors' camera on the planar arm: the flange's 3-D position [x, y, 0] (the arm's
+    plane is z = 0, so the third coordinate carries noise only)."""
+    planar = arm_camera(params, 1.0)
+
+    def position(q: np.ndarray) -> np.ndarray:
+        xy = planar.mean(q)
+        return np.concatenate([xy, np.zeros(xy.shape[:-1] + (1,))], axis=-1)
+
+    def jacobian(q: np.ndarray) -> np.ndarray:
+        jac = np.asarray(planar.jacobian(q))
+        return np.concatenate([jac, np.zeros(jac.shape[:-2] + (1, jac.shape[-1]))], axis=-2)
+
+    return Sensor.nonlinear("camera", position, jacobian, 3, variance)
+
+
+def arm_rig(plant: str = "analytic", camera: str = "planar") -> Rig:
+    """The 2-DOF arm (analytic or MuJoCo plant) with its encoders and a camera (CAMERAS)."""
     from ..arm2dof.simulate import make_plant
 
-    camera = arm_camera()
+    check_camera(camera)
+    if camera == "planar":
+        sensor, std, noise = arm_camera(), CAMERA_STD, "gaussian"
+    else:
+        std = AUTHORS_CAMERA_HALF_WIDTH / np.sqrt(3.0)
+        sensor, noise = arm_3d_camera(variance=std**2), "uniform"
 
     def plants(batch: int, seed: int, dt: float) -> Any:
         return make_plant(plant, batch, dt=dt, noise_std=ENCODER_STD, seed=seed)
 
     def controllers(kind: str, variant: str) -> Any:
-        return fault_controller(kind, camera, variant)
+        return fault_controller(kind, sensor, variant)
 
-    return Rig(2, camera, ENCODER_STD, CAMERA_STD, plants, controllers)
+    velocity_sum = "left" if plant == "analytic" else "trapezoid"  # explicit Euler, or MuJoCo's
+    return Rig(2, sensor, ENCODER_STD, float(std), plants, controllers, noise, velocity_sum)
 
 
 def candidates(n_joints: int, extra: tuple[str, ...]) -> list[tuple[str, int | None]]:
@@ -99,5 +143,10 @@ def statistic_dims(n_joints: int, camera: Sensor) -> list[int]:
     return [1] * n_joints + [camera.dim]
 
 
-def camera_reading(camera: Sensor, q: np.ndarray, rng: np.random.Generator, std: float) -> np.ndarray:
-    return camera.mean(q) + std * rng.standard_normal(q.shape[:-1] + (camera.dim,))
+def camera_reading(rig: Rig, q: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """The camera's reading of the true q: its mean plus Gaussian or uniform noise (Rig)."""
+    shape = q.shape[:-1] + (rig.camera.dim,)
+    if rig.camera_noise == "uniform":
+        half = rig.camera_std * np.sqrt(3.0)
+        return rig.camera.mean(q) + rng.uniform(-half, half, shape)
+    return rig.camera.mean(q) + rig.camera_std * rng.standard_normal(shape)
