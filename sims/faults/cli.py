@@ -9,8 +9,11 @@ from factorgraph_ai.files import write_json
 from factorgraph_ai.provenance import stamp
 
 from .experiment import PLANTS, format_claims, format_rows, public, run_faults, run_scenario
-from .figures import draw_delay_curve, draw_residuals
+from .figures import draw_delay_curve, draw_residuals, draw_window_sweep
+from .rules import RULES
+from .setup import CAMERAS
 from .spec import Fault, FaultError
+from .supervisor import CONFIRM_TIME
 
 
 def parse_fault(text: str) -> Fault:
@@ -29,27 +32,47 @@ def parse_fault(text: str) -> Fault:
         ) from None
 
 
+def _print_result(result: dict, plot: str | None) -> None:
+    print(format_rows(result))
+    th = result["threshold"]
+    print(f"threshold: {th['values']} (window {th['window_ticks']} ticks); parity: {result['parity']}")
+    print("the claims:")
+    print(format_claims(result))
+    if plot:
+        out = Path(plot)
+        suffix = "" if result["goal"] == "reference" else f"_{result['goal']}"
+        print(f"wrote {draw_residuals(result, out / f'faults_residuals{suffix}.png')}")
+        print(f"wrote {draw_delay_curve(result, out / f'faults_delay_vs_false_alarms{suffix}.png')}")
+        print(f"wrote {draw_window_sweep(result, out / f'faults_window_sweep{suffix}.png')}")
+
+
 def _faults(args: argparse.Namespace) -> int:
     if args.fault:
         result = run_scenario(
-            [parse_fault(f) for f in args.fault], tuple(args.goal), args.plant, args.T or 6.0, args.seed
+            [parse_fault(f) for f in args.fault],
+            tuple(args.target),
+            args.plant,
+            args.T or 6.0,
+            args.seed,
+            "reference" if args.goal == "both" else args.goal,
+            args.rule,
         )
         for kind, row in result["rows"].items():
             print(f"{kind}: {row}")
     else:
-        result = run_faults(args.plant, args.seed, quick=args.quick, T=args.T)
-        print(format_rows(result))
-        print(
-            f"threshold: {result['threshold']['values']} (window {result['threshold']['window_ticks']} ticks)"
-        )
-        print("the claims:")
-        print(format_claims(result))
-        if args.plot:
-            out = Path(args.plot)
-            print(f"wrote {draw_residuals(result, out / 'faults_residuals.png')}")
-            print(f"wrote {draw_delay_curve(result, out / 'faults_delay_vs_false_alarms.png')}")
+        goals = ("reference", "step") if args.goal == "both" else (args.goal,)
+        options = dict(
+            quick=args.quick, T=args.T, rule=args.rule, duration=args.duration, confirm=args.confirm,
+            camera=args.camera,
+        )  # fmt: skip
+        runs = {goal: run_faults(args.plant, args.seed, goal=goal, **options) for goal in goals}
+        for goal, result in runs.items():
+            print(f"-- goals: {goal}" + (" (the claims are judged here)" if goal == "reference" else " (stress test)"))
+            _print_result(result, args.plot)
+        result = runs[goals[0]] if len(goals) == 1 else {g: public(r) for g, r in runs.items()}
     if args.json:
-        write_json(args.json, stamp(public(result), seed=args.seed))
+        payload = result if args.fault or "rows" not in result else public(result)
+        write_json(args.json, stamp(payload, seed=args.seed))
         print(f"wrote {args.json}")
     return 0
 
@@ -61,16 +84,31 @@ def register_faults_cli(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--plant", choices=list(PLANTS), default="analytic")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", help="write the results as JSON here")
-    p.add_argument("--plot", help="write the two figures into this folder")
+    p.add_argument("--plot", help="write the figures into this folder")
     p.add_argument(
         "--quick", action="store_true", help="one healthy trial of each kind and one draw per fault (tests)"
     )
-    p.add_argument("--T", type=float, help="run length in s (default 6, quick 3.5)")
+    p.add_argument("--T", type=float, help="run length in s (default 6, quick 3.5; the Panda 3, quick 2)")
+    p.add_argument(
+        "--goal",
+        choices=("reference", "step", "both"),
+        default="reference",
+        help="goal schedule: a minimum-jerk reference (the claims are judged on it), the Table I "
+        "steps (a stress test), or both",
+    )
+    p.add_argument("--duration", type=float, help="the reference's duration in s (default 1 arm, 2 Panda)")
+    p.add_argument("--rule", choices=list(RULES), default="per-tick", help="the residual rule")
+    p.add_argument(
+        "--confirm", type=float, default=CONFIRM_TIME, help="how long an isolation holds before recovery (s)"
+    )
+    p.add_argument("--camera", choices=list(CAMERAS), default="planar", help="the camera (planar 2 mm, or the authors' 3-D +-1 cm)")
     p.add_argument(
         "--fault",
         action="append",
         help="run one scenario with this fault instead: SENSOR[:JOINT]:KIND:AT[:SIZE] (repeatable), "
         "e.g. encoder:1:stuck:4.0",
     )
-    p.add_argument("--goal", type=float, nargs=2, default=(0.5, 0.3), help="the goal of a --fault run (rad)")
+    p.add_argument(
+        "--target", type=float, nargs=2, default=(0.5, 0.3), help="the goal position of a --fault run (rad)"
+    )
     p.set_defaults(func=_faults)

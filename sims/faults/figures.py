@@ -94,7 +94,12 @@ def draw_delay_curve(result: dict, path: str | os.PathLike) -> Path:
         pts = [p for p in result["curve"][kind] if p["detection_delay_s"] is not None]
         if not pts:  # an alarm already on at every onset: nothing newly detected at any rate
             ax.text(
-                0.05, 0.05, f"{kind}: no fault detected at any rate", transform=ax.transAxes, color=style[0]
+                0.05,
+                0.05 + 0.07 * (kind == "u-AIC"),
+                f"{kind}: no fresh exceedance after any onset at any rate (its alarm is already on)",
+                transform=ax.transAxes,
+                color=style[0],
+                fontsize=7,
             )
         ax.plot(
             [max(p["false_alarms_per_s"], 1e-5) for p in pts],
@@ -106,6 +111,24 @@ def draw_delay_curve(result: dict, path: str | os.PathLike) -> Path:
     ax.set_xscale("log")
     ax.set_xlabel("false alarms per second on healthy runs (1e-5: none)")
     ax.set_ylabel("mean detection delay [s]")
+    ax.legend()
+    fig.tight_layout()
+    return save_figure(fig, path, dpi=120)
+
+
+def draw_window_sweep(result: dict, path: str | os.PathLike) -> Path:
+    """False alarms on the healthy runs against the residual rule's window (rules.py)."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    for kind, style in (("AIC", "r-o"), ("u-AIC", "b-s")):
+        pts = result["window_sweep"][kind]
+        ax.plot([p["window_ticks"] for p in pts], [p["false_alarms"] for p in pts], style, ms=4, label=kind)
+    ax.set_xscale("log")
+    ax.set_ylim(bottom=0)
+    ax.set_xlabel("window w [ticks of 1 ms]")
+    ax.set_ylabel("false alarm events (healthy runs)")
+    ax.set_title(f"{result['goal']} goals, {result['plant']} plant", fontsize=9)
     ax.legend()
     fig.tight_layout()
     return save_figure(fig, path, dpi=120)

@@ -1,18 +1,23 @@
-"""The fault experiment's section of ``fgai reproduce``'s report."""
+"""The fault experiment's section of ``fgai reproduce``'s report: both goal schedules on the
+2-DOF arm (and, without --quick, the Panda), every verdict, the window sweep, and precision
+learning on both robots."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 from factorgraph_ai.files import write_json
 from factorgraph_ai.provenance import stamp
 
 from .experiment import public, rows_table, run_faults
-from .figures import draw_delay_curve, draw_residuals
+from .figures import draw_delay_curve, draw_residuals, draw_window_sweep
+from .learning import learning_study
 
-
-def _markdown_rows(result: dict) -> list[str]:
-    return rows_table(result).markdown().splitlines()
+GOAL_NOTE = {
+    "reference": "minimum-jerk reference (the claims are judged here)",
+    "step": "Table I steps (the stress test)",
+}
 
 
 def _claims(result: dict, where: str) -> list[str]:
@@ -22,50 +27,86 @@ def _claims(result: dict, where: str) -> list[str]:
     ]
 
 
-def _panda_lines(out: Path, quick: bool) -> list[str]:
-    """The Panda's run (not in --quick, which stays fast: ``fgai faults --plant panda``)."""
-    if quick:
-        return [
-            "- [not run in --quick] the same on the Panda: `fgai faults --plant panda` (about a minute)",
-            "",
+def _rules_lines(result: dict) -> list[str]:
+    out = []
+    for kind, rules in result["rules"].items():
+        parts = [
+            f"{name} {r['false_alarms']} false alarms, alarm {100 * r['alarm_time_fraction']:.3g} % of healthy "
+            f"time, {r['detected_fresh']} fresh detections"
+            for name, r in rules.items()
         ]
-    result = run_faults("panda", 0)
-    write_json(out / "faults_panda.json", stamp(public(result), seed=0))
+        out.append(f"- {kind}: " + "; ".join(parts))
+    return out
+
+
+def _one(plant: str, goal: str, out: Path, quick: bool, where: str) -> list[str]:
+    """One plant and goal schedule: run, write its JSON and figures, return its lines."""
+    result = run_faults(plant, 0, quick=quick, goal=goal)
+    suffix = ("" if plant == "analytic" else f"_{plant}") + ("" if goal == "reference" else f"_{goal}")
+    write_json(out / f"faults{suffix}.json", stamp(public(result), seed=0))
+    figures = [
+        draw_residuals(result, out / f"faults_residuals{suffix}.png"),
+        draw_delay_curve(result, out / f"faults_delay_vs_false_alarms{suffix}.png"),
+        draw_window_sweep(result, out / f"faults_window_sweep{suffix}.png"),
+    ]
     return [
-        *_claims(result, "Panda"),
+        f"### {where}, {GOAL_NOTE[goal]}" + (" (quick)" if quick else ""),
         "",
-        "Panda: [faults_panda.json](faults_panda.json).",
+        f"Data: [faults{suffix}.json](faults{suffix}.json); run {result['seconds']:.1f} s.",
         "",
-        *_markdown_rows(result),
+        *rows_table(result).markdown().splitlines(),
+        "",
+        *_claims(result, f"{where}, {goal}"),
+        "",
+        "Rule variants (re-thresholded from the no-recovery run, same rate for both controllers):",
+        *_rules_lines(result),
+        "",
+        *[f"![{p.stem}]({p.name})" for p in figures],
         "",
     ]
 
 
-def faults_section(out: Path, quick: bool = False) -> list[str]:
-    """Run the 2-DOF fault experiment (its quick mode with ``quick``; the Panda's without it),
-    write faults.json and the two figures into ``out``, and return the report's lines."""
-    result = run_faults("analytic", 0, quick=quick)
-    write_json(out / "faults.json", stamp(public(result), seed=0))
-    draw_residuals(result, out / "faults_residuals.png")
-    draw_delay_curve(result, out / "faults_delay_vs_false_alarms.png")
-    th = result["threshold"]
-    return [
-        "## Sensor faults (2-DOF arm, encoders + camera; the Panda)" + (" (quick)" if quick else ""),
+def _learning_lines(out: Path, quick: bool) -> list[str]:
+    robots = ("arm",) if quick else ("arm", "panda")
+    study = learning_study(robots, T=20.0)
+    write_json(out / "faults_learning.json", stamp(study, seed=0))
+    lines = ["### Precision learning with the paper presets (20 s, minimum-jerk reference)", ""]
+    for robot in robots:
+        rec = study[robot]["recovery"]
+        lines += [
+            f"- {robot}: recovery from {study['fault']} by learning: "
+            + ", ".join(
+                f"{kind} {r['rmse_no_learning']:.3g} -> {r['rmse_learning']:.3g} rad ({r['ratio']:.3g}x)"
+                for kind, r in rec.items()
+            )
+        ]
+    lines += [
+        *[f"- [{'holds' if c['holds'] else 'FAILS'}] {c['claim']}: {c['measured']}" for c in study["claims"]],
         "",
-        f"Threshold: moving sum over {th['window_ticks']} ticks of each sensor's eps' Pi eps against the "
-        f"chi-square quantile for {th['false_alarm_rate_per_s']:g} false alarms per s; the same rule "
-        "for both controllers (docs/faults.md). Data: [faults.json](faults.json).",
-        "",
-        *_markdown_rows(result),
-        "",
-        *_claims(result, "2-DOF"),
-        "",
-        f"u-AIC false alarms start at t = {result['rows']['u-AIC']['false_alarm_times_s']} s "
-        "(the goal step is at t = 0).",
-        "",
-        *_panda_lines(out, quick),
-        "![residuals against thresholds](faults_residuals.png)",
-        "",
-        "![detection delay against false-alarm rate](faults_delay_vs_false_alarms.png)",
+        "Data: [faults_learning.json](faults_learning.json).",
         "",
     ]
+    return lines
+
+
+def faults_section(out: Path, quick: bool = False, progress: Callable[[str], None] | None = None) -> list[str]:
+    """Run the fault experiments (2-DOF both schedules; the Panda's and its learning without
+    ``quick``), write their JSON and figures into ``out``, and return the report's lines."""
+    say = progress or (lambda _: None)
+    lines = ["## Sensor faults (2-DOF arm, encoders + camera; the Panda)" + (" (quick)" if quick else ""), ""]
+    lines += [
+        "Thresholds: each sensor's eps' Pi eps per tick against the chi-square quantile for 1e-4 false "
+        "alarms per s, the same for both controllers; isolation by the parity residuals (encoder vs "
+        "tachometer r_B, camera vs kinematics r_A) and the reduced-model bank; exclusion after 0.2 s of "
+        "confirmed isolation (docs/faults.md).",
+        "",
+    ]
+    plants = [("analytic", "2-DOF")] + ([] if quick else [("panda", "Panda")])
+    for plant, where in plants:
+        for goal in ("reference", "step"):
+            say(f"sensor faults: {where}, {goal} goals")
+            lines += _one(plant, goal, out, quick, where)
+    if quick:
+        lines += ["- [not run in --quick] the Panda: `fgai faults --plant panda --goal both`", ""]
+    say("sensor faults: precision learning with the paper presets")
+    return lines + _learning_lines(out, quick)

@@ -75,18 +75,22 @@ class FaultInjector:
         self.rows = [(b, f) for b, row in enumerate(faults) for f in row]
         self.noise_std = dict(noise_std)
         self._rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(7919,)))
-        self._last: dict[tuple[int, int], np.ndarray] = {}
+        self._last: dict[int, np.ndarray] = {}
+        self._previous: dict[str, np.ndarray] = {}
 
     def apply(self, t: float, readings: dict[str, np.ndarray]) -> None:
         """Change ``readings`` ([B, dim] per sensor) in place for the faults active at t."""
+        previous, self._previous = self._previous, {k: v.copy() for k, v in readings.items()}
         for index, (b, f) in enumerate(self.rows):
+            if t < f.at:
+                continue
             y = readings[f.sensor]
             col = slice(None) if f.joint is None else slice(f.joint - 1, f.joint)
-            if t < f.at:
-                self._last[(index, b)] = y[b, col].copy()
-                continue
+            if index not in self._last:  # the onset: the last healthy reading is the previous tick's
+                before = previous.get(f.sensor, y)
+                self._last[index] = before[b, col].copy()
             sigma = np.broadcast_to(np.asarray(self.noise_std[f.sensor], dtype=float), y.shape[1:])[col]
-            y[b, col] = self._faulty(f, y[b, col], t, self._last.get((index, b), y[b, col]), sigma)
+            y[b, col] = self._faulty(f, y[b, col], t, self._last[index], sigma)
 
     def _faulty(self, f: Fault, y: np.ndarray, t: float, last: np.ndarray, sigma: np.ndarray) -> np.ndarray:
         if f.kind in _FROZEN:

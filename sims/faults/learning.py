@@ -1,0 +1,158 @@
+"""Precision learning on the robots with the paper presets (``learn_precision=True``):
+bounded runs, the seed's learned-variance claim, and the recovery it gives from a sensor fault.
+
+- The seed paper (Limitation 1): the AIC's belief is biased toward the goal, so the variance it
+  learns around that belief is biased; the u-AIC's belief is unbiased, so it learns the sensor's
+  true variance. Measured over a 20 s run tracking a minimum-jerk reference: the learned
+  position variance, averaged over the last 2 s, against the encoders' true noise variance
+  (1e-6 rad^2 on both robots); the claim: the u-AIC within 10 %, the AIC not.
+- Recovery (after IWAI 2021): an encoder bias of 0.05 rad on joint 1 at t = 10 s; the learned
+  variance of that encoder grows with the bias, so its precision fades and the belief leans on
+  the prior (the u-AIC's prediction integrates the tachometer). The RMS of q - mu after the
+  onset, with and without learning.
+
+Each run is one trial (precision learning runs unbatched) on the analytic arm or a MuJoCo Panda.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from factorgraph_ai.models import make_controller
+
+from .goals import make_schedule
+from .spec import Fault, FaultInjector
+
+#: the encoders' (and tachometers') true noise on both robots (rad, rad/s)
+NOISE_STD = 1e-3
+ARM_GOAL = np.array([-0.2, 0.3])
+PANDA_STEP = np.array([0.3, 0.0, 0.0, 0.2, 0.0, 0.0, 0.0])
+LEARNING_FAULT = Fault("encoder", 1, "bias", at=10.0)
+#: the learned variance is averaged over the run's last AVERAGE_S seconds (its last half if
+#: shorter). The estimate starts from the configured variance (1 in the presets, 1e6 x the
+#: noise's) and forgets it as e^(-t / 1 s): at t = 18 s the start still adds 1.5e-8, 1.5 % of
+#: the true 1e-6; averaged over the last 10 s it would add ~450 % (measured: 6x the truth for
+#: both controllers), which is the start value, not the controller's bias
+AVERAGE_S = 2.0
+NAMES = {"AIC": "aic", "u-AIC": "uaic"}
+
+
+def _arm(seed: int) -> tuple[Callable, Callable, np.ndarray, np.ndarray]:
+    from ..arm2dof.simulate import make_plant
+
+    plant = make_plant("analytic", 1, noise_std=NOISE_STD, seed=seed)
+
+    def sense() -> tuple[np.ndarray, np.ndarray]:
+        y_q, y_dq = plant.sense()
+        return np.array(y_q[0], float), np.array(y_dq[0], float)
+
+    def step(u: np.ndarray) -> np.ndarray:
+        plant.step(u[None, :], np.zeros(1, bool))
+        return plant.q[0]
+
+    return sense, step, np.array(plant.q[0], float), ARM_GOAL
+
+
+def _panda(seed: int) -> tuple[Callable, Callable, np.ndarray, np.ndarray]:
+    from ..panda.model import load_panda
+    from ..panda.sim import PandaSim
+    from .panda_rig import POSE
+
+    sim = PandaSim(load_panda(), noise_q=NOISE_STD, noise_dq=NOISE_STD, seed=seed)
+    sim.reset(POSE)
+
+    def step(u: np.ndarray) -> np.ndarray:
+        sim.step(u)
+        return sim.q
+
+    return sim.sense, step, np.array(sim.q, float), POSE + PANDA_STEP
+
+
+def learning_run(
+    robot: str, kind: str, learn: bool = True, fault: Fault | None = None, T: float = 20.0, seed: int = 0
+) -> dict:
+    """One trial of ``kind`` ("AIC"/"u-AIC") with the robot's paper preset, tracking the
+    reference; the learned variances (mean over the last AVERAGE_S s) and the RMS of q - mu
+    after the fault's onset (the whole run without a fault)."""
+    sense, step, q0, goal = (_arm if robot == "arm" else _panda)(seed)
+    plant_name = "arm2dof" if robot == "arm" else "panda"
+    controller = make_controller(NAMES[kind], plant_name, learn_precision=learn)
+    schedule = make_schedule("reference", robot)
+    inject = FaultInjector([[fault]] if fault else [[]], {"encoder": NOISE_STD}, seed)
+    controller.reset(q0)
+    ticks, dt = int(round(T / controller.dt)), controller.dt
+    start, onset = ticks - int(round(min(AVERAGE_S, T / 2) / dt)), fault.at if fault else 0.0
+    learned, err2, count, u, q = np.zeros((2, q0.size)), 0.0, 0, np.zeros(q0.size), q0
+    for i in range(ticks):
+        t = i * dt
+        y_q, y_dq = sense()
+        readings = {"encoder": y_q[None, :]}
+        inject.apply(t, readings)
+        ref, velocity = schedule.at(t, q0, goal)
+        mu = np.array(controller.mu)
+        u_next = np.array(controller.step(readings["encoder"][0], y_dq, ref, velocity))
+        if t >= onset:
+            err2, count = err2 + float(np.mean((q - mu) ** 2)), count + 1
+        if i >= start:
+            learned += controller.sigma_y
+        q, u = step(u), u_next
+    return {
+        "learned_sigma_y": (learned / (ticks - start)).tolist(),
+        "rmse_belief": float(np.sqrt(err2 / max(count, 1))),
+        "final_error": float(np.max(np.abs(goal - q))),
+    }
+
+
+def learned_variance(robot: str, T: float = 20.0, seed: int = 0) -> dict:
+    """The learned position variance / the true one per joint, both controllers."""
+    out = {}
+    for kind in NAMES:
+        run = learning_run(robot, kind, True, None, T, seed)
+        ratio = np.asarray(run["learned_sigma_y"][0]) / NOISE_STD**2
+        out[kind] = {"position_variance_ratio": ratio.tolist(), **run}
+    return out
+
+
+def learning_recovery(robot: str, T: float = 20.0, seed: int = 0) -> dict:
+    """RMS of q - mu after the encoder bias, without and with precision learning."""
+    out = {}
+    for kind in NAMES:
+        off = learning_run(robot, kind, False, LEARNING_FAULT, T, seed)
+        on = learning_run(robot, kind, True, LEARNING_FAULT, T, seed)
+        out[kind] = {
+            "rmse_no_learning": off["rmse_belief"],
+            "rmse_learning": on["rmse_belief"],
+            "ratio": off["rmse_belief"] / max(on["rmse_belief"], 1e-300),
+        }
+    return out
+
+
+def learning_study(robots: tuple[str, ...] = ("arm", "panda"), T: float = 20.0, seed: int = 0) -> dict:
+    start = time.perf_counter()
+    out: dict = {"T": T, "noise_std": NOISE_STD, "fault": LEARNING_FAULT.label}
+    for robot in robots:
+        out[robot] = {"variance": learned_variance(robot, T, seed), "recovery": learning_recovery(robot, T, seed)}
+    out["claims"] = learning_claims(out, robots)
+    out["seconds"] = time.perf_counter() - start
+    return out
+
+
+def learning_claims(study: dict, robots: tuple[str, ...]) -> list[dict]:
+    """The seed's claim per robot, as measured."""
+    out = []
+    for robot in robots:
+        var = study[robot]["variance"]
+        u = np.asarray(var["u-AIC"]["position_variance_ratio"])
+        a = np.asarray(var["AIC"]["position_variance_ratio"])
+        out.append(
+            {
+                "claim": f"{robot}: the u-AIC learns its position variance within 10 % of the sensor's, "
+                "the AIC a biased one",
+                "measured": f"u-AIC {np.round(u, 3).tolist()} x true, AIC {np.round(a, 3).tolist()} x true",
+                "holds": bool(np.all(np.abs(u - 1) < 0.1) and np.any(np.abs(a - 1) >= 0.1)),
+            }
+        )
+    return out
