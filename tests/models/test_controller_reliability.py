@@ -53,12 +53,59 @@ def test_non_finite_reset_states_are_refused(cls):
         lambda: UAIC(preset="paper-2dof", learn_precision=True),
         lambda: UAIC(preset="paper-2dof", variant="paper", learn_precision=True),
     ],
+    ids=["AIC", "u-AIC matlab", "u-AIC paper"],
 )
-def test_precision_learning_on_the_paper_presets_raises_naming_the_learned_sensors(make):
-    # measured on the 20 s run: the rebuilt tick map crosses spectral radius 1 at t = 2.0 s
-    # (AIC), 2.1 s (u-AIC, MATLAB variant) and 2.4 s (u-AIC, paper variant)
-    with pytest.raises(fgai.DivergenceError, match="learned sensor variances sigma_y0=.*sigma_y1="):
-        simulate(make(), goal=GOAL, T=3.0)
+def test_precision_learning_on_the_paper_presets_stays_bounded(make):
+    # before the rates were scaled to the learned precision, the rebuilt tick map crossed
+    # spectral radius 1 at t = 2.0 s (AIC), 2.1 s (u-AIC, MATLAB) and 2.4 s (u-AIC, paper)
+    controller = make()
+    trajectory = simulate(controller, goal=GOAL, T=3.0)
+    assert np.isfinite(trajectory.mu).all() and np.isfinite(trajectory.u).all()
+    assert controller._radius()[0] < 1.0
+    assert np.all(controller.sigma_y < 0.1)  # e^-3 of the configured 1 after 3 s of forgetting
+
+
+@pytest.mark.parametrize("plant", ["arm2dof", "panda"])
+@pytest.mark.parametrize("name", ["aic", "uaic"])
+def test_a_variance_learned_down_to_the_sensors_keeps_the_tick_map_stable(plant, name):
+    """The root cause, on both robots' presets: a learned variance 1e6 below its configuration
+    (the encoders' true 1e-6 against the presets' 1) raises the curvature 1e6-fold. With the
+    configured rates the tick map is then unstable; with the rates per unit of the configured
+    precision (Controller._scaled_rates) its spectral radius stays where the configuration put it."""
+    from factorgraph_ai.models import make_controller
+
+    c = make_controller(name, plant, learn_precision=True)
+    configured = c._radius()[0]
+    c._configured_curvature = c._curvature()
+    for key in ("sigma_y0", "sigma_y1"):
+        c.sigma[key] = c.sigma[key] * 1e-6
+    c.graph = c._build_graph()
+    c.fe = c.graph.compile()
+    c._build_tick()
+    assert c._radius()[0] < 1.0 and c._radius()[0] <= max(configured, 1 - 1e-6) + 1e-6
+    c._configured_curvature = None  # the configured rates on the learned graph: unstable
+    c._build_tick()
+    assert c._radius()[0] > 1.0
+
+
+def test_the_u_aic_learned_variance_is_measured_against_its_filter_oracle():
+    """The learner folds in (y_k - mu_k)^2 with mu_k the belief before tick k's update: an
+    exponential filter of the readings with gain alpha per tick, so E (y - mu)^2 = 2 v / (2 - alpha)
+    (v the true variance). With the rates per unit of configured precision, alpha =
+    dt kappa (Pi_y0 + Pi_x0)_configured Pi_y0 / (Pi_y0 + Pi_x0)_learned ~ 0.4 on the Table I
+    preset: the learned variance sits ~25 % above the truth. The seed's claim (within 10 %)
+    is reported as measured by sims/faults/learning.py; this checks the measurement."""
+    rng = np.random.default_rng(0)
+    c = UAIC(preset="paper-2dof", variant="paper", learn_precision=dict(forgetting=0.99, every=20))
+    c.reset(np.zeros(2))
+    ratios = []
+    for k in range(4000):
+        c.step(rng.normal(0, 1e-3, 2), rng.normal(0, 1e-3, 2), np.zeros(2), np.zeros(2))
+        if k >= 2000:
+            ratios.append(c.sigma_y[0] / 1e-6)
+    alpha = 1e-3 * 200.0 * 2.0 * (1e6 / np.mean(ratios)) / (1e6 / np.mean(ratios) + 1.0)
+    assert np.mean(ratios) == pytest.approx(2 / (2 - alpha), rel=0.05)
+    assert abs(np.mean(ratios) - 1.0) > 0.1  # so the within-10 % claim FAILS, by this much
 
 
 def test_learned_variances_are_held_within_span_of_their_configuration():

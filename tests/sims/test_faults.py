@@ -105,25 +105,34 @@ def test_fgai_faults_quick_writes_the_json_and_figures(tmp_path):
         "detection_delay_s",
         "rmse_after_fault",
         "rmse_after_fault_no_recovery",
+        "wrong_exclusions",
+        "alarm_time_fraction",
+        "isolated_by",
+        "goal",
+        "rule",
     }
     for kind in ("AIC", "u-AIC"):
         assert keys <= set(data["rows"][kind])
+        assert data["rows"][kind]["goal"] == "reference" and data["rows"][kind]["rule"] == "per-tick"
     assert data["rows"]["u-AIC"]["injected"] == 15
     assert (tmp_path / "faults_residuals.png").stat().st_size > 0
     assert (tmp_path / "faults_delay_vs_false_alarms.png").stat().st_size > 0
+    assert (tmp_path / "faults_window_sweep.png").stat().st_size > 0
 
 
 def test_a_row_that_would_lose_a_joint_is_flagged_and_stops():
-    from factorgraph_ai.sims.faults.loop import _exclude, _State
+    from factorgraph_ai.sims.faults.loop import _exclude
     from factorgraph_ai.sims.faults.setup import candidates, fault_controller
+    from factorgraph_ai.sims.faults.supervisor import Supervisor
 
     c = fault_controller("u-AIC")
     c.reset(np.array([[-1.0, 0.5], [-1.0, 0.5]]))
     c.exclude("encoder", rows=np.array([0]))  # row 0 runs on the camera alone
-    state = _State.start(2, 3)
-    _exclude(c, candidates(2, ("camera",)), state, np.array([0, 1]), np.array([2, 2]))
-    assert state.unobservable.tolist() == [True, False]  # row 0 would see nothing: flagged
-    assert state.excluded.tolist() == [-1, 2]
+    sup = Supervisor(np.array([1.0, 1.0]), 2)
+    sup.candidate[:] = 2  # both rows: the camera
+    _exclude(c, candidates(2, ("camera",)), sup, np.array([0, 1]), 1.5)
+    assert sup.unobservable.tolist() == [True, False]  # row 0 would see nothing: flagged
+    assert sup.excluded.tolist() == [-1, 2] and sup.excluded_at[1] == 1.5
     assert c.gate_sensors[:, 0].tolist() == [1.0, 0.0]
 
 
