@@ -67,7 +67,10 @@ def _faults(args: argparse.Namespace) -> int:
         )  # fmt: skip
         runs = {goal: run_faults(args.plant, args.seed, goal=goal, **options) for goal in goals}
         for goal, result in runs.items():
-            print(f"-- goals: {goal}" + (" (the claims are judged here)" if goal == "reference" else " (stress test)"))
+            print(
+                f"-- goals: {goal}"
+                + (" (the claims are judged here)" if goal == "reference" else " (stress test)")
+            )
             _print_result(result, args.plot)
         result = runs[goals[0]] if len(goals) == 1 else {g: public(r) for g, r in runs.items()}
     if args.json:
@@ -101,7 +104,12 @@ def register_faults_cli(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--confirm", type=float, default=CONFIRM_TIME, help="how long an isolation holds before recovery (s)"
     )
-    p.add_argument("--camera", choices=list(CAMERAS), default="planar", help="the camera (planar 2 mm, or the authors' 3-D +-1 cm)")
+    p.add_argument(
+        "--camera",
+        choices=list(CAMERAS),
+        default="planar",
+        help="the camera (planar 2 mm, or the authors' 3-D +-1 cm)",
+    )
     p.add_argument(
         "--fault",
         action="append",

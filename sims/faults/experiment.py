@@ -26,9 +26,9 @@ from .goals import make_schedule
 from .loop import LoopResult, Scenario, run_batch
 from .rules import RULES, rethreshold, rule_window, window_sweep
 from .setup import UAIC_VARIANT, arm_rig, label
+from .spec import Fault
 from .supervisor import CONFIRM_TIME
 from .supervisor import RULES as ISOLATION_RULES
-from .spec import Fault
 
 PLANTS = ("analytic", "mujoco", "panda")
 CONTROLLERS = ("AIC", "u-AIC")
@@ -97,7 +97,9 @@ def _row(runs: dict[str, LoopResult], truth: np.ndarray, onset: np.ndarray, sett
     return row
 
 
-def _scenario_rows(scenarios: list[Scenario], results: dict, truth: np.ndarray, onset: np.ndarray) -> list[dict]:
+def _scenario_rows(
+    scenarios: list[Scenario], results: dict, truth: np.ndarray, onset: np.ndarray
+) -> list[dict]:
     flags = {}
     for kind, runs in results.items():
         c = counts(runs["exclude"].supervisor, truth, onset)
@@ -258,7 +260,8 @@ def claims(result: dict) -> list[dict]:
             "claim": f"same threshold rule ({where}): u-AIC 0 false alarms on the healthy runs, the AIC >= 1",
             "measured": (
                 f"u-AIC {u['false_alarms']}, AIC {a['false_alarms']} (AIC alarm on "
-                f"{100 * a['alarm_time_fraction']:.3g} % of healthy time, u-AIC {100 * u['alarm_time_fraction']:.3g} %)"
+                f"{100 * a['alarm_time_fraction']:.3g} % of healthy time, "
+                f"u-AIC {100 * u['alarm_time_fraction']:.3g} %)"
             ),
             "holds": u["false_alarms"] == 0 and a["false_alarms"] >= 1,
         },
@@ -352,4 +355,11 @@ def run_scenario(
             "lost_observability": bool(r.unobservable[0]),
             "rmse_after_fault": _finite(r.rmse_after_onset[0]),
         }
-    return {"plant": plant, "seed": seed, "goal": schedule, "rule": rule, "scenario": scenario.name, "rows": rows}
+    return {
+        "plant": plant,
+        "seed": seed,
+        "goal": schedule,
+        "rule": rule,
+        "scenario": scenario.name,
+        "rows": rows,
+    }

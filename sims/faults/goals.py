@@ -42,7 +42,9 @@ class Reference:
 
     def __post_init__(self) -> None:
         if not (isinstance(self.duration, (int, float)) and np.isfinite(self.duration) and self.duration > 0):
-            raise ModelError(f"the reference's duration must be a positive number of s, got {self.duration!r}")
+            raise ModelError(
+                f"the reference's duration must be a positive number of s, got {self.duration!r}"
+            )
 
     def at(self, t: float, q0: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         x = min(max(t / self.duration, 0.0), 1.0)

@@ -134,25 +134,48 @@ def learning_study(robots: tuple[str, ...] = ("arm", "panda"), T: float = 20.0, 
     start = time.perf_counter()
     out: dict = {"T": T, "noise_std": NOISE_STD, "fault": LEARNING_FAULT.label}
     for robot in robots:
-        out[robot] = {"variance": learned_variance(robot, T, seed), "recovery": learning_recovery(robot, T, seed)}
+        out[robot] = {
+            "variance": learned_variance(robot, T, seed),
+            "recovery": learning_recovery(robot, T, seed),
+        }
     out["claims"] = learning_claims(out, robots)
     out["seconds"] = time.perf_counter() - start
     return out
 
 
 def learning_claims(study: dict, robots: tuple[str, ...]) -> list[dict]:
-    """The seed's claim per robot, as measured."""
+    """The seed's claims per robot, as measured (claim, measured, holds, cause)."""
     out = []
     for robot in robots:
-        var = study[robot]["variance"]
+        var, rec = study[robot]["variance"], study[robot]["recovery"]
         u = np.asarray(var["u-AIC"]["position_variance_ratio"])
         a = np.asarray(var["AIC"]["position_variance_ratio"])
-        out.append(
+        ratio = min(r["ratio"] for r in rec.values())
+        out += [
             {
-                "claim": f"{robot}: the u-AIC learns its position variance within 10 % of the sensor's, "
-                "the AIC a biased one",
-                "measured": f"u-AIC {np.round(u, 3).tolist()} x true, AIC {np.round(a, 3).tolist()} x true",
-                "holds": bool(np.all(np.abs(u - 1) < 0.1) and np.any(np.abs(a - 1) >= 0.1)),
-            }
-        )
+                "claim": f"{robot}: the u-AIC learns its position variance within 10 % of the sensor's",
+                "measured": f"{np.round(u, 3).tolist()} x the true variance",
+                "holds": bool(np.all(np.abs(u - 1) < 0.1)),
+                "cause": "the learner reads y - mu before the tick's update: an exponential filter's own "
+                "error adds alpha / (2 - alpha) (alpha ~ 0.4 per tick on the 2-DOF preset: +25 %)",
+            },
+            {
+                "claim": f"{robot}: the AIC learns a biased variance (>= 10 % above the u-AIC's)",
+                "measured": f"{np.round(a, 3).tolist()} x the true variance "
+                f"({np.round(a / u, 3).tolist()} x the u-AIC's); AIC final error "
+                f"{var['AIC']['final_error']:.3g} rad",
+                "holds": bool(np.any(a / u >= 1.1)),
+                "cause": "with the sensor precision learned ~1e6 above the presets' prior precision, "
+                "the AIC's pull toward the goal, Pi_mu / (Pi_y + Pi_mu), vanishes: its belief follows "
+                "the sensor as the u-AIC's does, and so does its action, the gradient of that pull",
+            },
+            {
+                "claim": f"{robot}: precision learning recovers from an encoder bias "
+                "(RMS of q - mu >= 5x lower)",
+                "measured": ", ".join(f"{k} {r['ratio']:.3g}x" for k, r in rec.items()),
+                "holds": bool(ratio >= 5.0),
+                "cause": "a 0.05 rad bias is learned as a variance of ~2.5e-3 (precision 400), still "
+                "400x the presets' prior precision (1): the belief keeps following the biased encoder",
+            },
+        ]
     return out

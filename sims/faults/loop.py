@@ -202,7 +202,13 @@ class _Loop:
         cands: list,
         options: RunOptions,
     ) -> None:
-        self.c, self.scenarios, self.groups, self.th, self.dt = controller, list(scenarios), groups, threshold, dt
+        self.c, self.scenarios, self.groups, self.th, self.dt = (
+            controller,
+            list(scenarios),
+            groups,
+            threshold,
+            dt,
+        )
         self.recovery, self.cands, self.options = recovery, cands, options
         self.B, self.K = len(scenarios), len(cands)
         self.goal = np.array([s.goal for s in scenarios], dtype=float)

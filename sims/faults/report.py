@@ -31,8 +31,8 @@ def _rules_lines(result: dict) -> list[str]:
     out = []
     for kind, rules in result["rules"].items():
         parts = [
-            f"{name} {r['false_alarms']} false alarms, alarm {100 * r['alarm_time_fraction']:.3g} % of healthy "
-            f"time, {r['detected_fresh']} fresh detections"
+            f"{name} {r['false_alarms']} false alarms, alarm {100 * r['alarm_time_fraction']:.3g} % "
+            f"of healthy time, {r['detected_fresh']} fresh detections"
             for name, r in rules.items()
         ]
         out.append(f"- {kind}: " + "; ".join(parts))
@@ -81,7 +81,11 @@ def _learning_lines(out: Path, quick: bool) -> list[str]:
             )
         ]
     lines += [
-        *[f"- [{'holds' if c['holds'] else 'FAILS'}] {c['claim']}: {c['measured']}" for c in study["claims"]],
+        *[
+            f"- [{'holds' if c['holds'] else 'FAILS'}] {c['claim']}: {c['measured']}"
+            + ("" if c["holds"] else f" (cause: {c['cause']})")
+            for c in study["claims"]
+        ],
         "",
         "Data: [faults_learning.json](faults_learning.json).",
         "",
@@ -89,7 +93,9 @@ def _learning_lines(out: Path, quick: bool) -> list[str]:
     return lines
 
 
-def faults_section(out: Path, quick: bool = False, progress: Callable[[str], None] | None = None) -> list[str]:
+def faults_section(
+    out: Path, quick: bool = False, progress: Callable[[str], None] | None = None
+) -> list[str]:
     """Run the fault experiments (2-DOF both schedules; the Panda's and its learning without
     ``quick``), write their JSON and figures into ``out``, and return the report's lines."""
     say = progress or (lambda _: None)

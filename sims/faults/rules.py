@@ -36,7 +36,9 @@ def moving_alarm(stats: np.ndarray, dims: np.ndarray, window: int, rate: float, 
     return (total > threshold).any(axis=2)
 
 
-def rethreshold(stats: np.ndarray, dims: np.ndarray, window: int, rate: float, dt: float, onset: np.ndarray) -> dict:
+def rethreshold(
+    stats: np.ndarray, dims: np.ndarray, window: int, rate: float, dt: float, onset: np.ndarray
+) -> dict:
     """False alarms (events), alarm-time fraction on the healthy rows and fresh detections
     after the onset on the faulty rows, under the w-tick rule."""
     alarm = moving_alarm(stats, dims, window, rate, dt)
@@ -57,5 +59,7 @@ def rethreshold(stats: np.ndarray, dims: np.ndarray, window: int, rate: float, d
     }
 
 
-def window_sweep(stats: np.ndarray, dims: np.ndarray, rate: float, dt: float, onset: np.ndarray) -> list[dict]:
+def window_sweep(
+    stats: np.ndarray, dims: np.ndarray, rate: float, dt: float, onset: np.ndarray
+) -> list[dict]:
     return [rethreshold(stats, dims, w, rate, dt, onset) for w in SWEEP_WINDOWS]

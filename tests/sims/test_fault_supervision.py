@@ -35,9 +35,13 @@ def supervisors(draw):
     sup.detected_at = np.array(draw(times))
     sup.isolated_at = np.array(draw(times))
     sup.blamed, sup.excluded = np.array(draw(ints)), np.array(draw(ints))
-    sup.blamed_rule = np.where(sup.blamed >= 0, np.array(draw(st.lists(st.integers(0, 2), min_size=B, max_size=B))), -1)
+    sup.blamed_rule = np.where(
+        sup.blamed >= 0, np.array(draw(st.lists(st.integers(0, 2), min_size=B, max_size=B))), -1
+    )
     sup.excluded_at = np.array(draw(times))
-    truth = np.where(np.isfinite(onset), np.array(draw(st.lists(st.integers(0, 2), min_size=B, max_size=B))), -1)
+    truth = np.where(
+        np.isfinite(onset), np.array(draw(st.lists(st.integers(0, 2), min_size=B, max_size=B))), -1
+    )
     return sup, truth, onset
 
 
