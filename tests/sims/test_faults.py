@@ -47,7 +47,11 @@ SCENARIOS = [
 
 @pytest.fixture(scope="module")
 def runs():
-    return {rec: run_batch("u-AIC", SCENARIOS, T=2.5, recovery=rec) for rec in ("exclude", "none")}
+    # confirm=0: recovery acts on the first isolation (the default holds it for 0.2 s first,
+    # during which the faulty sensor still drags the belief)
+    return {
+        rec: run_batch("u-AIC", SCENARIOS, T=2.5, recovery=rec, confirm=0.0) for rec in ("exclude", "none")
+    }
 
 
 def test_the_u_aic_detects_and_isolates_each_fault(runs):
