@@ -18,6 +18,7 @@ import numpy as np
 from factorgraph_ai import ModelError
 
 from ..arm2dof.trials import load_trials
+from ..claims import Claim, judge
 from ..table import Column, Table
 from .counting import counts
 from .detect import FALSE_ALARM_RATE
@@ -226,7 +227,7 @@ def run_faults(
     }
     out["curve"] = {kind: delay_curve(out, kind) for kind in CONTROLLERS}
     out["rules"], out["window_sweep"] = _rule_variants(results, main.threshold, rate, onset)
-    out["claims"] = claims(out)
+    out["claims"] = [c.as_dict() for c in claims(out)]
     out["seconds"] = time.perf_counter() - start
     return out
 
@@ -250,44 +251,62 @@ def _three_runs(kind: str, scenarios: list[Scenario], plant: Any, T: float, opti
     }
 
 
-def claims(result: dict) -> list[dict]:
-    """The issue's claims, measured on this result's goal schedule: (claim, measured, holds)."""
+def _isolation_cause(result: dict) -> str:
+    """Which faults the u-AIC's run missed, and how: undetected (no fresh exceedance of its
+    residuals after the onset) or wrongly isolated, by name."""
+    missed = [
+        s for s in result["scenarios"] if s["fault"] is not None and not s["u-AIC"]["isolated_correctly"]
+    ]
+    if not missed:
+        return ""
+    parts = []
+    for s in missed:
+        row = s["u-AIC"]
+        how = "no alarm after the onset" if row["detected_at_s"] is None else f"blamed {row['isolated_as']}"
+        parts.append(f"{s['name']} ({how})")
+    return "not isolated: " + "; ".join(parts)
+
+
+def claims(result: dict) -> list[Claim]:
+    """The issue's claims, measured on this result's goal schedule and residual rule."""
     a, u = result["rows"]["AIC"], result["rows"]["u-AIC"]
     ratio = u["rmse_after_fault_no_recovery"] / max(u["rmse_after_fault"], 1e-300)
     where = f"{result['goal']} goals, {result['rule']} rule"
+    alarms = f"the u-AIC's alarms come at t = {u['false_alarm_times_s'][:5]} s" + (
+        " (the goal step is at t = 0: its prediction has no acceleration)" if result["goal"] == "step" else ""
+    )
     return [
-        {
-            "claim": f"same threshold rule ({where}): u-AIC 0 false alarms on the healthy runs, the AIC >= 1",
-            "measured": (
-                f"u-AIC {u['false_alarms']}, AIC {a['false_alarms']} (AIC alarm on "
-                f"{100 * a['alarm_time_fraction']:.3g} % of healthy time, "
-                f"u-AIC {100 * u['alarm_time_fraction']:.3g} %)"
-            ),
-            "holds": u["false_alarms"] == 0 and a["false_alarms"] >= 1,
-        },
-        {
-            "claim": f"the u-AIC detects and isolates every injected fault ({where})",
-            "measured": (
-                f"detected {u['detected']}/{u['injected']}, isolated {u['isolated']}/{u['injected']} "
-                f"(by {', '.join(f'{k} {v}' for k, v in u['isolated_by'].items())}), "
-                f"wrong exclusions {u['wrong_exclusions']}"
-            ),
-            "holds": u["detected"] == u["injected"] and u["isolated"] == u["injected"],
-        },
-        {
-            "claim": f"recovery lowers the u-AIC's post-fault RMSE >= 5x ({where})",
-            "measured": (
-                f"{ratio:.3g}x ({u['rmse_after_fault_no_recovery']:.3g} -> {u['rmse_after_fault']:.3g} rad)"
-            ),
-            "holds": bool(ratio >= 5.0),
-        },
+        judge(
+            f"same threshold rule ({where}): u-AIC 0 false alarms on the healthy runs, the AIC >= 1",
+            u["false_alarms"] == 0 and a["false_alarms"] >= 1,
+            f"u-AIC {u['false_alarms']}, AIC {a['false_alarms']} (alarm on "
+            f"{100 * a['alarm_time_fraction']:.3g} % of healthy time for the AIC, "
+            f"{100 * u['alarm_time_fraction']:.3g} % for the u-AIC)",
+            "u-AIC 0, AIC >= 1",
+            cause=alarms if u["false_alarms"] else "",
+            values={"uaic": u["false_alarms"], "aic": a["false_alarms"]},
+        ),
+        judge(
+            f"the u-AIC detects and isolates every injected fault ({where})",
+            u["detected"] == u["injected"] and u["isolated"] == u["injected"],
+            f"detected {u['detected']}/{u['injected']}, isolated {u['isolated']}/{u['injected']} "
+            f"(by {', '.join(f'{k} {v}' for k, v in u['isolated_by'].items())}), "
+            f"wrong exclusions {u['wrong_exclusions']}",
+            "all of them",
+            cause=_isolation_cause(result),
+        ),
+        judge(
+            f"recovery lowers the u-AIC's post-fault RMSE >= 5x ({where})",
+            bool(ratio >= 5.0),
+            f"{ratio:.3g}x ({u['rmse_after_fault_no_recovery']:.3g} -> {u['rmse_after_fault']:.3g} rad)",
+            ">= 5x",
+            values=dict(ratio=ratio),
+        ),
     ]
 
 
 def format_claims(result: dict) -> str:
-    return "\n".join(
-        f"  [{'holds' if c['holds'] else 'FAILS'}] {c['claim']}: {c['measured']}" for c in result["claims"]
-    )
+    return "\n".join(f"  {c.text()}" for c in claims(result))
 
 
 #: The columns of the results table, in the order the JSON rows hold them.

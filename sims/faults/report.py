@@ -1,6 +1,6 @@
-"""The fault experiment's section of ``fgai reproduce``'s report: both goal schedules on the
+"""The fault experiment's sections of ``fgai reproduce``'s report: both goal schedules on the
 2-DOF arm (and, without --quick, the Panda), every verdict, the window sweep, and precision
-learning on both robots."""
+learning with the paper presets."""
 
 from __future__ import annotations
 
@@ -10,109 +10,110 @@ from pathlib import Path
 from factorgraph_ai.files import write_json
 from factorgraph_ai.provenance import stamp
 
-from .experiment import public, rows_table, run_faults
+from ..claims import Claim, not_comparable
+from ..report import Figure, Section
+from .experiment import claims, public, rows_table, run_faults
 from .figures import draw_delay_curve, draw_residuals, draw_window_sweep
-from .learning import learning_study
+from .learning import learning_claims, learning_study
 
 GOAL_NOTE = {
     "reference": "minimum-jerk reference (the claims are judged here)",
     "step": "Table I steps (the stress test)",
 }
+INTRO = (
+    "Thresholds: each sensor's eps' Pi eps per tick (the per-tick rule) against the chi-square "
+    "quantile for 1e-4 false alarms per s, the same for both controllers; isolation by the parity "
+    "residuals (encoder vs tachometer r_B, camera vs kinematics r_A) and the reduced-model bank; "
+    "exclusion once an isolation has held for 0.2 s, never of a sensor the parity checks clear "
+    "(docs/faults.md)."
+)
 
 
-def _claims(result: dict, where: str) -> list[str]:
-    return [
-        f"- [{'holds' if c['holds'] else 'FAILS'}] {where}: {c['claim']}: {c['measured']}"
-        for c in result["claims"]
-    ]
-
-
-def _rules_lines(result: dict) -> list[str]:
-    out = []
+def _rules_text(result: dict) -> str:
+    lines = ["Rule variants, re-thresholded from the no-recovery run (same rate for both controllers):"]
     for kind, rules in result["rules"].items():
         parts = [
             f"{name} {r['false_alarms']} false alarms, alarm {100 * r['alarm_time_fraction']:.3g} % "
             f"of healthy time, {r['detected_fresh']} fresh detections"
             for name, r in rules.items()
         ]
-        out.append(f"- {kind}: " + "; ".join(parts))
-    return out
+        lines.append(f"- {kind}: " + "; ".join(parts))
+    return "\n".join(lines)
 
 
-def _one(plant: str, goal: str, out: Path, quick: bool, where: str) -> list[str]:
-    """One plant and goal schedule: run, write its JSON and figures, return its lines."""
-    result = run_faults(plant, 0, quick=quick, goal=goal)
-    suffix = ("" if plant == "analytic" else f"_{plant}") + ("" if goal == "reference" else f"_{goal}")
-    write_json(out / f"faults{suffix}.json", stamp(public(result), seed=0))
-    figures = [
+def _figures(result: dict, out: Path, suffix: str) -> list[Figure]:
+    files = (
         draw_residuals(result, out / f"faults_residuals{suffix}.png"),
         draw_delay_curve(result, out / f"faults_delay_vs_false_alarms{suffix}.png"),
         draw_window_sweep(result, out / f"faults_window_sweep{suffix}.png"),
-    ]
-    return [
-        f"### {where}, {GOAL_NOTE[goal]}" + (" (quick)" if quick else ""),
-        "",
-        f"Data: [faults{suffix}.json](faults{suffix}.json); run {result['seconds']:.1f} s.",
-        "",
-        *rows_table(result).markdown().splitlines(),
-        "",
-        *_claims(result, f"{where}, {goal}"),
-        "",
-        "Rule variants (re-thresholded from the no-recovery run, same rate for both controllers):",
-        *_rules_lines(result),
-        "",
-        *[f"![{p.stem}]({p.name})" for p in figures],
-        "",
-    ]
+    )
+    captions = (
+        "AIC (left) and u-AIC (right) on a bias of joint 1's encoder: each sensor's statistic over its "
+        "threshold (log axis; dashed: the threshold, red: the onset), joint 1's position and belief "
+        "below. Look for the faulty sensor's ratio crossing 1 soon after the onset.",
+        "Detection delay against the false-alarm rate as the threshold moves (fresh exceedances after "
+        "the onset only): the lower-left corner is better.",
+        "False alarm events on the healthy runs against the residual rule's window, same stated rate: "
+        "look for the u-AIC's at 0 and the AIC's falling with the window.",
+    )
+    return [Figure(f.name, c, alt=f.stem) for f, c in zip(files, captions)]
 
 
-def _learning_lines(out: Path, quick: bool) -> list[str]:
+def _one(plant: str, goal: str, out: Path, quick: bool, where: str) -> Section:
+    """One plant and goal schedule: run, write its JSON and figures, return its section."""
+    result = run_faults(plant, 0, quick=quick, goal=goal)
+    suffix = ("" if plant == "analytic" else f"_{plant}") + ("" if goal == "reference" else f"_{goal}")
+    write_json(out / f"faults{suffix}.json", stamp(public(result), seed=0))
+    section = Section(f"{where}, {GOAL_NOTE[goal]}" + (" (quick)" if quick else ""), level=3)
+    return section.add(
+        f"Data: [faults{suffix}.json](faults{suffix}.json); the run took {result['seconds']:.1f} s.",
+        rows_table(result),
+        claims(result),
+        _rules_text(result),
+        *_figures(result, out, suffix),
+    )
+
+
+def _learning_section(out: Path, quick: bool) -> Section:
     robots = ("arm",) if quick else ("arm", "panda")
     study = learning_study(robots, T=20.0)
     write_json(out / "faults_learning.json", stamp(study, seed=0))
-    lines = ["### Precision learning with the paper presets (20 s, minimum-jerk reference)", ""]
+    lines = []
     for robot in robots:
         rec = study[robot]["recovery"]
-        lines += [
-            f"- {robot}: recovery from {study['fault']} by learning: "
-            + ", ".join(
-                f"{kind} {r['rmse_no_learning']:.3g} -> {r['rmse_learning']:.3g} rad ({r['ratio']:.3g}x)"
-                for kind, r in rec.items()
-            )
+        parts = [
+            f"{kind} {r['rmse_no_learning']:.3g} -> {r['rmse_learning']:.3g} rad" for kind, r in rec.items()
         ]
-    lines += [
-        *[
-            f"- [{'holds' if c['holds'] else 'FAILS'}] {c['claim']}: {c['measured']}"
-            + ("" if c["holds"] else f" (cause: {c['cause']})")
-            for c in study["claims"]
-        ],
-        "",
-        "Data: [faults_learning.json](faults_learning.json).",
-        "",
-    ]
-    return lines
+        lines.append(
+            f"- {robot}, RMS of q - mu after {study['fault']}, without -> with learning: " + ", ".join(parts)
+        )
+    found: list[Claim] = learning_claims(study, robots)
+    if quick:
+        found.append(not_comparable("the same on the Panda", "not run in --quick"))
+    section = Section("Precision learning with the paper presets (20 s, minimum-jerk reference)", level=3)
+    return section.add("\n".join(lines), found, "Data: [faults_learning.json](faults_learning.json).")
 
 
 def faults_section(
     out: Path, quick: bool = False, progress: Callable[[str], None] | None = None
-) -> list[str]:
-    """Run the fault experiments (2-DOF both schedules; the Panda's and its learning without
-    ``quick``), write their JSON and figures into ``out``, and return the report's lines."""
+) -> list[Section]:
+    """Run the fault experiments (2-DOF both schedules; the Panda's without ``quick``) and
+    precision learning, write their JSON and figures into ``out``, return the report's sections;
+    ``progress`` is told each experiment as it starts."""
     say = progress or (lambda _: None)
-    lines = ["## Sensor faults (2-DOF arm, encoders + camera; the Panda)" + (" (quick)" if quick else ""), ""]
-    lines += [
-        "Thresholds: each sensor's eps' Pi eps per tick against the chi-square quantile for 1e-4 false "
-        "alarms per s, the same for both controllers; isolation by the parity residuals (encoder vs "
-        "tachometer r_B, camera vs kinematics r_A) and the reduced-model bank; exclusion after 0.2 s of "
-        "confirmed isolation (docs/faults.md).",
-        "",
-    ]
+    head = Section("Sensor faults (2-DOF arm, encoders + camera; the Panda)" + (" (quick)" if quick else ""))
+    sections = [head.add(INTRO)]
     plants = [("analytic", "2-DOF")] + ([] if quick else [("panda", "Panda")])
     for plant, where in plants:
         for goal in ("reference", "step"):
             say(f"sensor faults: {where}, {goal} goals")
-            lines += _one(plant, goal, out, quick, where)
+            sections.append(_one(plant, goal, out, quick, where))
     if quick:
-        lines += ["- [not run in --quick] the Panda: `fgai faults --plant panda --goal both`", ""]
+        head.add(
+            not_comparable(
+                "the fault claims on the Panda", "not run in --quick: `fgai faults --plant panda --goal both`"
+            )
+        )
     say("sensor faults: precision learning with the paper presets")
-    return lines + _learning_lines(out, quick)
+    sections.append(_learning_section(out, quick))
+    return sections
