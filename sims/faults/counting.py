@@ -39,8 +39,10 @@ def isolated_rows(sup: Supervisor, detected: np.ndarray, truth: np.ndarray, onse
 
 
 def wrong_exclusions(sup: Supervisor, truth: np.ndarray, onset: np.ndarray) -> np.ndarray:
+    """Rows that left a healthy sensor out: the one still out, or one put back in (revised)."""
     out = sup.excluded >= 0
-    return out & ((truth < 0) | (sup.excluded != truth) | (sup.excluded_at < onset))
+    wrong = out & ((truth < 0) | (sup.excluded != truth) | (sup.excluded_at < onset))
+    return wrong | ((sup.revised >= 0) & (sup.revised != truth))
 
 
 def counts(sup: Supervisor, truth: np.ndarray, onset: np.ndarray) -> dict:

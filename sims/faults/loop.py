@@ -108,6 +108,20 @@ def _exclude(controller, cands: list, sup: Supervisor, rows: np.ndarray, t: floa
             sup.unobservable[b] = True
 
 
+def _include(controller, cands: list, sup: Supervisor, rows: np.ndarray) -> None:
+    """Put each row's excluded sensor back in (its gate to 1), ready for the next exclusion."""
+    for b in rows:
+        sensor, joint = cands[int(sup.excluded[b])]
+        if joint is None:
+            scale = np.array(controller.gate_sensors[:, controller.bank.names.index(sensor)])
+        else:
+            scale = np.array(controller.gate_encoder[:, joint])
+        scale[b] = 1.0
+        controller.set_precision_scale(sensor, scale, joint)
+        sup.revised[b] = sup.excluded[b]
+        sup.excluded[b] = -1
+
+
 def _learn(controller, loop: _Loop, stats: np.ndarray) -> None:
     """Precision learning: each sensor's precision follows 1 / (its mean whitened residual per
     dimension), capped at the nominal one, so a failing sensor fades out (arXiv 2109.05870)."""
@@ -135,6 +149,9 @@ def _monitor(loop: _Loop, ratio: np.ndarray, parity, t: float) -> None:
         bank, unique = np.full(B, -1), np.zeros(B, bool)
     sup.candidates_from(bank, unique, t)
     if loop.recovery == "exclude":
+        revise = sup.to_revise()
+        if revise.any():
+            _include(loop.c, loop.cands, sup, np.flatnonzero(revise))
         act = sup.to_exclude()
         if act.any():
             _exclude(loop.c, loop.cands, sup, np.flatnonzero(act), t)

@@ -76,6 +76,7 @@ class FaultInjector:
         self.noise_std = dict(noise_std)
         self._rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(7919,)))
         self._last: dict[int, np.ndarray] = {}
+        self._sigma: dict[int, np.ndarray] = {}
         self._previous: dict[str, np.ndarray] = {}
 
     def apply(self, t: float, readings: dict[str, np.ndarray]) -> None:
@@ -89,8 +90,9 @@ class FaultInjector:
             if index not in self._last:  # the onset: the last healthy reading is the previous tick's
                 before = previous.get(f.sensor, y)
                 self._last[index] = before[b, col].copy()
-            sigma = np.broadcast_to(np.asarray(self.noise_std[f.sensor], dtype=float), y.shape[1:])[col]
-            y[b, col] = self._faulty(f, y[b, col], t, self._last[index], sigma)
+                std = np.broadcast_to(np.asarray(self.noise_std[f.sensor], dtype=float), y.shape[1:])
+                self._sigma[index] = std[col].copy()
+            y[b, col] = self._faulty(f, y[b, col], t, self._last[index], self._sigma[index])
 
     def _faulty(self, f: Fault, y: np.ndarray, t: float, last: np.ndarray, sigma: np.ndarray) -> np.ndarray:
         if f.kind in _FROZEN:

@@ -17,7 +17,8 @@ Per tick and row:
 4. **Recovery** (``exclude``): the isolated sensor is left out of the acting model, unless the
    parity checks clear it: an encoder is cleared when r_B never alarmed on it and r_A is
    quiet (camera and kinematics agree), the camera when r_A never alarmed. A bank blame that
-   parity does not support is therefore reported but never acted on. One exclusion per row.
+   parity does not support is therefore reported but never acted on. One sensor out per row:
+   when parity later names another one (a confirmed r_B after an r_A), the first goes back in.
 """
 
 from __future__ import annotations
@@ -59,6 +60,7 @@ class Supervisor:
         self.candidate, self.candidate_rule, self.candidate_since = none.copy(), none.copy(), nan.copy()
         self.blamed, self.blamed_rule, self.isolated_at = none.copy(), none.copy(), nan.copy()
         self.excluded, self.excluded_at = none.copy(), nan.copy()
+        self.revised = none.copy()  # a sensor excluded, then put back in (a wrong exclusion)
         self.unobservable = np.zeros(B, bool)
 
     def alarms_from(self, watched: np.ndarray, t: float) -> np.ndarray:
@@ -109,11 +111,21 @@ class Supervisor:
         self.blamed[new], self.blamed_rule[new], self.isolated_at[new] = cand[new], rule[new], t
         self._confirmed = held
 
+    def _supported(self, cand: np.ndarray) -> np.ndarray:
+        """Whether parity supports blaming ``cand`` [B]: an encoder when r_B alarmed on it or r_A
+        is alarming now, the camera when r_A alarmed and no encoder's r_B did."""
+        encoder = (self.encoder_evidence == cand) | ~self._camera_quiet
+        camera = self.camera_evidence & (self.encoder_evidence < 0)
+        return (cand >= 0) & np.where(cand < self.n, encoder, camera)
+
     def to_exclude(self) -> np.ndarray:
         """Step 4: the rows whose confirmed candidate parity supports and nothing is excluded yet."""
         rows = self._confirmed & (self.excluded < 0) & ~self.unobservable
-        cand = self.candidate
-        encoder = cand < self.n
-        supported_encoder = (self.encoder_evidence == cand) | ~self._camera_quiet
-        supported_camera = self.camera_evidence & (self.encoder_evidence < 0)
-        return rows & np.where(encoder, supported_encoder, supported_camera)
+        return rows & self._supported(self.candidate)
+
+    def to_revise(self) -> np.ndarray:
+        """The rows where a sensor was excluded that parity no longer supports while it supports a
+        confirmed other one (the camera left out on r_A before a slower r_B named an encoder):
+        the excluded sensor goes back in and the confirmed one out (still a wrong exclusion)."""
+        changed = self._confirmed & (self.excluded >= 0) & (self.candidate != self.excluded)
+        return changed & self._supported(self.candidate) & ~self._supported(self.excluded)

@@ -206,3 +206,25 @@ def test_the_authors_camera_is_3d_with_uniform_centimetre_noise():
     r = run_batch("u-AIC", [Scenario((-1.0, 0.6), faults=(fault,))], rig, T=1.2, schedule=Reference(1.0))
     assert r.candidates[r.blamed[0]] == ("camera", None) and r.supervisor.blamed_rule[0] == 1
     assert r.excluded[0] == 2
+
+
+def test_a_camera_left_out_on_r_a_goes_back_in_when_r_b_names_an_encoder():
+    from factorgraph_ai.sims.faults.parity import ParityAlarm
+
+    sup = Supervisor(np.array([1.0]), 2, confirm=0.2)
+    quiet, none = np.zeros((1, 2)), np.full(1, -1)
+    for k in range(60):  # r_A alarms from t = 1.0 s: the camera is the candidate, confirmed at 1.2 s
+        t = 1.0 + 0.01 * k
+        encoder = quiet.copy() if t < 1.25 else np.array([[2.0, 0.0]])  # r_B on joint 1 from 1.25 s
+        sup.alarms_from(np.zeros((1, 3)), t)
+        sup.parity_from(ParityAlarm(encoder, np.array([3.0])))
+        sup.candidates_from(none, np.zeros(1, bool), t)
+        if sup.to_revise()[0]:
+            sup.revised[0], sup.excluded[0] = sup.excluded[0], -1
+        if sup.to_exclude()[0]:
+            sup.excluded[0], sup.excluded_at[0] = sup.candidate[0], t
+        if t == pytest.approx(1.2):
+            assert sup.excluded[0] == 2  # the camera, on r_A alone
+    assert sup.excluded[0] == 0 and sup.revised[0] == 2  # r_B confirmed at 1.45 s: encoder 1 out
+    assert sup.blamed[0] == 0 and sup.blamed_rule[0] == 0
+    assert counts(sup, np.array([0]), np.array([1.0]))["wrong_exclusions"] == 1
