@@ -65,12 +65,12 @@ class Supervisor:
 
     def alarms_from(self, watched: np.ndarray, t: float) -> np.ndarray:
         """Step 1, with the counts detection needs; the rows alarming now."""
-        alarm = (watched > 1.0).any(axis=1)
+        alarm: np.ndarray = np.asarray((watched > 1.0).any(axis=1))
         rising = alarm & ~self.alarm
         self.alarms += rising
         for b in np.flatnonzero(rising):
             self.alarm_times[b].append(t)
-        self.alarm, after = alarm, t >= self.onset
+        self.alarm, after = alarm, np.asarray(t >= self.onset)
         first = after & ~self.seen_onset
         self.on_at_onset[first] = alarm[first]
         self.seen_onset |= after
