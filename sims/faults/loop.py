@@ -20,6 +20,7 @@ import numpy as np
 from factorgraph_ai import ModelError
 from factorgraph_ai.models import ObservabilityError
 
+from ..loop import ClosedLoop, Goals, Hooks
 from .detect import FALSE_ALARM_RATE, WINDOW, MovingSum, Threshold, isolate, make_threshold
 from .goals import Step
 from .parity import Parity
@@ -185,9 +186,11 @@ def run_batch(
     variant: str = UAIC_VARIANT,
     schedule: object | None = None,
     confirm: float = CONFIRM_TIME,
+    goals: Goals | None = None,
 ) -> LoopResult:
     """Every scenario as one batch for controller ``kind`` ("AIC" or "u-AIC"; ``variant``: the
-    u-AIC's), tracking ``schedule`` (goals.py; default the Table I step)."""
+    u-AIC's), tracking ``schedule`` (goals.py; default the Table I step), or ``goals``: any
+    per-tick goal rows of the scenarios (:class:`~factorgraph_ai.sims.loop.Goals`, [B, n] a tick)."""
     rig = plant if isinstance(plant, Rig) else arm_rig(plant)
     _check_scenarios(scenarios, recovery, T, rig)
     if not (np.isfinite(confirm) and confirm >= 0.0):
@@ -199,7 +202,7 @@ def run_batch(
     dims = statistic_dims(rig.n_joints, rig.camera)
     threshold = make_threshold([label(c) for c in cands], dims, dt, window, rate)
     loop = _Loop(controller, scenarios, rig, groups, threshold, seed, dt, recovery, cands, options)
-    loop.run(int(round(T / dt)), record)
+    loop.run(int(round(T / dt)), record, goals)
     return loop.result()
 
 
@@ -252,6 +255,9 @@ class _Loop:
         self.ema = np.zeros((self.B, self.K))
         self.err2, self.count = np.zeros(self.B), np.zeros(self.B)
         self.traces: dict = {}
+        # what one tick's hooks hand on to the next hook (see run)
+        self._y: tuple[np.ndarray, ...] = ()
+        self._q, self._mu = np.empty(0), np.empty(0)
 
     def _make_sensing(self, seed: int) -> None:
         """The plant (its encoders), the camera and its noise stream, and the fault injector."""
@@ -263,56 +269,81 @@ class _Loop:
         noise = {"encoder": self.rig.encoder_std, "camera": self.rig.camera_std}
         self.inject = FaultInjector([s.faults for s in self.scenarios], noise, seed)
 
-    def _readings(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        y_q, y_dq = self.plant.sense()
+    # -- the hooks of the one closed loop (sims/loop.py) ------------------------------------
+    def _readings(self, i: int, y_q: np.ndarray, y_dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The encoders and the camera with the faults injected; every group of the bank gets
+        the same readings (the camera's goes in at :meth:`_before`)."""
         readings = {
             "encoder": np.array(y_q, dtype=float),
             "camera": camera_reading(self.rig, self.plant.q, self.rng),
         }
-        self.inject.apply(t, readings)
-        return readings["encoder"], np.asarray(y_dq, dtype=float), readings["camera"]
+        self.inject.apply(i * self.dt, readings)
+        self._y = readings["encoder"], np.asarray(y_dq, dtype=float), readings["camera"]
+        g = (self.groups, 1)
+        return np.tile(self._y[0], g), np.tile(self._y[1], g)
 
-    def _goal_at(self, t: float) -> tuple[np.ndarray, np.ndarray | None]:
-        """The hook the goal schedule fills: this tick's goal (and velocity, for the u-AIC)."""
-        goal, velocity = self.options.schedule.at(t, self.q0, self.goal)
-        g = self.groups
-        velocity = np.tile(velocity, (g, 1)) if self.c.uses_velocity_reference else None
-        return np.tile(goal, (g, 1)), velocity
+    def _before(self, i: int) -> None:
+        self._q = self.plant.q.copy()
+        self._mu = np.array(self.c.mu[: self.B])  # the acting model's belief before the update
+        self.c.read(camera=np.tile(self._y[2], (self.groups, 1)))
 
-    def tick(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        t, B, g = i * self.dt, self.B, self.groups
-        y_q, y_dq, y_c = self._readings(t)
-        mu = np.array(self.c.mu[:B])
-        self.c.read(camera=np.tile(y_c, (g, 1)))
-        goal, velocity = self._goal_at(t)
-        u = np.array(self.c.step(np.tile(y_q, (g, 1)), np.tile(y_dq, (g, 1)), goal, velocity)[:B])
+    def _after(self, i: int, u_bank: np.ndarray) -> np.ndarray:
+        """Detection, isolation and recovery of the tick; only group 0's torque reaches the plant."""
+        t, B = i * self.dt, self.B
+        u = np.array(u_bank[:B])
         res = self.c.sensor_residuals()
         stats = np.concatenate([res["encoder"], res["camera"][:, None]], axis=1)
         ratio = self.detector.push(stats) / self.th_values
-        _monitor(self, ratio, self.parity.push(y_q, y_dq, y_c), t)
+        _monitor(self, ratio, self.parity.push(*self._y), t)
         if self.recovery == "precision-learning":
             _learn(self.c, self, stats[:B])
         u[self.sup.unobservable] = 0.0  # never drive on garbage: a row that lost a joint stops
         after = t >= self.onset
-        self.err2 += after * np.mean((self.plant.q - mu) ** 2, axis=1)
+        self.err2 += after * np.mean((self.plant.q - self._mu) ** 2, axis=1)
         self.count += after
-        return u, ratio[:B], stats[:B]
+        if self.traces:
+            tr = self.traces
+            tr["ratio"][i], tr["stats"][i], tr["q"][i], tr["mu"][i] = ratio[:B], stats[:B], self._q, self._mu
+        return u
 
-    def run(self, ticks: int, record: bool) -> None:
-        u_prev, n = np.zeros((self.B, self.rig.n_joints)), self.rig.n_joints
+    def _blocked(self, i: int) -> np.ndarray:
+        t = i * self.dt
+        return (self.block[0] < t) & (t < self.block[1])
+
+    def _bank_goals(self, goals: Goals | None) -> Goals:
+        """The goal rows of every group of the bank, per tick: ``goals`` [B, n] a tick when given,
+        else the goal schedule's (the hook goals.py fills; a velocity for the u-AIC only)."""
+        tile = (self.groups, 1)
+        if goals is None:
+            schedule, velocity = self.options.schedule, self.c.uses_velocity_reference
+
+            def scheduled(t: np.ndarray) -> tuple[list, list]:
+                rows = [schedule.at(float(tk), self.q0, self.goal) for tk in t]
+                return [g for g, _ in rows], [v if velocity else None for _, v in rows]
+
+            goals = Goals(scheduled)
+
+        def rows(t: np.ndarray) -> tuple[list, list]:
+            goal_rows, velocity_rows = goals.rows(t)
+            return (
+                [np.tile(g, tile) for g in goal_rows],
+                [None if v is None else np.tile(v, tile) for v in velocity_rows],
+            )
+
+        return Goals(rows)
+
+    def run(self, ticks: int, record: bool, goals: Goals | None = None) -> None:
+        """``ticks`` ticks through the one closed loop, the plant one tick behind the controller."""
+        n = self.rig.n_joints
         if record:
             shapes = (("ratio", self.K), ("stats", self.K), ("q", n), ("mu", n))
             self.traces = {k: np.empty((ticks, self.B, m)) for k, m in shapes}
-        for i in range(ticks):
-            q_now = self.plant.q.copy()
-            mu_now = np.array(self.c.mu[: self.B])
-            u, ratio, stats = self.tick(i)
-            if record:
-                tr = self.traces
-                tr["ratio"][i], tr["stats"][i], tr["q"][i], tr["mu"][i] = ratio, stats, q_now, mu_now
-            t = i * self.dt
-            self.plant.step(u_prev, (self.block[0] < t) & (t < self.block[1]))
-            u_prev = u
+        hooks = Hooks(readings=self._readings, before=self._before, after=self._after, blocked=self._blocked)
+        u0 = np.zeros((self.B, n))
+        loop = ClosedLoop(
+            self.c, self.plant, self._bank_goals(goals), dt=self.dt, hooks=hooks, delay=True, u0=u0
+        )
+        loop.run(ticks)
 
     def result(self) -> LoopResult:
         s = self.sup
