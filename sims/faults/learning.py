@@ -17,13 +17,14 @@ Each run is one trial (precision learning runs unbatched) on the analytic arm or
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from factorgraph_ai.models import make_controller
 
 from ..claims import Claim, judge
+from ..loop import ClosedLoop, Goals, Hooks
 from .goals import make_schedule
 from .spec import Fault, FaultInjector
 
@@ -41,69 +42,79 @@ AVERAGE_S = 2.0
 NAMES = {"AIC": "aic", "u-AIC": "uaic"}
 
 
-def _arm(seed: int) -> tuple[Callable, Callable, np.ndarray, np.ndarray]:
-    from ..arm2dof.simulate import make_plant
+def _plant(robot: str, seed: int) -> tuple[Any, np.ndarray, np.ndarray, bool]:
+    """The robot's plant (one trial), its start pose, the goal, and whether it runs the 2-DOF
+    protocol's one-tick actuation delay."""
+    if robot == "arm":
+        from ..arm2dof.simulate import make_plant
 
-    plant = make_plant("analytic", 1, noise_std=NOISE_STD, seed=seed)
-
-    def sense() -> tuple[np.ndarray, np.ndarray]:
-        y_q, y_dq = plant.sense()
-        return np.array(y_q[0], float), np.array(y_dq[0], float)
-
-    def step(u: np.ndarray) -> np.ndarray:
-        plant.step(u[None, :], np.zeros(1, bool))
-        return plant.q[0]
-
-    return sense, step, np.array(plant.q[0], float), ARM_GOAL
-
-
-def _panda(seed: int) -> tuple[Callable, Callable, np.ndarray, np.ndarray]:
+        plant = make_plant("analytic", 1, noise_std=NOISE_STD, seed=seed)
+        return plant, np.array(plant.q[0], float), ARM_GOAL, True
     from ..panda.model import load_panda
     from ..panda.sim import PandaSim
     from .panda_rig import POSE
 
     sim = PandaSim(load_panda(), noise_q=NOISE_STD, noise_dq=NOISE_STD, seed=seed)
     sim.reset(POSE)
+    return sim, np.array(sim.q, float), POSE + PANDA_STEP, False
 
-    def step(u: np.ndarray) -> np.ndarray:
-        sim.step(u)
-        return sim.q
 
-    return sim.sense, step, np.array(sim.q, float), POSE + PANDA_STEP
+class _Watch:
+    """The loop's hooks of a learning run: faults into the readings, then per tick the learned
+    variances (summed from tick ``start`` on) and the squared belief error after ``onset``."""
+
+    def __init__(self, controller: Any, plant: Any, fault: Fault | None, start: int, seed: int) -> None:
+        self.c, self.plant, self.start, self.dt = controller, plant, start, controller.dt
+        self.onset = fault.at if fault else 0.0
+        self.inject = FaultInjector([[fault]] if fault else [[]], {"encoder": NOISE_STD}, seed)
+        self.learned, self.err2, self.count = 0.0, 0.0, 0
+        self._err = np.zeros(0)
+
+    def readings(self, k: int, y_q: np.ndarray, y_dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        y_q, y_dq = (
+            np.asarray(y_q, float).reshape(-1, self.c.n),
+            np.asarray(y_dq, float).reshape(-1, self.c.n),
+        )
+        readings = {"encoder": y_q.copy()}
+        self.inject.apply(k * self.dt, readings)
+        return readings["encoder"][0], y_dq[0]
+
+    def before(self, k: int) -> None:
+        self._err = np.asarray(self.plant.q, float).reshape(-1) - np.array(self.c.mu)
+
+    def after(self, k: int, u: np.ndarray) -> np.ndarray:
+        if k * self.dt >= self.onset:
+            self.err2, self.count = self.err2 + float(np.mean(self._err**2)), self.count + 1
+        if k >= self.start:
+            self.learned = self.learned + self.c.sigma_y
+        return u
 
 
 def learning_run(
     robot: str, kind: str, learn: bool = True, fault: Fault | None = None, T: float = 20.0, seed: int = 0
 ) -> dict:
     """One trial of ``kind`` ("AIC"/"u-AIC") with the robot's paper preset, tracking the
-    reference; the learned variances (mean over the last AVERAGE_S s) and the RMS of q - mu
-    after the fault's onset (the whole run without a fault)."""
-    sense, step, q0, goal = (_arm if robot == "arm" else _panda)(seed)
-    plant_name = "arm2dof" if robot == "arm" else "panda"
-    controller = make_controller(NAMES[kind], plant_name, learn_precision=learn)
+    reference through the one closed loop; the learned variances (mean over the last AVERAGE_S
+    s) and the RMS of q - mu after the fault's onset (the whole run without a fault)."""
+    plant, q0, goal, delay = _plant(robot, seed)
+    controller = make_controller(NAMES[kind], "arm2dof" if robot == "arm" else "panda", learn_precision=learn)
     schedule = make_schedule("reference", robot)
-    inject = FaultInjector([[fault]] if fault else [[]], {"encoder": NOISE_STD}, seed)
     controller.reset(q0)
-    ticks, dt = int(round(T / controller.dt)), controller.dt
-    start, onset = ticks - int(round(min(AVERAGE_S, T / 2) / dt)), fault.at if fault else 0.0
-    learned, err2, count, u, q = np.zeros((2, q0.size)), 0.0, 0, np.zeros(q0.size), q0
-    for i in range(ticks):
-        t = i * dt
-        y_q, y_dq = sense()
-        readings = {"encoder": y_q[None, :]}
-        inject.apply(t, readings)
-        ref, velocity = schedule.at(t, q0, goal)
-        mu = np.array(controller.mu)
-        u_next = np.array(controller.step(readings["encoder"][0], y_dq, ref, velocity))
-        if t >= onset:
-            err2, count = err2 + float(np.mean((q - mu) ** 2)), count + 1
-        if i >= start:
-            learned += controller.sigma_y
-        q, u = step(u), u_next
+    ticks = int(round(T / controller.dt))
+    start = ticks - int(round(min(AVERAGE_S, T / 2) / controller.dt))
+    watch = _Watch(controller, plant, fault, start, seed)
+
+    def rows(t: np.ndarray) -> tuple[list, list]:
+        at = [schedule.at(float(tk), q0, goal) for tk in t]
+        return [g for g, _ in at], [v for _, v in at]
+
+    hooks = Hooks(readings=watch.readings, before=watch.before, after=watch.after)
+    u0 = np.zeros((1, q0.size)) if delay else None
+    ClosedLoop(controller, plant, Goals(rows), dt=controller.dt, hooks=hooks, delay=delay, u0=u0).run(ticks)
     return {
-        "learned_sigma_y": (learned / (ticks - start)).tolist(),
-        "rmse_belief": float(np.sqrt(err2 / max(count, 1))),
-        "final_error": float(np.max(np.abs(goal - q))),
+        "learned_sigma_y": (np.asarray(watch.learned) / (ticks - start)).tolist(),
+        "rmse_belief": float(np.sqrt(watch.err2 / max(watch.count, 1))),
+        "final_error": float(np.max(np.abs(goal - np.asarray(plant.q, float).reshape(-1)))),
     }
 
 
