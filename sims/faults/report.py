@@ -75,7 +75,15 @@ def _one(plant: str, goal: str, out: Path, quick: bool, where: str) -> Section:
 
 
 def _learning_section(out: Path, quick: bool) -> Section:
-    robots = ("arm",) if quick else ("arm", "panda")
+    section = Section("Precision learning with the paper presets (20 s, minimum-jerk reference)", level=3)
+    if quick:  # six 20 s single-trial runs per robot: the full report's
+        return section.add(
+            not_comparable(
+                "the seed's learned-variance claim and precision-learning recovery on both robots",
+                "not run in --quick: `fgai reproduce` (without --quick) or `learning_study()` runs them",
+            )
+        )
+    robots = ("arm", "panda")
     study = learning_study(robots, T=20.0)
     write_json(out / "faults_learning.json", stamp(study, seed=0))
     lines = []
@@ -88,9 +96,6 @@ def _learning_section(out: Path, quick: bool) -> Section:
             f"- {robot}, RMS of q - mu after {study['fault']}, without -> with learning: " + ", ".join(parts)
         )
     found: list[Claim] = learning_claims(study, robots)
-    if quick:
-        found.append(not_comparable("the same on the Panda", "not run in --quick"))
-    section = Section("Precision learning with the paper presets (20 s, minimum-jerk reference)", level=3)
     return section.add("\n".join(lines), found, "Data: [faults_learning.json](faults_learning.json).")
 
 
