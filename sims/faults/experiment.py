@@ -121,6 +121,7 @@ def _scenario_rows(
                 "isolated_by": ISOLATION_RULES[sup.blamed_rule[b]] if blamed >= 0 else None,
                 "isolated_at_s": _finite(sup.isolated_at[b]),
                 "excluded": label(main.candidates[int(main.excluded[b])]) if main.excluded[b] >= 0 else None,
+                "put_back": label(main.candidates[int(sup.revised[b])]) if sup.revised[b] >= 0 else None,
                 "first_alarms_s": [round(t, 3) for t in main.alarm_times[b][:3]],
                 "rmse_after_fault": _finite(main.rmse_after_onset[b]),
                 "rmse_after_fault_no_recovery": _finite(runs["none"].rmse_after_onset[b]),
@@ -267,6 +268,21 @@ def _isolation_cause(result: dict) -> str:
     return "not isolated: " + "; ".join(parts)
 
 
+def _recovery_cause(result: dict) -> str:
+    """The runs that weigh most in the mean RMSE after the fault, with exclusion."""
+    faulty = [s for s in result["scenarios"] if s["fault"] is not None and s["u-AIC"]["rmse_after_fault"]]
+    top = sorted(faulty, key=lambda s: -s["u-AIC"]["rmse_after_fault"])[:2]
+    worst = "; ".join(
+        f"{s['name']}: {s['u-AIC']['rmse_after_fault']:.3g} rad (excluded {s['u-AIC']['excluded']} at "
+        f"{s['u-AIC']['isolated_at_s']} s)"
+        for s in top
+    )
+    return (
+        f"the mean is dominated by {worst}: the faulty sensor acts until its isolation has held for "
+        f"the confirmation time ({result['confirm_s']} s)"
+    )
+
+
 def claims(result: dict) -> list[Claim]:
     """The issue's claims, measured on this result's goal schedule and residual rule."""
     a, u = result["rows"]["AIC"], result["rows"]["u-AIC"]
@@ -300,6 +316,7 @@ def claims(result: dict) -> list[Claim]:
             bool(ratio >= 5.0),
             f"{ratio:.3g}x ({u['rmse_after_fault_no_recovery']:.3g} -> {u['rmse_after_fault']:.3g} rad)",
             ">= 5x",
+            cause="" if ratio >= 5.0 else _recovery_cause(result),
             values=dict(ratio=ratio),
         ),
     ]
