@@ -306,7 +306,7 @@ class UAIC(MultiSensor, Controller):
     def _cross_term(self) -> AffineStep:
         """The script's mu' update also takes -kappa_mu P_mu0 (mu_k - mu_{k-1})."""
         lay = self.fe.layout
-        maps = self.fe.gradient_maps(["p(mu)"])
+        maps = self.fe.maps.gradient_maps(["p(mu)"])
         route = np.zeros((lay.nz, lay.nz))
         rates = lay.rate_vector(self._scaled_rates({"mu": self.kappa_mu, "u": 0.0}))  # see _scaled_rates
         kappa = rates[lay.slot_slices[("mu", 1)]]
