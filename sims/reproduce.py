@@ -56,15 +56,19 @@ def reproduce(out: Path, quick: bool = False, progress: bool = True) -> Path:
     return report
 
 
-def _parts(out: Path, quick: bool, progress: bool) -> list[tuple[str, Callable[[], list[Section]]]]:
-    """Each part of the report: its progress line and how it runs (in the report's order)."""
+def _parts(
+    out: Path, quick: bool, progress: bool, say: Callable[[str], None]
+) -> list[tuple[str, Callable[[], list[Section]]]]:
+    """Each part of the report: its progress line and how it runs (in the report's order);
+    ``say`` prints a progress line of a part's own steps (each fault experiment)."""
     trials = 10 if quick else 100
+    faults = "sensor faults (2-DOF arm" + ("" if quick else ", the Panda") + ", precision learning)"
     return [
         ("collision figure (AIC and u-AIC, 10 s at 1 kHz)", lambda: [collision_section(out)]),
         (f"Table I ({trials} trials per row, 20 s each)", lambda: [table1_section(out, trials, progress)]),
         ("factor-graph drawings", lambda: [drawings_section(out)]),
         ("GTSAM cross-check at ticks of the closed-loop run", lambda: [gtsam_section(out)]),
-        ("sensor faults on the 2-DOF arm", lambda: faults_section(out, quick=quick)),
+        (faults, lambda: faults_section(out, quick=quick, progress=say)),
         ("Panda experiments", lambda: panda_sections(out, quick=quick)),
     ]
 
@@ -72,7 +76,12 @@ def _parts(out: Path, quick: bool, progress: bool) -> list[tuple[str, Callable[[
 def _build(out: Path, quick: bool, progress: bool) -> None:
     start = time.perf_counter()
     sections: list[Section] = []
-    for step, run in _parts(out, quick, progress):
+
+    def say(step: str) -> None:
+        if progress:
+            _progress(step, start)
+
+    for step, run in _parts(out, quick, progress, say):
         _progress(step, start)
         sections += run()
     sections.append(_provenance_section(time.perf_counter() - start))
