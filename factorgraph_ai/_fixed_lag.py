@@ -284,7 +284,7 @@ def prior_information(t: StepTemplate, prior) -> tuple[np.ndarray, np.ndarray]:
         if not (isinstance(value, (tuple, list)) and len(value) == 2):
             raise ModelError(f"{_OWNER}: prior['{name}'] must be a pair (mean, covariance)")
         mean = vector(value[0], block.size, f"{_OWNER}: prior['{name}'] mean")
-        precision = parse_noise(f"prior on '{name}'", block.size, covariance=value[1]).precision
+        precision = parse_noise(f"prior on '{name}'", block.size, "covariance", value[1]).precision
         lam[block.slice, block.slice] = precision
         eta[block.slice] = precision @ mean
     return lam, eta

@@ -29,6 +29,8 @@ def float_array(value: Any, what: str) -> np.ndarray:
         raise DataError(
             f"{what} is a ragged list (its rows differ in length); give a rectangular array"
         ) from None
+    except OverflowError:  # a Python int beyond every numpy integer, inside a list
+        raise DataError(f"{what} holds a number beyond the float64 range (about 1.8e308)") from None
     if arr.dtype.kind in _NUMERIC_KINDS:
         return arr.astype(float, copy=False)
     if arr.dtype.kind == "c":
@@ -36,6 +38,8 @@ def float_array(value: Any, what: str) -> np.ndarray:
     if arr.dtype.kind == "O":
         try:
             return arr.astype(float)
+        except OverflowError:  # e.g. 10**400, a Python int no float64 holds
+            raise DataError(f"{what} holds a number beyond the float64 range (about 1.8e308)") from None
         except (TypeError, ValueError):
             kinds = sorted({type(v).__name__ for v in arr.ravel()})
             raise DataError(f"{what} holds entries of type {', '.join(kinds)}; give numbers only") from None
@@ -43,8 +47,12 @@ def float_array(value: Any, what: str) -> np.ndarray:
 
 
 def finite_array(value: Any, what: str) -> np.ndarray:
-    """:func:`float_array`, also refusing NaN and inf (naming ``what``)."""
+    """:func:`float_array`, also refusing NaN and inf (naming ``what``), and never a view of the
+    caller's array: declared constants (means, targets, matrices) are values, so refilling the
+    buffer they came from changes no factor."""
     arr = float_array(value, what)
+    if isinstance(value, np.ndarray) and np.may_share_memory(arr, value):
+        arr = arr.copy()
     if not np.isfinite(arr).all():
         raise DataError(f"{what} contains NaN or inf; give finite numbers")
     return arr

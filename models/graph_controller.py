@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from factorgraph_ai import AffineStep, FactorGraph, IndeterminateError
+from factorgraph_ai import AffineStep, FactorGraph, IndeterminateError, spectral_radius
 
 from ._controller import Controller, fits_tick, per_joint, torque_limits_of
 from ._tick import TickSlots
@@ -237,7 +237,7 @@ class GraphController(Controller):
 
     def _reflex_map(self, est: AffineStep) -> tuple[np.ndarray, np.ndarray]:
         """[z_new, du] with du = -dt rate sum_s dF/dy_s at the tick-k values (dy/du = I)."""
-        maps, lay, n = self.fe.gradient_maps(), self.fe.layout, self.n
+        maps, lay, n = self.fe.maps.gradient_maps(), self.fe.layout, self.n
         pick = np.zeros((lay.nw, n))
         for sensor in self._sensors.values():
             pick[lay.w_slices[sensor.node]] = np.eye(n)
@@ -255,7 +255,8 @@ class GraphController(Controller):
             step = S @ step
         maps = self._readout_maps(step, step0, inputs_of_v)
         if w0 is not None:  # an affine rule's constant reaches the residuals too
-            maps = dataclasses.replace(maps, readout0=maps.readout0 + w0 @ self.fe.whitened_maps(None)[1])
+            whitened_inputs = self.fe.maps.whitened_maps(None)[1]
+            maps = dataclasses.replace(maps, readout0=maps.readout0 + w0 @ whitened_inputs)
         self._install_tick(maps, self._tick_slots())
 
     def _prediction_maps(self) -> tuple:
@@ -309,9 +310,8 @@ class GraphController(Controller):
         keep = self._fed_back()
         if keep.size == 0:
             return 0.0, 0
-        values, vectors = np.linalg.eig(self._recursion().T)
-        k = int(np.argmax(np.abs(values)))
-        return float(np.abs(values[k])), int(keep[np.argmax(np.abs(vectors[:, k]))])
+        radius, entry = spectral_radius(self._recursion().T)
+        return radius, int(keep[entry])
 
     def _build_graph(self) -> FactorGraph:
         return self.graph
@@ -372,14 +372,6 @@ class GraphController(Controller):
         """The current beliefs and plan by latent name (a family: [count, size])."""
         return self.beliefs()
 
-    @property
-    def mu(self) -> np.ndarray:
-        return self._mu_views[self._tick.turn]
-
-    @property
-    def mu_p(self) -> np.ndarray:
-        return self._mu_p_views[self._tick.turn]
-
 
 def _is_nonlinear(graph: FactorGraph) -> bool:
     return any(not f.residual.is_affine for f in graph.factors)
@@ -407,20 +399,9 @@ def _belief_rates(rate: Any, names: Sequence[str], latents: Sequence[str]) -> di
 
 def _restricted_mode(fe: Any, free: list[str], terms: list[str] | None) -> AffineStep:
     """The step setting ``free`` to the exact minimiser of ``terms`` (all: None) given the rest."""
-    if terms is None:
-        return fe.conditional_mode(free)
-    lay, maps = fe.layout, fe.gradient_maps(terms)
-    idx = np.concatenate([np.arange(lay.nz)[lay.z_slices[n]] for n in free])
-    rest = np.setdiff1d(np.arange(lay.nz), idx)
-    h_ff = maps.zz[np.ix_(idx, idx)]
-    if np.linalg.matrix_rank(h_ff) < idx.size:
-        raise RoleError(f"inference=Exact(): the beliefs {free} are not determined by their terms {terms}")
-    inv = np.linalg.inv(h_ff)
-    m = np.eye(lay.nz)
-    m[idx] = 0.0
-    m[np.ix_(idx, rest)] = -inv @ maps.zz[np.ix_(idx, rest)]
-    n = np.zeros((lay.nz, lay.nw))
-    n[idx] = -inv @ maps.zw[idx]
-    n0 = np.zeros(lay.nz)
-    n0[idx] = -inv @ maps.z0[idx]
-    return AffineStep(m.T.copy(), n.T.copy(), n0)
+    try:
+        return fe.conditional_mode(free, terms=terms)
+    except IndeterminateError:
+        raise RoleError(
+            f"inference=Exact(): the beliefs {free} are not determined by their terms {terms}"
+        ) from None

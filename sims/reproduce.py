@@ -18,7 +18,7 @@ from factorgraph_ai.files import staged_folder, write_text
 from factorgraph_ai.provenance import provenance
 
 from .arm2dof.reproduction import collision_section, drawings_section, gtsam_section, table1_section
-from .faults.report import faults_panda_section, faults_section
+from .faults.report import faults_learning_section, faults_plant_sections, faults_section
 from .panda.reproduction import panda_sections
 from .report import Section, flatten, render
 
@@ -84,9 +84,16 @@ def reproduce(out: Path, quick: bool = False, progress: bool = True, workers: in
     return report
 
 
-def _parts(out: Path, quick: bool, progress: bool) -> list[tuple[str, Callable[[], list[Section]]]]:
+def _parts(
+    out: Path, quick: bool, progress: bool, start: float
+) -> list[tuple[str, Callable[[], list[Section]]]]:
     """Each part of the report: its progress label and how it runs (in the report's order)."""
     trials = 10 if quick else 100
+
+    def say(step: str) -> None:  # a progress line of a part's own steps (each fault experiment)
+        if progress:
+            _progress(step, start)
+
     return [
         ("collision figure (AIC and u-AIC, 10 s at 1 kHz)", lambda: [collision_section(out)]),
         (
@@ -95,25 +102,35 @@ def _parts(out: Path, quick: bool, progress: bool) -> list[tuple[str, Callable[[
         ),
         ("factor-graph drawings", lambda: [drawings_section(out)]),
         ("GTSAM cross-check at ticks of the closed-loop run", lambda: [gtsam_section(out)]),
-        ("sensor faults on the 2-DOF arm", lambda: faults_section(out, quick=quick, panda=False)),
         (
-            "sensor faults on the Panda" + (" (not run in --quick)" if quick else ""),
-            lambda: [faults_panda_section(out, quick=quick)],
+            "sensor faults on the 2-DOF arm (reference and step goals)",
+            lambda: faults_section(out, quick=quick, progress=say, panda=False, learning=False),
+        ),
+        (
+            "sensor faults on the Panda (reference and step goals)"
+            + (": not run in --quick" if quick else ""),
+            lambda: [] if quick else faults_plant_sections("panda", out, quick, say),
+        ),
+        (
+            "sensor faults: precision learning with the paper presets"
+            + (": not run in --quick" if quick else ""),
+            lambda: [faults_learning_section(out, quick, say)],
         ),
         ("Panda experiments", lambda: panda_sections(out, quick=quick)),
     ]
 
 
 #: The parts started first on the workers, the longest first (measured: the Panda's
-#: experiments, then its fault run, then Table I), so that the short ones fill in beside them.
-_LONGEST_FIRST = (6, 5, 1)
+#: experiments, then its fault runs, then precision learning and Table I), so that the short
+#: ones fill in beside them.
+_LONGEST_FIRST = (7, 5, 6, 1)
 
 
 def _run_part(
     index: int, out: Path, quick: bool, progress: bool, start: float
 ) -> tuple[list[Section], PartTime]:
     """Run part ``index`` (in a worker process or this one): its flattened sections and its time."""
-    label, run = _parts(out, quick, progress)[index]
+    label, run = _parts(out, quick, progress, start)[index]
     if progress:
         _progress(f"start: {label}", start)
     wall, cpu = time.perf_counter(), time.process_time()
@@ -130,7 +147,7 @@ def _order(n: int) -> list[int]:
 
 def _run_parts(out: Path, quick: bool, progress: bool, workers: int, start: float) -> list:
     """Every part's (sections, time), in the report's order."""
-    n = len(_parts(out, quick, progress))
+    n = len(_parts(out, quick, progress, start))
     if workers == 1:
         return [_run_part(i, out, quick, progress, start) for i in range(n)]
     # fork: the workers start at once with this process's modules (no re-import)

@@ -13,7 +13,7 @@ from factorgraph_ai.models import make_controller
 
 from ..panda.model import load_panda
 from ..panda.sim import PandaSim
-from .setup import CAMERA_STD, CONTROLLER_NAMES, UAIC_VARIANT, Rig
+from .setup import AUTHORS_CAMERA_HALF_WIDTH, CAMERA_STD, CONTROLLER_NAMES, UAIC_VARIANT, Rig, check_camera
 from .site_camera import site_camera
 
 SCALE = 1e-6
@@ -22,7 +22,9 @@ POSE = np.array([0.5, 0.1, 0.0, -1.501, 0.0, 1.8675, 0.0])
 
 
 class PandaBatch:
-    """B Pandas stepped side by side: ``q``, ``dq`` [B, 7], ``sense()``, ``step(u, blocked)``."""
+    """B Pandas stepped side by side, a :class:`~factorgraph_ai.sims.plant.Plant`: ``q``, ``dq``
+    [B, 7], ``sense()``, ``step(u, blocked)`` (no trial can be blocked: the Panda's obstacle is
+    a body), ``time``, ``contacts()``, ``check_health()``."""
 
     def __init__(self, batch: int, seed: int, noise_q: np.ndarray) -> None:
         panda = load_panda()
@@ -32,6 +34,7 @@ class PandaBatch:
         for sim in self.sims:
             sim.reset(POSE)
         self.batch = batch
+        self.dt = self.sims[0].dt
 
     @property
     def q(self) -> np.ndarray:
@@ -46,8 +49,20 @@ class PandaBatch:
         return np.stack([r[0] for r in readings]), np.stack([r[1] for r in readings])
 
     def step(self, u: np.ndarray, blocked: Any = None) -> None:
-        for sim, tau in zip(self.sims, u):
-            sim.step(tau)
+        blocked = [None] * self.batch if blocked is None else np.broadcast_to(blocked, (self.batch,))
+        for sim, tau, frozen in zip(self.sims, u, blocked):
+            sim.step(tau, frozen)
+
+    @property
+    def time(self) -> float:
+        return self.sims[0].time
+
+    def contacts(self) -> np.ndarray:
+        return np.array([sim.contacts() for sim in self.sims])
+
+    def check_health(self) -> None:
+        for sim in self.sims:
+            sim.check_health()
 
 
 def _options(kind: str) -> dict:
@@ -63,9 +78,13 @@ def _options(kind: str) -> dict:
     return {k: np.asarray(preset[k]) * SCALE for k in keys + rates}
 
 
-def panda_rig() -> Rig:
+def panda_rig(camera: str = "planar") -> Rig:
+    """The Panda rig; ``camera``: ``"planar"`` (the present one: the flange's 3-D position,
+    Gaussian 2 mm) or ``"authors"`` (the same position with uniform +-1 cm noise)."""
+    check_camera(camera)
     panda = load_panda()
-    camera = site_camera(panda, "flange", variance=CAMERA_STD**2)
+    std = CAMERA_STD if camera == "planar" else AUTHORS_CAMERA_HALF_WIDTH / np.sqrt(3.0)
+    flange = site_camera(panda, "flange", variance=std**2)
     variance = np.asarray(make_controller("uaic", "panda").sigma["sigma_y0"]) * SCALE
     noise = np.sqrt(variance)  # each joint's noise, as its (calibrated) sensor variance says
 
@@ -76,9 +95,10 @@ def panda_rig() -> Rig:
         options = _options(kind)
         if kind == "u-AIC":
             options["variant"] = variant
-        return make_controller(CONTROLLER_NAMES[kind], "panda", sensors=[camera], **options)
+        return make_controller(CONTROLLER_NAMES[kind], "panda", sensors=[flange], **options)
 
-    return Rig(7, camera, noise, CAMERA_STD, plants, controllers)
+    camera_noise = "gaussian" if camera == "planar" else "uniform"
+    return Rig(7, flange, noise, float(std), plants, controllers, camera_noise, "trapezoid", "panda")
 
 
 __all__ = ["panda_rig", "PandaBatch", "POSE", "UAIC_VARIANT"]
