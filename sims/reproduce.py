@@ -159,8 +159,11 @@ def _run_parts(out: Path, quick: bool, progress: bool, workers: int, start: floa
         results = [futures[i].result() for i in range(n)]
     except BaseException:  # a part failed or Ctrl-C: stop the other parts now, not at their end
         pool.shutdown(wait=False, cancel_futures=True)
-        for child in set(multiprocessing.active_children()) - before:
+        workers_left = set(multiprocessing.active_children()) - before
+        for child in workers_left:
             child.terminate()
+        for child in workers_left:  # gone before the staging folder is removed
+            child.join(timeout=10)
         raise
     pool.shutdown()
     return results
