@@ -2,24 +2,24 @@
 
 A file is written under a temporary name beside its target, unique to the process and the
 call (so two runs writing one folder never share a temporary file), flushed and fsynced,
-given the permissions the user's umask grants (0644 under umask 022, not mkstemp's 0600),
+given the permissions of the file it replaces (a 0600 file stays 0600), or for a new file
+those the user's umask grants (0644 under umask 022, not mkstemp's 0600),
 and only then renamed over the target with ``os.replace``, which is atomic on POSIX. An
 error or Ctrl-C at any point removes the temporary file and leaves the old target intact.
 
 Every format goes through :func:`atomic_path`: the text and JSON helpers here, matplotlib's
 ``savefig`` (PNG, SVG), GIF and MP4 writers, ``numpy.savez`` and DOT text alike.
 
-A command that writes a whole folder (``fgai reproduce``) goes through :func:`staged_folder`:
-it holds an advisory lock beside the folder (a second run into the same folder fails at once
-with :class:`FolderBusyError`), writes every file into a staging folder beside the target, and
-swaps the finished folder into place at the end, so the folder is always one run's, whole.
+A command that writes a whole folder goes through the folder guard,
+:func:`factorgraph_ai.folders.results_folder` (a lock, refusal of foreign folders, a staged
+swap or a guarded resume); :func:`staged_folder` here is its staged form, and
+:func:`swap_in` the swap it ends with.
 """
 
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
-import fcntl
 import json
 import os
 import shutil
@@ -29,11 +29,11 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from ._errors import FolderBusyError, OutputFolderError
 
 __all__ = [
     "atomic_path",
     "staged_folder",
+    "swap_in",
     "write_text",
     "write_bytes",
     "write_json",
@@ -41,7 +41,7 @@ __all__ = [
     "save_arrays",
 ]
 
-#: the file a staged folder carries, so a later run knows the folder is one it may replace
+#: the file a guarded folder carries (see factorgraph_ai.folders.MARKER)
 FOLDER_MARKER = ".fgai-folder"
 
 
@@ -65,6 +65,14 @@ def _fsync_folder(folder: Path) -> None:
         os.close(fd)
 
 
+def _mode_for(target: Path) -> int:
+    """The permissions a rewritten file keeps (a user's 0600 stays 0600), or the umask's."""
+    try:
+        return target.stat().st_mode & 0o7777
+    except FileNotFoundError:
+        return 0o666 & ~_umask()
+
+
 @contextmanager
 def atomic_path(path: str | os.PathLike, scratch: str | os.PathLike | None = None) -> Iterator[Path]:
     """Yield a temporary path to write; on success it replaces ``path`` atomically.
@@ -85,7 +93,7 @@ def atomic_path(path: str | os.PathLike, scratch: str | os.PathLike | None = Non
         if not tmp.exists():
             raise OSError(f"nothing was written for {target} (the writer produced no file)")
         _fsync(tmp)
-        os.chmod(tmp, 0o666 & ~_umask())
+        os.chmod(tmp, _mode_for(target))
         os.replace(tmp, target)
         _fsync_folder(target.parent)
     finally:
@@ -133,45 +141,6 @@ def save_arrays(path: str | os.PathLike, arrays: dict[str, Any]) -> Path:
     return Path(path)
 
 
-@contextmanager
-def folder_lock(target: Path) -> Iterator[None]:
-    """An exclusive advisory lock on ``target`` (a lock file beside it); fails at once if held.
-
-    flock locks are released by the kernel when the process dies, so a killed run never
-    leaves a stale lock behind; the lock file itself is left, empty and harmless."""
-    target.parent.mkdir(parents=True, exist_ok=True)
-    lock = target.parent / f".{target.name}.lock"
-    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise FolderBusyError(
-                f"{target}: another run is writing this folder (it holds {lock}); wait for it to "
-                "finish or choose another --out"
-            ) from None
-        yield
-    finally:
-        os.close(fd)
-
-
-def _check_replaceable(target: Path) -> None:
-    """Only a missing or empty folder, or one a previous staged run wrote, may be replaced."""
-    if not target.exists():
-        return
-    if not target.is_dir():
-        raise OutputFolderError(f"{target} exists and is not a folder; choose another --out")
-    if (
-        any(target.iterdir())
-        and not (target / FOLDER_MARKER).exists()
-        and not (target / "report.md").exists()
-    ):
-        raise OutputFolderError(
-            f"{target} holds files that no earlier run wrote there, and the run replaces the whole "
-            "folder; choose a new or empty folder for --out"
-        )
-
-
 def _exchange(a: Path, b: Path) -> bool:
     """Swap two paths atomically with Linux's renameat2(RENAME_EXCHANGE); False where unavailable."""
     libc = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
@@ -183,7 +152,7 @@ def _exchange(a: Path, b: Path) -> bool:
     return done == 0
 
 
-def _swap_in(staging: Path, target: Path) -> None:
+def swap_in(staging: Path, target: Path) -> None:
     """Put ``staging`` at ``target``; the old folder goes (atomically where the kernel allows)."""
     if not target.exists():
         os.rename(staging, target)
@@ -198,19 +167,13 @@ def _swap_in(staging: Path, target: Path) -> None:
 
 
 @contextmanager
-def staged_folder(path: str | os.PathLike) -> Iterator[Path]:
+def staged_folder(path: str | os.PathLike, kind: str = "reproduce", force: bool = False) -> Iterator[Path]:
     """Yield a staging folder to fill; on success it replaces ``path`` as a whole.
 
-    Holds :func:`folder_lock` throughout. An error or Ctrl-C removes the staging folder and
-    leaves the previous folder exactly as it was."""
-    target = Path(path).absolute()
-    with folder_lock(target):
-        _check_replaceable(target)
-        staging = target.with_name(f".{target.name}.staging.{os.getpid()}.{uuid.uuid4().hex[:8]}")
-        staging.mkdir(mode=0o777)
-        try:
-            (staging / FOLDER_MARKER).write_text("written by factorgraph-ai; replaced as a whole\n")
-            yield staging
-            _swap_in(staging, target)
-        finally:
-            shutil.rmtree(staging, ignore_errors=True)
+    The folder guard of :mod:`factorgraph_ai.folders` (its lock, its refusal of a folder
+    another run or the user wrote) with ``staged=True``; an error or Ctrl-C removes the staging
+    folder and leaves the previous folder exactly as it was."""
+    from .folders import results_folder
+
+    with results_folder(path, kind, staged=True, force=force) as guard:
+        yield guard.path

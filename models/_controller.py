@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike
 from factorgraph_ai import DataError, DimensionError, DivergenceError, FactorGraph
 from factorgraph_ai.values import finite_array, float_array
 
+from ._state import ViewState
 from ._tick import FusedTick, TickMaps, TickSlots
 
 #: the one dtype the fused tick (and its compiled kernel) takes without a conversion
@@ -62,11 +63,13 @@ def torque_limits_of(value: ArrayLike | None, n: int) -> np.ndarray | None:
     return limits
 
 
-class Controller(ABC):
+class Controller(ViewState, ABC):
     """Base class: reset(q0, dq0), then step(y_q, y_dq, goal, goal_velocity=None) -> u.
 
     The arrays step() returns and the beliefs (mu, mu_p, z) are views of the tick's buffers,
-    valid until the step after next: copy them to keep them longer."""
+    valid until the step after next: copy them to keep them longer. A controller is a value:
+    ``copy.copy``, ``copy.deepcopy`` and pickle give an independent controller whose next
+    action equals the original's (see models/_state.py)."""
 
     #: the u-AIC uses a velocity reference; the AIC only the position goal
     uses_velocity_reference = False
@@ -85,6 +88,10 @@ class Controller(ABC):
         self._w = {name: slice(lay.nz + sl.start, lay.nz + sl.stop) for name, sl in lay.w_slices.items()}
         self._batch: int | None = None
         self._input_shape: tuple[int, ...] = (self.n,)
+
+    def _view_owners(self) -> list[np.ndarray]:
+        tick = self.__dict__.get("_tick")
+        return [] if tick is None else [tick.buffers]
 
     # -- the fused tick ------------------------------------------------------------------------
     def _readout_maps(self, step: np.ndarray, step0: np.ndarray, inputs_of_v: np.ndarray) -> TickMaps:

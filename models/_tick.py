@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _tick_kernel
+from ._state import ViewState
 
 
 @dataclass(frozen=True)
@@ -72,7 +73,7 @@ class TickSlots:
     limits: np.ndarray | None = None
 
 
-class FusedTick:
+class FusedTick(ViewState):
     """The buffers and the tick's products (see the module docstring)."""
 
     def __init__(self, nz: int, nw: int, slots: TickSlots, maps: TickMaps) -> None:
@@ -85,6 +86,9 @@ class FusedTick:
         self.turn = 0
 
     # -- the maps ------------------------------------------------------------------------------
+    def _view_owners(self) -> list[np.ndarray]:
+        return [self.buffers]
+
     def set_maps(self, maps: TickMaps) -> None:
         """Keep the tick map as compiled, and [R; r0] for the read-outs; a rebuilt graph
         (precision learning) calls this again (same layout, new numbers).

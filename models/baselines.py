@@ -20,6 +20,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ._state import ViewState
+
 __all__ = ["PID", "Impedance", "ZeroTorque", "PAPER_KP", "PAPER_KD", "PAPER_KI"]
 
 #: The u-AIC's PID gains on the real Panda: config/config_iros_tracking.yaml of
@@ -33,8 +35,8 @@ FRANKA_K = np.array([600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0])
 FRANKA_D = np.array([30.0, 30.0, 30.0, 30.0, 10.0, 10.0, 5.0])
 
 
-class _RawSensorController:
-    """Shared bookkeeping: beliefs are the last readings."""
+class _RawSensorController(ViewState):
+    """Shared bookkeeping: beliefs are the last readings. A value: copy.copy is a deep copy."""
 
     uses_velocity_reference = True
 

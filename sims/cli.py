@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from factorgraph_ai.files import write_json
+from factorgraph_ai.folders import results_folder
 from factorgraph_ai.models import PREDICTIONS, UAIC
 from factorgraph_ai.provenance import stamp
 
@@ -13,7 +14,7 @@ from .arm2dof.figure import PAPER_BELIEF_AT_4S, belief_at, draw_collision_figure
 from .arm2dof.table1 import format_claims, format_table, run_table1, write_csv
 from .faults.cli import register_faults_cli
 from .options import add_settings_flag, parse_settings, settings_for
-from .outputs import add_run_outputs, check_run_outputs, save_runs, seed_flag
+from .outputs import add_force_flag, add_run_outputs, check_run_outputs, save_runs, seed_flag
 from .panda.cli import register_panda_cli
 from .reproduce import reproduce
 from .sweeps import load_config
@@ -47,7 +48,7 @@ def _table1_options(path: str | None) -> dict:
 def _table1(args: argparse.Namespace) -> int:
     check_run_outputs(args)
     options = _table1_options(args.config)
-    for name, settings in settings_for(parse_settings(args.set), ("aic", "uaic")).items():
+    for name, settings in settings_for(parse_settings(args.set), ("aic", "uaic"), plant="arm2dof").items():
         options[name] = {**options.get(name, {}), **settings}  # --set wins over --config
     result = run_table1(
         args.trials,
@@ -67,11 +68,23 @@ def _table1(args: argparse.Namespace) -> int:
         write_json(args.json, stamp(result, seed=args.seed))
         print(f"wrote {args.json}")
     if args.out:
-        out = Path(args.out)
-        write_json(out / "table1.json", stamp(result, seed=args.seed))
-        write_csv(result, out / "table1.csv")
-        print(f"wrote {out / 'table1.json'} and {out / 'table1.csv'}")
+        _table1_folder(result, args)
     return 0
+
+
+def _table1_folder(result: dict, args: argparse.Namespace) -> None:
+    """--out DIR: table1.json and table1.csv, through the folder guard (staged, then swapped in)."""
+    out = Path(args.out)
+    with results_folder(out, "table1", {"seed": args.seed}, staged=True, force=args.force) as guard:
+        write_json(guard.path / "table1.json", stamp(result, seed=args.seed))
+        write_csv(result, guard.path / "table1.csv")
+    _report_kept(guard)
+    print(f"wrote {out / 'table1.json'} and {out / 'table1.csv'}")
+
+
+def _report_kept(guard) -> None:
+    for path in guard.kept:
+        print(f"kept a file that was in the way as {path}")
 
 
 def _figure(args: argparse.Namespace) -> int:
@@ -91,7 +104,7 @@ def _figure(args: argparse.Namespace) -> int:
 
 def _reproduce(args: argparse.Namespace) -> int:
     check_run_outputs(args)
-    reproduce(Path(args.out), quick=args.quick, progress=not args.no_progress)
+    reproduce(Path(args.out), quick=args.quick, progress=not args.no_progress, force=args.force)
     return 0
 
 
@@ -114,6 +127,7 @@ def _add_table1_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=seed_flag, default=0)
     p.add_argument("--json", help="write the table as JSON here")
     p.add_argument("--out", help="also write table1.json and table1.csv into this folder")
+    add_force_flag(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--config", help="a preset file (fgai tune's best.json) tuning the AIC or the u-AIC row")
     add_settings_flag(p)
@@ -149,6 +163,7 @@ def _add_reproduce_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="results")
     p.add_argument("--quick", action="store_true", help="10 trials per Table I row (for CI)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_force_flag(p)
     p.set_defaults(func=_reproduce)
 
 

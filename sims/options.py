@@ -14,9 +14,21 @@ import tomllib
 from collections.abc import Iterable, Sequence
 from typing import Any
 
+from factorgraph_ai.checks import agrees, numbers
 from factorgraph_ai.models import CONTROLLERS
 
-__all__ = ["parse_settings", "settings_for", "add_settings_flag"]
+__all__ = ["parse_settings", "settings_for", "add_settings_flag", "PLANT_DT", "check_plant_settings"]
+
+#: each plant's step (s): a controller's ``dt`` must equal it, or it integrates at another rate
+PLANT_DT = {"arm2dof": 1e-3, "analytic": 1e-3, "mujoco": 1e-3, "panda": 1e-3}
+
+
+def check_plant_settings(options: Any, plant: str, where: str, error: type[Exception] = ValueError) -> None:
+    """Settings that must agree with the plant (its step ``dt``), checked against it; every
+    number in ``options`` finite and within float64."""
+    numbers(options, where, error=error)
+    if isinstance(options, dict) and "dt" in options and plant in PLANT_DT:
+        agrees(options["dt"], f"{where} dt", PLANT_DT[plant], f"the {plant} plant", error=error)
 
 
 def _value(text: str) -> Any:
@@ -35,15 +47,17 @@ def parse_settings(items: Iterable[str] | None) -> dict[str | None, dict[str, An
         if not sep or not key.strip():
             raise ValueError(f"--set {item!r}: write KEY=VALUE, e.g. --set Kp=300 or --set uaic.Kp=300")
         target, _, name = key.strip().rpartition(".")
-        out.setdefault(target or None, {})[name] = _value(text.strip())
+        value = numbers(_value(text.strip()), f"--set {name}", error=ValueError)
+        out.setdefault(target or None, {})[name] = value
     return out
 
 
 def settings_for(
-    parsed: dict[str | None, dict[str, Any]], controllers: Sequence[str]
+    parsed: dict[str | None, dict[str, Any]], controllers: Sequence[str], plant: str | None = None
 ) -> dict[str, dict[str, Any]]:
     """The options of each of ``controllers`` (registry names), every key checked: a key aimed at
-    no controller of the command, or taken by none of them, is an error naming the valid ones."""
+    no controller of the command, or taken by none of them, is an error naming the valid ones;
+    with ``plant``, settings that must agree with it (``dt``) are checked against it."""
     out: dict[str, dict[str, Any]] = {name: {} for name in controllers}
     for target, settings in parsed.items():
         if target is not None and target not in controllers:
@@ -56,6 +70,9 @@ def settings_for(
                 raise ValueError(f"--set {key}: no setting of {', '.join(scope)}; valid: {', '.join(valid)}")
             for name in takers:
                 out[name][key] = value
+    if plant is not None:
+        for options in out.values():
+            check_plant_settings(options, plant, "--set")
     return out
 
 

@@ -14,9 +14,18 @@ from typing import Any
 
 import numpy as np
 
+from factorgraph_ai.checks import count_flag
 from factorgraph_ai.files import save_arrays
 
-__all__ = ["check_output", "check_folder", "seed_flag", "save_runs", "add_run_outputs", "check_run_outputs"]
+__all__ = [
+    "check_output",
+    "check_folder",
+    "seed_flag",
+    "save_runs",
+    "add_run_outputs",
+    "check_run_outputs",
+    "add_force_flag",
+]
 
 FIGURE_SUFFIXES = (".png", ".svg")
 
@@ -46,13 +55,17 @@ def check_folder(path: str | os.PathLike, flag: str) -> Path:
 
 def seed_flag(text: str) -> int:
     """--seed: a whole number from 0 to 2**32 - 1 (what numpy's generators take), naming the flag."""
-    try:
-        seed = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--seed takes a whole number, not {text!r}") from None
-    if not 0 <= seed < 2**32:
-        raise argparse.ArgumentTypeError(f"--seed must be between 0 and 2**32 - 1, not {seed}")
-    return seed
+    return count_flag("--seed", 0, 2**32 - 1)(text)
+
+
+def add_force_flag(parser: argparse.ArgumentParser) -> None:
+    """``--force`` on a command that writes a results folder (see factorgraph_ai.folders)."""
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="write into a folder that holds other files (they are kept; one in the way is renamed "
+        "aside to NAME.fgai-kept-TIME)",
+    )
 
 
 def save_runs(path: str | os.PathLike, runs: dict[str, Any]) -> Path:

@@ -246,12 +246,13 @@ def _provenance_section() -> list[str]:
     return ["## Provenance", "", *(f"- {key}: `{value}`" for key, value in record.items()), ""]
 
 
-def reproduce(out: Path, quick: bool = False, progress: bool = True) -> Path:
+def reproduce(out: Path, quick: bool = False, progress: bool = True, force: bool = False) -> Path:
     """Compute every result into ``out`` and write ``out/report.md`` last; returns its path.
     ``quick`` runs 10 Table I trials per row instead of 100 (and the Panda's quick settings).
-    The files are built in a staging folder and replace ``out`` as a whole at the end."""
+    The files are built in a staging folder and replace ``out`` as a whole at the end (the
+    folder guard: ``force`` writes beside a foreign folder's files, which are kept)."""
     out = Path(out)
-    with staged_folder(out) as staging:
+    with staged_folder(out, "reproduce", force=force) as staging:
         _build(staging, quick, progress)
     report = out / "report.md"
     if progress:

@@ -5,12 +5,19 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from factorgraph_ai.checks import number_flag
 from factorgraph_ai.files import write_json
+from factorgraph_ai.folders import results_folder
 from factorgraph_ai.provenance import stamp
 
+from ..outputs import add_force_flag, check_folder, check_output, seed_flag
 from .experiment import PLANTS, format_claims, format_rows, public, run_faults, run_scenario
 from .figures import draw_delay_curve, draw_residuals
 from .spec import Fault, FaultError
+
+
+#: the longest run a command takes (s): a typo of a few zeros would otherwise run for hours
+MAX_T = 3600.0
 
 
 def parse_fault(text: str) -> Fault:
@@ -29,10 +36,27 @@ def parse_fault(text: str) -> Fault:
         ) from None
 
 
+def _figures(result: dict, args: argparse.Namespace) -> None:
+    """--plot DIR: the two figures, through the folder guard (staged, then swapped in)."""
+    out = Path(args.plot)
+    with results_folder(out, "faults", {"seed": args.seed}, staged=True, force=args.force) as guard:
+        draw_residuals(result, guard.path / "faults_residuals.png")
+        draw_delay_curve(result, guard.path / "faults_delay_vs_false_alarms.png")
+    for path in guard.kept:
+        print(f"kept a file that was in the way as {path}")
+    print(f"wrote {out / 'faults_residuals.png'}")
+    print(f"wrote {out / 'faults_delay_vs_false_alarms.png'}")
+
+
 def _faults(args: argparse.Namespace) -> int:
+    if args.json:
+        check_output(args.json, (".json",), "--json")
+    if args.plot:
+        check_folder(args.plot, "--plot")
     if args.fault:
+        T = 6.0 if args.T is None else args.T
         result = run_scenario(
-            [parse_fault(f) for f in args.fault], tuple(args.goal), args.plant, args.T or 6.0, args.seed
+            [parse_fault(f) for f in args.fault], tuple(args.goal), args.plant, T, args.seed
         )
         for kind, row in result["rows"].items():
             print(f"{kind}: {row}")
@@ -45,9 +69,7 @@ def _faults(args: argparse.Namespace) -> int:
         print("the claims:")
         print(format_claims(result))
         if args.plot:
-            out = Path(args.plot)
-            print(f"wrote {draw_residuals(result, out / 'faults_residuals.png')}")
-            print(f"wrote {draw_delay_curve(result, out / 'faults_delay_vs_false_alarms.png')}")
+            _figures(result, args)
     if args.json:
         write_json(args.json, stamp(public(result), seed=args.seed))
         print(f"wrote {args.json}")
@@ -59,13 +81,18 @@ def register_faults_cli(sub: argparse._SubParsersAction) -> None:
         "faults", help="sensor faults: detection, isolation and recovery with the AIC and u-AIC"
     )
     p.add_argument("--plant", choices=list(PLANTS), default="analytic")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed_flag, default=0)
     p.add_argument("--json", help="write the results as JSON here")
     p.add_argument("--plot", help="write the two figures into this folder")
+    add_force_flag(p)
     p.add_argument(
         "--quick", action="store_true", help="one healthy trial of each kind and one draw per fault (tests)"
     )
-    p.add_argument("--T", type=float, help="run length in s (default 6, quick 3.5)")
+    p.add_argument(
+        "--T",
+        type=number_flag("--T", 0.0, MAX_T, low_open=True),
+        help=f"run length in s, at most {MAX_T:g} (default 6, quick 3.5)",
+    )
     p.add_argument(
         "--fault",
         action="append",

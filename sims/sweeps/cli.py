@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from factorgraph_ai.checks import count_flag
+
 from .engine import EngineOptions
 from .spec import load_sweep_spec
 from .sweep import plan_chunks, run_sweep
@@ -16,7 +18,9 @@ __all__ = ["register_sweeps_cli"]
 
 
 def _engine(args: argparse.Namespace) -> EngineOptions:
-    return EngineOptions(scheduler=args.scheduler, workers=args.workers, retries=args.retries)
+    return EngineOptions(
+        scheduler=args.scheduler, workers=args.workers, retries=args.retries, dashboard=args.dashboard
+    )
 
 
 def _sweep(args: argparse.Namespace) -> int:
@@ -30,7 +34,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
     try:
         figures = Path(args.figures) if args.figures else True
-        result = run_sweep(spec, args.out, _engine(args), args.resume, progress, figures)
+        result = run_sweep(spec, args.out, _engine(args), args.resume, progress, figures, force=args.force)
     except KeyboardInterrupt:
         print(
             f"fgai sweep: interrupted; {len(done)} chunk(s) of this run are kept in "
@@ -47,7 +51,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 def _tune(args: argparse.Namespace) -> int:
     spec = load_tune_spec(args.spec)
-    result = run_tune(spec, args.out, _engine(args))
+    result = run_tune(spec, args.out, _engine(args), force=args.force)
     paper = "outside the space" if result.paper_value is None else f"{result.paper_value:.6g}"
     print(f"best objective {result.best_value:.6g} (the registry preset: {paper})")
     print(f"best options: {result.best_options}")
@@ -62,8 +66,29 @@ def _engine_flags(p: argparse.ArgumentParser) -> None:
         help="a Dask scheduler address (tcp://host:8786) for an existing cluster, or 'inline' to run "
         "in this process without Dask (default: an embedded LocalCluster, one worker per core)",
     )
-    p.add_argument("--workers", type=int, help="workers of the embedded LocalCluster (default: the cores)")
-    p.add_argument("--retries", type=int, default=2, help="times a failed chunk is resubmitted (default 2)")
+    p.add_argument(
+        "--workers",
+        type=count_flag("--workers", 1, 1024),
+        help="workers of the embedded LocalCluster (default: the cores)",
+    )
+    p.add_argument(
+        "--retries",
+        type=count_flag("--retries", 0, 100),
+        default=2,
+        help="times a failed chunk is resubmitted (default 2)",
+    )
+    p.add_argument(
+        "--dashboard",
+        action="store_true",
+        help="serve the embedded cluster's Dask dashboard on a random local port (default: no HTTP at all)",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="write into a folder that holds other files (they are kept, renamed aside if in the way), "
+        "or start an earlier run's folder over",
+    )
+    p.add_argument("--yes", action="store_true", help="run even when the size estimate is over the budget")
 
 
 def register_sweeps_cli(sub: argparse._SubParsersAction) -> None:

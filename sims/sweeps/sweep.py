@@ -17,7 +17,7 @@ import numpy as np
 
 from .arm import run_arm_chunk
 from .engine import EngineOptions, open_engine
-from .folder import ResultsFolder
+from .folder import ResultsFolder, open_results
 from .outputs import write_outputs
 from .panda_runs import run_panda_chunk
 from .spec import SweepSpec
@@ -102,13 +102,17 @@ def run_sweep(
     resume: bool = False,
     on_chunk: Callable[[Chunk, dict], None] | None = None,
     figures: bool | Path = True,
+    force: bool = False,
 ) -> SweepResult:
     """Run ``spec`` on the engine into the folder ``out``: the chunks (kept if interrupted,
     continued by ``resume=True``), then every trial's metrics, the summary and the figures.
     ``on_chunk(chunk, arrays)`` is called as each chunk is saved; ``figures``: False for none,
-    or a folder for them (default: ``out``)."""
-    folder = ResultsFolder(out, {"kind": "sweep", "spec": spec.as_dict()}, resume)
-    _run_missing(spec, folder, engine or EngineOptions(), on_chunk)
-    trials = collect(spec, {c.name: folder.load(c.name) for c in plan_chunks(spec)})
-    files = write_outputs(spec, trials, Path(out), figures=figures)
+    or a folder for them (default: ``out``). The folder is held by the folder guard for the
+    whole run (a second run into it is refused); ``force`` writes beside foreign files (kept)
+    or starts an earlier run's folder over."""
+    manifest = {"kind": "sweep", "spec": spec.as_dict()}
+    with open_results(out, "sweep", manifest, resume, force) as folder:
+        _run_missing(spec, folder, engine or EngineOptions(), on_chunk)
+        trials = collect(spec, {c.name: folder.load(c.name) for c in plan_chunks(spec)})
+        files = write_outputs(spec, trials, Path(out), figures=figures)
     return SweepResult(spec, trials, files)

@@ -21,10 +21,10 @@ from typing import Any
 import numpy as np
 
 from factorgraph_ai.files import save_figure, write_text
+from factorgraph_ai.folders import results_folder
 
 from ..table import Column, Table
 from .engine import EngineOptions, open_engine
-from .folder import ResultsFolder
 from .outputs import metric_names
 from .preset_file import Config, write_config
 from .spec import preset_values
@@ -183,20 +183,30 @@ def run_tune(
     engine: EngineOptions | None = None,
     report: Any = print,
     plots: bool = True,
+    force: bool = False,
 ) -> TuneResult:
     """Search ``spec`` on the engine; write ``best.json`` (a preset file), ``history.csv`` and,
-    with ``plots``, Optuna's history and parameter-importance plots into ``out``."""
+    with ``plots``, Optuna's history and parameter-importance plots into ``out``. The folder is
+    held by the folder guard for the whole search and filled as a whole at the end (a second
+    run into it is refused; ``force`` writes beside foreign files, which are kept)."""
     out = Path(out)
-    ResultsFolder(out, {"kind": "tune", "trials": spec.trials, "seed": spec.seed})
-    with open_engine(engine or EngineOptions()) as eng:
-        study = _search(spec, eng, report)
-    best = options_for(spec, study.best_trial.params)
-    source = f"fgai tune: best of {len(study.trials)} proposals, objective {study.best_value:.6g}"
-    files = {
-        "best": write_config(out / "best.json", Config(spec.controller, spec.plant, best, source)),
-        "history": write_text(out / "history.csv", history_table(study).csv()),
-    }
-    if plots:
-        files.update(_plots(study, out))
+    manifest = {"kind": "tune", "trials": spec.trials, "seed": spec.seed}
+    with results_folder(out, "tune", manifest, staged=True, force=force) as guard:
+        with open_engine(engine or EngineOptions()) as eng:
+            study = _search(spec, eng, report)
+        best = options_for(spec, study.best_trial.params)
+        written = _write_tune(spec, study, best, guard.path, plots)
+    files = {role: out / path.name for role, path in written.items()}
     paper = [t.value for t in study.trials if t.user_attrs.get("label") and t.value is not None]
     return TuneResult(study, best, float(study.best_value), paper[0] if paper else None, files)
+
+
+def _write_tune(spec: TuneSpec, study: Any, best: dict, where: Path, plots: bool) -> dict[str, Path]:
+    source = f"fgai tune: best of {len(study.trials)} proposals, objective {study.best_value:.6g}"
+    files = {
+        "best": write_config(where / "best.json", Config(spec.controller, spec.plant, best, source)),
+        "history": write_text(where / "history.csv", history_table(study).csv()),
+    }
+    if plots:
+        files.update(_plots(study, where))
+    return files
