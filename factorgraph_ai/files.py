@@ -29,7 +29,6 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-
 __all__ = [
     "atomic_path",
     "staged_folder",

@@ -15,7 +15,6 @@ from .experiment import PLANTS, format_claims, format_rows, public, run_faults, 
 from .figures import draw_delay_curve, draw_residuals
 from .spec import Fault, FaultError
 
-
 #: the longest run a command takes (s): a typo of a few zeros would otherwise run for hours
 MAX_T = 3600.0
 

@@ -34,7 +34,9 @@ def _sweep(args: argparse.Namespace) -> int:
 
     try:
         figures = Path(args.figures) if args.figures else True
-        result = run_sweep(spec, args.out, _engine(args), args.resume, progress, figures, force=args.force)
+        result = run_sweep(
+            spec, args.out, _engine(args), args.resume, progress, figures, force=args.force, yes=args.yes
+        )
     except KeyboardInterrupt:
         print(
             f"fgai sweep: interrupted; {len(done)} chunk(s) of this run are kept in "
@@ -51,7 +53,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 def _tune(args: argparse.Namespace) -> int:
     spec = load_tune_spec(args.spec)
-    result = run_tune(spec, args.out, _engine(args), force=args.force)
+    result = run_tune(spec, args.out, _engine(args), force=args.force, yes=args.yes)
     paper = "outside the space" if result.paper_value is None else f"{result.paper_value:.6g}"
     print(f"best objective {result.best_value:.6g} (the registry preset: {paper})")
     print(f"best options: {result.best_options}")

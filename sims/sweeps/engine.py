@@ -1,9 +1,15 @@
 """The engine: chunks of work on Dask workers, or in this process.
 
 - ``scheduler=None`` (the default): an embedded ``LocalCluster`` of one single-threaded
-  worker process per core (``workers=`` to choose), started and closed with the job.
-- ``scheduler="tcp://host:8786"``: an existing cluster (its workers must have
-  factorgraph-ai installed, the same version as the client).
+  worker process per core (``workers=`` to choose), started and closed with the job. It is
+  closed to everyone else: its scheduler and workers speak TLS with temporary credentials
+  made for this run (``Security.temporary()``), so only this process can connect and submit
+  code; they listen on random ports of 127.0.0.1; and their HTTP servers (which Dask starts
+  whatever the dashboard setting) serve no routes at all unless ``dashboard=True``.
+- ``scheduler="tls://host:8786"``: an existing cluster (its workers must have
+  factorgraph-ai installed, the same version as the client). Its security is the cluster's
+  own: the client takes the TLS settings of Dask's configuration (``distributed.comm.tls.*``,
+  see docs/sweeps.md).
 - ``scheduler="inline"``: no Dask at all, the chunks one after the other here (the
   reference the distributed results must equal, and the engine-overhead baseline).
 
@@ -38,6 +44,7 @@ class EngineOptions:
     scheduler: str | None = None
     workers: int | None = None
     retries: int = 2
+    dashboard: bool = False
 
     def __post_init__(self) -> None:
         if self.workers is not None and self.workers < 1:
@@ -80,17 +87,32 @@ class Engine:
             self.client.cancel([f for f in futures if not f.done()])
 
 
-def _local_cluster(workers: int | None) -> Any:
+#: Dask's HTTP routes, emptied: the embedded cluster's HTTP servers then answer nothing
+_NO_HTTP = {"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}
+
+
+def _local_cluster(workers: int | None, dashboard: bool = False) -> Any:
+    import dask
     from distributed import LocalCluster
+    from distributed.security import Security
 
     n = workers or os.cpu_count() or 1
-    return LocalCluster(
-        n_workers=n,
-        threads_per_worker=1,  # one chunk per process: a chunk is one array program
-        processes=True,
-        dashboard_address=None,
-        silence_logs=logging.ERROR,
-    )
+    with dask.config.set({} if dashboard else _NO_HTTP):  # the nannies copy the config they start with
+        return LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,  # one chunk per process: a chunk is one array program
+            processes=True,
+            host="127.0.0.1",
+            protocol="tls://",
+            security=Security.temporary(),  # this run's own key and certificate, in memory only
+            scheduler_port=0,
+            # Dask's scheduler listens on 8787 when given no dashboard address: a random port
+            # instead, with no routes (above) unless the dashboard was asked for
+            dashboard_address="127.0.0.1:0",
+            scheduler_kwargs={"dashboard": dashboard},
+            worker_dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
 
 
 @contextmanager
@@ -102,13 +124,15 @@ def open_engine(options: EngineOptions | None = None) -> Iterator[Engine]:
         return
     from distributed import Client
 
-    cluster = _local_cluster(options.workers) if options.scheduler is None else None
+    cluster = _local_cluster(options.workers, options.dashboard) if options.scheduler is None else None
     try:
         client = Client(cluster if cluster is not None else options.scheduler, timeout="20s")
     except OSError as exc:
         if cluster is not None:
             cluster.close()
         raise EngineError(f"cannot reach the scheduler {options.scheduler}: {exc}") from None
+    if cluster is not None and options.dashboard:
+        print(f"Dask dashboard: {cluster.dashboard_link}", flush=True)
     try:
         yield Engine(client, options.retries)
     finally:

@@ -300,6 +300,10 @@ def check_tables(
             _check_goal_box(table, error)
         if name == "goals" and plant == "panda" and set(table) & {"low", "high"}:
             raise error("[goals] on the Panda takes offset (rad around the set point), not low/high")
+        if name == "goals" and plant == "arm2dof" and "offset" in table:
+            raise error(
+                "[goals] on the 2-DOF arm takes low and high (rad per joint), not offset (Panda only)"
+            )
 
 
 # -- drawing a chunk --------------------------------------------------------------------------

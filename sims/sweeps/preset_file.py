@@ -29,7 +29,7 @@ from factorgraph_ai.files import write_json
 from factorgraph_ai.models import make_controller
 from factorgraph_ai.provenance import stamp
 
-from .spec import SpecError, check_controller, check_options
+from .spec import SpecError, check_controller, check_options, read_small_text
 
 __all__ = ["Config", "load_config", "write_config"]
 
@@ -64,10 +64,10 @@ def write_config(path: str | os.PathLike, config: Config) -> Path:
 
 
 def _read(path: Path) -> dict:
-    if not path.is_file():
+    if not path.exists():
         raise SpecError(f"--config: preset file {path} does not exist (write one with fgai tune)")
+    text = read_small_text(path, "--config: preset file", SpecError)
     try:  # fgai tune writes JSON; a hand-written set of settings is often TOML
-        text = path.read_text(encoding="utf-8")
         data = tomllib.loads(text) if path.suffix.lower() == ".toml" else json.loads(text)
     except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
         kind = "TOML" if path.suffix.lower() == ".toml" else "JSON"
@@ -87,5 +87,5 @@ def load_config(path: str | os.PathLike, plant: str | None = None) -> Config:
     if plant is not None and data["plant"] != plant:
         raise SpecError(f"--config: {path} tunes {data['controller']} for {data['plant']}, not for {plant}")
     name = check_controller(data["controller"], data["plant"], f"--config {path}: controller")
-    options = check_options(name, data.get("options", {}), f"--config {path}: options")
+    options = check_options(name, data.get("options", {}), f"--config {path}: options", data["plant"])
     return Config(name, data["plant"], options, str(data.get("source", "")))

@@ -32,8 +32,10 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from factorgraph_ai.checks import count, number
 from factorgraph_ai.models import CONTROLLERS, controller_names
 
+from ..options import check_plant_settings
 from .perturbations import PERTURBATIONS, check_tables
 
 __all__ = [
@@ -48,6 +50,8 @@ __all__ = [
 ]
 
 PLANTS = ("arm2dof", "panda")
+#: the longest trial a spec may ask for (s)
+MAX_DURATION = 3600.0
 PANDA_EXPERIMENTS = ("tracking", "interaction", "collision")
 FORMATS = ("csv", "parquet")
 _TOP = ("plant", "controllers", "trials", "seed", "chunk", "duration", "experiment", "threads", "format")
@@ -81,15 +85,39 @@ class SweepSpec:
         return out
 
 
-def read_toml(path: str | os.PathLike) -> dict:
-    """A TOML file as a dict; a missing or malformed file is a :class:`SpecError` naming it."""
-    path = Path(path)
-    if not path.is_file():
-        raise SpecError(f"spec file {path} does not exist")
+#: the largest spec file read (bytes): a spec is a page of TOML, not a device or a data file
+MAX_SPEC_BYTES = 1 << 20
+
+
+def read_toml(path: str | os.PathLike, what: str = "spec file") -> dict:
+    """A TOML file as a dict; a missing, special, oversized, non-UTF-8 or malformed file is a
+    :class:`SpecError` naming it and what is wrong."""
+    text = read_small_text(path, what, SpecError)
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise SpecError(f"spec file {path} is not valid TOML: {exc}") from None
+        raise SpecError(f"{what} {path} is not valid TOML: {exc}") from None
+
+
+def read_small_text(path: str | os.PathLike, what: str, error: type[Exception]) -> str:
+    """The UTF-8 text of a small regular file, or ``error`` saying why it is not one."""
+    path = Path(path)
+    if not path.exists():
+        raise error(f"{what} {path} does not exist")
+    if path.is_dir():
+        raise error(f"{what} {path} is a folder; give the file itself")
+    if not path.is_file():
+        raise error(f"{what} {path} is not a regular file (a device or a pipe); give a text file")
+    size = path.stat().st_size
+    if size > MAX_SPEC_BYTES:
+        raise error(f"{what} {path} is {size} bytes, over the {MAX_SPEC_BYTES}-byte limit of a spec")
+    data = path.read_bytes()
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(
+            f"{what} {path} is not UTF-8 text (byte {exc.start}: {data[exc.start : exc.start + 1]!r})"
+        ) from None
 
 
 def check_controller(name: Any, plant: str, where: str) -> str:
@@ -106,9 +134,9 @@ def check_controller(name: Any, plant: str, where: str) -> str:
 
 def positive_int(data: Mapping[str, Any], key: str, default: int | None = None) -> int:
     value = data.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+    if isinstance(value, bool) or not isinstance(value, int):
         raise SpecError(f"{key} must be a whole number >= 1, got {value!r}")
-    return value
+    return count(value, key, 1, error=SpecError)
 
 
 def _choice(data: Mapping[str, Any], key: str, choices: tuple[str, ...], default: str | None) -> str:
@@ -122,12 +150,10 @@ def _duration(data: Mapping[str, Any], plant: str) -> float | None:
     value = data.get("duration", 10.0 if plant == "arm2dof" else None)
     if value is None:
         return None
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-        raise SpecError(f"duration must be a positive number of seconds, got {value!r}")
-    return float(value)
+    return number(value, "duration (s)", 0.0, MAX_DURATION, low_open=True, error=SpecError)
 
 
-def _options(data: Mapping[str, Any], controllers: tuple[str, ...]) -> dict[str, dict]:
+def _options(data: Mapping[str, Any], controllers: tuple[str, ...], plant: str) -> dict[str, dict]:
     options = data.get("options", {})
     if not isinstance(options, Mapping):
         raise SpecError("[options] must be a table of tables, e.g. [options.uaic] variant = 'paper'")
@@ -136,7 +162,7 @@ def _options(data: Mapping[str, Any], controllers: tuple[str, ...]) -> dict[str,
             raise SpecError(f"[options.{name}]: {name!r} is not among controllers = {list(controllers)}")
         if not isinstance(table, Mapping):
             raise SpecError(f"[options.{name}] must be a table of registry options")
-    return {name: check_options(name, table, f"[options.{name}]") for name, table in options.items()}
+    return {name: check_options(name, table, f"[options.{name}]", plant) for name, table in options.items()}
 
 
 def _unknown_top_level(data: Mapping[str, Any]) -> None:
@@ -154,6 +180,9 @@ def sweep_spec(data: Mapping[str, Any]) -> SweepSpec:
     if not isinstance(controllers, list) or not controllers:
         raise SpecError("controllers must be a non-empty list of registry names, e.g. ['aic', 'uaic']")
     names = tuple(check_controller(c, plant, "controllers") for c in controllers)
+    twice = sorted({c for c in names if names.count(c) > 1})
+    if twice:
+        raise SpecError(f"controllers lists {', '.join(map(repr, twice))} more than once; name each once")
     experiment = _choice(data, "experiment", PANDA_EXPERIMENTS, None) if plant == "panda" else None
     if plant == "arm2dof" and "experiment" in data:
         raise SpecError("experiment is for the Panda only; the 2-DOF arm runs reaching trials")
@@ -170,15 +199,15 @@ def sweep_spec(data: Mapping[str, Any]) -> SweepSpec:
         threads=positive_int(data, "threads", 1),
         format=_choice(data, "format", FORMATS, "csv"),
         tables=tables,
-        options=_options(data, names),
+        options=_options(data, names, plant),
     )
 
 
 def _seed(data: Mapping[str, Any]) -> int:
     seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+    if isinstance(seed, bool) or not isinstance(seed, int):
         raise SpecError(f"seed must be a whole number >= 0, got {seed!r}")
-    return seed
+    return count(seed, "seed", 0, 2**32 - 1, error=SpecError)
 
 
 def load_sweep_spec(path: str | os.PathLike) -> SweepSpec:
@@ -189,7 +218,7 @@ def load_sweep_spec(path: str | os.PathLike) -> SweepSpec:
         raise SpecError(f"{path}: {exc}") from None
 
 
-def check_options(controller: str, options: Mapping[str, Any], where: str) -> dict:
+def check_options(controller: str, options: Mapping[str, Any], where: str, plant: str | None = None) -> dict:
     """Registry options the controller's constructor takes, or a :class:`SpecError` naming the
     first unknown one and listing the known ones."""
     import inspect
@@ -201,6 +230,8 @@ def check_options(controller: str, options: Mapping[str, Any], where: str) -> di
             raise SpecError(
                 f"{where}: unknown parameter {key!r} for {controller}; it takes {', '.join(known)}"
             )
+    if plant is not None:
+        check_plant_settings(dict(options), plant, where, error=SpecError)
     return dict(options)
 
 

@@ -15,6 +15,8 @@ from typing import Any, cast
 
 import numpy as np
 
+from factorgraph_ai.checks import within_budget
+
 from .arm import run_arm_chunk
 from .engine import EngineOptions, open_engine
 from .folder import ResultsFolder, open_results
@@ -22,7 +24,24 @@ from .outputs import write_outputs
 from .panda_runs import run_panda_chunk
 from .spec import SweepSpec
 
-__all__ = ["Chunk", "plan_chunks", "chunk_call", "run_sweep", "SweepResult", "collect"]
+__all__ = [
+    "Chunk",
+    "plan_chunks",
+    "chunk_call",
+    "run_sweep",
+    "SweepResult",
+    "collect",
+    "spec_ticks",
+    "TICK_BUDGET",
+]
+
+#: the largest run the sweeps start without being asked twice (--yes): controller ticks in all,
+#: 250 times the paper's Table I (2 controllers x 100 trials x 20 s at 1 kHz = 4e6 ticks)
+TICK_BUDGET = 1e9
+#: each Panda experiment's default length (s) (sims/panda/experiments.py), for the estimate
+PANDA_SECONDS = {"tracking": 4.0 + 2.0 * np.pi, "interaction": 15.0, "collision": 10.0}
+#: the plants' control step (s)
+CONTROL_DT = 1e-3
 
 
 @dataclass(frozen=True)
@@ -50,6 +69,12 @@ class SweepResult:
     spec: SweepSpec
     trials: dict[str, np.ndarray]
     files: dict[str, Path]
+
+
+def spec_ticks(spec: SweepSpec) -> float:
+    """How many controller ticks ``spec`` runs in all (the size estimate of the budget check)."""
+    seconds = spec.duration if spec.duration is not None else PANDA_SECONDS[str(spec.experiment)]
+    return float(len(spec.controllers)) * float(spec.trials) * seconds / CONTROL_DT
 
 
 def plan_chunks(spec: SweepSpec) -> list[Chunk]:
@@ -103,13 +128,16 @@ def run_sweep(
     on_chunk: Callable[[Chunk, dict], None] | None = None,
     figures: bool | Path = True,
     force: bool = False,
+    yes: bool = False,
 ) -> SweepResult:
     """Run ``spec`` on the engine into the folder ``out``: the chunks (kept if interrupted,
     continued by ``resume=True``), then every trial's metrics, the summary and the figures.
     ``on_chunk(chunk, arrays)`` is called as each chunk is saved; ``figures``: False for none,
     or a folder for them (default: ``out``). The folder is held by the folder guard for the
     whole run (a second run into it is refused); ``force`` writes beside foreign files (kept)
-    or starts an earlier run's folder over."""
+    or starts an earlier run's folder over. A spec over :data:`TICK_BUDGET` is refused with a
+    :class:`~factorgraph_ai.checks.BudgetError` naming its estimate unless ``yes``."""
+    within_budget(spec_ticks(spec), TICK_BUDGET, "controller ticks", confirmed=yes, how="pass --yes")
     manifest = {"kind": "sweep", "spec": spec.as_dict()}
     with open_results(out, "sweep", manifest, resume, force) as folder:
         _run_missing(spec, folder, engine or EngineOptions(), on_chunk)

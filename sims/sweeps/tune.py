@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from factorgraph_ai import ModelError
+from factorgraph_ai.checks import within_budget
 from factorgraph_ai.files import save_figure, write_text
 from factorgraph_ai.folders import results_folder
 
@@ -28,7 +30,7 @@ from .engine import EngineOptions, open_engine
 from .outputs import metric_names
 from .preset_file import Config, write_config
 from .spec import preset_values
-from .sweep import chunk_call, plan_chunks
+from .sweep import TICK_BUDGET, chunk_call, plan_chunks, spec_ticks
 from .tune_spec import Param, TuneSpec
 
 __all__ = ["run_tune", "TuneResult", "options_for"]
@@ -184,21 +186,43 @@ def run_tune(
     report: Any = print,
     plots: bool = True,
     force: bool = False,
+    yes: bool = False,
 ) -> TuneResult:
     """Search ``spec`` on the engine; write ``best.json`` (a preset file), ``history.csv`` and,
     with ``plots``, Optuna's history and parameter-importance plots into ``out``. The folder is
     held by the folder guard for the whole search and filled as a whole at the end (a second
-    run into it is refused; ``force`` writes beside foreign files, which are kept)."""
+    run into it is refused; ``force`` writes beside foreign files, which are kept). A search over
+    the tick budget of the sweeps is refused up front unless ``yes``."""
+    within_budget(tune_ticks(spec), TICK_BUDGET, "controller ticks", confirmed=yes, how="pass --yes")
     out = Path(out)
     manifest = {"kind": "tune", "trials": spec.trials, "seed": spec.seed}
     with results_folder(out, "tune", manifest, staged=True, force=force) as guard:
         with open_engine(engine or EngineOptions()) as eng:
             study = _search(spec, eng, report)
+        _check_completed(study, spec)
         best = options_for(spec, study.best_trial.params)
         written = _write_tune(spec, study, best, guard.path, plots)
     files = {role: out / path.name for role, path in written.items()}
     paper = [t.value for t in study.trials if t.user_attrs.get("label") and t.value is not None]
     return TuneResult(study, best, float(study.best_value), paper[0] if paper else None, files)
+
+
+def tune_ticks(spec: TuneSpec) -> float:
+    """How many controller ticks the search runs: every proposal on every scenario."""
+    return float(spec.trials) * sum(spec_ticks(s) for s in spec.scenarios)
+
+
+def _check_completed(study: Any, spec: TuneSpec) -> None:
+    """Optuna's best trial needs one finite objective; say why there is none in the user's terms."""
+    from optuna.trial import TrialState
+
+    if not any(t.state == TrialState.COMPLETE for t in study.trials):
+        raise ModelError(
+            f"fgai tune: none of the {len(study.trials)} proposal(s) gave a finite objective: each run "
+            f"diverged or its weighted metrics ({', '.join(spec.weights)}) were NaN (a metric that is "
+            "not measured, e.g. a settling time that never settles); narrow [space], change [weights], "
+            "or raise trials"
+        )
 
 
 def _write_tune(spec: TuneSpec, study: Any, best: dict, where: Path, plots: bool) -> dict[str, Path]:

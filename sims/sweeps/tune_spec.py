@@ -31,6 +31,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from factorgraph_ai.checks import count, number, truth
+
 from ..metrics import METRICS
 from .outputs import metric_names
 from .spec import (
@@ -87,9 +89,10 @@ def _param(controller: str, plant: str, name: str, table: Any) -> Param:
     low, high = table.get("low"), table.get("high")
     if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (low, high)):
         raise SpecError(f"{where} needs numbers low and high, got low = {low!r}, high = {high!r}")
+    low, high = (number(table[k], f"{where} {k}", error=SpecError) for k in ("low", "high"))
     if not low < high:  # type: ignore[operator]
         raise SpecError(f"{where} low = {low} and high = {high} make an empty range: low must be below high")
-    log = bool(table.get("log", False))
+    log = truth(table.get("log", False), f"{where} log", error=SpecError)
     if log and low <= 0:  # type: ignore[operator]
         raise SpecError(f"{where} log = true needs low > 0, got {low}")
     preset = None
@@ -114,8 +117,7 @@ def _weights(data: Mapping[str, Any], scenarios: tuple[SweepSpec, ...]) -> dict[
             raise SpecError(
                 f"[weights] {metric!r}: no scenario measures it; they give {', '.join(sorted(produced))}"
             )
-        if isinstance(w, bool) or not isinstance(w, (int, float)) or w < 0:
-            raise SpecError(f"[weights] {metric} must be a number >= 0, got {w!r}")
+        number(w, f"[weights] {metric}", 0.0, error=SpecError)
     return {m: float(w) for m, w in weights.items()}
 
 
@@ -150,8 +152,9 @@ def tune_spec(data: Mapping[str, Any]) -> TuneSpec:
     if not isinstance(space, Mapping) or not space:
         raise SpecError("[space] must name at least one registry option to search, e.g. [space.kappa_mu]")
     seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+    if isinstance(seed, bool) or not isinstance(seed, int):
         raise SpecError(f"seed must be a whole number >= 0, got {seed!r}")
+    seed = count(seed, "seed", 0, 2**32 - 1, error=SpecError)
     scenarios = _scenarios(data, plant, controller, seed)
     return TuneSpec(
         plant=plant,
@@ -162,7 +165,7 @@ def tune_spec(data: Mapping[str, Any]) -> TuneSpec:
         space=tuple(_param(controller, plant, name, table) for name, table in space.items()),
         weights=_weights(data, scenarios),
         scenarios=scenarios,
-        options=check_options(controller, data.get("options", {}), "[options]"),
+        options=check_options(controller, data.get("options", {}), "[options]", plant),
     )
 
 
