@@ -103,19 +103,19 @@ def count(
     value: Any, name: str, low: int = 1, high: int | None = None, *, error: type[Exception] = DataError
 ) -> int:
     """``value`` as a whole number within ``[low, high]``; 3.0 is taken as 3, 2.5 and True are not."""
-    allowed = f"between {low} and {high}" if high is not None else f">= {low}"
+    must = f"a whole number >= {low}" if high is None else f"between {low} and {high} (a whole number)"
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, _abc.Real):
-        raise error(f"{name} takes a whole number {allowed}, not {value!r}")
+        raise error(f"{name} takes a whole number, not {value!r}; it must be {must}")
     if isinstance(value, _abc.Integral):
         result = int(value)
     else:
-        as_float = _as_float(value, name, f"a whole number {allowed}", error)
+        as_float = _as_float(value, name, must, error)
         if not as_float.is_integer():
-            raise error(f"{name} takes a whole number {allowed}, not {as_float:g}")
+            raise error(f"{name} takes a whole number, not {as_float:g}; it must be {must}")
         result = int(as_float)
     if result < low or (high is not None and result > high):
         shown = str(result) if len(str(result)) < 30 else f"a {len(str(abs(result)))}-digit number"
-        raise error(f"{name} must be {allowed} (a whole number), not {shown}")
+        raise error(f"{name} must be {must}, not {shown}")
     return result
 
 

@@ -94,7 +94,7 @@ def _read_marker(folder: Path) -> dict | None:
 
 def _older_run(folder: Path) -> dict | None:
     """A folder of fgai reproduce or fgai sweep from before the markers carried JSON."""
-    if (folder / "report.md").is_file() and (folder / "gtsam_check.json").is_file():
+    if (folder / "report.md").is_file():
         return {"kind": "reproduce"}
     try:
         manifest = json.loads((folder / "manifest.json").read_text(encoding="utf-8"))

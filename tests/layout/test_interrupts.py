@@ -174,7 +174,8 @@ def test_two_reproduce_runs_into_one_folder_never_mix(tmp_path):
 
 def test_a_staged_folder_replaces_a_whole_run_and_refuses_a_foreign_folder(tmp_path):
     from factorgraph_ai import FolderBusyError, OutputFolderError
-    from factorgraph_ai.files import folder_lock, staged_folder, write_text
+    from factorgraph_ai.files import staged_folder, write_text
+    from factorgraph_ai.folders import folder_lock
 
     out = tmp_path / "results"
     _previous_reproduce_folder(out)
