@@ -17,8 +17,12 @@ sensor (g = 0) or learning its precision (0 < g <= 1) needs no re-compile.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
+
+from factorgraph_ai import DataError
+from factorgraph_ai.values import finite_array
 
 from .sensors import ObservabilityError, Sensor, SensorBank, SensorError
 
@@ -67,17 +71,47 @@ class MultiSensor:
         return self.gate_sensors, self.bank.names.index(sensor)
 
     def set_precision_scale(self, sensor: str, scale: np.ndarray, joint: int | None = None) -> None:
-        """Scale a sensor's precision (0 <= scale <= 1) at run time, per batch row."""
+        """Scale a sensor's precision (0 <= scale <= 1) at run time, per batch row. A scale that
+        would leave a joint's position unobserved (0 on its only sensor) raises
+        :class:`ObservabilityError` like :meth:`exclude`, the gates unchanged."""
         gates, column = self._gate(sensor)
-        index = (..., column if column is not None else (slice(None) if joint is None else joint))
-        gates[index] = np.clip(scale, 0.0, 1.0)
+        scale = finite_array(scale, f"set_precision_scale('{sensor}'): scale")
+        if np.any(scale < 0.0) or np.any(scale > 1.0):
+            raise DataError(
+                f"set_precision_scale('{sensor}'): scale must lie in [0, 1] (1: as configured, 0: left "
+                f"out), got {np.array2string(scale, precision=4)}"
+            )
+        index = (..., column if column is not None else self._joint_index(joint))
+        before = gates.copy()
+        gates[index] = scale
+        self._keep_observable(gates, before, f"scaling '{sensor}' by {np.array2string(scale, precision=4)}")
+
+    def _joint_index(self, joint: Any) -> int | slice:
+        """``joint`` (0-based) of the encoders, checked: -1 or True is not a joint."""
+        if joint is None:
+            return slice(None)
+        if isinstance(joint, (bool, np.bool_)) or not isinstance(joint, (int, np.integer)):
+            raise DataError(f"joint is {joint!r}; give a joint index 0 to {self.n - 1}, or None for all")
+        if not 0 <= int(joint) < self.n:
+            raise DataError(f"joint {joint} does not exist; the controller's joints are 0 to {self.n - 1}")
+        return int(joint)
+
+    def _keep_observable(self, gates: np.ndarray, before: np.ndarray, what: str) -> None:
+        lost = ~self.observable()
+        if np.any(lost):
+            gates[...] = before
+            raise ObservabilityError(
+                f"{what} loses the position of joint(s) {sorted(set((np.argwhere(lost)[:, -1] + 1).tolist()))}; "
+                "no sensor left sees them, so the controller must stop rather than drive on its prior "
+                "(the gates are unchanged)"
+            )
 
     def exclude(self, sensor: str, joint: int | None = None, rows: np.ndarray | slice = slice(None)) -> None:
         """Leave a sensor (an encoder: one joint, 0-based) out of the given batch rows; raises
         :class:`ObservabilityError` (gates unchanged) when a joint's position would be lost."""
         gates, column = self._gate(sensor)
         before = gates.copy()
-        col = column if column is not None else (slice(None) if joint is None else joint)
+        col = column if column is not None else self._joint_index(joint)
         if gates.ndim == 1:
             gates[col] = 0.0
         else:

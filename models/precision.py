@@ -56,9 +56,15 @@ class PrecisionLearner:
 
 
 def make_learners(option: bool | dict, initial: dict) -> dict[str, PrecisionLearner] | None:
-    """None, or one learner per sensor from ``learn_precision=True | dict(forgetting=, every=)``."""
-    if not option:
+    """None, or one learner per sensor from ``learn_precision=True | dict(forgetting=, every=)``;
+    an empty dict learns with the defaults (as True does), and anything but False, None, True or
+    a dict (the text "yes", a number) is refused rather than read by its truthiness."""
+    if option is None or option is False:
         return None
+    if option is not True and not isinstance(option, dict):
+        raise DataError(
+            f"learn_precision is {option!r}; give True, False or a dict of forgetting=, every=, span="
+        )
     kwargs = option if isinstance(option, dict) else {}
     unknown = set(kwargs) - {"forgetting", "every", "span"}
     if unknown:

@@ -24,6 +24,7 @@ from numpy.typing import ArrayLike
 
 import factorgraph_ai as fgai
 from factorgraph_ai import DimensionError, ModelError
+from factorgraph_ai.values import finite_array
 
 
 class SensorError(ModelError):
@@ -143,8 +144,9 @@ class SensorBank:
             )
         for sensor in self.sensors:
             if sensor.name in readings:
-                y = np.asarray(readings[sensor.name], dtype=float)
-                if y.shape[-1] != sensor.dim:
+                # refused here, before any tick: a NaN reading must not reach the beliefs
+                y = finite_array(readings[sensor.name], f"reading '{sensor.name}'")
+                if y.ndim == 0 or y.shape[-1] != sensor.dim:
                     raise DimensionError(
                         f"reading '{sensor.name}' has shape {y.shape}; it needs [..., {sensor.dim}]"
                     )
@@ -187,6 +189,15 @@ class SensorBank:
         total = np.zeros(q.shape[:-1] + (self.n, self.n))
         for k, sensor in enumerate(self.sensors):
             jac = self.jacobian(sensor, q)
-            pi = 1.0 / np.broadcast_to(np.asarray(sensor.variance, dtype=float), (sensor.dim,))
-            total += gates[..., k, None, None] * np.einsum("...dn,d,...dm->...nm", jac, pi, jac)
+            total += gates[..., k, None, None] * np.einsum(
+                "...dn,de,...em->...nm", jac, _precision(sensor), jac
+            )
         return total
+
+
+def _precision(sensor: Sensor) -> np.ndarray:
+    """The sensor's precision matrix [dim, dim]: from a scalar, per-output or full variance."""
+    variance = np.asarray(sensor.variance, dtype=float)
+    if variance.ndim == 2:
+        return np.linalg.inv(variance)
+    return np.diag(1.0 / np.broadcast_to(variance, (sensor.dim,)))

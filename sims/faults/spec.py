@@ -60,6 +60,12 @@ def check_fault(fault: Fault, sensors: Mapping[str, int], n_joints: int, T: floa
             raise FaultError(f"an encoder fault needs joint=1..{n_joints}, got joint={fault.joint!r}")
     elif fault.joint is not None:
         raise FaultError(f"sensor '{fault.sensor}' has no joints; drop joint={fault.joint!r}")
+    if fault.size is not None and not (
+        isinstance(fault.size, (int, float, np.integer, np.floating)) and np.isfinite(fault.size)
+    ):
+        raise FaultError(
+            f"fault size={fault.size!r} of {fault.kind} is not a finite number; give a finite size"
+        )
     if not (np.isfinite(fault.at) and 0.0 < fault.at < T):
         raise FaultError(f"fault onset at={fault.at!r} s is outside the run (0, {T}) s; give 0 < at < T")
 
