@@ -100,8 +100,9 @@ class MultiSensor:
         lost = ~self.observable()
         if np.any(lost):
             gates[...] = before
+            joints = sorted(set((np.argwhere(lost)[:, -1] + 1).tolist()))
             raise ObservabilityError(
-                f"{what} loses the position of joint(s) {sorted(set((np.argwhere(lost)[:, -1] + 1).tolist()))}; "
+                f"{what} loses the position of joint(s) {joints}; "
                 "no sensor left sees them, so the controller must stop rather than drive on its prior "
                 "(the gates are unchanged)"
             )
