@@ -94,7 +94,7 @@ def _read_marker(folder: Path) -> dict | None:
 
 def _older_run(folder: Path) -> dict | None:
     """A folder of fgai reproduce or fgai sweep from before the markers carried JSON."""
-    if (folder / "report.md").is_file():
+    if (folder / "report.md").is_file() and (folder / "gtsam_check.json").is_file():
         return {"kind": "reproduce"}
     try:
         manifest = json.loads((folder / "manifest.json").read_text(encoding="utf-8"))
@@ -193,6 +193,7 @@ def _keep_aside(target: Path, names: Iterable[str], foreign: set[str]) -> list[P
         aside = target / f"{name}.fgai-kept-{stamp}-{uuid.uuid4().hex[:4]}"
         os.rename(target / name, aside)
         foreign.discard(name)
+        foreign.add(aside.name)  # still the user's: never cleared, listed in the marker as foreign
         kept.append(aside)
     return kept
 
