@@ -132,11 +132,16 @@ def check_controller(name: Any, plant: str, where: str) -> str:
     return str(name)
 
 
+#: the largest count a spec takes (trials, chunk, threads, parallel): past it the trial ids and
+#: the size estimates leave int64, and no run of that size is meant
+MAX_COUNT = 10**9
+
+
 def positive_int(data: Mapping[str, Any], key: str, default: int | None = None) -> int:
     value = data.get(key, default)
     if isinstance(value, bool) or not isinstance(value, int):
         raise SpecError(f"{key} must be a whole number >= 1, got {value!r}")
-    return count(value, key, 1, error=SpecError)
+    return count(value, key, 1, MAX_COUNT, error=SpecError)
 
 
 def _choice(data: Mapping[str, Any], key: str, choices: tuple[str, ...], default: str | None) -> str:
@@ -148,8 +153,8 @@ def _choice(data: Mapping[str, Any], key: str, choices: tuple[str, ...], default
 
 def _duration(data: Mapping[str, Any], plant: str) -> float | None:
     value = data.get("duration", 10.0 if plant == "arm2dof" else None)
-    if value is None:
-        return None
+    if value is None and plant == "panda":
+        return None  # the experiment's own length
     return number(value, "duration (s)", 0.0, MAX_DURATION, low_open=True, error=SpecError)
 
 
