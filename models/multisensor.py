@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from factorgraph_ai import DataError
+from factorgraph_ai import DataError, DimensionError
 from factorgraph_ai.values import finite_array
 
 from .sensors import ObservabilityError, Sensor, SensorBank, SensorError
@@ -81,9 +81,19 @@ class MultiSensor:
                 f"set_precision_scale('{sensor}'): scale must lie in [0, 1] (1: as configured, 0: left "
                 f"out), got {np.array2string(scale, precision=4)}"
             )
+        if column is not None and joint is not None:
+            raise DataError(
+                f"set_precision_scale('{sensor}'): this sensor has no joints; drop joint={joint!r}"
+            )
         index = (..., column if column is not None else self._joint_index(joint))
         before = gates.copy()
-        gates[index] = scale
+        try:
+            gates[index] = scale
+        except ValueError:
+            raise DimensionError(
+                f"set_precision_scale('{sensor}'): scale has shape {scale.shape}; give a scalar or one per "
+                f"{'batch row' if column is not None else 'joint (or batch row)'}, to fit {gates[index].shape}"
+            ) from None
         self._keep_observable(gates, before, f"scaling '{sensor}' by {np.array2string(scale, precision=4)}")
 
     def _joint_index(self, joint: Any) -> int | slice:
