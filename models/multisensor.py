@@ -90,9 +90,10 @@ class MultiSensor:
         try:
             gates[index] = scale
         except ValueError:
+            per = "batch row" if column is not None else "joint (or batch row)"
             raise DimensionError(
-                f"set_precision_scale('{sensor}'): scale has shape {scale.shape}; give a scalar or one per "
-                f"{'batch row' if column is not None else 'joint (or batch row)'}, to fit {gates[index].shape}"
+                f"set_precision_scale('{sensor}'): scale has shape {scale.shape}; give a scalar or one "
+                f"per {per}, to fit {gates[index].shape}"
             ) from None
         self._keep_observable(gates, before, f"scaling '{sensor}' by {np.array2string(scale, precision=4)}")
 

@@ -17,7 +17,8 @@ from factorgraph_ai import DataError
 from factorgraph_ai.checks import BudgetError, count, number
 from factorgraph_ai.sims.sweeps import SpecError, sweep_spec, tune_spec
 
-from .common import EXAMPLES, count as tally, one_line_error, run_cli
+from .common import EXAMPLES, one_line_error, run_cli
+from .common import count as tally
 
 HOSTILE_NUMBERS = st.one_of(
     st.integers(min_value=-(10**400), max_value=10**400),
