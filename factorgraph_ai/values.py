@@ -36,6 +36,10 @@ def float_array(value: Any, what: str) -> np.ndarray:
     if arr.dtype.kind == "O":
         try:
             return arr.astype(float)
+        except OverflowError:  # a Python integer past float64, e.g. 10**400
+            raise DataError(
+                f"{what} holds a number beyond float64 (at most 1.8e308); give a number that fits"
+            ) from None
         except (TypeError, ValueError):
             kinds = sorted({type(v).__name__ for v in arr.ravel()})
             raise DataError(f"{what} holds entries of type {', '.join(kinds)}; give numbers only") from None

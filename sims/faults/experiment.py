@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from factorgraph_ai import ModelError
+from factorgraph_ai.checks import number
 
 from ..arm2dof.trials import load_trials
 from ..table import Column, Table
@@ -150,6 +151,8 @@ def panda_scenarios(healthy: int, draws: int, seed: int) -> list[Scenario]:
 
 def _setup(plant: str, quick: bool, seed: int, T: float | None) -> tuple[object, list[Scenario], float]:
     """The rig (or plant name), the scenarios and the run length of a plant's experiment."""
+    if T is not None:  # 0 must not fall back to the default length, nor NaN run forever
+        T = number(T, "T (run length, s)", 0.0, 3600.0, low_open=True)
     if plant == "panda":
         from .panda_rig import panda_rig
 

@@ -8,7 +8,9 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
@@ -16,6 +18,7 @@ from typing import Any, cast
 import numpy as np
 
 from factorgraph_ai.checks import within_budget
+from factorgraph_ai.folders import results_folder
 
 from .arm import run_arm_chunk
 from .engine import EngineOptions, open_engine
@@ -40,6 +43,8 @@ __all__ = [
 TICK_BUDGET = 1e9
 #: each Panda experiment's default length (s) (sims/panda/experiments.py), for the estimate
 PANDA_SECONDS = {"tracking": 4.0 + 2.0 * np.pi, "interaction": 15.0, "collision": 10.0}
+#: the figures a sweep draws into its --figures folder
+FIGURE_NAMES = ("distributions.png", "model_error.png")
 #: the plants' control step (s)
 CONTROL_DT = 1e-3
 
@@ -139,7 +144,13 @@ def run_sweep(
     :class:`~factorgraph_ai.checks.BudgetError` naming its estimate unless ``yes``."""
     within_budget(spec_ticks(spec), TICK_BUDGET, "controller ticks", confirmed=yes, how="pass --yes")
     manifest = {"kind": "sweep", "spec": spec.as_dict()}
-    with open_results(out, "sweep", manifest, resume, force) as folder:
+    with ExitStack() as claimed:
+        folder = claimed.enter_context(open_results(out, "sweep", manifest, resume, force))
+        if isinstance(figures, Path) and Path(os.path.realpath(figures)) != folder.out:
+            # a folder of its own: claimed up front too, so a refusal costs no run
+            claimed.enter_context(
+                results_folder(figures, "sweep", manifest, force=force, outputs=FIGURE_NAMES)
+            )
         _run_missing(spec, folder, engine or EngineOptions(), on_chunk)
         trials = collect(spec, {c.name: folder.load(c.name) for c in plan_chunks(spec)})
         files = write_outputs(spec, trials, Path(out), figures=figures)

@@ -9,7 +9,7 @@ import copy
 import pickle
 
 import numpy as np
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from factorgraph_ai.models import CONTROLLERS, make_controller
@@ -35,7 +35,7 @@ COPIES = {
 }
 
 
-@EXAMPLES
+@settings(EXAMPLES, max_examples=48)
 @given(
     st.sampled_from(sorted(CONTROLLERS)),
     st.sampled_from(sorted(COPIES)),

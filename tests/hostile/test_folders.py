@@ -193,3 +193,16 @@ def test_a_garbage_chunk_is_named_not_numpys_message(tmp_path):
     )
     with pytest.raises(FolderError, match=r"aic-0000002.npz is not a chunk this sweep wrote"):
         run_sweep(spec, tmp_path / "out", EngineOptions("inline"), resume=True, figures=False)
+
+
+def test_a_sweeps_figures_folder_is_guarded_before_the_run(tmp_path):
+    from factorgraph_ai.sims.sweeps import EngineOptions, run_sweep, sweep_spec
+
+    figures = tmp_path / "figures"
+    figures.mkdir()
+    (figures / "distributions.png").write_bytes(b"my own figure")
+    spec = sweep_spec({"plant": "arm2dof", "controllers": ["aic"], "trials": 2, "duration": 0.2})
+    with pytest.raises(OutputFolderError, match="--force"):
+        run_sweep(spec, tmp_path / "out", EngineOptions("inline"), figures=figures)
+    assert (figures / "distributions.png").read_bytes() == b"my own figure"
+    assert not (tmp_path / "out" / "chunks").exists()  # refused before any chunk ran

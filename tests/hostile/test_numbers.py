@@ -101,7 +101,7 @@ SWEEP = {"plant": "arm2dof", "controllers": ["aic"], "trials": 4, "duration": 1.
 @EXAMPLES
 @given(
     st.sampled_from(["trials", "chunk", "seed", "duration", "threads"]),
-    HOSTILE_NUMBERS,
+    st.one_of(HOSTILE_NUMBERS, st.integers(0, 50), st.floats(0.0, 5.0)),
 )
 def test_a_spec_number_is_valid_or_named(field, value):
     try:
