@@ -71,9 +71,10 @@ class MultiSensor:
         return self.gate_sensors, self.bank.names.index(sensor)
 
     def set_precision_scale(self, sensor: str, scale: np.ndarray, joint: int | None = None) -> None:
-        """Scale a sensor's precision (0 <= scale <= 1) at run time, per batch row. A scale that
-        would leave a joint's position unobserved (0 on its only sensor) raises
-        :class:`ObservabilityError` like :meth:`exclude`, the gates unchanged."""
+        """Scale a sensor's precision (0 <= scale <= 1) at run time, per batch row. A scale of 0
+        leaves the sensor out, so where that would leave a joint's position unobserved (0 on
+        its only sensor) it raises :class:`ObservabilityError` like :meth:`exclude`, the gates
+        unchanged."""
         gates, column = self._gate(sensor)
         scale = finite_array(scale, f"set_precision_scale('{sensor}'): scale")
         if np.any(scale < 0.0) or np.any(scale > 1.0):
@@ -95,7 +96,12 @@ class MultiSensor:
                 f"set_precision_scale('{sensor}'): scale has shape {scale.shape}; give a scalar or one "
                 f"per {per}, to fit {gates[index].shape}"
             ) from None
-        self._keep_observable(gates, before, f"scaling '{sensor}' by {np.array2string(scale, precision=4)}")
+        if np.any(
+            scale == 0.0
+        ):  # 0 leaves the sensor out: the guard of exclude(); a small scale down-weights
+            self._keep_observable(
+                gates, before, f"scaling '{sensor}' by {np.array2string(scale, precision=4)}"
+            )
 
     def _joint_index(self, joint: Any) -> int | slice:
         """``joint`` (0-based) of the encoders, checked: -1 or True is not a joint."""

@@ -141,7 +141,11 @@ def positive_int(data: Mapping[str, Any], key: str, default: int | None = None) 
     value = data.get(key, default)
     if isinstance(value, bool) or not isinstance(value, int):
         raise SpecError(f"{key} must be a whole number >= 1, got {value!r}")
-    return count(value, key, 1, MAX_COUNT, error=SpecError)
+    value = count(value, key, 1, error=SpecError)
+    if value > MAX_COUNT:
+        shown = value if len(str(value)) < 30 else f"a {len(str(value))}-digit number"
+        raise SpecError(f"{key} = {shown} is over {MAX_COUNT:.0e}, the largest count a spec takes")
+    return value
 
 
 def _choice(data: Mapping[str, Any], key: str, choices: tuple[str, ...], default: str | None) -> str:
