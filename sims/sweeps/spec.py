@@ -29,13 +29,12 @@ import os
 import tomllib
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any
 
 from factorgraph_ai.checks import count, number
-from factorgraph_ai.models import CONTROLLERS, controller_names
+from factorgraph_ai.models import CONTROLLERS
 
-from ..options import check_plant_settings
+from ..presets import SpecError, check_controller, check_options, read_small_text
 from .perturbations import PERTURBATIONS, check_tables
 
 __all__ = [
@@ -55,10 +54,6 @@ MAX_DURATION = 3600.0
 PANDA_EXPERIMENTS = ("tracking", "interaction", "collision")
 FORMATS = ("csv", "parquet")
 _TOP = ("plant", "controllers", "trials", "seed", "chunk", "duration", "experiment", "threads", "format")
-
-
-class SpecError(ValueError):
-    """A spec that cannot run: the message names the field and how to fix it."""
 
 
 @dataclass(frozen=True)
@@ -85,10 +80,6 @@ class SweepSpec:
         return out
 
 
-#: the largest spec file read (bytes): a spec is a page of TOML, not a device or a data file
-MAX_SPEC_BYTES = 1 << 20
-
-
 def read_toml(path: str | os.PathLike, what: str = "spec file") -> dict:
     """A TOML file as a dict; a missing, special, oversized, non-UTF-8 or malformed file is a
     :class:`SpecError` naming it and what is wrong."""
@@ -97,39 +88,6 @@ def read_toml(path: str | os.PathLike, what: str = "spec file") -> dict:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(f"{what} {path} is not valid TOML: {exc}") from None
-
-
-def read_small_text(path: str | os.PathLike, what: str, error: type[Exception]) -> str:
-    """The UTF-8 text of a small regular file, or ``error`` saying why it is not one."""
-    path = Path(path)
-    if not path.exists():
-        raise error(f"{what} {path} does not exist")
-    if path.is_dir():
-        raise error(f"{what} {path} is a folder; give the file itself")
-    if not path.is_file():
-        raise error(f"{what} {path} is not a regular file (a device or a pipe); give a text file")
-    size = path.stat().st_size
-    if size > MAX_SPEC_BYTES:
-        raise error(f"{what} {path} is {size} bytes, over the {MAX_SPEC_BYTES}-byte limit of a spec")
-    data = path.read_bytes()
-    try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise error(
-            f"{what} {path} is not UTF-8 text (byte {exc.start}: {data[exc.start : exc.start + 1]!r})"
-        ) from None
-
-
-def check_controller(name: Any, plant: str, where: str) -> str:
-    """A registry name with a tuning for ``plant``, or a :class:`SpecError` listing the choices."""
-    names = controller_names(plant)
-    if name not in CONTROLLERS:
-        raise SpecError(f"{where}: unknown controller {name!r}; choose from {', '.join(names)}")
-    if name not in names:
-        raise SpecError(
-            f"{where}: controller {name!r} has no tuning for {plant}; choose from {', '.join(names)}"
-        )
-    return str(name)
 
 
 #: the largest count a spec takes (trials, chunk, threads, parallel): past it the trial ids and
@@ -225,23 +183,6 @@ def load_sweep_spec(path: str | os.PathLike) -> SweepSpec:
         return sweep_spec(read_toml(path))
     except SpecError as exc:
         raise SpecError(f"{path}: {exc}") from None
-
-
-def check_options(controller: str, options: Mapping[str, Any], where: str, plant: str | None = None) -> dict:
-    """Registry options the controller's constructor takes, or a :class:`SpecError` naming the
-    first unknown one and listing the known ones."""
-    import inspect
-
-    factory = CONTROLLERS[controller].factory
-    known = [p for p in inspect.signature(factory).parameters if p not in ("self", "preset")]
-    for key in options:
-        if key not in known:
-            raise SpecError(
-                f"{where}: unknown parameter {key!r} for {controller}; it takes {', '.join(known)}"
-            )
-    if plant is not None:
-        check_plant_settings(dict(options), plant, where, error=SpecError)
-    return dict(options)
 
 
 def preset_values(controller: str, plant: str) -> dict:

@@ -25,10 +25,10 @@ from factorgraph_ai.checks import within_budget
 from factorgraph_ai.files import save_figure, write_text
 from factorgraph_ai.folders import results_folder
 
+from ..presets import Config, write_config
 from ..table import Column, Table
 from .engine import EngineOptions, open_engine
 from .outputs import metric_names
-from .preset_file import Config, write_config
 from .spec import preset_values
 from .sweep import TICK_BUDGET, chunk_call, plan_chunks, spec_ticks
 from .tune_spec import Param, TuneSpec

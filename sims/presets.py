@@ -1,5 +1,7 @@
-"""Preset files: a controller's tuning as JSON, written by ``fgai tune`` and read by
-``--config PATH`` (``fgai table1``, ``fgai panda ...``) and :func:`load_config`::
+"""Preset files, shared by every robot's commands: a controller's tuning as JSON, written by
+``fgai tune`` and read by ``--config PATH`` (``fgai table1``, ``fgai panda ...``) and
+:func:`load_config`; with them, the checks of a registry name and its options
+(:func:`check_controller`, :func:`check_options`) that the sweep and tuning specs share::
 
     {"controller": "uaic", "plant": "panda", "options": {"kappa_mu": 48.2, "Kp": [...]}, "source": "..."}
 
@@ -19,6 +21,7 @@ from __future__ import annotations
 import json
 import os
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,12 +29,79 @@ from typing import Any
 import numpy as np
 
 from factorgraph_ai.files import write_json
-from factorgraph_ai.models import make_controller
+from factorgraph_ai.models import CONTROLLERS, controller_names, make_controller
 from factorgraph_ai.provenance import stamp
 
-from .spec import SpecError, check_controller, check_options, read_small_text
+from .options import check_plant_settings
 
-__all__ = ["Config", "load_config", "write_config"]
+__all__ = [
+    "SpecError",
+    "Config",
+    "load_config",
+    "write_config",
+    "check_controller",
+    "check_options",
+    "read_small_text",
+]
+
+#: the largest spec or preset file read (bytes): a page of TOML or JSON, not a device or data
+MAX_SPEC_BYTES = 1 << 20
+
+
+class SpecError(ValueError):
+    """A spec or preset file that cannot run: the message names the field and how to fix it."""
+
+
+def check_controller(name: Any, plant: str, where: str) -> str:
+    """A registry name with a tuning for ``plant``, or a :class:`SpecError` listing the choices."""
+    names = controller_names(plant)
+    if name not in CONTROLLERS:
+        raise SpecError(f"{where}: unknown controller {name!r}; choose from {', '.join(names)}")
+    if name not in names:
+        raise SpecError(
+            f"{where}: controller {name!r} has no tuning for {plant}; choose from {', '.join(names)}"
+        )
+    return str(name)
+
+
+def read_small_text(path: str | os.PathLike, what: str, error: type[Exception]) -> str:
+    """The UTF-8 text of a small regular file, or ``error`` saying why it is not one (missing,
+    a folder, a device or pipe such as /dev/zero, too large, not UTF-8)."""
+    path = Path(path)
+    if not path.exists():
+        raise error(f"{what} {path} does not exist")
+    if path.is_dir():
+        raise error(f"{what} {path} is a folder; give the file itself")
+    if not path.is_file():
+        raise error(f"{what} {path} is not a regular file (a device or a pipe); give a text file")
+    size = path.stat().st_size
+    if size > MAX_SPEC_BYTES:
+        raise error(f"{what} {path} is {size} bytes, over the {MAX_SPEC_BYTES}-byte limit of a spec")
+    data = path.read_bytes()
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(
+            f"{what} {path} is not UTF-8 text (byte {exc.start}: {data[exc.start : exc.start + 1]!r})"
+        ) from None
+
+
+def check_options(controller: str, options: Mapping[str, Any], where: str, plant: str | None = None) -> dict:
+    """Registry options the controller's constructor takes, or a :class:`SpecError` naming the
+    first unknown one and listing the known ones; with ``plant``, every number finite and the
+    settings that must agree with the plant (``dt``) checked against it."""
+    import inspect
+
+    factory = CONTROLLERS[controller].factory
+    known = [p for p in inspect.signature(factory).parameters if p not in ("self", "preset")]
+    for key in options:
+        if key not in known:
+            raise SpecError(
+                f"{where}: unknown parameter {key!r} for {controller}; it takes {', '.join(known)}"
+            )
+    if plant is not None:
+        check_plant_settings(dict(options), plant, where, error=SpecError)
+    return dict(options)
 
 
 @dataclass(frozen=True)
