@@ -13,6 +13,8 @@ each other's beliefs.
 from __future__ import annotations
 
 import copy
+import pickle
+import types
 from dataclasses import dataclass
 from typing import Any
 
@@ -75,8 +77,57 @@ def _decode(value: Any, owners: list[np.ndarray]) -> Any:
     return value
 
 
+def _local_function(value: Any, path: str, depth: int, seen: set[int]) -> tuple[str, str] | None:
+    """(where, name) of a function pickle cannot store (a lambda or a local function) inside
+    ``value``, looked for through containers and objects' attributes ``depth`` levels deep."""
+    if id(value) in seen or depth < 0:
+        return None
+    seen.add(id(value))
+    if isinstance(value, types.FunctionType):
+        return (path, value.__qualname__) if "<" in value.__qualname__ else None
+    if isinstance(value, dict):
+        items: Any = value.items()
+    elif isinstance(value, (list, tuple)):
+        items = enumerate(value)
+    elif hasattr(value, "__dict__") and not isinstance(value, (type, types.ModuleType, np.ndarray)):
+        items = vars(value).items()
+    else:
+        return None
+    for key, item in items:
+        found = _local_function(item, f"{path}.{key}" if path else str(key), depth - 1, seen)
+        if found:
+            return found
+    return None
+
+
+def _refuse_local_functions(obj: Any) -> None:
+    found = _local_function(vars(obj), "", 4, set())
+    if found:
+        raise pickle.PicklingError(
+            f"{type(obj).__name__} cannot be pickled: its {found[0]} is the function {found[1]!r}, "
+            "which pickle cannot store (a lambda or a local function); define it at module level "
+            "to pickle the controller (copy.deepcopy works as it is)"
+        )
+
+
+def _blank(cls: type) -> Any:
+    """An instance of ``cls`` without its ``__new__`` or ``__init__`` (the state comes next);
+    a class whose ``__new__`` takes arguments (GraphController) copies too."""
+    return object.__new__(cls)
+
+
 class ViewState:
     """Mixin: pickling and copying that rebuild views of :meth:`_view_owners` on the copy."""
+
+    def __reduce_ex__(self, protocol: Any) -> tuple:  # pickle (copy and deepcopy have their own)
+        _refuse_local_functions(self)
+        return (_blank, (type(self),), self.__getstate__())
+
+    def __deepcopy__(self, memo: dict) -> Any:
+        twin = _blank(type(self))
+        memo[id(self)] = twin
+        twin.__setstate__(copy.deepcopy(self.__getstate__(), memo))
+        return twin
 
     def _view_owners(self) -> list[np.ndarray]:
         """The arrays whose views this object keeps (e.g. the tick's buffers); none by default."""

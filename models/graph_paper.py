@@ -21,7 +21,7 @@ from factorgraph_ai import DataError
 from ._controller import per_joint
 from .aic import AIC, aic_graph
 from .graph_controller import GraphController
-from .graph_roles import ActionMode, Descent, Integral, SensorReflex
+from .graph_roles import ActionMode, Descent, Integral, LinearPrediction, SensorReflex
 from .presets import resolve_settings
 from .uaic import UAIC, uaic_graph
 
@@ -57,7 +57,7 @@ def uaic_as_graph(
         sensors=_SENSORS,
         actions=("u",),
         inputs={"mu_g": "goal", "mu_g_dot": "goal_velocity"},
-        predict={"x_hat": lambda b: F @ b["x"]},
+        predict={"x_hat": LinearPrediction(F, "x")},
         starts={"x": "x_hat"} if s["prediction"] == "predict-correct" else None,
         integral=Integral("I", clamp=clamp, sides=2),
         inference=Descent({"x": np.tile(per_joint(s["kappa_mu"], n, "kappa_mu"), 2)}),

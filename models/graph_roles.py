@@ -40,6 +40,7 @@ __all__ = [
     "Integral",
     "READINGS",
     "INPUTS",
+    "LinearPrediction",
 ]
 
 #: what a sensor node can take: the arguments of ``step``
@@ -222,3 +223,15 @@ def check_given_roles(graph: FactorGraph, given: Mapping[str, str]) -> None:
                 f"given input '{node.name}' has no role: name it in inputs= (goal, goal_velocity), "
                 "predict= (a rule of the beliefs) or integral="
             )
+
+
+@dataclass(frozen=True)
+class LinearPrediction:
+    """A ``predict`` rule ``beliefs -> matrix @ beliefs[latent]`` that pickles, unlike a lambda,
+    so a controller built with it survives a pickle round trip (models/_state.py)."""
+
+    matrix: np.ndarray
+    latent: str = "x"
+
+    def __call__(self, beliefs: Mapping[str, np.ndarray]) -> np.ndarray:
+        return self.matrix @ beliefs[self.latent]

@@ -39,7 +39,7 @@ from factorgraph_ai import DataError, Expr
 from ._controller import per_joint
 from .graph_controller import GraphController
 from .graph_paper import euler_prediction
-from .graph_roles import ActionMode, Descent, Integral, RoleError
+from .graph_roles import ActionMode, Descent, Integral, LinearPrediction, RoleError
 from .presets import resolve_settings
 from .uaic import UAIC
 
@@ -191,7 +191,7 @@ def uaic_horizon(
         actions=("u",),
         plan=("s",) if H > 1 else (),
         inputs={"mu_g": "goal", "mu_g_dot": "goal_velocity"},
-        predict={"x_hat": lambda b: F @ b["x"]},
+        predict={"x_hat": LinearPrediction(F, "x")},
         starts={"x": "x_hat"} if s.get("prediction", "predict-correct") == "predict-correct" else None,
         integral=Integral("I", clamp=s["integral_clamp"], sides=2),
         inference=Descent({"x": np.tile(per_joint(s["kappa_mu"], n, "kappa_mu"), 2)}),

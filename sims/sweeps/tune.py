@@ -219,8 +219,8 @@ def _check_completed(study: Any, spec: TuneSpec) -> None:
     if not any(t.state == TrialState.COMPLETE for t in study.trials):
         raise ModelError(
             f"fgai tune: none of the {len(study.trials)} proposal(s) gave a finite objective: each run "
-            f"diverged or its weighted metrics ({', '.join(spec.weights)}) were NaN (a metric that is "
-            "not measured, e.g. a settling time that never settles); narrow [space], change [weights], "
+            f"diverged or its weighted metrics ({', '.join(spec.weights)}) were NaN (a metric with "
+            "no value, e.g. a settling time that never settles); narrow [space], change [weights], "
             "or raise trials"
         )
 

@@ -12,7 +12,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from factorgraph_ai.models import CONTROLLERS, make_controller
+from factorgraph_ai.models import CONTROLLERS, JointDynamics, make_controller
 
 from .common import EXAMPLES, count
 
@@ -24,7 +24,12 @@ def _feedforward(q, dq, goal, goal_velocity=None):  # module level, so a control
 def _build(name: str):
     entry = CONTROLLERS[name]
     plant = "arm2dof" if "arm2dof" in entry.presets else "panda"
-    options = {"feedforward": (_feedforward, 1.0)} if "feedforward" in entry.requires else {}
+    options: dict = {}
+    if "feedforward" in entry.requires:
+        options["feedforward"] = (_feedforward, 1.0)
+    if "dynamics" in entry.requires:
+        n = 2 if plant == "arm2dof" else 7
+        options["dynamics"] = JointDynamics(np.eye(n), 0.5)
     return make_controller(name, plant, **options)
 
 
@@ -50,7 +55,12 @@ def test_a_copy_mid_run_acts_as_the_original(name, how, ticks, seed):
     goal = rng.normal(size=n) * 0.3
     for _ in range(ticks):
         original.step(rng.normal(size=n) * 0.05, rng.normal(size=n) * 0.05, goal)
-    twin = COPIES[how](original)
+    try:
+        twin = COPIES[how](original)
+    except pickle.PicklingError as exc:  # a setting pickle cannot store: refused, named
+        assert how == "pickle" and "module level" in str(exc)
+        count("copies", "pickle: refused naming the setting")
+        return
     readings = [(rng.normal(size=n) * 0.05, rng.normal(size=n) * 0.05) for _ in range(3)]
     # the copy runs first: a copy sharing buffers would move the original's beliefs too
     from_copy = [np.array(twin.step(y, dy, goal)) for y, dy in readings]
