@@ -71,7 +71,7 @@ def _as_float(value: Any, name: str, allowed: str, error: type[Exception]) -> fl
         result = float(value)
     except OverflowError:
         raise error(
-            f"{name} is a {len(str(abs(int(value))))}-digit number, beyond float64 "
+            f"{name} is a {len(str(abs(value)))}-digit number, beyond float64 "
             f"(at most {FLOAT_MAX:.3g}); give a number {allowed}"
         ) from None
     if not math.isfinite(result):
@@ -182,9 +182,21 @@ def _parse_number(text: str, flag: str) -> float:
         raise DataError(f"{flag} takes a number, not {text!r}") from None
 
 
-def number_flag(flag: str, low: float | None = None, high: float | None = None, **open_ends: bool) -> Any:
+def number_flag(
+    flag: str,
+    low: float | None = None,
+    high: float | None = None,
+    *,
+    low_open: bool = False,
+    high_open: bool = False,
+) -> Any:
     """An argparse type: a finite number within the range, the error naming ``flag``."""
-    return _flag_type(lambda text: number(_parse_number(text, flag), flag, low, high, **open_ends))
+
+    def check(text: str) -> float:
+        value = _parse_number(text, flag)
+        return number(value, flag, low, high, low_open=low_open, high_open=high_open)
+
+    return _flag_type(check)
 
 
 def count_flag(flag: str, low: int = 1, high: int | None = None) -> Any:
