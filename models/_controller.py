@@ -196,11 +196,22 @@ class Controller(ViewState, ABC):
                 where = f" in batch row(s) {', '.join(map(str, rows[:5]))}" if len(rows) else ""
                 raise DataError(
                     f"{type(self).__name__}.step: input '{name}' contains NaN or inf{where}; "
-                    "the controller's beliefs were left as they were"
+                    "the controller's beliefs were left as they were" + self._diverged_hint()
                 )
         raise DivergenceError(
             f"{type(self).__name__}: this tick's beliefs or action overflowed to NaN or inf (tick "
             f"{self._tick.ticks}); the states or sensor readings are too large (near 1e308) for float64"
+        )
+
+    def _diverged_hint(self) -> str:
+        """When the last command was huge, readings that turn NaN come from a plant it threw off."""
+        last = np.abs(np.asarray(self.u, dtype=float))
+        peak = float(np.max(last)) if last.size and np.isfinite(last).all() else float("inf")
+        if peak < 1e6:
+            return ""
+        return (
+            f" (the last command reached {peak:.3g} N m: a plant driven by it diverges; "
+            "check the gains and variances, e.g. a --set value)"
         )
 
     # -- stability of the tick map ------------------------------------------------------------

@@ -169,7 +169,7 @@ def _tuned_controller(args):
         args.controller, options = config.controller, dict(config.options)
         print(f"--config {args.config}: {config.controller} with {config.options}")
     args.controller = args.controller or "uaic"
-    options.update(settings_for(parse_settings(args.set), (args.controller,))[args.controller])
+    options.update(settings_for(parse_settings(args.set), (args.controller,), plant="panda")[args.controller])
     return panda_controller(args.controller, model=args.model, joints=_joints(args), **options)
 
 
