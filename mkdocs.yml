@@ -12,6 +12,7 @@ nav:
   - Home: index.md
   - Declaring models: declaring-models.md
   - Large graphs: large-graphs.md
+  - Online inference: online.md
   - GTSAM cross-check: gtsam-cross-check.md
   - Drawing: drawing.md
   - The paper's models: models.md
@@ -20,7 +21,9 @@ nav:
   - Reproduction: reproduction.md
   - The 2-DOF plants: reproduction-plants.md
   - The Panda: panda.md
+  - Gymnasium environments: environments.md
   - Sensor faults: faults.md
+  - Plants and the closed loop: loop.md
   - Sweeps and tuning: sweeps.md
   - Metrics: metrics.md
   - Reliability: reliability.md

@@ -6,6 +6,7 @@
   MATLAB variant.
 - ``PID``, ``Impedance``, ``ZeroTorque``: classical baselines on the raw sensors.
 - ``Sensor``: an extra sensor p(y_s | q) for the AIC and the u-AIC (``sensors=[...]``).
+- ``AICSettings`` / ``UAICSettings``: the settings as frozen dataclasses; ``PRESETS`` holds instances.
 - ``GraphController``: any declared graph as a controller, by naming its nodes' roles;
   ``uaic_as_graph`` / ``aic_as_graph`` the paper's two re-declared through it.
 - ``uaic_horizon``: the u-AIC with a planning horizon (docs/horizon.md).
@@ -20,8 +21,9 @@ from .graph_controller import GraphController
 from .graph_paper import aic_as_graph, uaic_as_graph
 from .graph_roles import ActionDescent, ActionMode, Descent, Exact, Integral, RoleError, SensorReflex
 from .horizon import JointDynamics, horizon_graph, uaic_horizon
+from .horizon_receding import RecedingHorizonUAIC
 from .multisensor import ENCODER
-from .presets import PRESETS, load_preset
+from .presets import PRESETS, load_preset, preset_settings
 from .protocol import ControllerProtocol
 from .registry import (
     CONTROLLERS,
@@ -33,7 +35,9 @@ from .registry import (
     resolve_controller,
 )
 from .sensors import ObservabilityError, Sensor, SensorBank, SensorError
+from .settings import AICSettings, UAICSettings, setting_names
 from .uaic import PREDICTIONS, UAIC, uaic_graph
+from .uaic_variants import DEFAULT_PREDICTION, UAICVariant
 
 __all__ = [
     "AIC",
@@ -47,6 +51,13 @@ __all__ = [
     "uaic_graph",
     "PRESETS",
     "load_preset",
+    "preset_settings",
+    "AICSettings",
+    "UAICSettings",
+    "UAICVariant",
+    "DEFAULT_PREDICTION",
+    "UAICVariant",
+    "setting_names",
     "CONTROLLERS",
     "PLANTS",
     "ControllerEntry",
@@ -67,6 +78,7 @@ __all__ = [
     "JointDynamics",
     "horizon_graph",
     "uaic_horizon",
+    "RecedingHorizonUAIC",
     "block_diagram",
     "blocks_to_dot",
     "draw_blocks",

@@ -90,10 +90,7 @@ def check_options(controller: str, options: Mapping[str, Any], where: str, plant
     """Registry options the controller's constructor takes, or a :class:`SpecError` naming the
     first unknown one and listing the known ones; with ``plant``, every number finite and the
     settings that must agree with the plant (``dt``) checked against it."""
-    import inspect
-
-    factory = CONTROLLERS[controller].factory
-    known = [p for p in inspect.signature(factory).parameters if p not in ("self", "preset")]
+    known = CONTROLLERS[controller].option_names()
     for key in options:
         if key not in known:
             raise SpecError(
