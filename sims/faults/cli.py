@@ -12,8 +12,11 @@ from factorgraph_ai.provenance import stamp
 
 from ..outputs import add_force_flag, check_folder, check_output, seed_flag
 from .experiment import PLANTS, format_claims, format_rows, public, run_faults, run_scenario
-from .figures import draw_delay_curve, draw_residuals
+from .figures import draw_delay_curve, draw_residuals, draw_window_sweep
+from .rules import RULES
+from .setup import CAMERAS
 from .spec import Fault, FaultError
+from .supervisor import CONFIRM_TIME
 
 #: the longest run a command takes (s): a typo of a few zeros would otherwise run for hours
 MAX_T = 3600.0
@@ -35,16 +38,30 @@ def parse_fault(text: str) -> Fault:
         ) from None
 
 
-def _figures(result: dict, args: argparse.Namespace) -> None:
-    """--plot DIR: the two figures, through the folder guard (staged, then swapped in)."""
-    out = Path(args.plot)
+def _print_result(result: dict) -> None:
+    print(format_rows(result))
+    th = result["threshold"]
+    print(f"threshold: {th['values']} (window {th['window_ticks']} ticks); parity: {result['parity']}")
+    print("the claims:")
+    print(format_claims(result))
+
+
+def _figures(runs: dict, args: argparse.Namespace) -> None:
+    """--plot DIR: every goal's figures, through the folder guard (staged, then swapped in)."""
+    out, written = Path(args.plot), []
     with results_folder(out, "faults", {"seed": args.seed}, staged=True, force=args.force) as guard:
-        draw_residuals(result, guard.path / "faults_residuals.png")
-        draw_delay_curve(result, guard.path / "faults_delay_vs_false_alarms.png")
+        for goal, result in runs.items():
+            suffix = "" if goal == "reference" else f"_{goal}"
+            for name, draw in (
+                ("faults_residuals", draw_residuals),
+                ("faults_delay_vs_false_alarms", draw_delay_curve),
+                ("faults_window_sweep", draw_window_sweep),
+            ):
+                written.append(draw(result, guard.path / f"{name}{suffix}.png").name)
     for path in guard.kept:
         print(f"kept a file that was in the way as {path}")
-    print(f"wrote {out / 'faults_residuals.png'}")
-    print(f"wrote {out / 'faults_delay_vs_false_alarms.png'}")
+    for name in written:
+        print(f"wrote {out / name}")
 
 
 def _faults(args: argparse.Namespace) -> int:
@@ -55,22 +72,35 @@ def _faults(args: argparse.Namespace) -> int:
     if args.fault:
         T = 6.0 if args.T is None else args.T
         result = run_scenario(
-            [parse_fault(f) for f in args.fault], tuple(args.goal), args.plant, T, args.seed
+            [parse_fault(f) for f in args.fault],
+            tuple(args.target),
+            args.plant,
+            T,
+            args.seed,
+            "reference" if args.goal == "both" else args.goal,
+            args.rule,
         )
         for kind, row in result["rows"].items():
             print(f"{kind}: {row}")
     else:
-        result = run_faults(args.plant, args.seed, quick=args.quick, T=args.T)
-        print(format_rows(result))
-        print(
-            f"threshold: {result['threshold']['values']} (window {result['threshold']['window_ticks']} ticks)"
-        )
-        print("the claims:")
-        print(format_claims(result))
+        goals = ("reference", "step") if args.goal == "both" else (args.goal,)
+        options = dict(
+            quick=args.quick, T=args.T, rule=args.rule, duration=args.duration, confirm=args.confirm,
+            camera=args.camera,
+        )  # fmt: skip
+        runs = {goal: run_faults(args.plant, args.seed, goal=goal, **options) for goal in goals}
+        for goal, result in runs.items():
+            print(
+                f"-- goals: {goal}"
+                + (" (the claims are judged here)" if goal == "reference" else " (stress test)")
+            )
+            _print_result(result)
         if args.plot:
-            _figures(result, args)
+            _figures(runs, args)
+        result = runs[goals[0]] if len(goals) == 1 else {g: public(r) for g, r in runs.items()}
     if args.json:
-        write_json(args.json, stamp(public(result), seed=args.seed))
+        payload = result if args.fault or "rows" not in result else public(result)
+        write_json(args.json, stamp(payload, seed=args.seed))
         print(f"wrote {args.json}")
     return 0
 
@@ -82,7 +112,7 @@ def register_faults_cli(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--plant", choices=list(PLANTS), default="analytic")
     p.add_argument("--seed", type=seed_flag, default=0)
     p.add_argument("--json", help="write the results as JSON here")
-    p.add_argument("--plot", help="write the two figures into this folder")
+    p.add_argument("--plot", help="write the figures into this folder")
     add_force_flag(p)
     p.add_argument(
         "--quick", action="store_true", help="one healthy trial of each kind and one draw per fault (tests)"
@@ -90,7 +120,32 @@ def register_faults_cli(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--T",
         type=number_flag("--T", 0.0, MAX_T, low_open=True),
-        help=f"run length in s, at most {MAX_T:g} (default 6, quick 3.5)",
+        help=f"run length in s, at most {MAX_T:g} (default 6, quick 3.5; the Panda 3, quick 2)",
+    )
+    p.add_argument(
+        "--goal",
+        choices=("reference", "step", "both"),
+        default="reference",
+        help="goal schedule: a minimum-jerk reference (the claims are judged on it), the Table I "
+        "steps (a stress test), or both",
+    )
+    p.add_argument(
+        "--duration",
+        type=number_flag("--duration", 0.0, MAX_T, low_open=True),
+        help="the reference's duration in s (default 1 arm, 2 Panda)",
+    )
+    p.add_argument("--rule", choices=list(RULES), default="per-tick", help="the residual rule")
+    p.add_argument(
+        "--confirm",
+        type=number_flag("--confirm", 0.0, MAX_T),
+        default=CONFIRM_TIME,
+        help="how long an isolation holds before recovery (s)",
+    )
+    p.add_argument(
+        "--camera",
+        choices=list(CAMERAS),
+        default="planar",
+        help="the camera (planar 2 mm, or the authors' 3-D +-1 cm)",
     )
     p.add_argument(
         "--fault",
@@ -98,5 +153,7 @@ def register_faults_cli(sub: argparse._SubParsersAction) -> None:
         help="run one scenario with this fault instead: SENSOR[:JOINT]:KIND:AT[:SIZE] (repeatable), "
         "e.g. encoder:1:stuck:4.0",
     )
-    p.add_argument("--goal", type=float, nargs=2, default=(0.5, 0.3), help="the goal of a --fault run (rad)")
+    p.add_argument(
+        "--target", type=float, nargs=2, default=(0.5, 0.3), help="the goal position of a --fault run (rad)"
+    )
     p.set_defaults(func=_faults)
