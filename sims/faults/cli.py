@@ -8,6 +8,7 @@ from pathlib import Path
 from factorgraph_ai.files import write_json
 from factorgraph_ai.provenance import stamp
 
+from ..outputs import check_run_outputs
 from .experiment import PLANTS, format_claims, format_rows, public, run_faults, run_scenario
 from .figures import draw_delay_curve, draw_residuals, draw_window_sweep
 from .rules import RULES
@@ -39,14 +40,24 @@ def _print_result(result: dict, plot: str | None) -> None:
     print("the claims:")
     print(format_claims(result))
     if plot:
-        out = Path(plot)
-        suffix = "" if result["goal"] == "reference" else f"_{result['goal']}"
-        print(f"wrote {draw_residuals(result, out / f'faults_residuals{suffix}.png')}")
-        print(f"wrote {draw_delay_curve(result, out / f'faults_delay_vs_false_alarms{suffix}.png')}")
-        print(f"wrote {draw_window_sweep(result, out / f'faults_window_sweep{suffix}.png')}")
+        for path in draw_figures(result, Path(plot)):
+            print(f"wrote {path}")
+
+
+def draw_figures(result: dict, plot: Path) -> list[Path]:
+    """``--plot FILE`` (.png, .svg or .pdf): the residual figure at FILE (the goal schedule added to
+    its name unless it is the reference), the delay and window-sweep figures beside it."""
+    stem = plot.stem if result["goal"] == "reference" else f"{plot.stem}_{result['goal']}"
+    named = lambda tail: plot.with_name(stem + tail + plot.suffix)  # noqa: E731
+    return [
+        draw_residuals(result, named("")),
+        draw_delay_curve(result, named("_delay")),
+        draw_window_sweep(result, named("_window")),
+    ]
 
 
 def _faults(args: argparse.Namespace) -> int:
+    check_run_outputs(args)  # --plot and --json named before anything runs
     if args.fault:
         result = run_scenario(
             [parse_fault(f) for f in args.fault],
@@ -87,7 +98,11 @@ def register_faults_cli(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--plant", choices=list(PLANTS), default="analytic")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", help="write the results as JSON here")
-    p.add_argument("--plot", help="write the figures into this folder")
+    p.add_argument(
+        "--plot",
+        help="draw the residual figure to this .png, .svg or .pdf file (the delay and window-sweep "
+        "figures beside it, as NAME_delay and NAME_window)",
+    )
     p.add_argument(
         "--quick", action="store_true", help="one healthy trial of each kind and one draw per fault (tests)"
     )

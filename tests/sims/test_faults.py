@@ -94,11 +94,15 @@ def test_bad_faults_are_named():
         run_faults(plant="moon")
 
 
-def test_fgai_faults_quick_writes_the_json_and_figures(tmp_path):
+def test_fgai_faults_quick_writes_the_json_and_figures(tmp_path, monkeypatch):
     from factorgraph_ai.cli import main
+    from factorgraph_ai.sims import figure_style
+    from factorgraph_ai.sims.faults import figures
 
+    drawn, save = [], figures.save_figure
+    monkeypatch.setattr(figures, "save_figure", lambda fig, p, **kw: drawn.append(fig) or save(fig, p, **kw))
     path = tmp_path / "faults.json"
-    assert main(["faults", "--quick", "--json", str(path), "--plot", str(tmp_path)]) == 0
+    assert main(["faults", "--quick", "--json", str(path), "--plot", str(tmp_path / "faults.png")]) == 0
     data = json.loads(path.read_text())
     assert {"plant", "seed", "rows", "threshold", "scenarios", "seconds"} <= set(data)
     keys = {
@@ -119,9 +123,9 @@ def test_fgai_faults_quick_writes_the_json_and_figures(tmp_path):
         assert keys <= set(data["rows"][kind])
         assert data["rows"][kind]["goal"] == "reference" and data["rows"][kind]["rule"] == "per-tick"
     assert data["rows"]["u-AIC"]["injected"] == 15
-    assert (tmp_path / "faults_residuals.png").stat().st_size > 0
-    assert (tmp_path / "faults_delay_vs_false_alarms.png").stat().st_size > 0
-    assert (tmp_path / "faults_window_sweep.png").stat().st_size > 0
+    for name in ("faults.png", "faults_delay.png", "faults_window.png"):  # --plot FILE, two beside it
+        assert (tmp_path / name).stat().st_size > 0
+    assert len(drawn) == 3 and [figure_style.audit(fig) for fig in drawn] == [[], [], []]
 
 
 def test_a_row_that_would_lose_a_joint_is_flagged_and_stops():
