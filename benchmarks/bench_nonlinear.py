@@ -10,10 +10,14 @@ ratio compares the solvers, not imports.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from typing import TypeVar
 
 import numpy as np
 
 from ._timing import write_json
+
+T = TypeVar("T")  # what the timed call returns
 
 HELP = "a 200-step pendulum with a sin() observation: toolkit Gauss-Newton vs GTSAM's LM"
 STEPS = 200
@@ -105,7 +109,7 @@ def run_gtsam(n: int, ys: np.ndarray) -> np.ndarray:
     return np.stack([result.atVector(t) for t in range(n)])
 
 
-def best_seconds(fn, repeat: int) -> tuple[float, object]:
+def best_seconds(fn: Callable[[], T], repeat: int) -> tuple[float, T]:
     out, best = fn(), float("inf")  # the first call warms caches on both sides
     for _ in range(repeat):
         start = time.perf_counter()

@@ -31,7 +31,7 @@ from factorgraph_ai import Factor, ModelError
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure, SubFigure
 
 ESTIMATION, CONTROL = "estimation", "control"
 SENSORS = "y"  # the observed inputs, grouped into one arrow as in the paper
@@ -441,12 +441,14 @@ def _render(diagram: nx.DiGraph, ax: Axes, title: str | None = None) -> None:
 
 def draw_blocks(
     obj: Any, path: str | os.PathLike | None = None, ax: Axes | None = None, title: str | None = None
-) -> Figure:
+) -> Figure | SubFigure:
     """Draw the block diagram of a controller (or graph, or a diagram from ``block_diagram``)
-    with matplotlib, left to right; save to ``path`` (.png or .svg). Returns the Figure."""
+    with matplotlib, left to right; save to ``path`` (.png or .svg). Returns the Figure (the
+    one ``ax`` is drawn in when given, which may be a SubFigure)."""
     from matplotlib.figure import Figure
 
     diagram = obj if isinstance(obj, nx.DiGraph) else block_diagram(obj)
+    fig: Figure | SubFigure
     if ax is None:
         fig = Figure(figsize=(8.0, 3.2), dpi=120)
         ax = fig.add_subplot(1, 1, 1)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -34,7 +35,7 @@ def _no_feedforward(
 
 
 def _extensions(args: argparse.Namespace) -> dict:
-    ext = {}
+    ext: dict[str, Any] = {}  # UAIC keyword -> value: (f_ol, precision) or a precision
     if args.feedforward:
         ext["feedforward"] = (_no_feedforward, 1.0)
     if args.control_cost:
@@ -67,7 +68,7 @@ def _controllers(args: argparse.Namespace) -> dict[str, UAIC | AIC]:
         )
     if args.model == "aic" and args.variant != "paper":
         raise ModelError("--variant applies to the u-AIC only")
-    made = {}
+    made: dict[str, UAIC | AIC] = {}
     if args.model in ("uaic", "paper"):
         made["uaic"] = UAIC(args.joints, variant=args.variant, **ext)
     if args.model in ("aic", "paper"):

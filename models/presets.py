@@ -32,7 +32,7 @@ _UAIC_2DOF = UAICSettings(
     dt=1e-3,
 )
 
-PRESETS = {
+PRESETS: dict[str, dict[str, AICSettings | UAICSettings]] = {
     "AIC": {
         # Table I and the collision figure: identity precisions, kappa_mu 200, kappa_a 500
         "paper-2dof": AICSettings(

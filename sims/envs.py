@@ -68,6 +68,9 @@ class _JointEnv(gym.Env):
 
     metadata = {"render_modes": available_render_modes(), "render_fps": RENDER_FPS}
     n: int
+    goal: np.ndarray  # the joint goal [n] (rad), set by reset
+    action_space: spaces.Box  # bounded torques (set by _spaces)
+    _window: HumanWindow  # the "human" render mode's window
 
     def _spaces(self, limits: np.ndarray) -> None:
         self.observation_space = spaces.Box(-np.inf, np.inf, (2 * self.n,), np.float64)

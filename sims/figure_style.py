@@ -17,9 +17,12 @@ from __future__ import annotations
 import functools
 import re
 from collections.abc import Callable, Sequence
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
+
+if TYPE_CHECKING:  # matplotlib stays a lazy import at run time
+    from matplotlib.typing import RcKeyType
 
 __all__ = [
     "STYLE",
@@ -34,7 +37,7 @@ __all__ = [
 ]
 
 MIN_FONT_PT = 8.0
-STYLE = {
+STYLE: dict[RcKeyType, float] = {
     "font.size": 9.0,
     "axes.titlesize": 10.0,
     "axes.labelsize": 9.0,

@@ -122,7 +122,7 @@ BANDS = ("step", "peak")
 _KEYS = ("e_ss", "overshoot_pct", "settling_time_s", "t_s", "rmse_belief", "settled")
 
 
-def _as_batch(x, name, ndim):
+def _as_batch(x: ArrayLike, name: str, ndim: int) -> tuple[np.ndarray, bool]:
     a = np.asarray(x, dtype=float)
     if a.ndim == ndim - 1:
         return a[None], False
@@ -131,7 +131,7 @@ def _as_batch(x, name, ndim):
     return a, True
 
 
-def _per_trial(x, B, name, default=0.0):
+def _per_trial(x: ArrayLike | None, B: int, name: str, default: float = 0.0) -> np.ndarray:
     if x is None:
         return np.full(B, default)
     a = np.asarray(x, dtype=float).reshape(-1)
@@ -142,7 +142,7 @@ def _per_trial(x, B, name, default=0.0):
     return a
 
 
-def _run_length(t):
+def _run_length(t: ArrayLike) -> float:
     t = np.asarray(t, dtype=float)
     if t.size == 0:
         raise ValueError("empty time vector")
@@ -151,7 +151,7 @@ def _run_length(t):
     return t[-1] + (t[1] - t[0])
 
 
-def _check_band(band):
+def _check_band(band: str) -> None:
     if band not in BANDS:
         raise ValueError(f"settling band must be one of {BANDS}, got {band!r}")
 
@@ -277,7 +277,8 @@ class MetricAccumulator:
         self.T = None if T is None else float(T)
         self.threshold = float(threshold)
         self.n = 0
-        self._t0 = self._t1 = None
+        # the first, second and latest tick's times; result() reads them only once n >= 2
+        self._t0 = self._t1 = self._t_last = 0.0
         # the running state, rows of one array (the compiled update takes it whole):
         # sq (2), q_last (2), y0, yf, sign, peak, peak_error, tol, settle
         self._state = np.zeros((11, self.B))

@@ -174,7 +174,7 @@ class MujocoArm2Dof:
         self.data = [mujoco.MjData(self.model) for _ in range(self.batch)]
         self.q = np.empty((self.batch, 2))
         self.dq = np.empty((self.batch, 2))
-        self.goal = None
+        self.goal: np.ndarray | None = None
         self._active = np.zeros(self.batch, dtype=bool)
         self.reset(q0, dq0)
 
@@ -256,7 +256,7 @@ class MujocoArm2Dof:
             if blocked.shape != (self.batch,):
                 raise ValueError(f"blocked must have shape ({self.batch},), got {blocked.shape}")
             changed = np.flatnonzero(blocked != self._active)
-            for b in changed:
+            for b in changed.tolist():  # Python ints, the indices _place takes
                 if blocked[b]:
                     self._place(b)
                 else:

@@ -344,7 +344,7 @@ class CollisionScript:
         self.reset()
 
     def reset(self) -> None:
-        self._state = None
+        self._state: bool | None = None  # obstacle enabled at the last tick (None: not yet set)
         self.contact_ticks: list[int] = []
 
     def __call__(self, sim: PandaSim, t: float) -> None:
@@ -420,10 +420,10 @@ def collision_metrics(traj: dict, exp: Experiment, threshold: float = SETTLING_T
     goal = exp.info["goal"]
     T = t[-1] + dt
     j = int(np.argmax(np.abs(goal - q[0])))
-    overshoot, settle = step_response_info(
+    overshoots, settles = step_response_info(
         t, (q[:, j] - q[0, j])[None], np.array([goal[j] - q[0, j]]), threshold
     )
-    overshoot, settle = float(overshoot[0]), float(settle[0])
+    overshoot, settle = float(overshoots[0]), float(settles[0])
     t_c = float(exp.info["obstacle_window"][0])
     settled = np.isfinite(settle)
     contacts = np.asarray(exp.info["script"].contact_ticks)

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from factorgraph_ai.files import save_figure
 
@@ -46,7 +47,7 @@ WINDOW_COLOR = "orange"
 WINDOW_ALPHA = 0.25
 
 
-def _intervals(mask: np.ndarray) -> list[tuple[int, int]]:
+def _intervals(mask: ArrayLike) -> list[tuple[int, int]]:
     """(first tick, one past the last tick) of each run of True in ``mask``."""
     mask = np.asarray(mask, bool)
     if not mask.any():
