@@ -206,6 +206,7 @@ class FusedTick:
         gv = None if s.goal_velocity is None else at(now, nz + s.goal_velocity)
         integral = None
         if s.integral is not None:
+            assert s.integral_of is not None  # the controllers set integral and integral_of together
             integral = (at(now, nz + s.integral), at(last, nz + s.integral), at(now, s.integral_of))
         product = at(nxt, 0, nz) if self.ne == 0 else at(nxt, self.scratch, nz + self.ne)
         du = at(nxt, self.scratch + nz + s.u_from.start, n) if s.accumulate else None
@@ -283,7 +284,8 @@ class FusedTick:
         if gv_in is not None:
             gv_in[...] = 0.0 if goal_velocity is None else goal_velocity
         if integral is not None:
-            self._integrate(*integral, goal_in)
+            i_now, i_last, q_now = integral
+            self._integrate(i_now, i_last, q_now, goal_in)
         if self.batch is not None:
             return self._batch_tick(v, product, z_next, u_now, u_next, u_src)
         np.dot(v, self.T, out=product)
@@ -309,6 +311,7 @@ class FusedTick:
         """:meth:`tick` for a batch in ``_tick_kernel`` (inputs [B, n]); F and the SPE stay on
         demand (:meth:`readouts`)."""
         gv = self._no_velocity if goal_velocity is None else goal_velocity
+        assert _tick_kernel.TICK_BATCH is not None  # tick() comes here only when it is compiled
         ok = _tick_kernel.TICK_BATCH(
             self.buffers, self.turn, y_q, y_dq, goal, gv, self._plan, *self._columns,
             self._bounds, self.T.shape[1],
@@ -353,13 +356,14 @@ class FusedTick:
 
     def _integrate(self, i_now: np.ndarray, i_last: np.ndarray, q_now: np.ndarray, goal: np.ndarray) -> None:
         """I = (I_last + goal) - mu, clamped, in place in this tick's input slot."""
-        s = self.slots
+        s, clamp = self.slots, self.slots.clamp
         np.add(i_last, goal, out=i_now)
         np.subtract(i_now, q_now, out=i_now)
         if s.clamp_mode >= 1:
-            np.minimum(i_now, s.clamp, out=i_now)
-        if s.clamp_mode == 2:
-            np.maximum(i_now, -s.clamp, out=i_now)  # type: ignore[operator]
+            assert clamp is not None  # a clamp_mode above 0 comes with its clamp
+            np.minimum(i_now, clamp, out=i_now)
+            if s.clamp_mode == 2:
+                np.maximum(i_now, -clamp, out=i_now)
 
     def _command(
         self,

@@ -125,6 +125,7 @@ class MultiSensor:
 
     def _sensor_terms(self, v_start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The gates' change to (dF/dq, sum_s (dy_s/dq)' dF/dy_s) at the tick's start ``v_start``."""
+        assert self.bank is not None  # the gates, and so this term, exist only with a bank
         (gq, gq0), (gy, gy0) = self._encoder_dq, self._encoder_dy
         off = self.gate_encoder - 1.0
         dq = off * (v_start @ gq + gq0)

@@ -172,7 +172,8 @@ class SensorBank:
         """dy_s/dq [..., dim, n]: the sensor's Jacobian (the chain rule's dy/dmu)."""
         if sensor.jacobian is not None:
             return np.asarray(sensor.jacobian(q), dtype=float)
-        return np.broadcast_to(np.asarray(sensor.matrix, dtype=float), q.shape[:-1] + np.shape(sensor.matrix))
+        matrix = np.asarray(sensor.matrix, dtype=float)  # no jacobian: an affine sensor
+        return np.broadcast_to(matrix, q.shape[:-1] + matrix.shape)
 
     def residuals(self, q: np.ndarray) -> dict[str, np.ndarray]:
         """Each sensor's whitened SPE eps' Pi eps at beliefs q [..., n]: its own term of F."""
