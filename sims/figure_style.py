@@ -77,7 +77,7 @@ def styled(draw: F) -> F:
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         import matplotlib as mpl
 
-        with mpl.rc_context(STYLE):
+        with mpl.rc_context(STYLE):  # STYLE's keys are typed as matplotlib's rc keys
             return draw(*args, **kwargs)
 
     return wrapper  # type: ignore[return-value]
