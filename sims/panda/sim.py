@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import os
 from collections.abc import Sequence
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -79,7 +80,7 @@ class PandaSim:
         self.data.qvel[self._dadr] = 0.0 if dq0 is None else np.asarray(dq0, float)
         self.tick = 0
         self.time_at_limit = np.zeros(self.n)
-        self.events: list[tuple[int, str, object]] = []
+        self.events: list[tuple[int, str, tuple[Any, ...]]] = []  # (tick, kind, payload)
         self.force_body = -1
         self.force = np.zeros(6)
         self.held = np.zeros(self.n, bool)

@@ -60,8 +60,11 @@ def perturbed_panda(mass: float = 1.0, inertia: float = 1.0, damping: float = 1.
 
 
 def _experiment(name: str, s: PandaSetup, model: PandaModel, duration: float | None):
-    noise = dict(noise_q=NOISE_Q * s.noise_scale, noise_dq=NOISE_DQ * s.noise_scale, model=model)
-    length = {} if duration is None else {"T": duration}
+    # the experiments' keywords, of mixed types (floats and the model)
+    noise: dict[str, Any] = dict(
+        noise_q=NOISE_Q * s.noise_scale, noise_dq=NOISE_DQ * s.noise_scale, model=model
+    )
+    length: dict[str, Any] = {} if duration is None else {"T": duration}
     pose = TRACKING_BASE_POSE + s.goal_offset
     if name == "tracking":
         return tracking_experiment((1,), base_pose=pose, **length, **noise)
