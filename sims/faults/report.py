@@ -1,63 +1,124 @@
-"""The fault experiment's section of ``fgai reproduce``'s report."""
+"""The fault experiment's sections of ``fgai reproduce``'s report: both goal schedules on the
+2-DOF arm (and, without --quick, the Panda), every verdict, the window sweep, and precision
+learning with the paper presets."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 from factorgraph_ai.files import write_json
 from factorgraph_ai.provenance import stamp
 
-from ..claims import not_comparable
+from ..claims import Claim, not_comparable
 from ..report import Figure, Section
 from .experiment import claims, public, rows_table, run_faults
-from .figures import draw_delay_curve, draw_residuals
+from .figures import draw_delay_curve, draw_residuals, draw_window_sweep
+from .learning import learning_claims, learning_study
+
+GOAL_NOTE = {
+    "reference": "minimum-jerk reference (the claims are judged here)",
+    "step": "Table I steps (the stress test)",
+}
+INTRO = (
+    "Thresholds: each sensor's eps' Pi eps per tick (the per-tick rule) against the chi-square "
+    "quantile for 1e-4 false alarms per s, the same for both controllers; isolation by the parity "
+    "residuals (encoder vs tachometer r_B, camera vs kinematics r_A) and the reduced-model bank; "
+    "exclusion once an isolation has held for 0.2 s, never of a sensor the parity checks clear "
+    "(docs/faults.md)."
+)
 
 
-def _panda_section(out: Path, quick: bool) -> Section:
-    """The Panda's run (not in --quick, which stays fast: ``fgai faults --plant panda``)."""
-    section = Section("Sensor faults on the Panda", level=3)
-    if quick:
-        return section.add(
-            not_comparable(
-                "the same claims on the Panda",
-                "not run in --quick: `fgai faults --plant panda` runs it (about a minute)",
-            )
-        )
-    result = run_faults("panda", 0)
-    write_json(out / "faults_panda.json", stamp(public(result), seed=0))
-    return section.add(claims(result), "Data: [faults_panda.json](faults_panda.json).", rows_table(result))
+def _rules_text(result: dict) -> str:
+    lines = ["Rule variants, re-thresholded from the no-recovery run (same rate for both controllers):"]
+    for kind, rules in result["rules"].items():
+        parts = [
+            f"{name} {r['false_alarms']} false alarms, alarm {100 * r['alarm_time_fraction']:.3g} % "
+            f"of healthy time, {r['detected_fresh']} fresh detections"
+            for name, r in rules.items()
+        ]
+        lines.append(f"- {kind}: " + "; ".join(parts))
+    return "\n".join(lines)
 
 
-def faults_section(out: Path, quick: bool = False) -> list[Section]:
-    """Run the 2-DOF fault experiment (its quick mode with ``quick``; the Panda's without it),
-    write faults.json and the two figures into ``out``, and return the report's sections."""
-    result = run_faults("analytic", 0, quick=quick)
-    write_json(out / "faults.json", stamp(public(result), seed=0))
-    draw_residuals(result, out / "faults_residuals.png")
-    draw_delay_curve(result, out / "faults_delay_vs_false_alarms.png")
-    th = result["threshold"]
-    arm = Section("Sensor faults (2-DOF arm, encoders + camera; the Panda)" + (" (quick)" if quick else ""))
-    arm.add(
-        f"Threshold: moving sum over {th['window_ticks']} ticks of each sensor's eps' Pi eps against the "
-        f"chi-square quantile for {th['false_alarm_rate_per_s']:g} false alarms per s; the same rule "
-        "for both controllers (docs/faults.md). Data: [faults.json](faults.json).",
+def _figures(result: dict, out: Path, suffix: str) -> list[Figure]:
+    files = (
+        draw_residuals(result, out / f"faults_residuals{suffix}.png"),
+        draw_delay_curve(result, out / f"faults_delay_vs_false_alarms{suffix}.png"),
+        draw_window_sweep(result, out / f"faults_window_sweep{suffix}.png"),
+    )
+    captions = (
+        "AIC (left) and u-AIC (right) on a bias of joint 1's encoder: each sensor's statistic over its "
+        "threshold (log axis; dashed: the threshold, red: the onset), joint 1's position and belief "
+        "below. Look for the faulty sensor's ratio crossing 1 soon after the onset.",
+        "Detection delay against the false-alarm rate as the threshold moves (fresh exceedances after "
+        "the onset only): the lower-left corner is better.",
+        "False alarm events on the healthy runs against the residual rule's window, same stated rate: "
+        "look for the u-AIC's at 0 and the AIC's falling with the window.",
+    )
+    return [Figure(f.name, c, alt=f.stem) for f, c in zip(files, captions)]
+
+
+def _one(plant: str, goal: str, out: Path, quick: bool, where: str) -> Section:
+    """One plant and goal schedule: run, write its JSON and figures, return its section."""
+    result = run_faults(plant, 0, quick=quick, goal=goal)
+    suffix = ("" if plant == "analytic" else f"_{plant}") + ("" if goal == "reference" else f"_{goal}")
+    write_json(out / f"faults{suffix}.json", stamp(public(result), seed=0))
+    section = Section(f"{where}, {GOAL_NOTE[goal]}" + (" (quick)" if quick else ""), level=3)
+    return section.add(
+        f"Data: [faults{suffix}.json](faults{suffix}.json); the run took {result['seconds']:.1f} s.",
         rows_table(result),
         claims(result),
-        f"u-AIC false alarms start at t = {result['rows']['u-AIC']['false_alarm_times_s']} s "
-        "(the goal step is at t = 0).",
-        Figure(
-            "faults_residuals.png",
-            "AIC (left) and u-AIC (right) on a bias of joint 1's encoder: each sensor's moving sum of "
-            "eps' Pi eps over its threshold (log axis; dashed: the threshold, red: the fault's onset), and "
-            "joint 1's position and belief below. Look for the faulty sensor's ratio crossing 1 soon after "
-            "the onset while the healthy sensors' stay below it.",
-            alt="residuals against thresholds",
-        ),
-        Figure(
-            "faults_delay_vs_false_alarms.png",
-            "Detection delay against the false-alarm rate as the threshold moves, per controller: the "
-            "lower-left corner is better; look for the u-AIC's curve below the AIC's.",
-            alt="detection delay against false-alarm rate",
-        ),
+        _rules_text(result),
+        *_figures(result, out, suffix),
     )
-    return [arm, _panda_section(out, quick)]
+
+
+def _learning_section(out: Path, quick: bool) -> Section:
+    section = Section("Precision learning with the paper presets (20 s, minimum-jerk reference)", level=3)
+    if quick:  # six 20 s single-trial runs per robot: the full report's
+        return section.add(
+            not_comparable(
+                "the seed's learned-variance claim and precision-learning recovery on both robots",
+                "not run in --quick: `fgai reproduce` (without --quick) or `learning_study()` runs them",
+            )
+        )
+    robots = ("arm", "panda")
+    study = learning_study(robots, T=20.0)
+    write_json(out / "faults_learning.json", stamp(study, seed=0))
+    lines = []
+    for robot in robots:
+        rec = study[robot]["recovery"]
+        parts = [
+            f"{kind} {r['rmse_no_learning']:.3g} -> {r['rmse_learning']:.3g} rad" for kind, r in rec.items()
+        ]
+        lines.append(
+            f"- {robot}, RMS of q - mu after {study['fault']}, without -> with learning: " + ", ".join(parts)
+        )
+    found: list[Claim] = learning_claims(study, robots)
+    return section.add("\n".join(lines), found, "Data: [faults_learning.json](faults_learning.json).")
+
+
+def faults_section(
+    out: Path, quick: bool = False, progress: Callable[[str], None] | None = None
+) -> list[Section]:
+    """Run the fault experiments (2-DOF both schedules; the Panda's without ``quick``) and
+    precision learning, write their JSON and figures into ``out``, return the report's sections;
+    ``progress`` is told each experiment as it starts."""
+    say = progress or (lambda _: None)
+    head = Section("Sensor faults (2-DOF arm, encoders + camera; the Panda)" + (" (quick)" if quick else ""))
+    sections = [head.add(INTRO)]
+    plants = [("analytic", "2-DOF")] + ([] if quick else [("panda", "Panda")])
+    for plant, where in plants:
+        for goal in ("reference", "step"):
+            say(f"sensor faults: {where}, {goal} goals")
+            sections.append(_one(plant, goal, out, quick, where))
+    if quick:
+        head.add(
+            not_comparable(
+                "the fault claims on the Panda", "not run in --quick: `fgai faults --plant panda --goal both`"
+            )
+        )
+    say("sensor faults: precision learning with the paper presets")
+    sections.append(_learning_section(out, quick))
+    return sections
