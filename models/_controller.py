@@ -76,6 +76,7 @@ class Controller(ABC):
     #: the u-AIC uses a velocity reference; the AIC only the position goal
     uses_velocity_reference = False
     _tick: FusedTick  # built by the subclass's _build_tick (see _install_tick)
+    sigma: dict[str, np.ndarray]  # the variances by name (the subclass's _take_settings)
 
     def __init__(self, graph: FactorGraph, n_joints: int, dt: float, sensor_factor: str) -> None:
         if not isinstance(dt, (int, float, np.integer, np.floating)) or not np.isfinite(dt) or dt <= 0:
@@ -147,7 +148,7 @@ class Controller(ABC):
         """The step's inputs as float arrays of the tick's shape (broadcast views), or a
         DimensionError naming the one that does not fit. The fast path skips this when every
         input already is an array of that shape."""
-        out = []
+        out: list[np.ndarray | None] = []
         for name, value in inputs.items():
             if value is None and name in ("goal_velocity", "f_ol"):  # the optional ones
                 out.append(None)
@@ -190,7 +191,9 @@ class Controller(ABC):
                 continue
             arr = float_array(value, f"{type(self).__name__}.step: input '{name}'")
             if not np.isfinite(arr).all():
-                rows = np.flatnonzero(~np.isfinite(arr).all(axis=-1)) if arr.ndim == 2 else []
+                rows: np.ndarray | list[int] = (
+                    np.flatnonzero(~np.isfinite(arr).all(axis=-1)) if arr.ndim == 2 else []
+                )
                 where = f" in batch row(s) {', '.join(map(str, rows[:5]))}" if len(rows) else ""
                 raise DataError(
                     f"{type(self).__name__}.step: input '{name}' contains NaN or inf{where}; "
@@ -259,14 +262,16 @@ class Controller(ABC):
         """Fold this tick's squared sensory errors into the running estimates; every
         ``every`` ticks, rebuild the graph with the learned variances (see precision.py).
         ``sensors``: (variance name, observed input, belief slice of v) per sensor."""
+        learners = self._learners
+        assert learners is not None  # only a controller that learns its precisions comes here
         rebuild = False
         for key, y, belief in sensors:
-            rebuild |= self._learners[key].update((v[..., self._w[y]] - v[..., belief]) ** 2)
+            rebuild |= learners[key].update((v[..., self._w[y]] - v[..., belief]) ** 2)
         if rebuild:
             if self._configured_curvature is None:  # the graph as configured, before any learning
                 self._configured_curvature = self._curvature()
             for key, _, _ in sensors:
-                self.sigma[key] = self._learners[key].held()
+                self.sigma[key] = learners[key].held()
             self.graph = self._build_graph()
             self.fe = self.graph.compile()
             self._rebuild_tick(learned=[key for key, _, _ in sensors])
@@ -320,8 +325,9 @@ class Controller(ABC):
         Pi_y0 + Pi_y1: its rate is scaled as the beliefs' are (configured / learned)."""
         if self._configured_curvature is None or self._learners is None:
             return 1.0
-        configured = sum(1.0 / self._learners[k].configured for k in ("sigma_y0", "sigma_y1"))
-        learned = sum(1.0 / np.asarray(self.sigma[k]) for k in ("sigma_y0", "sigma_y1"))
+        learners = self._learners
+        configured = sum(1.0 / learners[k].configured for k in ("sigma_y0", "sigma_y1"))
+        learned = 1.0 / np.asarray(self.sigma["sigma_y0"]) + 1.0 / np.asarray(self.sigma["sigma_y1"])
         return configured / learned
 
     @property
@@ -357,6 +363,7 @@ class Controller(ABC):
         diagonal of the Laplace covariance (the inverse Hessian of F). The controllers' graphs are
         affine, so it does not depend on the data: the precisions alone set it."""
         cov = self.fe.covariance(joint=True)
+        assert isinstance(cov, np.ndarray)  # joint=True: the one matrix, not per-latent blocks
         var = np.diagonal(cov, axis1=-2, axis2=-1)[..., self._position_slice()]
         return np.sqrt(var)
 

@@ -15,7 +15,7 @@ where dF/dy comes from the compiled graph's gradient with respect to its observe
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -119,7 +119,12 @@ class AIC(MultiSensor, Controller):
         self.torque_limits = torque_limits_of(torque_limits, n)
 
     def _build_graph(self) -> fgai.FactorGraph:
-        return aic_graph(self.settings.n_joints, self.orders, tau=self.tau, **self.sigma)
+        n, s = self.settings.n_joints, self.sigma
+        assert n is not None  # resolve_settings checked it
+        return aic_graph(
+            n, self.orders, sigma_y0=s["sigma_y0"], sigma_y1=s["sigma_y1"], sigma_mu0=s["sigma_mu0"],
+            sigma_mu1=s["sigma_mu1"], tau=self.tau,
+        )  # fmt: skip
 
     def _build_tick(self) -> None:
         """One affine map [z, w] -> [z_new, du], both from tick-k values, with F and the
@@ -179,6 +184,8 @@ class AIC(MultiSensor, Controller):
         shape = self._input_shape
         if not fits_tick(shape, y_q, y_dq, goal):
             y_q, y_dq, goal = self._fit_inputs({"y_q": y_q, "y_dq": y_dq, "goal": goal})
+        if TYPE_CHECKING:  # fits_tick or _fit_inputs made them arrays (for mypy only: a hot path)
+            y_q, y_dq, goal = cast(np.ndarray, y_q), cast(np.ndarray, y_dq), cast(np.ndarray, goal)
         if not tick.tick(y_q, y_dq, goal, None):
             self._raise_nonfinite({"y_q": y_q, "y_dq": y_dq, "goal": goal})
         if self.bank is not None:

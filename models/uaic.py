@@ -30,7 +30,7 @@ gradient flow on mu_u with rate kappa_u (``action="descend"``).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -164,7 +164,9 @@ class UAIC(MultiSensor, Controller):
             UAICSettings, "UAIC", preset, settings, dict(overrides, n_joints=n_joints)
         )
         self._take_settings(resolved, action, torque_limits)
-        self.extensions = dict(feedforward=feedforward, control_cost=control_cost, smoothing=smoothing)
+        self.extensions: dict[str, Any] = dict(
+            feedforward=feedforward, control_cost=control_cost, smoothing=smoothing
+        )
         self._f_ol = feedforward[0] if feedforward is not None and callable(feedforward[0]) else None
         self._learners = make_learners(
             learn_precision, {"sigma_y0": self.sigma["sigma_y0"], "sigma_y1": self.sigma["sigma_y1"]}
@@ -220,7 +222,13 @@ class UAIC(MultiSensor, Controller):
         self._predict = predict
 
     def _build_graph(self) -> fgai.FactorGraph:
-        return uaic_graph(self.settings.n_joints, self.variant, **self.sigma, **self.gains, **self.extensions)
+        n, s, g = self.settings.n_joints, self.sigma, self.gains
+        assert n is not None  # resolve_settings checked it
+        return uaic_graph(
+            n, self.variant, sigma_y0=s["sigma_y0"], sigma_y1=s["sigma_y1"], sigma_x0=s["sigma_x0"],
+            sigma_x1=s["sigma_x1"], sigma_u=s["sigma_u"], Kp=g["Kp"], Kd=g["Kd"], Ki=g["Ki"],
+            **self.extensions,
+        )  # fmt: skip
 
     def _state_name(self) -> str:
         return self._rule.state_name
@@ -347,7 +355,8 @@ class UAIC(MultiSensor, Controller):
         start = 0.0 if self.integral0 is None else np.asarray(self.integral0, dtype=float)
         self._allocate(batch, z0, np.broadcast_to(start, shape + (self.n,)))  # u starts at zero
         self._views_for_step()
-        if hasattr(self._f_ol, "reset"):  # a feed-forward that keeps state across ticks starts afresh
+        # a feed-forward that keeps state across ticks starts afresh
+        if self._f_ol is not None and hasattr(self._f_ol, "reset"):
             self._f_ol.reset()
         self._reset_gates(shape)
         return self
@@ -377,6 +386,9 @@ class UAIC(MultiSensor, Controller):
         if not fits_tick(shape, y_q, y_dq, goal, goal_velocity):
             inputs = {"y_q": y_q, "y_dq": y_dq, "goal": goal, "goal_velocity": goal_velocity}
             y_q, y_dq, goal, goal_velocity = self._fit_inputs(inputs)
+        if TYPE_CHECKING:  # fits_tick or _fit_inputs made them arrays (for mypy only: a hot path)
+            y_q, y_dq, goal = cast(np.ndarray, y_q), cast(np.ndarray, y_dq), cast(np.ndarray, goal)
+            goal_velocity = cast("np.ndarray | None", goal_velocity)
         if self._extra_inputs:
             self._write_extra_inputs(tick, y_q, y_dq, goal, goal_velocity)
         if self._learners is not None:

@@ -13,6 +13,7 @@ A schedule is a small strategy object: ``at(t, q0, goal)`` gives (position, velo
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -21,6 +22,12 @@ from factorgraph_ai import ModelError
 GOALS = ("reference", "step")
 #: the reference's default duration (s) per robot: 1 s on the arm, 2 s on the Panda
 DEFAULT_DURATION = {"arm": 1.0, "panda": 2.0}
+
+
+class GoalSchedule(Protocol):
+    """What a fault run tracks: ``at(t, q0, goal)`` gives (position, velocity), [B, n]."""
+
+    def at(self, t: float, q0: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ from factorgraph_ai.models import ObservabilityError
 
 from ..loop import ClosedLoop, Goals, Hooks
 from .detect import FALSE_ALARM_RATE, WINDOW, MovingSum, Threshold, isolate, make_threshold
-from .goals import Step
+from .goals import GoalSchedule, Step
 from .parity import Parity
 from .setup import (
     UAIC_VARIANT,
@@ -43,9 +43,9 @@ LEARNING_TIME = 0.05
 
 @dataclass(frozen=True)
 class Scenario:
-    """One row: a goal [2], a collision (start, duration) in s, its faults, a name."""
+    """One row: a goal [n], a collision (start, duration) in s, its faults, a name."""
 
-    goal: tuple[float, float]
+    goal: tuple[float, ...]
     collision: tuple[float, float] = (0.0, 0.0)
     faults: tuple[Fault, ...] = ()
     name: str = "healthy"
@@ -71,8 +71,8 @@ class LoopResult:
     alarm_times: list
     threshold: Threshold
     candidates: list
+    supervisor: Supervisor  # every tick's records, for the counting (counting.py)
     traces: dict = field(default_factory=dict)
-    supervisor: Supervisor | None = None
     parity: dict = field(default_factory=dict)
 
 
@@ -166,7 +166,7 @@ class RunOptions:
 
     window: int = WINDOW
     rate: float = FALSE_ALARM_RATE
-    schedule: object = Step()
+    schedule: GoalSchedule = Step()
     confirm: float = CONFIRM_TIME
     variant: str = UAIC_VARIANT
     record: bool = False
@@ -184,7 +184,7 @@ def run_batch(
     rate: float = FALSE_ALARM_RATE,
     record: bool = False,
     variant: str = UAIC_VARIANT,
-    schedule: object | None = None,
+    schedule: GoalSchedule | None = None,
     confirm: float = CONFIRM_TIME,
     goals: Goals | None = None,
 ) -> LoopResult:
@@ -362,7 +362,7 @@ class _Loop:
             s.alarm_times,
             self.th,
             self.cands,
-            self.traces,
             s,
+            self.traces,
             self.parity.as_dict(),
         )

@@ -70,7 +70,7 @@ class Parity:
         n_joints: int,
         h: float,
         encoder_std: float | np.ndarray,
-        camera_variance: np.ndarray,
+        camera_variance: float | np.ndarray,
         rate: float,
         velocity_sum: str = "left",
         windows: tuple[int, ...] = ENCODER_WINDOWS,

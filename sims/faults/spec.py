@@ -70,7 +70,7 @@ class FaultInjector:
     ``faults[b]`` is row b's list; ``noise_std`` maps each sensor to its noise sigma."""
 
     def __init__(
-        self, faults: Sequence[Sequence[Fault]], noise_std: Mapping[str, float], seed: int = 0
+        self, faults: Sequence[Sequence[Fault]], noise_std: Mapping[str, float | np.ndarray], seed: int = 0
     ) -> None:
         self.rows = [(b, f) for b, row in enumerate(faults) for f in row]
         self.noise_std = dict(noise_std)
