@@ -77,6 +77,9 @@ class Controller(ABC):
     uses_velocity_reference = False
     _tick: FusedTick  # built by the subclass's _build_tick (see _install_tick)
     sigma: dict[str, np.ndarray]  # the variances by name (the subclass's _take_settings)
+    # per turn, the views of mu and mu' in that turn's buffer (the subclass's reset)
+    _mu_views: list[np.ndarray]
+    _mu_p_views: list[np.ndarray]
 
     def __init__(self, graph: FactorGraph, n_joints: int, dt: float, sensor_factor: str) -> None:
         if not isinstance(dt, (int, float, np.integer, np.floating)) or not np.isfinite(dt) or dt <= 0:
