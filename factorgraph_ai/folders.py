@@ -1,6 +1,6 @@
 """The one guard of every results folder: a lock, refusal of foreign folders, staged or resumed.
 
-Every command that writes a folder (``fgai reproduce``, ``sweep``, ``tune``, ``faults --plot``,
+Every command that writes a folder (``fgai reproduce``, ``sweep``, ``tune``,
 ``table1 --out``) opens it through :func:`results_folder`, which
 
 - holds an exclusive advisory lock for the whole run, kept under the user's cache

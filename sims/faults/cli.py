@@ -7,10 +7,9 @@ from pathlib import Path
 
 from factorgraph_ai.checks import number_flag
 from factorgraph_ai.files import write_json
-from factorgraph_ai.folders import results_folder
 from factorgraph_ai.provenance import stamp
 
-from ..outputs import add_force_flag, check_folder, check_output, seed_flag
+from ..outputs import check_run_outputs, seed_flag
 from .experiment import PLANTS, format_claims, format_rows, public, run_faults, run_scenario
 from .figures import draw_delay_curve, draw_residuals, draw_window_sweep
 from .rules import RULES
@@ -38,37 +37,31 @@ def parse_fault(text: str) -> Fault:
         ) from None
 
 
-def _print_result(result: dict) -> None:
+def _print_result(result: dict, plot: str | None) -> None:
     print(format_rows(result))
     th = result["threshold"]
     print(f"threshold: {th['values']} (window {th['window_ticks']} ticks); parity: {result['parity']}")
     print("the claims:")
     print(format_claims(result))
+    if plot:
+        for path in draw_figures(result, Path(plot)):
+            print(f"wrote {path}")
 
 
-def _figures(runs: dict, args: argparse.Namespace) -> None:
-    """--plot DIR: every goal's figures, through the folder guard (staged, then swapped in)."""
-    out, written = Path(args.plot), []
-    with results_folder(out, "faults", {"seed": args.seed}, staged=True, force=args.force) as guard:
-        for goal, result in runs.items():
-            suffix = "" if goal == "reference" else f"_{goal}"
-            for name, draw in (
-                ("faults_residuals", draw_residuals),
-                ("faults_delay_vs_false_alarms", draw_delay_curve),
-                ("faults_window_sweep", draw_window_sweep),
-            ):
-                written.append(draw(result, guard.path / f"{name}{suffix}.png").name)
-    for path in guard.kept:
-        print(f"kept a file that was in the way as {path}")
-    for name in written:
-        print(f"wrote {out / name}")
+def draw_figures(result: dict, plot: Path) -> list[Path]:
+    """``--plot FILE`` (.png, .svg or .pdf): the residual figure at FILE (the goal schedule added to
+    its name unless it is the reference), the delay and window-sweep figures beside it."""
+    stem = plot.stem if result["goal"] == "reference" else f"{plot.stem}_{result['goal']}"
+    named = lambda tail: plot.with_name(stem + tail + plot.suffix)  # noqa: E731
+    return [
+        draw_residuals(result, named("")),
+        draw_delay_curve(result, named("_delay")),
+        draw_window_sweep(result, named("_window")),
+    ]
 
 
 def _faults(args: argparse.Namespace) -> int:
-    if args.json:
-        check_output(args.json, (".json",), "--json")
-    if args.plot:
-        check_folder(args.plot, "--plot")
+    check_run_outputs(args)  # --plot and --json named before anything runs
     if args.fault:
         T = 6.0 if args.T is None else args.T
         result = run_scenario(
@@ -94,9 +87,7 @@ def _faults(args: argparse.Namespace) -> int:
                 f"-- goals: {goal}"
                 + (" (the claims are judged here)" if goal == "reference" else " (stress test)")
             )
-            _print_result(result)
-        if args.plot:
-            _figures(runs, args)
+            _print_result(result, args.plot)
         result = runs[goals[0]] if len(goals) == 1 else {g: public(r) for g, r in runs.items()}
     if args.json:
         payload = result if args.fault or "rows" not in result else public(result)
@@ -112,8 +103,11 @@ def register_faults_cli(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--plant", choices=list(PLANTS), default="analytic")
     p.add_argument("--seed", type=seed_flag, default=0)
     p.add_argument("--json", help="write the results as JSON here")
-    p.add_argument("--plot", help="write the figures into this folder")
-    add_force_flag(p)
+    p.add_argument(
+        "--plot",
+        help="draw the residual figure to this .png, .svg or .pdf file (the delay and window-sweep "
+        "figures beside it, as NAME_delay and NAME_window)",
+    )
     p.add_argument(
         "--quick", action="store_true", help="one healthy trial of each kind and one draw per fault (tests)"
     )
