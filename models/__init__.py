@@ -17,6 +17,7 @@ from .presets import PRESETS, load_preset
 from .protocol import ControllerProtocol
 from .registry import CONTROLLERS, PLANTS, ControllerEntry, controller_names, make_controller
 from .sensors import ObservabilityError, Sensor, SensorBank, SensorError
+from ._tick import TickProgram
 from .uaic import PREDICTIONS, UAIC, uaic_graph
 
 __all__ = [
@@ -27,6 +28,7 @@ __all__ = [
     "Impedance",
     "ZeroTorque",
     "ControllerProtocol",
+    "TickProgram",
     "aic_graph",
     "uaic_graph",
     "PRESETS",

@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike
 from factorgraph_ai import DataError, DimensionError, DivergenceError, FactorGraph
 from factorgraph_ai.values import finite_array, float_array
 
-from ._tick import FusedTick, TickMaps, TickSlots
+from ._tick import FusedTick, TickMaps, TickProgram, TickSlots
 
 #: the one dtype the fused tick (and its compiled kernel) takes without a conversion
 F64 = np.dtype(np.float64)
@@ -108,6 +108,23 @@ class Controller(ABC):
             self._tick = FusedTick(self._nz, self._nw, slots, maps)
         else:
             self._tick.set_maps(maps)
+
+    def compiled_tick(self) -> TickProgram | None:
+        """This controller's tick for a compiled loop (see :class:`TickProgram`), after reset():
+        None when step() does more than the fused tick (a batch, extra sensors or gates,
+        precision learning, inputs the tick does not write itself) or the compiled kernel is off."""
+        if not self._tick.allocated or not self._fused_only():
+            return None
+        mu, mu_p = self._belief_slices()
+        return self._tick.program(mu, mu_p)
+
+    def _fused_only(self) -> bool:
+        """Whether step() is the fused tick alone."""
+        return getattr(self, "bank", None) is None and getattr(self, "_learners", None) is None
+
+    @abstractmethod
+    def _belief_slices(self) -> tuple[slice, slice]:
+        """Where mu and mu' sit in z."""
 
     # -- state -------------------------------------------------------------------------------
     def _allocate(self, batch: int | None, z0: np.ndarray, integral0: np.ndarray | None = None) -> None:

@@ -72,6 +72,36 @@ class TickSlots:
     limits: np.ndarray | None = None
 
 
+@dataclass(frozen=True)
+class TickProgram:
+    """A controller's fused tick as data, for a loop that runs the tick compiled and without
+    Python between ticks (sims' MuJoCo control callback). ``kernel(buffers, turn, y_q, y_dq,
+    goal, goal_velocity, ints, floats) -> bool`` is the compiled one-row tick (the same that
+    :meth:`FusedTick.tick` calls, so such a loop computes every number the controller's step
+    would); the offsets are within one buffer row: the beliefs mu and mu' (the readings of
+    ``controller.mu``/``mu_p``), the command ``u`` and ``fe`` (F, then the SPE). ``velocity``:
+    whether the tick reads a goal velocity. The loop runs ``ticks`` ticks from ``turn`` and then
+    calls :meth:`advance` so that the controller reads on from where the loop left it."""
+
+    kernel: object
+    buffers: np.ndarray
+    ints: np.ndarray
+    floats: np.ndarray
+    turn: int
+    n: int
+    mu: int
+    mu_p: int
+    u: int
+    fe: int
+    velocity: bool
+    owner: FusedTick
+
+    def advance(self, ticks: int) -> None:
+        """Tell the controller's tick that ``ticks`` ticks ran on its buffers."""
+        self.owner.turn = (self.turn + ticks) % 3
+        self.owner.ticks += ticks
+
+
 class FusedTick:
     """The buffers and the tick's products (see the module docstring)."""
 
@@ -226,6 +256,20 @@ class FusedTick:
             at(nxt, self.u_out),
             du if s.accumulate else at(nxt, s.u_from.start),
         )
+
+    def program(self, mu: slice, mu_p: slice) -> TickProgram | None:
+        """This unbatched, allocated tick as a :class:`TickProgram` (None when the compiled
+        kernel is off: ``FACTORGRAPH_AI_KERNEL=numpy`` or no numba); ``mu``, ``mu_p``: where the
+        controller's beliefs sit in z."""
+        if _tick_kernel.TICK is None or self.batch is not None or not self.allocated:
+            return None
+        s = self.slots
+        u = s.u_from.start if (not s.accumulate and s.limits is None) else self.u_out
+        return TickProgram(
+            kernel=_tick_kernel.TICK, buffers=self.buffers, ints=self._ints, floats=self._floats,
+            turn=self.turn, n=self.n, mu=mu.start, mu_p=mu_p.start, u=u, fe=self.fe,
+            velocity=s.goal_velocity is not None, owner=self,
+        )  # fmt: skip
 
     # -- what the controller reads -------------------------------------------------------------
     def now(self) -> np.ndarray:

@@ -226,6 +226,10 @@ class AIC(MultiSensor, Controller):
     def _position_slice(self) -> slice:
         return self.fe.layout.slot_slices[("mu", 0)]
 
+    def _belief_slices(self) -> tuple[slice, slice]:
+        lay = self.fe.layout
+        return lay.slot_slices[("mu", 0)], lay.slot_slices[("mu", 1)]
+
     @property
     def mu(self) -> np.ndarray:
         return self._mu_views[self._tick.turn]

@@ -511,6 +511,12 @@ class UAIC(MultiSensor, Controller):
     def _position_slice(self) -> slice:
         return self._q
 
+    def _belief_slices(self) -> tuple[slice, slice]:
+        return self._q, self._dq
+
+    def _fused_only(self) -> bool:
+        return super()._fused_only() and not self._extra_inputs
+
     @property
     def mu(self) -> np.ndarray:
         return self._mu_views[self._tick.turn]

@@ -18,6 +18,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from .. import _control_callback
 from ..mujoco_health import SimulationError
 from .model import N_JOINTS, PandaModel
 from .sim import PandaSim
@@ -97,7 +98,9 @@ def run(
     # a controller without a velocity reference (the AIC) is given goal_velocity=None
     passed_v = goal_v if getattr(controller, "uses_velocity_reference", True) else None
     tape = _Tape.empty(N, sim.n)
-    _tick_loop(sim, controller, exp.disturbance, tape, _sensor_noise(sim, N), goal, passed_v, monitor)
+    noise = _sensor_noise(sim, N)
+    if not _compiled_loop(sim, controller, exp.disturbance, tape, noise, goal, passed_v, monitor):
+        _tick_loop(sim, controller, exp.disturbance, tape, noise, goal, passed_v, monitor)
     _check_finite(tape.U, exp.name, sim.dt)
     sim.check_health()  # MuJoCo's instability counters, read once after the loop
     traj = {**_trajectory(sim, exp, seed, t, tape, goal, goal_v), **_expand_events(sim, N)}
@@ -165,6 +168,36 @@ class _Tape:
             FE=np.full(N, np.nan),
             SPE=np.full(N, np.nan),
         )
+
+
+def _compiled_loop(
+    sim: PandaSim,
+    controller: Any,
+    disturb: Callable | None,
+    tape: _Tape,
+    noise: np.ndarray,
+    goal: np.ndarray,
+    goal_v: np.ndarray | None,
+    monitor: bool,
+) -> bool:
+    """The run inside MuJoCo's control callback (sims/_control_callback.py) when it can be:
+    no per-tick disturbance script, a controller whose step is its fused tick alone, the
+    compiled kernels on. False: nothing ran, use the Python loop. Same numbers as the loop:
+    the same kernel ticks on the same inputs in the same order."""
+    program = getattr(controller, "compiled_tick", lambda: None)() if disturb is None else None
+    if program is None or not _control_callback.available(sim.model):
+        return False
+    plant = {"qadr": sim._qadr, "dadr": sim._dadr, "aadr": sim.panda.actuator_ids, "nsub": sim._nsub}
+    inputs = {"noise": noise, "goal": goal, "goal_velocity": goal_v}
+    failed = _control_callback.run_ticks(sim.model, sim.data, program, plant, tape, inputs, monitor)
+    if failed == -1:
+        return False
+    if failed is not None:  # the tick commits nothing: step() on its inputs raises the controller's error
+        k = failed
+        controller.step(tape.Y[k, 0], tape.Y[k, 1], goal[k], None if goal_v is None else goal_v[k])
+        raise SimulationError(f"tick {k}: the compiled tick failed but the controller's step did not")
+    sim.tick = len(goal)
+    return True
 
 
 def _tick_loop(
