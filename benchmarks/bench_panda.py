@@ -9,6 +9,12 @@ wall-clock seconds, the best of ``--repeat`` runs; the runs of the rows alternat
 a change of the machine's load reaches every row alike. The goal for the u-AIC and the AIC
 with their read-outs is 100x (never below 70x). ``--no-monitor`` leaves the read-outs out.
 
+The limit is MuJoCo alone: ``mj_step(m, d, nstep=N)`` with a zero command from the same
+start, timed in turn with the rows; each row's ``fraction_of_limit`` is its real-time factor
+over the limit's. The u-AIC and the AIC run inside MuJoCo's control callback (the compiled
+loop); the ``python_loop`` rows time them through the Python loop as well (``run(...,
+compiled=False)``), the loop they had before, side by side.
+
 Controllers come from the registry (:func:`factorgraph_ai.models.make_controller`) with
 their Panda tunings, e.g. ``uaic`` is ``UAIC(preset="paper-panda")``.
 """
@@ -17,6 +23,8 @@ from __future__ import annotations
 
 import argparse
 import time
+
+import mujoco
 
 from factorgraph_ai.models import controller_names
 from factorgraph_ai.sims import panda
@@ -27,6 +35,8 @@ HELP = "real-time factor of the 1 kHz MuJoCo Panda with the paper's controllers,
 
 #: the rows, the paper's controllers first; ``zero`` is the yardstick
 ROWS = ("uaic", "aic", "pid", "impedance", "zero")
+#: the rows also timed through the Python loop
+PYTHON_LOOP = ("uaic", "aic")
 GOAL, FLOOR = 100.0, 70.0
 
 
@@ -48,21 +58,44 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _one_run(sim: panda.PandaSim, exp: panda.Experiment, name: str, seed: int, monitor: bool) -> float:
+def _one_run(
+    sim: panda.PandaSim, exp: panda.Experiment, name: str, seed: int, monitor: bool, compiled: bool = True
+) -> float:
     controller = panda.panda_controller(name)  # built outside the timing: the loop is timed, not the compile
     start = time.perf_counter()
-    panda.run(controller, exp, seed=seed, sim=sim, monitor=monitor)
+    panda.run(controller, exp, seed=seed, sim=sim, monitor=monitor, compiled=compiled)
     return time.perf_counter() - start
 
 
-def realtime_factors(names: tuple[str, ...], seconds: float, repeat: int, monitor: bool = True) -> dict:
-    """name -> simulated seconds per wall second, best of ``repeat`` runs taken in turn."""
+def _limit_run(sim: panda.PandaSim, exp: panda.Experiment, seconds: float) -> float:
+    """MuJoCo alone: the experiment's start, a zero command, one ``mj_step(m, d, nstep=N)``."""
+    sim.reset(exp.q0)
+    sim.data.ctrl[:] = 0.0
+    steps = int(round(seconds / sim.dt)) * sim.panda.n_substeps
+    start = time.perf_counter()
+    mujoco.mj_step(sim.model, sim.data, steps)
+    return time.perf_counter() - start
+
+
+def realtime_factors(
+    names: tuple[str, ...],
+    seconds: float,
+    repeat: int,
+    monitor: bool = True,
+    python_loop: tuple[str, ...] = (),
+) -> dict:
+    """name -> simulated seconds per wall second, best of ``repeat`` runs taken in turn; with
+    ``"limit"`` (MuJoCo alone, see the module docstring) and ``"<name> (python loop)"`` for the
+    names in ``python_loop``."""
     exp = panda.tracking_experiment((1,), T=seconds)
     sim = panda.PandaSim(panda.load_panda("builtin"))
-    best = {name: float("inf") for name in names}
+    timed = {name: (name, True) for name in names}
+    timed.update({f"{name} (python loop)": (name, False) for name in python_loop})
+    best = {name: float("inf") for name in ("limit", *timed)}
     for r in range(max(1, repeat)):
-        for name in names:
-            best[name] = min(best[name], _one_run(sim, exp, name, r, monitor))
+        best["limit"] = min(best["limit"], _limit_run(sim, exp, seconds))
+        for label, (name, compiled) in timed.items():
+            best[label] = min(best[label], _one_run(sim, exp, name, r, monitor, compiled))
     return {name: seconds / wall for name, wall in best.items()}
 
 
@@ -72,26 +105,34 @@ def realtime_factor(controller_name: str, seconds: float, repeat: int, monitor: 
 
 
 def rows_of(factors: dict) -> dict:
-    """Per row: the real-time factor, microseconds per 1 ms tick, and the controller's share of
-    them (the tick less the zero command's, measured in the same run)."""
+    """Per row: the real-time factor, microseconds per 1 ms tick, the controller's share of
+    them (the tick less the zero command's, measured in the same run) and, when the limit was
+    measured, the fraction of the limit's rate; the limit itself is not a row."""
     zero_us = 1e3 / factors["zero"]
+    limit = factors.get("limit")
     rows = {}
     for name, rtf in factors.items():
+        if name == "limit":
+            continue
         us = 1e3 / rtf
         rows[name] = {"realtime_factor": rtf, "us_per_tick": us, "controller_us": max(us - zero_us, 0.0)}
+        if limit is not None:
+            rows[name]["fraction_of_limit"] = rtf / limit
     return rows
 
 
-def _print_rows(rows: dict, seconds: float, repeat: int, monitor: bool) -> None:
+def _print_rows(rows: dict, limit: float, seconds: float, repeat: int, monitor: bool) -> None:
     print(
         f"MuJoCo Panda, 1 kHz control, {seconds:g} s simulated, best of {repeat}, "
         f"free energy and SPE {'read' if monitor else 'not read'} each tick"
     )
-    print(f"{'':>20}{'real-time factor':>18}{'us per tick':>14}{'controller us':>15}")
+    print(f"{'':>30}{'real-time factor':>18}{'us per tick':>14}{'controller us':>15}{'of limit':>10}")
+    print(f"{'limit: mj_step(nstep=N), u = 0':>30}{limit:>17.1f}x{1e3 / limit:>14.1f}{'':>15}{1.0:>10.0%}")
     for name, row in rows.items():
         label = "sim + zero command" if name == "zero" else f"sim + {name}"
         print(
-            f"{label:>20}{row['realtime_factor']:>17.1f}x{row['us_per_tick']:>14.1f}{row['controller_us']:>15.1f}"
+            f"{label:>30}{row['realtime_factor']:>17.1f}x{row['us_per_tick']:>14.1f}"
+            f"{row['controller_us']:>15.1f}{row['fraction_of_limit']:>10.0%}"
         )
     for name in ("uaic", "aic"):
         rtf = rows[name]["realtime_factor"]
@@ -104,15 +145,20 @@ def run(args: argparse.Namespace) -> int:
     monitor = not getattr(args, "no_monitor", False)
     extra = getattr(args, "controller", None)
     names = ROWS if extra in (None, *ROWS) else ROWS[:-1] + (extra, "zero")
-    rows = rows_of(realtime_factors(names, seconds, repeat, monitor))
-    _print_rows(rows, seconds, repeat, monitor)
+    factors = realtime_factors(names, seconds, repeat, monitor, PYTHON_LOOP)
+    every = rows_of(factors)
+    rows = {name: every[name] for name in names}
+    python_loop = {name: every[f"{name} (python loop)"] for name in PYTHON_LOOP}
+    _print_rows(every, factors["limit"], seconds, repeat, monitor)
     write_json(
         getattr(args, "json", None),
         {
             "seconds": seconds,
             "repeat": repeat,
             "monitor": monitor,
+            "limit": {"realtime_factor": factors["limit"], "us_per_tick": 1e3 / factors["limit"]},
             "rows": rows,
+            "python_loop": python_loop,
             "realtime_factor": rows["uaic"]["realtime_factor"],
             "realtime_factor_zero_command": rows["zero"]["realtime_factor"],
             "us_per_tick": rows["uaic"]["us_per_tick"],

@@ -18,6 +18,7 @@ from .protocol import ControllerProtocol
 from .registry import CONTROLLERS, PLANTS, ControllerEntry, controller_names, make_controller
 from .sensors import ObservabilityError, Sensor, SensorBank, SensorError
 from ._tick import TickProgram
+from ._tick_kernel import TICK as TICK_KERNEL  # the compiled one-row tick (None: numpy)
 from .uaic import PREDICTIONS, UAIC, uaic_graph
 
 __all__ = [
@@ -29,6 +30,7 @@ __all__ = [
     "ZeroTorque",
     "ControllerProtocol",
     "TickProgram",
+    "TICK_KERNEL",
     "aic_graph",
     "uaic_graph",
     "PRESETS",

@@ -69,6 +69,7 @@ def run(
     *,
     sim: PandaSim | None = None,
     monitor: bool = True,
+    compiled: bool = True,
 ) -> dict:
     """Drive ``controller`` through ``experiment`` for ``T`` seconds (default ``experiment.T``).
 
@@ -78,6 +79,10 @@ def run(
     reading ``free_energy`` and ``spe`` each tick (they are NaN in the result): for controllers
     that compute them on demand this is most of the cost of recording. ``sim`` reuses a
     simulator (it is reset; the experiment's model is then ignored).
+
+    Without a disturbance script, the u-AIC and the AIC (the controllers whose step is their
+    fused tick) run inside MuJoCo's control callback at the physics' own speed, with the same
+    numbers; ``compiled=False`` keeps the Python loop (the reference the tests compare it with).
 
     Returns a dict of arrays, one row per tick: ``t`` [N], ``q``, ``dq`` (true state at t_k),
     ``y_q``, ``y_dq`` (readings), ``u`` (commanded), ``tau`` (applied after clipping),
@@ -99,7 +104,9 @@ def run(
     passed_v = goal_v if getattr(controller, "uses_velocity_reference", True) else None
     tape = _Tape.empty(N, sim.n)
     noise = _sensor_noise(sim, N)
-    if not _compiled_loop(sim, controller, exp.disturbance, tape, noise, goal, passed_v, monitor):
+    if not (
+        compiled and _compiled_loop(sim, controller, exp.disturbance, tape, noise, goal, passed_v, monitor)
+    ):
         _tick_loop(sim, controller, exp.disturbance, tape, noise, goal, passed_v, monitor)
     _check_finite(tape.U, exp.name, sim.dt)
     sim.check_health()  # MuJoCo's instability counters, read once after the loop
