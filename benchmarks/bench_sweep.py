@@ -1,6 +1,6 @@
 """The sweep engine on this machine: 2-DOF trials per second on 1 and N Dask workers, the
 engine's overhead against the batched chunks called directly, and Panda runs per second on
-a thread pool against one after the other.
+N threads and on N forked processes against one after the other (sims/batch.py).
 
 All in one run, so the ratios compare like with like on a loaded machine. The 2-DOF sweep is
 the u-AIC under +-20 % mass error with collisions; each chunk is ``--chunk`` trials of
@@ -32,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--seconds", type=float, default=10.0, help="simulated seconds per trial (default 10)"
     )
-    parser.add_argument("--panda-runs", type=int, default=4, help="Panda runs per measurement (default 4)")
+    parser.add_argument("--panda-runs", type=int, default=8, help="Panda runs per measurement (default 8)")
     parser.add_argument(
         "--panda-seconds", type=float, default=5.0, help="seconds per Panda tracking run, > 4 (default 5)"
     )
@@ -75,15 +75,23 @@ def _same(a: dict, b: dict) -> bool:
     return all(np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind == "f") for k in a)
 
 
-def _panda_rates(runs: int, seconds: float, threads: int) -> tuple[float, float]:
-    """Panda tracking runs per second, sequential and on ``threads`` threads (same runs)."""
+def _panda_rates(runs: int, seconds: float, workers: int, repeat: int = 2) -> dict:
+    """Panda tracking runs (the u-AIC, noise on) per second: one after the other, on ``workers``
+    threads and on ``workers`` forked processes (sims/batch.py), each the best of ``repeat``
+    batches taken in turn; and whether the three gave the same numbers."""
     ids = np.arange(runs)
-    rates = []
-    for n in (1, threads):
-        start = time.perf_counter()
-        run_panda_chunk({"noise": {"scale": 1.0}}, "tracking", "uaic", {}, 0, ids, seconds, threads=n)
-        rates.append(runs / (time.perf_counter() - start))
-    return rates[0], rates[1]
+    ways = {"sequential": (1, "threads"), "threads": (workers, "threads"), "processes": (workers, "processes")}
+    best = dict.fromkeys(ways, float("inf"))
+    results: dict = {}
+    for _ in range(max(1, repeat)):
+        for name, (n, kind) in ways.items():
+            start = time.perf_counter()
+            out = run_panda_chunk({"noise": {"scale": 1.0}}, "tracking", "uaic", {}, 0, ids, seconds, n, kind)
+            best[name] = min(best[name], time.perf_counter() - start)
+            results[name] = out
+    rates = {name: runs / wall for name, wall in best.items()}
+    same = _same(results["sequential"], results["threads"]) and _same(results["sequential"], results["processes"])
+    return {"runs_per_s": rates, "identical": same}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -97,7 +105,8 @@ def run(args: argparse.Namespace) -> int:
     t1, one, _ = _timed_sweep(spec, EngineOptions(workers=1))
     tn, many, workers = _timed_sweep(spec, EngineOptions(workers=args.workers))
     print(f"2-DOF: direct {t_direct:.2f} s, 1 worker {t1:.2f} s, {workers} workers {tn:.2f} s", flush=True)
-    seq, thr = _panda_rates(args.panda_runs, args.panda_seconds, args.workers)
+    panda = _panda_rates(args.panda_runs, args.panda_seconds, args.workers)
+    seq, thr, proc = (panda["runs_per_s"][k] for k in ("sequential", "threads", "processes"))
     payload = {
         "workers": workers,
         "trials_per_s": {"1": n_trials / t1, "N": n_trials / tn, "direct": n_trials / t_direct},
@@ -109,10 +118,15 @@ def run(args: argparse.Namespace) -> int:
         "panda": {
             "sequential_runs_per_s": seq,
             "threaded_runs_per_s": thr,
+            "process_runs_per_s": proc,
             "threads": args.workers,
             "speedup": thr / seq,
+            "process_speedup": proc / seq,
+            "identical": panda["identical"],
+            "runs": args.panda_runs,
             "seconds_per_run": args.panda_seconds,
         },
+        "load": os.getloadavg() if hasattr(os, "getloadavg") else None,
     }
     print(f"2-DOF sweep: {n_trials} trials of {args.seconds:g} s in {args.chunks} chunks of {args.chunk}")
     print(f"  direct (no engine) {n_trials / t_direct:9.1f} trials/s")
@@ -122,8 +136,12 @@ def run(args: argparse.Namespace) -> int:
     )
     print(f"  {workers} workers          {n_trials / tn:9.1f} trials/s  (speedup {t1 / tn:.2f}x)")
     print(f"  bit-identical 1 vs {workers} workers vs direct: {payload['identical']}")
-    print(
-        f"Panda: {seq:.2f} runs/s sequential, {thr:.2f} runs/s on {args.workers} threads ({thr / seq:.2f}x)"
-    )
+    print(f"Panda: {args.panda_runs} tracking runs of {args.panda_seconds:g} s, u-AIC")
+    print(f"  sequential         {seq:9.2f} runs/s")
+    print(f"  {args.workers} threads          {thr:9.2f} runs/s  (speedup {thr / seq:.2f}x)")
+    print(f"  {args.workers} processes        {proc:9.2f} runs/s  (speedup {proc / seq:.2f}x)")
+    print(f"  bit-identical sequential vs threads vs processes: {panda['identical']}")
+    if hasattr(os, "getloadavg"):
+        print("load average (1, 5, 15 min): " + ", ".join(f"{x:.2f}" for x in os.getloadavg()))
     write_json(getattr(args, "json", None), payload)
     return 0

@@ -160,3 +160,10 @@ def run_ticks(
         program.advance(int(header[K]))
         del keep
     return None if header[STATUS] == 0 else int(header[K])
+
+
+def prepare() -> None:
+    """Compile the callback now (before forking workers, so that they inherit it), if it can run."""
+    if kernels.jit() is not None:
+        with _lock:
+            _callback()

@@ -1,5 +1,5 @@
 """A chunk of Panda runs: each trial its own perturbed model, simulator and controller,
-the runs spread over a thread pool (MuJoCo releases the GIL inside ``mj_step``).
+the runs spread over threads or forked processes (sims/batch.py).
 
 Model errors act on a copy of the built-in model: every link's mass and inertia, and the
 joint damping, are scaled. The robot's gravity compensation keeps the *nominal* masses (as
@@ -12,11 +12,11 @@ from __future__ import annotations
 import copy
 import dataclasses
 from collections.abc import Callable, Mapping
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
 
+from ..batch import map_runs
 from ..panda import (
     TRACKING_BASE_POSE,
     PandaModel,
@@ -108,8 +108,11 @@ def panda_trial(
     seed: int,
     trial_id: int,
     duration: float | None,
+    template: Any = None,
 ) -> dict[str, float]:
-    """One Panda run of a sweep: its set-up from the drawn ``row``, then its metrics."""
+    """One Panda run of a sweep: its set-up from the drawn ``row``, then its metrics.
+    ``template``: the controller as built (its copy runs; building it again is the same
+    controller, at several times the cost, all of it holding the GIL)."""
     s = PandaSetup()
     for name in tables_for(tables, "panda"):
         apply = PERTURBATIONS[name].apply_panda
@@ -117,19 +120,16 @@ def panda_trial(
             apply(row, s)
     model = perturbed_panda(s.mass, s.inertia, s.damping)
     exp = _experiment(experiment, s, model, duration)
-    ctrl = panda_controller(controller, **options)
+    ctrl = panda_controller(controller, **options) if template is None else copy.deepcopy(template)
     # the run's noise stream from (seed, trial): the same trial draws the same noise in any chunk
     noise_seed = int(np.random.SeedSequence(seed, spawn_key=(int(trial_id),)).generate_state(1)[0])
     traj = run(ctrl, exp, seed=noise_seed, monitor=False)
     return _scalars(experiment, traj, exp)
 
 
-def map_threads(fn: Callable[[int], dict], count: int, threads: int) -> list[dict]:
-    """``[fn(0), ..., fn(count - 1)]``, on ``threads`` threads when more than one."""
-    if threads <= 1 or count <= 1:
-        return [fn(i) for i in range(count)]
-    with ThreadPoolExecutor(max_workers=min(threads, count)) as pool:
-        return list(pool.map(fn, range(count)))
+def map_threads(fn: Callable[[int], dict], count: int, threads: int, kind: str = "threads") -> list[dict]:
+    """``[fn(0), ..., fn(count - 1)]``, on ``threads`` threads (or forked processes) when more than one."""
+    return map_runs(fn, count, threads, kind)
 
 
 def run_panda_chunk(
@@ -141,15 +141,19 @@ def run_panda_chunk(
     trial_ids: np.ndarray,
     duration: float | None,
     threads: int = 1,
+    kind: str = "threads",
 ) -> dict[str, np.ndarray]:
-    """Runs ``trial_ids`` of the Panda sweep, ``threads`` at a time: drawn columns and metrics [B]."""
+    """Runs ``trial_ids`` of the Panda sweep, ``threads`` at a time (threads, or forked processes
+    with ``kind="processes"``, see sims/batch.py): drawn columns and metrics [B]."""
     trial_ids = np.asarray(trial_ids, dtype=np.int64)
     columns = draw_columns(tables, "panda", seed, trial_ids)
+    template = panda_controller(controller, **options)
 
     def one(i: int) -> dict:
         row = {k: float(v[i]) for k, v in columns.items()}
-        return panda_trial(experiment, controller, options, row, tables, seed, int(trial_ids[i]), duration)
+        trial = int(trial_ids[i])
+        return panda_trial(experiment, controller, options, row, tables, seed, trial, duration, template)
 
-    results = map_threads(one, trial_ids.size, threads)
+    results = map_threads(one, trial_ids.size, threads, kind)
     metrics = {m: np.array([r[m] for r in results], float) for m in PANDA_METRICS[experiment]}
     return {"trial": trial_ids, **columns, **metrics}
