@@ -80,7 +80,11 @@ def _panda_rates(runs: int, seconds: float, workers: int, repeat: int = 2) -> di
     threads and on ``workers`` forked processes (sims/batch.py), each the best of ``repeat``
     batches taken in turn; and whether the three gave the same numbers."""
     ids = np.arange(runs)
-    ways = {"sequential": (1, "threads"), "threads": (workers, "threads"), "processes": (workers, "processes")}
+    ways = {
+        "sequential": (1, "threads"),
+        "threads": (workers, "threads"),
+        "processes": (workers, "processes"),
+    }
     best = dict.fromkeys(ways, float("inf"))
     results: dict = {}
     for _ in range(max(1, repeat)):
@@ -90,7 +94,9 @@ def _panda_rates(runs: int, seconds: float, workers: int, repeat: int = 2) -> di
             best[name] = min(best[name], time.perf_counter() - start)
             results[name] = out
     rates = {name: runs / wall for name, wall in best.items()}
-    same = _same(results["sequential"], results["threads"]) and _same(results["sequential"], results["processes"])
+    same = _same(results["sequential"], results["threads"]) and _same(
+        results["sequential"], results["processes"]
+    )
     return {"runs_per_s": rates, "identical": same}
 
 

@@ -9,6 +9,8 @@
 - ``CONTROLLERS`` / ``make_controller``: the one registry every command builds controllers from.
 """
 
+from ._tick import TickProgram
+from ._tick_kernel import TICK as TICK_KERNEL  # the compiled one-row tick (None: numpy)
 from .aic import AIC, aic_graph
 from .baselines import PID, Impedance, ZeroTorque
 from .blocks import block_diagram, blocks_to_dot, draw_blocks
@@ -17,8 +19,6 @@ from .presets import PRESETS, load_preset
 from .protocol import ControllerProtocol
 from .registry import CONTROLLERS, PLANTS, ControllerEntry, controller_names, make_controller
 from .sensors import ObservabilityError, Sensor, SensorBank, SensorError
-from ._tick import TickProgram
-from ._tick_kernel import TICK as TICK_KERNEL  # the compiled one-row tick (None: numpy)
 from .uaic import PREDICTIONS, UAIC, uaic_graph
 
 __all__ = [

@@ -145,7 +145,7 @@ def run_ticks(
     ``inputs``: noise [N, 2, n], goal and goal_velocity (or None) [N, n]. Returns None when all
     ran, the index of a tick that failed its finiteness check (nothing of it committed), or -1
     when no registry row was free (nothing ran: use the Python loop)."""
-    from ._callback_kernel import K, STATUS
+    from ._callback_kernel import STATUS, K
 
     header, keep = _header(data, program, plant, tape, inputs, monitor)
     slot = _register(data, header)

@@ -382,9 +382,13 @@ def test_bench_panda_writes_its_figures(tmp_path):
     assert figures["realtime_factor"] > 0 and figures["realtime_factor_zero_command"] > 0
     # one row per controller, the paper's first, with the controller's share of a tick
     assert list(figures["rows"]) == ["uaic", "aic", "pid", "impedance", "zero"]
-    for row in figures["rows"].values():
-        assert set(row) == {"realtime_factor", "us_per_tick", "controller_us"}
+    limit = figures["limit"]["realtime_factor"]
+    assert limit > 0 and figures["limit"]["us_per_tick"] == pytest.approx(1e3 / limit)
+    for row in [*figures["rows"].values(), *figures["python_loop"].values()]:
+        assert set(row) == {"realtime_factor", "us_per_tick", "controller_us", "fraction_of_limit"}
         assert row["realtime_factor"] > 0 and row["us_per_tick"] > 0 and row["controller_us"] >= 0
+        assert row["fraction_of_limit"] == pytest.approx(row["realtime_factor"] / limit)
+    assert list(figures["python_loop"]) == ["uaic", "aic"]
     assert figures["realtime_factor"] == figures["rows"]["uaic"]["realtime_factor"]
     assert figures["realtime_factor_zero_command"] == figures["rows"]["zero"]["realtime_factor"]
     assert figures["rows"]["zero"]["controller_us"] == 0.0

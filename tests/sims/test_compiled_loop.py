@@ -1,0 +1,159 @@
+"""The closed loop inside MuJoCo's control callback (issue 23) computes what the Python loop
+computes: every recorded array of a Panda run, with F and the SPE read every tick, the same
+numbers bit for bit (the same kernel on the same inputs), and within 1e-12 of the numpy
+twin's run; the errors, MuJoCo's health checks, Ctrl-C and runs on threads stay as they were."""
+
+import importlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+
+import mujoco
+import numpy as np
+import pytest
+
+from factorgraph_ai import DataError
+from factorgraph_ai.models import TICK_KERNEL
+from factorgraph_ai.sims import batch, panda
+from factorgraph_ai.sims.mujoco_health import SimulationError
+from factorgraph_ai.sims.panda.model import TRACKING_BASE_POSE
+
+pytestmark = pytest.mark.skipif(TICK_KERNEL is None, reason="the compiled loop needs numba")
+run_module = importlib.import_module("factorgraph_ai.sims.panda.run")
+FIELDS = ("q", "dq", "y_q", "y_dq", "u", "tau", "clipped", "mu", "mu_p", "free_energy", "spe", "belief_std")
+
+
+def _python_loop_only(monkeypatch):
+    """Make the compiled loop the only way a run can go: the Python loop raises."""
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the Python loop ran")
+
+    monkeypatch.setattr(run_module, "_tick_loop", refuse)
+
+
+def _same(a: dict, b: dict) -> None:
+    for key in FIELDS:
+        np.testing.assert_array_equal(np.asarray(a[key]), np.asarray(b[key]), err_msg=key)
+
+
+@pytest.mark.parametrize("name", ["uaic", "aic"])
+@pytest.mark.parametrize("monitor", [True, False])
+def test_the_compiled_loop_records_what_the_python_loop_records(name, monitor, monkeypatch):
+    exp = panda.tracking_experiment((1, 4), T=0.4)
+    python = panda.run(panda.panda_controller(name), exp, seed=7, monitor=monitor, compiled=False)
+    _python_loop_only(monkeypatch)
+    controller = panda.panda_controller(name)
+    compiled = panda.run(controller, exp, seed=7, monitor=monitor)
+    _same(python, compiled)
+    assert np.isnan(compiled["free_energy"]).all() != monitor
+    # the controller reads on from where the loop left it: one more step as after the Python loop
+    twin = panda.panda_controller(name)
+    twin.reset(exp.q0, np.zeros(7))
+    for k in range(len(python["t"])):
+        twin.step(
+            python["y_q"][k], python["y_dq"][k], python["reference"][k], python["reference_velocity"][k]
+        )
+    np.testing.assert_array_equal(controller.mu, twin.mu)
+    np.testing.assert_array_equal(controller.u, twin.u)
+
+
+def test_runs_with_a_disturbance_or_a_controller_with_more_than_its_tick_keep_the_python_loop(monkeypatch):
+    _python_loop_only(monkeypatch)
+    exp = panda.tracking_experiment((1,), T=0.05)
+    with pytest.raises(AssertionError, match="the Python loop ran"):
+        panda.run(panda.panda_controller("pid"), exp)
+    with pytest.raises(AssertionError, match="the Python loop ran"):
+        panda.run(panda.panda_controller("uaic-ff"), exp)
+    pushed = panda.tracking_experiment((1,), T=0.05)
+    pushed.disturbance = lambda sim, t: None
+    with pytest.raises(AssertionError, match="the Python loop ran"):
+        panda.run(panda.panda_controller("uaic"), pushed)
+
+
+def test_the_numpy_twin_runs_the_same_trajectory_to_1e_12():
+    keys = ("q", "u", "mu", "free_energy", "spe")
+    code = (
+        "import json, numpy as np; from factorgraph_ai.sims import panda; "
+        "r = panda.run(panda.panda_controller('uaic'), panda.tracking_experiment((1,), T=0.3), seed=2); "
+        f"print(json.dumps({{k: np.asarray(r[k], float).tolist() for k in {keys!r}}}))"
+    )
+    env = {**os.environ, "FACTORGRAPH_AI_KERNEL": "numpy"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    numpy_run = json.loads(out.stdout)
+    compiled = panda.run(panda.panda_controller("uaic"), panda.tracking_experiment((1,), T=0.3), seed=2)
+    for key, value in numpy_run.items():
+        np.testing.assert_allclose(compiled[key], value, rtol=1e-12, atol=1e-12, err_msg=key)
+
+
+def test_a_tick_that_is_not_finite_raises_the_controllers_own_error(monkeypatch):
+    exp = panda.tracking_experiment((1,), T=0.2)
+    goal, _ = exp.references(np.arange(200) * 1e-3)
+    bad = np.array(goal)
+    bad[120, 2] = np.nan
+    exp.reference = lambda t: (bad, None)
+    with pytest.raises(DataError, match="input 'goal' contains NaN") as python:
+        panda.run(panda.panda_controller("uaic"), exp, compiled=False)
+    _python_loop_only(monkeypatch)
+    with pytest.raises(DataError, match="input 'goal' contains NaN") as compiled:
+        panda.run(panda.panda_controller("uaic"), exp)
+    assert str(compiled.value) == str(python.value)
+    assert mujoco.get_mjcb_control() is None  # the callback is removed after the run
+
+
+def test_mujocos_counters_are_read_after_a_compiled_run(monkeypatch):
+    def unstable(sim):  # what MuJoCo records when it resets an unstable state
+        sim.data.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)].number = 1
+
+    exp = panda.Experiment(q0=TRACKING_BASE_POSE, reference=TRACKING_BASE_POSE, T=0.6, setup=unstable)
+    _python_loop_only(monkeypatch)
+    with pytest.raises(SimulationError, match="Panda model 'builtin' unstable by t = 0.600 s"):
+        panda.run(panda.panda_controller("uaic"), exp)
+
+
+def test_ctrl_c_stops_a_compiled_run_and_leaves_no_callback_behind():
+    exp = panda.tracking_experiment((1,), T=600.0)  # minutes of work: the interrupt comes first
+    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            panda.run(panda.panda_controller("uaic"), exp, monitor=False)
+    finally:
+        timer.cancel()
+    assert mujoco.get_mjcb_control() is None
+    short = panda.tracking_experiment((1,), T=0.1)
+    _same(
+        panda.run(panda.panda_controller("uaic"), short),
+        panda.run(panda.panda_controller("uaic"), short, compiled=False),
+    )
+
+
+def test_a_foreign_control_callback_is_left_alone_and_the_python_loop_runs(monkeypatch):
+    seen = []
+    mujoco.set_mjcb_control(lambda m, d: seen.append(1))
+    try:
+        _python_loop_only(monkeypatch)
+        with pytest.raises(AssertionError, match="the Python loop ran"):
+            panda.run(panda.panda_controller("uaic"), panda.tracking_experiment((1,), T=0.01))
+    finally:
+        mujoco.set_mjcb_control(None)
+
+
+@pytest.mark.parametrize("kind", batch.KINDS)
+def test_runs_on_threads_and_processes_give_the_sequential_numbers(kind):
+    def one(i: int) -> dict:
+        exp = panda.tracking_experiment((1 + i % 3,), T=0.3)
+        return panda.run(panda.panda_controller(("uaic", "aic")[i % 2]), exp, seed=i)
+
+    sequential = batch.map_runs(one, 4)
+    for a, b in zip(sequential, batch.map_runs(one, 4, workers=2, kind=kind)):
+        _same(a, b)
+    assert mujoco.get_mjcb_control() is None
+
+
+def test_a_batch_names_the_kinds_it_knows():
+    with pytest.raises(ValueError, match="kind must be one of"):
+        batch.map_runs(lambda i: i, 3, workers=2, kind="fibres")
