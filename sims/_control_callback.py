@@ -76,7 +76,7 @@ def _header(data: mujoco.MjData, program: Any, plant: dict, tape: Any, inputs: d
     """The run's header and the arrays it points to (kept alive by the caller)."""
     from ._callback_kernel import FIELDS, HEADER
 
-    keep = {
+    keep: dict[str, np.ndarray | None] = {
         "qadr": np.ascontiguousarray(plant["qadr"], dtype=np.int64),
         "dadr": np.ascontiguousarray(plant["dadr"], dtype=np.int64),
         "aadr": np.ascontiguousarray(plant["aadr"], dtype=np.int64),
