@@ -4,14 +4,21 @@ The graph: x = [q, q'] (14), u (7), y (14) observed, the prediction x_hat (14), 
 PID mean of u from the goal, the goal velocity and the integral state. A tick is one
 descend step on x, then the action's exact mode given x. The hand-written tick is the
 paper's equations as a user would type them in numpy.
+
+Both are timed with one BLAS thread (threadpoolctl), as the core runs its small products:
+OpenBLAS starts a second thread for the batch's 100 x 70 by 70 x 21 product, and on busy
+cores the two threads wait for each other (issue 23). The batch is also timed with BLAS's
+default threads (``batch100_blas_default`` in the JSON), side by side.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 from typing import TYPE_CHECKING
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from ._timing import best_per_call_us, write_json
 
@@ -50,8 +57,17 @@ def build_graph() -> tuple[fgai.FactorGraph, dict[str, np.ndarray | float]]:
     return g, dict(kp=kp, kd=kd, ki=ki, pi_y=1.0 / sigma_y, pi_x=1.0 / sigma_x)
 
 
-def measure(batch: int | None, kappa: float = 51.6, dt: float = 1e-3) -> dict[str, float]:
-    """Microseconds per tick, compiled and hand-written, unbatched (``batch=None``) or batched."""
+def measure(
+    batch: int | None, kappa: float = 51.6, dt: float = 1e-3, one_blas_thread: bool = True
+) -> dict[str, float]:
+    """Microseconds per tick, compiled and hand-written, unbatched (``batch=None``) or batched,
+    with one BLAS thread (or, ``one_blas_thread=False``, BLAS's default)."""
+    limit = threadpool_limits(1, user_api="blas") if one_blas_thread else contextlib.nullcontext()
+    with limit:
+        return _measure(batch, kappa, dt)
+
+
+def _measure(batch: int | None, kappa: float, dt: float) -> dict[str, float]:
     g, p = build_graph()
     fe = g.compile()
     tick = fe.descent_step({"x": kappa, "u": 0.0}, dt).then(fe.conditional_mode(["u"]))
@@ -87,7 +103,8 @@ def measure(batch: int | None, kappa: float = 51.6, dt: float = 1e-3) -> dict[st
 def run(args: argparse.Namespace) -> int:
     single = measure(None)
     batched = measure(args.batch)
-    print("one 7-joint u-AIC tick (descend step on x + exact mode of u), best of 7")
+    default_threads = measure(args.batch, one_blas_thread=False)
+    print("one 7-joint u-AIC tick (descend step on x + exact mode of u), best of 7, one BLAS thread")
     print(f"{'':>12}{'compiled':>12}{'hand-written':>15}{'ratio':>8}")
     print(
         f"{'single':>12}{single['compiled_us']:>10.2f}us{single['handwritten_us']:>13.2f}us"
@@ -97,5 +114,12 @@ def run(args: argparse.Namespace) -> int:
         f"{'batch ' + str(args.batch):>12}{batched['compiled_us']:>10.2f}us"
         f"{batched['handwritten_us']:>13.2f}us{batched['ratio']:>8.2f}"
     )
-    write_json(args.json, {**single, f"batch{args.batch}": batched})
+    print(
+        f"{'(BLAS default)':>12}{default_threads['compiled_us']:>10.2f}us"
+        f"{default_threads['handwritten_us']:>13.2f}us{default_threads['ratio']:>8.2f}"
+    )
+    write_json(
+        args.json,
+        {**single, f"batch{args.batch}": batched, f"batch{args.batch}_blas_default": default_threads},
+    )
     return 0
