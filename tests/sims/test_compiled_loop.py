@@ -157,3 +157,12 @@ def test_runs_on_threads_and_processes_give_the_sequential_numbers(kind):
 def test_a_batch_names_the_kinds_it_knows():
     with pytest.raises(ValueError, match="kind must be one of"):
         batch.map_runs(lambda i: i, 3, workers=2, kind="fibres")
+
+
+def test_bench_sweep_gives_panda_rows_for_threads_and_processes():
+    from factorgraph_ai.benchmarks import bench_sweep
+
+    figures = bench_sweep._panda_rates(2, 4.1, 2, repeat=1)
+    assert set(figures["runs_per_s"]) == {"sequential", "threads", "processes"}
+    assert all(rate > 0 for rate in figures["runs_per_s"].values())
+    assert figures["identical"] is True
