@@ -32,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--seconds", type=float, default=10.0, help="simulated seconds per trial (default 10)"
     )
-    parser.add_argument("--panda-runs", type=int, default=8, help="Panda runs per measurement (default 8)")
+    parser.add_argument("--panda-runs", type=int, default=16, help="Panda runs per measurement (default 16)")
     parser.add_argument(
         "--panda-seconds", type=float, default=5.0, help="seconds per Panda tracking run, > 4 (default 5)"
     )

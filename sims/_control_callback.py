@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import ctypes
 import threading
+from collections.abc import Callable
 from typing import Any
 
 import mujoco
@@ -34,8 +35,9 @@ from factorgraph_ai import kernels
 
 __all__ = ["available", "run_ticks", "CHUNK"]
 
-#: ticks per mj_step call: Ctrl-C is handled between chunks (about 5 ms of a Panda run)
-CHUNK = 1000
+#: ticks per mj_step call: Ctrl-C is handled between chunks (about 5 ms of a Panda run); the
+#: one loop's period, so that its periodic checks fall between chunks at the same ticks
+CHUNK = 1024
 #: runs that can be in progress at once (threads); more fall back to the Python loop
 SLOTS = 64
 
@@ -72,35 +74,39 @@ def _address(a: np.ndarray) -> int:
     return int(a.ctypes.data)
 
 
-def _header(data: mujoco.MjData, program: Any, plant: dict, tape: Any, inputs: dict, monitor: bool) -> tuple:
+def _contiguous(*arrays: np.ndarray | None) -> bool:
+    """Whether the callback can write these arrays by address (C-contiguous float64)."""
+    return all(
+        a is None or (a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable) for a in arrays
+    )
+
+
+def _header(port: Any, program: Any, tape: Any, goal: np.ndarray, goal_v: np.ndarray | None) -> tuple:
     """The run's header and the arrays it points to (kept alive by the caller)."""
     from ._callback_kernel import FIELDS, HEADER
 
-    keep: dict[str, np.ndarray | None] = {
-        "qadr": np.ascontiguousarray(plant["qadr"], dtype=np.int64),
-        "dadr": np.ascontiguousarray(plant["dadr"], dtype=np.int64),
-        "aadr": np.ascontiguousarray(plant["aadr"], dtype=np.int64),
-        "noise": np.ascontiguousarray(inputs["noise"], dtype=float),
-        "goal": np.ascontiguousarray(inputs["goal"], dtype=float),
-    }
-    gv = inputs.get("goal_velocity")
-    keep["gv"] = None if gv is None or not program.velocity else np.ascontiguousarray(gv, dtype=float)
-    h = np.zeros(HEADER, dtype=np.int64)
-    at = {name: i for i, name in enumerate(FIELDS)}
+    qadr, dadr, aadr = (np.ascontiguousarray(a, dtype=np.int64) for a in port.addresses)
+    keep = {"qadr": qadr, "dadr": dadr, "aadr": aadr, "goal": np.ascontiguousarray(goal, dtype=float)}
+    data, monitor = port.data, tape.free_energy is not None
     values = {
-        "ticks": len(keep["goal"]), "turn": program.turn, "nsub": plant["nsub"], "n": program.n,
+        "ticks": len(goal), "turn": program.turn, "nsub": port.substeps, "n": program.n,
         "mu": program.mu, "mu_p": program.mu_p, "u": program.u, "fe": program.fe, "monitor": int(monitor),
         "nq": data.qpos.size, "nv": data.qvel.size, "nu": data.ctrl.size,
         "width": program.buffers.shape[-1], "nints": program.ints.size, "nfloats": program.floats.size,
         "qpos": _address(data.qpos), "qvel": _address(data.qvel), "ctrl": _address(data.ctrl),
-        "S": _address(tape.S), "Y": _address(tape.Y), "U": _address(tape.U), "MU": _address(tape.MU),
-        "MUP": _address(tape.MUP), "FE": _address(tape.FE), "SPE": _address(tape.SPE),
+        "S": _address(tape.state), "Y": _address(tape.reading), "noise": _address(tape.noise),
+        "U": _address(tape.u), "MU": _address(tape.mu), "MUP": _address(tape.mu_p),
+        "FE": _address(tape.free_energy) if monitor else 0, "SPE": _address(tape.spe) if monitor else 0,
         "buffers": _address(program.buffers), "ints": _address(program.ints),
-        "floats": _address(program.floats),
+        "floats": _address(program.floats), "gv": 0,
     }  # fmt: skip
-    for name in ("qadr", "dadr", "aadr", "noise", "goal"):
+    if goal_v is not None and program.velocity:
+        keep["gv"] = np.ascontiguousarray(goal_v, dtype=float)
+        values["gv"] = _address(keep["gv"])
+    for name in ("qadr", "dadr", "aadr", "goal"):
         values[name] = _address(keep[name])
-    values["gv"] = 0 if keep["gv"] is None else _address(keep["gv"])
+    h = np.zeros(HEADER, dtype=np.int64)
+    at = {name: i for i, name in enumerate(FIELDS)}
     for name, value in values.items():
         h[at[name]] = value
     return h, keep
@@ -132,29 +138,40 @@ def _unregister(slot: int) -> None:
 
 
 def run_ticks(
-    model: mujoco.MjModel,
-    data: mujoco.MjData,
+    port: Any,
     program: Any,
-    plant: dict,
     tape: Any,
-    inputs: dict,
-    monitor: bool = True,
+    goal: np.ndarray,
+    goal_velocity: np.ndarray | None,
+    between: Callable[[int], object] | None = None,
 ) -> int | None:
-    """Run ``len(inputs["goal"])`` ticks through the callback, recording into ``tape`` (S, Y
-    [N, 2, n]; U, MU, MUP [N, n]; FE, SPE [N]); ``plant``: qadr, dadr, aadr [n] and nsub;
-    ``inputs``: noise [N, 2, n], goal and goal_velocity (or None) [N, n]. Returns None when all
-    ran, the index of a tick that failed its finiteness check (nothing of it committed), or -1
-    when no registry row was free (nothing ran: use the Python loop)."""
+    """Run ``len(goal)`` ticks through the callback.
+
+    ``port``: the plant's ``model``, ``data``, ``addresses`` (the joints' qpos, dof and actuator
+    indices [n] each) and ``substeps`` per tick; ``program``: the controller's
+    :class:`~factorgraph_ai.models.TickProgram`; ``tape``: the recording, ``state`` and
+    ``reading`` [N, 2, n], ``mu``, ``mu_p``, ``u`` [N, n], ``free_energy`` and ``spe`` [N] (or
+    None: not read) and the drawn ``noise`` [N, 2, n]; ``goal``, ``goal_velocity`` (or None)
+    [N, n]. ``between(k)`` is called after each chunk with the ticks done so far.
+
+    Returns None when all ran, the index of a tick that failed its finiteness check (nothing
+    of it committed; the caller raises), or -1 when nothing ran (no free registry row, or a
+    tape the callback cannot write by address): use the Python loop."""
     from ._callback_kernel import STATUS, K
 
-    header, keep = _header(data, program, plant, tape, inputs, monitor)
-    slot = _register(data, header)
+    arrays = (tape.state, tape.reading, tape.noise, tape.u, tape.mu, tape.mu_p, tape.free_energy, tape.spe)
+    if not _contiguous(*arrays):
+        return -1
+    header, keep = _header(port, program, tape, goal, goal_velocity)
+    slot = _register(port.data, header)
     if slot is None:
         return -1
-    N, nsub = len(keep["goal"]), int(plant["nsub"])
+    N, nsub = len(goal), int(port.substeps)
     try:
         while header[K] < N and header[STATUS] == 0:
-            mujoco.mj_step(model, data, min(CHUNK, N - int(header[K])) * nsub)
+            mujoco.mj_step(port.model, port.data, min(CHUNK, N - int(header[K])) * nsub)
+            if between is not None and header[STATUS] == 0:
+                between(int(header[K]))
     finally:
         _unregister(slot)
         program.advance(int(header[K]))

@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 from typing import Any
 
 import mujoco
@@ -194,9 +195,15 @@ def _compiled_loop(
     program = getattr(controller, "compiled_tick", lambda: None)() if disturb is None else None
     if program is None or not _control_callback.available(sim.model):
         return False
-    plant = {"qadr": sim._qadr, "dadr": sim._dadr, "aadr": sim.panda.actuator_ids, "nsub": sim._nsub}
-    inputs = {"noise": noise, "goal": goal, "goal_velocity": goal_v}
-    failed = _control_callback.run_ticks(sim.model, sim.data, program, plant, tape, inputs, monitor)
+    port = SimpleNamespace(
+        model=sim.model, data=sim.data, substeps=sim._nsub,
+        addresses=(sim._qadr, sim._dadr, sim.panda.actuator_ids),
+    )  # fmt: skip
+    recording = SimpleNamespace(
+        state=tape.S, reading=tape.Y, noise=noise, u=tape.U, mu=tape.MU, mu_p=tape.MUP,
+        free_energy=tape.FE if monitor else None, spe=tape.SPE if monitor else None,
+    )  # fmt: skip
+    failed = _control_callback.run_ticks(port, program, recording, goal, goal_v)
     if failed == -1:
         return False
     if failed is not None:  # the tick commits nothing: step() on its inputs raises the controller's error
