@@ -24,6 +24,7 @@ through ``controller.step`` to raise the controller's own error.
 from __future__ import annotations
 
 import ctypes
+import os
 import threading
 from collections.abc import Callable
 from typing import Any
@@ -44,6 +45,16 @@ SLOTS = 64
 _lock = threading.Lock()
 _registry = np.zeros((SLOTS, 2), dtype=np.int64)  # (MjData address, header address); 0: free
 _state: dict[str, Any] = {"callback": None, "pointer": None, "active": 0}
+
+
+def _new_lock_in_child() -> None:
+    """A forked worker (sims/batch.py) starts with a free lock, whatever a thread held at the fork."""
+    global _lock
+    _lock = threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_new_lock_in_child)
 
 
 def available(model: mujoco.MjModel) -> bool:
