@@ -12,10 +12,12 @@ nav:
   - Home: index.md
   - Declaring models: declaring-models.md
   - Large graphs: large-graphs.md
+  - Online inference: online.md
   - GTSAM cross-check: gtsam-cross-check.md
   - Drawing: drawing.md
   - The paper's models: models.md
   - Tutorial, a custom model: custom-model.md
+  - A planning horizon: horizon.md
   - Reproduction: reproduction.md
   - The 2-DOF plants: reproduction-plants.md
   - The Panda: panda.md

@@ -112,19 +112,20 @@ class Controller(ABC):
     def compiled_tick(self) -> TickProgram | None:
         """This controller's tick for a compiled loop (see :class:`TickProgram`), after reset():
         None when step() does more than the fused tick (a batch, extra sensors or gates,
-        precision learning, inputs the tick does not write itself) or the compiled kernel is off."""
-        if not self._tick.allocated or not self._fused_only():
+        precision learning, inputs the tick does not write itself), when the controller does not
+        say where its beliefs sit (``_belief_slices``), or when the compiled kernel is off."""
+        slices = self._belief_slices()
+        if slices is None or not self._tick.allocated or not self._fused_only():
             return None
-        mu, mu_p = self._belief_slices()
-        return self._tick.program(mu, mu_p)
+        return self._tick.program(*slices)
 
     def _fused_only(self) -> bool:
         """Whether step() is the fused tick alone."""
         return getattr(self, "bank", None) is None and getattr(self, "_learners", None) is None
 
-    @abstractmethod
-    def _belief_slices(self) -> tuple[slice, slice]:
-        """Where mu and mu' sit in z."""
+    def _belief_slices(self) -> tuple[slice, slice] | None:
+        """Where mu and mu' sit in z (None: not said, so no compiled loop runs this controller)."""
+        return None
 
     # -- state -------------------------------------------------------------------------------
     def _allocate(self, batch: int | None, z0: np.ndarray, integral0: np.ndarray | None = None) -> None:
