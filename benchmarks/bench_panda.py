@@ -24,8 +24,6 @@ from __future__ import annotations
 import argparse
 import time
 
-import mujoco
-
 from factorgraph_ai.models import controller_names
 from factorgraph_ai.sims import panda
 
@@ -76,9 +74,9 @@ def _limit_run(sim: panda.PandaSim, exp: panda.Experiment, seconds: float) -> fl
     """MuJoCo alone: the experiment's start, a zero command, one ``mj_step(m, d, nstep=N)``."""
     sim.reset(exp.q0)
     sim.data.ctrl[:] = 0.0
-    steps = int(round(seconds / sim.dt)) * sim.panda.n_substeps
+    ticks = int(round(seconds / sim.dt))
     start = time.perf_counter()
-    mujoco.mj_step(sim.model, sim.data, steps)
+    sim.coast(ticks)
     return time.perf_counter() - start
 
 

@@ -3,7 +3,6 @@ computes: every recorded array of a Panda run, with F and the SPE read every tic
 numbers bit for bit (the same kernel on the same inputs), and within 1e-12 of the numpy
 twin's run; the errors, MuJoCo's health checks, Ctrl-C and runs on threads stay as they were."""
 
-import importlib
 import json
 import os
 import signal
@@ -18,21 +17,26 @@ import pytest
 from factorgraph_ai import DataError
 from factorgraph_ai.models import TICK_KERNEL
 from factorgraph_ai.sims import batch, panda
+from factorgraph_ai.sims.loop import ClosedLoop
 from factorgraph_ai.sims.mujoco_health import SimulationError
 from factorgraph_ai.sims.panda.model import TRACKING_BASE_POSE
 
 pytestmark = pytest.mark.skipif(TICK_KERNEL is None, reason="the compiled loop needs numba")
-run_module = importlib.import_module("factorgraph_ai.sims.panda.run")
 FIELDS = ("q", "dq", "y_q", "y_dq", "u", "tau", "clipped", "mu", "mu_p", "free_energy", "spe", "belief_std")
 
 
-def _python_loop_only(monkeypatch):
-    """Make the compiled loop the only way a run can go: the Python loop raises."""
+def _watch(monkeypatch) -> list:
+    """Record, run by run, whether the loop's ticks ran compiled (True) or in Python (False)."""
+    seen = []
+    real = ClosedLoop._run_compiled
 
-    def refuse(*args, **kwargs):
-        raise AssertionError("the Python loop ran")
+    def watched(self, *args):
+        seen.append(None)
+        seen[-1] = ran = real(self, *args)
+        return ran
 
-    monkeypatch.setattr(run_module, "_tick_loop", refuse)
+    monkeypatch.setattr(ClosedLoop, "_run_compiled", watched)
+    return seen
 
 
 def _same(a: dict, b: dict) -> None:
@@ -45,9 +49,10 @@ def _same(a: dict, b: dict) -> None:
 def test_the_compiled_loop_records_what_the_python_loop_records(name, monitor, monkeypatch):
     exp = panda.tracking_experiment((1, 4), T=0.4)
     python = panda.run(panda.panda_controller(name), exp, seed=7, monitor=monitor, compiled=False)
-    _python_loop_only(monkeypatch)
+    seen = _watch(monkeypatch)
     controller = panda.panda_controller(name)
     compiled = panda.run(controller, exp, seed=7, monitor=monitor)
+    assert seen == [True]
     _same(python, compiled)
     assert np.isnan(compiled["free_energy"]).all() != monitor
     # the controller reads on from where the loop left it: one more step as after the Python loop
@@ -62,16 +67,14 @@ def test_the_compiled_loop_records_what_the_python_loop_records(name, monitor, m
 
 
 def test_runs_with_a_disturbance_or_a_controller_with_more_than_its_tick_keep_the_python_loop(monkeypatch):
-    _python_loop_only(monkeypatch)
+    seen = _watch(monkeypatch)
     exp = panda.tracking_experiment((1,), T=0.05)
-    with pytest.raises(AssertionError, match="the Python loop ran"):
-        panda.run(panda.panda_controller("pid"), exp)
-    with pytest.raises(AssertionError, match="the Python loop ran"):
-        panda.run(panda.panda_controller("uaic-ff"), exp)
+    panda.run(panda.panda_controller("pid"), exp)
+    panda.run(panda.panda_controller("uaic-ff"), exp)
     pushed = panda.tracking_experiment((1,), T=0.05)
     pushed.disturbance = lambda sim, t: None
-    with pytest.raises(AssertionError, match="the Python loop ran"):
-        panda.run(panda.panda_controller("uaic"), pushed)
+    panda.run(panda.panda_controller("uaic"), pushed)
+    assert seen == [False, False, False]
 
 
 def test_the_numpy_twin_runs_the_same_trajectory_to_1e_12():
@@ -97,10 +100,10 @@ def test_a_tick_that_is_not_finite_raises_the_controllers_own_error(monkeypatch)
     exp.reference = lambda t: (bad, None)
     with pytest.raises(DataError, match="input 'goal' contains NaN") as python:
         panda.run(panda.panda_controller("uaic"), exp, compiled=False)
-    _python_loop_only(monkeypatch)
     with pytest.raises(DataError, match="input 'goal' contains NaN") as compiled:
         panda.run(panda.panda_controller("uaic"), exp)
     assert str(compiled.value) == str(python.value)
+    assert any(entry.name == "_run_compiled" for entry in compiled.traceback)
     assert mujoco.get_mjcb_control() is None  # the callback is removed after the run
 
 
@@ -109,9 +112,10 @@ def test_mujocos_counters_are_read_after_a_compiled_run(monkeypatch):
         sim.data.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)].number = 1
 
     exp = panda.Experiment(q0=TRACKING_BASE_POSE, reference=TRACKING_BASE_POSE, T=0.6, setup=unstable)
-    _python_loop_only(monkeypatch)
+    seen = _watch(monkeypatch)
     with pytest.raises(SimulationError, match="Panda model 'builtin' unstable by t = 0.600 s"):
         panda.run(panda.panda_controller("uaic"), exp)
+    assert seen == [True]
 
 
 def test_ctrl_c_stops_a_compiled_run_and_leaves_no_callback_behind():
@@ -135,9 +139,9 @@ def test_a_foreign_control_callback_is_left_alone_and_the_python_loop_runs(monke
     seen = []
     mujoco.set_mjcb_control(lambda m, d: seen.append(1))
     try:
-        _python_loop_only(monkeypatch)
-        with pytest.raises(AssertionError, match="the Python loop ran"):
-            panda.run(panda.panda_controller("uaic"), panda.tracking_experiment((1,), T=0.01))
+        ran = _watch(monkeypatch)
+        panda.run(panda.panda_controller("uaic"), panda.tracking_experiment((1,), T=0.01))
+        assert ran == [False] and len(seen) >= 10  # still installed: MuJoCo called it at every step
     finally:
         mujoco.set_mjcb_control(None)
 
