@@ -60,8 +60,13 @@ class Goals:
     (a function of the times, evaluated once for the whole run) or :meth:`arrays` (rows given).
     """
 
-    def __init__(self, rows: Callable[[np.ndarray], tuple[Sequence, Sequence]]) -> None:
+    def __init__(
+        self,
+        rows: Callable[[np.ndarray], tuple[Sequence, Sequence]],
+        whole: tuple[np.ndarray, np.ndarray | None] | None = None,
+    ) -> None:
         self._rows = rows
+        self._whole = whole  # the arrays themselves, when given as arrays (see :meth:`whole`)
 
     @classmethod
     def constant(cls, goal: ArrayLike, goal_velocity: ArrayLike | None = None) -> Goals:
@@ -79,7 +84,7 @@ class Goals:
                 raise ValueError(f"the goal rows must have one row per tick ({len(t)})")
             return list(goal), [None] * len(t) if goal_velocity is None else list(goal_velocity)
 
-        return cls(rows)
+        return cls(rows, (goal, goal_velocity))
 
     @classmethod
     def schedule(cls, at: Callable[[np.ndarray], tuple[ArrayLike, ArrayLike | None]]) -> Goals:
@@ -94,6 +99,17 @@ class Goals:
 
     def rows(self, t: np.ndarray) -> tuple[Sequence, Sequence]:
         return self._rows(t)
+
+    def whole(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """The goal [N, ...] and goal velocity [N, ...] (or None) as arrays, for the compiled
+        path, which reads them whole (given arrays are handed over as they are; no row lists)."""
+        if self._whole is not None and len(self._whole[0]) == len(t):
+            goal, goal_velocity = self._whole
+            if goal_velocity is None or len(goal_velocity) == len(t):
+                return np.asarray(goal, dtype=float), goal_velocity
+        goal_rows, gv_rows = self.rows(t)
+        gv = None if not len(gv_rows) or gv_rows[0] is None else np.asarray(gv_rows, dtype=float)
+        return np.asarray(goal_rows, dtype=float), gv
 
 
 @dataclass
@@ -232,9 +248,9 @@ class ClosedLoop:
 
     def run(self, ticks: int) -> None:
         """Run ``ticks`` ticks (the hot path: everything is looked up once, before the loop)."""
-        goal_rows, gv_rows = self.goals.rows(np.arange(ticks) * self.dt)
-        if self.compiled and self._run_compiled(goal_rows, gv_rows):
+        if self.compiled and self._run_compiled(ticks):
             return
+        goal_rows, gv_rows = self.goals.rows(np.arange(ticks) * self.dt)
         h, c, plant = self.hooks, self.controller, self.plant
         readings, disturb, before, after, blocked, periodic = (
             h.readings, h.disturbance, h.before, h.after, h.blocked, h.periodic
@@ -300,15 +316,14 @@ class ClosedLoop:
         program = getattr(self.controller, "compiled_tick", lambda: None)()
         return program if program is not None and _control_callback.available(port.model) else None
 
-    def _run_compiled(self, goal_rows: Sequence, gv_rows: Sequence) -> bool:
+    def _run_compiled(self, ticks: int) -> bool:
         """The ticks inside MuJoCo's control callback; False when they cannot run there (nothing
         ran). A tick that fails its finiteness check is given to ``controller.step`` again, which
         raises the controller's own error (the tick commits nothing)."""
         program = self._compiled_program()
-        if program is None or not len(goal_rows):
+        if program is None or ticks <= 0:
             return False
-        goal = np.asarray(goal_rows, dtype=float)
-        gv = None if gv_rows[0] is None else np.asarray(gv_rows, dtype=float)
+        goal, gv = self.goals.whole(np.arange(ticks) * self.dt)
         periodic = self.hooks.periodic
 
         def between(done: int) -> None:
@@ -321,7 +336,7 @@ class ClosedLoop:
             return False
         if failed is not None:
             y = self.tape.reading[failed]
-            self.controller.step(y[0], y[1], goal_rows[failed], gv_rows[failed])
+            self.controller.step(y[0], y[1], goal[failed], None if gv is None else gv[failed])
             raise RuntimeError(f"tick {failed}: the compiled tick failed but the controller's step did not")
         return True
 
