@@ -131,11 +131,11 @@ def _register(data: mujoco.MjData, header: np.ndarray) -> int | None:
         if not free.size:
             return None
         slot = int(free[0])
+        _state["active"] += 1
+        if _state["active"] == 1:
+            mujoco.set_mjcb_control(pointer)
         _registry[slot, 1] = _address(header)
         _registry[slot, 0] = int(data._address)  # the key last: the row is complete when seen
-        if _state["active"] == 0:
-            mujoco.set_mjcb_control(pointer)
-        _state["active"] += 1
         return slot
 
 
@@ -174,17 +174,18 @@ def run_ticks(
     if not _contiguous(*arrays):
         return -1
     header, keep = _header(port, program, tape, goal, goal_velocity)
-    slot = _register(port.data, header)
-    if slot is None:
-        return -1
-    N, nsub = len(goal), int(port.substeps)
+    N, nsub, slot = len(goal), int(port.substeps), None
     try:
+        slot = _register(port.data, header)
+        if slot is None:
+            return -1
         while header[K] < N and header[STATUS] == 0:
             mujoco.mj_step(port.model, port.data, min(CHUNK, N - int(header[K])) * nsub)
             if between is not None and header[STATUS] == 0:
                 between(int(header[K]))
     finally:
-        _unregister(slot)
+        if slot is not None:
+            _unregister(slot)
         program.advance(int(header[K]))
         del keep
     return None if header[STATUS] == 0 else int(header[K])

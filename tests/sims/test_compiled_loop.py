@@ -118,15 +118,21 @@ def test_mujocos_counters_are_read_after_a_compiled_run(monkeypatch):
     assert seen == [True]
 
 
-def test_ctrl_c_stops_a_compiled_run_and_leaves_no_callback_behind():
+def test_ctrl_c_stops_a_compiled_run_and_leaves_no_callback_behind(monkeypatch):
     exp = panda.tracking_experiment((1,), T=600.0)  # minutes of work: the interrupt comes first
+    controller = panda.panda_controller("uaic")
+    seen = _watch(monkeypatch)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)  # Python's own Ctrl-C
     timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
     timer.start()
     try:
         with pytest.raises(KeyboardInterrupt):
-            panda.run(panda.panda_controller("uaic"), exp, monitor=False)
+            panda.run(controller, exp, monitor=False)
     finally:
         timer.cancel()
+        signal.signal(signal.SIGINT, previous)
+    assert seen == []  # interrupted inside the compiled path (it never returned)
+    assert controller._tick.ticks > 0
     assert mujoco.get_mjcb_control() is None
     short = panda.tracking_experiment((1,), T=0.1)
     _same(
