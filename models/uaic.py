@@ -225,6 +225,9 @@ class UAIC(MultiSensor, Controller):
     def _state_name(self) -> str:
         return self._rule.state_name
 
+    def _descended_terms(self) -> list[str] | None:
+        return None if self.couple_action_to_state else self._state_terms()
+
     def _state_terms(self) -> list[str]:
         """The estimation block's factors: those that do not involve the action."""
         return [f.name for f in self.graph.factors if "u" not in f.node_names()]
@@ -241,7 +244,7 @@ class UAIC(MultiSensor, Controller):
         state = self._state_name()
         kappa_x = self._rule.state_rates(self.kappa_mu)
         state_terms = None if self.couple_action_to_state else self._state_terms()
-        descent = fe.descent_step({state: kappa_x, "u": 0.0}, dt, terms=state_terms)
+        descent = fe.descent_step(self._scaled_rates({state: kappa_x, "u": 0.0}), dt, terms=state_terms)
         if self._rule.carries_previous_state:
             descent = descent.alongside(self._cross_term())
         mode_u = fe.conditional_mode(["u"])
@@ -303,9 +306,11 @@ class UAIC(MultiSensor, Controller):
     def _cross_term(self) -> AffineStep:
         """The script's mu' update also takes -kappa_mu P_mu0 (mu_k - mu_{k-1})."""
         lay = self.fe.layout
-        maps = self.fe.gradient_maps(["p(mu)"])
+        maps = self.fe.maps.gradient_maps(["p(mu)"])
         route = np.zeros((lay.nz, lay.nz))
-        route[lay.slot_slices[("mu", 1)], lay.slot_slices[("mu", 0)]] = np.diag(self.kappa_mu)
+        rates = lay.rate_vector(self._scaled_rates({"mu": self.kappa_mu, "u": 0.0}))  # see _scaled_rates
+        kappa = rates[lay.slot_slices[("mu", 1)]]
+        route[lay.slot_slices[("mu", 1)], lay.slot_slices[("mu", 0)]] = np.diag(kappa)
         scale = -self.dt * route
         return AffineStep(np.eye(lay.nz) + (scale @ maps.zz).T, (scale @ maps.zw).T, scale @ maps.z0)
 
