@@ -119,20 +119,28 @@ def test_mujocos_counters_are_read_after_a_compiled_run(monkeypatch):
 
 
 def test_ctrl_c_stops_a_compiled_run_and_leaves_no_callback_behind(monkeypatch):
-    exp = panda.tracking_experiment((1,), T=600.0)  # minutes of work: the interrupt comes first
+    from factorgraph_ai.sims import _control_callback
+
+    exp = panda.tracking_experiment((1,), T=120.0)  # most of a minute of ticks: the interrupt comes first
     controller = panda.panda_controller("uaic")
-    seen = _watch(monkeypatch)
+    real, timers = _control_callback.run_ticks, []
+
+    def interrupted_soon(*args):  # Ctrl-C 50 ms after the compiled ticks have begun
+        timers.append(threading.Timer(0.05, os.kill, (os.getpid(), signal.SIGINT)))
+        timers[-1].start()
+        return real(*args)
+
+    _control_callback.prepare()  # the callback compiled before the clock starts
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)  # Python's own Ctrl-C
-    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
-    timer.start()
     try:
-        with pytest.raises(KeyboardInterrupt):
+        with monkeypatch.context() as patched, pytest.raises(KeyboardInterrupt):
+            patched.setattr(_control_callback, "run_ticks", interrupted_soon)
             panda.run(controller, exp, monitor=False)
     finally:
-        timer.cancel()
+        for timer in timers:
+            timer.cancel()
         signal.signal(signal.SIGINT, previous)
-    assert seen == []  # interrupted inside the compiled path (it never returned)
-    assert controller._tick.ticks > 0
+    assert len(timers) == 1 and 0 < controller._tick.ticks < 120_000  # stopped within the run
     assert mujoco.get_mjcb_control() is None
     short = panda.tracking_experiment((1,), T=0.1)
     _same(
