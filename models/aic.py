@@ -214,14 +214,6 @@ class AIC(MultiSensor, Controller):
         lay = self.fe.layout
         return lay.slot_slices[("mu", 0)], lay.slot_slices[("mu", 1)]
 
-    @property
-    def mu(self) -> np.ndarray:
-        return self._mu_views[self._tick.turn]
-
-    @property
-    def mu_p(self) -> np.ndarray:
-        return self._mu_p_views[self._tick.turn]
-
 
 def _one_number(value: object, what: str) -> float:
     arr = finite_array(value, f"AIC: {what}")

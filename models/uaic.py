@@ -453,13 +453,5 @@ class UAIC(MultiSensor, Controller):
         return super()._fused_only() and not self._extra_inputs
 
     @property
-    def mu(self) -> np.ndarray:
-        return self._mu_views[self._tick.turn]
-
-    @property
-    def mu_p(self) -> np.ndarray:
-        return self._mu_p_views[self._tick.turn]
-
-    @property
     def mu_u(self) -> np.ndarray:
         return self._mu_u_views[self._tick.turn]
