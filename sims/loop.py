@@ -25,6 +25,14 @@ One tick k (t_k = k dt), in this order:
 Every hook is optional (None: not called). :meth:`ClosedLoop.run` is the hot path of every
 simulation: the hooks and the plant's methods are looked up once before the ticks, and a tick
 allocates nothing beyond what the controller and the hooks do.
+
+**The compiled path.** When nothing needs Python between two ticks (the fast path's port and
+tape, no per-tick hook but ``periodic``, no delay) and the controller's step is its fused tick
+alone (``controller.compiled_tick()``, the u-AIC and the AIC), the ticks run inside MuJoCo's
+control callback (sims/_control_callback.py): steps 1, 4, 5, 6 and 7 above, compiled, the same
+numbers in the same order, with no Python and no GIL between ticks; ``hooks.periodic`` runs
+between chunks of :data:`PERIOD` ticks, at the same ticks as above. ``compiled=False`` keeps
+the Python ticks.
 """
 
 from __future__ import annotations
@@ -35,6 +43,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
+
+from . import _control_callback
 
 __all__ = ["ClosedLoop", "Goals", "Hooks", "Tape", "CollisionWindows", "PERIOD"]
 
@@ -50,8 +60,13 @@ class Goals:
     (a function of the times, evaluated once for the whole run) or :meth:`arrays` (rows given).
     """
 
-    def __init__(self, rows: Callable[[np.ndarray], tuple[Sequence, Sequence]]) -> None:
+    def __init__(
+        self,
+        rows: Callable[[np.ndarray], tuple[Sequence, Sequence]],
+        whole: tuple[np.ndarray, np.ndarray | None] | None = None,
+    ) -> None:
         self._rows = rows
+        self._whole = whole  # the arrays themselves, when given as arrays (see :meth:`whole`)
 
     @classmethod
     def constant(cls, goal: ArrayLike, goal_velocity: ArrayLike | None = None) -> Goals:
@@ -69,7 +84,7 @@ class Goals:
                 raise ValueError(f"the goal rows must have one row per tick ({len(t)})")
             return list(goal), [None] * len(t) if goal_velocity is None else list(goal_velocity)
 
-        return cls(rows)
+        return cls(rows, (goal, goal_velocity))
 
     @classmethod
     def schedule(cls, at: Callable[[np.ndarray], tuple[ArrayLike, ArrayLike | None]]) -> Goals:
@@ -84,6 +99,17 @@ class Goals:
 
     def rows(self, t: np.ndarray) -> tuple[Sequence, Sequence]:
         return self._rows(t)
+
+    def whole(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """The goal [N, ...] and goal velocity [N, ...] (or None) as arrays, for the compiled
+        path, which reads them whole (given arrays are handed over as they are; no row lists)."""
+        if self._whole is not None and len(self._whole[0]) == len(t):
+            goal, goal_velocity = self._whole
+            if goal_velocity is None or len(goal_velocity) == len(t):
+                return np.asarray(goal, dtype=float), goal_velocity
+        goal_rows, gv_rows = self.rows(t)
+        gv = None if not len(gv_rows) or gv_rows[0] is None else np.asarray(gv_rows, dtype=float)
+        return np.asarray(goal_rows, dtype=float), gv
 
 
 @dataclass
@@ -208,10 +234,11 @@ class ClosedLoop:
         delay: bool = False,
         u0: np.ndarray | None = None,
         tape: Tape | None = None,
+        compiled: bool = True,
     ) -> None:
         self.controller, self.plant, self.goals, self.dt = controller, plant, goals, float(dt)
         self.hooks = hooks if hooks is not None else Hooks()
-        self.delay, self.u0, self.tape = bool(delay), u0, tape
+        self.delay, self.u0, self.tape, self.compiled = bool(delay), u0, tape, bool(compiled)
         port, fast = getattr(plant, "port", None), tape is not None and tape.noise is not None
         self.port = port() if (fast and port is not None) else None
         if fast and self.port is None:
@@ -221,6 +248,8 @@ class ClosedLoop:
 
     def run(self, ticks: int) -> None:
         """Run ``ticks`` ticks (the hot path: everything is looked up once, before the loop)."""
+        if self.compiled and self._run_compiled(ticks):
+            return
         goal_rows, gv_rows = self.goals.rows(np.arange(ticks) * self.dt)
         h, c, plant = self.hooks, self.controller, self.plant
         readings, disturb, before, after, blocked, periodic = (
@@ -277,6 +306,40 @@ class ClosedLoop:
                 SPE[k] = c.spe
             if periodic is not None and (k & mask) == mask:
                 periodic(k)
+
+    def _compiled_program(self) -> Any:
+        """The controller's :class:`~factorgraph_ai.models.TickProgram` when the ticks can run
+        inside MuJoCo's control callback (see the module docstring), else None."""
+        h, port = self.hooks, self.port
+        per_tick = (h.readings, h.disturbance, h.before, h.after, h.blocked)
+        if port is None or port.data is None or self.delay or any(f is not None for f in per_tick):
+            return None
+        program = getattr(self.controller, "compiled_tick", lambda: None)()
+        return program if program is not None and _control_callback.available(port.model) else None
+
+    def _run_compiled(self, ticks: int) -> bool:
+        """The ticks inside MuJoCo's control callback; False when they cannot run there (nothing
+        ran). A tick that fails its finiteness check is given to ``controller.step`` again, which
+        raises the controller's own error (the tick commits nothing)."""
+        program = self._compiled_program()
+        if program is None or ticks <= 0:
+            return False
+        goal, gv = self.goals.whole(np.arange(ticks) * self.dt)
+        periodic = self.hooks.periodic
+
+        def between(done: int) -> None:
+            if periodic is not None and done % PERIOD == 0:
+                periodic(done - 1)
+
+        assert self.tape is not None  # a port is only opened with the fast path's tape
+        failed = _control_callback.run_ticks(self.port, program, self.tape, goal, gv, between)
+        if failed == -1:
+            return False
+        if failed is not None:
+            y = self.tape.reading[failed]
+            self.controller.step(y[0], y[1], goal[failed], None if gv is None else gv[failed])
+            raise RuntimeError(f"tick {failed}: the compiled tick failed but the controller's step did not")
+        return True
 
     def _first_command(self) -> np.ndarray:
         if self.u0 is not None:

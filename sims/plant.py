@@ -76,6 +76,13 @@ class MujocoPort:
     qvel: np.ndarray
     ctrl: np.ndarray
     advance: Callable[[], None]
+    #: for the loop's compiled path (sims/_control_callback.py): the model and its data, the
+    #: joints' qpos, dof and actuator indices [n] each, and the physics steps per control period
+    #: (None: a port without them ticks in Python)
+    model: Any = None
+    data: Any = None
+    addresses: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    substeps: int = 1
 
 
 class PlantRegistry:

@@ -133,7 +133,16 @@ class PandaSim:
             return None
         d = self.data
         advance = functools.partial(mujoco.mj_step, self.model, d, self._nsub)  # a C call, no Python frame
-        return MujocoPort(d.qpos[self._qsl], d.qvel[self._dsl], d.ctrl[self._asl], advance)
+        addresses = (self._qadr, self._dadr, self.panda.actuator_ids)
+        return MujocoPort(
+            d.qpos[self._qsl], d.qvel[self._dsl], d.ctrl[self._asl], advance,
+            model=self.model, data=d, addresses=addresses, substeps=self._nsub,
+        )  # fmt: skip
+
+    def coast(self, ticks: int) -> None:
+        """``ticks`` control periods with the controls as they are, in one ``mj_step(m, d, nstep)``
+        call: MuJoCo alone, the limit `fgai bench panda` measures a closed loop against."""
+        mujoco.mj_step(self.model, self.data, int(ticks) * self._nsub)
 
     def contacts(self) -> int:
         """The number of active contacts after the last step."""
