@@ -33,8 +33,9 @@ def test_the_report_reads_as_one_document(quick_report):
     lines = report.splitlines()
     verdicts = re.findall(r"^- \*\*([^*]+)\*\*: ", report, re.M)
     assert verdicts and set(verdicts) <= {"holds", "FAILS", "not comparable"}
-    for old in ("[holds]", "[FAILS]", "holds:", "not measured", "not judged"):
+    for old in ("[holds]", "[FAILS]", "not measured", "not judged"):
         assert old not in report, old
+    assert not re.search(r"(?<![A-Za-z])holds:", report)  # the old verdict style, not "Thresholds:"
     for line in lines:  # a FAILS or a not comparable gives its cause
         if line.startswith(("- **FAILS**", "- **not comparable**")):
             assert "Cause: " in line, line
