@@ -24,7 +24,8 @@ from factorgraph_ai import (
 )
 from factorgraph_ai.values import finite_array, float_array
 
-from ._tick import FusedTick, TickMaps, TickSlots
+from ._state import ViewState
+from ._tick import FusedTick, TickMaps, TickProgram, TickSlots
 
 #: the one dtype the fused tick (and its compiled kernel) takes without a conversion
 F64 = np.dtype(np.float64)
@@ -67,15 +68,21 @@ def torque_limits_of(value: ArrayLike | None, n: int) -> np.ndarray | None:
     return limits
 
 
-class Controller(ABC):
+class Controller(ViewState, ABC):
     """Base class: reset(q0, dq0), then step(y_q, y_dq, goal, goal_velocity=None) -> u.
 
     The arrays step() returns and the beliefs (mu, mu_p, z) are views of the tick's buffers,
-    valid until the step after next: copy them to keep them longer."""
+    valid until the step after next: copy them to keep them longer. A controller is a value:
+    ``copy.copy``, ``copy.deepcopy`` and pickle give an independent controller whose next
+    action equals the original's (see models/_state.py)."""
 
     #: the u-AIC uses a velocity reference; the AIC only the position goal
     uses_velocity_reference = False
     _tick: FusedTick  # built by the subclass's _build_tick (see _install_tick)
+    sigma: dict[str, np.ndarray]  # the variances by name (the subclass's _take_settings)
+    # per turn, the views of mu and mu' in that turn's buffer (the subclass's reset)
+    _mu_views: list[np.ndarray]
+    _mu_p_views: list[np.ndarray]
 
     def __init__(self, graph: FactorGraph, n_joints: int, dt: float, sensor_factor: str) -> None:
         if not isinstance(dt, (int, float, np.integer, np.floating)) or not np.isfinite(dt) or dt <= 0:
@@ -90,6 +97,10 @@ class Controller(ABC):
         self._w = {name: slice(lay.nz + sl.start, lay.nz + sl.stop) for name, sl in lay.w_slices.items()}
         self._batch: int | None = None
         self._input_shape: tuple[int, ...] = (self.n,)
+
+    def _view_owners(self) -> list[np.ndarray]:
+        tick = self.__dict__.get("_tick")
+        return [] if tick is None else [tick.buffers]
 
     # -- the fused tick ------------------------------------------------------------------------
     def _readout_maps(self, step: np.ndarray, step0: np.ndarray, inputs_of_v: np.ndarray) -> TickMaps:
@@ -113,6 +124,24 @@ class Controller(ABC):
             self._tick = FusedTick(self._nz, self._nw, slots, maps)
         else:
             self._tick.set_maps(maps)
+
+    def compiled_tick(self) -> TickProgram | None:
+        """This controller's tick for a compiled loop (see :class:`TickProgram`), after reset():
+        None when step() does more than the fused tick (a batch, extra sensors or gates,
+        precision learning, inputs the tick does not write itself), when the controller does not
+        say where its beliefs sit (``_belief_slices``), or when the compiled kernel is off."""
+        slices = self._belief_slices()
+        if slices is None or not self._tick.allocated or not self._fused_only():
+            return None
+        return self._tick.program(*slices)
+
+    def _fused_only(self) -> bool:
+        """Whether step() is the fused tick alone."""
+        return getattr(self, "bank", None) is None and getattr(self, "_learners", None) is None
+
+    def _belief_slices(self) -> tuple[slice, slice] | None:
+        """Where mu and mu' sit in z (None: not said, so no compiled loop runs this controller)."""
+        return None
 
     # -- state -------------------------------------------------------------------------------
     def _allocate(self, batch: int | None, z0: np.ndarray, integral0: np.ndarray | None = None) -> None:
@@ -147,7 +176,7 @@ class Controller(ABC):
         """The step's inputs as float arrays of the tick's shape (broadcast views), or a
         DimensionError naming the one that does not fit. The fast path skips this when every
         input already is an array of that shape."""
-        out = []
+        out: list[np.ndarray | None] = []
         for name, value in inputs.items():
             if value is None and name in ("goal_velocity", "f_ol"):  # the optional ones
                 out.append(None)
@@ -190,15 +219,28 @@ class Controller(ABC):
                 continue
             arr = float_array(value, f"{type(self).__name__}.step: input '{name}'")
             if not np.isfinite(arr).all():
-                rows = np.flatnonzero(~np.isfinite(arr).all(axis=-1)) if arr.ndim == 2 else []
+                rows: np.ndarray | list[int] = (
+                    np.flatnonzero(~np.isfinite(arr).all(axis=-1)) if arr.ndim == 2 else []
+                )
                 where = f" in batch row(s) {', '.join(map(str, rows[:5]))}" if len(rows) else ""
                 raise DataError(
                     f"{type(self).__name__}.step: input '{name}' contains NaN or inf{where}; "
-                    "the controller's beliefs were left as they were"
+                    "the controller's beliefs were left as they were" + self._diverged_hint()
                 )
         raise DivergenceError(
             f"{type(self).__name__}: this tick's beliefs or action overflowed to NaN or inf (tick "
             f"{self._tick.ticks}); the states or sensor readings are too large (near 1e308) for float64"
+        )
+
+    def _diverged_hint(self) -> str:
+        """When the last command was huge, readings that turn NaN come from a plant it threw off."""
+        last = np.abs(np.asarray(self.u, dtype=float))
+        peak = float(np.max(last)) if last.size and np.isfinite(last).all() else float("inf")
+        if peak < 1e6:
+            return ""
+        return (
+            f" (the last command reached {peak:.3g} N m: a plant driven by it diverges; "
+            "check the gains and variances, e.g. a --set value)"
         )
 
     # -- stability of the tick map ------------------------------------------------------------
@@ -259,14 +301,16 @@ class Controller(ABC):
         """Fold this tick's squared sensory errors into the running estimates; every
         ``every`` ticks, rebuild the graph with the learned variances (see precision.py).
         ``sensors``: (variance name, observed input, belief slice of v) per sensor."""
+        learners = self._learners
+        assert learners is not None  # only a controller that learns its precisions comes here
         rebuild = False
         for key, y, belief in sensors:
-            rebuild |= self._learners[key].update((v[..., self._w[y]] - v[..., belief]) ** 2)
+            rebuild |= learners[key].update((v[..., self._w[y]] - v[..., belief]) ** 2)
         if rebuild:
             if self._configured_curvature is None:  # the graph as configured, before any learning
                 self._configured_curvature = self._curvature()
             for key, _, _ in sensors:
-                self.sigma[key] = self._learners[key].held()
+                self.sigma[key] = learners[key].held()
             self.graph = self._build_graph()
             self.fe = self.graph.compile()
             self._rebuild_tick(learned=[key for key, _, _ in sensors])
@@ -320,8 +364,9 @@ class Controller(ABC):
         Pi_y0 + Pi_y1: its rate is scaled as the beliefs' are (configured / learned)."""
         if self._configured_curvature is None or self._learners is None:
             return 1.0
-        configured = sum(1.0 / self._learners[k].configured for k in ("sigma_y0", "sigma_y1"))
-        learned = sum(1.0 / np.asarray(self.sigma[k]) for k in ("sigma_y0", "sigma_y1"))
+        learners = self._learners
+        configured = sum(1.0 / learners[k].configured for k in ("sigma_y0", "sigma_y1"))
+        learned = 1.0 / np.asarray(self.sigma["sigma_y0"]) + 1.0 / np.asarray(self.sigma["sigma_y1"])
         return configured / learned
 
     @property
@@ -367,6 +412,7 @@ class Controller(ABC):
         diagonal of the Laplace covariance (the inverse Hessian of F). The controllers' graphs are
         affine, so it does not depend on the data: the precisions alone set it."""
         cov = self.fe.covariance(joint=True)
+        assert isinstance(cov, np.ndarray)  # joint=True: the one matrix, not per-latent blocks
         var = np.diagonal(cov, axis1=-2, axis2=-1)[..., self._position_slice()]
         return np.sqrt(var)
 

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _tick_kernel
+from ._state import ViewState
 
 
 @dataclass(frozen=True)
@@ -72,7 +73,37 @@ class TickSlots:
     limits: np.ndarray | None = None
 
 
-class FusedTick:
+@dataclass(frozen=True)
+class TickProgram:
+    """A controller's fused tick as data, for a loop that runs the tick compiled and without
+    Python between ticks (sims' MuJoCo control callback). ``kernel(buffers, turn, y_q, y_dq,
+    goal, goal_velocity, ints, floats) -> bool`` is the compiled one-row tick (the same that
+    :meth:`FusedTick.tick` calls, so such a loop computes every number the controller's step
+    would); the offsets are within one buffer row: the beliefs mu and mu' (the readings of
+    ``controller.mu``/``mu_p``), the command ``u`` and ``fe`` (F, then the SPE). ``velocity``:
+    whether the tick reads a goal velocity. The loop runs ``ticks`` ticks from ``turn`` and then
+    calls :meth:`advance` so that the controller reads on from where the loop left it."""
+
+    kernel: object
+    buffers: np.ndarray
+    ints: np.ndarray
+    floats: np.ndarray
+    turn: int
+    n: int
+    mu: int
+    mu_p: int
+    u: int
+    fe: int
+    velocity: bool
+    owner: FusedTick
+
+    def advance(self, ticks: int) -> None:
+        """Tell the controller's tick that ``ticks`` ticks ran on its buffers."""
+        self.owner.turn = (self.turn + ticks) % 3
+        self.owner.ticks += ticks
+
+
+class FusedTick(ViewState):
     """The buffers and the tick's products (see the module docstring)."""
 
     def __init__(self, nz: int, nw: int, slots: TickSlots, maps: TickMaps) -> None:
@@ -85,6 +116,9 @@ class FusedTick:
         self.turn = 0
 
     # -- the maps ------------------------------------------------------------------------------
+    def _view_owners(self) -> list[np.ndarray]:
+        return [self.buffers]
+
     def set_maps(self, maps: TickMaps) -> None:
         """Keep the tick map as compiled, and [R; r0] for the read-outs; a rebuilt graph
         (precision learning) calls this again (same layout, new numbers).
@@ -206,6 +240,7 @@ class FusedTick:
         gv = None if s.goal_velocity is None else at(now, nz + s.goal_velocity)
         integral = None
         if s.integral is not None:
+            assert s.integral_of is not None  # the controllers set integral and integral_of together
             integral = (at(now, nz + s.integral), at(last, nz + s.integral), at(now, s.integral_of))
         product = at(nxt, 0, nz) if self.ne == 0 else at(nxt, self.scratch, nz + self.ne)
         du = at(nxt, self.scratch + nz + s.u_from.start, n) if s.accumulate else None
@@ -226,6 +261,20 @@ class FusedTick:
             at(nxt, self.u_out),
             du if s.accumulate else at(nxt, s.u_from.start),
         )
+
+    def program(self, mu: slice, mu_p: slice) -> TickProgram | None:
+        """This unbatched, allocated tick as a :class:`TickProgram` (None when the compiled
+        kernel is off: ``FACTORGRAPH_AI_KERNEL=numpy`` or no numba); ``mu``, ``mu_p``: where the
+        controller's beliefs sit in z."""
+        if _tick_kernel.TICK is None or self.batch is not None or not self.allocated:
+            return None
+        s = self.slots
+        u = s.u_from.start if (not s.accumulate and s.limits is None) else self.u_out
+        return TickProgram(
+            kernel=_tick_kernel.TICK, buffers=self.buffers, ints=self._ints, floats=self._floats,
+            turn=self.turn, n=self.n, mu=mu.start, mu_p=mu_p.start, u=u, fe=self.fe,
+            velocity=s.goal_velocity is not None, owner=self,
+        )  # fmt: skip
 
     # -- what the controller reads -------------------------------------------------------------
     def now(self) -> np.ndarray:
@@ -283,7 +332,8 @@ class FusedTick:
         if gv_in is not None:
             gv_in[...] = 0.0 if goal_velocity is None else goal_velocity
         if integral is not None:
-            self._integrate(*integral, goal_in)
+            i_now, i_last, q_now = integral
+            self._integrate(i_now, i_last, q_now, goal_in)
         if self.batch is not None:
             return self._batch_tick(v, product, z_next, u_now, u_next, u_src)
         np.dot(v, self.T, out=product)
@@ -309,6 +359,7 @@ class FusedTick:
         """:meth:`tick` for a batch in ``_tick_kernel`` (inputs [B, n]); F and the SPE stay on
         demand (:meth:`readouts`)."""
         gv = self._no_velocity if goal_velocity is None else goal_velocity
+        assert _tick_kernel.TICK_BATCH is not None  # tick() comes here only when it is compiled
         ok = _tick_kernel.TICK_BATCH(
             self.buffers, self.turn, y_q, y_dq, goal, gv, self._plan, *self._columns,
             self._bounds, self.T.shape[1],
@@ -353,13 +404,14 @@ class FusedTick:
 
     def _integrate(self, i_now: np.ndarray, i_last: np.ndarray, q_now: np.ndarray, goal: np.ndarray) -> None:
         """I = (I_last + goal) - mu, clamped, in place in this tick's input slot."""
-        s = self.slots
+        s, clamp = self.slots, self.slots.clamp
         np.add(i_last, goal, out=i_now)
         np.subtract(i_now, q_now, out=i_now)
         if s.clamp_mode >= 1:
-            np.minimum(i_now, s.clamp, out=i_now)
-        if s.clamp_mode == 2:
-            np.maximum(i_now, -s.clamp, out=i_now)  # type: ignore[operator]
+            assert clamp is not None  # a clamp_mode above 0 comes with its clamp
+            np.minimum(i_now, clamp, out=i_now)
+            if s.clamp_mode == 2:
+                np.maximum(i_now, -clamp, out=i_now)
 
     def _command(
         self,

@@ -39,7 +39,7 @@ from factorgraph_ai import DataError, Expr
 from ._controller import per_joint
 from .graph_controller import GraphController
 from .graph_paper import euler_prediction
-from .graph_roles import ActionMode, Descent, Integral, RoleError
+from .graph_roles import ActionMode, Descent, Integral, LinearPrediction, RoleError
 from .presets import resolve_settings
 from .settings import UAICSettings
 from .uaic_variants import DEFAULT_PREDICTION
@@ -157,8 +157,7 @@ def _plan_factors(
 def _prediction_rule(n: int, dt: float, dynamics: Any) -> Any:
     """x_hat from the beliefs: the u-AIC's Euler step, or the dynamics over dt with the command."""
     if dynamics is None:
-        F = euler_prediction(n, dt)
-        return lambda b: F @ b["x"]
+        return LinearPrediction(euler_prediction(n, dt), "x")  # pickles, unlike a lambda
     if not isinstance(dynamics, JointDynamics):
         raise DataError(
             "predict_with_dynamics needs dynamics=JointDynamics(...), not (A, B) at the plan step"

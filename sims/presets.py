@@ -32,7 +32,20 @@ from factorgraph_ai.files import write_json
 from factorgraph_ai.models import CONTROLLERS, controller_names, make_controller
 from factorgraph_ai.provenance import stamp
 
-__all__ = ["SpecError", "Config", "load_config", "write_config", "check_controller", "check_options"]
+from .options import check_plant_settings
+
+__all__ = [
+    "SpecError",
+    "Config",
+    "load_config",
+    "write_config",
+    "check_controller",
+    "check_options",
+    "read_small_text",
+]
+
+#: the largest spec or preset file read (bytes): a page of TOML or JSON, not a device or data
+MAX_SPEC_BYTES = 1 << 20
 
 
 class SpecError(ValueError):
@@ -51,15 +64,40 @@ def check_controller(name: Any, plant: str, where: str) -> str:
     return str(name)
 
 
-def check_options(controller: str, options: Mapping[str, Any], where: str) -> dict:
+def read_small_text(path: str | os.PathLike, what: str, error: type[Exception]) -> str:
+    """The UTF-8 text of a small regular file, or ``error`` saying why it is not one (missing,
+    a folder, a device or pipe such as /dev/zero, too large, not UTF-8)."""
+    path = Path(path)
+    if not path.exists():
+        raise error(f"{what} {path} does not exist")
+    if path.is_dir():
+        raise error(f"{what} {path} is a folder; give the file itself")
+    if not path.is_file():
+        raise error(f"{what} {path} is not a regular file (a device or a pipe); give a text file")
+    size = path.stat().st_size
+    if size > MAX_SPEC_BYTES:
+        raise error(f"{what} {path} is {size} bytes, over the {MAX_SPEC_BYTES}-byte limit of a spec")
+    data = path.read_bytes()
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(
+            f"{what} {path} is not UTF-8 text (byte {exc.start}: {data[exc.start : exc.start + 1]!r})"
+        ) from None
+
+
+def check_options(controller: str, options: Mapping[str, Any], where: str, plant: str | None = None) -> dict:
     """Registry options the controller's constructor takes, or a :class:`SpecError` naming the
-    first unknown one and listing the known ones."""
+    first unknown one and listing the known ones; with ``plant``, every number finite and the
+    settings that must agree with the plant (``dt``) checked against it."""
     known = CONTROLLERS[controller].option_names()
     for key in options:
         if key not in known:
             raise SpecError(
                 f"{where}: unknown parameter {key!r} for {controller}; it takes {', '.join(known)}"
             )
+    if plant is not None:
+        check_plant_settings(dict(options), plant, where, error=SpecError)
     return dict(options)
 
 
@@ -93,10 +131,10 @@ def write_config(path: str | os.PathLike, config: Config) -> Path:
 
 
 def _read(path: Path) -> dict:
-    if not path.is_file():
+    if not path.exists():
         raise SpecError(f"--config: preset file {path} does not exist (write one with fgai tune)")
+    text = read_small_text(path, "--config: preset file", SpecError)
     try:  # fgai tune writes JSON; a hand-written set of settings is often TOML
-        text = path.read_text(encoding="utf-8")
         data = tomllib.loads(text) if path.suffix.lower() == ".toml" else json.loads(text)
     except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
         kind = "TOML" if path.suffix.lower() == ".toml" else "JSON"
@@ -116,5 +154,5 @@ def load_config(path: str | os.PathLike, plant: str | None = None) -> Config:
     if plant is not None and data["plant"] != plant:
         raise SpecError(f"--config: {path} tunes {data['controller']} for {data['plant']}, not for {plant}")
     name = check_controller(data["controller"], data["plant"], f"--config {path}: controller")
-    options = check_options(name, data.get("options", {}), f"--config {path}: options")
+    options = check_options(name, data.get("options", {}), f"--config {path}: options", data["plant"])
     return Config(name, data["plant"], options, str(data.get("source", "")))

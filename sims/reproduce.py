@@ -66,17 +66,20 @@ def default_workers() -> int:
     return max(1, min(2, os.cpu_count() or 1))
 
 
-def reproduce(out: Path, quick: bool = False, progress: bool = True, workers: int | None = None) -> Path:
+def reproduce(
+    out: Path, quick: bool = False, progress: bool = True, force: bool = False, workers: int | None = None
+) -> Path:
     """Compute every result into ``out`` and write ``out/report.md`` last; returns its path.
     ``quick`` runs 10 Table I trials per row instead of 100 (and the Panda's quick settings).
     The parts run in ``workers`` processes (default :func:`default_workers`; 1: in this
     process, one after the other); the report is the same either way.
-    The files are built in a staging folder and replace ``out`` as a whole at the end."""
+    The files are built in a staging folder and replace ``out`` as a whole at the end (the
+    folder guard: ``force`` writes beside a foreign folder's files, which are kept)."""
     out = Path(out)
     workers = default_workers() if workers is None else workers
     if workers < 1:
         raise ValueError(f"reproduce: workers must be at least 1, got {workers}")
-    with staged_folder(out) as staging:
+    with staged_folder(out, "reproduce", force=force) as staging:
         _build(staging, quick, progress, workers)
     report = out / "report.md"
     if progress:

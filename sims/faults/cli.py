@@ -5,15 +5,20 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from factorgraph_ai.checks import number_flag
 from factorgraph_ai.files import write_json
 from factorgraph_ai.provenance import stamp
 
+from ..outputs import check_run_outputs, seed_flag
 from .experiment import PLANTS, format_claims, format_rows, public, run_faults, run_scenario
 from .figures import draw_delay_curve, draw_residuals, draw_window_sweep
 from .rules import RULES
 from .setup import CAMERAS
 from .spec import Fault, FaultError
 from .supervisor import CONFIRM_TIME
+
+#: the longest run a command takes (s): a typo of a few zeros would otherwise run for hours
+MAX_T = 3600.0
 
 
 def parse_fault(text: str) -> Fault:
@@ -39,20 +44,31 @@ def _print_result(result: dict, plot: str | None) -> None:
     print("the claims:")
     print(format_claims(result))
     if plot:
-        out = Path(plot)
-        suffix = "" if result["goal"] == "reference" else f"_{result['goal']}"
-        print(f"wrote {draw_residuals(result, out / f'faults_residuals{suffix}.png')}")
-        print(f"wrote {draw_delay_curve(result, out / f'faults_delay_vs_false_alarms{suffix}.png')}")
-        print(f"wrote {draw_window_sweep(result, out / f'faults_window_sweep{suffix}.png')}")
+        for path in draw_figures(result, Path(plot)):
+            print(f"wrote {path}")
+
+
+def draw_figures(result: dict, plot: Path) -> list[Path]:
+    """``--plot FILE`` (.png, .svg or .pdf): the residual figure at FILE (the goal schedule added to
+    its name unless it is the reference), the delay and window-sweep figures beside it."""
+    stem = plot.stem if result["goal"] == "reference" else f"{plot.stem}_{result['goal']}"
+    named = lambda tail: plot.with_name(stem + tail + plot.suffix)  # noqa: E731
+    return [
+        draw_residuals(result, named("")),
+        draw_delay_curve(result, named("_delay")),
+        draw_window_sweep(result, named("_window")),
+    ]
 
 
 def _faults(args: argparse.Namespace) -> int:
+    check_run_outputs(args)  # --plot and --json named before anything runs
     if args.fault:
+        T = 6.0 if args.T is None else args.T
         result = run_scenario(
             [parse_fault(f) for f in args.fault],
             tuple(args.target),
             args.plant,
-            args.T or 6.0,
+            T,
             args.seed,
             "reference" if args.goal == "both" else args.goal,
             args.rule,
@@ -85,13 +101,21 @@ def register_faults_cli(sub: argparse._SubParsersAction) -> None:
         "faults", help="sensor faults: detection, isolation and recovery with the AIC and u-AIC"
     )
     p.add_argument("--plant", choices=list(PLANTS), default="analytic")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed_flag, default=0)
     p.add_argument("--json", help="write the results as JSON here")
-    p.add_argument("--plot", help="write the figures into this folder")
+    p.add_argument(
+        "--plot",
+        help="draw the residual figure to this .png, .svg or .pdf file (the delay and window-sweep "
+        "figures beside it, as NAME_delay and NAME_window)",
+    )
     p.add_argument(
         "--quick", action="store_true", help="one healthy trial of each kind and one draw per fault (tests)"
     )
-    p.add_argument("--T", type=float, help="run length in s (default 6, quick 3.5; the Panda 3, quick 2)")
+    p.add_argument(
+        "--T",
+        type=number_flag("--T", 0.0, MAX_T, low_open=True),
+        help=f"run length in s, at most {MAX_T:g} (default 6, quick 3.5; the Panda 3, quick 2)",
+    )
     p.add_argument(
         "--goal",
         choices=("reference", "step", "both"),
@@ -99,10 +123,17 @@ def register_faults_cli(sub: argparse._SubParsersAction) -> None:
         help="goal schedule: a minimum-jerk reference (the claims are judged on it), the Table I "
         "steps (a stress test), or both",
     )
-    p.add_argument("--duration", type=float, help="the reference's duration in s (default 1 arm, 2 Panda)")
+    p.add_argument(
+        "--duration",
+        type=number_flag("--duration", 0.0, MAX_T, low_open=True),
+        help="the reference's duration in s (default 1 arm, 2 Panda)",
+    )
     p.add_argument("--rule", choices=list(RULES), default="per-tick", help="the residual rule")
     p.add_argument(
-        "--confirm", type=float, default=CONFIRM_TIME, help="how long an isolation holds before recovery (s)"
+        "--confirm",
+        type=number_flag("--confirm", 0.0, MAX_T),
+        default=CONFIRM_TIME,
+        help="how long an isolation holds before recovery (s)",
     )
     p.add_argument(
         "--camera",

@@ -60,6 +60,12 @@ def check_fault(fault: Fault, sensors: Mapping[str, int], n_joints: int, T: floa
             raise FaultError(f"an encoder fault needs joint=1..{n_joints}, got joint={fault.joint!r}")
     elif fault.joint is not None:
         raise FaultError(f"sensor '{fault.sensor}' has no joints; drop joint={fault.joint!r}")
+    if fault.size is not None and not (
+        isinstance(fault.size, (int, float, np.integer, np.floating)) and np.isfinite(fault.size)
+    ):
+        raise FaultError(
+            f"fault size={fault.size!r} of {fault.kind} is not a finite number; give a finite size"
+        )
     if not (np.isfinite(fault.at) and 0.0 < fault.at < T):
         raise FaultError(f"fault onset at={fault.at!r} s is outside the run (0, {T}) s; give 0 < at < T")
 
@@ -70,7 +76,7 @@ class FaultInjector:
     ``faults[b]`` is row b's list; ``noise_std`` maps each sensor to its noise sigma."""
 
     def __init__(
-        self, faults: Sequence[Sequence[Fault]], noise_std: Mapping[str, float], seed: int = 0
+        self, faults: Sequence[Sequence[Fault]], noise_std: Mapping[str, float | np.ndarray], seed: int = 0
     ) -> None:
         self.rows = [(b, f) for b, row in enumerate(faults) for f in row]
         self.noise_std = dict(noise_std)

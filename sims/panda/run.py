@@ -68,6 +68,7 @@ def run(
     *,
     sim: PandaSim | None = None,
     monitor: bool = True,
+    compiled: bool = True,
 ) -> dict:
     """Drive ``controller`` through ``experiment`` for ``T`` seconds (default ``experiment.T``).
 
@@ -77,6 +78,11 @@ def run(
     reading ``free_energy`` and ``spe`` each tick (they are NaN in the result): for controllers
     that compute them on demand this is most of the cost of recording. ``sim`` reuses a
     simulator (it is reset; the experiment's model is then ignored).
+
+    Without a disturbance script, the u-AIC and the AIC (the controllers whose step is their
+    fused tick) run inside MuJoCo's control callback at the physics' own speed, with the same
+    numbers (:class:`~factorgraph_ai.sims.loop.ClosedLoop`'s compiled path); ``compiled=False``
+    keeps the Python loop (the reference the tests compare it with).
 
     Returns a dict of arrays, one row per tick: ``t`` [N], ``q``, ``dq`` (true state at t_k),
     ``y_q``, ``y_dq`` (readings), ``u`` (commanded), ``tau`` (applied after clipping),
@@ -96,7 +102,8 @@ def run(
     goal, goal_v = exp.references(t)
     # a controller without a velocity reference (the AIC) is given goal_velocity=None
     passed_v = goal_v if getattr(controller, "uses_velocity_reference", True) else None
-    tape = _tick_loop(sim, controller, exp.disturbance, Goals.arrays(goal, passed_v), N, monitor)
+    goals = Goals.arrays(goal, passed_v)
+    tape = _tick_loop(sim, controller, exp.disturbance, goals, N, monitor, compiled)
     _check_finite(tape.u, exp.name, sim.dt)
     sim.check_health()  # MuJoCo's instability counters, read once after the loop
     traj = {**_trajectory(sim, exp, seed, t, tape, goal, goal_v), **_expand_events(sim, N)}
@@ -132,7 +139,13 @@ def _reset(sim: PandaSim, controller: Any, exp: Experiment) -> None:
 
 
 def _tick_loop(
-    sim: PandaSim, controller: Any, disturb: Callable | None, goals: Goals, N: int, monitor: bool
+    sim: PandaSim,
+    controller: Any,
+    disturb: Callable | None,
+    goals: Goals,
+    N: int,
+    monitor: bool,
+    compiled: bool = True,
 ) -> Tape:
     """Run the ticks through the one closed loop, each written into the loop's tape.
 
@@ -153,7 +166,7 @@ def _tick_loop(
 
         hooks.disturbance = disturbance
     counted = sim.time_at_limit.copy()
-    ClosedLoop(controller, sim, goals, dt=sim.dt, hooks=hooks, tape=tape).run(N)
+    ClosedLoop(controller, sim, goals, dt=sim.dt, hooks=hooks, tape=tape, compiled=compiled).run(N)
     sim.time_at_limit[:] = counted  # counted from the commands after the run, on either path
     sim.tick = N
     return tape

@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import os
 from collections.abc import Sequence
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -79,7 +80,7 @@ class PandaSim:
         self.data.qvel[self._dadr] = 0.0 if dq0 is None else np.asarray(dq0, float)
         self.tick = 0
         self.time_at_limit = np.zeros(self.n)
-        self.events: list[tuple[int, str, object]] = []
+        self.events: list[tuple[int, str, tuple[Any, ...]]] = []  # (tick, kind, payload)
         self.force_body = -1
         self.force = np.zeros(6)
         self.held = np.zeros(self.n, bool)
@@ -132,7 +133,16 @@ class PandaSim:
             return None
         d = self.data
         advance = functools.partial(mujoco.mj_step, self.model, d, self._nsub)  # a C call, no Python frame
-        return MujocoPort(d.qpos[self._qsl], d.qvel[self._dsl], d.ctrl[self._asl], advance)
+        addresses = (self._qadr, self._dadr, self.panda.actuator_ids)
+        return MujocoPort(
+            d.qpos[self._qsl], d.qvel[self._dsl], d.ctrl[self._asl], advance,
+            model=self.model, data=d, addresses=addresses, substeps=self._nsub,
+        )  # fmt: skip
+
+    def coast(self, ticks: int) -> None:
+        """``ticks`` control periods with the controls as they are, in one ``mj_step(m, d, nstep)``
+        call: MuJoCo alone, the limit `fgai bench panda` measures a closed loop against."""
+        mujoco.mj_step(self.model, self.data, int(ticks) * self._nsub)
 
     def contacts(self) -> int:
         """The number of active contacts after the last step."""

@@ -19,6 +19,7 @@ PLANT_MODULES = {
     "sims/arm2dof/mujoco_plant.py",
     "sims/panda/sim.py",
     "sims/faults/panda_rig.py",  # PandaBatch: B Pandas stepped side by side, a plant
+    "sims/_control_callback.py",  # the loop's compiled path: its ticks inside mj_step (issue 23)
 }
 SOURCES = ("factorgraph_ai", "models", "sims", "benchmarks", "examples", "docs")
 
