@@ -134,13 +134,11 @@ def _run_part(
 ) -> tuple[list[Section], PartTime]:
     """Run part ``index`` (in a worker process or this one): its flattened sections and its time."""
     label, run = _parts(out, quick, progress, start)[index]
-    if progress:
-        _progress(f"start: {label}", start)
+    _progress(f"start: {label}", start)  # always (--no-progress drops the bars, not the parts' lines)
     wall, cpu = time.perf_counter(), time.process_time()
     sections = [flatten(section) for section in run()]
     took = PartTime(label, time.perf_counter() - wall, time.process_time() - cpu)
-    if progress:
-        _progress(f"done:  {label} ({took.wall:.1f} s, CPU {took.cpu:.1f} s)", start)
+    _progress(f"done:  {label} ({took.wall:.1f} s, CPU {took.cpu:.1f} s)", start)
     return sections, took
 
 
