@@ -88,7 +88,10 @@ class Engine:
 
 
 #: Dask's HTTP routes, emptied: the embedded cluster's HTTP servers then answer nothing
-_NO_HTTP = {"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}
+_NO_HTTP: dict[str, list[str]] = {
+    "distributed.scheduler.http.routes": [],
+    "distributed.worker.http.routes": [],
+}
 
 
 def _local_cluster(workers: int | None, dashboard: bool = False) -> Any:
