@@ -73,7 +73,8 @@ class Controller(ABC):
     _tick: FusedTick  # built by the subclass's _build_tick (see _install_tick)
 
     def __init__(self, graph: FactorGraph, n_joints: int, dt: float, sensor_factor: str) -> None:
-        if not isinstance(dt, (int, float, np.integer, np.floating)) or not np.isfinite(dt) or dt <= 0:
+        number = isinstance(dt, (int, float, np.integer, np.floating)) and not isinstance(dt, bool)
+        if not number or not np.isfinite(dt) or dt <= 0:
             raise DataError(f"dt must be a positive number of seconds, got {dt!r}")
         self.graph = graph
         self.fe = graph.compile()

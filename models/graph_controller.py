@@ -45,7 +45,9 @@ from .graph_roles import (
     SensorReflex,
     check_given_roles,
     check_latent_roles,
+    check_mapping,
     check_strategy,
+    names_of,
     probe_rule,
     resolve_sensors,
 )
@@ -89,6 +91,8 @@ class GraphController(Controller):
             raise RoleError(f"GraphController takes a FactorGraph, got {type(graph).__name__}")
         check_strategy(inference, (Exact, Descent), "inference")
         check_strategy(action, (ActionMode, ActionDescent, SensorReflex), "action")
+        if integral is not None:
+            check_strategy(integral, (Integral,), "integral")
         self.inference, self.action_rule, self.couple = inference, action, bool(couple)
         self.integral_role = integral
         self._roles(
@@ -104,13 +108,26 @@ class GraphController(Controller):
     def _roles(self, graph, sensors, actions, beliefs, plan, command, inputs, predict, starts) -> None:
         """Resolve and check every role against the graph (RoleError naming the node)."""
         fe = graph.compile()
+        for role, value in (
+            ("sensors", sensors),
+            ("inputs", inputs),
+            ("predict", predict),
+            ("starts", starts),
+        ):
+            check_mapping(value, role)
         self._sensors = resolve_sensors(graph, fe, sensors)
-        self.actions, self.plan = tuple(actions), tuple(plan)
+        self.actions, self.plan = names_of(actions, "actions"), names_of(plan, "plan")
+        beliefs = None if beliefs is None else names_of(beliefs, "beliefs")
         control = set(self.actions) | set(self.plan)
         self.beliefs_names = tuple(
             [n.name for n in graph.latents if n.name not in control] if beliefs is None else beliefs
         )
         check_latent_roles(graph, self.beliefs_names, self.actions, self.plan)
+        if not self.beliefs_names:
+            raise RoleError(
+                f"no latent is left to be a belief (actions {self.actions}, plan {self.plan}); "
+                "the controller infers at least the state the sensors read"
+            )
         unassigned = [n.name for n in graph.latents if n.name not in control | set(self.beliefs_names)]
         if unassigned:
             raise RoleError(f"latent(s) {unassigned} have no role: name them in beliefs=, actions= or plan=")
@@ -340,7 +357,7 @@ class GraphController(Controller):
         tick = self._begin_tick()
         if not self.uses_velocity_reference:
             goal_velocity = None
-        if not fits_tick(self._input_shape, y_q, y_dq, goal, goal_velocity):
+        if goal is None or not fits_tick(self._input_shape, y_q, y_dq, goal, goal_velocity):
             inputs = {"y_q": y_q, "y_dq": y_dq, "goal": goal, "goal_velocity": goal_velocity}
             y_q, y_dq, goal, goal_velocity = self._fit_inputs(inputs)
         if self._python_rules:

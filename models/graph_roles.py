@@ -112,6 +112,27 @@ def check_strategy(value: object, kinds: tuple[type, ...], what: str) -> None:
         raise RoleError(f"{what} must be one of {names}, got {value!r}")
 
 
+def check_mapping(value: object, what: str) -> None:
+    """A role given as a dict (node -> role), or a RoleError naming the role and the form it takes."""
+    if not isinstance(value, Mapping):
+        raise RoleError(f"{what} must be a dict from node name to role, got {type(value).__name__} {value!r}")
+
+
+def names_of(value: object, what: str) -> tuple[str, ...]:
+    """Node names given as a sequence of strings; one bare string is refused (it would be read letter
+    by letter) with a RoleError showing the tuple to write."""
+    if isinstance(value, str):
+        raise RoleError(f"{what} takes a sequence of node names; write {what}=({value!r},)")
+    try:
+        names = tuple(value)  # type: ignore[call-overload]
+    except TypeError:
+        raise RoleError(f"{what} takes a sequence of node names, got {value!r}") from None
+    bad = [n for n in names if not isinstance(n, str)]
+    if bad:
+        raise RoleError(f"{what}: node names are strings, got {bad!r}")
+    return names
+
+
 def node_kind(graph: FactorGraph, name: str, what: str) -> str:
     """The kind of node ``name`` ('latent', 'observed', 'given'), or a RoleError naming the nodes."""
     if name not in graph.nodes:

@@ -35,6 +35,7 @@ from numpy.typing import ArrayLike
 
 import factorgraph_ai as fgai
 from factorgraph_ai import DataError, Expr
+from factorgraph_ai.values import finite_array
 
 from ._controller import per_joint
 from .graph_controller import GraphController
@@ -61,10 +62,9 @@ class JointDynamics:
 
     def discrete(self, h: float) -> tuple[np.ndarray, np.ndarray]:
         """(A [2n, 2n], B [2n, n]) of x_{k+1} = A x_k + B u_k over h seconds (zero-order hold)."""
-        M = np.asarray(self.inertia, dtype=float)
+        h = positive_seconds(h, "JointDynamics.discrete: the step h")
+        M = _inertia(self.inertia)
         n = M.shape[0]
-        if M.shape != (n, n) or not np.all(np.isfinite(M)):
-            raise DataError(f"JointDynamics.inertia must be a finite n x n matrix, got shape {M.shape}")
         D = per_joint(self.damping, n, "JointDynamics.damping", allow_matrix=True)
         D = np.diag(D) if D.ndim == 1 else D
         Minv = np.linalg.inv(M)
@@ -74,6 +74,50 @@ class JointDynamics:
         cont[n : 2 * n, 2 * n :] = Minv
         hold = scipy.linalg.expm(cont * h)
         return hold[: 2 * n, : 2 * n], hold[: 2 * n, 2 * n :]
+
+
+def positive_seconds(value: Any, what: str) -> float:
+    """A finite number of seconds > 0 (not a bool, nor text), or a DataError naming ``what``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise DataError(f"{what} must be a positive number of seconds, got {value!r}")
+    if not (np.isfinite(value) and value > 0):
+        raise DataError(f"{what} must be a positive, finite number of seconds, got {value!r}")
+    return float(value)
+
+
+def _inertia(value: ArrayLike) -> np.ndarray:
+    """The inertia as a finite, symmetric positive definite n x n matrix (a mass matrix is), else a
+    DataError: a singular or indefinite one would make M^-1 fail or push the plan the wrong way."""
+    M = finite_array(value, "JointDynamics.inertia")
+    if M.ndim != 2 or M.shape[0] != M.shape[1] or M.shape[0] == 0:
+        raise DataError(f"JointDynamics.inertia must be an n x n matrix, got shape {M.shape}")
+    if not np.allclose(M, M.T, rtol=1e-9, atol=0.0):
+        raise DataError("JointDynamics.inertia must be symmetric (a mass matrix is)")
+    low = float(np.linalg.eigvalsh(M).min())
+    if not low > 1e-12 * float(np.abs(M).max()):
+        raise DataError(
+            f"JointDynamics.inertia must be positive definite (a mass matrix is); its smallest "
+            f"eigenvalue is {low:.3g}"
+        )
+    return M
+
+
+def _horizon_length(H: Any) -> int:
+    if isinstance(H, bool) or not isinstance(H, (int, np.integer)) or H < 1:
+        raise RoleError(f"the horizon H must be a whole number >= 1 of planned actions, got {H!r}")
+    return int(H)
+
+
+def _plan_model(dynamics: Any, plan_dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) at the plan step from a JointDynamics, or as given (a pair of arrays)."""
+    if isinstance(dynamics, JointDynamics):
+        return dynamics.discrete(plan_dt)
+    if not (isinstance(dynamics, (tuple, list)) and len(dynamics) == 2):
+        raise DataError(
+            "dynamics must be a JointDynamics(inertia, damping) or a pair (A, B), "
+            f"got {type(dynamics).__name__}"
+        )
+    return finite_array(dynamics[0], "dynamics A"), finite_array(dynamics[1], "dynamics B")
 
 
 def _gain(value: np.ndarray, node: Any) -> Any:
@@ -101,9 +145,8 @@ def horizon_graph(
 ) -> fgai.FactorGraph:
     """The horizon u-AIC's graph (module docstring); ``sigmas`` sigma_y0, sigma_y1, sigma_x0,
     sigma_x1, sigma_u; ``gains`` Kp, Kd, Ki (per joint or n x n)."""
-    if not isinstance(H, (int, np.integer)) or isinstance(H, bool) or H < 1:
-        raise RoleError(f"the horizon H must be a whole number >= 1 of planned actions, got {H!r}")
-    A, B = np.asarray(A, float), np.asarray(B, float)
+    H = _horizon_length(H)
+    A, B = finite_array(A, "dynamics A"), finite_array(B, "dynamics B")
     if A.shape != (2 * n, 2 * n) or B.shape != (2 * n, n):
         raise RoleError(
             f"dynamics: A must be [{2 * n}, {2 * n}] and B [{2 * n}, {n}], got {A.shape}, {B.shape}"
@@ -192,13 +235,16 @@ def uaic_horizon(
         raise DataError(
             "uaic_horizon needs dynamics=JointDynamics(inertia, damping) (the plant's linearisation)"
         )
+    H = _horizon_length(H)
+    if not isinstance(predict_with_dynamics, (bool, np.bool_)):
+        raise DataError(f"predict_with_dynamics must be True or False, got {predict_with_dynamics!r}")
     s = resolve_settings(UAICSettings, "UAIC", preset, None, settings)
     n, dt = s.n_joints, s.dt
-    plan_dt = PLAN_DT if plan_dt is None else float(plan_dt)
-    A, B = dynamics.discrete(plan_dt) if isinstance(dynamics, JointDynamics) else dynamics
+    plan_dt = PLAN_DT if plan_dt is None else positive_seconds(plan_dt, "uaic_horizon: plan_dt")
+    A, B = _plan_model(dynamics, plan_dt)
     sigmas = {k: getattr(s, k) for k in ("sigma_y0", "sigma_y1", "sigma_x0", "sigma_x1", "sigma_u")}
     graph = horizon_graph(
-        n, int(H), A, B, plan_dt, sigmas, {k: getattr(s, k) for k in ("Kp", "Kd", "Ki")},
+        n, H, A, B, plan_dt, sigmas, {k: getattr(s, k) for k in ("Kp", "Kd", "Ki")},
         sigma_dyn=SIGMA_DYN if sigma_dyn is None else sigma_dyn,
         sigma_ref=SIGMA_REF if sigma_ref is None else sigma_ref,
         control_cost=control_cost, smoothing=smoothing,

@@ -65,7 +65,13 @@ class ControllerEntry:
         declared = getattr(self.factory, "option_names", None)
         if callable(declared):  # the paper's controllers: their settings' fields and run options
             return tuple(declared())
-        params = inspect.signature(self.factory).parameters
+        try:
+            params = inspect.signature(self.factory).parameters
+        except (TypeError, ValueError):  # a builtin without a signature: its options are unknown
+            raise ModelError(
+                f"controller '{self.name}': cannot read the options of {self.factory!r} (no signature); "
+                "give a Python function or class as the factory"
+            ) from None
         return tuple(name for name in params if name not in ("self", "preset"))
 
     def check_options(self, options: Mapping[str, Any]) -> None:
@@ -221,6 +227,8 @@ _BUILT_IN = frozenset(_REGISTRY)
 def resolve_controller(spec: str) -> str:
     """A registered name as it is, or ``module:factory`` (a callable on the Python path, found by
     importlib and getattr; nothing is evaluated from the string) registered under ``spec``."""
+    if not isinstance(spec, str):
+        raise ModelError(f"a controller is a registry name or 'module:factory', got {spec!r}")
     if spec in _REGISTRY:
         return spec
     module_name, colon, attribute = spec.partition(":")

@@ -41,6 +41,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from factorgraph_ai.values import float_array
+
 from .arm2dof import make_plant
 from .arm2dof.plant import Arm2DofParams
 from .env_render import (
@@ -68,21 +70,39 @@ class _JointEnv(gym.Env):
 
     metadata = {"render_modes": available_render_modes(), "render_fps": RENDER_FPS}
     n: int
+    #: the keys reset(options=...) reads
+    OPTIONS: tuple[str, ...] = ("goal",)
 
     def _spaces(self, limits: np.ndarray) -> None:
         self.observation_space = spaces.Box(-np.inf, np.inf, (2 * self.n,), np.float64)
         self.action_space = spaces.Box(-limits, limits, (self.n,), np.float64)
 
+    def _options(self, options: dict | None) -> dict:
+        """reset()'s options, checked: a dict with only the keys this env reads (a misspelt key
+        would otherwise be ignored without a word)."""
+        if options is None:
+            return {}
+        if not isinstance(options, dict):
+            raise ValueError(f"options must be a dict like {{'goal': [...]}}, got {type(options).__name__}")
+        unknown = sorted(set(options) - set(self.OPTIONS), key=str)
+        if unknown:
+            raise ValueError(f"options has unknown key(s) {unknown}; this env reads {list(self.OPTIONS)}")
+        return options
+
+    def _joints(self, value: Any, what: str, unit: str) -> np.ndarray:
+        """``n`` finite numbers (float64), or a ValueError naming ``what``."""
+        u = float_array(value, what).astype(np.float64, copy=False)  # text, None, complex refused
+        if u.shape != (self.n,) or not np.all(np.isfinite(u)):
+            raise ValueError(f"{what} must be {self.n} finite {unit}, got {value!r}")
+        return u
+
     def _goal_from(self, options: dict | None, default: np.ndarray) -> np.ndarray:
-        goal = np.asarray((options or {}).get("goal", default), dtype=np.float64)
-        if goal.shape != (self.n,) or not np.all(np.isfinite(goal)):
-            raise ValueError(f"options['goal'] must be {self.n} finite joint angles [rad], got {goal!r}")
-        return goal
+        return self._joints(
+            self._options(options).get("goal", default), "options['goal']", "joint angles [rad]"
+        )
 
     def _action(self, action: Any) -> np.ndarray:
-        u = np.asarray(action, dtype=np.float64)
-        if u.shape != (self.n,) or not np.all(np.isfinite(u)):
-            raise ValueError(f"the action must be {self.n} finite torques [N m], got {u!r}")
+        u = self._joints(action, "the action", "torques [N m]")
         clipped = np.clip(u, self.action_space.low, self.action_space.high)
         self._clipped = bool(np.any(clipped != u))
         return clipped
@@ -197,6 +217,7 @@ class PandaEnv(_JointEnv):
     """The 7-DOF Panda in MuJoCo under torque control at 1 kHz, gravity compensated."""
 
     n = 7
+    OPTIONS = ("goal", "q0")
 
     def __init__(
         self,
@@ -220,7 +241,9 @@ class PandaEnv(_JointEnv):
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         self.goal = self._goal_from(options, np.asarray(TRACKING_BASE_POSE, dtype=np.float64))
-        q0 = np.asarray((options or {}).get("q0", TRACKING_BASE_POSE), dtype=np.float64)
+        q0 = self._joints(
+            self._options(options).get("q0", TRACKING_BASE_POSE), "options['q0']", "joint angles [rad]"
+        )
         noise_seed = int(self.np_random.integers(2**31))
         self.sim = PandaSim(self.panda, noise_q=self.noise_q, noise_dq=self.noise_dq, seed=noise_seed)
         self.sim.reset(q0)
