@@ -57,9 +57,7 @@ class FixedLagSmoother:
         self.template = t = StepTemplate(step, carry, _OWNER)
         self.lag = _count("lag", lag, 0)
         self.iterations = _count("iterations", iterations, 1)
-        if not (isinstance(tol, (int, float)) and np.isfinite(tol) and tol > 0):
-            raise ModelError(f"{_OWNER}: tol must be a positive number, got {tol!r}")
-        self.tol = float(tol)
+        self.tol = positive_tolerance(tol, _OWNER)
         self._prior = prior_information(t, prior)
         self._m = self._prior  # the window's prior on its oldest block (Gauss-Newton path)
         self._frozen: np.ndarray | None = None  # the oldest block's linearisation point
@@ -69,7 +67,7 @@ class FixedLagSmoother:
         self.converged = True
         self._n = 0  # blocks in the window
         cap = self.lag + 2
-        self._bufs = ChainBuffers(cap, t.nr)
+        self._bufs = _buffers(cap, t.nr)
         self._newest = (np.zeros(t.nr), np.zeros((t.nr, t.nr)))  # affine: the newest mean, covariance
         self._r, self._w = np.zeros((cap, t.nr)), np.zeros((cap, t.nw))
         self._extras: list[Extra] = []
@@ -205,7 +203,9 @@ class FixedLagSmoother:
     def _position(self, lag) -> int:
         if self._n == 0:
             raise DataError(f"{_OWNER}: no tick yet; call update() first")
-        if not isinstance(lag, (int, np.integer)) or not 0 <= lag < self._n:
+        if isinstance(lag, bool) or not isinstance(lag, (int, np.integer)):
+            raise ModelError(f"{_OWNER}: lag must be a whole number of ticks back (0 = newest), got {lag!r}")
+        if not 0 <= lag < self._n:
             raise ModelError(
                 f"{_OWNER}: lag={lag!r} is outside the window; it holds {self._n} tick(s), "
                 f"lags 0..{self._n - 1}"
@@ -288,6 +288,26 @@ def prior_information(t: StepTemplate, prior) -> tuple[np.ndarray, np.ndarray]:
         lam[block.slice, block.slice] = precision
         eta[block.slice] = precision @ mean
     return lam, eta
+
+
+def positive_tolerance(tol, owner: str) -> float:
+    """A finite number > 0 (not a bool), else a ModelError naming ``owner``'s tol."""
+    number = isinstance(tol, (int, float, np.integer, np.floating)) and not isinstance(tol, bool)
+    if not (number and np.isfinite(tol) and tol > 0):
+        raise ModelError(f"{owner}: tol must be a positive number, got {tol!r}")
+    return float(tol)
+
+
+def _buffers(capacity: int, nr: int) -> ChainBuffers:
+    """The window's buffers (2 capacity blocks of nr x nr), or a ModelError naming the lag when
+    they do not fit in memory (a lag of 10^9 asks for hundreds of GiB up front)."""
+    try:
+        return ChainBuffers(capacity, nr)
+    except MemoryError:
+        raise ModelError(
+            f"{_OWNER}: lag={capacity - 2} needs {2 * capacity} window blocks of {nr}x{nr} held "
+            "at once, more memory than there is; choose a smaller lag"
+        ) from None
 
 
 def _count(what: str, value, least: int) -> int:

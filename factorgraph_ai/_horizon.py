@@ -16,6 +16,7 @@ import numpy as np
 
 from ._chain import ChainBuffers
 from ._errors import DataError, DimensionError, ModelError
+from ._fixed_lag import positive_tolerance
 from ._graph import FactorGraph
 from ._relinearise import linearise
 from ._window import StepTemplate, vector
@@ -62,9 +63,8 @@ class RecedingHorizon:
             raise ModelError(f"{_OWNER}: horizon must be an integer >= 1, got {horizon!r}")
         if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1:
             raise ModelError(f"{_OWNER}: iterations must be an integer >= 1, got {iterations!r}")
-        if not (isinstance(tol, (int, float)) and np.isfinite(tol) and tol > 0):
-            raise ModelError(f"{_OWNER}: tol must be a positive number, got {tol!r}")
-        self.horizon, self.iterations, self.tol = int(horizon), int(iterations), float(tol)
+        self.horizon, self.iterations = int(horizon), int(iterations)
+        self.tol = positive_tolerance(tol, _OWNER)
         self.action = None if action is None else t.window_block(action).name
         self._last: np.ndarray | None = None  # the last plan's blocks [horizon, nr]
         if t.is_affine:

@@ -194,8 +194,13 @@ class Layout:
             if value.ndim != 0:
                 raise DimensionError("rate must be a scalar or a dict of per-latent rates")
             out[:] = float(value)
-        if not np.all(np.isfinite(out)) or np.any(out < 0):
-            raise DataError("rates must be finite and non-negative")
+        bad = ~np.isfinite(out) | (out < 0)
+        if np.any(bad):
+            names = [n.name for n in self.latents if np.any(bad[self.z_slices[n.name]])]
+            raise DataError(
+                f"the descent rate of {', '.join(map(repr, names))} must be finite and non-negative, "
+                f"got {out[bad][0]!r}"
+            )
         return out
 
     def motion_matrix(self, sparse: bool = False):

@@ -116,6 +116,11 @@ def parse_noise(factor: str, dim: int, variance=None, precision=None, covariance
         precision, covariance, logdet_cov = mat, np.linalg.inv(mat), -logdet
     else:
         precision, covariance, logdet_cov = np.linalg.inv(mat), mat, logdet
+    if not (np.all(np.isfinite(precision)) and np.all(np.isfinite(covariance))):
+        raise NoiseError(
+            f"factor '{factor}': the {kind} is too close to singular to invert in floating point "
+            "(its inverse overflows); give values within about 1e-300 .. 1e300"
+        )
     return Noise(0.5 * (precision + precision.T), covariance, logdet_cov, kind, shape, value)
 
 

@@ -184,6 +184,11 @@ def register_controller(
         )
     if name in _REGISTRY and (not replace or name in _BUILT_IN):
         raise ModelError(f"controller '{name}' is registered already; choose another name")
+    if presets is not None and not isinstance(presets, Mapping):
+        raise ModelError(
+            f"register_controller('{name}'): presets must be a dict plant -> preset name (or None), "
+            f"e.g. {{'panda': None}}; got {presets!r}"
+        )
     plants = dict.fromkeys(PLANTS) if presets is None else dict(presets)
     unknown = [p for p in plants if p not in PLANTS]
     if unknown:

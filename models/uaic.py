@@ -70,6 +70,8 @@ def _add_action_priors(
     """The optional priors on the action, each its own factor (see the module docstring)."""
     n = u.dim
     if feedforward is not None:
+        if not (isinstance(feedforward, (tuple, list)) and len(feedforward) == 2):
+            raise DataError(f"feedforward must be a pair (f_ol, sigma_ol), got {feedforward!r}")
         f_ol, sigma_ol = feedforward
         if callable(f_ol):
             mean = g.given("u_ol", n)

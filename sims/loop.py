@@ -36,7 +36,25 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from factorgraph_ai.values import finite_array, float_array
+
 __all__ = ["ClosedLoop", "Goals", "Hooks", "Tape", "CollisionWindows", "PERIOD"]
+
+
+def whole_number(value: Any, what: str, least: int) -> int:
+    """An int >= ``least`` (not a bool, a float or text), or a ValueError naming ``what``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+        raise ValueError(f"{what} must be a whole number >= {least}, got {value!r}")
+    return int(value)
+
+
+def _per_trial(value: ArrayLike, batch: int, what: str) -> np.ndarray:
+    """A scalar or one value per trial, as [batch] floats (a ValueError naming ``what``)."""
+    arr = float_array(value, what).reshape(-1)
+    if arr.size not in (1, batch):
+        raise ValueError(f"{what} has {arr.size} values; give one, or one per trial ({batch})")
+    return np.broadcast_to(arr, (batch,)).copy()
+
 
 #: ticks between two calls of ``hooks.periodic`` (a power of two: the test is one bit mask)
 PERIOD = 1024
@@ -55,6 +73,10 @@ class Goals:
 
     @classmethod
     def constant(cls, goal: ArrayLike, goal_velocity: ArrayLike | None = None) -> Goals:
+        goal = finite_array(goal, "Goals.constant: the goal")
+        if goal_velocity is not None:
+            goal_velocity = finite_array(goal_velocity, "Goals.constant: the goal velocity")
+
         def rows(t: np.ndarray) -> tuple[Sequence, Sequence]:
             return [goal] * len(t), [goal_velocity] * len(t)
 
@@ -67,6 +89,9 @@ class Goals:
         def rows(t: np.ndarray) -> tuple[Sequence, Sequence]:
             if len(goal) != len(t) or (goal_velocity is not None and len(goal_velocity) != len(t)):
                 raise ValueError(f"the goal rows must have one row per tick ({len(t)})")
+            finite_array(goal, "Goals: the goal rows")  # once per run: a NaN goal is no set point
+            if goal_velocity is not None:
+                finite_array(goal_velocity, "Goals: the goal velocity rows")
             return list(goal), [None] * len(t) if goal_velocity is None else list(goal_velocity)
 
         return cls(rows)
@@ -77,8 +102,10 @@ class Goals:
 
         def rows(t: np.ndarray) -> tuple[Sequence, Sequence]:
             goal, goal_velocity = at(t)
-            gv = None if goal_velocity is None else np.asarray(goal_velocity, dtype=float)
-            return cls.arrays(np.asarray(goal, dtype=float), gv).rows(t)
+            gv = (
+                None if goal_velocity is None else float_array(goal_velocity, "Goals.schedule: goal velocity")
+            )
+            return cls.arrays(float_array(goal, "Goals.schedule: goal"), gv).rows(t)
 
         return cls(rows)
 
@@ -123,6 +150,7 @@ class Tape:
     @classmethod
     def empty(cls, ticks: int, n: int, monitor: bool = True, noise: np.ndarray | None = None) -> Tape:
         """Preallocated rows for ``ticks`` ticks of ``n`` joints (free energy and SPE NaN until read)."""
+        ticks, n = whole_number(ticks, "Tape.empty: ticks", 0), whole_number(n, "Tape.empty: n", 1)
         fe, spe = (np.full(ticks, np.nan), np.full(ticks, np.nan)) if monitor else (None, None)
         pair, one = np.empty((ticks, 2, n)), np.empty((ticks, n))
         return cls(pair, np.empty_like(pair), one, np.empty_like(one), np.empty_like(one), fe, spe, noise)
@@ -164,8 +192,8 @@ class CollisionWindows:
                 start, duration = collision
             except (TypeError, ValueError):
                 raise ValueError("collision must be None or a pair (start, duration)") from None
-            tc = np.broadcast_to(np.asarray(start, dtype=float).reshape(-1), (batch,)).copy()
-            dur = np.broadcast_to(np.asarray(duration, dtype=float).reshape(-1), (batch,)).copy()
+            tc = _per_trial(start, batch, "collision start")
+            dur = _per_trial(duration, batch, "collision duration")
             if np.any(dur < 0) or not (np.all(np.isfinite(tc)) and np.all(np.isfinite(dur))):
                 raise ValueError("collision start and duration must be finite, durations >= 0")
         end = tc + dur
@@ -209,6 +237,11 @@ class ClosedLoop:
         u0: np.ndarray | None = None,
         tape: Tape | None = None,
     ) -> None:
+        if not isinstance(goals, Goals):
+            raise ValueError(f"goals must be a Goals (Goals.constant(goal), ...), got {type(goals).__name__}")
+        dt = finite_array(dt, "ClosedLoop: dt")
+        if dt.ndim or not dt > 0:
+            raise ValueError(f"ClosedLoop: dt must be a positive number of seconds, got {dt.tolist()!r}")
         self.controller, self.plant, self.goals, self.dt = controller, plant, goals, float(dt)
         self.hooks = hooks if hooks is not None else Hooks()
         self.delay, self.u0, self.tape = bool(delay), u0, tape
@@ -221,6 +254,7 @@ class ClosedLoop:
 
     def run(self, ticks: int) -> None:
         """Run ``ticks`` ticks (the hot path: everything is looked up once, before the loop)."""
+        ticks = whole_number(ticks, "ClosedLoop.run: ticks", 0)
         goal_rows, gv_rows = self.goals.rows(np.arange(ticks) * self.dt)
         h, c, plant = self.hooks, self.controller, self.plant
         readings, disturb, before, after, blocked, periodic = (
@@ -279,5 +313,12 @@ class ClosedLoop:
 
     def _first_command(self) -> np.ndarray:
         if self.u0 is not None:
+            shape = np.shape(self.plant.q)
+            try:
+                fits = np.broadcast_shapes(np.shape(self.u0), shape) == shape
+            except ValueError:
+                fits = False
+            if not fits:
+                raise ValueError(f"ClosedLoop: u0 has shape {np.shape(self.u0)}; the plant takes {shape}")
             return self.u0
         return np.zeros_like(np.asarray(self.plant.q, dtype=float))

@@ -44,6 +44,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from factorgraph_ai.values import float_array
+
 from . import _plant_kernel
 
 __all__ = [
@@ -243,7 +245,7 @@ def _checked_params(
 
 def _noise_levels(noise_std: ArrayLike, batch: int) -> tuple[float | np.ndarray, float | np.ndarray]:
     """(position, velocity) standard deviations: floats, or columns [B, 1] for per-trial levels."""
-    ns = np.asarray(noise_std, dtype=float)
+    ns = float_array(noise_std, "noise_std")
     if np.any(ns < 0) or not np.all(np.isfinite(ns)):
         raise ValueError(f"noise_std must be non-negative, got {noise_std!r}")
     if ns.ndim == 2:
