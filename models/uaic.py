@@ -58,6 +58,13 @@ def _gain(value: ArrayLike, node: Expr) -> Expr:
     return value @ node if value.ndim == 2 else value * node
 
 
+def feedforward_pair(feedforward: Any) -> tuple[Any, ArrayLike]:
+    """(f_ol, sigma_ol), or a DataError: anything else would fail unpacking, far from the option."""
+    if not (isinstance(feedforward, (tuple, list)) and len(feedforward) == 2):
+        raise DataError(f"feedforward must be a pair (f_ol, sigma_ol), got {feedforward!r}")
+    return feedforward[0], feedforward[1]
+
+
 def _add_action_priors(
     g: fgai.FactorGraph,
     u: Expr,
@@ -70,9 +77,7 @@ def _add_action_priors(
     """The optional priors on the action, each its own factor (see the module docstring)."""
     n = u.dim
     if feedforward is not None:
-        if not (isinstance(feedforward, (tuple, list)) and len(feedforward) == 2):
-            raise DataError(f"feedforward must be a pair (f_ol, sigma_ol), got {feedforward!r}")
-        f_ol, sigma_ol = feedforward
+        f_ol, sigma_ol = feedforward_pair(feedforward)
         if callable(f_ol):
             mean = g.given("u_ol", n)
         else:
@@ -167,6 +172,7 @@ class UAIC(MultiSensor, Controller):
         )
         self._take_settings(resolved, action, torque_limits)
         self.extensions = dict(feedforward=feedforward, control_cost=control_cost, smoothing=smoothing)
+        feedforward = None if feedforward is None else feedforward_pair(feedforward)
         self._f_ol = feedforward[0] if feedforward is not None and callable(feedforward[0]) else None
         self._learners = make_learners(
             learn_precision, {"sigma_y0": self.sigma["sigma_y0"], "sigma_y1": self.sigma["sigma_y1"]}

@@ -73,9 +73,9 @@ class Goals:
 
     @classmethod
     def constant(cls, goal: ArrayLike, goal_velocity: ArrayLike | None = None) -> Goals:
-        goal = finite_array(goal, "Goals.constant: the goal")
+        finite_array(goal, "Goals.constant: the goal")  # checked once; handed on as given
         if goal_velocity is not None:
-            goal_velocity = finite_array(goal_velocity, "Goals.constant: the goal velocity")
+            finite_array(goal_velocity, "Goals.constant: the goal velocity")
 
         def rows(t: np.ndarray) -> tuple[Sequence, Sequence]:
             return [goal] * len(t), [goal_velocity] * len(t)
