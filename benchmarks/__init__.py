@@ -4,6 +4,11 @@ the ratio. They are run by hand or with ``fgai bench NAME``; tests never time an
 from __future__ import annotations
 
 import argparse
+import functools
+from collections.abc import Callable
+from pathlib import Path
+
+from factorgraph_ai import ModelError
 
 from . import (
     bench_core,
@@ -39,4 +44,19 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         bp = bsub.add_parser(name, help=mod.HELP)
         bp.add_argument("--json", help="write the measured timings and ratios to this JSON file")
         mod.add_arguments(bp)
-        bp.set_defaults(func=mod.run)
+        bp.set_defaults(func=functools.partial(_checked_run, mod.run))
+
+
+def _checked_run(run: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:
+    """The benchmark, after its --json target is checked: a folder, or a file in a missing folder,
+    would otherwise be found only when the run (minutes of it) is done."""
+    path = getattr(args, "json", None)
+    if path:
+        target = Path(path)
+        if target.is_dir():
+            raise ModelError(f"--json {path}: is a folder; give a file name, e.g. {target / 'bench.json'}")
+        if not target.parent.is_dir():
+            raise ModelError(f"--json {path}: the folder {target.parent} does not exist; create it first")
+    if getattr(args, "repeat", 1) < 1:  # the rounds of bench graph
+        raise ModelError(f"--repeat {args.repeat}: give at least 1 round")
+    return run(args)

@@ -116,3 +116,19 @@ def test_a_first_command_of_the_wrong_shape_is_refused():
     lp = loop.ClosedLoop(_Still(), _Still(), goals, dt=1e-3, delay=True, u0=np.zeros((1, 3)))
     with pytest.raises(ValueError, match=r"u0 has shape \(1, 3\)"):
         lp.run(1)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["bench", "online", "--json", "."], "is a folder"),
+        (["bench", "graph", "--json", "no/such/folder/x.json"], "does not exist"),
+        (["bench", "graph", "--repeat", "0"], "at least 1 round"),
+    ],
+)
+def test_a_bench_target_or_round_count_that_cannot_work_is_refused_before_the_run(argv, message, capsys):
+    from factorgraph_ai.cli import main
+
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
