@@ -14,15 +14,20 @@ from abc import ABC, abstractmethod
 import numpy as np
 from numpy.typing import ArrayLike
 
-from factorgraph_ai import DataError, DimensionError, DivergenceError, FactorGraph
+from factorgraph_ai import (
+    STABLE_RADIUS,
+    DataError,
+    DimensionError,
+    DivergenceError,
+    FactorGraph,
+    spectral_radius,
+)
 from factorgraph_ai.values import finite_array, float_array
 
 from ._tick import FusedTick, TickMaps, TickSlots
 
 #: the one dtype the fused tick (and its compiled kernel) takes without a conversion
 F64 = np.dtype(np.float64)
-#: a tick map whose spectral radius exceeds this grows some belief every tick
-STABLE_RADIUS = 1.0 + 1e-9
 
 
 def per_joint(value: ArrayLike, n: int, what: str, allow_matrix: bool = False) -> np.ndarray:
@@ -71,6 +76,10 @@ class Controller(ABC):
     #: the u-AIC uses a velocity reference; the AIC only the position goal
     uses_velocity_reference = False
     _tick: FusedTick  # built by the subclass's _build_tick (see _install_tick)
+    sigma: dict[str, np.ndarray]  # the variances by name (the subclass's _take_settings)
+    # per turn, the views of mu and mu' in that turn's buffer (the subclass's reset)
+    _mu_views: list[np.ndarray]
+    _mu_p_views: list[np.ndarray]
 
     def __init__(self, graph: FactorGraph, n_joints: int, dt: float, sensor_factor: str) -> None:
         number = isinstance(dt, (int, float, np.integer, np.floating)) and not isinstance(dt, bool)
@@ -93,10 +102,10 @@ class Controller(ABC):
         z_new = v @ step[:, :nz] + step0[:nz] and w = v @ inputs_of_v (the inputs the graph sees,
         from v), so rw = v @ R + r0 with R and r0 below."""
         nz = self._nz
-        wz, ww, wc = self.fe.whitened_maps(None)
+        wz, ww, wc = self.fe.maps.whitened_maps(None)
         readout = step[:, :nz] @ wz + inputs_of_v @ ww
         readout0 = step0[:nz] @ wz + wc
-        rows = self.fe.term_rows(self._sensor_factor)
+        rows = self.fe.maps.term_rows(self._sensor_factor)
         return TickMaps(step, step0, readout, readout0, rows, self.fe.log_norm)
 
     def _plain_inputs(self) -> np.ndarray:
@@ -143,7 +152,7 @@ class Controller(ABC):
         """The step's inputs as float arrays of the tick's shape (broadcast views), or a
         DimensionError naming the one that does not fit. The fast path skips this when every
         input already is an array of that shape."""
-        out = []
+        out: list[np.ndarray | None] = []
         for name, value in inputs.items():
             if value is None and name in ("goal_velocity", "f_ol"):  # the optional ones
                 out.append(None)
@@ -186,7 +195,9 @@ class Controller(ABC):
                 continue
             arr = float_array(value, f"{type(self).__name__}.step: input '{name}'")
             if not np.isfinite(arr).all():
-                rows = np.flatnonzero(~np.isfinite(arr).all(axis=-1)) if arr.ndim == 2 else []
+                rows: np.ndarray | list[int] = (
+                    np.flatnonzero(~np.isfinite(arr).all(axis=-1)) if arr.ndim == 2 else []
+                )
                 where = f" in batch row(s) {', '.join(map(str, rows[:5]))}" if len(rows) else ""
                 raise DataError(
                     f"{type(self).__name__}.step: input '{name}' contains NaN or inf{where}; "
@@ -214,9 +225,7 @@ class Controller(ABC):
         return self._tick.T[: self._nz, : self._nz]
 
     def _radius(self) -> tuple[float, int]:
-        values, vectors = np.linalg.eig(self._recursion().T)
-        k = int(np.argmax(np.abs(values)))
-        return float(np.abs(values[k])), int(np.argmax(np.abs(vectors[:, k])))
+        return spectral_radius(self._recursion().T)
 
     def _largest_stable_dt(self) -> float:
         """Bisection on dt (only when building failed): the tick map is rebuilt at each trial dt."""
@@ -257,12 +266,16 @@ class Controller(ABC):
         """Fold this tick's squared sensory errors into the running estimates; every
         ``every`` ticks, rebuild the graph with the learned variances (see precision.py).
         ``sensors``: (variance name, observed input, belief slice of v) per sensor."""
+        learners = self._learners
+        assert learners is not None  # only a controller that learns its precisions comes here
         rebuild = False
         for key, y, belief in sensors:
-            rebuild |= self._learners[key].update((v[..., self._w[y]] - v[..., belief]) ** 2)
+            rebuild |= learners[key].update((v[..., self._w[y]] - v[..., belief]) ** 2)
         if rebuild:
+            if self._configured_curvature is None:  # the graph as configured, before any learning
+                self._configured_curvature = self._curvature()
             for key, _, _ in sensors:
-                self.sigma[key] = self._learners[key].held()
+                self.sigma[key] = learners[key].held()
             self.graph = self._build_graph()
             self.fe = self.graph.compile()
             self._rebuild_tick(learned=[key for key, _, _ in sensors])
@@ -279,6 +292,48 @@ class Controller(ABC):
             self._raise_nonfinite(inputs)
         return v
 
+    #: the curvature of the descended terms per entry of z as configured (kept at the first rebuild)
+    _configured_curvature: np.ndarray | None = None
+    _learners: dict | None = None
+
+    def _descended_terms(self) -> list[str] | None:
+        """The factors the beliefs descend (None: all of F); the u-AIC's state descends its own."""
+        return None
+
+    def _curvature(self) -> np.ndarray:
+        """The diagonal of the descended terms' Hessian d2F/dz2, per entry of z."""
+        return np.diagonal(self.fe.maps.gradient_maps(self._descended_terms()).zz).copy()
+
+    def _scaled_rates(self, rates: dict) -> dict:
+        """The descent's rates, per unit of the configured precision once a variance is learned.
+
+        An explicit gradient step moves a belief by dt x rate x curvature of its error; it is
+        stable only while that product stays below 2 (for one belief; the tick map's spectral
+        radius says it in general). Learning a variance below its configuration raises the
+        curvature (the paper presets configure 1 where the encoders' noise is 1e-6: a factor
+        of 1e6), so the fixed rates of the configuration overshoot and the tick map crosses
+        radius 1. Each rate is therefore scaled by configured / current curvature on its
+        entry (a diagonal preconditioner): the step the configuration gave is kept, and what
+        learning changes is how the step is shared between the sensors and the priors. With
+        nothing learned yet the rates are the configured ones exactly."""
+        if self._configured_curvature is None:
+            return rates
+        lay = self.fe.layout
+        current = self._curvature()
+        scale = np.where(current > 0.0, self._configured_curvature / np.maximum(current, 1e-300), 1.0)
+        vector = lay.rate_vector(rates) * scale
+        return {name: vector[lay.z_slices[name]] for name in rates}
+
+    def _action_rate_scale(self) -> np.ndarray | float:
+        """The AIC's action descends dF/du = sum_y dF/dy (dy/du = I), whose curvature is
+        Pi_y0 + Pi_y1: its rate is scaled as the beliefs' are (configured / learned)."""
+        if self._configured_curvature is None or self._learners is None:
+            return 1.0
+        learners = self._learners
+        configured = sum(1.0 / learners[k].configured for k in ("sigma_y0", "sigma_y1"))
+        learned = 1.0 / np.asarray(self.sigma["sigma_y0"]) + 1.0 / np.asarray(self.sigma["sigma_y1"])
+        return configured / learned
+
     @property
     def sigma_y(self) -> np.ndarray:
         """The current sensory variances [position, velocity] per joint (learned if enabled)."""
@@ -294,6 +349,16 @@ class Controller(ABC):
     def u(self) -> np.ndarray:
         """The last command (zero after reset)."""
         return self._tick.u_views[self._tick.turn]
+
+    @property
+    def mu(self) -> np.ndarray:
+        """The position belief after the last tick (views set up by the subclass's reset)."""
+        return self._mu_views[self._tick.turn]
+
+    @property
+    def mu_p(self) -> np.ndarray:
+        """The velocity belief after the last tick."""
+        return self._mu_p_views[self._tick.turn]
 
     def beliefs(self) -> dict:
         """The current beliefs by latent name."""
@@ -312,6 +377,7 @@ class Controller(ABC):
         diagonal of the Laplace covariance (the inverse Hessian of F). The controllers' graphs are
         affine, so it does not depend on the data: the precisions alone set it."""
         cov = self.fe.covariance(joint=True)
+        assert isinstance(cov, np.ndarray)  # joint=True: the one matrix, not per-latent blocks
         var = np.diagonal(cov, axis1=-2, axis2=-1)[..., self._position_slice()]
         return np.sqrt(var)
 

@@ -15,7 +15,7 @@ where dF/dy comes from the compiled graph's gradient with respect to its observe
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -119,14 +119,19 @@ class AIC(MultiSensor, Controller):
         self.torque_limits = torque_limits_of(torque_limits, n)
 
     def _build_graph(self) -> fgai.FactorGraph:
-        return aic_graph(self.settings.n_joints, self.orders, tau=self.tau, **self.sigma)
+        n, s = self.settings.n_joints, self.sigma
+        assert n is not None  # resolve_settings checked it
+        return aic_graph(
+            n, self.orders, sigma_y0=s["sigma_y0"], sigma_y1=s["sigma_y1"], sigma_mu0=s["sigma_mu0"],
+            sigma_mu1=s["sigma_mu1"], tau=self.tau,
+        )  # fmt: skip
 
     def _build_tick(self) -> None:
         """One affine map [z, w] -> [z_new, du], both from tick-k values, with F and the
         sensor factor's residual folded in (see Controller._readout_maps)."""
         fe, n, dt = self.fe, self.n, self.dt
-        descent = fe.descent_step({"mu": self.kappa_mu}, dt)
-        maps = fe.gradient_maps()
+        descent = fe.descent_step(self._scaled_rates({"mu": self.kappa_mu}), dt)
+        maps = fe.maps.gradient_maps()
         lay = fe.layout
         # sum over the sensors of dF/dy (dy/du taken as the identity)
         pick = np.zeros((lay.nw, n))
@@ -135,7 +140,7 @@ class AIC(MultiSensor, Controller):
         grad_y = np.vstack([maps.wz.T, maps.ww.T]) @ pick
         grad_y0 = maps.w0 @ pick
         step_t, step_0 = descent.fused()
-        scale = -dt * self.kappa_a
+        scale = -dt * self.kappa_a * self._action_rate_scale()
         step = np.hstack([step_t, grad_y * scale])
         step0 = np.concatenate([step_0, grad_y0 * scale])
         w = lay.w_slices
@@ -179,6 +184,8 @@ class AIC(MultiSensor, Controller):
         shape = self._input_shape
         if not fits_tick(shape, y_q, y_dq, goal):
             y_q, y_dq, goal = self._fit_inputs({"y_q": y_q, "y_dq": y_dq, "goal": goal})
+        if TYPE_CHECKING:  # fits_tick or _fit_inputs made them arrays (for mypy only: a hot path)
+            y_q, y_dq, goal = cast(np.ndarray, y_q), cast(np.ndarray, y_dq), cast(np.ndarray, goal)
         if not tick.tick(y_q, y_dq, goal, None):
             self._raise_nonfinite({"y_q": y_q, "y_dq": y_dq, "goal": goal})
         if self.bank is not None:
@@ -209,14 +216,6 @@ class AIC(MultiSensor, Controller):
 
     def _position_slice(self) -> slice:
         return self.fe.layout.slot_slices[("mu", 0)]
-
-    @property
-    def mu(self) -> np.ndarray:
-        return self._mu_views[self._tick.turn]
-
-    @property
-    def mu_p(self) -> np.ndarray:
-        return self._mu_p_views[self._tick.turn]
 
 
 def _one_number(value: object, what: str) -> float:

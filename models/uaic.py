@@ -30,7 +30,7 @@ gradient flow on mu_u with rate kappa_u (``action="descend"``).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -171,7 +171,9 @@ class UAIC(MultiSensor, Controller):
             UAICSettings, "UAIC", preset, settings, dict(overrides, n_joints=n_joints)
         )
         self._take_settings(resolved, action, torque_limits)
-        self.extensions = dict(feedforward=feedforward, control_cost=control_cost, smoothing=smoothing)
+        self.extensions: dict[str, Any] = dict(
+            feedforward=feedforward, control_cost=control_cost, smoothing=smoothing
+        )
         feedforward = None if feedforward is None else feedforward_pair(feedforward)
         self._f_ol = feedforward[0] if feedforward is not None and callable(feedforward[0]) else None
         self._learners = make_learners(
@@ -228,10 +230,19 @@ class UAIC(MultiSensor, Controller):
         self._predict = predict
 
     def _build_graph(self) -> fgai.FactorGraph:
-        return uaic_graph(self.settings.n_joints, self.variant, **self.sigma, **self.gains, **self.extensions)
+        n, s, g = self.settings.n_joints, self.sigma, self.gains
+        assert n is not None  # resolve_settings checked it
+        return uaic_graph(
+            n, self.variant, sigma_y0=s["sigma_y0"], sigma_y1=s["sigma_y1"], sigma_x0=s["sigma_x0"],
+            sigma_x1=s["sigma_x1"], sigma_u=s["sigma_u"], Kp=g["Kp"], Kd=g["Kd"], Ki=g["Ki"],
+            **self.extensions,
+        )  # fmt: skip
 
     def _state_name(self) -> str:
         return self._rule.state_name
+
+    def _descended_terms(self) -> list[str] | None:
+        return None if self.couple_action_to_state else self._state_terms()
 
     def _state_terms(self) -> list[str]:
         """The estimation block's factors: those that do not involve the action."""
@@ -249,7 +260,7 @@ class UAIC(MultiSensor, Controller):
         state = self._state_name()
         kappa_x = self._rule.state_rates(self.kappa_mu)
         state_terms = None if self.couple_action_to_state else self._state_terms()
-        descent = fe.descent_step({state: kappa_x, "u": 0.0}, dt, terms=state_terms)
+        descent = fe.descent_step(self._scaled_rates({state: kappa_x, "u": 0.0}), dt, terms=state_terms)
         if self._rule.carries_previous_state:
             descent = descent.alongside(self._cross_term())
         mode_u = fe.conditional_mode(["u"])
@@ -311,9 +322,11 @@ class UAIC(MultiSensor, Controller):
     def _cross_term(self) -> AffineStep:
         """The script's mu' update also takes -kappa_mu P_mu0 (mu_k - mu_{k-1})."""
         lay = self.fe.layout
-        maps = self.fe.gradient_maps(["p(mu)"])
+        maps = self.fe.maps.gradient_maps(["p(mu)"])
         route = np.zeros((lay.nz, lay.nz))
-        route[lay.slot_slices[("mu", 1)], lay.slot_slices[("mu", 0)]] = np.diag(self.kappa_mu)
+        rates = lay.rate_vector(self._scaled_rates({"mu": self.kappa_mu, "u": 0.0}))  # see _scaled_rates
+        kappa = rates[lay.slot_slices[("mu", 1)]]
+        route[lay.slot_slices[("mu", 1)], lay.slot_slices[("mu", 0)]] = np.diag(kappa)
         scale = -self.dt * route
         return AffineStep(np.eye(lay.nz) + (scale @ maps.zz).T, (scale @ maps.zw).T, scale @ maps.z0)
 
@@ -350,7 +363,8 @@ class UAIC(MultiSensor, Controller):
         start = 0.0 if self.integral0 is None else np.asarray(self.integral0, dtype=float)
         self._allocate(batch, z0, np.broadcast_to(start, shape + (self.n,)))  # u starts at zero
         self._views_for_step()
-        if hasattr(self._f_ol, "reset"):  # a feed-forward that keeps state across ticks starts afresh
+        # a feed-forward that keeps state across ticks starts afresh
+        if self._f_ol is not None and hasattr(self._f_ol, "reset"):
             self._f_ol.reset()
         self._reset_gates(shape)
         return self
@@ -380,6 +394,9 @@ class UAIC(MultiSensor, Controller):
         if not fits_tick(shape, y_q, y_dq, goal, goal_velocity):
             inputs = {"y_q": y_q, "y_dq": y_dq, "goal": goal, "goal_velocity": goal_velocity}
             y_q, y_dq, goal, goal_velocity = self._fit_inputs(inputs)
+        if TYPE_CHECKING:  # fits_tick or _fit_inputs made them arrays (for mypy only: a hot path)
+            y_q, y_dq, goal = cast(np.ndarray, y_q), cast(np.ndarray, y_dq), cast(np.ndarray, goal)
+            goal_velocity = cast("np.ndarray | None", goal_velocity)
         if self._extra_inputs:
             self._write_extra_inputs(tick, y_q, y_dq, goal, goal_velocity)
         if self._learners is not None:
@@ -448,14 +465,6 @@ class UAIC(MultiSensor, Controller):
 
     def _position_slice(self) -> slice:
         return self._q
-
-    @property
-    def mu(self) -> np.ndarray:
-        return self._mu_views[self._tick.turn]
-
-    @property
-    def mu_p(self) -> np.ndarray:
-        return self._mu_p_views[self._tick.turn]
 
     @property
     def mu_u(self) -> np.ndarray:

@@ -69,7 +69,7 @@ def test_a_lag_too_large_for_memory_is_named_not_a_memory_error():
 def test_a_variance_whose_inverse_overflows_is_a_noise_error(variance):
     g = fgai.FactorGraph("tiny")
     x = g.latent("x", 2)
-    with pytest.raises(fgai.NoiseError, match="too close to singular"):
+    with pytest.raises(fgai.NoiseError, match="outside the float64 range"):
         g.gaussian(x, mean=0.0, variance=variance)
 
 
