@@ -124,13 +124,13 @@ def names_of(value: object, what: str) -> tuple[str, ...]:
     if isinstance(value, str):
         raise RoleError(f"{what} takes a sequence of node names; write {what}=({value!r},)")
     try:
-        names = tuple(value)  # type: ignore[call-overload]
+        names: tuple[object, ...] = tuple(value)  # type: ignore[call-overload,arg-type]
     except TypeError:
         raise RoleError(f"{what} takes a sequence of node names, got {value!r}") from None
     bad = [n for n in names if not isinstance(n, str)]
     if bad:
         raise RoleError(f"{what}: node names are strings, got {bad!r}")
-    return names
+    return tuple(str(n) for n in names)
 
 
 def node_kind(graph: FactorGraph, name: str, what: str) -> str:

@@ -239,10 +239,10 @@ class ClosedLoop:
     ) -> None:
         if not isinstance(goals, Goals):
             raise ValueError(f"goals must be a Goals (Goals.constant(goal), ...), got {type(goals).__name__}")
-        dt = finite_array(dt, "ClosedLoop: dt")
-        if dt.ndim or not dt > 0:
-            raise ValueError(f"ClosedLoop: dt must be a positive number of seconds, got {dt.tolist()!r}")
-        self.controller, self.plant, self.goals, self.dt = controller, plant, goals, float(dt)
+        seconds = finite_array(dt, "ClosedLoop: dt")
+        if seconds.ndim or not seconds > 0:
+            raise ValueError(f"ClosedLoop: dt must be a positive number of seconds, got {dt!r}")
+        self.controller, self.plant, self.goals, self.dt = controller, plant, goals, float(seconds)
         self.hooks = hooks if hooks is not None else Hooks()
         self.delay, self.u0, self.tape = bool(delay), u0, tape
         port, fast = getattr(plant, "port", None), tape is not None and tape.noise is not None
