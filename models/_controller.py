@@ -67,6 +67,17 @@ def torque_limits_of(value: ArrayLike | None, n: int) -> np.ndarray | None:
     return limits
 
 
+def integral_clamp_of(value: ArrayLike | None, n: int, what: str) -> np.ndarray | None:
+    """None (no clamp) or a bound >= 0 per joint on the integral: a negative bound would clip the
+    integral into an empty range and pin it to the bound's sign, without a word."""
+    if value is None:
+        return None
+    clamp = per_joint(value, n, what)
+    if np.any(clamp < 0):
+        raise DataError(f"{what} must be >= 0 per joint, got {clamp.tolist()}; pass None for no clamp")
+    return clamp
+
+
 class Controller(ABC):
     """Base class: reset(q0, dq0), then step(y_q, y_dq, goal, goal_velocity=None) -> u.
 

@@ -32,7 +32,7 @@ from numpy.typing import ArrayLike
 
 from factorgraph_ai import AffineStep, FactorGraph, IndeterminateError, spectral_radius
 
-from ._controller import Controller, fits_tick, per_joint, torque_limits_of
+from ._controller import Controller, fits_tick, integral_clamp_of, per_joint, torque_limits_of
 from ._tick import TickSlots
 from .graph_roles import (
     INPUTS,
@@ -192,7 +192,7 @@ class GraphController(Controller):
         self.torque_limits = torque_limits_of(torque_limits, n)
         self.integral_clamp = None
         if integral is not None:
-            self.integral_clamp = None if integral.clamp is None else per_joint(integral.clamp, n, "clamp")
+            self.integral_clamp = integral_clamp_of(integral.clamp, n, "integral clamp")
             if integral.sides not in (1, 2):
                 raise RoleError(f"integral: sides must be 1 or 2, got {integral.sides!r}")
         self._rules = {name: probe_rule(rule, self.fe, name) for name, rule in self._predict.items()}

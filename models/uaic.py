@@ -38,7 +38,7 @@ from numpy.typing import ArrayLike
 import factorgraph_ai as fgai
 from factorgraph_ai import AffineStep, DataError, Expr
 
-from ._controller import Controller, fits_tick, per_joint, torque_limits_of
+from ._controller import Controller, fits_tick, integral_clamp_of, per_joint, torque_limits_of
 from ._tick import TickSlots
 from .multisensor import MultiSensor
 from .precision import make_learners
@@ -213,7 +213,7 @@ class UAIC(MultiSensor, Controller):
         self.kappa_mu = per_joint(s.kappa_mu, n, "kappa_mu")
         self.kappa_u = per_joint(s.kappa_u, n, "kappa_u")
         clamp = s.integral_clamp
-        self.integral_clamp = None if clamp is None else per_joint(clamp, n, "integral_clamp")
+        self.integral_clamp = integral_clamp_of(clamp, n, "integral_clamp")
         self.torque_limits = torque_limits_of(torque_limits, n)
 
     def _locate_state(self) -> None:

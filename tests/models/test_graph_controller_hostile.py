@@ -149,3 +149,12 @@ def test_a_bad_descent_rate_names_its_latent(kind, latent):
     fe = g.compile()
     with pytest.raises(fgai.DataError, match=f"descent rate of '{latent}'"):
         fe.layout.rate_vector(rate)
+
+
+@FAST
+@given(st.floats(-1e6, -1e-9))
+def test_a_negative_integral_clamp_is_refused_not_applied(clamp):
+    with pytest.raises(fgai.DataError, match="clamp must be >= 0"):
+        models.make_controller("uaic", "panda", integral_clamp=clamp)
+    with pytest.raises(fgai.DataError, match="clamp must be >= 0"):
+        models.uaic_horizon(2, dynamics=models.JointDynamics(np.eye(7)), integral_clamp=clamp)
