@@ -48,6 +48,15 @@ def whole_number(value: Any, what: str, least: int) -> int:
     return int(value)
 
 
+def _check_tape(tape: Tape, ticks: int, q_shape: tuple[int, ...]) -> None:
+    """A ValueError when the tape has too few rows or rows of another shape than the plant's state."""
+    if len(tape.u) < ticks or tape.u.shape[1:] != q_shape:
+        raise ValueError(
+            f"the Tape holds {len(tape.u)} rows of shape {tape.u.shape[1:]}; this run needs {ticks} rows "
+            f"of the plant's state shape {q_shape} (Tape.empty(ticks, n) is for one unbatched plant)"
+        )
+
+
 def _per_trial(value: ArrayLike, batch: int, what: str) -> np.ndarray:
     """A scalar or one value per trial, as [batch] floats (a ValueError naming ``what``)."""
     arr = float_array(value, what).reshape(-1)
@@ -255,6 +264,8 @@ class ClosedLoop:
     def run(self, ticks: int) -> None:
         """Run ``ticks`` ticks (the hot path: everything is looked up once, before the loop)."""
         ticks = whole_number(ticks, "ClosedLoop.run: ticks", 0)
+        if self.tape is not None:
+            _check_tape(self.tape, ticks, np.shape(self.plant.q))
         goal_rows, gv_rows = self.goals.rows(np.arange(ticks) * self.dt)
         h, c, plant = self.hooks, self.controller, self.plant
         readings, disturb, before, after, blocked, periodic = (

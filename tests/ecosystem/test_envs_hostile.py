@@ -132,3 +132,15 @@ def test_a_bench_target_or_round_count_that_cannot_work_is_refused_before_the_ru
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
+
+
+@FAST
+@given(st.integers(1, 4), st.integers(0, 3))
+def test_a_tape_of_another_shape_or_too_few_rows_is_refused(batch, short):
+    class Batched(_Still):
+        q = np.zeros((batch, 2))
+
+    goals = loop.Goals.constant(np.zeros((batch, 2)))
+    lp = loop.ClosedLoop(_Still(), Batched(), goals, dt=1e-3, tape=loop.Tape.empty(5 - short, 2))
+    with pytest.raises(ValueError, match="the Tape holds"):
+        lp.run(5)
