@@ -14,6 +14,8 @@
   command builds controllers from.
 """
 
+from ._tick import TickProgram
+from ._tick_kernel import TICK as TICK_KERNEL  # the compiled one-row tick (None: numpy)
 from .aic import AIC, aic_graph
 from .baselines import PID, Impedance, ZeroTorque
 from .blocks import block_diagram, blocks_to_dot, draw_blocks
@@ -47,6 +49,8 @@ __all__ = [
     "Impedance",
     "ZeroTorque",
     "ControllerProtocol",
+    "TickProgram",
+    "TICK_KERNEL",
     "aic_graph",
     "uaic_graph",
     "PRESETS",

@@ -24,7 +24,7 @@ from factorgraph_ai import (
 )
 from factorgraph_ai.values import finite_array, float_array
 
-from ._tick import FusedTick, TickMaps, TickSlots
+from ._tick import FusedTick, TickMaps, TickProgram, TickSlots
 
 #: the one dtype the fused tick (and its compiled kernel) takes without a conversion
 F64 = np.dtype(np.float64)
@@ -129,6 +129,24 @@ class Controller(ABC):
             self._tick = FusedTick(self._nz, self._nw, slots, maps)
         else:
             self._tick.set_maps(maps)
+
+    def compiled_tick(self) -> TickProgram | None:
+        """This controller's tick for a compiled loop (see :class:`TickProgram`), after reset():
+        None when step() does more than the fused tick (a batch, extra sensors or gates,
+        precision learning, inputs the tick does not write itself), when the controller does not
+        say where its beliefs sit (``_belief_slices``), or when the compiled kernel is off."""
+        slices = self._belief_slices()
+        if slices is None or not self._tick.allocated or not self._fused_only():
+            return None
+        return self._tick.program(*slices)
+
+    def _fused_only(self) -> bool:
+        """Whether step() is the fused tick alone."""
+        return getattr(self, "bank", None) is None and getattr(self, "_learners", None) is None
+
+    def _belief_slices(self) -> tuple[slice, slice] | None:
+        """Where mu and mu' sit in z (None: not said, so no compiled loop runs this controller)."""
+        return None
 
     # -- state -------------------------------------------------------------------------------
     def _allocate(self, batch: int | None, z0: np.ndarray, integral0: np.ndarray | None = None) -> None:

@@ -217,6 +217,10 @@ class AIC(MultiSensor, Controller):
     def _position_slice(self) -> slice:
         return self.fe.layout.slot_slices[("mu", 0)]
 
+    def _belief_slices(self) -> tuple[slice, slice]:
+        lay = self.fe.layout
+        return lay.slot_slices[("mu", 0)], lay.slot_slices[("mu", 1)]
+
 
 def _one_number(value: object, what: str) -> float:
     arr = finite_array(value, f"AIC: {what}")
