@@ -60,7 +60,14 @@ def whole_number(value: Any, what: str, least: int) -> int:
 
 def _check_tape(tape: Tape, ticks: int, q_shape: tuple[int, ...]) -> None:
     """A ValueError when the tape has too few rows or rows of another shape than the plant's state."""
-    if len(tape.u) < ticks or tape.u.shape[1:] != q_shape:
+    state = tuple(q_shape)
+    while state and state[0] == 1:  # a batch of one writes into an unbatched row
+        state = state[1:]
+    try:
+        fits = np.broadcast_shapes(state, tape.u.shape[1:]) == tape.u.shape[1:]
+    except ValueError:
+        fits = False
+    if len(tape.u) < ticks or not fits:
         raise ValueError(
             f"the Tape holds {len(tape.u)} rows of shape {tape.u.shape[1:]}; this run needs {ticks} rows "
             f"of the plant's state shape {q_shape} (Tape.empty(ticks, n) is for one unbatched plant)"

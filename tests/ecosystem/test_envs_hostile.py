@@ -137,6 +137,9 @@ def test_a_bench_target_or_round_count_that_cannot_work_is_refused_before_the_ru
 @FAST
 @given(st.integers(1, 4), st.integers(0, 3))
 def test_a_tape_of_another_shape_or_too_few_rows_is_refused(batch, short):
+    if batch == 1 and short == 0:  # a batch of one writes into the unbatched rows: it fits
+        return
+
     class Batched(_Still):
         q = np.zeros((batch, 2))
 
