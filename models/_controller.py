@@ -24,6 +24,7 @@ from factorgraph_ai import (
 )
 from factorgraph_ai.values import finite_array, float_array
 
+from ._state import ViewState
 from ._tick import FusedTick, TickMaps, TickProgram, TickSlots
 
 #: the one dtype the fused tick (and its compiled kernel) takes without a conversion
@@ -78,11 +79,13 @@ def integral_clamp_of(value: ArrayLike | None, n: int, what: str) -> np.ndarray 
     return clamp
 
 
-class Controller(ABC):
+class Controller(ViewState, ABC):
     """Base class: reset(q0, dq0), then step(y_q, y_dq, goal, goal_velocity=None) -> u.
 
     The arrays step() returns and the beliefs (mu, mu_p, z) are views of the tick's buffers,
-    valid until the step after next: copy them to keep them longer."""
+    valid until the step after next: copy them to keep them longer. A controller is a value:
+    ``copy.copy``, ``copy.deepcopy`` and pickle give an independent controller whose next
+    action equals the original's (see models/_state.py)."""
 
     #: the u-AIC uses a velocity reference; the AIC only the position goal
     uses_velocity_reference = False
@@ -106,6 +109,10 @@ class Controller(ABC):
         self._w = {name: slice(lay.nz + sl.start, lay.nz + sl.stop) for name, sl in lay.w_slices.items()}
         self._batch: int | None = None
         self._input_shape: tuple[int, ...] = (self.n,)
+
+    def _view_owners(self) -> list[np.ndarray]:
+        tick = self.__dict__.get("_tick")
+        return [] if tick is None else [tick.buffers]
 
     # -- the fused tick ------------------------------------------------------------------------
     def _readout_maps(self, step: np.ndarray, step0: np.ndarray, inputs_of_v: np.ndarray) -> TickMaps:
@@ -230,11 +237,22 @@ class Controller(ABC):
                 where = f" in batch row(s) {', '.join(map(str, rows[:5]))}" if len(rows) else ""
                 raise DataError(
                     f"{type(self).__name__}.step: input '{name}' contains NaN or inf{where}; "
-                    "the controller's beliefs were left as they were"
+                    "the controller's beliefs were left as they were" + self._diverged_hint()
                 )
         raise DivergenceError(
             f"{type(self).__name__}: this tick's beliefs or action overflowed to NaN or inf (tick "
             f"{self._tick.ticks}); the states or sensor readings are too large (near 1e308) for float64"
+        )
+
+    def _diverged_hint(self) -> str:
+        """When the last command was huge, readings that turn NaN come from a plant it threw off."""
+        last = np.abs(np.asarray(self.u, dtype=float))
+        peak = float(np.max(last)) if last.size and np.isfinite(last).all() else float("inf")
+        if peak < 1e6:
+            return ""
+        return (
+            f" (the last command reached {peak:.3g} N m: a plant driven by it diverges; "
+            "check the gains and variances, e.g. a --set value)"
         )
 
     # -- stability of the tick map ------------------------------------------------------------

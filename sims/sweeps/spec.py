@@ -29,12 +29,12 @@ import os
 import tomllib
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any
 
+from factorgraph_ai.checks import count, number
 from factorgraph_ai.models import CONTROLLERS
 
-from ..presets import SpecError, check_controller, check_options
+from ..presets import SpecError, check_controller, check_options, read_small_text
 from .perturbations import PERTURBATIONS, check_tables
 
 __all__ = [
@@ -49,6 +49,8 @@ __all__ = [
 ]
 
 PLANTS = ("arm2dof", "panda")
+#: the longest trial a spec may ask for (s)
+MAX_DURATION = 3600.0
 PANDA_EXPERIMENTS = ("tracking", "interaction", "collision")
 FORMATS = ("csv", "parquet")
 _TOP = ("plant", "controllers", "trials", "seed", "chunk", "duration", "experiment", "threads", "format")
@@ -78,21 +80,29 @@ class SweepSpec:
         return out
 
 
-def read_toml(path: str | os.PathLike) -> dict:
-    """A TOML file as a dict; a missing or malformed file is a :class:`SpecError` naming it."""
-    path = Path(path)
-    if not path.is_file():
-        raise SpecError(f"spec file {path} does not exist")
+def read_toml(path: str | os.PathLike, what: str = "spec file") -> dict:
+    """A TOML file as a dict; a missing, special, oversized, non-UTF-8 or malformed file is a
+    :class:`SpecError` naming it and what is wrong."""
+    text = read_small_text(path, what, SpecError)
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise SpecError(f"spec file {path} is not valid TOML: {exc}") from None
+        raise SpecError(f"{what} {path} is not valid TOML: {exc}") from None
+
+
+#: the largest count a spec takes (trials, chunk, threads, parallel): past it the trial ids and
+#: the size estimates leave int64, and no run of that size is meant
+MAX_COUNT = 10**9
 
 
 def positive_int(data: Mapping[str, Any], key: str, default: int | None = None) -> int:
     value = data.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+    if isinstance(value, bool) or not isinstance(value, int):
         raise SpecError(f"{key} must be a whole number >= 1, got {value!r}")
+    value = count(value, key, 1, error=SpecError)
+    if value > MAX_COUNT:
+        shown = value if len(str(value)) < 30 else f"a {len(str(value))}-digit number"
+        raise SpecError(f"{key} = {shown} is over {MAX_COUNT:.0e}, the largest count a spec takes")
     return value
 
 
@@ -105,14 +115,12 @@ def _choice(data: Mapping[str, Any], key: str, choices: tuple[str, ...], default
 
 def _duration(data: Mapping[str, Any], plant: str) -> float | None:
     value = data.get("duration", 10.0 if plant == "arm2dof" else None)
-    if value is None:
-        return None
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-        raise SpecError(f"duration must be a positive number of seconds, got {value!r}")
-    return float(value)
+    if value is None and plant == "panda":
+        return None  # the experiment's own length
+    return number(value, "duration (s)", 0.0, MAX_DURATION, low_open=True, error=SpecError)
 
 
-def _options(data: Mapping[str, Any], controllers: tuple[str, ...]) -> dict[str, dict]:
+def _options(data: Mapping[str, Any], controllers: tuple[str, ...], plant: str) -> dict[str, dict]:
     options = data.get("options", {})
     if not isinstance(options, Mapping):
         raise SpecError("[options] must be a table of tables, e.g. [options.uaic] variant = 'paper'")
@@ -121,7 +129,7 @@ def _options(data: Mapping[str, Any], controllers: tuple[str, ...]) -> dict[str,
             raise SpecError(f"[options.{name}]: {name!r} is not among controllers = {list(controllers)}")
         if not isinstance(table, Mapping):
             raise SpecError(f"[options.{name}] must be a table of registry options")
-    return {name: check_options(name, table, f"[options.{name}]") for name, table in options.items()}
+    return {name: check_options(name, table, f"[options.{name}]", plant) for name, table in options.items()}
 
 
 def _unknown_top_level(data: Mapping[str, Any]) -> None:
@@ -139,6 +147,9 @@ def sweep_spec(data: Mapping[str, Any]) -> SweepSpec:
     if not isinstance(controllers, list) or not controllers:
         raise SpecError("controllers must be a non-empty list of registry names, e.g. ['aic', 'uaic']")
     names = tuple(check_controller(c, plant, "controllers") for c in controllers)
+    twice = sorted({c for c in names if names.count(c) > 1})
+    if twice:
+        raise SpecError(f"controllers lists {', '.join(map(repr, twice))} more than once; name each once")
     experiment = _choice(data, "experiment", PANDA_EXPERIMENTS, None) if plant == "panda" else None
     if plant == "arm2dof" and "experiment" in data:
         raise SpecError("experiment is for the Panda only; the 2-DOF arm runs reaching trials")
@@ -155,15 +166,15 @@ def sweep_spec(data: Mapping[str, Any]) -> SweepSpec:
         threads=positive_int(data, "threads", 1),
         format=_choice(data, "format", FORMATS, "csv"),
         tables=tables,
-        options=_options(data, names),
+        options=_options(data, names, plant),
     )
 
 
 def _seed(data: Mapping[str, Any]) -> int:
     seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+    if isinstance(seed, bool) or not isinstance(seed, int):
         raise SpecError(f"seed must be a whole number >= 0, got {seed!r}")
-    return seed
+    return count(seed, "seed", 0, 2**32 - 1, error=SpecError)
 
 
 def load_sweep_spec(path: str | os.PathLike) -> SweepSpec:
