@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import checks
 from ._chain import AFFINE_TICK, ChainBuffers
 from ._dense_window import DenseWindow
 from ._errors import DataError, ModelError
@@ -292,10 +293,7 @@ def prior_information(t: StepTemplate, prior) -> tuple[np.ndarray, np.ndarray]:
 
 def positive_tolerance(tol, owner: str) -> float:
     """A finite number > 0 (not a bool), else a ModelError naming ``owner``'s tol."""
-    number = isinstance(tol, (int, float, np.integer, np.floating)) and not isinstance(tol, bool)
-    if not (number and np.isfinite(tol) and tol > 0):
-        raise ModelError(f"{owner}: tol must be a positive number, got {tol!r}")
-    return float(tol)
+    return checks.number(tol, f"{owner}: tol", 0.0, low_open=True, error=ModelError)
 
 
 def _buffers(capacity: int, nr: int) -> ChainBuffers:

@@ -34,7 +34,7 @@ import scipy.linalg
 from numpy.typing import ArrayLike
 
 import factorgraph_ai as fgai
-from factorgraph_ai import DataError, Expr
+from factorgraph_ai import DataError, Expr, checks
 from factorgraph_ai.values import finite_array
 
 from ._controller import per_joint
@@ -78,11 +78,7 @@ class JointDynamics:
 
 def positive_seconds(value: Any, what: str) -> float:
     """A finite number of seconds > 0 (not a bool, nor text), or a DataError naming ``what``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise DataError(f"{what} must be a positive number of seconds, got {value!r}")
-    if not (np.isfinite(value) and value > 0):
-        raise DataError(f"{what} must be a positive, finite number of seconds, got {value!r}")
-    return float(value)
+    return checks.number(value, f"{what} (s)", 0.0, low_open=True)
 
 
 def _inertia(value: ArrayLike) -> np.ndarray:
@@ -103,9 +99,7 @@ def _inertia(value: ArrayLike) -> np.ndarray:
 
 
 def _horizon_length(H: Any) -> int:
-    if isinstance(H, bool) or not isinstance(H, (int, np.integer)) or H < 1:
-        raise RoleError(f"the horizon H must be a whole number >= 1 of planned actions, got {H!r}")
-    return int(H)
+    return checks.count(H, "the horizon H", 1, error=RoleError)  # of planned actions
 
 
 def _plan_model(dynamics: Any, plan_dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -235,8 +229,7 @@ def uaic_horizon(
             "uaic_horizon needs dynamics=JointDynamics(inertia, damping) (the plant's linearisation)"
         )
     H = _horizon_length(H)
-    if not isinstance(predict_with_dynamics, (bool, np.bool_)):
-        raise DataError(f"predict_with_dynamics must be True or False, got {predict_with_dynamics!r}")
+    checks.truth(predict_with_dynamics, "predict_with_dynamics")
     s = resolve_settings(UAICSettings, "UAIC", preset, None, settings)
     n, dt = s.n_joints, s.dt
     plan_dt = PLAN_DT if plan_dt is None else positive_seconds(plan_dt, "uaic_horizon: plan_dt")

@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from factorgraph_ai import checks
 from factorgraph_ai.values import finite_array, float_array
 
 from . import _control_callback
@@ -52,10 +53,8 @@ __all__ = ["ClosedLoop", "Goals", "Hooks", "Tape", "CollisionWindows", "PERIOD"]
 
 
 def whole_number(value: Any, what: str, least: int) -> int:
-    """An int >= ``least`` (not a bool, a float or text), or a ValueError naming ``what``."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
-        raise ValueError(f"{what} must be a whole number >= {least}, got {value!r}")
-    return int(value)
+    """An int >= ``least`` (not a bool, 2.5 or text), or a ValueError naming ``what``."""
+    return checks.count(value, what, least, error=ValueError)
 
 
 def _check_tape(tape: Tape, ticks: int, q_shape: tuple[int, ...]) -> None:
@@ -282,10 +281,8 @@ class ClosedLoop:
     ) -> None:
         if not isinstance(goals, Goals):
             raise ValueError(f"goals must be a Goals (Goals.constant(goal), ...), got {type(goals).__name__}")
-        seconds = finite_array(dt, "ClosedLoop: dt")
-        if seconds.ndim or not seconds > 0:
-            raise ValueError(f"ClosedLoop: dt must be a positive number of seconds, got {dt!r}")
-        self.controller, self.plant, self.goals, self.dt = controller, plant, goals, float(seconds)
+        seconds = checks.number(dt, "ClosedLoop: dt (s)", 0.0, low_open=True)
+        self.controller, self.plant, self.goals, self.dt = controller, plant, goals, seconds
         self.hooks = hooks if hooks is not None else Hooks()
         self.delay, self.u0, self.tape, self.compiled = bool(delay), u0, tape, bool(compiled)
         port, fast = getattr(plant, "port", None), tape is not None and tape.noise is not None

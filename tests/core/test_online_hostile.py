@@ -53,9 +53,9 @@ def test_a_read_lag_that_is_no_whole_number_is_named(lag):
     )
 )
 def test_a_tolerance_that_is_no_positive_number_is_named(tol):
-    with pytest.raises(fgai.ModelError, match="tol must be a positive number"):
+    with pytest.raises(fgai.ModelError, match="tol .*(> 0|number)"):
         smoother(tol=tol)
-    with pytest.raises(fgai.ModelError, match="tol must be a positive number"):
+    with pytest.raises(fgai.ModelError, match="tol .*(> 0|number)"):
         fgai.RecedingHorizon(linear_template(F, C, Q, R), {"x_prev": "x"}, horizon=3, tol=tol)
 
 

@@ -73,9 +73,17 @@ def test_a_goal_that_is_no_finite_number_is_refused(goal):
 
 
 @FAST
-@given(st.one_of(st.integers(max_value=-1), st.booleans(), st.floats(), st.text(max_size=2)))
+@given(
+    st.one_of(
+        st.integers(max_value=-1),
+        st.booleans(),
+        st.floats(-1e6, 1e6).filter(lambda v: not v.is_integer()),  # 3.0 is taken as 3
+        st.sampled_from([float("nan"), float("inf")]),
+        st.text(max_size=2),
+    )
+)
 def test_ticks_that_are_no_whole_number_are_refused(ticks):
-    with pytest.raises(ValueError, match="ticks must be a whole number"):
+    with pytest.raises(ValueError, match="ticks .*whole number"):
         loop.Tape.empty(ticks, 2)
 
 
@@ -100,8 +108,8 @@ class _Still:
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        (dict(dt=0.0), "dt must be a positive"),
-        (dict(dt=float("nan")), "dt contains NaN"),
+        (dict(dt=0.0), r"dt \(s\) is 0; it must be > 0"),
+        (dict(dt=float("nan")), r"dt \(s\) is nan"),
         (dict(goals="g"), "goals must be a Goals"),
     ],
 )

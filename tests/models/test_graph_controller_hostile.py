@@ -76,7 +76,7 @@ def test_an_inertia_that_is_no_mass_matrix_is_refused(inertia):
 @FAST
 @given(NOT_SECONDS)
 def test_a_step_that_is_no_positive_time_is_refused(h):
-    with pytest.raises(fgai.DataError, match="positive"):
+    with pytest.raises(fgai.DataError, match=r"step h \(s\) .*> 0"):
         models.JointDynamics(np.eye(2)).discrete(h)
     if h is None:  # plan_dt=None takes the default
         return
@@ -98,7 +98,7 @@ def test_a_valid_inertia_discretises_to_the_exact_zero_order_hold(mass, damping)
 
 @pytest.mark.parametrize("H", [True, 2.5, "3", 0, -1, None])
 def test_a_horizon_that_is_no_whole_number_is_refused_not_truncated(H):
-    with pytest.raises(models.RoleError, match="horizon H must be a whole number"):
+    with pytest.raises(models.RoleError, match="horizon H .*whole number"):
         models.uaic_horizon(H, dynamics=models.JointDynamics(np.eye(7)))
 
 
@@ -107,7 +107,7 @@ def test_a_horizon_that_is_no_whole_number_is_refused_not_truncated(H):
     [
         (dict(dynamics="A, B"), "JointDynamics.* or a pair"),
         (dict(dynamics=(np.eye(14), "B")), "dynamics B"),
-        (dict(predict_with_dynamics="yes"), "True or False"),
+        (dict(predict_with_dynamics="yes"), "true or false"),
     ],
 )
 def test_malformed_horizon_options_are_named(kwargs, message):
