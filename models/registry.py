@@ -65,7 +65,13 @@ class ControllerEntry:
         declared = getattr(self.factory, "option_names", None)
         if callable(declared):  # the paper's controllers: their settings' fields and run options
             return tuple(declared())
-        params = inspect.signature(self.factory).parameters
+        try:
+            params = inspect.signature(self.factory).parameters
+        except (TypeError, ValueError):  # a builtin without a signature: its options are unknown
+            raise ModelError(
+                f"controller '{self.name}': cannot read the options of {self.factory!r} (no signature); "
+                "give a Python function or class as the factory"
+            ) from None
         return tuple(name for name in params if name not in ("self", "preset"))
 
     def check_options(self, options: Mapping[str, Any]) -> None:
@@ -178,6 +184,11 @@ def register_controller(
         )
     if name in _REGISTRY and (not replace or name in _BUILT_IN):
         raise ModelError(f"controller '{name}' is registered already; choose another name")
+    if presets is not None and not isinstance(presets, Mapping):
+        raise ModelError(
+            f"register_controller('{name}'): presets must be a dict plant -> preset name (or None), "
+            f"e.g. {{'panda': None}}; got {presets!r}"
+        )
     plants = dict.fromkeys(PLANTS) if presets is None else dict(presets)
     unknown = [p for p in plants if p not in PLANTS]
     if unknown:
@@ -221,6 +232,8 @@ _BUILT_IN = frozenset(_REGISTRY)
 def resolve_controller(spec: str) -> str:
     """A registered name as it is, or ``module:factory`` (a callable on the Python path, found by
     importlib and getattr; nothing is evaluated from the string) registered under ``spec``."""
+    if not isinstance(spec, str):
+        raise ModelError(f"a controller is a registry name or 'module:factory', got {spec!r}")
     if spec in _REGISTRY:
         return spec
     module_name, colon, attribute = spec.partition(":")

@@ -44,9 +44,42 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from factorgraph_ai import checks
+from factorgraph_ai.values import finite_array, float_array
+
 from . import _control_callback
 
 __all__ = ["ClosedLoop", "Goals", "Hooks", "Tape", "CollisionWindows", "PERIOD"]
+
+
+def whole_number(value: Any, what: str, least: int) -> int:
+    """An int >= ``least`` (not a bool, 2.5 or text), or a ValueError naming ``what``."""
+    return checks.count(value, what, least, error=ValueError)
+
+
+def _check_tape(tape: Tape, ticks: int, q_shape: tuple[int, ...]) -> None:
+    """A ValueError when the tape has too few rows or rows of another shape than the plant's state."""
+    state = tuple(q_shape)
+    while state and state[0] == 1:  # a batch of one writes into an unbatched row
+        state = state[1:]
+    try:
+        fits = np.broadcast_shapes(state, tape.u.shape[1:]) == tape.u.shape[1:]
+    except ValueError:
+        fits = False
+    if len(tape.u) < ticks or not fits:
+        raise ValueError(
+            f"the Tape holds {len(tape.u)} rows of shape {tape.u.shape[1:]}; this run needs {ticks} rows "
+            f"of the plant's state shape {q_shape} (Tape.empty(ticks, n) is for one unbatched plant)"
+        )
+
+
+def _per_trial(value: ArrayLike, batch: int, what: str) -> np.ndarray:
+    """A scalar or one value per trial, as [batch] floats (a ValueError naming ``what``)."""
+    arr = float_array(value, what).reshape(-1)
+    if arr.size not in (1, batch):
+        raise ValueError(f"{what} has {arr.size} values; give one, or one per trial ({batch})")
+    return np.broadcast_to(arr, (batch,)).copy()
+
 
 #: ticks between two calls of ``hooks.periodic`` (a power of two: the test is one bit mask)
 PERIOD = 1024
@@ -70,6 +103,10 @@ class Goals:
 
     @classmethod
     def constant(cls, goal: ArrayLike, goal_velocity: ArrayLike | None = None) -> Goals:
+        finite_array(goal, "Goals.constant: the goal")  # checked once; handed on as given
+        if goal_velocity is not None:
+            finite_array(goal_velocity, "Goals.constant: the goal velocity")
+
         def rows(t: np.ndarray) -> tuple[Sequence, Sequence]:
             return [goal] * len(t), [goal_velocity] * len(t)
 
@@ -78,6 +115,9 @@ class Goals:
     @classmethod
     def arrays(cls, goal: np.ndarray, goal_velocity: np.ndarray | None) -> Goals:
         """Row k of ``goal`` [N, ...] and of ``goal_velocity`` [N, ...] (None: no velocity)."""
+        finite_array(goal, "Goals: the goal rows")  # once: a NaN goal is no set point
+        if goal_velocity is not None:
+            finite_array(goal_velocity, "Goals: the goal velocity rows")
 
         def rows(t: np.ndarray) -> tuple[Sequence, Sequence]:
             if len(goal) != len(t) or (goal_velocity is not None and len(goal_velocity) != len(t)):
@@ -92,8 +132,10 @@ class Goals:
 
         def rows(t: np.ndarray) -> tuple[Sequence, Sequence]:
             goal, goal_velocity = at(t)
-            gv = None if goal_velocity is None else np.asarray(goal_velocity, dtype=float)
-            return cls.arrays(np.asarray(goal, dtype=float), gv).rows(t)
+            gv = (
+                None if goal_velocity is None else float_array(goal_velocity, "Goals.schedule: goal velocity")
+            )
+            return cls.arrays(float_array(goal, "Goals.schedule: goal"), gv).rows(t)
 
         return cls(rows)
 
@@ -149,6 +191,7 @@ class Tape:
     @classmethod
     def empty(cls, ticks: int, n: int, monitor: bool = True, noise: np.ndarray | None = None) -> Tape:
         """Preallocated rows for ``ticks`` ticks of ``n`` joints (free energy and SPE NaN until read)."""
+        ticks, n = whole_number(ticks, "Tape.empty: ticks", 0), whole_number(n, "Tape.empty: n", 1)
         fe, spe = (np.full(ticks, np.nan), np.full(ticks, np.nan)) if monitor else (None, None)
         pair, one = np.empty((ticks, 2, n)), np.empty((ticks, n))
         return cls(pair, np.empty_like(pair), one, np.empty_like(one), np.empty_like(one), fe, spe, noise)
@@ -190,8 +233,8 @@ class CollisionWindows:
                 start, duration = collision
             except (TypeError, ValueError):
                 raise ValueError("collision must be None or a pair (start, duration)") from None
-            tc = np.broadcast_to(np.asarray(start, dtype=float).reshape(-1), (batch,)).copy()
-            dur = np.broadcast_to(np.asarray(duration, dtype=float).reshape(-1), (batch,)).copy()
+            tc = _per_trial(start, batch, "collision start")
+            dur = _per_trial(duration, batch, "collision duration")
             if np.any(dur < 0) or not (np.all(np.isfinite(tc)) and np.all(np.isfinite(dur))):
                 raise ValueError("collision start and duration must be finite, durations >= 0")
         end = tc + dur
@@ -236,7 +279,10 @@ class ClosedLoop:
         tape: Tape | None = None,
         compiled: bool = True,
     ) -> None:
-        self.controller, self.plant, self.goals, self.dt = controller, plant, goals, float(dt)
+        if not isinstance(goals, Goals):
+            raise ValueError(f"goals must be a Goals (Goals.constant(goal), ...), got {type(goals).__name__}")
+        seconds = checks.number(dt, "ClosedLoop: dt (s)", 0.0, low_open=True)
+        self.controller, self.plant, self.goals, self.dt = controller, plant, goals, seconds
         self.hooks = hooks if hooks is not None else Hooks()
         self.delay, self.u0, self.tape, self.compiled = bool(delay), u0, tape, bool(compiled)
         port, fast = getattr(plant, "port", None), tape is not None and tape.noise is not None
@@ -248,6 +294,9 @@ class ClosedLoop:
 
     def run(self, ticks: int) -> None:
         """Run ``ticks`` ticks (the hot path: everything is looked up once, before the loop)."""
+        ticks = whole_number(ticks, "ClosedLoop.run: ticks", 0)
+        if self.tape is not None:
+            _check_tape(self.tape, ticks, np.shape(self.plant.q))
         if self.compiled and self._run_compiled(ticks):
             return
         goal_rows, gv_rows = self.goals.rows(np.arange(ticks) * self.dt)
@@ -343,5 +392,12 @@ class ClosedLoop:
 
     def _first_command(self) -> np.ndarray:
         if self.u0 is not None:
+            shape = np.shape(self.plant.q)
+            try:
+                fits = np.broadcast_shapes(np.shape(self.u0), shape) == shape
+            except ValueError:
+                fits = False
+            if not fits:
+                raise ValueError(f"ClosedLoop: u0 has shape {np.shape(self.u0)}; the plant takes {shape}")
             return self.u0
         return np.zeros_like(np.asarray(self.plant.q, dtype=float))
