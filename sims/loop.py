@@ -48,6 +48,7 @@ from factorgraph_ai import checks
 from factorgraph_ai.values import finite_array, float_array
 
 from . import _control_callback
+from .mujoco_health import check_torque
 
 __all__ = ["ClosedLoop", "Goals", "Hooks", "Tape", "CollisionWindows", "PERIOD"]
 
@@ -386,7 +387,10 @@ class ClosedLoop:
             return False
         if failed is not None:
             y = self.tape.reading[failed]
-            self.controller.step(y[0], y[1], goal[failed], None if gv is None else gv[failed])
+            u = self.controller.step(y[0], y[1], goal[failed], None if gv is None else gv[failed])
+            # the step accepted its inputs, so its command is what failed: the same error as on the
+            # Python path's torque check, never a half-recorded run
+            check_torque(np.asarray(u), type(self.plant).__name__, failed * self.dt)
             raise RuntimeError(f"tick {failed}: the compiled tick failed but the controller's step did not")
         return True
 

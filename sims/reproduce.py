@@ -151,8 +151,10 @@ def _run_parts(out: Path, quick: bool, progress: bool, workers: int, start: floa
     n = len(_parts(out, quick, progress, start))
     if workers == 1:
         return [_run_part(i, out, quick, progress, start) for i in range(n)]
-    # fork: the workers start at once with this process's modules (no re-import)
-    context = multiprocessing.get_context("fork" if os.name == "posix" else "spawn")
+    # spawn, not fork: a fork copies locks other threads hold (BLAS, numba, tqdm's monitor), and a
+    # forked worker of this run was seen to wait on one forever; a spawned worker imports afresh
+    # (a few seconds) and rebuilds its part from the arguments (_run_part)
+    context = multiprocessing.get_context("spawn")
     before = set(multiprocessing.active_children())
     pool = ProcessPoolExecutor(max_workers=min(workers, n), mp_context=context)
     try:

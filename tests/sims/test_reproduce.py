@@ -58,6 +58,7 @@ def test_interrupted_reproduce_leaves_no_report(tmp_path, monkeypatch):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(table1, "run_table1_bands", interrupted)
-    assert main(["reproduce", "--quick", "--out", str(tmp_path)]) == 130
+    # one worker: the part runs in this process, where the patch is (spawned workers import afresh)
+    assert main(["reproduce", "--quick", "--workers", "1", "--out", str(tmp_path)]) == 130
     assert not (tmp_path / "report.md").exists()
     assert not list(tmp_path.glob(".report.md*"))
