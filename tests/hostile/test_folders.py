@@ -149,8 +149,19 @@ def _start(tmp_path: Path, command: str, text: str, seed: int) -> subprocess.Pop
     argv = [sys.executable, "-m", "factorgraph_ai.cli", command, str(spec), "--out", str(tmp_path / "out")]
     env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONUNBUFFERED": "1"}
     return subprocess.Popen(
-        [*argv, "--scheduler", "inline"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
+        [*argv, "--scheduler", "inline"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        preexec_fn=_sigint_by_default,
     )
+
+
+def _sigint_by_default() -> None:
+    """In the child before exec: SIGINT at its default, so Python installs its KeyboardInterrupt
+    handler even when this test process inherited an ignored SIGINT (a child inherits SIG_IGN)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 @pytest.mark.parametrize(

@@ -19,9 +19,17 @@ ENV = {**os.environ, "MUJOCO_GL": "egl", "MPLBACKEND": "Agg", "PYTHONUNBUFFERED"
 FGAI = [sys.executable, "-m", "factorgraph_ai.cli"]
 
 
+def _sigint_by_default() -> None:
+    """In the child before exec: SIGINT at its default, so Python installs its KeyboardInterrupt
+    handler even when the test process inherited an ignored SIGINT (a child inherits SIG_IGN)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _interrupt_after(cmd: list[str], delay: float, timeout: float = 60.0) -> int:
     """Start ``cmd``, send SIGINT after ``delay`` s (if it still runs) and return its exit code."""
-    proc = subprocess.Popen(cmd, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        cmd, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=_sigint_by_default
+    )
     try:
         proc.wait(timeout=delay)
     except subprocess.TimeoutExpired:
@@ -152,6 +160,7 @@ def test_two_reproduce_runs_into_one_folder_never_mix(tmp_path):
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
         text=True,
+        preexec_fn=_sigint_by_default,
     )
     try:
         _wait_for_line(first, "[")  # the first progress line: it holds the lock
