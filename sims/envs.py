@@ -35,6 +35,7 @@ Any :class:`factorgraph_ai.models.ControllerProtocol` drives them:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -70,6 +71,8 @@ class _JointEnv(gym.Env):
 
     metadata = {"render_modes": available_render_modes(), "render_fps": RENDER_FPS}
     n: int
+    #: the current frame [height, width, 3]; each robot's env defines it
+    _frame: Callable[[], np.ndarray]
     goal: np.ndarray  # the joint goal [n] (rad), set by reset
     action_space: spaces.Box  # bounded torques (set by _spaces)
     _window: HumanWindow  # the "human" render mode's window
@@ -126,9 +129,6 @@ class _JointEnv(gym.Env):
             self._window.show(frame)
             return None
         return frame
-
-    def _frame(self) -> np.ndarray:
-        raise NotImplementedError
 
     def _after_step(self) -> None:
         if self.render_mode == "human":
