@@ -54,10 +54,12 @@ def problem(n: int, seed: int = 0):
     return f, c, q, r, np.zeros(4), np.eye(4), ys
 
 
-def declare(n: int):
+def declare(n: int, numbers=None):
+    """The smoother as families; ``numbers`` is problem(n) made beforehand (the benchmark makes
+    them before the clock on both sides), else made here."""
     import factorgraph_ai as fgai
 
-    f, c, q, r, m0, p0, _ = problem(n)
+    f, c, q, r, m0, p0, _ = problem(n) if numbers is None else numbers
     g = fgai.FactorGraph("constant-velocity smoother")
     x = g.latent("x", 4, count=n)
     y = g.observed("y", 2, count=n)
@@ -70,9 +72,10 @@ def declare(n: int):
 def run_toolkit(n: int) -> dict:
     import factorgraph_ai  # noqa: F401 (imported before the clock, like gtsam on the other side)
 
-    ys = problem(n)[-1]
+    numbers = problem(n)  # before the clock, as on GTSAM's side
+    ys = numbers[-1]
     start, cpu = time.perf_counter(), time.process_time()
-    fe = declare(n).compile()
+    fe = declare(n, numbers).compile()
     mode = fe.mode({"y": ys})["x"]
     cov = fe.covariance({"y": ys})["x"]
     return {

@@ -20,6 +20,7 @@ from ._determinacy import undetermined_labels
 from ._errors import IndeterminateError
 from ._layout import Layout
 from ._maps import AffineMaps
+from ._sparse import scaled_linear_solve
 from ._nonlinear import (
     BACKTRACKS,
     call_part,
@@ -136,10 +137,18 @@ class DenseBackend:
         with small_products():
             return -self.inverse_hessian @ zw, -self.inverse_hessian @ z0
 
+    def _mode_of_constant(self, c: np.ndarray) -> np.ndarray:
+        """mode_0 for the constant ``c``: the cached one for the graph's own, else formed anew
+        (the rare scaled solve of huge data, see scaled_linear_solve)."""
+        if c is self.c:
+            return self.mode_map[1]
+        with small_products():
+            return -self.inverse_hessian @ (self.A.T @ (self.P @ c))
+
     def mode(self, w: np.ndarray, z0: np.ndarray, tol: float, max_iter: int) -> np.ndarray:
         if self.maps is not None:
-            mode_w, mode_0 = self.mode_map
-            return w @ mode_w.T + mode_0
+            mode_w = self.mode_map[0]
+            return scaled_linear_solve(lambda ws, cs: ws @ mode_w.T + self._mode_of_constant(cs), w, self.c)
         shape = np.broadcast_shapes(z0.shape[:-1], w.shape[:-1]) + (self.layout.nz,)
         if 0 in shape[:-1]:  # an empty batch
             return np.zeros(shape)

@@ -97,8 +97,22 @@ def byte_size(n: float) -> str:
     return f"{n:.3g} TB"
 
 
-#: data larger than this are solved scaled (see SparseAffine.mode)
-_SCALE_ABOVE = 1e100
+#: data larger than this are solved scaled (see scaled_linear_solve)
+SCALE_ABOVE = 1e100
+
+
+def scaled_linear_solve(solve, w: np.ndarray, const: np.ndarray) -> np.ndarray:
+    """``solve(w, const)`` of a map linear in (w, const), the affine mode on either backend.
+
+    Data near the float64 limit are solved scaled down by the largest entry of w and const
+    and scaled back, so the intermediate products do not overflow where the mode itself is
+    finite: one rule for the dense and the sparse backend (a mode that is itself beyond
+    float64 overflows on both, and FreeEnergy.mode names it)."""
+    scale = max(float(np.max(np.abs(w), initial=0.0)), float(np.max(np.abs(const), initial=0.0)))
+    if scale > SCALE_ABOVE:
+        with np.errstate(over="ignore", invalid="ignore"):
+            return scale * solve(w / scale, const / scale)
+    return solve(w, const)
 
 
 class SparseAffine:
@@ -129,11 +143,9 @@ class SparseAffine:
 
         The mode is linear in (w, cw): data near the float64 limit are solved scaled down by
         their largest entry and scaled back, so the intermediate products do not overflow
-        where the mode itself is finite (as on the dense backend, whose mode is one map of w)."""
-        scale = max(float(np.max(np.abs(w), initial=0.0)), float(np.max(np.abs(self.cw), initial=0.0)))
-        if scale > _SCALE_ABOVE:
-            return scale * self._solve_mode(factorisation, w / scale, self.cw / scale)
-        return self._solve_mode(factorisation, w, self.cw)
+        where the mode itself is finite (the same rule as the dense backend's, see
+        scaled_linear_solve)."""
+        return scaled_linear_solve(lambda ws, cs: self._solve_mode(factorisation, ws, cs), w, self.cw)
 
     def _solve_mode(self, factorisation, w: np.ndarray, cw: np.ndarray) -> np.ndarray:
         rhs = -apply(self.AwT, apply(self.Bw, w) + cw)

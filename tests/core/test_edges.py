@@ -3,7 +3,7 @@ silent NaN, a raw numpy or Python exception, or a factor changed behind the user
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import factorgraph_ai as fgai
@@ -59,13 +59,11 @@ def test_a_noise_inside_the_range_gives_a_finite_mode_on_both_backends(variance,
     assert np.allclose(covs[0], covs[1], rtol=1e-9, atol=0)
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known: near float64's limit (scale 1.26e308, seed 138, found by CI) the dense backend "
-    "refuses with an overflow while the sparse one solves scaled; to be made one rule",
-)
 @settings(max_examples=30, deadline=None)
 @given(st.floats(1.0, 1.7e308), st.integers(0, 2**31 - 1))
+@example(1.26e308, 138)  # found by CI: the dense backend overflowed where the sparse one solved scaled
+@example(1e100, 0)  # just under the scaling threshold, unscaled on both
+@example(1.7e308, 0)  # the mode itself is beyond float64: the same error on both
 def test_huge_data_give_the_same_mode_or_the_same_error_on_both_backends(scale, seed):
     g, data = smoother(5, seed)
     data = {"y": data["y"] / np.max(np.abs(data["y"])) * scale}
@@ -80,6 +78,19 @@ def test_huge_data_give_the_same_mode_or_the_same_error_on_both_backends(scale, 
         assert results[0] is None and results[1] is None
     else:
         assert np.allclose(results[0], results[1], rtol=1e-8, atol=1e-8 * scale)
+
+
+@pytest.mark.parametrize("scale", [1e200, 1.26e308])
+def test_huge_data_are_solved_scaled_by_one_rule_on_both_backends(scale):
+    """The mode is linear in the data: scaled data give the scaled mode of the unit data."""
+    g, data = smoother(5, 138)
+    unit = {"y": data["y"] / np.max(np.abs(data["y"]))}
+    for backend in BACKENDS:
+        fe = g.compile(backend=backend)
+        expected = fe.mode({"y": unit["y"] * 1.0})["x"]
+        got = fe.mode({"y": unit["y"] * scale})["x"]
+        assert np.all(np.isfinite(got))
+        assert np.allclose(got / scale, expected, rtol=1e-9, atol=1e-12)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
