@@ -163,14 +163,30 @@ def _nonlinear(factor, coef, part, layout, row0: int, acc=_Coo) -> NonlinearTerm
     )
 
 
-def dense_precision(graph) -> np.ndarray:
-    """The block-diagonal precision P [m, m] (dense: small graphs only)."""
-    blocks = [member_precisions(f.noise, f.members) for f in graph.factors]
+def dense_precision(factors) -> np.ndarray:
+    """The block-diagonal precision P [m, m] of ``factors`` (dense: small graphs only)."""
+    blocks = [member_precisions(f.noise, f.members) for f in factors]
     m = sum(b.shape[0] * b.shape[1] for b in blocks)
     out = np.zeros((m, m))
     i = 0
     for group in blocks:
-        for b in group:
-            out[i : i + b.shape[0], i : i + b.shape[0]] = b
-            i += b.shape[0]
+        members, d = group.shape[:2]
+        idx = i + np.arange(members * d).reshape(members, d)
+        out[idx[:, :, None], idx[:, None, :]] = group  # every member's block in one assignment
+        i += members * d
+    return out
+
+
+def whitened_rows(factors, rows: dict, matrix: np.ndarray) -> np.ndarray:
+    """W @ matrix for the block-diagonal whitening W (W'W = P per member), factor by factor:
+    [m, k] rows of ``matrix`` ([m] for a vector), without forming the m x m precision."""
+    out = np.empty_like(matrix)
+    for f in factors:
+        sl, members, d = rows[f.name], f.members, f.dim
+        whiten = member_whitening(f.noise, members)  # [members, d, d]
+        block = matrix[sl].reshape((members, d) + matrix.shape[1:])
+        if matrix.ndim == 1:
+            out[sl] = np.einsum("tij,tj->ti", whiten, block).reshape(-1)
+        else:
+            out[sl] = (whiten @ block).reshape(-1, matrix.shape[1])
     return out

@@ -15,12 +15,11 @@ from functools import cached_property
 import numpy as np
 from scipy.linalg import lapack
 
-from ._assemble import Assembly, NonlinearTerm, assemble, dense_precision
+from ._assemble import Assembly, NonlinearTerm, assemble, dense_precision, whitened_rows
 from ._determinacy import undetermined_labels
 from ._errors import IndeterminateError
 from ._layout import Layout
 from ._maps import AffineMaps
-from ._sparse import scaled_linear_solve
 from ._nonlinear import (
     BACKTRACKS,
     call_part,
@@ -29,6 +28,7 @@ from ._nonlinear import (
     shaped_inputs,
     undetermined_rows,
 )
+from ._sparse import scaled_linear_solve
 from .threads import small_products
 
 
@@ -37,21 +37,49 @@ class DenseBackend:
 
     name = "dense"
 
+    #: above this many residual rows an affine graph's H = A'PA is formed from the whitened
+    #: rows (W A)'(W A), factor by factor, not through the m x m precision: at 30 steps of the
+    #: `fgai bench scale` smoother (180 rows) the products through P were most of the compile.
+    #: Smaller graphs (every controller's) keep the products through P, bit for bit.
+    WHITENED_GRAM_ABOVE = 64
+
     def __init__(self, graph, layout: Layout):
         self.graph_name, self.layout = graph.name, layout
+        self._factors = tuple(graph.factors)  # as compiled: the graph may grow afterwards
         with small_products():
             asm = assemble(graph, layout, dense=True)
             self.rows, self.log_norm = asm.rows, asm.log_norm
             self.A, self.B, self.c = asm.A, asm.B, asm.c
-            self.P = dense_precision(graph)
-            # contiguous transposes: z @ A.T on a transposed view is several times slower per tick
-            self.AT, self.BT = np.ascontiguousarray(self.A.T), np.ascontiguousarray(self.B.T)
             self.nonlinear: list[NonlinearTerm] = asm.nonlinear
             self.is_affine = not asm.nonlinear
-            self.maps = (
-                AffineMaps(graph.name, self.A, self.B, self.c, self.P, self.rows) if self.is_affine else None
-            )
+            self.maps: AffineMaps | None = None
+            if self.is_affine:
+                self.maps = AffineMaps(graph.name, self.A, self.B, self.c, None, self.rows)
+                self.maps.precision_of = lambda: self.P
+                if asm.m > self.WHITENED_GRAM_ABOVE:
+                    self.maps.set_latent_maps(self._whitened_gram())
             self.undetermined = self._undetermined(asm)
+
+    @cached_property
+    def P(self) -> np.ndarray:
+        """The block-diagonal precision [m, m], formed on first use (a one-off mode and
+        covariance of a larger graph never needs it)."""
+        return dense_precision(self._factors)
+
+    @cached_property
+    def AT(self) -> np.ndarray:
+        """A contiguous transpose: z @ A.T on a transposed view is several times slower per tick."""
+        return np.ascontiguousarray(self.A.T)
+
+    @cached_property
+    def BT(self) -> np.ndarray:
+        return np.ascontiguousarray(self.B.T)
+
+    def _whitened_gram(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(A'PA, A'PB, A'Pc) as (WA)'(WA), (WA)'(WB), (WA)'(Wc) with W'W = P per member."""
+        aw, bw, cw = (whitened_rows(self._factors, self.rows, m) for m in (self.A, self.B, self.c))
+        awt = aw.T
+        return awt @ aw, awt @ bw, awt @ cw
 
     def _undetermined(self, asm: Assembly) -> list[str]:
         if self.maps is None:

@@ -8,6 +8,7 @@ use and cached, so a one-off ``mode`` or ``covariance`` never pays for them.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,11 +35,26 @@ class AffineMaps:
         self, graph_name: str, a: np.ndarray, b: np.ndarray, c: np.ndarray, p: np.ndarray, rows: dict
     ):
         self.graph_name = graph_name
-        self.A, self.B, self.c, self.P = a, b, c, p
+        self.A, self.B, self.c = a, b, c
+        self._precision = p
+        #: where P comes from when it was not given (the dense backend forms it on first use)
+        self.precision_of: Callable[[], np.ndarray] | None = None
         self.rows = rows  # factor name -> slice of the stacked residual
         self._gradient: dict = {}
         self._whitened: dict = {}
         self._latent: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    @property
+    def P(self) -> np.ndarray:
+        """The block-diagonal precision [m, m] of the stacked residual."""
+        if self._precision is None:
+            assert self.precision_of is not None, "AffineMaps needs P or precision_of"
+            self._precision = self.precision_of()
+        return self._precision
+
+    def set_latent_maps(self, maps: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+        """(zz, zw, z0) formed by the caller another way (see DenseBackend.WHITENED_GRAM_ABOVE)."""
+        self._latent = maps
 
     def term_rows(self, name: str) -> slice:
         """The rows of the stacked residual that belong to factor ``name`` (its term of F)."""
@@ -62,7 +78,7 @@ class AffineMaps:
     def latent_maps(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(zz, zw, z0) of all terms: what mode and covariance need, without the input half
         (dF/dw) that only a controller reads. The same products as gradient_maps(), bit for bit."""
-        if None in self._gradient:
+        if self._latent is None and None in self._gradient:
             full = self._gradient[None]
             return full.zz, full.zw, full.z0
         if self._latent is None:

@@ -9,6 +9,7 @@ precision or covariance leaves the float64 range (a variance of 1e-310 has the p
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -84,43 +85,58 @@ def parse_noise(factor: str, dim: int, kind: str, value) -> Noise:
     """The Noise of one factor (shared by a family's members) from ``kind`` = ``value``."""
     arr = _noise_array(factor, kind, value).copy()  # a copy: the user's buffer may be refilled
     given = arr.copy()
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise NoiseError(f"factor '{factor}': {kind} contains NaN or inf")
     if kind == "sigma":
         arr = _as_variance(factor, arr)
-        value = given
     if arr.ndim == 0 or (arr.ndim == 1 and arr.shape[0] == 1 and dim != 1):
-        shape = "scalar"
-        mat = float(arr.reshape(())) * np.eye(dim) if arr.ndim == 0 else float(arr[0]) * np.eye(dim)
-    elif arr.ndim == 1:
+        return _diagonal_noise(factor, kind, np.full(dim, float(arr.reshape(-1)[0])), "scalar", given)
+    if arr.ndim == 1:
         if arr.shape[0] != dim:
             raise DimensionError(
                 f"factor '{factor}': {kind} has {arr.shape[0]} entries but the factor's target has "
                 f"dim {dim}; "
                 f"give a scalar, {dim} per-component values, or a {dim}x{dim} matrix"
             )
-        shape = "diagonal" if dim > 1 else "scalar"
-        mat = np.diag(arr)
-    elif arr.ndim == 2:
+        return _diagonal_noise(factor, kind, arr, "diagonal" if dim > 1 else "scalar", given)
+    if arr.ndim == 2:
         if arr.shape != (dim, dim):
             raise DimensionError(
                 f"factor '{factor}': {kind} matrix has shape {arr.shape}, the target has dim {dim}; "
                 f"it must be {dim}x{dim}"
             )
-        shape = (
-            "full"
-            if dim > 1 and np.any(arr != np.diag(np.diag(arr)))
-            else ("scalar" if dim == 1 else "diagonal")
+        diag = arr.diagonal()
+        if dim == 1 or np.count_nonzero(arr) == np.count_nonzero(diag):  # no off-diagonal entry
+            shape = "scalar" if dim == 1 else "diagonal"
+            return _diagonal_noise(factor, kind, diag.copy(), shape, diag.copy())
+        return _full_noise(factor, kind, arr, given)
+    raise DimensionError(
+        f"factor '{factor}': {kind} must be a scalar, a vector or a matrix, not shape {arr.shape}"
+    )
+
+
+def _diagonal_noise(factor: str, kind: str, entries: np.ndarray, shape: str, given) -> Noise:
+    """A diagonal (or scalar) noise from its entries: no factorisation or inverse is needed,
+    and the numbers are the ones Cholesky and inv give on a diagonal matrix, bit for bit."""
+    if not (entries > 0).all():
+        raise NoiseError(
+            f"factor '{factor}': the {kind} is not positive definite (smallest eigenvalue "
+            f"{float(entries.min()):g}); every variance and precision must be > 0"
         )
-        mat = arr
-        if shape != "full":
-            given = np.diag(arr)
-    else:
-        raise DimensionError(
-            f"factor '{factor}': {kind} must be a scalar, a vector or a matrix, not shape {arr.shape}"
-        )
+    inside = _inside_range(entries)
+    with np.errstate(over="ignore", divide="ignore") if not inside else contextlib.nullcontext():
+        mat, inverse = np.diag(entries), np.diag(1.0 / entries)  # 1/1e-320 is inf: refused below
+    precision, covariance = (mat, inverse) if kind == "precision" else (inverse, mat)
+    if not inside:
+        _check_range(factor, kind, precision, covariance)
+    logdet = 2.0 * float(np.sum(np.log(np.sqrt(entries))))
+    return Noise(precision, covariance, -logdet if kind == "precision" else logdet, kind, shape, given)
+
+
+def _full_noise(factor: str, kind: str, mat: np.ndarray, given) -> Noise:
+    """A full matrix noise: symmetry, positive definiteness (Cholesky), inverse, range."""
     # np.allclose(mat, mat.T, rtol=1e-10, atol=1e-12), written out: allclose costs ten times more
-    if shape == "full" and (np.abs(mat - mat.T) > 1e-12 + 1e-10 * np.abs(mat.T)).any():
+    if (np.abs(mat - mat.T) > 1e-12 + 1e-10 * np.abs(mat.T)).any():
         raise NoiseError(
             f"factor '{factor}': the {kind} matrix is not symmetric; use (S + S.T) / 2 or check it"
         )
@@ -129,8 +145,18 @@ def parse_noise(factor: str, dim: int, kind: str, value) -> Noise:
     inverse = np.linalg.inv(mat)
     precision, covariance = (mat, inverse) if kind == "precision" else (inverse, mat)
     logdet_cov = -logdet if kind == "precision" else logdet
-    _check_range(factor, kind, precision, covariance)
-    return Noise(0.5 * (precision + precision.T), covariance, logdet_cov, kind, shape, given)
+    if not (
+        _inside_range(np.abs(np.concatenate((precision.diagonal(), covariance.diagonal()))))
+        and np.isfinite(inverse).all()
+    ):
+        _check_range(factor, kind, precision, covariance)
+    return Noise(0.5 * (precision + precision.T), covariance, logdet_cov, kind, "full", given)
+
+
+def _inside_range(positive: np.ndarray) -> bool:
+    """Every entry (positive) clearly inside [1/_RANGE, _RANGE], its reciprocal too: the quick
+    accept before _check_range, which names the entry that is not."""
+    return bool(positive.min() > _INSIDE_LOW and positive.max() < _INSIDE_HIGH)
 
 
 def _logdet(factor: str, kind: str, mat: np.ndarray) -> float:
@@ -151,6 +177,7 @@ def _logdet(factor: str, kind: str, mat: np.ndarray) -> float:
 #: little float64 range for the products of compiling (r' Pi r, J' Pi J): 1e150 squared is 1e300
 _RANGE = 1e150
 _SIGMA_RANGE = 1e75  # its square is _RANGE
+_INSIDE_LOW, _INSIDE_HIGH = 1.0001 / _RANGE, _RANGE / 1.0001  # reciprocals inside too
 
 
 def _check_range(factor: str, kind: str, precision: np.ndarray, covariance: np.ndarray) -> None:
