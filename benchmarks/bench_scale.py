@@ -25,7 +25,6 @@ HELP = "a 4-D constant-velocity smoother, N = 5..1e5 cold: toolkit (family API) 
 SIZES = (5, 10, 30, 100, 300, 1_000, 10_000, 100_000)
 #: sizes up to this are run in several fresh processes per side (best kept)
 SMALL = 1_000
-DECLARATION_STEPS = (2_000, 20_000)
 DT = 0.1
 
 
@@ -33,6 +32,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--sizes", type=int, nargs="*", default=list(SIZES), help="steps N to run")
     parser.add_argument(
         "--repeats", type=int, default=3, help=f"fresh processes per side up to N = {SMALL} (best kept)"
+    )
+    parser.add_argument(
+        "--no-backends",
+        action="store_true",
+        help="skip the rows of dense beside sparse and auto's pick (three shapes, N = 5..100)",
     )
 
 
@@ -188,63 +192,6 @@ def measure(n: int, folder: str, repeats: int = 1) -> dict:
     }
 
 
-def declaration_per_node(steps: int) -> float:
-    """Seconds per step to declare the smoother with single nodes (the per-node API)."""
-    return _declare_per_node(steps, time.perf_counter)
-
-
-def _declare_per_node(steps: int, clock) -> float:
-    import factorgraph_ai as fgai
-
-    f, c, q, r, m0, p0, _ = problem(2)
-    start = clock()
-    g = fgai.FactorGraph("per-node smoother")
-    prev = None
-    for t in range(steps):
-        x, y = g.latent(f"x{t}", 4), g.observed(f"y{t}", 2)
-        if prev is None:
-            g.gaussian(x, mean=m0, covariance=p0, name="prior")
-        else:
-            g.gaussian(x, mean=f @ prev, covariance=q, name=f"dyn{t}")
-        g.gaussian(y, mean=c @ x, covariance=r, name=f"obs{t}")
-        prev = x
-    return (clock() - start) / steps
-
-
-def _declare_family(steps: int, clock) -> float:
-    """Seconds per step to declare the same smoother as one family per kind of node."""
-    start = clock()
-    declare(steps)
-    return (clock() - start) / steps
-
-
-def declaration_figures(sizes=DECLARATION_STEPS, repeats: int = 3) -> dict:
-    """Per-step declaration time, best of ``repeats``, wall clock and this process's CPU time,
-    node by node and (``family_cpu_s_per_step``) as families.
-
-    The CPU time is what to compare across sizes on a loaded machine: other processes stretch
-    the wall clock, not our CPU time. Each repeat drops the previous graph first (gc.collect),
-    so no run pays for walking another's objects."""
-    import gc
-
-    out: dict = {}
-    for steps in sizes:
-        wall, cpu, family = [], [], []
-        for _ in range(repeats):
-            gc.collect()
-            wall.append(_declare_per_node(steps, time.perf_counter))
-            gc.collect()
-            cpu.append(_declare_per_node(steps, time.process_time))
-            gc.collect()
-            family.append(_declare_family(steps, time.process_time))
-        out[str(steps)] = {
-            "wall_s_per_step": min(wall),
-            "cpu_s_per_step": min(cpu),
-            "family_cpu_s_per_step": min(family),
-        }
-    return out
-
-
 def _print_row(row: dict) -> None:
     ms = {k: row[k] * 1e3 for k in ("toolkit_s", "gtsam_s", "toolkit_cpu_s", "gtsam_cpu_s")}
     print(
@@ -269,17 +216,15 @@ def run(args) -> int:
     if len(big) >= 2:
         ns, ts = np.log([r["N"] for r in big]), np.log([r["toolkit_s"] for r in big])
         print(f"toolkit time exponent over N >= 1e3: {np.polyfit(ns, ts, 1)[0]:.2f}")
-    declaration = declaration_figures()
-    for steps, sec in declaration.items():
-        print(
-            f"per-node declaration, {steps:>6} steps: {sec['wall_s_per_step'] * 1e6:6.1f} us per step "
-            f"(CPU {sec['cpu_s_per_step'] * 1e6:6.1f} us, best of 3); as families "
-            f"{sec['family_cpu_s_per_step'] * 1e6:6.2f} us CPU per step, per-node / family "
-            f"{sec['cpu_s_per_step'] / sec['family_cpu_s_per_step']:.1f}x"
-        )
-    small, large = (
-        declaration[str(s)]["cpu_s_per_step"] for s in (DECLARATION_STEPS[0], DECLARATION_STEPS[-1])
-    )
-    print(f"per-step CPU time, {DECLARATION_STEPS[-1]} vs {DECLARATION_STEPS[0]} steps: {large / small:.2f}x")
-    write_json(args.json, {"rows": rows, "per_node_declaration": declaration})
+    from .scale_declaration import declaration_figures, print_figures, solve_figures
+
+    declaration, solve = declaration_figures(), solve_figures()
+    print_figures(declaration, solve)
+    payload = {"rows": rows, "per_node_declaration": declaration, "per_node_solve": solve}
+    if not args.no_backends:
+        from .scale_backends import backend_rows, print_rows
+
+        payload["backends"] = backend_rows()
+        print_rows(payload["backends"])
+    write_json(args.json, payload)
     return 0

@@ -62,12 +62,14 @@ class FreeEnergy:
     """F(beliefs, data) of a factor graph; numbers in, numbers out, batch axis optional."""
 
     #: "auto" compiles dense up to this many packed latent entries, sparse above: where a
-    #: one-off declare + compile + mode + marginals costs the same on both (docs/performance.md)
-    DENSE_LIMIT = 128
+    #: one-off declare + compile + mode + marginals costs the same on both, measured side by
+    #: side on a 4-D chain (equal at 160) and a 12-D state (dense 2.96 ms vs sparse 3.60 at
+    #: 132, 4.42 vs 3.90 at 180): `fgai bench scale`'s backend rows, docs/performance.md
+    DENSE_LIMIT = 160
     #: the same limit for a graph with nonlinear means: dense Gauss-Newton re-forms and solves
-    #: the nz x nz Hessian every iteration, and sparse overtook it between 80 and 160 entries
-    #: on a pendulum chain (3x faster at 160, 60x at 400: `fgai bench nonlinear`)
-    NONLINEAR_DENSE_LIMIT = 100
+    #: the nz x nz Hessian every iteration; on a pendulum chain dense 10.1 ms vs sparse 11.4 at
+    #: 80 entries, 15.2 vs 13.7 at 90 (the same backend rows)
+    NONLINEAR_DENSE_LIMIT = 80
     #: the full covariance (and joint_covariance's work space) is refused above this many bytes
     FULL_COVARIANCE_LIMIT = 2.0 * 1024**3
 

@@ -20,6 +20,7 @@ from ._determinacy import undetermined_labels
 from ._errors import IndeterminateError
 from ._layout import Layout
 from ._maps import AffineMaps
+from ._noise import mirror_lower
 from ._nonlinear import (
     BACKTRACKS,
     call_part,
@@ -155,7 +156,7 @@ class DenseBackend:
         chol, root = self._cholesky  # type: ignore[misc]
         with small_products():
             inv, info = lapack.dpotri(chol, lower=1)
-        inv = np.tril(inv) + np.tril(inv, -1).T
+        inv = mirror_lower(inv)  # numpy's Cholesky factor has zeros above the diagonal
         return inv / root[:, None] / root[None, :]
 
     @cached_property

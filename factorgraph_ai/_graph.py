@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import functools
 import os
-import re
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -28,7 +27,6 @@ if TYPE_CHECKING:  # the compile module imports this one
     from ._compile import FreeEnergy
 
 KINDS = ("latent", "observed", "given")
-_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
 @functools.cache
@@ -56,6 +54,13 @@ class Node(Expr):
         self.kind = kind
         self.orders = orders
         super().__init__(graph, dim, {(name, 0): _identity(dim)}, _zeros(dim), (), name, True)
+
+    def _linear_map(self, matrix: np.ndarray, label: str, atomic=True) -> Expr:
+        """matrix @ node: the matrix is its one coefficient (matrix @ I, bit for bit, without
+        the product), and its constant the shared zeros; the hot call of a graph declared
+        node by node (``F @ x_prev``). ``matrix`` is the caller's own copy (see __rmatmul__)."""
+        out = matrix.shape[0]
+        return Expr(self.graph, out, {(self.name, 0): matrix}, _zeros(out), (), label, atomic)
 
     def d(self, k: int) -> Expr:
         """The k-th generalised order of a latent (mu, mu', mu'' for k = 0, 1, 2)."""
@@ -142,7 +147,7 @@ class FactorGraph:
 
     # -- nodes -----------------------------------------------------------------------------
     def _add_node(self, name: str, kind: str, dim: int, orders: int = 1, count: int | None = None):
-        if not isinstance(name, str) or not _NAME.match(name):
+        if not isinstance(name, str) or not (name.isascii() and name.isidentifier()):
             raise ModelError(f"node name {name!r} must be an identifier (letters, digits, underscore)")
         if name in self.nodes:
             raise DuplicateNameError(
@@ -232,9 +237,11 @@ class FactorGraph:
         return factor
 
     def _single_factor(self, name, target, mean, noise_given) -> Factor:
-        target = as_expr(target, what=f"factor '{name}': target")
+        if not isinstance(target, Expr):  # the message is formed only when it is needed
+            target = as_expr(target, what=f"factor '{name}': target")
         self._check_affine_target(name, target)
-        mean = as_expr(mean, dim=target.dim, what=f"factor '{name}': mean")
+        if not isinstance(mean, Expr):
+            mean = as_expr(mean, dim=target.dim, what=f"factor '{name}': mean")
         if mean.dim != target.dim:
             raise DimensionError(
                 f"factor '{name}': target '{target.label}' has dim {target.dim} but mean "
@@ -294,6 +301,8 @@ class FactorGraph:
                 f"not from '{self.name}'; "
                 "declare the node in this graph"
             )
+        if expr.graph is self and not expr.nonlinear:
+            return  # its nodes were declared here (a graph never drops a node)
         for node_name, _ in expr.slots():
             if node_name not in self.nodes:
                 raise UnknownNodeError(f"factor '{factor}' uses unknown node '{node_name}'")

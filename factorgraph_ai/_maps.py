@@ -32,7 +32,7 @@ class AffineMaps:
     """Gradient maps and whitened residual maps of all terms of F or of named factors."""
 
     def __init__(
-        self, graph_name: str, a: np.ndarray, b: np.ndarray, c: np.ndarray, p: np.ndarray, rows: dict
+        self, graph_name: str, a: np.ndarray, b: np.ndarray, c: np.ndarray, p: np.ndarray | None, rows: dict
     ):
         self.graph_name = graph_name
         self.A, self.B, self.c = a, b, c

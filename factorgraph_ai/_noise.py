@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import contextlib
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
+from scipy.linalg import lapack
 
 from ._errors import DataError, DimensionError, NoiseError
 from .values import float_array
@@ -26,6 +28,12 @@ class Noise:
     kind: str  # "variance" | "precision" | "covariance" | "sigma"
     shape: str  # "scalar" | "diagonal" | "full"
     given: object  # what the user passed, for printing
+
+    @cached_property
+    def whitening(self) -> np.ndarray:
+        """Upper-triangular W [d, d] with W'W = precision, formed once: a graph declared node by
+        node shares one Noise between its factors, and compiling asked for it per factor."""
+        return np.linalg.cholesky(self.precision).T
 
     def describe(self) -> str:
         if self.shape == "scalar":
@@ -134,15 +142,21 @@ def _diagonal_noise(factor: str, kind: str, entries: np.ndarray, shape: str, giv
 
 
 def _full_noise(factor: str, kind: str, mat: np.ndarray, given) -> Noise:
-    """A full matrix noise: symmetry, positive definiteness (Cholesky), inverse, range."""
+    """A full matrix noise: symmetry, positive definiteness, inverse, range. LAPACK's
+    potrf / potri straight from scipy: numpy.linalg's cholesky and inv cost about 15 us
+    each on a 4x4 (error-state contexts and type dispatch), most of a small graph's parse."""
     # np.allclose(mat, mat.T, rtol=1e-10, atol=1e-12), written out: allclose costs ten times more
     if (np.abs(mat - mat.T) > 1e-12 + 1e-10 * np.abs(mat.T)).any():
         raise NoiseError(
             f"factor '{factor}': the {kind} matrix is not symmetric; use (S + S.T) / 2 or check it"
         )
-    logdet = _logdet(factor, kind, mat)
     mat = 0.5 * mat + 0.5 * mat.T  # halves first: 1e308 + 1e308 would overflow
-    inverse = np.linalg.inv(mat)
+    chol, info = lapack.dpotrf(mat, lower=1, clean=1)
+    if info != 0 or not np.isfinite(chol).all():
+        _logdet(factor, kind, mat)  # raises, naming the smallest eigenvalue
+    logdet = 2.0 * float(np.sum(np.log(chol.diagonal())))
+    lower, _ = lapack.dpotri(chol, lower=1)
+    inverse = mirror_lower(lower)
     precision, covariance = (mat, inverse) if kind == "precision" else (inverse, mat)
     logdet_cov = -logdet if kind == "precision" else logdet
     if not (
@@ -150,7 +164,16 @@ def _full_noise(factor: str, kind: str, mat: np.ndarray, given) -> Noise:
         and np.isfinite(inverse).all()
     ):
         _check_range(factor, kind, precision, covariance)
-    return Noise(0.5 * (precision + precision.T), covariance, logdet_cov, kind, "full", given)
+    return Noise(precision, covariance, logdet_cov, kind, "full", given)
+
+
+def mirror_lower(lower: np.ndarray) -> np.ndarray:
+    """The symmetric matrix of potri's output, whose strict upper triangle is zero (its input
+    was a Cholesky factor with zeros above the diagonal): L + L' with the diagonal halved
+    back, the same numbers as np.tril(L) + np.tril(L, -1).T at a seventh of the cost."""
+    full = lower + lower.T
+    full.flat[:: full.shape[0] + 1] *= 0.5  # exact: the diagonal was doubled
+    return full
 
 
 def _inside_range(positive: np.ndarray) -> bool:
@@ -273,7 +296,7 @@ def member_whitening(noise, count: int) -> np.ndarray:
     """[count, d, d] upper-triangular W with W'W = precision: the whitened residual is W r."""
     if isinstance(noise, FamilyNoise):
         return np.swapaxes(np.linalg.cholesky(noise.precision), 1, 2)
-    return np.broadcast_to(np.linalg.cholesky(noise.precision).T, (count,) + noise.precision.shape)
+    return np.broadcast_to(noise.whitening, (count,) + noise.precision.shape)
 
 
 def _noise_array(factor: str, kind: str, value) -> np.ndarray:

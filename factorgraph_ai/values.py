@@ -50,9 +50,12 @@ def finite_array(value: Any, what: str) -> np.ndarray:
     """:func:`float_array`, also refusing NaN and inf (naming ``what``), and never a view of the
     caller's array: declared constants (means, targets, matrices) are values, so refilling the
     buffer they came from changes no factor."""
-    arr = float_array(value, what)
-    if isinstance(value, np.ndarray) and np.may_share_memory(arr, value):
-        arr = arr.copy()
+    if type(value) is np.ndarray and value.dtype == np.float64:
+        arr = value.copy()  # the common case: one copy, none of float_array's type checks
+    else:
+        arr = float_array(value, what)
+        if isinstance(value, np.ndarray) and np.may_share_memory(arr, value):
+            arr = arr.copy()
     if not np.isfinite(arr).all():
         raise DataError(f"{what} contains NaN or inf; give finite numbers")
     return arr
