@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._family import FamilyExpr
-from ._noise import member_precisions, member_whitening
+from ._noise import FamilyNoise, member_precisions, member_whitening
 
 
 @dataclass
@@ -179,14 +179,17 @@ def dense_precision(factors) -> np.ndarray:
 
 def whitened_rows(factors, rows: dict, matrix: np.ndarray) -> np.ndarray:
     """W @ matrix for the block-diagonal whitening W (W'W = P per member), factor by factor:
-    [m, k] rows of ``matrix`` ([m] for a vector), without forming the m x m precision."""
+    [m, k] rows of ``matrix`` ([m] for a vector), without forming the m x m precision. A
+    noise shared by a family's members is one product over all of them, not one per member."""
     out = np.empty_like(matrix)
+    k = 1 if matrix.ndim == 1 else matrix.shape[1]
     for f in factors:
         sl, members, d = rows[f.name], f.members, f.dim
-        whiten = member_whitening(f.noise, members)  # [members, d, d]
-        block = matrix[sl].reshape((members, d) + matrix.shape[1:])
-        if matrix.ndim == 1:
-            out[sl] = np.einsum("tij,tj->ti", whiten, block).reshape(-1)
-        else:
-            out[sl] = (whiten @ block).reshape(-1, matrix.shape[1])
+        block = matrix[sl].reshape(members, d, k)
+        if isinstance(f.noise, FamilyNoise):  # one W per member
+            whitened = member_whitening(f.noise, members) @ block
+        else:  # W @ block[t] for every t as one product: block rows as [members*k, d] @ W'
+            flat = np.swapaxes(block, 1, 2).reshape(members * k, d) @ f.noise.whitening.T
+            whitened = np.swapaxes(flat.reshape(members, k, d), 1, 2)
+        out[sl] = whitened.reshape(out[sl].shape)
     return out

@@ -77,10 +77,13 @@ class DenseBackend:
         return np.ascontiguousarray(self.B.T)
 
     def _whitened_gram(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(A'PA, A'PB, A'Pc) as (WA)'(WA), (WA)'(WB), (WA)'(Wc) with W'W = P per member."""
-        aw, bw, cw = (whitened_rows(self._factors, self.rows, m) for m in (self.A, self.B, self.c))
-        awt = aw.T
-        return awt @ aw, awt @ bw, awt @ cw
+        """(A'PA, A'PB, A'Pc) as (WA)'(WA), (WA)'(WB), (WA)'(Wc) with W'W = P per member:
+        [A | B | c] whitened and multiplied as one matrix (one pass over the factors, one
+        product), since a cold process pays about 10 us per numpy call on small arrays."""
+        nz, nw = self.layout.nz, self.layout.nw
+        whitened = whitened_rows(self._factors, self.rows, np.column_stack((self.A, self.B, self.c)))
+        gram = whitened[:, :nz].T @ whitened
+        return gram[:, :nz], gram[:, nz : nz + nw], gram[:, nz + nw]
 
     def _undetermined(self, asm: Assembly) -> list[str]:
         if self.maps is None:

@@ -14,6 +14,7 @@ so the Python loop runs n / b times and the work is n b^2; only the band of Z is
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import lapack
 
 MIN_BLOCK = 32  # columns per block at least: fewer Python iterations, still tiny products
 
@@ -64,7 +65,8 @@ def _recurrences(lband, d, block: int, blocks: int, width: int) -> np.ndarray:
         j0 = b * block
         dense = np.zeros((2 * block, block))
         dense[r, c] = lband[j0 + c, r - c]
-        l_inv = np.linalg.inv(dense[:block])  # unit lower triangular: well conditioned
+        # unit lower triangular: LAPACK's triangular inverse, a tenth of np.linalg.inv's cost
+        l_inv, _ = lapack.dtrtri(dense[:block], lower=1, unitdiag=1)
         m = dense[block:] @ l_inv
         z_rj = -z_next @ m
         z_jj = (l_inv.T / d[j0 : j0 + block]) @ l_inv - m.T @ z_rj
