@@ -14,8 +14,15 @@ import time
 
 import numpy as np
 
-SHAPES = ("cv chain", "wide state", "nonlinear")
-SIZES = (5, 10, 20, 30, 50, 100)
+#: shape -> steps N; each list brackets auto's limit (FreeEnergy.DENSE_LIMIT = 160 latent
+#: entries: N = 40 / 41 of the 4-D chain, 13 / 14 of the 12-D state; NONLINEAR_DENSE_LIMIT =
+#: 80: N = 40 / 41 of the 2-D pendulum), so the rows check the pick where it is closest
+SIZES = {
+    "cv chain": (5, 10, 30, 40, 41, 50, 100),
+    "wide state": (5, 10, 13, 14, 20, 50),
+    "nonlinear": (5, 10, 30, 40, 41, 50, 100),
+}
+SHAPES = tuple(SIZES)
 
 
 def _cv(n: int, width: int = 1):
@@ -95,11 +102,12 @@ def backend_row(shape: str, n: int, repeats: int = 5) -> dict:
     }
 
 
-def backend_rows(shapes=SHAPES, sizes=SIZES, repeats: int = 5) -> list[dict]:
-    for shape in shapes:  # one warm-up of every path, so no row pays a first call
+def backend_rows(sizes=SIZES, repeats: int = 5) -> list[dict]:
+    """Rows for every shape and N of ``sizes`` (shape -> steps)."""
+    for shape in sizes:  # one warm-up of every path, so no row pays a first call
         for backend in ("dense", "sparse"):
             _once(shape, 3, backend)
-    return [backend_row(shape, n, repeats) for shape in shapes for n in sizes]
+    return [backend_row(shape, n, repeats) for shape, steps in sizes.items() for n in steps]
 
 
 def print_rows(rows: list[dict]) -> None:

@@ -17,6 +17,7 @@ import numpy as np
 from scipy.linalg import lapack
 
 from ._errors import DataError, DimensionError, NoiseError
+from .threads import small_products
 from .values import float_array
 
 
@@ -151,11 +152,12 @@ def _full_noise(factor: str, kind: str, mat: np.ndarray, given) -> Noise:
             f"factor '{factor}': the {kind} matrix is not symmetric; use (S + S.T) / 2 or check it"
         )
     mat = 0.5 * mat + 0.5 * mat.T  # halves first: 1e308 + 1e308 would overflow
-    chol, info = lapack.dpotrf(mat, lower=1, clean=1)
-    if info != 0 or not np.isfinite(chol).all():
-        _logdet(factor, kind, mat)  # raises, naming the smallest eigenvalue
+    with small_products():  # OpenBLAS's threaded potrf took 40 ms on a 12 x 12 on busy cores
+        chol, info = lapack.dpotrf(mat, lower=1, clean=1)
+        if info != 0 or not np.isfinite(chol).all():
+            _logdet(factor, kind, mat)  # raises, naming the smallest eigenvalue
+        lower, _ = lapack.dpotri(chol, lower=1)
     logdet = 2.0 * float(np.sum(np.log(chol.diagonal())))
-    lower, _ = lapack.dpotri(chol, lower=1)
     inverse = mirror_lower(lower)
     precision, covariance = (mat, inverse) if kind == "precision" else (inverse, mat)
     logdet_cov = -logdet if kind == "precision" else logdet
