@@ -62,10 +62,10 @@ class FreeEnergy:
     """F(beliefs, data) of a factor graph; numbers in, numbers out, batch axis optional."""
 
     #: "auto" compiles dense up to this many packed latent entries, sparse above: where a
-    #: one-off declare + compile + mode + marginals costs the same on both, measured side by
-    #: side on a 4-D chain (equal at 160) and a 12-D state (dense 2.96 ms vs sparse 3.60 at
-    #: 132, 4.42 vs 3.90 at 180): `fgai bench scale`'s backend rows, docs/performance.md
-    DENSE_LIMIT = 160
+    #: one-off declare + compile + mode + marginals costs about the same on both, warm in one
+    #: process (`fgai bench scale`'s backend rows) and cold in fresh processes (a 4-D chain
+    #: at 136 entries: dense 4.07 ms, sparse 3.80; at 160: 4.72 and 3.48), docs/large-graphs.md
+    DENSE_LIMIT = 136
     #: the same limit for a graph with nonlinear means: dense Gauss-Newton re-forms and solves
     #: the nz x nz Hessian every iteration; on a pendulum chain dense 10.1 ms vs sparse 11.4 at
     #: 80 entries, 15.2 vs 13.7 at 90 (the same backend rows)
