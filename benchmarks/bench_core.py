@@ -9,16 +9,24 @@ Both are timed with one BLAS thread (threadpoolctl), as the core runs its small 
 OpenBLAS starts a second thread for the batch's 100 x 70 by 70 x 21 product, and on busy
 cores the two threads wait for each other (issue 23). The batch is also timed with BLAS's
 default threads (``batch100_blas_default`` in the JSON), side by side.
+
+The batch's compiled tick runs as the controllers run theirs: the beliefs and inputs packed in
+one preallocated array, the fused map's nonzeros summed by a compiled kernel (numpy's dense
+product with ``FACTORGRAPH_AI_KERNEL=numpy``); see :func:`_packed_tick`. The ratio had crept up
+to 1.04-1.10 with ``np.concatenate`` and the dense product on every tick (issue 23).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
 from threadpoolctl import threadpool_limits
+
+from factorgraph_ai import kernels
 
 from ._timing import best_per_call_us, write_json
 
@@ -83,10 +91,19 @@ def _measure(batch: int | None, kappa: float, dt: float) -> dict[str, float]:
     lay = fe.layout
     tmat, t0 = tick.fused()
     sx, su = lay.z_slices["x"], lay.z_slices["u"]
+    inputs = [y, x_hat, goal, goal_v, integral]
+    if batch is None:  # one row: one concatenation and one matrix-vector product are the least work
 
-    def compiled() -> tuple[np.ndarray, np.ndarray]:
-        z = np.concatenate([mu, u, y, x_hat, goal, goal_v, integral], axis=-1) @ tmat + t0
-        return z[..., sx], z[..., su]
+        def compiled() -> tuple[np.ndarray, np.ndarray]:
+            z = np.concatenate([mu, u, *inputs], axis=-1) @ tmat + t0
+            return z[..., sx], z[..., su]
+
+    else:
+        product = _packed_tick(tmat, t0, [mu, u], shape[:-1])
+
+        def compiled() -> tuple[np.ndarray, np.ndarray]:
+            z = product(inputs)
+            return z[..., sx], z[..., su]
 
     def handwritten() -> tuple[np.ndarray, np.ndarray]:
         grad = -pi_y * (y - mu) + pi_x * (mu - x_hat)
@@ -98,6 +115,65 @@ def _measure(batch: int | None, kappa: float, dt: float) -> dict[str, float]:
     assert np.allclose(a[0], b[0]) and np.allclose(a[1], b[1]), "compiled and hand-written ticks disagree"
     c_us, h_us = best_per_call_us(compiled), best_per_call_us(handwritten)
     return {"compiled_us": c_us, "handwritten_us": h_us, "ratio": c_us / h_us}
+
+
+def _sum_columns(v: np.ndarray, ptr: np.ndarray, idx: np.ndarray, vals: np.ndarray, out: np.ndarray) -> None:
+    """out[j] = sum over column j's nonzeros k of v[idx[k]] * vals[k], for every trial at once
+    (v [width, B], out [columns, B]: the trials along the last axis, so the innermost loop is
+    one contiguous multiply-add over the batch). Each entry sums its terms in column order,
+    as the controllers' compiled tick does (models' TICK_BATCH)."""
+    for j in range(out.shape[0]):
+        row = out[j]
+        row[:] = 0.0
+        for k in range(ptr[j], ptr[j + 1]):
+            x, w = v[idx[k]], vals[k]
+            for b in range(row.shape[0]):
+                row[b] += x[b] * w
+
+
+_KERNEL = kernels.jit()
+_SUM_COLUMNS = None if _KERNEL is None else _KERNEL(_sum_columns)
+
+
+def _packed_tick(
+    tmat: np.ndarray, t0: np.ndarray, beliefs: list[np.ndarray], lead: tuple[int, ...]
+) -> Callable[[list[np.ndarray]], np.ndarray]:
+    """The compiled tick as the controllers run it (models' FusedTick): beliefs and inputs live
+    in one preallocated array ``v = [z | w | 1]`` (the beliefs stay where the last product
+    wrote them; a tick copies only its new inputs in), and one product ``[T; t0]' v`` writes
+    the new beliefs into a preallocated result [..., columns] (a view of it): compiled, over
+    the map's nonzeros (12 % of it here), or with ``FACTORGRAPH_AI_KERNEL=numpy`` numpy's
+    dense product. Packing by ``np.concatenate`` on every tick and the dense product of mostly
+    structural zeros were 21 of the batch's 30 us (issue 23)."""
+    width, batch = tmat.shape[0], int(np.prod(lead, dtype=int))
+    v = np.empty((width + 1, batch))  # the trials along the last axis (see _sum_columns)
+    v[width] = 1.0
+    at = 0
+    for part in beliefs:
+        v[at : at + part.shape[-1]] = part.reshape(batch, -1).T
+        at += part.shape[-1]
+    first_input = at
+    tmat1 = np.vstack([tmat, t0])
+    out = np.empty((tmat.shape[1], batch))
+    result = out.T.reshape(*lead, tmat.shape[1])  # a view: [..., columns]
+    nonzero = tmat1 != 0.0
+    ptr = np.concatenate([[0], np.cumsum(nonzero.sum(axis=0))]).astype(np.int64)
+    idx = np.concatenate([np.flatnonzero(nonzero[:, j]) for j in range(tmat1.shape[1])]).astype(np.int64)
+    vals = np.ascontiguousarray(tmat1.T[nonzero.T])
+    dense = np.ascontiguousarray(tmat1.T)
+
+    def product(inputs: list[np.ndarray]) -> np.ndarray:
+        at = first_input
+        for part in inputs:
+            v[at : at + part.shape[-1]] = part.reshape(batch, -1).T
+            at += part.shape[-1]
+        if _SUM_COLUMNS is None:
+            np.matmul(dense, v, out=out)
+        else:
+            _SUM_COLUMNS(v, ptr, idx, vals, out)
+        return result
+
+    return product
 
 
 def run(args: argparse.Namespace) -> int:
