@@ -175,9 +175,14 @@ def _fma(x: float, y: float, z: float) -> float:
 
 
 def _compile() -> tuple[Callable | None, Callable | None]:
-    jit = kernels.jit()  # None: FACTORGRAPH_AI_KERNEL=numpy, or no numba
-    if jit is None:
+    if kernels.jit() is None:  # FACTORGRAPH_AI_KERNEL=numpy, or no numba
         return None, None
+    import numba
+
+    # without numba's reference counting: a tick allocates nothing, and each of the views it
+    # takes of its buffers (a dozen) would pay an atomic incref and decref, a third of the
+    # tick's time (0.19 of 0.56 us for the Panda's u-AIC, issue 23); the numbers are the same
+    jit = numba.njit(cache=True, nogil=True, _nrt=False)
     globals()["_fma"] = _fma_intrinsic()
     for name in ("_products", "_inputs", "_command", "_outputs", "_batch_inputs"):
         globals()[name] = jit(globals()[name])

@@ -117,8 +117,7 @@ class PandaSim:
         """Every tick's sensor noise [ticks, 2, n] (position, velocity) for a run, drawn in one
         call from this sim's generator: the numbers :meth:`sense` would add tick by tick."""
         noise = self.rng.standard_normal((ticks, 2, self.n))
-        noise[:, 0] *= self.noise_q
-        noise[:, 1] *= self.noise_dq
+        noise *= np.stack([self.noise_q, self.noise_dq])  # one pass: the same products as two
         return noise
 
     def port(self) -> MujocoPort | None:
