@@ -96,6 +96,10 @@ class TickProgram:
     fe: int
     velocity: bool
     owner: FusedTick
+    #: (from, to, count): before each tick, the loop copies ``count`` entries of the ``last``
+    #: buffer row from offset ``from`` into the ``now`` row at ``to`` (the MATLAB u-AIC's x_hat,
+    #: the belief the last tick started from); count 0: nothing to copy
+    carry: tuple[int, int, int] = (0, 0, 0)
 
     def advance(self, ticks: int) -> None:
         """Tell the controller's tick that ``ticks`` ticks ran on its buffers."""

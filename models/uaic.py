@@ -29,6 +29,7 @@ gradient flow on mu_u with rate kappa_u (``action="descend"``).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, cast
 
@@ -39,7 +40,7 @@ import factorgraph_ai as fgai
 from factorgraph_ai import AffineStep, DataError, Expr
 
 from ._controller import Controller, fits_tick, integral_clamp_of, per_joint, torque_limits_of
-from ._tick import TickSlots
+from ._tick import TickProgram, TickSlots
 from .multisensor import MultiSensor
 from .precision import make_learners
 from .presets import resolve_settings
@@ -471,6 +472,21 @@ class UAIC(MultiSensor, Controller):
 
     def _fused_only(self) -> bool:
         return super()._fused_only() and not self._extra_inputs
+
+    def compiled_tick(self) -> TickProgram | None:
+        """As the base class's; the MATLAB variant's one extra input, x_hat (the belief the last
+        tick started from, a copy within the tick's buffers), goes with the program as its
+        ``carry`` for the compiled loop to copy before each tick."""
+        carries = self._rule.carries_previous_state and self._f_ol is None and "u_p" not in self._w
+        if not carries:
+            return super().compiled_tick()
+        if not super()._fused_only() or not self._tick.allocated:
+            return None
+        program = self._tick.program(*self._belief_slices())
+        state, x_hat = self._state, self._w["x_hat"]
+        if program is None or state.size != x_hat.stop - x_hat.start or np.any(np.diff(state) != 1):
+            return None
+        return dataclasses.replace(program, carry=(int(state[0]), int(x_hat.start), int(state.size)))
 
     @property
     def mu_u(self) -> np.ndarray:

@@ -19,14 +19,16 @@ FIELDS = (
     "k", "ticks", "turn", "status", "nsub", "sub", "n", "mu", "mu_p", "u", "fe", "monitor",
     "nq", "nv", "nu", "width", "nints", "nfloats",
     "qpos", "qvel", "ctrl", "qadr", "dadr", "aadr", "S", "Y", "noise", "goal", "gv",
-    "U", "MU", "MUP", "FE", "SPE", "buffers", "ints", "floats",
+    "U", "MU", "MUP", "FE", "SPE", "buffers", "ints", "floats", "delay", "u0",
+    "carry_from", "carry_to", "carry_n",
 )  # fmt: skip
 HEADER = len(FIELDS)
 (
     K, TICKS, TURN, STATUS, NSUB, SUB, N_JOINTS, MU, MU_P, U_AT, FE_AT, MONITOR,
     NQ, NV, NU, WIDTH, NINTS, NFLOATS,
     QPOS, QVEL, CTRL, QADR, DADR, AADR, REC_S, REC_Y, NOISE, GOAL, GOAL_V,
-    REC_U, REC_MU, REC_MUP, REC_FE, REC_SPE, BUFFERS, INTS, FLOATS,
+    REC_U, REC_MU, REC_MUP, REC_FE, REC_SPE, BUFFERS, INTS, FLOATS, DELAY, U0,
+    CARRY_FROM, CARRY_TO, CARRY_N,
 ) = range(HEADER)  # fmt: skip
 
 
@@ -69,13 +71,18 @@ def _read_state(h: Any, k: int, n: int, N: int) -> None:
 
 @numba.njit(cache=True, nogil=True)
 def _record_command(h: Any, buffers: Any, turn: int, k: int, n: int, N: int) -> None:
-    """The command into ``ctrl`` (MuJoCo clamps it to ctrlrange, as the Python loop relies on)
-    and into the recording, with F and the SPE."""
+    """The command into the recording, with F and the SPE, and into ``ctrl`` (MuJoCo clamps it
+    to ctrlrange, as the Python loop relies on): this tick's, or with ``delay`` the previous
+    tick's (``u0`` [n] before the first), the one-tick actuation delay of the 2-DOF protocol."""
     ctrl = carray(_doubles(h[CTRL]), h[NU])
     U, aadr = carray(_doubles(h[REC_U]), (N, n)), carray(_longs(h[AADR]), n)
+    u0 = carray(_doubles(h[U0]), n) if h[DELAY] != 0 else U[k]
     for j in range(n):
         U[k, j] = buffers[turn, h[U_AT] + j]
-        ctrl[aadr[j]] = U[k, j]
+        if h[DELAY] == 0:
+            ctrl[aadr[j]] = U[k, j]
+        else:
+            ctrl[aadr[j]] = u0[j] if k == 0 else U[k - 1, j]
     if h[MONITOR] != 0:
         carray(_doubles(h[REC_FE]), N)[k] = buffers[turn, h[FE_AT]]
         carray(_doubles(h[REC_SPE]), N)[k] = buffers[turn, h[FE_AT] + 1]
@@ -98,6 +105,9 @@ def control_tick(h: Any) -> None:
     mu, mu_p = carray(_doubles(h[REC_MU]), (N, n)), carray(_doubles(h[REC_MUP]), (N, n))
     for j in range(n):  # the belief held when the sensors are read, before this tick's update
         mu[k, j], mu_p[k, j] = buffers[turn, h[MU] + j], buffers[turn, h[MU_P] + j]
+    last = (turn + 2) % 3  # the program's carry: inputs copied from the last row (x_hat)
+    for j in range(h[CARRY_N]):
+        buffers[turn, h[CARRY_TO] + j] = buffers[last, h[CARRY_FROM] + j]
     Y, goal = carray(_doubles(h[REC_Y]), (N, 2, n)), carray(_doubles(h[GOAL]), (N, n))
     goal_v = carray(_doubles(h[GOAL_V]), (N, n)) if h[GOAL_V] != 0 else goal
     ints, floats = carray(_longs(h[INTS]), h[NINTS]), carray(_doubles(h[FLOATS]), h[NFLOATS])

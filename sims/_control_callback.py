@@ -92,12 +92,15 @@ def _contiguous(*arrays: np.ndarray | None) -> bool:
     )
 
 
-def _header(port: Any, program: Any, tape: Any, goal: np.ndarray, goal_v: np.ndarray | None) -> tuple:
+def _header(
+    port: Any, program: Any, tape: Any, goal: np.ndarray, goal_v: np.ndarray | None, u0: np.ndarray | None
+) -> tuple:
     """The run's header and the arrays it points to (kept alive by the caller)."""
     from ._callback_kernel import FIELDS, HEADER
 
     qadr, dadr, aadr = (np.ascontiguousarray(a, dtype=np.int64) for a in port.addresses)
     keep = {"qadr": qadr, "dadr": dadr, "aadr": aadr, "goal": np.ascontiguousarray(goal, dtype=float)}
+    keep["u0"] = np.zeros(program.n) if u0 is None else np.ascontiguousarray(u0, dtype=float).reshape(-1)
     data, monitor = port.data, tape.free_energy is not None
     values = {
         "ticks": len(goal), "turn": program.turn, "nsub": port.substeps, "n": program.n,
@@ -109,12 +112,14 @@ def _header(port: Any, program: Any, tape: Any, goal: np.ndarray, goal_v: np.nda
         "U": _address(tape.u), "MU": _address(tape.mu), "MUP": _address(tape.mu_p),
         "FE": _address(tape.free_energy) if monitor else 0, "SPE": _address(tape.spe) if monitor else 0,
         "buffers": _address(program.buffers), "ints": _address(program.ints),
-        "floats": _address(program.floats), "gv": 0,
+        "floats": _address(program.floats), "gv": 0, "delay": int(u0 is not None),
+        "carry_from": program.carry[0], "carry_to": program.carry[1], "carry_n": program.carry[2],
     }  # fmt: skip
-    if goal_v is not None and program.velocity:
-        keep["gv"] = np.ascontiguousarray(goal_v, dtype=float)
+    if program.velocity:  # no goal velocity given: zeros, as the controller's step writes for None
+        given = np.zeros_like(keep["goal"]) if goal_v is None else goal_v
+        keep["gv"] = np.ascontiguousarray(given, dtype=float)
         values["gv"] = _address(keep["gv"])
-    for name in ("qadr", "dadr", "aadr", "goal"):
+    for name in ("qadr", "dadr", "aadr", "goal", "u0"):
         values[name] = _address(keep[name])
     h = np.zeros(HEADER, dtype=np.int64)
     at = {name: i for i, name in enumerate(FIELDS)}
@@ -155,6 +160,7 @@ def run_ticks(
     goal: np.ndarray,
     goal_velocity: np.ndarray | None,
     between: Callable[[int], object] | None = None,
+    u0: np.ndarray | None = None,
 ) -> int | None:
     """Run ``len(goal)`` ticks through the callback.
 
@@ -163,7 +169,9 @@ def run_ticks(
     :class:`~factorgraph_ai.models.TickProgram`; ``tape``: the recording, ``state`` and
     ``reading`` [N, 2, n], ``mu``, ``mu_p``, ``u`` [N, n], ``free_energy`` and ``spe`` [N] (or
     None: not read) and the drawn ``noise`` [N, 2, n]; ``goal``, ``goal_velocity`` (or None)
-    [N, n]. ``between(k)`` is called after each chunk with the ticks done so far.
+    [N, n]. ``between(k)`` is called after each chunk with the ticks done so far. ``u0`` [n]:
+    the one-tick actuation delay (each tick applies the previous tick's command, ``u0`` first);
+    None: each tick applies its own.
 
     Returns None when all ran, the index of a tick that failed its finiteness check (nothing
     of it committed; the caller raises), or -1 when nothing ran (no free registry row, or a
@@ -173,7 +181,7 @@ def run_ticks(
     arrays = (tape.state, tape.reading, tape.noise, tape.u, tape.mu, tape.mu_p, tape.free_energy, tape.spe)
     if not _contiguous(*arrays):
         return -1
-    header, keep = _header(port, program, tape, goal, goal_velocity)
+    header, keep = _header(port, program, tape, goal, goal_velocity, u0)
     N, nsub, slot = len(goal), int(port.substeps), None
     try:
         slot = _register(port.data, header)

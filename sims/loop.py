@@ -27,7 +27,8 @@ simulation: the hooks and the plant's methods are looked up once before the tick
 allocates nothing beyond what the controller and the hooks do.
 
 **The compiled path.** When nothing needs Python between two ticks (the fast path's port and
-tape, no per-tick hook but ``periodic``, no delay) and the controller's step is its fused tick
+tape, no per-tick hook but ``periodic``; with or without the delay) and the controller's step
+is its fused tick
 alone (``controller.compiled_tick()``, the u-AIC and the AIC), the ticks run inside MuJoCo's
 control callback (sims/_control_callback.py): steps 1, 4, 5, 6 and 7 above, compiled, the same
 numbers in the same order, with no Python and no GIL between ticks; ``hooks.periodic`` runs
@@ -362,7 +363,7 @@ class ClosedLoop:
         inside MuJoCo's control callback (see the module docstring), else None."""
         h, port = self.hooks, self.port
         per_tick = (h.readings, h.disturbance, h.before, h.after, h.blocked)
-        if port is None or port.data is None or self.delay or any(f is not None for f in per_tick):
+        if port is None or port.data is None or any(f is not None for f in per_tick):
             return None
         program = getattr(self.controller, "compiled_tick", lambda: None)()
         return program if program is not None and _control_callback.available(port.model) else None
@@ -382,7 +383,8 @@ class ClosedLoop:
                 periodic(done - 1)
 
         assert self.tape is not None  # a port is only opened with the fast path's tape
-        failed = _control_callback.run_ticks(self.port, program, self.tape, goal, gv, between)
+        u0 = self._first_command() if self.delay else None
+        failed = _control_callback.run_ticks(self.port, program, self.tape, goal, gv, between, u0)
         if failed == -1:
             return False
         if failed is not None:

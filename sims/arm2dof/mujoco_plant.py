@@ -60,10 +60,13 @@ How this differs from the analytic "blocking" (q stays, q' = 0 exactly):
 
 from __future__ import annotations
 
+import functools
+
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..plant import MujocoPort
 from ..mujoco_health import CHECK_EVERY, SimulationError, check_torque, check_warnings
 from .plant import Q0, Arm2DofParams, SensorNoise
 
@@ -279,6 +282,39 @@ class MujocoArm2Dof:
             self.q[b] = d.qpos
             self.dq[b] = d.qvel
         self._check_health()
+
+    # -- the loop's fast path (sims/plant.py's MujocoPort) -----------------------------------
+    def port(self) -> MujocoPort | None:
+        """Views of the one trial's qpos, qvel and ctrl and one ``mj_step``, for the loop's fast
+        and compiled paths: a batch of one, MuJoCo's own Euler (not ``explicit_euler``) and no
+        obstacle in place; else None (the loop calls :meth:`sense` and :meth:`step`). Through
+        the port the plant's ``q``, ``dq`` and counters are not kept: :meth:`sync` after the run."""
+        if self.batch != 1 or self.explicit_euler or self._active.any():
+            return None
+        d, joints = self.data[0], np.arange(2)
+        advance = functools.partial(mujoco.mj_step, self.model, d)
+        return MujocoPort(
+            d.qpos[0:2], d.qvel[0:2], d.ctrl[0:2], advance,
+            model=self.model, data=d, addresses=(joints, joints, joints), substeps=1,
+        )  # fmt: skip
+
+    def sensor_noise(self, ticks: int) -> np.ndarray:
+        """The next ``ticks`` ticks' sensor noise of the one trial, [ticks, 2, 2] (position,
+        velocity): what :meth:`sense` would add tick by tick, the same products."""
+        noise = np.zeros((ticks, 2, 2))
+        if self._noise is not None:
+            z = self._noise.take(ticks)[:, 0]
+            noise[:, 0] = self.noise_std[0] * z[:, 0:2]
+            noise[:, 1] = self.noise_std[1] * z[:, 2:4]
+        return noise
+
+    def sync(self, ticks: int) -> None:
+        """After ``ticks`` ticks through the port: ``q``, ``dq`` and the tick count from MuJoCo's
+        memory, then the health checks :meth:`step` makes (finite state, instability counters)."""
+        self.q[0] = self.data[0].qpos
+        self.dq[0] = self.data[0].qvel
+        self._ticks += int(ticks)
+        self.check_health()
 
     @property
     def time(self) -> float:

@@ -220,6 +220,20 @@ class SensorNoise:
             gen.standard_normal(out=self._buf[b])
         self._pos = 0
 
+    def take(self, ticks: int) -> np.ndarray:
+        """The next ``ticks`` ticks' draws at once, [ticks, B, 4]: the values (and the generators'
+        state after) of ``ticks`` calls of :meth:`draw`, copied a chunk at a time."""
+        out = np.empty((ticks, self.batch, 4))
+        done = 0
+        while done < ticks:
+            if self._pos >= self.chunk:
+                self._refill()
+            n = min(ticks - done, self.chunk - self._pos)
+            out[done : done + n] = self._buf[:, self._pos : self._pos + n].transpose(1, 0, 2)
+            self._pos += n
+            done += n
+        return out
+
     def draw(self) -> np.ndarray:
         """The next tick's standard-normal draws, [B, 4] (a view valid until the next call)."""
         if self._pos >= self.chunk:

@@ -47,7 +47,7 @@ from numpy.typing import ArrayLike
 
 from factorgraph_ai.files import atomic_path
 
-from ..loop import ClosedLoop, CollisionWindows, Goals, Hooks
+from ..loop import ClosedLoop, CollisionWindows, Goals, Hooks, Tape
 from ..mujoco_health import SimulationError
 from ..plant import PlantRegistry
 
@@ -372,6 +372,47 @@ def _run_loop(
     loop.run(run.ticks)
 
 
+def _fast_path(controller: Any, plant: Any, run: _Run, callback: Any, compiled: bool) -> bool:
+    """Whether the run can go through the loop's port and tape: MuJoCo's plant with a batch of
+    one and no collision (:meth:`MujocoArm2Dof.port`), no per-tick callback, and a controller
+    whose step is its fused tick (the u-AIC and the AIC), which the loop then runs inside
+    MuJoCo's control callback. ``compiled=False`` keeps the hooks' Python ticks."""
+    if not compiled or callback is not None or run.windows.any_blocked or run.batch != 1:
+        return False
+    if getattr(plant, "port", None) is None or plant.port() is None:
+        return False
+    compiled_tick = getattr(controller, "compiled_tick", None)
+    return compiled_tick is not None and compiled_tick() is not None
+
+
+def _run_taped(controller: Any, plant: Any, run: _Run, rec: _Record, record: bool, accs: list, bar: Any) -> None:
+    """The module docstring's protocol through the loop's tape (no per-tick hook: see
+    :func:`_fast_path`); the record and the accumulators are filled from the tape after the
+    ticks, with the numbers the hooks would have given them tick by tick."""
+    N, dt = run.ticks, run.dt
+    tape = Tape.empty(N, 2, True, plant.sensor_noise(N))
+
+    def periodic(i: int) -> None:
+        if not np.all(np.isfinite(tape.state[i])):
+            raise SimulationError(f"the plant state became non-finite by t = {i * dt + dt:.3f} s")
+        if bar is not None:
+            bar.update(1024)
+
+    goals = Goals.constant(run.goal, run.goal_velocity)
+    loop = ClosedLoop(
+        controller, plant, goals, dt=dt, hooks=Hooks(periodic=periodic), delay=True, u0=np.zeros(2), tape=tape
+    )
+    loop.run(N)
+    plant.sync(N)
+    if record:
+        rec.q[0], rec.dq[0], rec.u[0] = tape.state[:, 0], tape.state[:, 1], tape.u
+        rec.mu[0], rec.mu_p[0], rec.free_energy[0], rec.spe[0] = tape.mu, tape.mu_p, tape.free_energy, tape.spe
+    for i in range(N) if accs else ():
+        q, dq, u, mu = tape.state[i, 0:1], tape.state[i, 1:2], tape.u[i : i + 1], tape.mu[i : i + 1]
+        for acc in accs:
+            acc.update(i * dt, q, dq, u, mu)
+
+
 def _every_1024_ticks(plant: Any, t: float, bar: Any) -> None:
     """The checks too costly for every tick: a finite plant state, and the progress bar."""
     if not np.all(np.isfinite(plant.q)):
@@ -422,6 +463,7 @@ def simulate(
     q0: ArrayLike | None = None,
     trial_ids: ArrayLike | None = None,
     mujoco_mode: str = "path",
+    compiled: bool = True,
 ) -> Trajectory:
     """Run ``controller`` in closed loop on a 2-DOF arm for T seconds.
 
@@ -450,6 +492,9 @@ def simulate(
         one per trial (analytic plant only).
     q0 : start configuration, default [-pi/2, 0] (at rest).
     mujoco_mode : obstacle mode of the MuJoCo plant ("path" or "clamp").
+    compiled : let a run of the u-AIC or the AIC on the MuJoCo plant with one trial, no
+        collision and no callback tick inside MuJoCo's control callback (the same numbers;
+        see sims/loop.py); False keeps the Python ticks.
     """
     goal_b, batched = _goal_batch(goal)
     B = goal_b.shape[0]
@@ -467,7 +512,10 @@ def simulate(
     rec = _Record.empty(B, N if record else 0)
     bar = _progress_bar(N, plant_name, B) if progress else None
     try:
-        _run_loop(controller, plant_obj, run, rec, record, accs, callback, bar)
+        if _fast_path(controller, plant_obj, run, callback, compiled):
+            _run_taped(controller, plant_obj, run, rec, record, accs, bar)
+        else:
+            _run_loop(controller, plant_obj, run, rec, record, accs, callback, bar)
     finally:
         _close_bar(bar, N)
     return _trajectory(rec, goal_b, plant_obj, plant_name, run)
