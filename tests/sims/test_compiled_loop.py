@@ -14,6 +14,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from factorgraph_ai import DivergenceError
 from factorgraph_ai.models import TICK_KERNEL
 from factorgraph_ai.sims import batch, panda
 from factorgraph_ai.sims.loop import ClosedLoop
@@ -101,9 +102,16 @@ def test_a_tick_that_is_not_finite_raises_the_controllers_own_error(monkeypatch)
     exp.reference = lambda t: (bad, None)
     with pytest.raises(SimulationError, match="non-finite torque at tick 120"):
         panda.run(panda.panda_controller("uaic"), exp, compiled=False)
-    with pytest.raises(
-        SimulationError, match=r"t = 0.120 s: the controller's torque is NaN or inf"
-    ) as compiled:
+    # the same on the compiled path: there the missing goal velocity is zeros too, as the
+    # controller's step writes it (it was the goal once, issue 23), and the tick commits inf
+    with pytest.raises(SimulationError, match="non-finite torque at tick 120"):
+        panda.run(panda.panda_controller("uaic"), exp)
+    # a goal velocity as large overflows the beliefs as well: the compiled tick's own check
+    # stops the run and the controller's step, given that tick again, raises its own error
+    exp.reference = lambda t: (bad, bad)
+    with pytest.raises(DivergenceError, match=r"overflowed to NaN or inf \(tick 120\)"):
+        panda.run(panda.panda_controller("uaic"), exp, compiled=False)
+    with pytest.raises(DivergenceError, match=r"overflowed to NaN or inf \(tick 120\)") as compiled:
         panda.run(panda.panda_controller("uaic"), exp)
     assert any(entry.name == "_run_compiled" for entry in compiled.traceback)
     assert mujoco.get_mjcb_control() is None  # the callback is removed after the run
