@@ -13,7 +13,8 @@ The limit is MuJoCo alone: ``mj_step(m, d, nstep=N)`` with a zero command from t
 start, timed in turn with the rows; each row's ``fraction_of_limit`` is its real-time factor
 over the limit's. The u-AIC and the AIC run inside MuJoCo's control callback (the compiled
 loop); the ``python_loop`` rows time them through the Python loop as well (``run(...,
-compiled=False)``), the loop they had before, side by side.
+compiled=False)``), the loop they had before, side by side. The 2-DOF MuJoCo arm's rows
+(``"arm2dof"`` in the JSON) are the same measurement for one arm trial through ``simulate``.
 
 Controllers come from the registry (:func:`factorgraph_ai.models.make_controller`) with
 their Panda tunings, e.g. ``uaic`` is ``UAIC(preset="paper-panda")``.
@@ -107,6 +108,37 @@ def realtime_factor(controller_name: str, seconds: float, repeat: int, monitor: 
     return realtime_factors((controller_name,), seconds, repeat, monitor)[controller_name]
 
 
+def arm_factors(seconds: float, repeat: int) -> dict:
+    """The 2-DOF MuJoCo arm (one trial, the protocol's goal, sensor noise on): the limit
+    (``mj_step(m, d, nstep=N)`` with a zero command from the arm's start) and the u-AIC and the
+    AIC through :func:`~factorgraph_ai.sims.arm2dof.simulate`, compiled and (``"<name> (python
+    loop)"``) in its Python ticks, taken in turn like the Panda's rows."""
+    import mujoco
+
+    from factorgraph_ai.models import make_controller
+    from factorgraph_ai.sims.arm2dof import simulate
+    from factorgraph_ai.sims.arm2dof.mujoco_plant import MujocoArm2Dof
+
+    plant = MujocoArm2Dof(1)
+    ticks = int(round(seconds / plant.dt))
+    timed = {
+        f"{name}{label}": (name, label == "") for name in ("uaic", "aic") for label in ("", " (python loop)")
+    }
+    best = {name: float("inf") for name in ("limit", *timed)}
+    for r in range(max(1, repeat)):
+        plant.reset()
+        plant.data[0].ctrl[:] = 0.0
+        start = time.perf_counter()
+        mujoco.mj_step(plant.model, plant.data[0], ticks)
+        best["limit"] = min(best["limit"], time.perf_counter() - start)
+        for label, (name, compiled) in timed.items():
+            controller = make_controller(name, "arm2dof")
+            start = time.perf_counter()
+            simulate(controller, "mujoco", T=seconds, seed=r, compiled=compiled)
+            best[label] = min(best[label], time.perf_counter() - start)
+    return {name: seconds / wall for name, wall in best.items()}
+
+
 def rows_of(factors: dict) -> dict:
     """Per row: the real-time factor, microseconds per 1 ms tick, the controller's share of
     them (the tick less the zero command's, measured in the same run) and, when the limit was
@@ -153,6 +185,14 @@ def run(args: argparse.Namespace) -> int:
     rows = {name: every[name] for name in names}
     python_loop = {name: every[f"{name} (python loop)"] for name in PYTHON_LOOP}
     _print_rows(every, factors["limit"], seconds, repeat, monitor)
+    arm = arm_factors(seconds, repeat)
+    arm_rows = {
+        name: {"realtime_factor": rtf, "fraction_of_limit": rtf / arm["limit"]} for name, rtf in arm.items()
+    }
+    print(f"2-DOF MuJoCo arm, 1 kHz, {seconds:g} s simulated, best of {repeat} (simulate, one trial)")
+    for name, row in arm_rows.items():
+        label = "limit: mj_step(nstep=N), u = 0" if name == "limit" else f"arm + {name}"
+        print(f"{label:>30}{row['realtime_factor']:>17.1f}x{row['fraction_of_limit']:>10.0%}")
     write_json(
         getattr(args, "json", None),
         {
@@ -166,6 +206,7 @@ def run(args: argparse.Namespace) -> int:
             "realtime_factor_zero_command": rows["zero"]["realtime_factor"],
             "us_per_tick": rows["uaic"]["us_per_tick"],
             "us_per_tick_zero_command": rows["zero"]["us_per_tick"],
+            "arm2dof": arm_rows,
         },
     )
     return 0
