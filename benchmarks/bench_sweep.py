@@ -75,10 +75,29 @@ def _same(a: dict, b: dict) -> bool:
     return all(np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind == "f") for k in a)
 
 
+def _cpu_seconds() -> float:
+    """CPU seconds used so far by this process (all its threads) and its reaped children (the
+    forked workers, counted once the pool has joined them)."""
+    try:
+        import resource  # microseconds (os.times counts clock ticks of 10 ms)
+    except ImportError:  # not on Windows
+        t = os.times()
+        return t.user + t.system + t.children_user + t.children_system
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
 def _panda_rates(runs: int, seconds: float, workers: int, repeat: int = 2) -> dict:
     """Panda tracking runs (the u-AIC, noise on) per second: one after the other, on ``workers``
     threads and on ``workers`` forked processes (sims/batch.py), each the best of ``repeat``
-    batches taken in turn; and whether the three gave the same numbers."""
+    batches taken in turn; and whether the three gave the same numbers.
+
+    Beside the wall clock, each way's CPU seconds per run (its least over the repeats): on a
+    machine whose cores other jobs share, the wall-clock ratio says little, but forked workers
+    that spend no more CPU per run than one after the other scale with free cores:
+    ``process_cpu_bound`` = workers x sequential CPU per run / the processes' CPU per run is
+    the speedup of an otherwise idle machine. Threads share the GIL outside ``mj_step``, so
+    for them only the wall clock on a quiet machine tells."""
     ids = np.arange(runs)
     ways = {
         "sequential": (1, "threads"),
@@ -86,18 +105,21 @@ def _panda_rates(runs: int, seconds: float, workers: int, repeat: int = 2) -> di
         "processes": (workers, "processes"),
     }
     best = dict.fromkeys(ways, float("inf"))
+    cpu = dict.fromkeys(ways, float("inf"))
     results: dict = {}
     for _ in range(max(1, repeat)):
         for name, (n, kind) in ways.items():
-            start = time.perf_counter()
+            start, used = time.perf_counter(), _cpu_seconds()
             out = run_panda_chunk({"noise": {"scale": 1.0}}, "tracking", "uaic", {}, 0, ids, seconds, n, kind)
             best[name] = min(best[name], time.perf_counter() - start)
+            cpu[name] = min(cpu[name], (_cpu_seconds() - used) / runs)
             results[name] = out
     rates = {name: runs / wall for name, wall in best.items()}
     same = _same(results["sequential"], results["threads"]) and _same(
         results["sequential"], results["processes"]
     )
-    return {"runs_per_s": rates, "identical": same}
+    bound = workers * cpu["sequential"] / cpu["processes"]
+    return {"runs_per_s": rates, "cpu_s_per_run": cpu, "process_cpu_bound": bound, "identical": same}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -129,6 +151,8 @@ def run(args: argparse.Namespace) -> int:
             "speedup": thr / seq,
             "process_speedup": proc / seq,
             "identical": panda["identical"],
+            "cpu_s_per_run": panda["cpu_s_per_run"],
+            "process_cpu_bound_speedup": panda["process_cpu_bound"],
             "runs": args.panda_runs,
             "seconds_per_run": args.panda_seconds,
         },
@@ -146,6 +170,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"  sequential         {seq:9.2f} runs/s")
     print(f"  {args.workers} threads          {thr:9.2f} runs/s  (speedup {thr / seq:.2f}x)")
     print(f"  {args.workers} processes        {proc:9.2f} runs/s  (speedup {proc / seq:.2f}x)")
+    cpu = panda["cpu_s_per_run"]
+    print(
+        f"  CPU per run: sequential {cpu['sequential'] * 1e3:.1f} ms, threads {cpu['threads'] * 1e3:.1f} ms, "
+        f"processes {cpu['processes'] * 1e3:.1f} ms (processes on {args.workers} free cores: "
+        f"{panda['process_cpu_bound']:.2f}x)"
+    )
     print(f"  bit-identical sequential vs threads vs processes: {panda['identical']}")
     if hasattr(os, "getloadavg"):
         print("load average (1, 5, 15 min): " + ", ".join(f"{x:.2f}" for x in os.getloadavg()))

@@ -66,8 +66,8 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..plant import MujocoPort
 from ..mujoco_health import CHECK_EVERY, SimulationError, check_torque, check_warnings
+from ..plant import MujocoPort
 from .plant import Q0, Arm2DofParams, SensorNoise
 
 __all__ = ["mjcf_xml", "build_model", "MujocoArm2Dof", "LINK_RADIUS", "OBSTACLE_RADIUS"]

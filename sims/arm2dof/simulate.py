@@ -385,7 +385,9 @@ def _fast_path(controller: Any, plant: Any, run: _Run, callback: Any, compiled: 
     return compiled_tick is not None and compiled_tick() is not None
 
 
-def _run_taped(controller: Any, plant: Any, run: _Run, rec: _Record, record: bool, accs: list, bar: Any) -> None:
+def _run_taped(
+    controller: Any, plant: Any, run: _Run, rec: _Record, record: bool, accs: list, bar: Any
+) -> None:
     """The module docstring's protocol through the loop's tape (no per-tick hook: see
     :func:`_fast_path`); the record and the accumulators are filled from the tape after the
     ticks, with the numbers the hooks would have given them tick by tick."""
@@ -406,7 +408,8 @@ def _run_taped(controller: Any, plant: Any, run: _Run, rec: _Record, record: boo
     plant.sync(N)
     if record:
         rec.q[0], rec.dq[0], rec.u[0] = tape.state[:, 0], tape.state[:, 1], tape.u
-        rec.mu[0], rec.mu_p[0], rec.free_energy[0], rec.spe[0] = tape.mu, tape.mu_p, tape.free_energy, tape.spe
+        rec.mu[0], rec.mu_p[0] = tape.mu, tape.mu_p
+        rec.free_energy[0], rec.spe[0] = tape.free_energy, tape.spe
     for i in range(N) if accs else ():
         q, dq, u, mu = tape.state[i, 0:1], tape.state[i, 1:2], tape.u[i : i + 1], tape.mu[i : i + 1]
         for acc in accs:

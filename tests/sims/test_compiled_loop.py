@@ -194,3 +194,6 @@ def test_bench_sweep_gives_panda_rows_for_threads_and_processes():
     assert set(figures["runs_per_s"]) == {"sequential", "threads", "processes"}
     assert all(rate > 0 for rate in figures["runs_per_s"].values())
     assert figures["identical"] is True
+    assert set(figures["cpu_s_per_run"]) == {"sequential", "threads", "processes"}
+    assert all(cpu > 0 for cpu in figures["cpu_s_per_run"].values())  # the forked workers' CPU counted too
+    assert figures["process_cpu_bound"] > 0
