@@ -62,11 +62,11 @@ def _read_state(h: Any, k: int, n: int, N: int) -> None:
     """(q, q') into the recording, and the readings y = (q, q') + this tick's noise."""
     qpos, qvel = carray(_doubles(h[QPOS]), h[NQ]), carray(_doubles(h[QVEL]), h[NV])
     qadr, dadr = carray(_longs(h[QADR]), n), carray(_longs(h[DADR]), n)
-    S, Y = carray(_doubles(h[REC_S]), (N, 2, n)), carray(_doubles(h[REC_Y]), (N, 2, n))
+    S, Y = carray(_doubles(h[REC_S]), (2, N, n)), carray(_doubles(h[REC_Y]), (2, N, n))
     noise = carray(_doubles(h[NOISE]), (N, 2, n))
     for j in range(n):
-        S[k, 0, j], S[k, 1, j] = qpos[qadr[j]], qvel[dadr[j]]
-        Y[k, 0, j], Y[k, 1, j] = S[k, 0, j] + noise[k, 0, j], S[k, 1, j] + noise[k, 1, j]
+        S[0, k, j], S[1, k, j] = qpos[qadr[j]], qvel[dadr[j]]
+        Y[0, k, j], Y[1, k, j] = S[0, k, j] + noise[k, 0, j], S[1, k, j] + noise[k, 1, j]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -108,10 +108,10 @@ def control_tick(h: Any) -> None:
     last = (turn + 2) % 3  # the program's carry: inputs copied from the last row (x_hat)
     for j in range(h[CARRY_N]):
         buffers[turn, h[CARRY_TO] + j] = buffers[last, h[CARRY_FROM] + j]
-    Y, goal = carray(_doubles(h[REC_Y]), (N, 2, n)), carray(_doubles(h[GOAL]), (N, n))
+    Y, goal = carray(_doubles(h[REC_Y]), (2, N, n)), carray(_doubles(h[GOAL]), (N, n))
     goal_v = carray(_doubles(h[GOAL_V]), (N, n)) if h[GOAL_V] != 0 else goal
     ints, floats = carray(_longs(h[INTS]), h[NINTS]), carray(_doubles(h[FLOATS]), h[NFLOATS])
-    if not TICK_KERNEL(buffers, turn, Y[k, 0], Y[k, 1], goal[k], goal_v[k], ints, floats):
+    if not TICK_KERNEL(buffers, turn, Y[0, k], Y[1, k], goal[k], goal_v[k], ints, floats):
         h[STATUS] = 1
         return
     turn = (turn + 1) % 3

@@ -167,7 +167,7 @@ def run_ticks(
     ``port``: the plant's ``model``, ``data``, ``addresses`` (the joints' qpos, dof and actuator
     indices [n] each) and ``substeps`` per tick; ``program``: the controller's
     :class:`~factorgraph_ai.models.TickProgram`; ``tape``: the recording, ``state`` and
-    ``reading`` [N, 2, n], ``mu``, ``mu_p``, ``u`` [N, n], ``free_energy`` and ``spe`` [N] (or
+    ``reading`` [2, N, n], ``mu``, ``mu_p``, ``u`` [N, n], ``free_energy`` and ``spe`` [N] (or
     None: not read) and the drawn ``noise`` [N, 2, n]; ``goal``, ``goal_velocity`` (or None)
     [N, n]. ``between(k)`` is called after each chunk with the ticks done so far. ``u0`` [n]:
     the one-tick actuation delay (each tick applies the previous tick's command, ``u0`` first);

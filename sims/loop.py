@@ -171,8 +171,9 @@ class Hooks:
 @dataclass(frozen=True)
 class Tape:
     """The loop's own recording, one row per tick, written by the loop itself (no hook call):
-    the true ``state`` and the ``reading`` [N, 2, n] ((q, dq) side by side, the layout of the
-    noise, so that one addition gives a tick's readings), the beliefs ``mu``, ``mu_p`` held
+    the true ``state`` and the ``reading`` [2, N, n] (q's rows, then dq's: ``state[0]`` is the
+    run's q [N, n], contiguous, handed out without a copy; a tick's pair ``state[:, k]`` takes
+    one addition of its noise), the beliefs ``mu``, ``mu_p`` held
     before the update and the command ``u`` [N, n], and ``free_energy``, ``spe`` [N] (None: not
     read, the controllers that compute them on demand cost less).
 
@@ -195,17 +196,17 @@ class Tape:
         """Preallocated rows for ``ticks`` ticks of ``n`` joints (free energy and SPE NaN until read)."""
         ticks, n = whole_number(ticks, "Tape.empty: ticks", 0), whole_number(n, "Tape.empty: n", 1)
         fe, spe = (np.full(ticks, np.nan), np.full(ticks, np.nan)) if monitor else (None, None)
-        pair, one = np.empty((ticks, 2, n)), np.empty((ticks, n))
+        pair, one = np.empty((2, ticks, n)), np.empty((ticks, n))
         return cls(pair, np.empty_like(pair), one, np.empty_like(one), np.empty_like(one), fe, spe, noise)
 
     def rows(self) -> tuple[list, ...]:
         """Per-tick row views, built once (indexing a list is cheaper than indexing an array)."""
         return (
-            list(self.state),
-            list(self.reading),
-            [None] * len(self.state) if self.noise is None else list(self.noise),
-            list(self.reading[:, 0]),
-            list(self.reading[:, 1]),
+            list(self.state.swapaxes(0, 1)),
+            list(self.reading.swapaxes(0, 1)),
+            [None] * len(self.u) if self.noise is None else list(self.noise),
+            list(self.reading[0]),
+            list(self.reading[1]),
         )
 
 
@@ -388,7 +389,7 @@ class ClosedLoop:
         if failed == -1:
             return False
         if failed is not None:
-            y = self.tape.reading[failed]
+            y = self.tape.reading[:, failed]
             u = self.controller.step(y[0], y[1], goal[failed], None if gv is None else gv[failed])
             # the step accepted its inputs, so its command is what failed: the same error as on the
             # Python path's torque check, never a half-recorded run

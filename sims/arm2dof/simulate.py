@@ -395,7 +395,7 @@ def _run_taped(
     tape = Tape.empty(N, 2, True, plant.sensor_noise(N))
 
     def periodic(i: int) -> None:
-        if not np.all(np.isfinite(tape.state[i])):
+        if not np.all(np.isfinite(tape.state[:, i])):
             raise SimulationError(f"the plant state became non-finite by t = {i * dt + dt:.3f} s")
         if bar is not None:
             bar.update(1024)
@@ -407,11 +407,16 @@ def _run_taped(
     loop.run(N)
     plant.sync(N)
     if record:
-        rec.q[0], rec.dq[0], rec.u[0] = tape.state[:, 0], tape.state[:, 1], tape.u
+        rec.q[0], rec.dq[0], rec.u[0] = tape.state[0], tape.state[1], tape.u
         rec.mu[0], rec.mu_p[0] = tape.mu, tape.mu_p
         rec.free_energy[0], rec.spe[0] = tape.free_energy, tape.spe
     for i in range(N) if accs else ():
-        q, dq, u, mu = tape.state[i, 0:1], tape.state[i, 1:2], tape.u[i : i + 1], tape.mu[i : i + 1]
+        q, dq, u, mu = (
+            tape.state[0, i : i + 1],
+            tape.state[1, i : i + 1],
+            tape.u[i : i + 1],
+            tape.mu[i : i + 1],
+        )
         for acc in accs:
             acc.update(i * dt, q, dq, u, mu)
 
