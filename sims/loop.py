@@ -99,9 +99,11 @@ class Goals:
         self,
         rows: Callable[[np.ndarray], tuple[Sequence, Sequence]],
         whole: tuple[np.ndarray, np.ndarray | None] | None = None,
+        constant: tuple[np.ndarray, np.ndarray | None] | None = None,
     ) -> None:
         self._rows = rows
         self._whole = whole  # the arrays themselves, when given as arrays (see :meth:`whole`)
+        self._constant = constant  # one set point (and velocity) for every tick (see :meth:`whole`)
 
     @classmethod
     def constant(cls, goal: ArrayLike, goal_velocity: ArrayLike | None = None) -> Goals:
@@ -112,7 +114,8 @@ class Goals:
         def rows(t: np.ndarray) -> tuple[Sequence, Sequence]:
             return [goal] * len(t), [goal_velocity] * len(t)
 
-        return cls(rows)
+        gv = None if goal_velocity is None else np.asarray(goal_velocity, dtype=float)
+        return cls(rows, constant=(np.asarray(goal, dtype=float), gv))
 
     @classmethod
     def arrays(cls, goal: np.ndarray, goal_velocity: np.ndarray | None) -> Goals:
@@ -147,6 +150,10 @@ class Goals:
     def whole(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """The goal [N, ...] and goal velocity [N, ...] (or None) as arrays, for the compiled
         path, which reads them whole (given arrays are handed over as they are; no row lists)."""
+        if self._constant is not None:  # one row repeated (np.asarray of the row list costs ~0.1 us a row)
+            goal, goal_velocity = self._constant
+            repeat = (lambda row: np.repeat(row[None], len(t), axis=0)) if len(t) else (lambda row: row[:0])
+            return repeat(goal), None if goal_velocity is None else repeat(goal_velocity)
         if self._whole is not None and len(self._whole[0]) == len(t):
             goal, goal_velocity = self._whole
             if goal_velocity is None or len(goal_velocity) == len(t):

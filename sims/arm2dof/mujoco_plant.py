@@ -60,6 +60,7 @@ How this differs from the analytic "blocking" (q stays, q' = 0 exactly):
 
 from __future__ import annotations
 
+import copy
 import functools
 
 import mujoco
@@ -131,7 +132,18 @@ def mjcf_xml(params: Arm2DofParams | None = None, n_obstacles: int = 4, dt: floa
 def build_model(
     params: Arm2DofParams | None = None, n_obstacles: int = 4, dt: float = 1e-3
 ) -> mujoco.MjModel:
-    """Compile :func:`mjcf_xml` into an ``MjModel``."""
+    """Compile :func:`mjcf_xml` into an ``MjModel`` (a copy of the one compiled for these
+    settings: compiling the XML took a millisecond, a third of a short run's own costs)."""
+    p = params if params is not None else Arm2DofParams()
+    try:
+        hash(p)
+    except TypeError:  # fields given as arrays: compiled each time
+        return mujoco.MjModel.from_xml_string(mjcf_xml(p, n_obstacles, dt))
+    return copy.copy(_compiled(p, int(n_obstacles), float(dt)))  # mj_copyModel: a deep copy
+
+
+@functools.lru_cache(maxsize=16)
+def _compiled(params: Arm2DofParams, n_obstacles: int, dt: float) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_string(mjcf_xml(params, n_obstacles, dt))
 
 

@@ -88,3 +88,29 @@ def test_sensor_noise_taken_at_once_is_what_draw_gives_tick_by_tick(ticks):
     for k in range(ticks):
         np.testing.assert_array_equal(block[k], other.draw())
     np.testing.assert_array_equal(one.draw(), other.draw())  # the same state after
+
+
+@pytest.mark.parametrize("velocity", [None, (0.5, -0.25)])
+@pytest.mark.parametrize("ticks", [0, 1, 7])
+def test_a_constant_goals_whole_rows_are_its_rows(velocity, ticks):
+    from factorgraph_ai.sims.loop import Goals
+
+    goals = Goals.constant(np.array([-0.2, 0.3]), velocity)
+    t = np.arange(ticks) * 1e-3
+    goal, goal_v = goals.whole(t)
+    rows, v_rows = goals.rows(t)
+    assert goal.shape == (ticks, 2) and goal.flags.c_contiguous
+    np.testing.assert_array_equal(goal, np.asarray(rows, dtype=float).reshape(ticks, 2))
+    if velocity is None:
+        assert goal_v is None
+    else:
+        np.testing.assert_array_equal(goal_v, np.asarray(v_rows, dtype=float).reshape(ticks, 2))
+
+
+def test_the_arms_models_are_copies_of_one_compiled_model():
+    from factorgraph_ai.sims.arm2dof.mujoco_plant import MujocoArm2Dof
+
+    one, other = MujocoArm2Dof(1), MujocoArm2Dof(1)
+    assert one.model is not other.model
+    one.model.opt.timestep = 0.5  # a change to one plant's model stays there
+    assert other.model.opt.timestep == 1e-3 and MujocoArm2Dof(1).model.opt.timestep == 1e-3
