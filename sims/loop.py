@@ -152,8 +152,8 @@ class Goals:
         path, which reads them whole (given arrays are handed over as they are; no row lists)."""
         if self._constant is not None:  # one row repeated (np.asarray of the row list costs ~0.1 us a row)
             goal, goal_velocity = self._constant
-            repeat = (lambda row: np.repeat(row[None], len(t), axis=0)) if len(t) else (lambda row: row[:0])
-            return repeat(goal), None if goal_velocity is None else repeat(goal_velocity)
+            gv = None if goal_velocity is None else np.repeat(goal_velocity[None], len(t), axis=0)
+            return np.repeat(goal[None], len(t), axis=0), gv
         if self._whole is not None and len(self._whole[0]) == len(t):
             goal, goal_velocity = self._whole
             if goal_velocity is None or len(goal_velocity) == len(t):
