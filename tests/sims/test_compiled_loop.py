@@ -197,3 +197,20 @@ def test_bench_sweep_gives_panda_rows_for_threads_and_processes():
     assert set(figures["cpu_s_per_run"]) == {"sequential", "threads", "processes"}
     assert all(cpu > 0 for cpu in figures["cpu_s_per_run"].values())  # the forked workers' CPU counted too
     assert figures["process_cpu_bound"] > 0
+
+
+def _fails_at_five(i: int) -> int:
+    if i == 5:
+        raise ValueError("run 5 failed")
+    return i * i
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="forked workers need fork")
+def test_forked_workers_keep_the_order_and_raise_a_runs_error():
+    assert batch.map_runs(lambda i: i * i, 7, workers=3, kind="processes") == [i * i for i in range(7)]
+    assert batch.map_runs(lambda i: -i, 2, workers=5, kind="processes") == [0, -1]  # more workers than runs
+    with pytest.raises(ValueError, match="run 5 failed"):  # in the last fork's block
+        batch.map_runs(_fails_at_five, 6, workers=2, kind="processes")
+    with pytest.raises(RuntimeError, match="a forked run failed"):  # a result pickle cannot send
+        batch.map_runs(lambda i: lambda: i, 4, workers=2, kind="processes")
+    assert mujoco.get_mjcb_control() is None
