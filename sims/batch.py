@@ -11,9 +11,10 @@ computed one after the other, on ``workers`` threads, or in ``workers`` forked p
   runs while this process runs the first block itself (a fork inherits ``fn`` with
   everything it refers to, the imported modules and the compiled kernels: nothing is pickled
   but the results, sent back through a pipe), so every part of a run is parallel and a
-  batch pays one fork per extra core (a ``multiprocessing`` pool cost 45-65 ms a batch under
-  load, a fork 15-25 ms). Only where ``fork`` exists (Linux, macOS); elsewhere the batch
-  runs on threads. An error in a fork is raised here; Ctrl-C stops this process and its forks.
+  batch pays one fork per extra core (an empty batch of two took 92-121 ms on a
+  ``multiprocessing`` pool under load, 28-54 ms with one fork). Only where ``fork`` exists
+  (Linux, macOS); elsewhere the batch runs on threads. An error in a fork is raised here;
+  Ctrl-C stops this process and its forks.
 
 Every run computes the same numbers wherever it runs (each draws its noise from its own
 seed), so the three give identical results; the tests check it.
