@@ -113,8 +113,6 @@ def arm_factors(seconds: float, repeat: int) -> dict:
     (``mj_step(m, d, nstep=N)`` with a zero command from the arm's start) and the u-AIC and the
     AIC through :func:`~factorgraph_ai.sims.arm2dof.simulate`, compiled and (``"<name> (python
     loop)"``) in its Python ticks, taken in turn like the Panda's rows."""
-    import mujoco
-
     from factorgraph_ai.models import make_controller
     from factorgraph_ai.sims.arm2dof import simulate
     from factorgraph_ai.sims.arm2dof.mujoco_plant import MujocoArm2Dof
@@ -129,7 +127,7 @@ def arm_factors(seconds: float, repeat: int) -> dict:
         plant.reset()
         plant.data[0].ctrl[:] = 0.0
         start = time.perf_counter()
-        mujoco.mj_step(plant.model, plant.data[0], ticks)
+        plant.coast(ticks)
         best["limit"] = min(best["limit"], time.perf_counter() - start)
         for label, (name, compiled) in timed.items():
             controller = make_controller(name, "arm2dof")

@@ -320,6 +320,13 @@ class MujocoArm2Dof:
             noise[:, 1] = self.noise_std[1] * z[:, 2:4]
         return noise
 
+    def coast(self, ticks: int) -> None:
+        """``ticks`` control periods of every trial with the controls as they are, one
+        ``mj_step(m, d, nstep)`` call each: MuJoCo alone, the limit `fgai bench panda` measures
+        the arm's closed loop against (``q``, ``dq`` are not kept: :meth:`sync` after)."""
+        for d in self.data:
+            mujoco.mj_step(self.model, d, int(ticks))
+
     def sync(self, ticks: int) -> None:
         """After ``ticks`` ticks through the port: ``q``, ``dq`` and the tick count from MuJoCo's
         memory, then the health checks :meth:`step` makes (finite state, instability counters)."""

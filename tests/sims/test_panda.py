@@ -392,6 +392,14 @@ def test_bench_panda_writes_its_figures(tmp_path):
     assert figures["realtime_factor"] == figures["rows"]["uaic"]["realtime_factor"]
     assert figures["realtime_factor_zero_command"] == figures["rows"]["zero"]["realtime_factor"]
     assert figures["rows"]["zero"]["controller_us"] == 0.0
+    # the 2-DOF MuJoCo arm's rows (issue 23): its own limit, the paper's controllers both ways
+    arm = figures["arm2dof"]
+    assert list(arm) == ["limit", "uaic", "uaic (python loop)", "aic", "aic (python loop)"]
+    for row in arm.values():
+        assert row["realtime_factor"] > 0
+        assert row["fraction_of_limit"] == pytest.approx(
+            row["realtime_factor"] / arm["limit"]["realtime_factor"]
+        )
 
 
 def test_bench_panda_adds_a_controller_asked_for(tmp_path):
