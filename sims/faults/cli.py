@@ -9,10 +9,12 @@ from factorgraph_ai.checks import number_flag
 from factorgraph_ai.files import write_json
 from factorgraph_ai.provenance import stamp
 
-from ..outputs import check_run_outputs, seed_flag
+from ..experiment_flags import add_experiment_flags, check_experiment_outputs, command_settings, save_result
+from ..run_scope import run_scope
 from .experiment import PLANTS, format_claims, format_rows, public, run_faults, run_scenario
 from .figures import draw_delay_curve, draw_residuals, draw_window_sweep
 from .rules import RULES
+from .run_files import recorded_traces, render_fault_video
 from .setup import CAMERAS
 from .spec import Fault, FaultError
 from .supervisor import CONFIRM_TIME
@@ -60,40 +62,83 @@ def draw_figures(result: dict, plot: Path) -> list[Path]:
     ]
 
 
-def _faults(args: argparse.Namespace) -> int:
-    check_run_outputs(args)  # --plot and --json named before anything runs
-    if args.fault:
-        T = 6.0 if args.T is None else args.T
-        result = run_scenario(
-            [parse_fault(f) for f in args.fault],
-            tuple(args.target),
-            args.plant,
-            T,
-            args.seed,
-            "reference" if args.goal == "both" else args.goal,
-            args.rule,
+def _one_scenario(args: argparse.Namespace) -> dict:
+    """--fault ...: one scenario, both controllers (recorded when --save or --video asks)."""
+    T = 6.0 if args.T is None else args.T
+    result = run_scenario(
+        [parse_fault(f) for f in args.fault],
+        tuple(args.target),
+        args.plant,
+        T,
+        args.seed,
+        "reference" if args.goal == "both" else args.goal,
+        args.rule,
+        record=bool(args.save or args.video),
+    )
+    for kind, row in result["rows"].items():
+        print(f"{kind}: {row}")
+    return result
+
+
+def _experiment(args: argparse.Namespace) -> dict[str, dict]:
+    """The fault experiment under each goal schedule asked for, by schedule."""
+    goals = ("reference", "step") if args.goal == "both" else (args.goal,)
+    options = dict(
+        quick=args.quick, T=args.T, rule=args.rule, duration=args.duration, confirm=args.confirm,
+        camera=args.camera,
+    )  # fmt: skip
+    runs = {goal: run_faults(args.plant, args.seed, goal=goal, **options) for goal in goals}
+    for goal, result in runs.items():
+        print(
+            f"-- goals: {goal}"
+            + (" (the claims are judged here)" if goal == "reference" else " (stress test)")
         )
-        for kind, row in result["rows"].items():
-            print(f"{kind}: {row}")
-    else:
-        goals = ("reference", "step") if args.goal == "both" else (args.goal,)
-        options = dict(
-            quick=args.quick, T=args.T, rule=args.rule, duration=args.duration, confirm=args.confirm,
-            camera=args.camera,
-        )  # fmt: skip
-        runs = {goal: run_faults(args.plant, args.seed, goal=goal, **options) for goal in goals}
-        for goal, result in runs.items():
-            print(
-                f"-- goals: {goal}"
-                + (" (the claims are judged here)" if goal == "reference" else " (stress test)")
-            )
-            _print_result(result, args.plot)
-        result = runs[goals[0]] if len(goals) == 1 else {g: public(r) for g, r in runs.items()}
+        _print_result(result, args.plot)
+    return runs
+
+
+def _numbers(runs: dict[str, dict]) -> dict:
+    """What --json writes: the one result without its in-memory runs, or each schedule's by name."""
+    return public(next(iter(runs.values()))) if len(runs) == 1 else {g: public(r) for g, r in runs.items()}
+
+
+def _run_files(args: argparse.Namespace, runs: dict[str, dict]) -> None:
+    """--save (every recorded run's traces and the results' numbers) and --video (the first
+    faulty scenario of the first goal schedule's u-AIC run, recovery by exclusion)."""
+    if args.save:
+        several = len(runs) > 1
+        traces = {
+            k: v for g, r in runs.items() for k, v in recorded_traces(r, f"{g}/" if several else "").items()
+        }
+        print(f"wrote {save_result(args.save, _numbers(runs), traces)}")
+    if args.video:
+        goal = tuple(args.target) if args.fault else None
+        print(f"wrote {render_fault_video(next(iter(runs.values())), args.video, goal)}")
+
+
+def _faults(args: argparse.Namespace) -> int:
+    check_experiment_outputs(args)  # --plot, --save, --video and --json named before anything runs
+    plant = "panda" if args.plant == "panda" else "arm2dof"
+    with run_scope(command_settings(args, ("aic", "uaic"), plant)):
+        runs = {"scenario": _one_scenario(args)} if args.fault else _experiment(args)
+    _run_files(args, runs)
     if args.json:
-        payload = result if args.fault or "rows" not in result else public(result)
+        payload = _numbers(runs)
         write_json(args.json, stamp(payload, seed=args.seed))
         print(f"wrote {args.json}")
     return 0
+
+
+FLAG_HELP = {
+    "plot": "draw the residual figure to this .png, .svg or .pdf file (the delay and window-sweep "
+    "figures beside it, as NAME_delay and NAME_window)",
+    "save": "write every recorded run's per-tick traces (t, q, mu, ratio, stats; [ticks, scenario, ...]) "
+    "under <controller>/<recovery>/... and the results' numbers under result/... to this .npz file",
+    "video": "render the first faulty scenario of the u-AIC's run with recovery by exclusion, at real time, "
+    "to this .gif or .mp4 (the 2-DOF arm as two links with its goal as a ghost; the Panda in MuJoCo)",
+    "config": "a preset file (fgai tune's best.json, or TOML) tuning the AIC or the u-AIC; its options go "
+    "over the experiment's calibrated settings",
+}
 
 
 def register_faults_cli(sub: argparse._SubParsersAction) -> None:
@@ -101,13 +146,7 @@ def register_faults_cli(sub: argparse._SubParsersAction) -> None:
         "faults", help="sensor faults: detection, isolation and recovery with the AIC and u-AIC"
     )
     p.add_argument("--plant", choices=list(PLANTS), default="analytic")
-    p.add_argument("--seed", type=seed_flag, default=0)
-    p.add_argument("--json", help="write the results as JSON here")
-    p.add_argument(
-        "--plot",
-        help="draw the residual figure to this .png, .svg or .pdf file (the delay and window-sweep "
-        "figures beside it, as NAME_delay and NAME_window)",
-    )
+    add_experiment_flags(p, FLAG_HELP)
     p.add_argument(
         "--quick", action="store_true", help="one healthy trial of each kind and one draw per fault (tests)"
     )

@@ -375,15 +375,20 @@ def run_scenario(
     seed: int = 0,
     schedule: str = "reference",
     rule: str = "per-tick",
+    record: bool = False,
 ) -> dict:
-    """One scenario with the given faults, both controllers, recovery by exclusion."""
+    """One scenario with the given faults, both controllers, recovery by exclusion; ``record``:
+    keep each controller's run (its traces) under ``"_runs"`` (for ``fgai faults --video``)."""
     scenario = Scenario(
         tuple(float(g) for g in goal), faults=tuple(faults), name="; ".join(f.label for f in faults)
     )
     goals = make_schedule(schedule, "arm")
-    rows = {}
+    rows, runs = {}, {}
     for kind in CONTROLLERS:
-        r = run_batch(kind, [scenario], plant, T, seed=seed, schedule=goals, window=rule_window(rule))
+        r = run_batch(
+            kind, [scenario], plant, T, seed=seed, schedule=goals, window=rule_window(rule), record=record
+        )
+        runs[kind] = {"exclude": r}
         blamed = int(r.blamed[0])
         rows[kind] = {
             "alarms": int(r.alarms[0]),
@@ -401,4 +406,5 @@ def run_scenario(
         "rule": rule,
         "scenario": scenario.name,
         "rows": rows,
+        **({"_runs": runs} if record else {}),
     }

@@ -13,6 +13,7 @@ from factorgraph_ai.models import make_controller
 
 from ..panda.model import load_panda
 from ..panda.sim import PandaSim
+from ..run_scope import scoped_settings
 from .setup import AUTHORS_CAMERA_HALF_WIDTH, CAMERA_STD, CONTROLLER_NAMES, UAIC_VARIANT, Rig, check_camera
 from .site_camera import site_camera
 
@@ -95,6 +96,7 @@ def panda_rig(camera: str = "planar") -> Rig:
         options = _options(kind)
         if kind == "u-AIC":
             options["variant"] = variant
+        options.update(scoped_settings(CONTROLLER_NAMES[kind]))  # fgai faults --set / --config
         return make_controller(CONTROLLER_NAMES[kind], "panda", sensors=[flange], **options)
 
     camera_noise = "gaussian" if camera == "planar" else "uniform"

@@ -20,6 +20,7 @@ from factorgraph_ai import ModelError
 from factorgraph_ai.models import ENCODER, Sensor, make_controller
 
 from ..arm2dof.plant import Arm2DofParams
+from ..run_scope import scoped_settings
 
 #: the plant's encoder noise (rad) and the camera's (m): 1 mrad and 2 mm
 ENCODER_STD = 1e-3
@@ -54,6 +55,7 @@ def fault_controller(kind: str, camera: Sensor | None = None, variant: str = UAI
     options = calibrated_options(kind)
     if kind == "u-AIC":
         options["variant"] = variant
+    options.update(scoped_settings(CONTROLLER_NAMES[kind]))  # fgai faults --set / --config
     return make_controller(CONTROLLER_NAMES[kind], "arm2dof", sensors=[camera or arm_camera()], **options)
 
 

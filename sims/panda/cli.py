@@ -22,16 +22,18 @@ from factorgraph_ai.files import write_json
 from factorgraph_ai.models import CONTROLLERS
 from factorgraph_ai.provenance import stamp
 
-from ..options import add_controller_flag, add_settings_flag, parse_settings, settings_for
-from ..outputs import add_run_outputs, check_run_outputs, save_runs, seed_flag
+from ..experiment_flags import add_experiment_flags, check_experiment_outputs, command_settings, save_result
+from ..options import add_controller_flag, parse_settings, settings_for
+from ..outputs import save_runs
 from ..presets import load_config
-from .compare import compare, format_compare
+from ..run_scope import run_scope
+from .compare import COMPARED, compare, format_compare
 from .controllers import panda_controller
 from .experiments import collision, interaction, tracking
 from .figures import draw_collision_figure, draw_interaction_figure, draw_tracking_figure
 from .model import load_panda
 from .studies import STUDIES
-from .video import check_video_path
+from .studies.figures import two_metric_bars
 
 MODEL_HELP = (
     "builtin (default), menagerie (MuJoCo Menagerie's Panda, through the mujoco-menagerie or "
@@ -130,22 +132,20 @@ def _view(traj: dict, model: str) -> None:
             time.sleep(0.01)
 
 
-def _pictures(args, traj: dict) -> None:
-    """--video PATH (GIF, or MP4 through imageio-ffmpeg) offscreen; --view the passive viewer."""
-    if args.video:
-        from .video import render_video  # needs an offscreen GL context: only when asked
+def _render(traj: dict, model: str, path: str) -> None:
+    """--video PATH (GIF, or MP4 through imageio-ffmpeg) offscreen: the run's first 4 s at real time."""
+    from .video import render_video  # needs an offscreen GL context: only when asked
 
-        seconds = min(4.0, float(traj["t"][-1]))
-        print(f"wrote {render_video(traj, args.model, args.video, fps=30, seconds=seconds)}")
+    seconds = min(4.0, float(traj["t"][-1]))
+    print(f"wrote {render_video(traj, model, path, fps=30, seconds=seconds)}")
+
+
+def _pictures(args, traj: dict) -> None:
+    """--video PATH offscreen; --view the passive viewer."""
+    if args.video:
+        _render(traj, args.model, args.video)
     if args.view:
         _view(traj, args.model)
-
-
-def _check_outputs(args: argparse.Namespace) -> None:
-    """Every file the run will write, checked before it starts."""
-    check_run_outputs(args)
-    if args.video:
-        check_video_path(args.video)
 
 
 def _run_files(spec: ExperimentCommand, args: argparse.Namespace, traj: dict) -> None:
@@ -175,7 +175,7 @@ def _tuned_controller(args):
 
 def _experiment(args) -> int:
     spec = EXPERIMENTS[args.experiment]
-    _check_outputs(args)
+    check_experiment_outputs(args)
     controller = _tuned_controller(args)
     traj, metrics = spec.run(controller, args)
     _run_files(spec, args, traj)
@@ -186,20 +186,44 @@ def _experiment(args) -> int:
     return 0
 
 
+def _scoped_run(args, controllers, work):
+    """``work()`` inside a run scope with --set / --config for ``controllers``; keeps the first
+    run when --video or --save asks for it. Returns (result, first run or None)."""
+    settings = command_settings(args, controllers, "panda")
+    with run_scope(settings, keep_first_run=bool(args.video or args.save)) as scope:
+        result = work()
+    return result, scope.first_run
+
+
+def _scoped_files(args, result: dict, first_run: dict | None) -> None:
+    """--save: the result's numbers and the first run's arrays; --video: the first run."""
+    runs = {"first_run": first_run} if first_run is not None else {}
+    if args.save:
+        print(f"wrote {save_result(args.save, result, runs)}")
+    if args.video and first_run is not None:
+        _render(first_run, "builtin", args.video)
+
+
+COMPARE_TITLE = "Every controller on the Panda: tracking error and overshoot after release"
+
+
 def _compare(args) -> int:
-    check_run_outputs(args)
-    result = compare(args.seed)
+    check_experiment_outputs(args)
+    result, first_run = _scoped_run(args, COMPARED, lambda: compare(args.seed))
     print(format_compare(result))
     if args.json:
         write_json(args.json, stamp(result, seed=args.seed))
+    if args.plot:
+        print(f"wrote {two_metric_bars(result, args.plot, 'tracking_rmse', 'overshoot_rad', COMPARE_TITLE)}")
+    _scoped_files(args, result, first_run)
     return 0
 
 
 def _study(args) -> int:
-    """One claim's study: run it, print its verdict, write its JSON and figure if asked."""
+    """One claim's study: run it, print its verdict, write its JSON, figure, arrays and video if asked."""
     study = STUDIES[args.experiment]
-    check_run_outputs(args)
-    result = study.run(args.seed, args.quick)
+    check_experiment_outputs(args)
+    result, first_run = _scoped_run(args, study.controllers, lambda: study.run(args.seed, args.quick))
     print(f"{args.experiment}: {study.words}")
     for claim in study.claims(result):
         print("  " + claim.text())
@@ -207,29 +231,49 @@ def _study(args) -> int:
         write_json(args.json, stamp(result, seed=args.seed))
     if args.plot:
         print(f"wrote {study.draw(result, args.plot)}")
+    _scoped_files(args, result, first_run)
     return 0
+
+
+#: what --save and --video mean on a study and on compare, which run many controllers
+SCOPED_HELP = {
+    "save": "write the results' numbers (under result/...) and the first run's arrays (under first_run/...) "
+    "to this .npz file (numpy.load reads it)",
+    "video": "render the first run simulated (the study's first controller on its first experiment) "
+    "offscreen to this .gif or .mp4",
+    "config": "a preset file (fgai tune's best.json, or TOML) tuning the one controller it names; the "
+    "values a study sweeps itself win over it",
+}
 
 
 def _add_study(psub, name: str) -> argparse.ArgumentParser:
     q = psub.add_parser(name, help=STUDIES[name].help)
-    q.add_argument("--plot", help="draw the study's figure to this .png, .svg or .pdf file")
+    add_experiment_flags(
+        q, {**SCOPED_HELP, "plot": "draw the study's figure to this .png, .svg or .pdf file"}
+    )
     q.add_argument("--quick", action="store_true", help="short runs and fewer values (for tests)")
     q.set_defaults(func=_study)
     return q
 
 
+def _add_compare(psub) -> argparse.ArgumentParser:
+    c = psub.add_parser("compare", help="every controller on tracking and interaction, one table")
+    helps = {**SCOPED_HELP, "plot": "draw the tracking RMSE and the overshoot of every controller (bars) "
+             "to this .png, .svg or .pdf file"}  # fmt: skip
+    add_experiment_flags(c, helps)
+    c.set_defaults(func=_compare)
+    return c
+
+
 def _add_experiment(psub, name: str, spec: ExperimentCommand) -> argparse.ArgumentParser:
     q = psub.add_parser(name, help=spec.help)
     add_controller_flag(q, "panda")
-    q.add_argument(
-        "--config", help="a preset file (fgai tune's best.json, or TOML): its controller and options"
-    )
-    add_settings_flag(q)
     if name == "tracking":
         q.add_argument("--joints", choices=["1", "1-3"], default="1")
     q.add_argument("--model", default="builtin", help=MODEL_HELP)
-    q.add_argument("--video", help="render the run offscreen to this .gif or .mp4 (with the [video] extra)")
-    add_run_outputs(q)
+    helps = {"config": "a preset file (fgai tune's best.json, or TOML): its controller and options",
+             "json": "write the metrics here"}  # fmt: skip
+    add_experiment_flags(q, helps)
     q.add_argument("--view", action="store_true", help="replay the run in MuJoCo's viewer (needs a display)")
     q.set_defaults(func=_experiment)
     return q
@@ -239,10 +283,8 @@ def register_panda_cli(sub: argparse._SubParsersAction) -> None:
     """Add ``fgai panda ...`` to the ``fgai`` parser's subcommands."""
     p = sub.add_parser("panda", help="Franka Panda experiments in MuJoCo")
     psub = p.add_subparsers(dest="experiment", required=True)
-    parsers = [_add_experiment(psub, name, spec) for name, spec in EXPERIMENTS.items()]
-    c = psub.add_parser("compare", help="every controller on tracking and interaction, one table")
-    c.set_defaults(func=_compare)
-    studies = [_add_study(psub, name) for name in STUDIES]
-    for q in (*parsers, c, *studies):
-        q.add_argument("--json", help="write the metrics here")
-        q.add_argument("--seed", type=seed_flag, default=0)
+    for name, spec in EXPERIMENTS.items():
+        _add_experiment(psub, name, spec)
+    _add_compare(psub)
+    for name in STUDIES:
+        _add_study(psub, name)

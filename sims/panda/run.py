@@ -19,6 +19,7 @@ import numpy as np
 
 from ..loop import ClosedLoop, Goals, Hooks, Tape
 from ..mujoco_health import SimulationError
+from ..run_scope import offer_run
 from .model import N_JOINTS, PandaModel
 from .sim import PandaSim
 
@@ -108,6 +109,7 @@ def run(
     sim.check_health()  # MuJoCo's instability counters, read once after the loop
     traj = {**_trajectory(sim, exp, seed, t, tape, goal, goal_v), **_expand_events(sim, N)}
     traj["belief_std"] = _belief_std(controller, sim.n)
+    offer_run(traj)  # a command's --video / --save of a study takes its first run
     return traj
 
 

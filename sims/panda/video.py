@@ -36,6 +36,7 @@ from factorgraph_ai.files import atomic_path
 __all__ = [
     "render_video",
     "render_frames",
+    "write_video",
     "gl_backend",
     "check_video_path",
     "gif_frame_durations",
@@ -313,6 +314,12 @@ def _ffmpeg_exe() -> str:
             ) from None
         return found
     return imageio_ffmpeg.get_ffmpeg_exe()
+
+
+def write_video(frames: list[np.ndarray], path: str | os.PathLike, fps: float = 30) -> Path:
+    """Write RGB frames [height, width, 3] to ``path`` (.gif, or .mp4 with ffmpeg), atomically:
+    the writer :func:`render_video` uses, for frames drawn another way (the 2-DOF arm's)."""
+    return _write(list(frames), Path(path), fps)
 
 
 def _write(frames: list[np.ndarray], path: Path, fps: float) -> Path:

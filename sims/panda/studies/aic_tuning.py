@@ -89,4 +89,5 @@ STUDY = Study(
     "(left) and joint 1's tracking RMSE (right); bars from zero. Look for the tunings whose right-hand bar "
     "is "
     "below the paper's: the claim holds when each of them has a taller left-hand bar.",
+    controllers=("aic",),
 )

@@ -44,7 +44,8 @@ class Study:
     - ``run(seed, quick) -> dict``: the JSON-able result (the JSON that ``--json`` writes);
     - ``claims(result) -> list[Claim]``: the verdicts, judged from the result alone;
     - ``draw(result, path) -> Path``: its figure; ``caption``: what the figure shows and what
-      to look for in it.
+      to look for in it;
+    - ``controllers``: the registry names it builds (what ``--set`` and ``--config`` may tune).
     """
 
     name: str
@@ -54,6 +55,7 @@ class Study:
     claims: Callable[[dict], list[Claim]]
     draw: Callable[[dict, str | os.PathLike], Path]
     caption: str
+    controllers: tuple[str, ...]
 
 
 def tracking(quick: bool, **changes: Any) -> Experiment:

@@ -170,4 +170,5 @@ STUDY = Study(
     caption="AIC and u-AIC on the disturbed trajectory: tracking RMSE of joints 1-4 (left) and the "
     "largest overshoot past the undisturbed run after the release (right); bars from zero. Look at the ratio "
     "of the two right-hand bars: the claim asks for the AIC's to be at least 5x the u-AIC's.",
+    controllers=("aic", "uaic"),
 )

@@ -150,4 +150,5 @@ STUDY = Study(
     "sigma_ol = sigma_u), beside the plain u-AIC (black) and the two single runs (dashed). Look for where "
     "the sweep crosses the black line: below it the feed-forward helps; the green dashed line is the "
     "feedback kept whole.",
+    controllers=("uaic", "uaic-ff"),
 )

@@ -86,4 +86,5 @@ STUDY = Study(
     draw=draw_initial_conditions,
     caption="Joint 1's tracking RMSE from each start off the reference, one point per start (log axis). "
     "Look for the two clouds staying apart: the AIC's points all far above the u-AIC's, whatever the start.",
+    controllers=("aic", "uaic"),
 )

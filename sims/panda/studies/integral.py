@@ -121,4 +121,5 @@ STUDY = Study(
     'interaction\'s release (left; a run that never settles is marked "did not settle") and '
     "its final error (right); Ki multiplies the per-tick sum of (goal - mu), as in the authors' code. "
     "Look for a Ki right of 0.01 that is lower in both panels.",
+    controllers=("uaic",),
 )

@@ -107,4 +107,5 @@ STUDY = Study(
     "and the u-AIC with the smoothing prior against its variance sigma_p (right; lines: the plain u-AIC "
     "and the AIC). Look at which bar is taller with the default noise, and how much of it goes without "
     "velocity noise.",
+    controllers=("aic", "uaic"),
 )

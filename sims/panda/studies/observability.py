@@ -89,4 +89,5 @@ STUDY = Study(
     "(left) and joint 3's overshoot after the interaction's release (right); bars from "
     "zero. Look at how far "
     "each controller's bar rises when its velocity sensor is removed.",
+    controllers=("aic", "uaic"),
 )
