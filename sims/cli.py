@@ -5,19 +5,21 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import numpy as np
+
 from factorgraph_ai.files import write_json
 from factorgraph_ai.folders import results_folder
 from factorgraph_ai.models import DEFAULT_PREDICTION, PREDICTIONS
 from factorgraph_ai.provenance import stamp
 
-from .arm2dof.figure import PAPER_BELIEF_AT_4S, belief_at, draw_collision_figure, run_figure_case
+from .arm2dof.figure import GOAL, PAPER_BELIEF_AT_4S, belief_at, draw_collision_figure, run_figure_case
 from .arm2dof.table1 import format_claims, format_table, run_table1, write_csv
+from .arm2dof.table1_figure import draw_table1
 from .cli_help import fill_help
+from .experiment_flags import add_experiment_flags, check_experiment_outputs, command_settings
 from .faults.cli import register_faults_cli
-from .options import add_settings_flag, parse_settings, settings_for
-from .outputs import add_force_flag, add_run_outputs, check_run_outputs, save_runs, seed_flag
+from .outputs import add_force_flag, check_run_outputs, save_runs
 from .panda.cli import register_panda_cli
-from .presets import load_config
 from .reproduce import reproduce
 from .sweeps.cli import register_sweeps_cli
 
@@ -48,22 +50,9 @@ def _trials(text: str) -> int:
     return n
 
 
-def _table1_options(path: str | None) -> dict:
-    """--config PATH: the preset file's options for its controller (the AIC's or the u-AIC's row)."""
-    if path is None:
-        return {}
-    config = load_config(path, plant="arm2dof")
-    if config.controller not in ("aic", "uaic"):
-        raise ValueError(f"--config {path}: Table I runs aic and uaic, the file tunes {config.controller}")
-    print(f"--config {path}: {config.controller} with {config.options}")
-    return {config.controller: config.options}
-
-
 def _table1(args: argparse.Namespace) -> int:
-    check_run_outputs(args)
-    options = _table1_options(args.config)
-    for name, settings in settings_for(parse_settings(args.set), ("aic", "uaic"), plant="arm2dof").items():
-        options[name] = {**options.get(name, {}), **settings}  # --set wins over --config
+    check_experiment_outputs(args)
+    options = command_settings(args, ("aic", "uaic"), "arm2dof")  # --set wins over --config
     result = run_table1(
         args.trials,
         args.variant,
@@ -83,6 +72,8 @@ def _table1(args: argparse.Namespace) -> int:
         print(f"wrote {args.json}")
     if args.out:
         _table1_folder(result, args)
+    if args.plot:
+        print(f"wrote {draw_table1(result, args.plot)}")
     return 0
 
 
@@ -102,18 +93,41 @@ def _report_kept(guard) -> None:
 
 
 def _figure(args: argparse.Namespace) -> int:
-    check_run_outputs(args)
-    runs = run_figure_case(args.variant, args.plant, args.seed)
+    check_experiment_outputs(args)
+    options = command_settings(args, ("aic", "uaic"), "arm2dof")
+    runs = run_figure_case(args.variant, args.plant, args.seed, options)
     path = draw_collision_figure(runs, Path(args.plot) if args.plot else Path(args.out) / "collision.png")
     if args.save:
         print(f"wrote {save_runs(args.save, runs)}")
-    print(f"AIC belief mu_1 at t = 4 s: {belief_at(runs['AIC'], 4.0):.4f} rad (paper: {PAPER_BELIEF_AT_4S})")
-    print(
-        f"u-AIC belief mu_1 at t = 4 s: {belief_at(runs['u-AIC'], 4.0):.4f} rad, "
-        f"true q_1: {runs['u-AIC'].q[4000, 0]:.4f} rad"
-    )
+    if args.video:
+        print(f"wrote {_figure_video(runs['u-AIC'], args.video)}")
+    beliefs = {title: belief_at(run, 4.0) for title, run in runs.items()}
+    print(f"AIC belief mu_1 at t = 4 s: {beliefs['AIC']:.4f} rad (paper: {PAPER_BELIEF_AT_4S})")
+    true_q = float(runs["u-AIC"].q[4000, 0])
+    print(f"u-AIC belief mu_1 at t = 4 s: {beliefs['u-AIC']:.4f} rad, true q_1: {true_q:.4f} rad")
     print(f"wrote {path}")
+    if args.json:
+        payload = {
+            "belief_mu1_at_4s": beliefs,
+            "true_q1_at_4s": true_q,
+            "paper_aic_belief_at_4s": PAPER_BELIEF_AT_4S,
+        }
+        write_json(args.json, stamp({**payload, "options": options}, seed=args.seed))
+        print(f"wrote {args.json}")
     return 0
+
+
+def _figure_video(run, path: str) -> Path:
+    """--video: the u-AIC's run of the figure case at real time (30 fps), two links and the goal's ghost."""
+    from .arm2dof.plant import Arm2DofParams
+    from .env_render import ArmDrawer
+    from .panda.video import write_video
+
+    params = Arm2DofParams()
+    drawer = ArmDrawer(params.L1, params.L2)
+    ticks = np.arange(0, len(run.t), int(round(1.0 / 30 / (run.t[1] - run.t[0]))))
+    frames = [drawer.frame(run.q[k], GOAL, float(run.t[k])) for k in ticks]
+    return write_video(frames, path, 30)
 
 
 def _reproduce(args: argparse.Namespace) -> int:
@@ -144,13 +158,15 @@ def _add_table1_command(sub: argparse._SubParsersAction) -> None:
         f"'predict-correct' (descend from x_hat); default {DEFAULT_PREDICTION}",
     )
     p.add_argument("--plant", choices=["analytic", "mujoco"], default="analytic")
-    p.add_argument("--seed", type=seed_flag, default=0)
-    p.add_argument("--json", help="write the table as JSON here")
+    helps = {
+        "json": "write the table as JSON here",
+        "plot": "draw the four metrics of each row beside the paper's (bars) to this .png, .svg or .pdf file",
+        "config": "a preset file (fgai tune's best.json) tuning the AIC or the u-AIC row",
+    }
+    add_experiment_flags(p, helps, omit=("--save", "--video"))  # why not: tests/layout/test_cli_surface.py
     p.add_argument("--out", help="also write table1.json and table1.csv into this folder")
     add_force_flag(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--config", help="a preset file (fgai tune's best.json) tuning the AIC or the u-AIC row")
-    add_settings_flag(p)
     p.add_argument(
         "--reset-integral",
         action="store_true",
@@ -173,8 +189,12 @@ def _add_figure_command(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--out", default="results")
     c.add_argument("--variant", choices=["paper", "matlab"], default="matlab")
     c.add_argument("--plant", choices=["analytic", "mujoco"], default="analytic")
-    c.add_argument("--seed", type=seed_flag, default=0)
-    add_run_outputs(c)
+    helps = {
+        "plot": "draw the figure to this .png, .svg or .pdf file (default: collision.png in --out)",
+        "video": "render the u-AIC's run at real time (two links, the goal as a ghost) to this .gif or .mp4",
+        "json": "write the beliefs at t = 4 s (the paper's numbers) as JSON here",
+    }
+    add_experiment_flags(c, helps)
     c.set_defaults(func=_figure)
 
 

@@ -23,15 +23,24 @@ T_FIGURE = 10.0
 PAPER_BELIEF_AT_4S = -0.304
 
 
-def run_figure_case(variant: str = "matlab", plant: str = "analytic", seed: int = 0) -> dict[str, Trajectory]:
-    """The figure case run with the AIC and the u-AIC (recorded), by row label."""
+def run_figure_case(
+    variant: str = "matlab", plant: str = "analytic", seed: int = 0, options: dict | None = None
+) -> dict[str, Trajectory]:
+    """The figure case run with the AIC and the u-AIC (recorded), by row label; ``options``:
+    registry name ("aic", "uaic") -> settings over the figure's presets (``--set``, ``--config``)."""
     from factorgraph_ai.models import AIC, UAIC
 
+    options = options or {}
     aic = simulate(
-        AIC(preset="paper-2dof"), plant=plant, goal=GOAL, T=T_FIGURE, collision=COLLISION, seed=seed
+        AIC(preset="paper-2dof", **options.get("aic", {})),
+        plant=plant,
+        goal=GOAL,
+        T=T_FIGURE,
+        collision=COLLISION,
+        seed=seed,
     )
     uaic = simulate(
-        UAIC(preset="paper-2dof-figure", variant=variant),
+        UAIC(preset="paper-2dof-figure", **{"variant": variant, **options.get("uaic", {})}),
         plant=plant,
         goal=GOAL,
         T=T_FIGURE,

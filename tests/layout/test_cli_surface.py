@@ -1,5 +1,6 @@
-"""The CLI's surface (issue 24): every flag of every subcommand has help, and every command that
-writes figures takes ``--plot`` as a file of any figure format."""
+"""The CLI's surface (issue 24): every flag of every subcommand has help, every experiment command
+takes the seven shared flags (or names why not, below), and every command that writes figures
+takes ``--plot`` as a file of any figure format."""
 
 import argparse
 
@@ -54,3 +55,76 @@ def test_plot_takes_a_pdf(tmp_path):
     out = tmp_path / "collision.pdf"
     assert main(["figure", "collision", "--out", str(tmp_path / "results"), "--plot", str(out)]) == 0
     assert out.read_bytes()[:5] == b"%PDF-"
+
+
+# ---- the seven flags of every experiment command
+
+from factorgraph_ai.sims.experiment_flags import EXPERIMENT_FLAGS  # noqa: E402
+
+#: The experiment commands: these, and every ``fgai panda`` subcommand (a new study is checked
+#: without being listed).
+EXPERIMENT_COMMANDS = ("fgai table1", "fgai figure collision", "fgai faults", "fgai reproduce")
+
+#: (command, flag) -> why the flag cannot mean anything there. Nothing else may lack one.
+EXCEPTIONS = {
+    ("fgai table1", "--save"): "Table I streams its 400 trials into statistics (no per-tick record "
+    "is kept); --json and --out write every number it has",
+    ("fgai table1", "--video"): "Table I is statistics of 400 trials, none recorded; "
+    "fgai figure collision --video renders its collision case",
+    **{
+        ("fgai reproduce", flag): "the whole report: it writes every figure, array and JSON into --out with "
+        "the pinned settings and seeds it states, so that report.md matches docs/reproduction.md; each "
+        "part's command takes the flag"
+        for flag in EXPERIMENT_FLAGS
+    },
+}
+
+
+def _experiment_commands():
+    for path, parser in COMMANDS:
+        name = " ".join(path)
+        if name in EXPERIMENT_COMMANDS or (len(path) == 3 and path[1] == "panda"):
+            yield name, parser
+
+
+def _missing_flags(name: str, parser: argparse.ArgumentParser) -> list[str]:
+    options = {o for action in parser._actions for o in action.option_strings}
+    return [f for f in EXPERIMENT_FLAGS if f not in options and (name, f) not in EXCEPTIONS]
+
+
+EXPERIMENTS = list(_experiment_commands())
+
+
+@pytest.mark.parametrize("name,parser", EXPERIMENTS, ids=[n for n, _ in EXPERIMENTS])
+def test_every_experiment_takes_the_seven_flags(name, parser):
+    assert _missing_flags(name, parser) == [], f"{name}: lacks these shared flags (and no listed exception)"
+
+
+def test_the_experiment_list_covers_the_commands():
+    names = {n for n, _ in EXPERIMENTS}
+    assert set(EXPERIMENT_COMMANDS) <= names
+    assert {"fgai panda tracking", "fgai panda compare", "fgai panda integral"} <= names
+    for command, _flag in EXCEPTIONS:
+        assert command in names, f"an exception for {command}, which is not an experiment command"
+
+
+def test_an_exception_is_only_for_a_flag_the_command_lacks():
+    for name, parser in EXPERIMENTS:
+        options = {o for action in parser._actions for o in action.option_strings}
+        for command, flag in EXCEPTIONS:
+            if command == name:
+                assert flag not in options, f"{name} takes {flag}: drop its exception"
+
+
+def test_the_flag_checker_sees_a_missing_flag():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--plot", help="x")
+    parser.add_argument("--seed", help="x")
+    assert _missing_flags("fgai panda new-study", parser) == [
+        "--save",
+        "--video",
+        "--set",
+        "--config",
+        "--json",
+    ]
+    assert _missing_flags("fgai reproduce", parser) == []
