@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-
 from factorgraph_ai.files import write_json
 from factorgraph_ai.folders import results_folder
 from factorgraph_ai.models import DEFAULT_PREDICTION, PREDICTIONS
@@ -15,6 +13,7 @@ from factorgraph_ai.provenance import stamp
 from .arm2dof.figure import GOAL, PAPER_BELIEF_AT_4S, belief_at, draw_collision_figure, run_figure_case
 from .arm2dof.table1 import format_claims, format_table, run_table1, write_csv
 from .arm2dof.table1_figure import draw_table1
+from .arm2dof.video import write_arm_video
 from .cli_help import fill_help
 from .experiment_flags import add_experiment_flags, check_experiment_outputs, command_settings
 from .faults.cli import register_faults_cli
@@ -100,7 +99,7 @@ def _figure(args: argparse.Namespace) -> int:
     if args.save:
         print(f"wrote {save_runs(args.save, runs)}")
     if args.video:
-        print(f"wrote {_figure_video(runs['u-AIC'], args.video)}")
+        print(f"wrote {write_arm_video(runs['u-AIC'].t, runs['u-AIC'].q, GOAL, args.video)}")
     beliefs = {title: belief_at(run, 4.0) for title, run in runs.items()}
     print(f"AIC belief mu_1 at t = 4 s: {beliefs['AIC']:.4f} rad (paper: {PAPER_BELIEF_AT_4S})")
     true_q = float(runs["u-AIC"].q[4000, 0])
@@ -115,19 +114,6 @@ def _figure(args: argparse.Namespace) -> int:
         write_json(args.json, stamp({**payload, "options": options}, seed=args.seed))
         print(f"wrote {args.json}")
     return 0
-
-
-def _figure_video(run, path: str) -> Path:
-    """--video: the u-AIC's run of the figure case at real time (30 fps), two links and the goal's ghost."""
-    from .arm2dof.plant import Arm2DofParams
-    from .env_render import ArmDrawer
-    from .panda.video import write_video
-
-    params = Arm2DofParams()
-    drawer = ArmDrawer(params.L1, params.L2)
-    ticks = np.arange(0, len(run.t), int(round(1.0 / 30 / (run.t[1] - run.t[0]))))
-    frames = [drawer.frame(run.q[k], GOAL, float(run.t[k])) for k in ticks]
-    return write_video(frames, path, 30)
 
 
 def _reproduce(args: argparse.Namespace) -> int:

@@ -41,24 +41,13 @@ def recorded_traces(result: dict, prefix: str = "") -> dict[str, dict]:
     return out
 
 
-def _arm_frames(t: np.ndarray, q: np.ndarray, goal: Sequence[float], fps: float) -> list[np.ndarray]:
-    from ..arm2dof.plant import Arm2DofParams
-    from ..env_render import ArmDrawer
-
-    params = Arm2DofParams()
-    drawer = ArmDrawer(params.L1, params.L2)
-    dt = float(t[1] - t[0])
-    n_frames = max(1, int(round((t[-1] + dt - t[0]) * fps)))
-    ticks = np.minimum(np.round(np.arange(n_frames) / fps / dt).astype(int), len(t) - 1)
-    return [drawer.frame(q[k], np.asarray(goal, float), float(t[k])) for k in ticks]
-
-
 def render_fault_video(
     result: dict, path: str | os.PathLike, goal: Sequence[float] | None = None, fps: float = 30
 ) -> Path:
     """The first faulty scenario of the u-AIC's run (recovery by exclusion) as a video at real
     time; ``goal``: the ghost's pose (default: the scenario's goal)."""
-    from ..panda.video import render_video, write_video
+    from ..arm2dof.video import write_arm_video
+    from ..panda.video import render_video
 
     b = first_faulty_row(result)
     traces: dict[str, Any] = result["_runs"][VIDEO_RUN[0]][VIDEO_RUN[1]].traces
@@ -68,4 +57,4 @@ def render_fault_video(
     if q.shape[1] == 7:  # the Panda
         dt = float(t[1] - t[0])
         return render_video({"t": t, "q": q}, "builtin", path, fps=fps, seconds=float(t[-1] + dt - t[0]))
-    return write_video(_arm_frames(t, q, goal, fps), path, fps)
+    return write_arm_video(t, q, goal, path, fps)
