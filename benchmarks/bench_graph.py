@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from factorgraph_ai.checks import count_flag
 from factorgraph_ai.models import UAIC, uaic_as_graph, uaic_horizon
 
 from ._timing import best_per_call_us, write_json
@@ -28,8 +29,27 @@ HELP = "a GraphController's tick (the re-declared u-AIC, the horizon u-AIC) besi
 GOAL = 1.5
 
 
+#: the longest horizon timed: the horizon graph grows with H, and a typo of a few zeros would
+#: build one no machine holds
+MAX_HORIZON = 1000
+
+
+def horizons_flag(text: str) -> list[int]:
+    """--horizons: whole numbers 1..MAX_HORIZON separated by commas, refused at parse naming the flag."""
+    parts = [part for part in text.split(",") if part.strip()]
+    if not parts:
+        raise argparse.ArgumentTypeError("--horizons takes whole numbers separated by commas, e.g. 1,5,20")
+    check = count_flag("--horizons", 1, MAX_HORIZON)
+    return [check(part) for part in parts]
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--horizons", default="1,5,20,50", help="horizons to time (default 1,5,20,50)")
+    parser.add_argument(
+        "--horizons",
+        type=horizons_flag,
+        default="1,5,20,50",
+        help=f"horizons to time, 1 to {MAX_HORIZON} each, separated by commas (default 1,5,20,50)",
+    )
     parser.add_argument("--repeat", type=int, default=5, help="rounds; the best counts (default 5)")
 
 
@@ -65,8 +85,7 @@ def tick_times(horizons: list[int], repeat: int) -> tuple[dict, dict]:
 
 
 def run(args: argparse.Namespace) -> int:
-    horizons = [int(h) for h in str(args.horizons).split(",") if h]
-    best, build = tick_times(horizons, int(args.repeat))
+    best, build = tick_times(list(args.horizons), int(args.repeat))
     base = best["uaic"]
     print("controller step alone, 7 joints, best of", args.repeat, "rounds")
     print(f"{'':>16}{'us per tick':>13}{'x u-AIC':>9}{'build s':>9}")

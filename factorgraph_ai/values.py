@@ -14,7 +14,7 @@ import numpy as np
 
 from ._errors import DataError
 
-_NUMERIC_KINDS = "fiub"  # float, signed and unsigned integer, bool
+_NUMERIC_KINDS = "fiu"  # float, signed and unsigned integer (a truth value is not a number here)
 
 
 def float_array(value: Any, what: str) -> np.ndarray:
@@ -23,6 +23,8 @@ def float_array(value: Any, what: str) -> np.ndarray:
         raise DataError(f"{what} is None; give a number or an array of numbers")
     if isinstance(value, (str, bytes)):
         raise DataError(f"{what} is the text {value!r}; give a number or an array of numbers")
+    if _holds_truth_value(value):  # numpy would read [1.0, True] as [1.0, 1.0] without a word
+        raise DataError(f"{what} holds True/False; give numbers (1.0 and 0.0 if that is meant)")
     try:
         arr = np.asarray(value)
     except ValueError:  # numpy refuses ragged nested lists
@@ -33,6 +35,8 @@ def float_array(value: Any, what: str) -> np.ndarray:
         raise DataError(f"{what} holds a number beyond the float64 range (about 1.8e308)") from None
     if arr.dtype.kind in _NUMERIC_KINDS:
         return arr.astype(float, copy=False)
+    if arr.dtype.kind == "b":
+        raise DataError(f"{what} is an array of True/False; give numbers (mask.astype(float) if meant)")
     if arr.dtype.kind == "c":
         raise DataError(f"{what} is complex; the toolkit works with real numbers (take .real if meant)")
     if arr.dtype.kind == "O":
@@ -44,6 +48,15 @@ def float_array(value: Any, what: str) -> np.ndarray:
             kinds = sorted({type(v).__name__ for v in arr.ravel()})
             raise DataError(f"{what} holds entries of type {', '.join(kinds)}; give numbers only") from None
     raise DataError(f"{what} has dtype {arr.dtype}; give numbers, not text or dates")
+
+
+def _holds_truth_value(value: Any) -> bool:
+    """A Python or numpy bool, or one inside nested lists and tuples (arrays are read by dtype)."""
+    if isinstance(value, (bool, np.bool_)):
+        return True
+    if isinstance(value, (list, tuple)):
+        return any(_holds_truth_value(v) for v in value)
+    return False
 
 
 def finite_array(value: Any, what: str) -> np.ndarray:

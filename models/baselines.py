@@ -20,6 +20,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from factorgraph_ai import ModelError
+from factorgraph_ai.values import finite_array
+
 from ._state import ViewState
 
 __all__ = ["PID", "Impedance", "ZeroTorque", "PAPER_KP", "PAPER_KD", "PAPER_KI"]
@@ -33,6 +36,21 @@ PAPER_KD = np.array([30.0, 30.0, 30.0, 30.0, 30.0, 10.0, 30.0])
 PAPER_KI = 0.01
 FRANKA_K = np.array([600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0])
 FRANKA_D = np.array([30.0, 30.0, 30.0, 30.0, 10.0, 10.0, 5.0])
+
+
+def _gain(value: ArrayLike, name: str, owner: str, n: int) -> np.ndarray:
+    """A gain as [n] finite numbers >= 0 (one number, or one per joint), or a ModelError naming it:
+    a negative stiffness or gain pushes the arm away from its goal."""
+    arr = finite_array(value, f"{owner}: {name}")
+    try:
+        out = np.broadcast_to(arr, (n,)).copy()
+    except ValueError:
+        raise ModelError(
+            f"{owner}: {name} has shape {arr.shape}; give one number or one per joint ({n})"
+        ) from None
+    if np.any(out < 0):
+        raise ModelError(f"{owner}: {name} = {arr.tolist()} has a negative entry; give values >= 0")
+    return out
 
 
 class _RawSensorController(ViewState):
@@ -65,10 +83,8 @@ class PID(_RawSensorController):
         n: int = 7,
     ) -> None:
         super().__init__(n)
-        self.kp = np.broadcast_to(np.asarray(kp, float), (n,)).copy()
-        self.kd = np.broadcast_to(np.asarray(kd, float), (n,)).copy()
-        self.ki = np.broadcast_to(np.asarray(ki, float), (n,)).copy()
-        self.i_clamp = np.broadcast_to(np.asarray(i_clamp, float), (n,)).copy()
+        self.kp, self.kd = _gain(kp, "kp", "PID", n), _gain(kd, "kd", "PID", n)
+        self.ki, self.i_clamp = _gain(ki, "ki", "PID", n), _gain(i_clamp, "i_clamp", "PID", n)
         self._neg_clamp = -self.i_clamp
         self.integral = np.zeros(n)
 
@@ -94,8 +110,8 @@ class Impedance(_RawSensorController):
 
     def __init__(self, stiffness: ArrayLike = FRANKA_K, damping: ArrayLike = FRANKA_D, n: int = 7) -> None:
         super().__init__(n)
-        self.stiffness = np.broadcast_to(np.asarray(stiffness, float), (n,)).copy()
-        self.damping = np.broadcast_to(np.asarray(damping, float), (n,)).copy()
+        self.stiffness = _gain(stiffness, "stiffness", "Impedance", n)
+        self.damping = _gain(damping, "damping", "Impedance", n)
 
     def step(
         self, y_q: np.ndarray, y_dq: np.ndarray, goal: np.ndarray, goal_velocity: np.ndarray | None = None

@@ -86,7 +86,13 @@ class Metric:
 METRICS = {
     "e_ss": Metric("rad", "steady-state error: mean over joints of |q_goal - q(T)|"),
     "settling_time_s": Metric("s", "stepinfo settling time (0.5 % band) from t = 0; NaN if never settled"),
-    "t_s": Metric("s", "settling time after the disturbance starts (T - t_c if never settled)"),
+    "t_s": Metric(
+        "s",
+        "Table I's settling time: settling_time_s minus the collision's start t_c; T - t_c if never settled",
+    ),
+    "settled": Metric(
+        "", "1 if the run settled within the 0.5 % band before its end, else 0 (mean: the fraction)"
+    ),
     "overshoot_pct": Metric("%", "stepinfo overshoot of the most-moved joint", aliases=("os",)),
     "overshoot_rad": Metric("rad", "largest excursion past the set point after an interaction's release"),
     "rmse_belief": Metric("rad", "RMS of q - mu over the run: the belief's error", aliases=("rmse",)),

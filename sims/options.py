@@ -15,7 +15,7 @@ from collections.abc import Iterable, Sequence
 from typing import Any
 
 from factorgraph_ai import ModelError
-from factorgraph_ai.checks import agrees, numbers
+from factorgraph_ai.checks import agrees, number, numbers
 from factorgraph_ai.models import CONTROLLERS, controller_names, resolve_controller
 
 __all__ = [
@@ -31,10 +31,29 @@ __all__ = [
 PLANT_DT = {"arm2dof": 1e-3, "analytic": 1e-3, "mujoco": 1e-3, "panda": 1e-3}
 
 
+#: the largest magnitude a setting given by --set, --config or a spec may have: over 1000x the
+#: largest value of any preset (the Franka impedance's 600 N m/rad), where a gain on a 1 rad error
+#: already commands 1e6 N m; a typo such as Kp=1e300 is refused here, naming the key, rather than
+#: run into a torque or a free energy that overflows float64
+SETTING_MAX = 1e6
+
+
+def _bounded(value: Any, where: str, error: type[Exception]) -> None:
+    if isinstance(value, dict):
+        for key, item in value.items():
+            _bounded(item, f"{where} {key}" if where == "--set" else f"{where}.{key}", error)
+    elif isinstance(value, (list, tuple)):
+        for item in value:
+            _bounded(item, where, error)
+    elif isinstance(value, (int, float)) and not isinstance(value, bool):
+        number(value, where, -SETTING_MAX, SETTING_MAX, error=error)
+
+
 def check_plant_settings(options: Any, plant: str, where: str, error: type[Exception] = ValueError) -> None:
     """Settings that must agree with the plant (its step ``dt``), checked against it; every
-    number in ``options`` finite and within float64."""
+    number in ``options`` finite and within +-:data:`SETTING_MAX`, the key named when not."""
     numbers(options, where, error=error)
+    _bounded(options, where, error)
     if isinstance(options, dict) and "dt" in options and plant in PLANT_DT:
         agrees(options["dt"], f"{where} dt", PLANT_DT[plant], f"the {plant} plant", error=error)
 

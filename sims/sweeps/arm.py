@@ -22,8 +22,11 @@ __all__ = ["ARM_METRICS", "EffortAccumulator", "run_arm_chunk", "arm_params"]
 
 DT = 1e-3
 NOMINAL_NOISE = 1e-3  # the paper's sensor noise (rad, rad/s)
-#: the per-trial metrics of an arm sweep (names from the metric vocabulary)
-ARM_METRICS = ("e_ss", "t_s", "overshoot_pct", "settling_time_s", "rmse_belief", "effort", "rms_jerk")
+#: the per-trial metrics of an arm sweep (names from the metric vocabulary). The settling time is
+#: Table I's ``t_s`` (after the collision's start; T - t_c when the arm never settles, as the
+#: authors' script counts it), and ``settled`` says which trials did: a summary's ``t_s`` mean
+#: includes the unsettled trials at T - t_c, and the ``settled`` mean is the fraction that settled.
+ARM_METRICS = ("e_ss", "t_s", "overshoot_pct", "settled", "rmse_belief", "effort", "rms_jerk")
 
 
 class EffortAccumulator:

@@ -41,7 +41,7 @@ def trial_table(trials: Mapping[str, np.ndarray]) -> Table:
 
 def summary_table(spec: SweepSpec, trials: Mapping[str, np.ndarray]) -> Table:
     """Per controller and metric: the mean, the quantiles of :data:`QUANTILES` and the count
-    of finite values (a trial that never settles has no settling_time_s)."""
+    of finite values (a metric may be NaN for a trial, e.g. the overshoot of a zero step)."""
     qs = [f"p{round(100 * q):02d}" for q in QUANTILES]
     rows = []
     for name in spec.controllers:

@@ -177,16 +177,17 @@ def test_a_run_over_the_budget_is_refused_up_front_naming_its_estimate(tmp_path_
 
 def test_tune_with_no_finite_objective_says_why(tmp_path):
     from factorgraph_ai import ModelError
+    from factorgraph_ai.sims.arm2dof import Q0
     from factorgraph_ai.sims.sweeps import EngineOptions, run_tune
 
     spec = tune_spec(
         {
             **TUNE,
             "trials": 1,
-            "weights": {"settling_time_s": 1.0},
-            "scenario": [{"trials": 1, "duration": 0.05}],
+            "weights": {"overshoot_pct": 1.0},
+            "scenario": [{"trials": 1, "duration": 0.05, "goals": {"low": list(Q0), "high": list(Q0)}}],
         }
-    )  # 50 ms: nothing settles, the objective is NaN
+    )  # the goal is the start: a zero step has no overshoot (NaN), so the objective is NaN
     with pytest.raises(ModelError, match="finite objective"):
         run_tune(spec, tmp_path / "out", EngineOptions("inline"), report=lambda _: None)
     assert not (tmp_path / "out").exists()
