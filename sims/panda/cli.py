@@ -1,7 +1,10 @@
 """``fgai panda tracking | interaction | collision | compare``: the Panda experiments from the
 command line, and ``fgai panda <study> --json PATH [--plot PATH] [--quick]`` for each study of
 a paper claim (:data:`~factorgraph_ai.sims.panda.studies.STUDIES`: feedforward, disturbance,
-aic-tuning, integral, initial-conditions, observability, jerk).
+aic-tuning, integral, initial-conditions, observability, jerk). Every one of them takes the seven
+shared flags (:mod:`factorgraph_ai.sims.experiment_flags`); a study and compare run inside a
+:func:`~factorgraph_ai.sims.run_scope.run_scope`, so --set / --config reach every controller they
+build and --save / --video get their first run.
 
 The three experiment commands are one table (:data:`EXPERIMENTS`): each row says how to run
 the experiment and which metrics to print and write; one handler serves them all.
