@@ -188,3 +188,20 @@ def test_table1_plot_draws_its_rows_beside_the_papers(tmp_path, monkeypatch):
     assert S.audit(figs[0]) == []
     heights = [round(p.get_height(), 6) for p in figs[0].axes[1].patches]  # t_s: ours, then the paper's
     assert heights[4:] == [3.7, 5.15, 5.04, 5.86]
+
+
+def test_each_study_lists_every_controller_it_builds():
+    """--set is checked against Study.controllers: a registry name a study's module builds but does
+    not list would take no --set (read from the module's source: its quoted registry names)."""
+    import inspect
+    import re
+
+    from factorgraph_ai.models import controller_names
+    from factorgraph_ai.sims.panda.studies import STUDIES
+
+    names = set(controller_names("panda"))
+    for study in STUDIES.values():
+        module = inspect.getmodule(study.claims)
+        quoted = set(re.findall(r"\"([a-z][a-z-]*)\"", inspect.getsource(module))) & names
+        assert quoted and quoted <= set(study.controllers), f"{module.__name__} builds {quoted}"
+        assert set(study.controllers) <= names
