@@ -15,11 +15,12 @@ from .arm2dof.table1 import format_claims, format_table, run_table1, write_csv
 from .arm2dof.table1_figure import draw_table1
 from .arm2dof.video import write_arm_video
 from .cli_help import fill_help
-from .experiment_flags import add_experiment_flags, check_experiment_outputs, command_settings
+from .experiment_flags import add_experiment_flags, check_experiment_outputs, command_settings, save_result
 from .faults.cli import register_faults_cli
 from .outputs import add_force_flag, check_run_outputs, save_runs
 from .panda.cli import register_panda_cli
 from .reproduce import reproduce
+from .run_scope import run_scope
 from .sweeps.cli import register_sweeps_cli
 
 
@@ -52,17 +53,18 @@ def _trials(text: str) -> int:
 def _table1(args: argparse.Namespace) -> int:
     check_experiment_outputs(args)
     options = command_settings(args, ("aic", "uaic"), "arm2dof")  # --set wins over --config
-    result = run_table1(
-        args.trials,
-        args.variant,
-        args.plant,
-        args.seed,
-        progress=not args.no_progress,
-        carry_integral=not args.reset_integral,
-        settling_band=args.settling_band,
-        prediction=args.prediction,
-        options=options,
-    )
+    with run_scope(keep_trials=bool(args.save)) as scope:  # --save: every trial's metrics
+        result = run_table1(
+            args.trials,
+            args.variant,
+            args.plant,
+            args.seed,
+            progress=not args.no_progress,
+            carry_integral=not args.reset_integral,
+            settling_band=args.settling_band,
+            prediction=args.prediction,
+            options=options,
+        )
     print(format_table(result))
     print("the paper's claims:")
     print(format_claims(result))
@@ -73,6 +75,8 @@ def _table1(args: argparse.Namespace) -> int:
         _table1_folder(result, args)
     if args.plot:
         print(f"wrote {draw_table1(result, args.plot)}")
+    if args.save:
+        print(f"wrote {save_result(args.save, result, scope.trials)}")
     return 0
 
 
@@ -148,8 +152,11 @@ def _add_table1_command(sub: argparse._SubParsersAction) -> None:
         "json": "write the table as JSON here",
         "plot": "draw the four metrics of each row beside the paper's (bars) to this .png, .svg or .pdf file",
         "config": "a preset file (fgai tune's best.json) tuning the AIC or the u-AIC row",
+        "save": "write every trial's metrics and draws (goal, collision start and duration) under "
+        "<controller>/<band>/... (2n trials: the n without collision first) and the table's numbers "
+        "under result/... to this .npz file",
     }
-    add_experiment_flags(p, helps, omit=("--save", "--video"))  # why not: tests/layout/test_cli_surface.py
+    add_experiment_flags(p, helps, omit=("--video",))  # why not: tests/layout/test_cli_surface.py
     p.add_argument("--out", help="also write table1.json and table1.csv into this folder")
     add_force_flag(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

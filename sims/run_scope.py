@@ -10,7 +10,9 @@ through every study, the command opens a :func:`run_scope`:
   put them over the controller's preset. The options a study sets itself (the values it sweeps,
   e.g. the integral study's Ki) win over them: they are what the study measures.
 - ``first_run``: the first Panda trajectory simulated inside the scope (``--video`` renders it,
-  ``--save`` writes it), kept only when the scope asks for it (a run's arrays are megabytes).
+  ``--save`` writes it), kept only when the scope asks for it (a run's arrays are megabytes);
+- ``trials``: per-trial tables a streamed batch offers (Table I's metrics and draws of every
+  trial, for ``fgai table1 --save``), kept when the scope asks for them.
 
 Outside a scope nothing changes: no settings, nothing kept (the report, the API, the tests).
 """
@@ -23,7 +25,7 @@ from contextvars import ContextVar
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["RunScope", "run_scope", "scoped_settings", "offer_run"]
+__all__ = ["RunScope", "run_scope", "scoped_settings", "offer_run", "offer_trials"]
 
 
 @dataclass
@@ -33,6 +35,8 @@ class RunScope:
     settings: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     keep_first_run: bool = False
     first_run: dict | None = None
+    keep_trials: bool = False
+    trials: dict[str, dict] = field(default_factory=dict)
 
 
 _SCOPE: ContextVar[RunScope | None] = ContextVar("fgai_run_scope", default=None)
@@ -40,11 +44,14 @@ _SCOPE: ContextVar[RunScope | None] = ContextVar("fgai_run_scope", default=None)
 
 @contextmanager
 def run_scope(
-    settings: Mapping[str, Mapping[str, Any]] | None = None, keep_first_run: bool = False
+    settings: Mapping[str, Mapping[str, Any]] | None = None,
+    keep_first_run: bool = False,
+    keep_trials: bool = False,
 ) -> Iterator[RunScope]:
     """Open a scope: controllers made inside take ``settings[name]``; with ``keep_first_run``
-    the first Panda trajectory is kept on the returned scope."""
-    scope = RunScope(dict(settings or {}), keep_first_run)
+    the first Panda trajectory is kept on the returned scope, with ``keep_trials`` the per-trial
+    tables offered."""
+    scope = RunScope(dict(settings or {}), keep_first_run, keep_trials=keep_trials)
     token = _SCOPE.set(scope)
     try:
         yield scope
@@ -63,3 +70,10 @@ def offer_run(trajectory: dict) -> None:
     scope = _SCOPE.get()
     if scope is not None and scope.keep_first_run and scope.first_run is None:
         scope.first_run = trajectory
+
+
+def offer_trials(name: str, columns: Mapping[str, Any]) -> None:
+    """Called by a streamed batch with its per-trial columns: kept under ``name`` if asked."""
+    scope = _SCOPE.get()
+    if scope is not None and scope.keep_trials:
+        scope.trials[name] = dict(columns)

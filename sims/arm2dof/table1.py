@@ -20,6 +20,7 @@ from factorgraph_ai.models import CONTROLLERS, DEFAULT_PREDICTION, UAIC, make_co
 
 from ..claims import Claim, judge, not_comparable
 from ..metrics import MetricAccumulator, table_row
+from ..run_scope import offer_trials
 from ..table import Column, Table
 from .simulate import simulate
 from .trials import load_trial_pair
@@ -155,7 +156,10 @@ def _controller_rows(
     simulate(controller, accumulators=list(accs.values()), **run)
     rows = {}
     for band, acc in accs.items():
-        free, collided = _split_rows(acc.result(), n)
+        per_trial = acc.result()
+        draws = {"goal": goal, "collision_start": start, "collision_duration": duration}
+        offer_trials(f"{kind}/{band}", {**draws, **per_trial})  # fgai table1 --save
+        free, collided = _split_rows(per_trial, n)
         rows[band] = (table_row(free), table_row(collided))
     return rows, n
 

@@ -67,10 +67,8 @@ EXPERIMENT_COMMANDS = ("fgai table1", "fgai figure collision", "fgai faults", "f
 
 #: (command, flag) -> why the flag cannot mean anything there. Nothing else may lack one.
 EXCEPTIONS = {
-    ("fgai table1", "--save"): "Table I streams its 400 trials into statistics (no per-tick record "
-    "is kept); --json and --out write every number it has",
-    ("fgai table1", "--video"): "Table I is statistics of 400 trials, none recorded; "
-    "fgai figure collision --video renders its collision case",
+    ("fgai table1", "--video"): "Table I streams 400 trials into statistics (no per-tick record is "
+    "kept, so there is no run to draw); fgai figure collision --video renders its collision case",
     **{
         ("fgai reproduce", flag): "the whole report: it writes every figure, array and JSON into --out with "
         "the pinned settings and seeds it states, so that report.md matches docs/reproduction.md; each "

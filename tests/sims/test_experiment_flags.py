@@ -178,16 +178,25 @@ def test_figure_collision_set_json_video(tmp_path):
     assert _frames(tmp_path / "f.gif") == 300  # 10 s at 30 fps
 
 
-def test_table1_plot_draws_its_rows_beside_the_papers(tmp_path, monkeypatch):
+def test_table1_plot_draws_its_rows_beside_the_papers_and_save_holds_every_trial(tmp_path, monkeypatch):
     import factorgraph_ai.sims.arm2dof.table1_figure as module
     from factorgraph_ai.sims import figure_style as S
 
     figs = []
     monkeypatch.setattr(module, "save_figure", lambda fig, path, **kw: figs.append(fig) or path)
-    assert main(["table1", "--trials", "1", "--no-progress", "--plot", str(tmp_path / "t.png")]) == 0
+    argv = ["table1", "--trials", "2", "--no-progress", "--plot", str(tmp_path / "t.png")]
+    assert main([*argv, "--save", str(tmp_path / "t.npz"), "--json", str(tmp_path / "t.json")]) == 0
     assert S.audit(figs[0]) == []
     heights = [round(p.get_height(), 6) for p in figs[0].axes[1].patches]  # t_s: ours, then the paper's
     assert heights[4:] == [3.7, 5.15, 5.04, 5.86]
+    rows = _json(tmp_path / "t.json")["rows"]
+    with np.load(tmp_path / "t.npz") as z:  # each row is the mean of its trials (2 without, 2 with collision)
+        for kind in ("AIC", "u-AIC"):
+            assert list(z[f"{kind}/step/collision_duration"][:2]) == [0.0, 0.0]
+            for metric, key in (("t_s", "t_s"), ("rmse_belief", "rmse"), ("e_ss", "e_ss")):
+                trials = z[f"{kind}/step/{metric}"]
+                assert np.mean(trials[:2]) == pytest.approx(rows[kind][key], rel=1e-12)
+                assert np.mean(trials[2:]) == pytest.approx(rows[kind + " + coll."][key], rel=1e-12)
 
 
 def test_each_study_lists_every_controller_it_builds():
