@@ -6,15 +6,15 @@ t_0 + k / fps, so a clip of a T s run at 30 fps has round(30 T) frames."""
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["arm_frames", "write_arm_video"]
 
 
-def arm_frames(t: np.ndarray, q: np.ndarray, goal: Sequence[float], fps: float = 30) -> list[np.ndarray]:
+def arm_frames(t: np.ndarray, q: np.ndarray, goal: ArrayLike, fps: float = 30) -> list[np.ndarray]:
     """RGB frames of the run (``t`` [N] in s, ``q`` [N, 2] in rad) at real time and ``fps``."""
     from ..env_render import ArmDrawer
     from .plant import Arm2DofParams
@@ -29,7 +29,7 @@ def arm_frames(t: np.ndarray, q: np.ndarray, goal: Sequence[float], fps: float =
 
 
 def write_arm_video(
-    t: np.ndarray, q: np.ndarray, goal: Sequence[float], path: str | os.PathLike, fps: float = 30
+    t: np.ndarray, q: np.ndarray, goal: ArrayLike, path: str | os.PathLike, fps: float = 30
 ) -> Path:
     """The run as a .gif (or .mp4 with the [video] extra) at ``path``, atomically."""
     from ..panda.video import write_video

@@ -11,11 +11,11 @@ two links with its goal as a grey ghost, the Panda through MuJoCo's offscreen re
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["first_faulty_row", "recorded_traces", "render_fault_video"]
 
@@ -42,7 +42,7 @@ def recorded_traces(result: dict, prefix: str = "") -> dict[str, dict]:
 
 
 def render_fault_video(
-    result: dict, path: str | os.PathLike, goal: Sequence[float] | None = None, fps: float = 30
+    result: dict, path: str | os.PathLike, goal: ArrayLike | None = None, fps: float = 30
 ) -> Path:
     """The first faulty scenario of the u-AIC's run (recovery by exclusion) as a video at real
     time; ``goal``: the ghost's pose (default: the scenario's goal)."""
