@@ -203,8 +203,11 @@ def _scoped_files(args, result: dict, first_run: dict | None) -> None:
     runs = {"first_run": first_run} if first_run is not None else {}
     if args.save:
         print(f"wrote {save_result(args.save, result, runs)}")
-    if args.video and first_run is not None:
-        _render(first_run, "builtin", args.video)
+    if args.video:
+        if first_run is None:
+            print(f"--video {args.video}: the command simulated no Panda run; nothing to render")
+        else:
+            _render(first_run, "builtin", args.video)
 
 
 COMPARE_TITLE = "Every controller on the Panda: tracking error and overshoot after release"
