@@ -56,5 +56,7 @@ def render_fault_video(
         goal = result["scenarios"][b]["goal"]
     if q.shape[1] == 7:  # the Panda
         dt = float(t[1] - t[0])
-        return render_video({"t": t, "q": q}, "builtin", path, fps=fps, seconds=float(t[-1] + dt - t[0]))
+        reference = np.broadcast_to(np.asarray(goal, float), q.shape)  # the goal pose as the ghost
+        traj = {"t": t, "q": q, "reference": reference}
+        return render_video(traj, "builtin", path, fps=fps, seconds=float(t[-1] + dt - t[0]))
     return write_arm_video(t, q, goal, path, fps)
