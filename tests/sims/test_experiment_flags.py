@@ -175,7 +175,12 @@ def test_figure_collision_set_json_video(tmp_path):
     assert data["options"] == {"aic": {}, "uaic": {"kappa_mu": 50}}
     runs = run_figure_case(options={"uaic": {"kappa_mu": 50}})
     assert data["belief_mu1_at_4s"]["u-AIC"] == belief_at(runs["u-AIC"], 4.0)
+    assert data["belief_mu1_at_4s"]["AIC"] == belief_at(runs["AIC"], 4.0)
     assert _frames(tmp_path / "f.gif") == 300  # 10 s at 30 fps
+    (tmp_path / "u.toml").write_text('controller = "uaic"\nplant = "arm2dof"\n[options]\nkappa_mu = 50\n')
+    argv = ["figure", "collision", "--out", str(tmp_path / "res2"), "--config", str(tmp_path / "u.toml")]
+    assert main([*argv, "--json", str(tmp_path / "g.json")]) == 0
+    assert _json(tmp_path / "g.json") == data
 
 
 def test_table1_plot_draws_its_rows_beside_the_papers_and_save_holds_every_trial(tmp_path, monkeypatch):
