@@ -219,3 +219,18 @@ def test_each_study_lists_every_controller_it_builds():
         quoted = set(re.findall(r"\"([a-z][a-z-]*)\"", inspect.getsource(module))) & names
         assert quoted and quoted <= set(study.controllers), f"{module.__name__} builds {quoted}"
         assert set(study.controllers) <= names
+
+
+@pytest.mark.parametrize("plant, name", [("analytic", "arm2dof"), ("panda", "panda")])
+def test_the_fault_experiment_runs_inside_the_scope_of_its_settings(plant, name, capsys, monkeypatch):
+    """The whole experiment (not one --fault scenario): its controllers are made inside the scope,
+    and the settings were checked against the plant (dt must be the plant's 1 ms)."""
+    import factorgraph_ai.sims.faults.cli as cli
+
+    seen = []
+    monkeypatch.setattr(cli, "run_faults", lambda *a, **k: seen.append(scoped_settings("uaic")) or {})
+    monkeypatch.setattr(cli, "_print_result", lambda *a: None)
+    assert main(["faults", "--plant", plant, "--set", "uaic.kappa_mu=1e-4"]) == 0
+    assert seen == [{"kappa_mu": 1e-4}] and scoped_settings("uaic") == {}
+    assert main(["faults", "--plant", plant, "--set", "dt=0.002"]) == 2
+    assert f"the {name} plant" in capsys.readouterr().err
