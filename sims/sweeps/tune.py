@@ -220,7 +220,7 @@ def _check_completed(study: Any, spec: TuneSpec) -> None:
         raise ModelError(
             f"fgai tune: none of the {len(study.trials)} proposal(s) gave a finite objective: each run "
             f"diverged or its weighted metrics ({', '.join(spec.weights)}) were NaN (a metric with "
-            "no value, e.g. a settling time that never settles); narrow [space], change [weights], "
+            "no value, e.g. the overshoot of a zero step); narrow [space], change [weights], "
             "or raise trials"
         )
 
