@@ -25,7 +25,7 @@ from contextvars import ContextVar
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["RunScope", "run_scope", "scoped_settings", "offer_run", "offer_trials"]
+__all__ = ["RunScope", "run_scope", "scoped_settings", "settings_under", "offer_run", "offer_trials"]
 
 
 @dataclass
@@ -37,6 +37,8 @@ class RunScope:
     first_run: dict | None = None
     keep_trials: bool = False
     trials: dict[str, dict] = field(default_factory=dict)
+    #: registry name -> the keys of ``settings`` a study set itself (its values won)
+    overridden: dict[str, set[str]] = field(default_factory=dict)
 
 
 _SCOPE: ContextVar[RunScope | None] = ContextVar("fgai_run_scope", default=None)
@@ -63,6 +65,17 @@ def scoped_settings(name: str) -> dict[str, Any]:
     """The open scope's options for registry controller ``name`` ({} outside a scope)."""
     scope = _SCOPE.get()
     return dict(scope.settings.get(name, {})) if scope is not None else {}
+
+
+def settings_under(name: str, options: Mapping[str, Any]) -> dict[str, Any]:
+    """``options`` over the open scope's settings for ``name``: the keys both give are noted on
+    the scope (the command says that its --set lost to the study's own value, not silently)."""
+    scoped = scoped_settings(name)
+    both = set(scoped) & set(options)
+    scope = _SCOPE.get()
+    if both and scope is not None:
+        scope.overridden.setdefault(name, set()).update(both)
+    return {**scoped, **options}
 
 
 def offer_run(trajectory: dict) -> None:

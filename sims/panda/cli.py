@@ -195,6 +195,9 @@ def _scoped_run(args, controllers, work):
     settings = command_settings(args, controllers, "panda")
     with run_scope(settings, keep_first_run=bool(args.video or args.save)) as scope:
         result = work()
+    for name, keys in scope.overridden.items():
+        lost = ", ".join(sorted(keys))
+        print(f"note: {name}'s {lost} from --set / --config lost to the values this command sets itself")
     return result, scope.first_run
 
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from factorgraph_ai.models import CONTROLLERS, JointDynamics, make_controller
 
-from ..run_scope import scoped_settings
+from ..run_scope import settings_under
 from .model import CONTROL_DT, TRACKING_BASE_POSE, load_panda
 
 __all__ = [
@@ -114,7 +114,7 @@ def panda_controller(
     ``feedforward=(f_ol, sigma_ol)`` is given (it derives the reference's motion itself, so it
     needs no list of the moving joints). Inside a :func:`~factorgraph_ai.sims.run_scope.run_scope`
     (a command's --set / --config) the scope's settings for ``name`` go under ``options``."""
-    options = {**scoped_settings(name), **options}
+    options = settings_under(name, options)
     entry = CONTROLLERS.get(name)
     if entry is not None and "feedforward" in entry.requires and options.get("feedforward") is None:
         options["feedforward"] = (inverse_dynamics_feedforward(model=model), 1.0)

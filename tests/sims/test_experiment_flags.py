@@ -4,7 +4,9 @@
 --set changes the result, --config FILE gives the result --set gives, a bad key is named (exit 2)
 before anything runs, --save writes the run's arrays, --video a clip of the stated frames."""
 
+import contextlib
 import dataclasses
+import io
 import json
 
 import numpy as np
@@ -60,9 +62,23 @@ def integral_runs(tmp_path_factory):
     base = ["panda", "integral", "--quick", "--json"]
     files = ["--save", str(tmp / "run.npz"), "--video", str(tmp / "run.gif")]
     assert main([*base, str(tmp / "preset.json"), *files]) == 0
-    assert main([*base, str(tmp / "set.json"), "--set", f"kappa_mu={kappa}"]) == 0
+    with contextlib.redirect_stdout(io.StringIO()) as out:  # what the command says about Ki
+        assert main([*base, str(tmp / "set.json"), "--set", f"kappa_mu={kappa}", "--set", "Ki=5"]) == 0
+    (tmp / "set.out").write_text(out.getvalue())
     assert main([*base, str(tmp / "config.json"), "--config", str(tmp / "uaic.toml")]) == 0
     return tmp
+
+
+def test_a_study_says_which_settings_lost_to_the_values_it_sweeps(integral_runs, capsys):
+    # the integral study sweeps Ki itself: --set Ki=5 (given above) lost, and the command said so
+    assert _json(integral_runs / "set.json") == _json(integral_runs / "config.json")
+    said = (integral_runs / "set.out").read_text()
+    assert "note: uaic's Ki from --set / --config lost to the values this command sets itself" in said
+    with run_scope({"uaic": {"Ki": 5.0, "Kp": 1.0}}) as scope:
+        from factorgraph_ai.sims.panda.controllers import panda_controller
+
+        panda_controller("uaic", Ki=0.1)
+    assert scope.overridden == {"uaic": {"Ki"}}
 
 
 def test_a_study_set_changes_the_result_and_config_gives_the_same(integral_runs):
