@@ -48,7 +48,7 @@ from numpy.typing import ArrayLike
 from factorgraph_ai.files import atomic_path
 
 from ..loop import ClosedLoop, CollisionWindows, Goals, Hooks, Tape
-from ..mujoco_health import SimulationError
+from ..mujoco_health import SimulationError, check_torque
 from ..plant import PlantRegistry
 
 if TYPE_CHECKING:
@@ -405,6 +405,10 @@ def _run_taped(
         controller, plant, goals, dt=dt, hooks=Hooks(periodic=periodic), delay=True, u0=np.zeros(2), tape=tape
     )
     loop.run(N)
+    applied = ~np.isfinite(tape.u[: N - 1]).all(axis=1)  # u_k is applied at tick k + 1 (the delay)
+    if applied.any():  # the error MujocoArm2Dof.step raises for that torque, at that tick
+        k = int(np.argmax(applied))
+        check_torque(tape.u[k], "the 2-DOF arm's MJCF", (k + 1) * dt)
     plant.sync(N)
     if record:
         rec.q[0], rec.dq[0], rec.u[0] = tape.state[0], tape.state[1], tape.u

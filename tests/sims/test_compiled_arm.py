@@ -114,3 +114,16 @@ def test_the_arms_models_are_copies_of_one_compiled_model():
     assert one.model is not other.model
     one.model.opt.timestep = 0.5  # a change to one plant's model stays there
     assert other.model.opt.timestep == 1e-3 and MujocoArm2Dof(1).model.opt.timestep == 1e-3
+
+
+@compiled_only
+@pytest.mark.parametrize("name", ["uaic", "aic"])
+def test_a_run_that_overflows_raises_the_python_ticks_error(name):
+    from factorgraph_ai.sims.mujoco_health import SimulationError
+
+    errors = []
+    for compiled in (False, True):  # a goal so large that the commands overflow from tick 0
+        with pytest.raises((SimulationError, ArithmeticError, ValueError)) as caught:
+            _run(name, compiled, goal=(1e308, 0.3))
+        errors.append((type(caught.value), str(caught.value)))
+    assert errors[0] == errors[1]
