@@ -15,6 +15,9 @@ over the limit's. The u-AIC and the AIC run inside MuJoCo's control callback (th
 loop); the ``python_loop`` rows time them through the Python loop as well (``run(...,
 compiled=False)``), the loop they had before, side by side. The 2-DOF MuJoCo arm's rows
 (``"arm2dof"`` in the JSON) are the same measurement for one arm trial through ``simulate``.
+``--clock cpu`` times every row by the CPU time of the calling thread instead of the wall
+clock: on a machine other jobs share, the wall clock mostly measures the share of a core
+the process gets.
 
 Controllers come from the registry (:func:`factorgraph_ai.models.make_controller`) with
 their Panda tunings, e.g. ``uaic`` is ``UAIC(preset="paper-panda")``.
@@ -24,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
 
 from factorgraph_ai.models import controller_names
 from factorgraph_ai.sims import panda
@@ -56,29 +60,49 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--repeat", type=int, default=3, help="runs per measurement; the best counts (default 3)"
     )
     parser.add_argument(
+        "--clock",
+        choices=tuple(CLOCKS),
+        default="wall",
+        help="time by the wall clock (default) or by the CPU time of this thread (a loaded machine)",
+    )
+    parser.add_argument(
         "--no-monitor",
         action="store_true",
         help="do not read free_energy/spe each tick",
     )
 
 
+#: ``--clock``: wall-clock seconds, or the CPU seconds of the calling thread (on a loaded
+#: machine the share of a core a process gets; every run here ticks on the calling thread,
+#: its physics inside ``mj_step`` included)
+CLOCKS: dict[str, Callable[[], float]] = {"wall": time.perf_counter, "cpu": time.thread_time}
+
+
 def _one_run(
-    sim: panda.PandaSim, exp: panda.Experiment, name: str, seed: int, monitor: bool, compiled: bool = True
+    sim: panda.PandaSim,
+    exp: panda.Experiment,
+    name: str,
+    seed: int,
+    monitor: bool,
+    compiled: bool = True,
+    clock: Callable[[], float] = time.perf_counter,
 ) -> float:
     controller = panda.panda_controller(name)  # built outside the timing: the loop is timed, not the compile
-    start = time.perf_counter()
+    start = clock()
     panda.run(controller, exp, seed=seed, sim=sim, monitor=monitor, compiled=compiled)
-    return time.perf_counter() - start
+    return clock() - start
 
 
-def _limit_run(sim: panda.PandaSim, exp: panda.Experiment, seconds: float) -> float:
+def _limit_run(
+    sim: panda.PandaSim, exp: panda.Experiment, seconds: float, clock: Callable[[], float] = time.perf_counter
+) -> float:
     """MuJoCo alone: the experiment's start, a zero command, one ``mj_step(m, d, nstep=N)``."""
     sim.reset(exp.q0)
     sim.data.ctrl[:] = 0.0
     ticks = int(round(seconds / sim.dt))
-    start = time.perf_counter()
+    start = clock()
     sim.coast(ticks)
-    return time.perf_counter() - start
+    return clock() - start
 
 
 def realtime_factors(
@@ -87,19 +111,20 @@ def realtime_factors(
     repeat: int,
     monitor: bool = True,
     python_loop: tuple[str, ...] = (),
+    clock: Callable[[], float] = time.perf_counter,
 ) -> dict:
-    """name -> simulated seconds per wall second, best of ``repeat`` runs taken in turn; with
-    ``"limit"`` (MuJoCo alone, see the module docstring) and ``"<name> (python loop)"`` for the
-    names in ``python_loop``."""
+    """name -> simulated seconds per second of ``clock`` (wall by default), best of ``repeat``
+    runs taken in turn; with ``"limit"`` (MuJoCo alone, see the module docstring) and
+    ``"<name> (python loop)"`` for the names in ``python_loop``."""
     exp = panda.tracking_experiment((1,), T=seconds)
     sim = panda.PandaSim(panda.load_panda("builtin"))
     timed = {name: (name, True) for name in names}
     timed.update({f"{name} (python loop)": (name, False) for name in python_loop})
     best = {name: float("inf") for name in ("limit", *timed)}
     for r in range(max(1, repeat)):
-        best["limit"] = min(best["limit"], _limit_run(sim, exp, seconds))
+        best["limit"] = min(best["limit"], _limit_run(sim, exp, seconds, clock))
         for label, (name, compiled) in timed.items():
-            best[label] = min(best[label], _one_run(sim, exp, name, r, monitor, compiled))
+            best[label] = min(best[label], _one_run(sim, exp, name, r, monitor, compiled, clock))
     return {name: seconds / wall for name, wall in best.items()}
 
 
@@ -108,7 +133,7 @@ def realtime_factor(controller_name: str, seconds: float, repeat: int, monitor: 
     return realtime_factors((controller_name,), seconds, repeat, monitor)[controller_name]
 
 
-def arm_factors(seconds: float, repeat: int) -> dict:
+def arm_factors(seconds: float, repeat: int, clock: Callable[[], float] = time.perf_counter) -> dict:
     """The 2-DOF MuJoCo arm (one trial, the protocol's goal, sensor noise on): the limit
     (``mj_step(m, d, nstep=N)`` with a zero command from the arm's start) and the u-AIC and the
     AIC through :func:`~factorgraph_ai.sims.arm2dof.simulate`, compiled and (``"<name> (python
@@ -126,14 +151,14 @@ def arm_factors(seconds: float, repeat: int) -> dict:
     for r in range(max(1, repeat)):
         plant.reset()
         plant.data[0].ctrl[:] = 0.0
-        start = time.perf_counter()
+        start = clock()
         plant.coast(ticks)
-        best["limit"] = min(best["limit"], time.perf_counter() - start)
+        best["limit"] = min(best["limit"], clock() - start)
         for label, (name, compiled) in timed.items():
             controller = make_controller(name, "arm2dof")
-            start = time.perf_counter()
+            start = clock()
             simulate(controller, "mujoco", T=seconds, seed=r, compiled=compiled)
-            best[label] = min(best[label], time.perf_counter() - start)
+            best[label] = min(best[label], clock() - start)
     return {name: seconds / wall for name, wall in best.items()}
 
 
@@ -178,12 +203,16 @@ def run(args: argparse.Namespace) -> int:
     monitor = not getattr(args, "no_monitor", False)
     extra = getattr(args, "controller", None)
     names = ROWS if extra in (None, *ROWS) else ROWS[:-1] + (extra, "zero")
-    factors = realtime_factors(names, seconds, repeat, monitor, PYTHON_LOOP)
+    clock_name = getattr(args, "clock", "wall")
+    clock = CLOCKS[clock_name]
+    factors = realtime_factors(names, seconds, repeat, monitor, PYTHON_LOOP, clock)
     every = rows_of(factors)
     rows = {name: every[name] for name in names}
     python_loop = {name: every[f"{name} (python loop)"] for name in PYTHON_LOOP}
+    if clock_name == "cpu":
+        print("timed by this thread's CPU time (--clock cpu), not the wall clock")
     _print_rows(every, factors["limit"], seconds, repeat, monitor)
-    arm = arm_factors(seconds, repeat)
+    arm = arm_factors(seconds, repeat, clock)
     arm_rows = {
         name: {"realtime_factor": rtf, "fraction_of_limit": rtf / arm["limit"]} for name, rtf in arm.items()
     }
@@ -195,6 +224,7 @@ def run(args: argparse.Namespace) -> int:
         getattr(args, "json", None),
         {
             "seconds": seconds,
+            "clock": clock_name,
             "repeat": repeat,
             "monitor": monitor,
             "limit": {"realtime_factor": factors["limit"], "us_per_tick": 1e3 / factors["limit"]},
