@@ -118,8 +118,10 @@ def test_the_arms_models_are_copies_of_one_compiled_model():
 
 @compiled_only
 @pytest.mark.parametrize("name", ["uaic", "aic"])
-def test_a_run_that_overflows_raises_the_python_ticks_error(name):
+def test_a_run_that_overflows_raises_the_python_ticks_error(name, tmp_path, monkeypatch):
     from factorgraph_ai.sims.mujoco_health import SimulationError
+
+    monkeypatch.chdir(tmp_path)  # MuJoCo logs the non-finite control it was given to MUJOCO_LOG.TXT here
 
     errors = []
     for compiled in (False, True):  # a goal so large that the commands overflow from tick 0
