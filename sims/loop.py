@@ -27,7 +27,8 @@ simulation: the hooks and the plant's methods are looked up once before the tick
 allocates nothing beyond what the controller and the hooks do.
 
 **The compiled path.** When nothing needs Python between two ticks (the fast path's port and
-tape, no per-tick hook but ``periodic``, no delay) and the controller's step is its fused tick
+tape, no per-tick hook but ``periodic``; with or without the delay) and the controller's step
+is its fused tick
 alone (``controller.compiled_tick()``, the u-AIC and the AIC), the ticks run inside MuJoCo's
 control callback (sims/_control_callback.py): steps 1, 4, 5, 6 and 7 above, compiled, the same
 numbers in the same order, with no Python and no GIL between ticks; ``hooks.periodic`` runs
@@ -98,9 +99,11 @@ class Goals:
         self,
         rows: Callable[[np.ndarray], tuple[Sequence, Sequence]],
         whole: tuple[np.ndarray, np.ndarray | None] | None = None,
+        constant: tuple[np.ndarray, np.ndarray | None] | None = None,
     ) -> None:
         self._rows = rows
         self._whole = whole  # the arrays themselves, when given as arrays (see :meth:`whole`)
+        self._constant = constant  # one set point (and velocity) for every tick (see :meth:`whole`)
 
     @classmethod
     def constant(cls, goal: ArrayLike, goal_velocity: ArrayLike | None = None) -> Goals:
@@ -111,7 +114,8 @@ class Goals:
         def rows(t: np.ndarray) -> tuple[Sequence, Sequence]:
             return [goal] * len(t), [goal_velocity] * len(t)
 
-        return cls(rows)
+        gv = None if goal_velocity is None else np.asarray(goal_velocity, dtype=float)
+        return cls(rows, constant=(np.asarray(goal, dtype=float), gv))
 
     @classmethod
     def arrays(cls, goal: np.ndarray, goal_velocity: np.ndarray | None) -> Goals:
@@ -146,6 +150,10 @@ class Goals:
     def whole(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """The goal [N, ...] and goal velocity [N, ...] (or None) as arrays, for the compiled
         path, which reads them whole (given arrays are handed over as they are; no row lists)."""
+        if self._constant is not None:  # one row repeated (np.asarray of the row list costs ~0.1 us a row)
+            goal, goal_velocity = self._constant
+            gv = None if goal_velocity is None else np.repeat(goal_velocity[None], len(t), axis=0)
+            return np.repeat(goal[None], len(t), axis=0), gv
         if self._whole is not None and len(self._whole[0]) == len(t):
             goal, goal_velocity = self._whole
             if goal_velocity is None or len(goal_velocity) == len(t):
@@ -170,8 +178,9 @@ class Hooks:
 @dataclass(frozen=True)
 class Tape:
     """The loop's own recording, one row per tick, written by the loop itself (no hook call):
-    the true ``state`` and the ``reading`` [N, 2, n] ((q, dq) side by side, the layout of the
-    noise, so that one addition gives a tick's readings), the beliefs ``mu``, ``mu_p`` held
+    the true ``state`` and the ``reading`` [2, N, n] (q's rows, then dq's: ``state[0]`` is the
+    run's q [N, n], contiguous, handed out without a copy; a tick's pair ``state[:, k]`` takes
+    one addition of its noise), the beliefs ``mu``, ``mu_p`` held
     before the update and the command ``u`` [N, n], and ``free_energy``, ``spe`` [N] (None: not
     read, the controllers that compute them on demand cost less).
 
@@ -194,17 +203,17 @@ class Tape:
         """Preallocated rows for ``ticks`` ticks of ``n`` joints (free energy and SPE NaN until read)."""
         ticks, n = whole_number(ticks, "Tape.empty: ticks", 0), whole_number(n, "Tape.empty: n", 1)
         fe, spe = (np.full(ticks, np.nan), np.full(ticks, np.nan)) if monitor else (None, None)
-        pair, one = np.empty((ticks, 2, n)), np.empty((ticks, n))
+        pair, one = np.empty((2, ticks, n)), np.empty((ticks, n))
         return cls(pair, np.empty_like(pair), one, np.empty_like(one), np.empty_like(one), fe, spe, noise)
 
     def rows(self) -> tuple[list, ...]:
         """Per-tick row views, built once (indexing a list is cheaper than indexing an array)."""
         return (
-            list(self.state),
-            list(self.reading),
-            [None] * len(self.state) if self.noise is None else list(self.noise),
-            list(self.reading[:, 0]),
-            list(self.reading[:, 1]),
+            list(self.state.swapaxes(0, 1)),
+            list(self.reading.swapaxes(0, 1)),
+            [None] * len(self.u) if self.noise is None else list(self.noise),
+            list(self.reading[0]),
+            list(self.reading[1]),
         )
 
 
@@ -362,7 +371,7 @@ class ClosedLoop:
         inside MuJoCo's control callback (see the module docstring), else None."""
         h, port = self.hooks, self.port
         per_tick = (h.readings, h.disturbance, h.before, h.after, h.blocked)
-        if port is None or port.data is None or self.delay or any(f is not None for f in per_tick):
+        if port is None or port.data is None or any(f is not None for f in per_tick):
             return None
         program = getattr(self.controller, "compiled_tick", lambda: None)()
         return program if program is not None and _control_callback.available(port.model) else None
@@ -382,11 +391,12 @@ class ClosedLoop:
                 periodic(done - 1)
 
         assert self.tape is not None  # a port is only opened with the fast path's tape
-        failed = _control_callback.run_ticks(self.port, program, self.tape, goal, gv, between)
+        u0 = self._first_command() if self.delay else None
+        failed = _control_callback.run_ticks(self.port, program, self.tape, goal, gv, between, u0)
         if failed == -1:
             return False
         if failed is not None:
-            y = self.tape.reading[failed]
+            y = self.tape.reading[:, failed]
             u = self.controller.step(y[0], y[1], goal[failed], None if gv is None else gv[failed])
             # the step accepted its inputs, so its command is what failed: the same error as on the
             # Python path's torque check, never a half-recorded run
