@@ -224,7 +224,8 @@ def run(args) -> int:
     if not args.no_backends:
         from .scale_backends import backend_rows, print_rows
 
-        payload["backends"] = backend_rows()
-        print_rows(payload["backends"])
+        backends = backend_rows()
+        print_rows(backends)
+        payload["backends"] = backends
     write_json(args.json, payload)
     return 0

@@ -8,10 +8,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from factorgraph_ai._dense import DenseBackend
-from factorgraph_ai._noise import mirror_lower, parse_noise
+import factorgraph_ai as fgai
 from factorgraph_ai.benchmarks import scale_backends, scale_declaration
 from factorgraph_ai.benchmarks.bench_scale import declare, problem
+
+
+def parse_noise(factor: str, d: int, kind: str, value):
+    """The parsed noise of a factor declared with ``kind=value`` (through the public API)."""
+    g = fgai.FactorGraph("noise")
+    x = g.latent("x", d)
+    return g.gaussian(x, name=factor, **{kind: value}).noise
 
 
 def _spd(seed: int, d: int, scale: float) -> np.ndarray:
@@ -44,9 +50,14 @@ def test_a_diagonal_noise_gives_the_numbers_of_a_factorised_matrix(entries, kind
     assert noise.logdet_covariance == (-logdet if kind == "precision" else logdet)
 
 
-def test_mirror_lower_equals_the_two_triangle_form_bit_for_bit():
-    lower = np.tril(np.random.default_rng(3).normal(size=(9, 9)))
-    assert np.array_equal(mirror_lower(lower), np.tril(lower) + np.tril(lower, -1).T)
+@pytest.mark.parametrize("n", [5, 30])
+def test_the_dense_covariance_is_the_inverse_hessian(n):
+    """H^-1 from the Cholesky factor (potri, mirrored from its lower triangle) equals inv(H)."""
+    fe = declare(n).compile(backend="dense")
+    cov = fe.covariance(joint=True)
+    assert np.allclose(cov, cov.T, rtol=0, atol=1e-15 * np.max(np.abs(cov)))
+    scale = np.max(np.abs(cov))  # H's condition number is about 1e6: 1e-13 of it is rounding
+    assert np.allclose(cov, np.linalg.inv(fe.hessian()), rtol=0, atol=1e-11 * scale)
 
 
 @pytest.mark.parametrize("n", [5, 12, 30])
@@ -56,7 +67,7 @@ def test_the_whitened_gram_equals_the_products_through_the_precision(n):
     fe = declare(n).compile(backend="dense")
     zz, zw, z0 = fe.maps.latent_maps()
     full = fe.maps.gradient_maps()
-    big = fe.m > DenseBackend.WHITENED_GRAM_ABOVE
+    big = fe.m > fe.engine.WHITENED_GRAM_ABOVE
     assert big == (n > 10)
     for ours, through_p in ((zz, full.zz), (zw, full.zw), (z0, full.z0)):
         scale = np.max(np.abs(through_p))
