@@ -25,7 +25,7 @@ from .counting import counts
 from .detect import FALSE_ALARM_RATE
 from .figures import delay_curve
 from .goals import make_schedule
-from .loop import LoopResult, Scenario, run_batch
+from .loop import LoopResult, Part, Scenario, run_batch, run_batches
 from .rules import RULES, rethreshold, rule_window, window_sweep
 from .setup import UAIC_VARIANT, arm_rig, label
 from .spec import Fault
@@ -34,6 +34,8 @@ from .supervisor import RULES as ISOLATION_RULES
 
 PLANTS = ("analytic", "mujoco", "panda")
 CONTROLLERS = ("AIC", "u-AIC")
+#: the three runs of each controller: recovery by exclusion, none, precision learning
+RUNS = ("exclude", "none", "precision-learning")
 #: the faults of the experiment: every kind on every sensor it applies to
 FAULTS = {
     "encoder": ("stuck", "dropout", "bias", "drift", "noise"),
@@ -248,11 +250,12 @@ def _rule_variants(results: dict, threshold: Any, rate: float, onset: np.ndarray
 
 
 def _three_runs(kind: str, scenarios: list[Scenario], plant: Any, T: float, options: dict) -> dict:
-    """Recovery by exclusion, none and precision learning (the first two recorded, for the figures)."""
-    return {
-        rec: run_batch(kind, scenarios, plant, T, recovery=rec, record=rec != "precision-learning", **options)
-        for rec in ("exclude", "none", "precision-learning")
-    }
+    """Recovery by exclusion, none and precision learning (the first two recorded, for the
+    figures), ticked as one controller batch (each run's numbers as in a batch of its own)."""
+    options = dict(options)
+    schedule = options.pop("schedule")
+    parts = [Part(scenarios, rec, schedule, rec != "precision-learning") for rec in RUNS]
+    return dict(zip(RUNS, run_batches(kind, parts, plant, T, **options)))
 
 
 def _isolation_cause(result: dict) -> str:

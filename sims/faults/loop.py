@@ -21,6 +21,7 @@ from factorgraph_ai import ModelError
 from factorgraph_ai.models import ObservabilityError
 
 from ..loop import ClosedLoop, Goals, Hooks
+from .batch import RowView, StackedPlant
 from .detect import FALSE_ALARM_RATE, WINDOW, MovingSum, Threshold, isolate, make_threshold
 from .goals import GoalSchedule, Step
 from .parity import Parity
@@ -191,27 +192,67 @@ def run_batch(
     """Every scenario as one batch for controller ``kind`` ("AIC" or "u-AIC"; ``variant``: the
     u-AIC's), tracking ``schedule`` (goals.py; default the Table I step), or ``goals``: any
     per-tick goal rows of the scenarios (:class:`~factorgraph_ai.sims.loop.Goals`, [B, n] a tick)."""
+    part = Part(scenarios, recovery, schedule or Step(), record, goals)
+    return run_batches(kind, [part], plant, T, dt, seed, window, rate, variant, confirm)[0]
+
+
+@dataclass(frozen=True)
+class Part:
+    """One run of a shared batch (:func:`run_batches`): its scenarios, recovery, goal schedule,
+    whether its traces are recorded, and optionally its own per-tick goal rows."""
+
+    scenarios: Sequence[Scenario]
+    recovery: str = "exclude"
+    schedule: GoalSchedule = Step()
+    record: bool = False
+    goals: Goals | None = None
+
+
+def run_batches(
+    kind: str,
+    parts: Sequence[Part],
+    plant: str | Rig = "analytic",
+    T: float = 8.0,
+    dt: float = 1e-3,
+    seed: int = 0,
+    window: int = WINDOW,
+    rate: float = FALSE_ALARM_RATE,
+    variant: str = UAIC_VARIANT,
+    confirm: float = CONFIRM_TIME,
+) -> list[LoopResult]:
+    """Several runs of controller ``kind`` ticked as one controller batch (batch.py): each part's
+    result is that of :func:`run_batch` on it alone (same seed, its own plants and noise), the
+    ticks' fixed costs paid once."""
     rig = plant if isinstance(plant, Rig) else arm_rig(plant)
-    _check_scenarios(scenarios, recovery, T, rig)
+    for part in parts:
+        _check_scenarios(part.scenarios, part.recovery, T, rig)
     if not (np.isfinite(confirm) and confirm >= 0.0):
         raise ModelError(f"the confirmation time must be >= 0 s, got {confirm!r}")
-    options = RunOptions(window, rate, schedule or Step(), float(confirm), variant, record)
     cands = candidates(rig.n_joints, ("camera",))
-    groups = 1 + len(cands) if recovery == "exclude" else 1
     controller = rig.make_controller(kind, variant)
     dims = statistic_dims(rig.n_joints, rig.camera)
     threshold = make_threshold([label(c) for c in cands], dims, dt, window, rate)
-    loop = _Loop(controller, scenarios, rig, groups, threshold, seed, dt, recovery, cands, options)
-    loop.run(int(round(T / dt)), record, goals)
-    return loop.result()
+    loops, start = [], 0
+    for part in parts:
+        options = RunOptions(window, rate, part.schedule, float(confirm), variant, part.record)
+        groups = 1 + len(cands) if part.recovery == "exclude" else 1
+        rows = groups * len(part.scenarios)
+        view = RowView(controller, start, start + rows)
+        loops.append(
+            _Loop(view, part.scenarios, rig, groups, threshold, seed, dt, part.recovery, cands, options)
+        )
+        start += rows
+    _Shared(controller, loops, dt).run(int(round(T / dt)), [p.goals for p in parts])
+    return [loop.result() for loop in loops]
 
 
 class _Loop:
-    """One batched run's objects and its ticks."""
+    """One run's objects (its block of the shared controller's rows, seen through a
+    :class:`~.batch.RowView`) and its hooks of the tick (called by :class:`_Shared`)."""
 
     def __init__(
         self,
-        controller,
+        controller: RowView,
         scenarios,
         rig: Rig,
         groups: int,
@@ -241,13 +282,7 @@ class _Loop:
         self.rig = rig
         self._make_sensing(seed)
         self.q0 = np.array(self.plant.q, dtype=float)
-        controller.reset(np.tile(self.plant.q, (groups, 1)), np.tile(self.plant.dq, (groups, 1)))
         self.blind: list[int] = []  # candidates no reduced model can leave out (nothing else sees them)
-        for k in range(1, groups):  # the reduced models: candidate k - 1 left out
-            try:
-                controller.exclude(*cands[k - 1], rows=slice(k * self.B, (k + 1) * self.B))
-            except ObservabilityError:
-                self.blind.append(k - 1)
         self.sup = Supervisor(self.onset, rig.n_joints, options.confirm)
         self.parity = Parity(
             rig.camera, rig.n_joints, dt, rig.encoder_std, rig.camera_variance, options.rate, rig.velocity_sum
@@ -259,6 +294,19 @@ class _Loop:
         self._y: tuple[np.ndarray, ...] = ()
         self._q, self._mu = np.empty(0), np.empty(0)
 
+    def start_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The controller rows' start (q, dq): every group of the bank starts at the plant's state."""
+        g = (self.groups, 1)
+        return np.tile(self.plant.q, g), np.tile(self.plant.dq, g)
+
+    def open_bank(self) -> None:
+        """The reduced models (after the controller's reset): group k leaves candidate k - 1 out."""
+        for k in range(1, self.groups):
+            try:
+                self.c.exclude(*self.cands[k - 1], rows=slice(k * self.B, (k + 1) * self.B))
+            except ObservabilityError:
+                self.blind.append(k - 1)
+
     def _make_sensing(self, seed: int) -> None:
         """The plant (its encoders), the camera and its noise stream, and the fault injector."""
         self.plant = self.rig.make_plant(self.B, seed, self.dt)
@@ -269,10 +317,10 @@ class _Loop:
         noise = {"encoder": self.rig.encoder_std, "camera": self.rig.camera_std}
         self.inject = FaultInjector([s.faults for s in self.scenarios], noise, seed)
 
-    # -- the hooks of the one closed loop (sims/loop.py) ------------------------------------
-    def _readings(self, i: int, y_q: np.ndarray, y_dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    # -- the hooks of the one closed loop (sims/loop.py), called through _Shared -----------
+    def readings(self, i: int, y_q: np.ndarray, y_dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The encoders and the camera with the faults injected; every group of the bank gets
-        the same readings (the camera's goes in at :meth:`_before`)."""
+        the same readings (the camera's: :meth:`before`)."""
         readings = {
             "encoder": np.array(y_q, dtype=float),
             "camera": camera_reading(self.rig, self.plant.q, self.rng),
@@ -282,16 +330,17 @@ class _Loop:
         g = (self.groups, 1)
         return np.tile(self._y[0], g), np.tile(self._y[1], g)
 
-    def _before(self, i: int) -> None:
+    def before(self, i: int) -> np.ndarray:
+        """What the rows hold before the update; returns the camera rows this part reads."""
         self._q = self.plant.q.copy()
         self._mu = np.array(self.c.mu[: self.B])  # the acting model's belief before the update
-        self.c.read(camera=np.tile(self._y[2], (self.groups, 1)))
+        return np.tile(self._y[2], (self.groups, 1))
 
-    def _after(self, i: int, u_bank: np.ndarray) -> np.ndarray:
-        """Detection, isolation and recovery of the tick; only group 0's torque reaches the plant."""
+    def after(self, i: int, u_bank: np.ndarray, res: dict) -> np.ndarray:
+        """Detection, isolation and recovery of the tick (``res``: these rows' sensor residuals);
+        only group 0's torque reaches the plant."""
         t, B = i * self.dt, self.B
         u = np.array(u_bank[:B])
-        res = self.c.sensor_residuals()
         stats = np.concatenate([res["encoder"], res["camera"][:, None]], axis=1)
         ratio = self.detector.push(stats) / self.th_values
         _monitor(self, ratio, self.parity.push(*self._y), t)
@@ -306,11 +355,11 @@ class _Loop:
             tr["ratio"][i], tr["stats"][i], tr["q"][i], tr["mu"][i] = ratio[:B], stats[:B], self._q, self._mu
         return u
 
-    def _blocked(self, i: int) -> np.ndarray:
+    def blocked(self, i: int) -> np.ndarray:
         t = i * self.dt
         return (self.block[0] < t) & (t < self.block[1])
 
-    def _bank_goals(self, goals: Goals | None) -> Goals:
+    def bank_goals(self, goals: Goals | None) -> Goals:
         """The goal rows of every group of the bank, per tick: ``goals`` [B, n] a tick when given,
         else the goal schedule's (the hook goals.py fills; a velocity for the u-AIC only)."""
         tile = (self.groups, 1)
@@ -332,18 +381,10 @@ class _Loop:
 
         return Goals(rows)
 
-    def run(self, ticks: int, record: bool, goals: Goals | None = None) -> None:
-        """``ticks`` ticks through the one closed loop, the plant one tick behind the controller."""
+    def start_traces(self, ticks: int) -> None:
         n = self.rig.n_joints
-        if record:
-            shapes = (("ratio", self.K), ("stats", self.K), ("q", n), ("mu", n))
-            self.traces = {k: np.empty((ticks, self.B, m)) for k, m in shapes}
-        hooks = Hooks(readings=self._readings, before=self._before, after=self._after, blocked=self._blocked)
-        u0 = np.zeros((self.B, n))
-        loop = ClosedLoop(
-            self.c, self.plant, self._bank_goals(goals), dt=self.dt, hooks=hooks, delay=True, u0=u0
-        )
-        loop.run(ticks)
+        shapes = (("ratio", self.K), ("stats", self.K), ("q", n), ("mu", n))
+        self.traces = {k: np.empty((ticks, self.B, m)) for k, m in shapes}
 
     def result(self) -> LoopResult:
         s = self.sup
@@ -366,3 +407,63 @@ class _Loop:
             self.traces,
             self.parity.as_dict(),
         )
+
+
+class _Shared:
+    """The parts' runs ticked through the one closed loop (sims/loop.py) as one controller batch:
+    the plants stacked, each hook split by rows and handed to each part (batch.py)."""
+
+    def __init__(self, controller, loops: list[_Loop], dt: float) -> None:
+        self.c, self.loops, self.dt = controller, loops, dt
+        rows = np.cumsum([0] + [loop.groups * loop.B for loop in loops])
+        plants = np.cumsum([0] + [loop.B for loop in loops])
+        self.rows = [slice(a, b) for a, b in zip(rows[:-1], rows[1:])]
+        self.plant_rows = [slice(a, b) for a, b in zip(plants[:-1], plants[1:])]
+        self.plant = StackedPlant([loop.plant for loop in loops])
+        starts = [loop.start_state() for loop in loops]
+        controller.reset(np.concatenate([q for q, _ in starts]), np.concatenate([dq for _, dq in starts]))
+        for loop in loops:
+            loop.open_bank()
+
+    def _readings(self, i: int, y_q: np.ndarray, y_dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        out = [loop.readings(i, y_q[r], y_dq[r]) for loop, r in zip(self.loops, self.plant_rows)]
+        return np.concatenate([q for q, _ in out]), np.concatenate([dq for _, dq in out])
+
+    def _before(self, i: int) -> None:
+        self.c.read(camera=np.concatenate([loop.before(i) for loop in self.loops]))
+
+    def _after(self, i: int, u_bank: np.ndarray) -> np.ndarray:
+        res = self.c.sensor_residuals()
+        out = []
+        for loop, r in zip(self.loops, self.rows):
+            out.append(loop.after(i, u_bank[r], {k: v[r] for k, v in res.items()}))
+        return np.concatenate(out)
+
+    def _blocked(self, i: int) -> np.ndarray:
+        return np.concatenate([loop.blocked(i) for loop in self.loops])
+
+    def _goals(self, goals: list[Goals | None]) -> Goals:
+        parts = [loop.bank_goals(g) for loop, g in zip(self.loops, goals)]
+
+        def rows(t: np.ndarray) -> tuple[list, list]:
+            each = [p.rows(t) for p in parts]
+            goal_rows = [np.concatenate(k) for k in zip(*[g for g, _ in each])]
+            velocity = [v for _, v in each]
+            given = {v[0] is not None for v in velocity if len(v)}
+            if given == {False}:  # the AIC: no velocity reference
+                return goal_rows, [None] * len(t)
+            if given == {True, False}:
+                raise ModelError("the parts of a shared batch give a goal velocity in some runs only")
+            return goal_rows, [np.concatenate(k) for k in zip(*velocity)]
+
+        return Goals(rows)
+
+    def run(self, ticks: int, goals: list[Goals | None]) -> None:
+        """``ticks`` ticks through the one closed loop, the plants one tick behind the controller."""
+        for loop in self.loops:
+            if loop.options.record:
+                loop.start_traces(ticks)
+        hooks = Hooks(readings=self._readings, before=self._before, after=self._after, blocked=self._blocked)
+        u0 = np.zeros(np.shape(self.plant.q))
+        loop = ClosedLoop(self.c, self.plant, self._goals(goals), dt=self.dt, hooks=hooks, delay=True, u0=u0)
+        loop.run(ticks)
