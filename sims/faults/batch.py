@@ -1,7 +1,7 @@
 """Several fault runs in one controller batch: each run (a *part*: its scenarios, recovery and
-goal schedule) keeps its own plants, noise streams, fault injector and supervisor, and sees
-its block of the shared controller's rows through a :class:`RowView`; the plants of all the
-parts step side by side as one :class:`StackedPlant`.
+goal schedule) keeps its own plants, noise streams and fault injector, and sets the gates of
+its own rows only (:class:`Gates`); the plants of all the parts step side by side as one
+:class:`StackedPlant`.
 
 The controllers compute every row on its own (the tick kernel runs row by row, the sensor
 terms are per-row products), so a part's numbers are those of the same run in a batch of its
@@ -19,66 +19,69 @@ import numpy as np
 from factorgraph_ai.models import ENCODER, ObservabilityError
 
 
-class RowView:
-    """Rows ``start:stop`` of a shared controller (with extra sensors), as the fault loop uses a
-    controller of its own: ``mu``, the gates, ``exclude``, ``set_precision_scale`` and
-    ``observable``, each on these rows only, so that no other part's rows (a learning run's
-    faded sensors, another run's exclusions) change what happens here."""
+class Gates:
+    """The sensor gates of a controller with extra sensors, set on given rows only: exclusion
+    and precision scales checked for a lost joint position on those rows alone, so that no
+    other run's rows (a learning run's faded sensors, another run's exclusions) change what
+    happens here, as they could not when each run had a batch of its own."""
 
-    def __init__(self, controller: Any, start: int, stop: int) -> None:
-        self.c, self.start, self.stop = controller, int(start), int(stop)
-        self.rows = slice(self.start, self.stop)
-        self.bank = controller.bank
-        self.uses_velocity_reference = controller.uses_velocity_reference
+    #: the controller's own tolerance of ``observable()`` (its default)
+    TOLERANCE = 1e-6
 
-    @property
-    def mu(self) -> np.ndarray:
-        return self.c.mu[self.rows]
-
-    @property
-    def gate_encoder(self) -> np.ndarray:
-        return self.c.gate_encoder[self.rows]
-
-    @property
-    def gate_sensors(self) -> np.ndarray:
-        return self.c.gate_sensors[self.rows]
-
-    def observable(self) -> np.ndarray:
-        """Per row of this block and joint: is the joint's position still seen (the controller's)."""
-        return self.c.observable()[self.rows]
+    def __init__(self, controller: Any) -> None:
+        self.c = controller
+        self.pi_encoder = 1.0 / np.asarray(controller.sigma["sigma_y0"], dtype=float)
 
     def _gates(self, sensor: str, joint: int | None) -> tuple[np.ndarray, int | slice]:
         if sensor == ENCODER:
             return self.c.gate_encoder, slice(None) if joint is None else int(joint)
         if joint is not None:
             raise ValueError(f"sensor '{sensor}' has no joints; drop joint={joint!r}")
-        return self.c.gate_sensors, self.bank.names.index(sensor)
+        return self.c.gate_sensors, self.c.bank.names.index(sensor)
 
-    def _set(self, sensor: str, joint: int | None, rows: Any, value: Any, what: str) -> None:
-        """Gates of ``rows`` (of this block) to ``value``; a lost joint position in these rows
-        restores them and raises ObservabilityError, as the controller's own methods do."""
+    def observable(self, rows: np.ndarray) -> np.ndarray:
+        """Per row of ``rows`` and joint: is the joint's position still seen (the controller's
+        ``observable()``). Where every encoder's gated precision is at least twice the
+        controller's tolerance, the information matrix (the encoders' diagonal plus the extra
+        sensors' positive semi-definite terms) has no direction below it, so those rows are
+        observable without an eigen-decomposition; only the others ask the controller."""
+        floor = 2.0 * self.TOLERANCE * np.max(self.pi_encoder)
+        seen = np.min(self.c.gate_encoder[rows] * self.pi_encoder, axis=-1) >= floor
+        out = np.ones((len(rows), self.c.n), bool)
+        if not seen.all():
+            out[~seen] = self.c.observable()[rows[~seen]]
+        return out
+
+    def _set(self, sensor: str, joint: int | None, rows: np.ndarray, value: Any, what: str) -> None:
+        """Gates of ``rows`` to ``value``; a lost joint position in these rows restores them and
+        raises ObservabilityError, as the controller's own methods do."""
         gates, column = self._gates(sensor, joint)
-        index = np.arange(self.start, self.stop)[rows]
-        before = gates[index, column].copy()
-        gates[index, column] = value
+        before = gates[rows, column].copy()
+        gates[rows, column] = value
         if np.any(np.asarray(value) == 0.0):
-            lost = ~self.c.observable()[index]
+            lost = ~self.c.observable()[rows]
             if np.any(lost):
-                gates[index, column] = before
+                gates[rows, column] = before
                 joints = sorted(set((np.argwhere(lost)[:, -1] + 1).tolist()))
                 raise ObservabilityError(
                     f"{what} loses the position of joint(s) {joints}; no sensor left sees them, so the "
                     "controller must stop rather than drive on its prior (the gates are unchanged)"
                 )
 
-    def exclude(self, sensor: str, joint: int | None = None, rows: Any = slice(None)) -> None:
-        """Leave a sensor out of ``rows`` of this block (ObservabilityError: gates unchanged)."""
+    def exclude(self, sensor: str, joint: int | None = None, rows: np.ndarray | None = None) -> None:
+        """Leave a sensor (an encoder: one joint, 0-based) out of ``rows`` (ObservabilityError:
+        the gates unchanged)."""
         where = "" if joint is None else f" joint {joint + 1}"
-        self._set(sensor, joint, rows, 0.0, f"leaving out '{sensor}'{where}")
+        self._set(sensor, joint, self._rows(rows), 0.0, f"leaving out '{sensor}'{where}")
 
-    def set_precision_scale(self, sensor: str, scale: np.ndarray, joint: int | None = None) -> None:
-        """Scale a sensor's precision on this block's rows (``scale`` [rows] or [rows, n])."""
-        self._set(sensor, joint, slice(None), np.asarray(scale, dtype=float), f"scaling '{sensor}'")
+    def set_precision_scale(
+        self, sensor: str, scale: Any, joint: int | None = None, rows: np.ndarray | None = None
+    ) -> None:
+        """Scale a sensor's precision on ``rows`` (``scale`` broadcast to [rows] or [rows, n])."""
+        self._set(sensor, joint, self._rows(rows), np.asarray(scale, dtype=float), f"scaling '{sensor}'")
+
+    def _rows(self, rows: np.ndarray | None) -> np.ndarray:
+        return np.arange(self.c.gate_encoder.shape[0]) if rows is None else np.asarray(rows)
 
 
 class StackedPlant:
@@ -110,4 +113,4 @@ class StackedPlant:
             plant.step(u[rows], None if blocked is None else blocked[rows])
 
 
-__all__ = ["RowView", "StackedPlant"]
+__all__ = ["Gates", "StackedPlant"]

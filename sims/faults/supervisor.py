@@ -23,6 +23,7 @@ Per tick and row:
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -62,6 +63,17 @@ class Supervisor:
         self.excluded, self.excluded_at = none.copy(), nan.copy()
         self.revised = none.copy()  # a sensor excluded, then put back in (a wrong exclusion)
         self.unobservable = np.zeros(B, bool)
+
+    def rows(self, rows: slice) -> Supervisor:
+        """The records of ``rows`` alone: a supervisor of those rows, as if they had run alone."""
+        out = copy.copy(self)
+        for name, value in vars(self).items():
+            if isinstance(value, np.ndarray) and value.shape[:1] == (self.B,):
+                setattr(out, name, value[rows].copy())
+            elif isinstance(value, list) and len(value) == self.B:
+                setattr(out, name, value[rows])
+        out.B = out.onset.size
+        return out
 
     def alarms_from(self, watched: np.ndarray, t: float) -> np.ndarray:
         """Step 1, with the counts detection needs; the rows alarming now."""
