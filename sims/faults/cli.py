@@ -10,7 +10,7 @@ from factorgraph_ai.files import write_json
 from factorgraph_ai.provenance import stamp
 
 from ..outputs import check_run_outputs, seed_flag
-from .experiment import PLANTS, format_claims, format_rows, public, run_faults, run_scenario
+from .experiment import PLANTS, format_claims, format_rows, public, run_fault_goals, run_scenario
 from .figures import draw_delay_curve, draw_residuals, draw_window_sweep
 from .rules import RULES
 from .setup import CAMERAS
@@ -81,7 +81,7 @@ def _faults(args: argparse.Namespace) -> int:
             quick=args.quick, T=args.T, rule=args.rule, duration=args.duration, confirm=args.confirm,
             camera=args.camera,
         )  # fmt: skip
-        runs = {goal: run_faults(args.plant, args.seed, goal=goal, **options) for goal in goals}
+        runs = run_fault_goals(args.plant, args.seed, goals, **options)  # one batch for every goal
         for goal, result in runs.items():
             print(
                 f"-- goals: {goal}"

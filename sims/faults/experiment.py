@@ -10,6 +10,7 @@ curve), and precision learning.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import asdict
 from typing import Any
 
@@ -24,7 +25,7 @@ from ..table import Column, Table
 from .counting import counts
 from .detect import FALSE_ALARM_RATE
 from .figures import delay_curve
-from .goals import make_schedule
+from .goals import GOALS, make_schedule
 from .loop import LoopResult, Part, Scenario, run_batch, run_batches
 from .rules import RULES, rethreshold, rule_window, window_sweep
 from .setup import UAIC_VARIANT, arm_rig, label
@@ -202,29 +203,66 @@ def run_faults(
     arm, 2 s on the Panda: the claims are judged on it) or ``"step"`` (Table I's steps: the
     stress test); ``rule``: ``"per-tick"`` or ``"moving-sum"`` (``window`` ticks, default 50);
     ``confirm``: how long an isolation holds before recovery acts (s); ``camera``: CAMERAS."""
+    options = dict(quick=quick, T=T, window=window, rate=rate, variant=variant, rule=rule)
+    options.update(duration=duration, confirm=confirm, camera=camera)
+    return run_fault_goals(plant, seed, (goal,), **options)[goal]
+
+
+def run_fault_goals(
+    plant: str = "analytic",
+    seed: int = 0,
+    goals: Sequence[str] = GOALS,
+    quick: bool = False,
+    T: float | None = None,
+    window: int | None = None,
+    rate: float = FALSE_ALARM_RATE,
+    variant: str = UAIC_VARIANT,
+    rule: str = "per-tick",
+    duration: float | None = None,
+    confirm: float = CONFIRM_TIME,
+    camera: str = "planar",
+) -> dict[str, dict]:
+    """:func:`run_faults` for each goal schedule of ``goals``, its result by goal: every run of a
+    controller (each schedule's exclusion, no recovery and precision learning) ticks in one
+    batch, and each result is the one :func:`run_faults` gives for that goal alone."""
     _check_plant(plant)
     start = time.perf_counter()
     rig, scenarios, T = _setup(plant, quick, seed, T, camera)
-    schedule = make_schedule(goal, "panda" if plant == "panda" else "arm", duration)
+    robot = "panda" if plant == "panda" else "arm"
+    schedules = {goal: make_schedule(goal, robot, duration) for goal in goals}
     w = rule_window(rule) if window is None or rule == "per-tick" else int(window)
-    onset = np.array([s.onset for s in scenarios])
-    options = dict(seed=seed, window=w, rate=rate, variant=variant, schedule=schedule, confirm=confirm)
-    results = {kind: _three_runs(kind, scenarios, rig, T, options) for kind in CONTROLLERS}
+    options = dict(seed=seed, window=w, rate=rate, variant=variant, confirm=confirm)
+    runs = {kind: _all_runs(kind, scenarios, rig, T, schedules, options) for kind in CONTROLLERS}
+    seconds = time.perf_counter() - start
+    setting = dict(plant=plant, seed=seed, quick=quick, variant=variant, T=T, rule=rule, camera=camera)
+    setting.update(confirm=confirm, rate=rate, seconds=seconds)
+    return {
+        goal: _result(scenarios, {kind: runs[kind][goal] for kind in CONTROLLERS}, goal, schedule, setting)
+        for goal, schedule in schedules.items()
+    }
+
+
+def _result(scenarios: list[Scenario], results: dict, goal: str, schedule: Any, setting: dict) -> dict:
+    """One goal schedule's result (the JSON of ``fgai faults --json``) from its runs."""
+    start = time.perf_counter()
     main = results["u-AIC"]["exclude"]
+    onset = np.array([s.onset for s in scenarios])
     truth = _truth(scenarios, main.candidates)
-    setting = {"goal": goal, "rule": rule}
+    rule = setting["rule"]
     out = {
-        "plant": plant,
-        "seed": seed,
-        "quick": quick,
-        "uaic_variant": variant,
-        "T": T,
+        "plant": setting["plant"],
+        "seed": setting["seed"],
+        "quick": setting["quick"],
+        "uaic_variant": setting["variant"],
+        "T": setting["T"],
         "goal": goal,
         "goal_duration_s": getattr(schedule, "duration", None),
         "rule": rule,
-        "camera": camera,
-        "confirm_s": confirm,
-        "rows": {kind: _row(runs, truth, onset, setting) for kind, runs in results.items()},
+        "camera": setting["camera"],
+        "confirm_s": setting["confirm"],
+        "rows": {
+            kind: _row(runs, truth, onset, {"goal": goal, "rule": rule}) for kind, runs in results.items()
+        },
         "threshold": main.threshold.as_dict(),
         "parity": main.parity,
         "scenarios": _scenario_rows(scenarios, results, truth, onset),
@@ -232,9 +270,9 @@ def run_faults(
         "_onset": onset,
     }
     out["curve"] = {kind: delay_curve(out, kind) for kind in CONTROLLERS}
-    out["rules"], out["window_sweep"] = _rule_variants(results, main.threshold, rate, onset)
+    out["rules"], out["window_sweep"] = _rule_variants(results, main.threshold, setting["rate"], onset)
     out["claims"] = [c.as_dict() for c in claims(out)]
-    out["seconds"] = time.perf_counter() - start
+    out["seconds"] = setting["seconds"] + time.perf_counter() - start
     return out
 
 
@@ -249,13 +287,17 @@ def _rule_variants(results: dict, threshold: Any, rate: float, onset: np.ndarray
     return rules, sweep
 
 
-def _three_runs(kind: str, scenarios: list[Scenario], plant: Any, T: float, options: dict) -> dict:
-    """Recovery by exclusion, none and precision learning (the first two recorded, for the
-    figures), ticked as one controller batch (each run's numbers as in a batch of its own)."""
-    options = dict(options)
-    schedule = options.pop("schedule")
-    parts = [Part(scenarios, rec, schedule, rec != "precision-learning") for rec in RUNS]
-    return dict(zip(RUNS, run_batches(kind, parts, plant, T, **options)))
+def _all_runs(
+    kind: str, scenarios: list[Scenario], plant: Any, T: float, schedules: dict, options: dict
+) -> dict[str, dict]:
+    """Per goal schedule: recovery by exclusion, none and precision learning (the first two
+    recorded, for the figures), all ticked as one batch (each run's numbers as alone)."""
+    keys = [(goal, rec) for goal in schedules for rec in RUNS]
+    parts = [Part(scenarios, rec, schedules[goal], rec != "precision-learning") for goal, rec in keys]
+    out: dict[str, dict] = {goal: {} for goal in schedules}
+    for (goal, rec), result in zip(keys, run_batches(kind, parts, plant, T, **options)):
+        out[goal][rec] = result
+    return out
 
 
 def _isolation_cause(result: dict) -> str:

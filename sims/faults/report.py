@@ -12,7 +12,7 @@ from factorgraph_ai.provenance import stamp
 
 from ..claims import Claim, not_comparable
 from ..report import Figure, Section
-from .experiment import claims, public, rows_table, run_faults
+from .experiment import claims, public, rows_table, run_fault_goals
 from .figures import draw_delay_curve, draw_residuals, draw_window_sweep
 from .learning import learning_claims, learning_study
 
@@ -59,14 +59,14 @@ def _figures(result: dict, out: Path, suffix: str) -> list[Figure]:
     return [Figure(f.name, c, alt=f.stem) for f, c in zip(files, captions)]
 
 
-def _one(plant: str, goal: str, out: Path, quick: bool, where: str) -> Section:
-    """One plant and goal schedule: run, write its JSON and figures, return its section."""
-    result = run_faults(plant, 0, quick=quick, goal=goal)
+def _one(result: dict, plant: str, goal: str, out: Path, quick: bool, where: str) -> Section:
+    """One plant and goal schedule's result: write its JSON and figures, return its section."""
     suffix = ("" if plant == "analytic" else f"_{plant}") + ("" if goal == "reference" else f"_{goal}")
     write_json(out / f"faults{suffix}.json", stamp(public(result), seed=0))
     section = Section(f"{where}, {GOAL_NOTE[goal]}" + (" (quick)" if quick else ""), level=3)
     return section.add(
-        f"Data: [faults{suffix}.json](faults{suffix}.json); the run took {result['seconds']:.1f} s.",
+        f"Data: [faults{suffix}.json](faults{suffix}.json); the runs of both goal schedules took "
+        f"{result['seconds']:.1f} s together (one batch per controller).",
         rows_table(result),
         claims(result),
         _rules_text(result),
@@ -106,11 +106,9 @@ def faults_plant_sections(
     their sections (``fgai reproduce`` runs each plant as its own part, with its own label)."""
     say = progress or (lambda _: None)
     where = "2-DOF" if plant == "analytic" else "Panda"
-    sections = []
-    for goal in ("reference", "step"):
-        say(f"sensor faults: {where}, {goal} goals")
-        sections.append(_one(plant, goal, out, quick, where))
-    return sections
+    say(f"sensor faults: {where}, reference and step goals (one batch)")
+    results = run_fault_goals(plant, 0, ("reference", "step"), quick=quick)
+    return [_one(result, plant, goal, out, quick, where) for goal, result in results.items()]
 
 
 def faults_learning_section(
