@@ -40,17 +40,27 @@ class Gates:
         return self.c.gate_sensors, self.c.bank.names.index(sensor)
 
     def observable(self, rows: np.ndarray) -> np.ndarray:
-        """Per row of ``rows`` and joint: is the joint's position still seen (the controller's
-        ``observable()``). Where every encoder's gated precision is at least twice the
-        controller's tolerance, the information matrix (the encoders' diagonal plus the extra
-        sensors' positive semi-definite terms) has no direction below it, so those rows are
-        observable without an eigen-decomposition; only the others ask the controller."""
+        """Per row of ``rows`` and joint: is the joint's position still seen? The controller's
+        ``observable()`` on these rows alone (each row's eigen-decomposition is its own). Where
+        every encoder's gated precision is at least twice the tolerance, the information matrix
+        (the encoders' diagonal plus the extra sensors' positive semi-definite terms) has no
+        direction below it, so those rows are observable without one."""
         floor = 2.0 * self.TOLERANCE * np.max(self.pi_encoder)
         seen = np.min(self.c.gate_encoder[rows] * self.pi_encoder, axis=-1) >= floor
         out = np.ones((len(rows), self.c.n), bool)
         if not seen.all():
-            out[~seen] = self.c.observable()[rows[~seen]]
+            out[~seen] = self._observable(np.asarray(rows)[~seen])
         return out
+
+    def _observable(self, rows: np.ndarray) -> np.ndarray:
+        """MultiSensor.observable's test on ``rows``: no direction of the gated information
+        matrix sum_s g_s J_s' Pi_s J_s (encoders included) without information that moves a joint."""
+        c, pi_e = self.c, self.pi_encoder
+        info = c.bank.information(c.mu[rows], c.gate_sensors[rows])
+        info = info + np.einsum("...n,nm->...nm", c.gate_encoder[rows] * pi_e, np.eye(c.n))
+        values, vectors = np.linalg.eigh(info)
+        blind = values < self.TOLERANCE * np.max(pi_e)
+        return ~np.any((np.abs(vectors) > 0.1) & blind[..., None, :], axis=-1)
 
     def _set(self, sensor: str, joint: int | None, rows: np.ndarray, value: Any, what: str) -> None:
         """Gates of ``rows`` to ``value``; a lost joint position in these rows restores them and
@@ -59,7 +69,7 @@ class Gates:
         before = gates[rows, column].copy()
         gates[rows, column] = value
         if np.any(np.asarray(value) == 0.0):
-            lost = ~self.c.observable()[rows]
+            lost = ~self._observable(rows)
             if np.any(lost):
                 gates[rows, column] = before
                 joints = sorted(set((np.argwhere(lost)[:, -1] + 1).tolist()))

@@ -29,7 +29,7 @@ from .setup import (
     UAIC_VARIANT,
     Rig,
     arm_rig,
-    camera_reading,
+    camera_noise,
     candidates,
     label,
     statistic_dims,
@@ -242,11 +242,12 @@ class _Sensing:
         noise = {"encoder": rig.encoder_std, "camera": rig.camera_std}
         self.inject = FaultInjector([s.faults for s in part.scenarios], noise, seed)
 
-    def read(self, t: float, y_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The encoders and the camera with this part's faults injected."""
+    def read(self, t: float, y_q: np.ndarray, camera: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The encoders and the camera (its mean at the true q given) with this part's noise
+        and faults."""
         readings = {
             "encoder": np.array(y_q, dtype=float),
-            "camera": camera_reading(self.rig, self.plant.q, self.rng),
+            "camera": camera + camera_noise(self.rig, camera.shape, self.rng),
         }
         self.inject.apply(t, readings)
         return readings["encoder"], readings["camera"]
@@ -332,7 +333,8 @@ class _Loop:
     def _readings(self, i: int, y_q: np.ndarray, y_dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The encoders and the camera with the faults injected; every group of the bank gets
         the same readings (the camera's goes in at :meth:`_before`)."""
-        read = [s.read(i * self.dt, y_q[rows]) for s, rows in zip(self.sensing, self.blocks)]
+        camera = self.rig.camera.mean(self.plant.q)  # every row's at once (each row's its own)
+        read = [s.read(i * self.dt, y_q[rows], camera[rows]) for s, rows in zip(self.sensing, self.blocks)]
         encoder, camera = np.concatenate([r[0] for r in read]), np.concatenate([r[1] for r in read])
         self._y = encoder, np.asarray(y_dq, dtype=float), camera
         return self._bank(encoder), self._bank(self._y[1])

@@ -145,8 +145,12 @@ def statistic_dims(n_joints: int, camera: Sensor) -> list[int]:
 
 def camera_reading(rig: Rig, q: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """The camera's reading of the true q: its mean plus Gaussian or uniform noise (Rig)."""
-    shape = q.shape[:-1] + (rig.camera.dim,)
+    return rig.camera.mean(q) + camera_noise(rig, q.shape[:-1] + (rig.camera.dim,), rng)
+
+
+def camera_noise(rig: Rig, shape: tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
+    """One tick's camera noise of ``shape``: Gaussian with ``camera_std``, or uniform (Rig)."""
     if rig.camera_noise == "uniform":
         half = rig.camera_std * np.sqrt(3.0)
-        return rig.camera.mean(q) + rng.uniform(-half, half, shape)
-    return rig.camera.mean(q) + rig.camera_std * rng.standard_normal(shape)
+        return rng.uniform(-half, half, shape)
+    return rig.camera_std * rng.standard_normal(shape)
