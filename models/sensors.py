@@ -164,10 +164,34 @@ class SensorBank:
         out = []
         for sensor, (fe, _) in zip(self.sensors, self._fe):
             y = self._reading(sensor.name)
+            fast = self._nonlinear_gradients(sensor, q, y)
+            if fast is not None:
+                out.append(fast)
+                continue
             grad = fe.gradient({"q": q}, {sensor.name: y}, wrt=["q", sensor.name])
             jac = self.jacobian(sensor, q)
             out.append((grad["q"], np.einsum("...dn,...d->...n", jac, grad[sensor.name])))
         return out
+
+    @staticmethod
+    def _nonlinear_gradients(
+        sensor: Sensor, q: np.ndarray, y: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The compiled gradient's own steps for a nonlinear sensor with a diagonal precision, at
+        one evaluation of h_s and its Jacobian: e = (y - h_s(q)) pi (the compiled residual times
+        the precision, whose zero entries add nothing), dF/dq = e' (-J), (dy/dq)' dF/dy = J' e:
+        the same products in the same order, so the same numbers. None (the compiled graph
+        answers, with its own errors) for other sensors or a non-finite result."""
+        variance = np.asarray(sensor.variance, dtype=float)
+        if sensor.fn is None or sensor.jacobian is None or variance.ndim > 1:
+            return None
+        jac = np.asarray(sensor.jacobian(q), dtype=float)
+        e = (y - np.asarray(sensor.fn(q), dtype=float)) * (1.0 / np.broadcast_to(variance, (sensor.dim,)))
+        grad_q = np.einsum("...m,...mn->...n", e, -jac)
+        grad_y = np.einsum("...dn,...d->...n", jac, e)
+        if not (np.all(np.isfinite(grad_q)) and np.all(np.isfinite(grad_y))):
+            return None
+        return grad_q, grad_y
 
     @staticmethod
     def jacobian(sensor: Sensor, q: np.ndarray) -> np.ndarray:

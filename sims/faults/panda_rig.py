@@ -11,6 +11,7 @@ import numpy as np
 
 from factorgraph_ai.models import make_controller
 
+from ..mujoco_health import CHECK_EVERY, check_torque
 from ..panda.model import load_panda
 from ..panda.sim import PandaSim
 from .setup import AUTHORS_CAMERA_HALF_WIDTH, CAMERA_STD, CONTROLLER_NAMES, UAIC_VARIANT, Rig, check_camera
@@ -24,7 +25,17 @@ POSE = np.array([0.5, 0.1, 0.0, -1.501, 0.0, 1.8675, 0.0])
 class PandaBatch:
     """B Pandas stepped side by side, a :class:`~factorgraph_ai.sims.plant.Plant`: ``q``, ``dq``
     [B, 7], ``sense()``, ``step(u, blocked)`` (no trial can be blocked: the Panda's obstacle is
-    a body), ``time``, ``contacts()``, ``check_health()``."""
+    a body), ``time``, ``contacts()``, ``check_health()``.
+
+    Each Panda ticks through its MuJoCo port (``PandaSim.port()``: views of its joints' memory
+    and ``mj_step``), the numbers ``PandaSim.sense`` and ``step`` give: the readings add each
+    sim's own noise, drawn :data:`NOISE_CHUNK` ticks at a time from its generator
+    (``sensor_noise``: the same stream tick by tick), MuJoCo clamps the command to the torque
+    limits (its ctrlrange, ``step``'s clip), the torque is checked once per tick for the batch
+    and the sims' health every ``CHECK_EVERY`` ticks, as ``PandaSim.step`` does."""
+
+    #: ticks of sensor noise drawn at once per sim
+    NOISE_CHUNK = 1024
 
     def __init__(self, batch: int, seed: int, noise_q: np.ndarray) -> None:
         panda = load_panda()
@@ -33,29 +44,43 @@ class PandaBatch:
         ]
         for sim in self.sims:
             sim.reset(POSE)
-        self.batch = batch
-        self.dt = self.sims[0].dt
+        self.ports = [sim.port() for sim in self.sims]
+        if any(port is None for port in self.ports):
+            raise ValueError("the Panda's joints must have contiguous MuJoCo addresses (PandaSim.port())")
+        self.batch, self.dt, self.source = batch, self.sims[0].dt, panda.source
+        self.ticks = 0
+        self._noise = np.empty((0, batch, 2, len(POSE)))
 
     @property
     def q(self) -> np.ndarray:
-        return np.stack([s.q for s in self.sims])
+        return np.stack([port.qpos for port in self.ports])
 
     @property
     def dq(self) -> np.ndarray:
-        return np.stack([s.dq for s in self.sims])
+        return np.stack([port.qvel for port in self.ports])
 
     def sense(self) -> tuple[np.ndarray, np.ndarray]:
-        readings = [s.sense() for s in self.sims]
-        return np.stack([r[0] for r in readings]), np.stack([r[1] for r in readings])
+        k = self.ticks % self.NOISE_CHUNK
+        if k == 0:  # the next chunk of every sim's noise (drawn from its own generator)
+            self._noise = np.stack([sim.sensor_noise(self.NOISE_CHUNK) for sim in self.sims], axis=1)
+        noise = self._noise[k]
+        return self.q + noise[:, 0], self.dq + noise[:, 1]
 
     def step(self, u: np.ndarray, blocked: Any = None) -> None:
-        blocked = [None] * self.batch if blocked is None else np.broadcast_to(blocked, (self.batch,))
-        for sim, tau, frozen in zip(self.sims, u, blocked):
-            sim.step(tau, frozen)
+        if blocked is not None and np.any(blocked):
+            raise ValueError("the Panda cannot be blocked: place an obstacle with set_obstacle()")
+        u = np.asarray(u, dtype=float)
+        check_torque(u, self.source, self.ticks * self.dt)  # the one finiteness check per tick
+        for port, tau in zip(self.ports, u):
+            port.ctrl[:] = tau
+            port.advance()
+        self.ticks += 1
+        if not self.ticks % CHECK_EVERY:
+            self.check_health()
 
     @property
     def time(self) -> float:
-        return self.sims[0].time
+        return self.ticks * self.dt
 
     def contacts(self) -> np.ndarray:
         return np.array([sim.contacts() for sim in self.sims])
