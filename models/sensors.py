@@ -182,11 +182,11 @@ class SensorBank:
         the precision, whose zero entries add nothing), dF/dq = e' (-J), (dy/dq)' dF/dy = J' e:
         the same products in the same order, so the same numbers. None (the compiled graph
         answers, with its own errors) for other sensors or a non-finite result."""
-        variance = np.asarray(sensor.variance, dtype=float)
-        if sensor.fn is None or sensor.jacobian is None or variance.ndim > 1:
+        precision = _diagonal_precision(sensor)
+        if sensor.fn is None or sensor.jacobian is None or precision is None:
             return None
         jac = np.asarray(sensor.jacobian(q), dtype=float)
-        e = (y - np.asarray(sensor.fn(q), dtype=float)) * (1.0 / np.broadcast_to(variance, (sensor.dim,)))
+        e = (y - np.asarray(sensor.fn(q), dtype=float)) * precision
         grad_q = np.einsum("...m,...mn->...n", e, -jac)
         grad_y = np.einsum("...dn,...d->...n", jac, e)
         if not (np.all(np.isfinite(grad_q)) and np.all(np.isfinite(grad_y))):
@@ -205,7 +205,13 @@ class SensorBank:
         """Each sensor's whitened SPE eps' Pi eps at beliefs q [..., n]: its own term of F."""
         out = {}
         for sensor, (fe, factor) in zip(self.sensors, self._fe):
-            z, w = fe.pack_beliefs({"q": q})[0], fe.pack_data({sensor.name: self._reading(sensor.name)})[0]
+            y = self._reading(sensor.name)
+            precision = _diagonal_precision(sensor)
+            if sensor.fn is not None and precision is not None:  # the compiled term's own steps
+                r = y - np.asarray(sensor.fn(q), dtype=float)
+                out[sensor.name] = np.sum((r * precision) * r, axis=-1)
+                continue
+            z, w = fe.pack_beliefs({"q": q})[0], fe.pack_data({sensor.name: y})[0]
             out[sensor.name] = fe.term_quadratic(factor, z, w)
         return out
 
@@ -218,6 +224,16 @@ class SensorBank:
                 "...dn,de,...em->...nm", jac, _precision(sensor), jac
             )
         return total
+
+
+def _diagonal_precision(sensor: Sensor) -> np.ndarray | None:
+    """1 / variance per output [dim] (the compiled factor's diagonal precision), or None for a
+    full covariance. The compiled residual r = y - h(q) times it adds only exact zeros beside
+    these products, so the fast paths above give the compiled graph's numbers bit for bit."""
+    variance = np.asarray(sensor.variance, dtype=float)
+    if variance.ndim > 1:
+        return None
+    return 1.0 / np.broadcast_to(variance, (sensor.dim,))
 
 
 def _precision(sensor: Sensor) -> np.ndarray:

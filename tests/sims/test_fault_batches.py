@@ -124,7 +124,7 @@ def test_gates_change_their_rows_only_and_refuse_to_lose_a_joint():
 
 
 @pytest.mark.parametrize("camera", ["planar", "3d", "flange"])
-def test_the_bank_gradient_of_a_nonlinear_sensor_is_its_compiled_graphs(camera):
+def test_the_bank_gradient_and_residual_of_a_nonlinear_sensor_are_its_compiled_graphs(camera):
     from factorgraph_ai.sims.faults.panda_rig import panda_rig
 
     sensor, n = {"planar": (arm_camera(), 2), "3d": (arm_3d_camera(variance=3e-5), 2)}.get(camera) or (
@@ -141,6 +141,8 @@ def test_the_bank_gradient_of_a_nonlinear_sensor_is_its_compiled_graphs(camera):
     compiled = (grad["q"], np.einsum("...dn,...d->...n", bank.jacobian(sensor, q), grad["camera"]))
     for a, b in zip(bank.gradients(q)[0], compiled):
         np.testing.assert_array_equal(a, b)
+    z, w = fe.pack_beliefs({"q": q})[0], fe.pack_data({"camera": y})[0]
+    np.testing.assert_array_equal(bank.residuals(q)["camera"], fe.term_quadratic("p(camera|q)", z, w))
 
 
 def test_the_panda_batch_senses_and_steps_as_its_sims(monkeypatch):
