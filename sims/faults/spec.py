@@ -84,19 +84,24 @@ class FaultInjector:
         self._last: dict[int, np.ndarray] = {}
         self._sigma: dict[int, np.ndarray] = {}
         self._previous: dict[str, np.ndarray] = {}
+        self._plan: list | None = None
 
     def apply(self, t: float, readings: dict[str, np.ndarray]) -> None:
         """Change ``readings`` ([B, dim] per sensor) in place for the faults active at t."""
         previous, self._previous = self._previous, {k: v.copy() for k, v in readings.items()}
-        for index, (b, f) in enumerate(self.rows):
-            if t < f.at:
+        if self._plan is None:  # per fault, once: its onset, row, reading columns and sensor
+            self._plan = [
+                (index, f.at, b, f, f.sensor, slice(None) if f.joint is None else slice(f.joint - 1, f.joint))
+                for index, (b, f) in enumerate(self.rows)
+            ]
+        for index, at, b, f, sensor, col in self._plan:
+            if t < at:
                 continue
-            y = readings[f.sensor]
-            col = slice(None) if f.joint is None else slice(f.joint - 1, f.joint)
+            y = readings[sensor]
             if index not in self._last:  # the onset: the last healthy reading is the previous tick's
-                before = previous.get(f.sensor, y)
+                before = previous.get(sensor, y)
                 self._last[index] = before[b, col].copy()
-                std = np.broadcast_to(np.asarray(self.noise_std[f.sensor], dtype=float), y.shape[1:])
+                std = np.broadcast_to(np.asarray(self.noise_std[sensor], dtype=float), y.shape[1:])
                 self._sigma[index] = std[col].copy()
             y[b, col] = self._faulty(f, y[b, col], t, self._last[index], self._sigma[index])
 
