@@ -34,105 +34,94 @@ MINVAL = 1e-15
 
 
 @_JIT
-def _rotate(v: np.ndarray, quat: np.ndarray, out: np.ndarray) -> None:
-    """mju_rotVecQuat: out = quat * v * conj(quat) (zero and identity shortcuts as MuJoCo's)."""
-    if v[0] == 0.0 and v[1] == 0.0 and v[2] == 0.0:
-        out[0] = out[1] = out[2] = 0.0
-    elif quat[0] == 1.0 and quat[1] == 0.0 and quat[2] == 0.0 and quat[3] == 0.0:
-        out[0], out[1], out[2] = v[0], v[1], v[2]
-    else:
-        t0 = quat[0] * v[0] + quat[2] * v[2] - quat[3] * v[1]
-        t1 = quat[0] * v[1] + quat[3] * v[0] - quat[1] * v[2]
-        t2 = quat[0] * v[2] + quat[1] * v[1] - quat[2] * v[0]
-        out[0] = v[0] + 2.0 * (quat[2] * t2 - quat[3] * t1)
-        out[1] = v[1] + 2.0 * (quat[3] * t0 - quat[1] * t2)
-        out[2] = v[2] + 2.0 * (quat[1] * t1 - quat[2] * t0)
+def _rotate(v0: float, v1: float, v2: float, w: float, x: float, y: float, z: float) -> tuple:
+    """mju_rotVecQuat: v rotated by the quaternion (zero and identity shortcuts as MuJoCo's)."""
+    if v0 == 0.0 and v1 == 0.0 and v2 == 0.0:
+        return 0.0, 0.0, 0.0
+    if w == 1.0 and x == 0.0 and y == 0.0 and z == 0.0:
+        return v0, v1, v2
+    t0 = w * v0 + y * v2 - z * v1
+    t1 = w * v1 + z * v0 - x * v2
+    t2 = w * v2 + x * v1 - y * v0
+    return v0 + 2.0 * (y * t2 - z * t1), v1 + 2.0 * (z * t0 - x * t2), v2 + 2.0 * (x * t1 - y * t0)
 
 
 @_JIT
-def _multiply(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
-    """mju_mulQuat: out = a b (out may not be a or b)."""
-    out[0] = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3]
-    out[1] = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2]
-    out[2] = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1]
-    out[3] = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0]
+def _multiply(
+    a0: float, a1: float, a2: float, a3: float, b0: float, b1: float, b2: float, b3: float
+) -> tuple:
+    """mju_mulQuat: a b."""
+    return (
+        a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
+        a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
+        a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
+        a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0,
+    )
 
 
 @_JIT
-def _normalise(quat: np.ndarray) -> None:
+def _normalise(w: float, x: float, y: float, z: float) -> tuple:
     """mju_normalize4."""
-    norm = math.sqrt(quat[0] * quat[0] + quat[1] * quat[1] + quat[2] * quat[2] + quat[3] * quat[3])
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
     if norm < MINVAL:
-        quat[0], quat[1], quat[2], quat[3] = 1.0, 0.0, 0.0, 0.0
-    elif abs(norm - 1.0) > MINVAL:
-        for i in range(4):
-            quat[i] = quat[i] / norm
+        return 1.0, 0.0, 0.0, 0.0
+    if abs(norm - 1.0) > MINVAL:
+        return w / norm, x / norm, y / norm, z / norm
+    return w, x, y, z
 
 
 @_JIT
-def _matrix(quat: np.ndarray, out: np.ndarray) -> None:
-    """mju_quat2Mat (row-major [9])."""
-    if quat[0] == 1.0 and quat[1] == 0.0 and quat[2] == 0.0 and quat[3] == 0.0:
-        for i in range(9):
-            out[i] = 1.0 if i % 4 == 0 else 0.0
-        return
-    q00, q01, q02, q03 = quat[0] * quat[0], quat[0] * quat[1], quat[0] * quat[2], quat[0] * quat[3]
-    q11, q12, q13 = quat[1] * quat[1], quat[1] * quat[2], quat[1] * quat[3]
-    q22, q23, q33 = quat[2] * quat[2], quat[2] * quat[3], quat[3] * quat[3]
-    out[0], out[4], out[8] = q00 + q11 - q22 - q33, q00 - q11 + q22 - q33, q00 - q11 - q22 + q33
-    out[1], out[2] = 2.0 * (q12 - q03), 2.0 * (q13 + q02)
-    out[3], out[5] = 2.0 * (q12 + q03), 2.0 * (q23 - q01)
-    out[6], out[7] = 2.0 * (q13 - q02), 2.0 * (q23 + q01)
+def _matrix(w: float, x: float, y: float, z: float) -> tuple:
+    """mju_quat2Mat (row-major, 9 entries)."""
+    if w == 1.0 and x == 0.0 and y == 0.0 and z == 0.0:
+        return 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+    q00, q01, q02, q03 = w * w, w * x, w * y, w * z
+    q11, q12, q13, q22, q23, q33 = x * x, x * y, x * z, y * y, y * z, z * z
+    return (
+        q00 + q11 - q22 - q33, 2.0 * (q12 - q03), 2.0 * (q13 + q02),
+        2.0 * (q12 + q03), q00 - q11 + q22 - q33, 2.0 * (q23 - q01),
+        2.0 * (q13 - q02), 2.0 * (q23 + q01), q00 - q11 - q22 + q33,
+    )  # fmt: skip
 
 
 @_JIT
-def _place(mat: np.ndarray, v: np.ndarray, origin: np.ndarray, out: np.ndarray) -> None:
-    """out = mat v + origin (mju_mulMatVec3, then mju_addTo3)."""
-    for i in range(3):
-        out[i] = (mat[3 * i] * v[0] + mat[3 * i + 1] * v[1] + mat[3 * i + 2] * v[2]) + origin[i]
+def _place(m: tuple, v0: float, v1: float, v2: float, o0: float, o1: float, o2: float) -> tuple:
+    """m v + o (mju_mulMatVec3, then mju_addTo3)."""
+    return (
+        (m[0] * v0 + m[1] * v1 + m[2] * v2) + o0,
+        (m[3] * v0 + m[4] * v1 + m[5] * v2) + o1,
+        (m[6] * v0 + m[7] * v1 + m[8] * v2) + o2,
+    )
 
 
 @_JIT
-def _hinge(x_pos, x_quat, axis, anchor, angle, axis_w, anchor_w, scratch) -> None:  # type: ignore[no-untyped-def]
-    """One hinge of a body (mj_kinematics): its world axis and anchor, then the rotation."""
-    _rotate(axis, x_quat, axis_w)
-    _rotate(anchor, x_quat, anchor_w)
-    for i in range(3):
-        anchor_w[i] += x_pos[i]
-    local, turned = scratch[0:4], scratch[4:8]
-    if angle == 0.0:
-        local[0], local[1], local[2], local[3] = 1.0, 0.0, 0.0, 0.0
-    else:
-        s = math.sin(angle * 0.5)
-        local[0], local[1], local[2], local[3] = math.cos(angle * 0.5), axis[0] * s, axis[1] * s, axis[2] * s
-    _multiply(x_quat, local, turned)
-    x_quat[:] = turned
-    _rotate(anchor, x_quat, scratch[8:11])
-    for i in range(3):
-        x_pos[i] = anchor_w[i] - scratch[8 + i]
-
-
-@_JIT
-def _one_row(q, pos, quat, joint, axis, anchor, qpos0, site, out_p, out_j, work, axes, anchors) -> None:  # type: ignore[no-untyped-def]
-    """One row: the site's position into out_p [3], the Jacobian into out_j [3, n] (``work``
-    [31], ``axes``, ``anchors`` [L, 3]: scratch, allocated once per call of the kernel)."""
-    x_pos, x_quat, mat = work[0:3], work[3:7], work[7:16]
-    parent_pos, parent_quat, scratch = work[16:19], work[19:23], work[23:34]
+def _one_row(q, pos, quat, joint, axis, anchor, qpos0, site, out_p, out_j, axes, anchors) -> None:  # type: ignore[no-untyped-def]
+    """One row: the site's position into out_p [3], the Jacobian into out_j [3, n] (``axes``,
+    ``anchors`` [L, 3]: each hinge's world axis and anchor, scratch)."""
+    px, py, pz = pos[0, 0], pos[0, 1], pos[0, 2]  # the chain's root hangs from the world
+    w, x, y, z = quat[0, 0], quat[0, 1], quat[0, 2], quat[0, 3]
+    m = _matrix(1.0, 0.0, 0.0, 0.0)
     for b in range(pos.shape[0]):
-        if b == 0:  # the chain's root hangs from the world: its frame is its own
-            x_pos[:] = pos[0]
-            x_quat[:] = quat[0]
-        else:
-            parent_pos[:] = x_pos
-            parent_quat[:] = x_quat
-            _place(mat, pos[b], parent_pos, x_pos)
-            _multiply(parent_quat, quat[b], x_quat)
-        if joint[b] >= 0:
+        if b > 0:
+            px, py, pz = _place(m, pos[b, 0], pos[b, 1], pos[b, 2], px, py, pz)
+            w, x, y, z = _multiply(w, x, y, z, quat[b, 0], quat[b, 1], quat[b, 2], quat[b, 3])
+        if joint[b] >= 0:  # mj_kinematics' hinge: world axis and anchor, rotation, off-centre fix
+            a0, a1, a2 = _rotate(axis[b, 0], axis[b, 1], axis[b, 2], w, x, y, z)
+            c0, c1, c2 = _rotate(anchor[b, 0], anchor[b, 1], anchor[b, 2], w, x, y, z)
+            c0, c1, c2 = c0 + px, c1 + py, c2 + pz
             angle = q[joint[b]] - qpos0[b]
-            _hinge(x_pos, x_quat, axis[b], anchor[b], angle, axes[b], anchors[b], scratch)
-        _normalise(x_quat)
-        _matrix(x_quat, mat)
-    _place(mat, site, x_pos, out_p)
+            lw, lx, ly, lz = 1.0, 0.0, 0.0, 0.0
+            if angle != 0.0:
+                s = math.sin(angle * 0.5)
+                lw, lx, ly, lz = math.cos(angle * 0.5), axis[b, 0] * s, axis[b, 1] * s, axis[b, 2] * s
+            w, x, y, z = _multiply(w, x, y, z, lw, lx, ly, lz)
+            v0, v1, v2 = _rotate(anchor[b, 0], anchor[b, 1], anchor[b, 2], w, x, y, z)
+            px, py, pz = c0 - v0, c1 - v1, c2 - v2
+            axes[b, 0], axes[b, 1], axes[b, 2] = a0, a1, a2
+            anchors[b, 0], anchors[b, 1], anchors[b, 2] = c0, c1, c2
+        w, x, y, z = _normalise(w, x, y, z)
+        m = _matrix(w, x, y, z)
+    out_p[0], out_p[1], out_p[2] = _place(m, site[0], site[1], site[2], px, py, pz)
     out_j[:, :] = 0.0
     for b in range(pos.shape[0]):
         j = joint[b]
@@ -146,9 +135,9 @@ def _one_row(q, pos, quat, joint, axis, anchor, qpos0, site, out_p, out_j, work,
 @_JIT
 def _rows(q, pos, quat, joint, axis, anchor, qpos0, site, out_p, out_j) -> None:  # type: ignore[no-untyped-def]
     """Every row of q [R, n]: positions into out_p [R, 3], Jacobians into out_j [R, 3, n]."""
-    work, axes, anchors = np.zeros(34), np.zeros((pos.shape[0], 3)), np.zeros((pos.shape[0], 3))
+    axes, anchors = np.zeros((pos.shape[0], 3)), np.zeros((pos.shape[0], 3))
     for r in range(q.shape[0]):
-        _one_row(q[r], pos, quat, joint, axis, anchor, qpos0, site, out_p[r], out_j[r], work, axes, anchors)
+        _one_row(q[r], pos, quat, joint, axis, anchor, qpos0, site, out_p[r], out_j[r], axes, anchors)
 
 
 def _rotate_rows(v: np.ndarray, quat: np.ndarray) -> np.ndarray:
