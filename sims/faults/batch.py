@@ -102,17 +102,24 @@ class StackedPlant:
         self.plants = list(plants)
         sizes = [np.shape(p.q)[0] for p in self.plants]
         self.bounds = np.cumsum([0] + sizes)
+        self._q: np.ndarray | None = None
+        self._dq: np.ndarray | None = None
 
     def _blocks(self) -> list[slice]:
         return [slice(a, b) for a, b in zip(self.bounds[:-1], self.bounds[1:])]
 
     @property
     def q(self) -> np.ndarray:
-        return np.concatenate([p.q for p in self.plants])
+        """The plants' q stacked, once per tick (a step changes it; callers copy to keep it)."""
+        if self._q is None:
+            self._q = np.concatenate([p.q for p in self.plants])
+        return self._q
 
     @property
     def dq(self) -> np.ndarray:
-        return np.concatenate([p.dq for p in self.plants])
+        if self._dq is None:
+            self._dq = np.concatenate([p.dq for p in self.plants])
+        return self._dq
 
     def sense(self) -> tuple[np.ndarray, np.ndarray]:
         readings = [p.sense() for p in self.plants]
@@ -121,6 +128,7 @@ class StackedPlant:
     def step(self, u: np.ndarray, blocked: np.ndarray | None = None) -> None:
         for plant, rows in zip(self.plants, self._blocks()):
             plant.step(u[rows], None if blocked is None else blocked[rows])
+        self._q = self._dq = None
 
 
 __all__ = ["Gates", "StackedPlant"]

@@ -50,14 +50,21 @@ class PandaBatch:
         self.batch, self.dt, self.source = batch, self.sims[0].dt, panda.source
         self.ticks = 0
         self._noise = np.empty((0, batch, 2, len(POSE)))
+        self._q: np.ndarray | None = None
+        self._dq: np.ndarray | None = None
 
     @property
     def q(self) -> np.ndarray:
-        return np.stack([port.qpos for port in self.ports])
+        """[B, 7], read from MuJoCo once per tick (a step changes it; callers copy to keep it)."""
+        if self._q is None:
+            self._q = np.stack([port.qpos for port in self.ports])
+        return self._q
 
     @property
     def dq(self) -> np.ndarray:
-        return np.stack([port.qvel for port in self.ports])
+        if self._dq is None:
+            self._dq = np.stack([port.qvel for port in self.ports])
+        return self._dq
 
     def sense(self) -> tuple[np.ndarray, np.ndarray]:
         k = self.ticks % self.NOISE_CHUNK
@@ -74,6 +81,7 @@ class PandaBatch:
         for port, tau in zip(self.ports, u):
             port.ctrl[:] = tau
             port.advance()
+        self._q = self._dq = None
         self.ticks += 1
         if not self.ticks % CHECK_EVERY:
             self.check_health()
