@@ -1,6 +1,7 @@
 """Faults: the threshold's false-alarm rate, isolation, recovery, the experiment and bad inputs."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -123,6 +124,12 @@ def test_fgai_faults_quick_writes_the_json_and_figures(tmp_path, monkeypatch):
         assert keys <= set(data["rows"][kind])
         assert data["rows"][kind]["goal"] == "reference" and data["rows"][kind]["rule"] == "per-tick"
     assert data["rows"]["u-AIC"]["injected"] == 15
+    # the numbers as they were before the runs shared one batch (and the camera a compiled chain)
+    pinned = json.loads((Path(__file__).parent / "data" / "faults_quick_reference.json").read_text())
+    _assert_close(data["rows"], pinned["rows"], "rows")
+    _assert_close(
+        [{k: s[k] for k in ("name", "AIC", "u-AIC")} for s in data["scenarios"]], pinned["scenarios"], ""
+    )
     for name in ("faults.png", "faults_delay.png", "faults_window.png"):  # --plot FILE, two beside it
         assert (tmp_path / name).stat().st_size > 0
     assert len(drawn) == 3 and [figure_style.audit(fig) for fig in drawn] == [[], [], []]
@@ -185,3 +192,19 @@ def test_the_panda_rig_detects_and_isolates_a_camera_bias():
         run_batch(
             "u-AIC", [Scenario(hold, faults=(Fault("encoder", 8, "bias", at=0.5),))], panda_rig(), T=1.0
         )
+
+
+def _assert_close(got, pinned, where: str) -> None:
+    """Equal structure, every number to 1e-12 (relative), everything else equal."""
+    if isinstance(pinned, dict):
+        assert isinstance(got, dict) and set(got) == set(pinned), where
+        for key in pinned:
+            _assert_close(got[key], pinned[key], f"{where}/{key}")
+    elif isinstance(pinned, list):
+        assert isinstance(got, list) and len(got) == len(pinned), where
+        for k, (a, b) in enumerate(zip(got, pinned)):
+            _assert_close(a, b, f"{where}[{k}]")
+    elif isinstance(pinned, float) and not isinstance(pinned, bool):
+        assert got == pytest.approx(pinned, rel=1e-12, abs=1e-300, nan_ok=True), where
+    else:
+        assert got == pinned, where
