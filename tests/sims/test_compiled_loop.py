@@ -14,6 +14,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from factorgraph_ai import DivergenceError
 from factorgraph_ai.models import TICK_KERNEL
 from factorgraph_ai.sims import batch, panda
 from factorgraph_ai.sims.loop import ClosedLoop
@@ -101,9 +102,16 @@ def test_a_tick_that_is_not_finite_raises_the_controllers_own_error(monkeypatch)
     exp.reference = lambda t: (bad, None)
     with pytest.raises(SimulationError, match="non-finite torque at tick 120"):
         panda.run(panda.panda_controller("uaic"), exp, compiled=False)
-    with pytest.raises(
-        SimulationError, match=r"t = 0.120 s: the controller's torque is NaN or inf"
-    ) as compiled:
+    # the same on the compiled path: there the missing goal velocity is zeros too, as the
+    # controller's step writes it (it was the goal once, issue 23), and the tick commits inf
+    with pytest.raises(SimulationError, match="non-finite torque at tick 120"):
+        panda.run(panda.panda_controller("uaic"), exp)
+    # a goal velocity as large overflows the beliefs as well: the compiled tick's own check
+    # stops the run and the controller's step, given that tick again, raises its own error
+    exp.reference = lambda t: (bad, bad)
+    with pytest.raises(DivergenceError, match=r"overflowed to NaN or inf \(tick 120\)"):
+        panda.run(panda.panda_controller("uaic"), exp, compiled=False)
+    with pytest.raises(DivergenceError, match=r"overflowed to NaN or inf \(tick 120\)") as compiled:
         panda.run(panda.panda_controller("uaic"), exp)
     assert any(entry.name == "_run_compiled" for entry in compiled.traceback)
     assert mujoco.get_mjcb_control() is None  # the callback is removed after the run
@@ -186,3 +194,23 @@ def test_bench_sweep_gives_panda_rows_for_threads_and_processes():
     assert set(figures["runs_per_s"]) == {"sequential", "threads", "processes"}
     assert all(rate > 0 for rate in figures["runs_per_s"].values())
     assert figures["identical"] is True
+    assert set(figures["cpu_s_per_run"]) == {"sequential", "threads", "processes"}
+    assert all(cpu > 0 for cpu in figures["cpu_s_per_run"].values())  # the forked workers' CPU counted too
+    assert figures["process_cpu_bound"] > 0
+
+
+def _fails_at_five(i: int) -> int:
+    if i == 5:
+        raise ValueError("run 5 failed")
+    return i * i
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="forked workers need fork")
+def test_forked_workers_keep_the_order_and_raise_a_runs_error():
+    assert batch.map_runs(lambda i: i * i, 7, workers=3, kind="processes") == [i * i for i in range(7)]
+    assert batch.map_runs(lambda i: -i, 2, workers=5, kind="processes") == [0, -1]  # more workers than runs
+    with pytest.raises(ValueError, match="run 5 failed"):  # in the last fork's block
+        batch.map_runs(_fails_at_five, 6, workers=2, kind="processes")
+    with pytest.raises(RuntimeError, match="a forked run failed"):  # a result pickle cannot send
+        batch.map_runs(lambda i: lambda: i, 4, workers=2, kind="processes")
+    assert mujoco.get_mjcb_control() is None

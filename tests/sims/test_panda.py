@@ -392,6 +392,25 @@ def test_bench_panda_writes_its_figures(tmp_path):
     assert figures["realtime_factor"] == figures["rows"]["uaic"]["realtime_factor"]
     assert figures["realtime_factor_zero_command"] == figures["rows"]["zero"]["realtime_factor"]
     assert figures["rows"]["zero"]["controller_us"] == 0.0
+    # the 2-DOF MuJoCo arm's rows (issue 23): its own limit, the paper's controllers both ways
+    arm = figures["arm2dof"]
+    assert list(arm) == ["limit", "uaic", "uaic (python loop)", "aic", "aic (python loop)"]
+    for row in arm.values():
+        assert row["realtime_factor"] > 0
+        assert row["fraction_of_limit"] == pytest.approx(
+            row["realtime_factor"] / arm["limit"]["realtime_factor"]
+        )
+
+
+def test_bench_panda_times_by_cpu_when_asked(tmp_path):
+    from factorgraph_ai.benchmarks import bench_panda
+
+    out = tmp_path / "panda.json"
+    args = types.SimpleNamespace(controller=None, seconds=0.05, repeat=1, json=str(out), clock="cpu")
+    assert bench_panda.run(args) == 0
+    figures = json.loads(out.read_text())
+    assert figures["clock"] == "cpu" and figures["limit"]["realtime_factor"] > 0
+    assert all(row["realtime_factor"] > 0 for row in figures["rows"].values())
 
 
 def test_bench_panda_adds_a_controller_asked_for(tmp_path):
