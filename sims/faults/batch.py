@@ -102,6 +102,7 @@ class StackedPlant:
         self.plants = list(plants)
         sizes = [np.shape(p.q)[0] for p in self.plants]
         self.bounds = np.cumsum([0] + sizes)
+        self.batch, self.dt = int(self.bounds[-1]), float(self.plants[0].dt)
         self._q: np.ndarray | None = None
         self._dq: np.ndarray | None = None
 
@@ -129,6 +130,17 @@ class StackedPlant:
         for plant, rows in zip(self.plants, self._blocks()):
             plant.step(u[rows], None if blocked is None else blocked[rows])
         self._q = self._dq = None
+
+    @property
+    def time(self) -> float:
+        return float(self.plants[0].time)
+
+    def contacts(self) -> np.ndarray:
+        return np.concatenate([np.atleast_1d(p.contacts()) for p in self.plants])
+
+    def check_health(self) -> None:
+        for plant in self.plants:
+            plant.check_health()
 
 
 __all__ = ["Gates", "StackedPlant"]

@@ -294,7 +294,8 @@ class _Loop:
         self.dims = np.asarray(threshold.dims, dtype=float)
         self.th_values = threshold.values
         self.detector = MovingSum(threshold.window, (self.B + self.K * self.E, self.K))
-        self.plant = StackedPlant([s.plant for s in self.sensing])
+        plants = [s.plant for s in self.sensing]
+        self.plant = plants[0] if len(plants) == 1 else StackedPlant(plants)  # one run: its own plant
         self._open_bank()
         self.sup = Supervisor(self.onset, rig.n_joints, confirm)
         self.parity = Parity(

@@ -19,6 +19,7 @@ PLANT_MODULES = {
     "sims/arm2dof/mujoco_plant.py",
     "sims/panda/sim.py",
     "sims/faults/panda_rig.py",  # PandaBatch: B Pandas stepped side by side, a plant
+    "sims/faults/batch.py",  # StackedPlant: the plants of several fault runs side by side, a plant
     "sims/_control_callback.py",  # the loop's compiled path: its ticks inside mj_step (issue 23)
 }
 SOURCES = ("factorgraph_ai", "models", "sims", "benchmarks", "examples", "docs")
@@ -83,10 +84,12 @@ def test_no_private_reach_into_a_plant():
 
 def test_the_robots_are_plants():
     from factorgraph_ai.sims.arm2dof import Arm2Dof, MujocoArm2Dof
+    from factorgraph_ai.sims.faults.batch import StackedPlant
     from factorgraph_ai.sims.faults.panda_rig import PandaBatch
     from factorgraph_ai.sims.panda import PandaSim
 
-    for plant in (Arm2Dof(2), MujocoArm2Dof(2), PandaSim(), PandaBatch(2, 0, np.zeros(7))):
+    stacked = StackedPlant([Arm2Dof(2), Arm2Dof(1)])
+    for plant in (Arm2Dof(2), MujocoArm2Dof(2), PandaSim(), PandaBatch(2, 0, np.zeros(7)), stacked):
         assert isinstance(plant, Plant), type(plant).__name__
         plant.check_health()
         assert plant.time == 0.0

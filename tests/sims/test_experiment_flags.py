@@ -244,7 +244,11 @@ def test_the_fault_experiment_runs_inside_the_scope_of_its_settings(plant, name,
     import factorgraph_ai.sims.faults.cli as cli
 
     seen = []
-    monkeypatch.setattr(cli, "run_faults", lambda *a, **k: seen.append(scoped_settings("uaic")) or {})
+    monkeypatch.setattr(
+        cli,
+        "run_fault_goals",
+        lambda p, s, goals, **k: seen.append(scoped_settings("uaic")) or dict.fromkeys(goals),
+    )
     monkeypatch.setattr(cli, "_print_result", lambda *a: None)
     assert main(["faults", "--plant", plant, "--set", "uaic.kappa_mu=1e-4"]) == 0
     assert seen == [{"kappa_mu": 1e-4}] and scoped_settings("uaic") == {}
