@@ -164,10 +164,34 @@ class SensorBank:
         out = []
         for sensor, (fe, _) in zip(self.sensors, self._fe):
             y = self._reading(sensor.name)
+            fast = self._nonlinear_gradients(sensor, q, y)
+            if fast is not None:
+                out.append(fast)
+                continue
             grad = fe.gradient({"q": q}, {sensor.name: y}, wrt=["q", sensor.name])
             jac = self.jacobian(sensor, q)
             out.append((grad["q"], np.einsum("...dn,...d->...n", jac, grad[sensor.name])))
         return out
+
+    @staticmethod
+    def _nonlinear_gradients(
+        sensor: Sensor, q: np.ndarray, y: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The compiled gradient's own steps for a nonlinear sensor with a diagonal precision, at
+        one evaluation of h_s and its Jacobian: e = (y - h_s(q)) pi (the compiled residual times
+        the precision, whose zero entries add nothing), dF/dq = e' (-J), (dy/dq)' dF/dy = J' e:
+        the same products in the same order, so the same numbers. None (the compiled graph
+        answers, with its own errors) for other sensors or a non-finite result."""
+        precision = _diagonal_precision(sensor)
+        if sensor.fn is None or sensor.jacobian is None or precision is None:
+            return None
+        jac = np.asarray(sensor.jacobian(q), dtype=float)
+        e = (y - np.asarray(sensor.fn(q), dtype=float)) * precision
+        grad_q = np.einsum("...m,...mn->...n", e, -jac)
+        grad_y = np.einsum("...dn,...d->...n", jac, e)
+        if not (np.all(np.isfinite(grad_q)) and np.all(np.isfinite(grad_y))):
+            return None
+        return grad_q, grad_y
 
     @staticmethod
     def jacobian(sensor: Sensor, q: np.ndarray) -> np.ndarray:
@@ -181,7 +205,13 @@ class SensorBank:
         """Each sensor's whitened SPE eps' Pi eps at beliefs q [..., n]: its own term of F."""
         out = {}
         for sensor, (fe, factor) in zip(self.sensors, self._fe):
-            z, w = fe.pack_beliefs({"q": q})[0], fe.pack_data({sensor.name: self._reading(sensor.name)})[0]
+            y = self._reading(sensor.name)
+            precision = _diagonal_precision(sensor)
+            if sensor.fn is not None and precision is not None:  # the compiled term's own steps
+                r = y - np.asarray(sensor.fn(q), dtype=float)
+                out[sensor.name] = np.sum((r * precision) * r, axis=-1)
+                continue
+            z, w = fe.pack_beliefs({"q": q})[0], fe.pack_data({sensor.name: y})[0]
             out[sensor.name] = fe.term_quadratic(factor, z, w)
         return out
 
@@ -194,6 +224,16 @@ class SensorBank:
                 "...dn,de,...em->...nm", jac, _precision(sensor), jac
             )
         return total
+
+
+def _diagonal_precision(sensor: Sensor) -> np.ndarray | None:
+    """1 / variance per output [dim] (the compiled factor's diagonal precision), or None for a
+    full covariance. The compiled residual r = y - h(q) times it adds only exact zeros beside
+    these products, so the fast paths above give the compiled graph's numbers bit for bit."""
+    variance = np.asarray(sensor.variance, dtype=float)
+    if variance.ndim > 1:
+        return None
+    return 1.0 / np.broadcast_to(variance, (sensor.dim,))
 
 
 def _precision(sensor: Sensor) -> np.ndarray:
