@@ -124,7 +124,15 @@ class Expr:
         if getattr(other, "is_family", False):
             return NotImplemented
         other = self._coerce(other, "subtract")
-        negated = other._linear_map(-np.eye(other.dim), "", False)
+        negated = Expr(  # -other, without the product by -I (every factor's residual is one)
+            other.graph,
+            other.dim,
+            {slot: -coef for slot, coef in other.terms.items()},
+            -other.const,
+            tuple((-c, part) for c, part in other.nonlinear),
+            "",
+            False,
+        )
         result = self + negated
         result.label = f"{self.label} - {other._wrapped_label()}"
         return result

@@ -117,10 +117,17 @@ class FamilyExpr:
         return self._linear_map(-np.eye(self.dim), f"-({self.label})")
 
     def __sub__(self, other):
+        """self + (-other) without the product by -I: every factor's residual is one of these."""
         other = self._coerce(other, "subtract")
-        result = self + (-other)
-        result.label = f"{self.label} - ({other.label})"
-        return result
+        return FamilyExpr(
+            self._graph_with(other),
+            self.count,
+            self.dim,
+            self.terms + tuple(FamilyTerm(t.slot, t.index, -t.coef) for t in other.terms),
+            self.const - other.const,
+            self.nonlinear + tuple((-c, part) for c, part in other.nonlinear),
+            f"{self.label} - ({other.label})",
+        )
 
     def __rsub__(self, other):
         return self._coerce(other, "subtract") - self
