@@ -95,22 +95,60 @@ def terms_of(expr) -> list:
     return [(slot, None, coef) for slot, coef in expr.terms.items()]
 
 
-def place_affine(expr, members: int, layout, row0: int, coo_z: _Coo, coo_w: _Coo) -> np.ndarray:
-    """Add ``expr``'s coefficients at rows row0 + t*dim + i; returns its constant [members*dim]."""
+class WhitenedRows:
+    """[W A | W B | W c] of the stacked residual (dense, [m, nz + nw + 1]), assembled from each
+    factor's coefficients whitened as they are placed: a shared noise whitens a family's
+    coefficient once (a [dim, k] product), not every member's assembled row. The dense
+    backend's H = (WA)'(WA) of a larger graph comes from it (DenseBackend.WHITENED_GRAM_ABOVE)."""
+
+    def __init__(self, nz: int, nw: int):
+        self.nz, self.nw = nz, nw
+        self.acc = _Dense()
+        self.whitening: np.ndarray = np.zeros((0, 0))
+
+    def start(self, noise, members: int) -> None:
+        """The next factor's whitening: W [d, d] shared, or [members, d, d] per member."""
+        shared = not isinstance(noise, FamilyNoise)
+        self.whitening = noise.whitening if shared else member_whitening(noise, members)
+
+    def term(self, rows, cols, vals, latent: bool) -> None:
+        self.acc.add(rows, cols if latent else cols + self.nz, self.whitening @ vals)
+
+    def const(self, rows, const: np.ndarray) -> None:
+        """``const`` [members, dim] whitened into the last column."""
+        white = (self.whitening @ const[:, :, None])[:, :, 0]
+        self.acc.add(rows[:, :, 0], self.nz + self.nw, white)
+
+    def matrix(self, m: int) -> np.ndarray:
+        return self.acc.matrix((m, self.nz + self.nw + 1))
+
+
+def place_affine(
+    expr, members: int, layout, row0: int, coo_z: _Coo, coo_w: _Coo, white: WhitenedRows | None = None
+) -> np.ndarray:
+    """Add ``expr``'s coefficients at rows row0 + t*dim + i (and, whitened, to ``white``);
+    returns its constant [members*dim]."""
     dim = expr.dim
     rows = row0 + np.arange(members * dim).reshape(members, dim, 1)
     for slot, index, coef in terms_of(expr):
         cols = layout.slot_columns(slot, index)[:, None, :]  # [members or 1, 1, k]
         vals = coef if coef.ndim == 3 else coef[None]  # [members or 1, dim, k]
-        (coo_z if layout.is_latent_slot(slot) else coo_w).add(rows, cols, vals)
-    return expand(expr.const, (members, dim), np.float64)
+        latent = layout.is_latent_slot(slot)
+        (coo_z if latent else coo_w).add(rows, cols, vals)
+        if white is not None:
+            white.term(rows, cols, vals, latent)
+    const = expand(expr.const, (members, dim), np.float64)
+    if white is not None:
+        white.const(rows, const.reshape(members, dim))
+    return const
 
 
-def assemble(graph, layout, dense: bool = False) -> Assembly:
+def assemble(graph, layout, dense: bool = False, white: WhitenedRows | None = None) -> Assembly:
     """Stack every factor of ``graph`` (see the module docstring).
 
     ``dense=True`` gives dense arrays A, B, the placements and input maps (small graphs), and
-    no whitening W (the dense backend keeps the precision P instead)."""
+    no whitening W (the dense backend keeps the precision P instead); ``white`` also gathers
+    the whitened rows [W A | W B | W c] (affine graphs)."""
     acc = _Dense if dense else _Coo
     coo_a, coo_b, coo_w = acc(), acc(), acc()
     consts, rows, nonlinear = [], {}, []
@@ -118,7 +156,9 @@ def assemble(graph, layout, dense: bool = False) -> Assembly:
     for factor in graph.factors:
         members, dim = factor.members, factor.dim
         residual = factor.residual
-        consts.append(place_affine(residual, members, layout, m, coo_a, coo_b))
+        if white is not None:
+            white.start(factor.noise, members)
+        consts.append(place_affine(residual, members, layout, m, coo_a, coo_b, white))
         if not dense:
             block = m + np.arange(members * dim).reshape(members, dim)
             coo_w.add(block[:, :, None], block[:, None, :], member_whitening(factor.noise, members))
@@ -174,22 +214,4 @@ def dense_precision(factors) -> np.ndarray:
         idx = i + np.arange(members * d).reshape(members, d)
         out[idx[:, :, None], idx[:, None, :]] = group  # every member's block in one assignment
         i += members * d
-    return out
-
-
-def whitened_rows(factors, rows: dict, matrix: np.ndarray) -> np.ndarray:
-    """W @ matrix for the block-diagonal whitening W (W'W = P per member), factor by factor:
-    [m, k] rows of ``matrix`` ([m] for a vector), without forming the m x m precision. A
-    noise shared by a family's members is one product over all of them, not one per member."""
-    out = np.empty_like(matrix)
-    k = 1 if matrix.ndim == 1 else matrix.shape[1]
-    for f in factors:
-        sl, members, d = rows[f.name], f.members, f.dim
-        block = matrix[sl].reshape(members, d, k)
-        if isinstance(f.noise, FamilyNoise):  # one W per member
-            whitened = member_whitening(f.noise, members) @ block
-        else:  # W @ block[t] for every t as one product: block rows as [members*k, d] @ W'
-            flat = np.swapaxes(block, 1, 2).reshape(members * k, d) @ f.noise.whitening.T
-            whitened = np.swapaxes(flat.reshape(members, k, d), 1, 2)
-        out[sl] = whitened.reshape(out[sl].shape)
     return out

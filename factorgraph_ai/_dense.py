@@ -15,7 +15,7 @@ from functools import cached_property
 import numpy as np
 from scipy.linalg import lapack
 
-from ._assemble import Assembly, NonlinearTerm, assemble, dense_precision, whitened_rows
+from ._assemble import Assembly, NonlinearTerm, WhitenedRows, assemble, dense_precision
 from ._determinacy import undetermined_labels
 from ._errors import IndeterminateError
 from ._layout import Layout
@@ -48,7 +48,8 @@ class DenseBackend:
         self.graph_name, self.layout = graph.name, layout
         self._factors = tuple(graph.factors)  # as compiled: the graph may grow afterwards
         with small_products():
-            asm = assemble(graph, layout, dense=True)
+            white = _whitened_rows_for(graph, layout, self.WHITENED_GRAM_ABOVE)
+            asm = assemble(graph, layout, dense=True, white=white)
             self.rows, self.log_norm = asm.rows, asm.log_norm
             self.A, self.B, self.c = asm.A, asm.B, asm.c
             self.nonlinear: list[NonlinearTerm] = asm.nonlinear
@@ -57,8 +58,8 @@ class DenseBackend:
             if self.is_affine:
                 self.maps = AffineMaps(graph.name, self.A, self.B, self.c, None, self.rows)
                 self.maps.precision_of = lambda: self.P
-                if asm.m > self.WHITENED_GRAM_ABOVE:
-                    self.maps.set_latent_maps(self._whitened_gram())
+                if white is not None:
+                    self.maps.set_latent_maps(self._whitened_gram(white.matrix(asm.m)))
             self.undetermined = self._undetermined(asm)
 
     @cached_property
@@ -76,12 +77,11 @@ class DenseBackend:
     def BT(self) -> np.ndarray:
         return np.ascontiguousarray(self.B.T)
 
-    def _whitened_gram(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(A'PA, A'PB, A'Pc) as (WA)'(WA), (WA)'(WB), (WA)'(Wc) with W'W = P per member:
-        [A | B | c] whitened and multiplied as one matrix (one pass over the factors, one
-        product), since a cold process pays about 10 us per numpy call on small arrays."""
+    def _whitened_gram(self, whitened: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(A'PA, A'PB, A'Pc) as (WA)'(WA), (WA)'(WB), (WA)'(Wc) with W'W = P per member, from
+        [WA | WB | Wc] whitened during assembly (see WhitenedRows): one product, since a cold
+        process pays about 10 us per numpy call on small arrays."""
         nz, nw = self.layout.nz, self.layout.nw
-        whitened = whitened_rows(self._factors, self.rows, np.column_stack((self.A, self.B, self.c)))
         gram = whitened[:, :nz].T @ whitened
         return gram[:, :nz], gram[:, nz : nz + nw], gram[:, nz + nw]
 
@@ -235,6 +235,14 @@ class DenseBackend:
                 "or start from another init="
             )
         return np.linalg.solve(hessian, rhs[..., None])[..., 0]
+
+
+def _whitened_rows_for(graph, layout: Layout, above: int) -> WhitenedRows | None:
+    """The whitened-rows accumulator for an affine graph of more than ``above`` rows, else None."""
+    factors = graph.factors
+    if any(f.residual.nonlinear for f in factors) or sum(f.members * f.dim for f in factors) <= above:
+        return None
+    return WhitenedRows(layout.nz, layout.nw)
 
 
 def _inputs(term: NonlinearTerm, z: np.ndarray, w: np.ndarray) -> list:
