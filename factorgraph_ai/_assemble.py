@@ -95,36 +95,53 @@ def terms_of(expr) -> list:
     return [(slot, None, coef) for slot, coef in expr.terms.items()]
 
 
-class WhitenedRows:
-    """[W A | W B | W c] of the stacked residual (dense, [m, nz + nw + 1]), assembled from each
-    factor's coefficients whitened as they are placed: a shared noise whitens a family's
-    coefficient once (a [dim, k] product), not every member's assembled row. The dense
-    backend's H = (WA)'(WA) of a larger graph comes from it (DenseBackend.WHITENED_GRAM_ABOVE)."""
+class WhitenedGram:
+    """H = A'PA, A'PB and A'Pc of an affine graph, formed straight from each factor's
+    coefficients whitened as they are placed (W'W = P per member): for every pair of a factor's
+    terms, (W C_i)'(W C_j) is a [k_i, k_j] block scattered onto H, one product for all members
+    when they share the coefficient and the noise. The m x nz product (WA)'(WA) of the
+    assembled rows is never formed: it costs m nz (nz + nw) flops for a block-sparse result
+    (docs/performance.md). See DenseBackend.WHITENED_GRAM_ABOVE."""
 
     def __init__(self, nz: int, nw: int):
         self.nz, self.nw = nz, nw
         self.acc = _Dense()
         self.whitening: np.ndarray = np.zeros((0, 0))
+        self.terms: list = []  # the current factor's (columns [M, 1, k], W C [M, d, k], latent)
 
     def start(self, noise, members: int) -> None:
         """The next factor's whitening: W [d, d] shared, or [members, d, d] per member."""
+        self._flush()
         shared = not isinstance(noise, FamilyNoise)
         self.whitening = noise.whitening if shared else member_whitening(noise, members)
 
     def term(self, rows, cols, vals, latent: bool) -> None:
-        self.acc.add(rows, cols if latent else cols + self.nz, self.whitening @ vals)
+        self.terms.append((cols if latent else cols + self.nz, self.whitening @ vals, latent))
 
     def const(self, rows, const: np.ndarray) -> None:
-        """``const`` [members, dim] whitened into the last column."""
-        white = (self.whitening @ const[:, :, None])[:, :, 0]
-        self.acc.add(rows[:, :, 0], self.nz + self.nw, white)
+        """The factor's constant [members, dim], whitened: the last column of [A'PB | A'Pc]."""
+        column = np.full((1, 1, 1), self.nz + self.nw)
+        self.terms.append((column, self.whitening @ const[:, :, None], False))
 
-    def matrix(self, m: int) -> np.ndarray:
-        return self.acc.matrix((m, self.nz + self.nw + 1))
+    def _flush(self) -> None:
+        for cols_i, white_i, latent in self.terms:
+            if not latent:
+                continue
+            left, rows = np.swapaxes(white_i, 1, 2), np.swapaxes(cols_i, 1, 2)  # [M, k_i, d], [M, k_i, 1]
+            for cols_j, white_j, _ in self.terms:
+                self.acc.add(rows, cols_j, left @ white_j)
+        self.terms = []
+
+    def maps(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(A'PA [nz, nz], A'PB [nz, nw], A'Pc [nz])."""
+        self._flush()
+        nz, nw = self.nz, self.nw
+        out = self.acc.matrix((nz, nz + nw + 1))
+        return out[:, :nz], out[:, nz : nz + nw], out[:, nz + nw]
 
 
 def place_affine(
-    expr, members: int, layout, row0: int, coo_z: _Coo, coo_w: _Coo, white: WhitenedRows | None = None
+    expr, members: int, layout, row0: int, coo_z: _Coo, coo_w: _Coo, white: WhitenedGram | None = None
 ) -> np.ndarray:
     """Add ``expr``'s coefficients at rows row0 + t*dim + i (and, whitened, to ``white``);
     returns its constant [members*dim]."""
@@ -143,12 +160,12 @@ def place_affine(
     return const
 
 
-def assemble(graph, layout, dense: bool = False, white: WhitenedRows | None = None) -> Assembly:
+def assemble(graph, layout, dense: bool = False, white: WhitenedGram | None = None) -> Assembly:
     """Stack every factor of ``graph`` (see the module docstring).
 
     ``dense=True`` gives dense arrays A, B, the placements and input maps (small graphs), and
     no whitening W (the dense backend keeps the precision P instead); ``white`` also gathers
-    the whitened rows [W A | W B | W c] (affine graphs)."""
+    A'PA, A'PB and A'Pc (affine graphs)."""
     acc = _Dense if dense else _Coo
     coo_a, coo_b, coo_w = acc(), acc(), acc()
     consts, rows, nonlinear = [], {}, []

@@ -15,7 +15,7 @@ from functools import cached_property
 import numpy as np
 from scipy.linalg import lapack
 
-from ._assemble import Assembly, NonlinearTerm, WhitenedRows, assemble, dense_precision
+from ._assemble import Assembly, NonlinearTerm, WhitenedGram, assemble, dense_precision
 from ._determinacy import undetermined_labels
 from ._errors import IndeterminateError
 from ._layout import Layout
@@ -59,7 +59,7 @@ class DenseBackend:
                 self.maps = AffineMaps(graph.name, self.A, self.B, self.c, None, self.rows)
                 self.maps.precision_of = lambda: self.P
                 if white is not None:
-                    self.maps.set_latent_maps(self._whitened_gram(white.matrix(asm.m)))
+                    self.maps.set_latent_maps(white.maps())
             self.undetermined = self._undetermined(asm)
 
     @cached_property
@@ -76,14 +76,6 @@ class DenseBackend:
     @cached_property
     def BT(self) -> np.ndarray:
         return np.ascontiguousarray(self.B.T)
-
-    def _whitened_gram(self, whitened: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(A'PA, A'PB, A'Pc) as (WA)'(WA), (WA)'(WB), (WA)'(Wc) with W'W = P per member, from
-        [WA | WB | Wc] whitened during assembly (see WhitenedRows): one product, since a cold
-        process pays about 10 us per numpy call on small arrays."""
-        nz, nw = self.layout.nz, self.layout.nw
-        gram = whitened[:, :nz].T @ whitened
-        return gram[:, :nz], gram[:, nz : nz + nw], gram[:, nz + nw]
 
     def _undetermined(self, asm: Assembly) -> list[str]:
         if self.maps is None:
@@ -160,14 +152,17 @@ class DenseBackend:
         with small_products():
             inv, info = lapack.dpotri(chol, lower=1)
         inv = mirror_lower(inv)  # numpy's Cholesky factor has zeros above the diagonal
-        return inv / root[:, None] / root[None, :]
+        inv /= root[:, None]  # in place: a fresh nz x nz array is page faults in a cold process
+        inv /= root[None, :]
+        return inv
 
     @cached_property
     def mode_map(self) -> tuple[np.ndarray, np.ndarray]:
         """(mode_w, mode_0) with mode(w) = w @ mode_w.T + mode_0: fixed once, on first use."""
         _, zw, z0 = self.maps.latent_maps()  # type: ignore[union-attr]
-        with small_products():
-            return -self.inverse_hessian @ zw, -self.inverse_hessian @ z0
+        with small_products():  # negated in place (exact), no negated copy of the inverse
+            mode_w, mode_0 = self.inverse_hessian @ zw, self.inverse_hessian @ z0
+        return np.negative(mode_w, out=mode_w), np.negative(mode_0, out=mode_0)
 
     def _mode_of_constant(self, c: np.ndarray) -> np.ndarray:
         """mode_0 for the constant ``c``: the cached one for the graph's own, else formed anew
@@ -237,12 +232,12 @@ class DenseBackend:
         return np.linalg.solve(hessian, rhs[..., None])[..., 0]
 
 
-def _whitened_rows_for(graph, layout: Layout, above: int) -> WhitenedRows | None:
-    """The whitened-rows accumulator for an affine graph of more than ``above`` rows, else None."""
+def _whitened_rows_for(graph, layout: Layout, above: int) -> WhitenedGram | None:
+    """The whitened-Gram accumulator for an affine graph of more than ``above`` rows, else None."""
     factors = graph.factors
     if any(f.residual.nonlinear for f in factors) or sum(f.members * f.dim for f in factors) <= above:
         return None
-    return WhitenedRows(layout.nz, layout.nw)
+    return WhitenedGram(layout.nz, layout.nw)
 
 
 def _inputs(term: NonlinearTerm, z: np.ndarray, w: np.ndarray) -> list:
@@ -274,7 +269,9 @@ def _scaled_cholesky(h: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         return None
     root = np.sqrt(diag)
     try:
-        chol = np.linalg.cholesky(h / root[:, None] / root[None, :])
+        scaled = h / root[:, None]
+        scaled /= root[None, :]  # in place, the same numbers as h / root[:, None] / root[None, :]
+        chol = np.linalg.cholesky(scaled)
     except np.linalg.LinAlgError:
         return None
     return (chol, root) if bool(np.all(np.diagonal(chol) ** 2 > _PIVOT_TOLERANCE)) else None
