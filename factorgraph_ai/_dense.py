@@ -268,11 +268,14 @@ def _scaled_cholesky(h: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     if not np.all(diag > 0) or not np.all(np.isfinite(diag)):
         return None
     root = np.sqrt(diag)
-    try:
-        scaled = h / root[:, None]
-        scaled /= root[None, :]  # in place, the same numbers as h / root[:, None] / root[None, :]
-        chol = np.linalg.cholesky(scaled)
-    except np.linalg.LinAlgError:
+    scaled = h / root[:, None]
+    scaled /= root[None, :]  # in place, the same numbers as h / root[:, None] / root[None, :]
+    # LAPACK's potrf straight from scipy, factorising in place (the transpose of the symmetric
+    # ``scaled`` is the Fortran-ordered array potrf works on): np.linalg.cholesky's dispatch
+    # and copies cost a cold process ~150 us at nz = 120; potri then takes the factor as it is
+    with small_products():
+        chol, info = lapack.dpotrf(scaled.T, lower=1, clean=1, overwrite_a=1)
+    if info != 0:
         return None
     return (chol, root) if bool(np.all(np.diagonal(chol) ** 2 > _PIVOT_TOLERANCE)) else None
 
