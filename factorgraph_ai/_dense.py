@@ -150,8 +150,9 @@ class DenseBackend:
         of the work of a general inverse."""
         chol, root = self._cholesky  # type: ignore[misc]
         with small_products():
-            inv, info = lapack.dpotri(chol, lower=1)
-        inv = mirror_lower(inv)  # numpy's Cholesky factor has zeros above the diagonal
+            inv, info = lapack.dpotri(chol, lower=1, overwrite_c=1)  # the factor is not needed again
+        self._cholesky = None  # overwritten by potri
+        inv = mirror_lower(inv)  # the Cholesky factor has zeros above the diagonal (clean=1)
         inv /= root[:, None]  # in place: a fresh nz x nz array is page faults in a cold process
         inv /= root[None, :]
         return inv
