@@ -165,24 +165,31 @@ def assemble(graph, layout, dense: bool = False, white: WhitenedGram | None = No
 
     ``dense=True`` gives dense arrays A, B, the placements and input maps (small graphs), and
     no whitening W (the dense backend keeps the precision P instead); ``white`` also gathers
-    A'PA, A'PB and A'Pc (affine graphs)."""
+    A'PA, A'PB and A'Pc (affine graphs). Single-node factors of one shape are placed as one
+    stacked block (see same_shaped_groups)."""
     acc = _Dense if dense else _Coo
     coo_a, coo_b, coo_w = acc(), acc(), acc()
-    consts, rows, nonlinear = [], {}, []
+    rows, nonlinear = {}, []
     m = 0
-    for factor in graph.factors:
-        members, dim = factor.members, factor.dim
-        residual = factor.residual
+    for factor in graph.factors:  # every factor's rows first: a group's rows are not contiguous
+        rows[factor.name] = slice(m, m + factor.members * factor.dim)
+        m += factor.members * factor.dim
+    c = np.empty(m)
+    for group in same_shaped_groups(graph.factors, layout):
+        factor, members = group[0], len(group) if len(group) > 1 else group[0].members
         if white is not None:
             white.start(factor.noise, members)
-        consts.append(place_affine(residual, members, layout, m, coo_a, coo_b, white))
+        if len(group) > 1:
+            block, const = _place_group(group, layout, rows, coo_a, coo_b, white)
+        else:
+            row0 = rows[factor.name].start
+            block = row0 + np.arange(members * factor.dim).reshape(members, factor.dim)
+            const = place_affine(factor.residual, members, layout, row0, coo_a, coo_b, white)
+            for coef, part in factor.residual.nonlinear:
+                nonlinear.append(_nonlinear(factor, coef, part, layout, row0, acc))
+        c[block.reshape(-1)] = const.reshape(-1)
         if not dense:
-            block = m + np.arange(members * dim).reshape(members, dim)
             coo_w.add(block[:, :, None], block[:, None, :], member_whitening(factor.noise, members))
-        for coef, part in residual.nonlinear:
-            nonlinear.append(_nonlinear(factor, coef, part, layout, m, acc))
-        rows[factor.name] = slice(m, m + members * dim)
-        m += members * dim
     for term in nonlinear:  # placed before the total row count was known
         if dense:
             term.place = np.vstack([term.place, np.zeros((m - term.place.shape[0], term.place.shape[1]))])
@@ -191,12 +198,58 @@ def assemble(graph, layout, dense: bool = False, white: WhitenedGram | None = No
     return Assembly(
         coo_a.matrix((m, layout.nz)),
         coo_b.matrix((m, layout.nw)),
-        np.concatenate(consts) if consts else np.zeros(0),
+        c,
         None if dense else coo_w.matrix((m, m)),
         rows,
         0.5 * sum(f.logdet_covariance for f in graph.factors),
         nonlinear,
     )
+
+
+def same_shaped_groups(factors, layout) -> list[list]:
+    """The factors in groups, in the order each group first appears: affine single-node factors
+    with the same noise object and the same term shapes (a graph declared node by node shares
+    one Noise between its steps) form one group, placed as one stacked block like a family's
+    members; every other factor is a group of its own. Each (row, column) entry still gets its
+    contributions in the same order, so A, B, c and W are the same numbers, bit for bit."""
+    groups: list[list] = []
+    index: dict = {}
+    for factor in factors:
+        residual = factor.residual
+        if factor.count is not None or residual.nonlinear or isinstance(residual, FamilyExpr):
+            groups.append([factor])
+            continue
+        shapes = tuple((layout.is_latent_slot(slot), coef.shape) for slot, coef in residual.terms.items())
+        key = (factor.dim, id(factor.noise), shapes)
+        if key in index:
+            groups[index[key]].append(factor)
+        else:
+            index[key] = len(groups)
+            groups.append([factor])
+    return groups
+
+
+def _place_group(group, layout, rows, coo_z: _Coo, coo_w: _Coo, white: WhitenedGram | None):
+    """Place same-shaped single-node factors as one block of len(group) members: returns their
+    rows [K, dim] and constants [K, dim]."""
+    dim, count = group[0].dim, len(group)
+    block = np.array([rows[f.name].start for f in group])[:, None] + np.arange(dim)  # [K, dim]
+    row3 = block[:, :, None]
+    terms = [list(f.residual.terms.items()) for f in group]
+    for position, (slot, coef) in enumerate(terms[0]):
+        starts = np.array([layout.slot_start(items[position][0]) for items in terms])
+        cols = starts[:, None, None] + np.arange(coef.shape[1])  # [K, 1, k]
+        vals = np.stack([items[position][1] for items in terms])  # [K, dim, k]
+        latent = layout.is_latent_slot(slot)
+        (coo_z if latent else coo_w).add(row3, cols, vals)
+        if white is not None:
+            white.term(row3, cols, vals, latent)
+    const = np.empty((count, dim))
+    for t, factor in enumerate(group):
+        const[t] = factor.residual.const
+    if white is not None:
+        white.const(row3, const)
+    return block, const
 
 
 def _nonlinear(factor, coef, part, layout, row0: int, acc=_Coo) -> NonlinearTerm:

@@ -47,6 +47,12 @@ class Layout:
     def is_latent_slot(self, slot) -> bool:
         return slot[0] in self.z_slices
 
+    def slot_start(self, slot) -> int:
+        """The first entry of z (latent slot) or w (input slot) of a single node's ``slot``."""
+        name, k = slot
+        start = (self.z_slices if name in self.z_slices else self.w_slices)[name].start
+        return start + k * self.nodes[name].dim
+
     def slot_columns(self, slot, index) -> np.ndarray:
         """Entries of z (latent slot) or w (input slot) of ``slot`` for each member in ``index``.
 
