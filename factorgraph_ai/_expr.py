@@ -124,18 +124,13 @@ class Expr:
         if getattr(other, "is_family", False):
             return NotImplemented
         other = self._coerce(other, "subtract")
-        negated = Expr(  # -other, without the product by -I (every factor's residual is one)
-            other.graph,
-            other.dim,
-            {slot: -coef for slot, coef in other.terms.items()},
-            -other.const,
-            tuple((-c, part) for c, part in other.nonlinear),
-            "",
-            False,
-        )
-        result = self + negated
-        result.label = f"{self.label} - {other._wrapped_label()}"
-        return result
+        graph = self._merge_graph(self, other)
+        terms = dict(self.terms)  # a - b term by term: the same numbers as a + (-b), exactly
+        for slot, coef in other.terms.items():
+            terms[slot] = terms[slot] - coef if slot in terms else -coef
+        nonlinear = self.nonlinear + tuple((-c, part) for c, part in other.nonlinear)
+        label = f"{self.label} - {other._wrapped_label()}"
+        return Expr(graph, self.dim, terms, self.const - other.const, nonlinear, label, False)
 
     def __rsub__(self, other):
         if getattr(other, "is_family", False):

@@ -25,14 +25,23 @@ def block_pattern(layout) -> sp.coo_matrix:
     """Explicit zeros on every latent member's own [size, size] block of H.
 
     Selected inversion returns H^{-1} on the factor's pattern only; with these entries on
-    it, each member's whole marginal block is there even where H's block is diagonal."""
-    rows, cols = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
+    it, each member's whole marginal block is there even where H's block is diagonal. The
+    blocks are gathered by size, one set of index arrays per size: a graph declared node by
+    node has thousands of single latents, and per-node index arrays were most of the cost."""
+    starts: dict[int, list] = {}  # block size -> first entries of its blocks (arrays, ints)
     for node in layout.latents:
-        members = node.count if node.is_family else 1
         start = layout.z_slices[node.name].start
-        idx = start + np.arange(members * node.size).reshape(members, node.size)
-        rows.append(np.broadcast_to(idx[:, :, None], (members, node.size, node.size)).ravel())
-        cols.append(np.broadcast_to(idx[:, None, :], (members, node.size, node.size)).ravel())
+        if node.is_family:
+            starts.setdefault(node.size, []).append(start + node.size * np.arange(node.count))
+        else:
+            starts.setdefault(node.size, []).append(start)
+    rows, cols = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
+    for size, firsts in starts.items():
+        singles = np.asarray([f for f in firsts if isinstance(f, int)], dtype=np.int64)
+        first = np.concatenate([singles] + [f for f in firsts if not isinstance(f, int)])
+        idx = first[:, None] + np.arange(size)
+        rows.append(np.repeat(idx, size, axis=1).ravel())  # idx[:, :, None] broadcast over columns
+        cols.append(np.tile(idx, (1, size)).ravel())
     r, c = np.concatenate(rows), np.concatenate(cols)
     return sp.coo_matrix((np.zeros(r.size), (r, c)), shape=(layout.nz, layout.nz))
 
