@@ -16,6 +16,9 @@ latent entries (NONLINEAR_DENSE_LIMIT with nonlinear means), sparse above.
 
 from __future__ import annotations
 
+import contextlib
+import gc
+from collections.abc import Iterator
 from functools import cached_property
 from typing import Protocol
 
@@ -76,6 +79,10 @@ class FreeEnergy:
     def __init__(self, graph, backend: str = "auto"):
         if backend not in BACKENDS:
             raise BackendError(f"compile(backend={backend!r}): choose one of {', '.join(BACKENDS)}")
+        with collector_paused():
+            self._compile(graph, backend)
+
+    def _compile(self, graph, backend: str) -> None:
         self.graph = graph
         self.layout = layout = Layout(graph)
         if backend == "auto":
@@ -352,6 +359,23 @@ class FreeEnergy:
 
     def __repr__(self):
         return f"<FreeEnergy '{self.graph.name}': {len(self.terms)} terms>"
+
+
+@contextlib.contextmanager
+def collector_paused() -> Iterator[None]:
+    """Python's cyclic garbage collector paused while compiling, its state restored after.
+
+    Compiling a graph declared node by node allocates tens of thousands of small arrays, and
+    each collection they trigger walks every object the graph holds (at 1e4 steps, building
+    the Layout alone took 25 or 105 ms by whether a full collection fell inside it). Compile
+    makes no reference cycles, so nothing is left for the collector that it would have freed."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
 
 
 def _overflow(graph: str, what: str) -> str:
