@@ -69,11 +69,24 @@ def member_blocks(layout, node) -> tuple[np.ndarray, np.ndarray, tuple]:
 
 
 def marginals(factorisation, layout) -> dict:
-    """Each latent's marginal covariance: [size, size], or [count, size, size] for a family."""
-    out = {}
+    """Each latent's marginal covariance: [size, size], or [count, size, size] for a family.
+
+    Single latents of one size are looked up together (one call for a graph declared node by
+    node, not one per node); each entry is the same lookup, so the same numbers."""
+    out: dict = {node.name: None for node in layout.latents}  # in the latents' order
+    singles: dict[int, list] = {}
     for node in layout.latents:
-        rows, cols, shape = member_blocks(layout, node)
-        out[node.name] = factorisation.inverse_entries(rows, cols).reshape(shape)
+        if node.is_family:
+            rows, cols, shape = member_blocks(layout, node)
+            out[node.name] = factorisation.inverse_entries(rows, cols).reshape(shape)
+        else:
+            singles.setdefault(node.size, []).append(node)
+    for size, nodes in singles.items():
+        idx = np.array([layout.z_slices[n.name].start for n in nodes])[:, None] + np.arange(size)
+        rows, cols = np.repeat(idx, size, axis=1).ravel(), np.tile(idx, (1, size)).ravel()
+        blocks = factorisation.inverse_entries(rows, cols).reshape(len(nodes), size, size)
+        for node, block in zip(nodes, blocks):
+            out[node.name] = block.copy()  # each its own array, as before
     return out
 
 
