@@ -48,7 +48,7 @@ class DenseBackend:
         self.graph_name, self.layout = graph.name, layout
         self._factors = tuple(graph.factors)  # as compiled: the graph may grow afterwards
         with small_products():
-            white = _whitened_rows_for(graph, layout, self.WHITENED_GRAM_ABOVE)
+            white = _whitened_gram_for(graph, layout, self.WHITENED_GRAM_ABOVE)
             asm = assemble(graph, layout, dense=True, white=white)
             self.rows, self.log_norm = asm.rows, asm.log_norm
             self.A, self.B, self.c = asm.A, asm.B, asm.c
@@ -233,7 +233,7 @@ class DenseBackend:
         return np.linalg.solve(hessian, rhs[..., None])[..., 0]
 
 
-def _whitened_rows_for(graph, layout: Layout, above: int) -> WhitenedGram | None:
+def _whitened_gram_for(graph, layout: Layout, above: int) -> WhitenedGram | None:
     """The whitened-Gram accumulator for an affine graph of more than ``above`` rows, else None."""
     factors = graph.factors
     if any(f.residual.nonlinear for f in factors) or sum(f.members * f.dim for f in factors) <= above:
@@ -273,9 +273,9 @@ def _scaled_cholesky(h: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     scaled /= root[None, :]  # in place, the same numbers as h / root[:, None] / root[None, :]
     # LAPACK's potrf straight from scipy, factorising in place (the transpose of the symmetric
     # ``scaled`` is the Fortran-ordered array potrf works on): np.linalg.cholesky's dispatch
-    # and copies cost a cold process ~150 us at nz = 120; potri then takes the factor as it is
-    with small_products():
-        chol, info = lapack.dpotrf(scaled.T, lower=1, clean=1, overwrite_a=1)
+    # and copies cost a cold process ~150 us at nz = 120; potri then takes the factor as it is.
+    # Called inside DenseBackend's small_products block (one BLAS thread).
+    chol, info = lapack.dpotrf(scaled.T, lower=1, clean=1, overwrite_a=1)
     if info != 0:
         return None
     return (chol, root) if bool(np.all(np.diagonal(chol) ** 2 > _PIVOT_TOLERANCE)) else None
