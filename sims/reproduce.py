@@ -6,11 +6,14 @@ folder while one is under way fails at once with one line."""
 
 from __future__ import annotations
 
+import _thread
 import multiprocessing
 import os
+import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,7 +21,8 @@ from factorgraph_ai.files import staged_folder, write_text
 from factorgraph_ai.provenance import provenance
 
 from .arm2dof.reproduction import collision_section, drawings_section, gtsam_section, table1_section
-from .faults.report import faults_learning_section, faults_plant_sections, faults_section
+from .faults.report import INTRO as FAULTS_INTRO
+from .faults.report import faults_learning_section, faults_plant_sections
 from .panda.reproduction import panda_sections
 from .report import Section, flatten, render
 
@@ -87,93 +91,194 @@ def reproduce(
     return report
 
 
-def _parts(
-    out: Path, quick: bool, progress: bool, start: float
-) -> list[tuple[str, Callable[[], list[Section]]]]:
-    """Each part of the report: its progress label and how it runs (in the report's order)."""
+@dataclass(frozen=True)
+class Part:
+    """One part of the report: its progress label, how it runs, and what it cost when measured
+    (CPU seconds, :data:`_COST`), by which the parts are started longest first."""
+
+    key: str
+    label: str
+    run: Callable[[], list[Section]]
+    cost: float
+
+
+#: CPU seconds of each part, (``--quick``, full), measured with ``fgai reproduce [--quick]``
+#: (the "Provenance" section lists them; 2 workers, load 2 to 5, 2026-12-16). Only their
+#: order matters: the longest parts start first and the short ones fill in beside them (so
+#: the last part to finish is a short one).
+_COST = {
+    "collision": (2.5, 2.5),
+    "table1": (1.5, 4.3),
+    "drawings": (1.1, 1.1),
+    "gtsam": (0.5, 0.8),
+    "faults-arm": (39.0, 60.0),
+    "faults-panda": (10.0, 120.0),
+    "faults-learning": (0.0, 16.6),
+    "panda": (14.5, 32.0),
+}
+
+
+def _parts(out: Path, quick: bool, progress: bool, start: float) -> list[Part]:
+    """Each part of the report (in the report's order)."""
     trials = 10 if quick else 100
 
     def say(step: str) -> None:  # a progress line of a part's own steps (each fault experiment)
         if progress:
             _progress(step, start)
 
-    return [
-        ("collision figure (AIC and u-AIC, 10 s at 1 kHz)", lambda: [collision_section(out)]),
+    runs: list[tuple[str, str, Callable[[], list[Section]]]] = [
+        ("collision", "collision figure (AIC and u-AIC, 10 s at 1 kHz)", lambda: [collision_section(out)]),
         (
+            "table1",
             f"Table I ({trials} trials per row, 20 s each; step and peak bands from one run)",
             lambda: [table1_section(out, trials, progress)],
         ),
-        ("factor-graph drawings", lambda: [drawings_section(out)]),
-        ("GTSAM cross-check at ticks of the closed-loop run", lambda: [gtsam_section(out)]),
+        ("drawings", "factor-graph drawings", lambda: [drawings_section(out)]),
+        ("gtsam", "GTSAM cross-check at ticks of the closed-loop run", lambda: [gtsam_section(out)]),
         (
+            "faults-arm",
             "sensor faults on the 2-DOF arm (reference and step goals)",
-            lambda: faults_section(out, quick=quick, progress=say, panda=False, learning=False),
+            lambda: _faults_arm(out, quick, say),
         ),
         (
-            "sensor faults on the Panda (reference and step goals)"
-            + (": not run in --quick" if quick else ""),
-            lambda: [] if quick else faults_plant_sections("panda", out, quick, say),
+            "faults-panda",
+            "sensor faults on the Panda (reference and step goals)" + (", quick" if quick else ""),
+            lambda: faults_plant_sections("panda", out, quick, say),
         ),
         (
+            "faults-learning",
             "sensor faults: precision learning with the paper presets"
             + (": not run in --quick" if quick else ""),
             lambda: [faults_learning_section(out, quick, say)],
         ),
-        ("Panda experiments", lambda: panda_sections(out, quick=quick)),
+        (
+            "panda",
+            "Panda experiments" + (", quick" if quick else ""),
+            lambda: panda_sections(out, quick=quick),
+        ),
     ]
+    return [Part(key, label, run, _COST[key][0 if quick else 1]) for key, label, run in runs]
 
 
-#: The parts started first on the workers, the longest first (measured: the Panda's
-#: experiments, then its fault runs, then precision learning and Table I), so that the short
-#: ones fill in beside them.
-_LONGEST_FIRST = (7, 5, 6, 1)
+def _faults_arm(out: Path, quick: bool, say: Callable[[str], None]) -> list[Section]:
+    """The fault experiments' heading and the 2-DOF arm's runs (the Panda's and precision
+    learning are parts of their own, so that the workers share the fault runs)."""
+    head = Section("Sensor faults (2-DOF arm, encoders + camera; the Panda)" + (" (quick)" if quick else ""))
+    return [head.add(FAULTS_INTRO), *faults_plant_sections("analytic", out, quick, say)]
 
 
 def _run_part(
     index: int, out: Path, quick: bool, progress: bool, start: float
 ) -> tuple[list[Section], PartTime]:
     """Run part ``index`` (in a worker process or this one): its flattened sections and its time."""
-    label, run = _parts(out, quick, progress, start)[index]
-    _progress(f"start: {label}", start)  # always (--no-progress drops the bars, not the parts' lines)
+    part = _parts(out, quick, progress, start)[index]
+    _progress(f"start: {part.label}", start)  # always (--no-progress drops the bars, not the parts' lines)
     wall, cpu = time.perf_counter(), time.process_time()
-    sections = [flatten(section) for section in run()]
-    took = PartTime(label, time.perf_counter() - wall, time.process_time() - cpu)
-    _progress(f"done:  {label} ({took.wall:.1f} s, CPU {took.cpu:.1f} s)", start)
+    sections = [flatten(section) for section in part.run()]
+    took = PartTime(part.label, time.perf_counter() - wall, time.process_time() - cpu)
+    _progress(f"done:  {part.label} ({took.wall:.1f} s, CPU {took.cpu:.1f} s)", start)
     return sections, took
 
 
-def _order(n: int) -> list[int]:
-    return [*(i for i in _LONGEST_FIRST if i < n), *(i for i in range(n) if i not in _LONGEST_FIRST)]
+def longest_first(parts: list[Part]) -> list[int]:
+    """The parts' indices in the order they start: the most costly first (ties: report order)."""
+    return sorted(range(len(parts)), key=lambda i: -parts[i].cost)
+
+
+class _Queue:
+    """The parts not yet started, taken in order by this process and the feeder thread."""
+
+    def __init__(self, order: list[int]) -> None:
+        self._left, self._lock = list(order), threading.Lock()
+
+    def take(self) -> int | None:
+        with self._lock:
+            return self._left.pop(0) if self._left else None
+
+    def clear(self) -> None:
+        with self._lock:
+            self._left.clear()
+
+
+def _feed(
+    pool: ProcessPoolExecutor, slots: int, queue: _Queue, args: tuple, results: dict, errors: list
+) -> None:
+    """The feeder thread: keep ``slots`` parts running in the pool's workers, taking the next part
+    from ``queue`` as each one ends; a failed part stops the feeding and interrupts this process's
+    part (the main thread re-raises the part's error)."""
+    running: dict[Future, int] = {}
+    try:
+        while True:
+            while len(running) < slots and (i := queue.take()) is not None:
+                running[pool.submit(_run_part, i, *args)] = i
+            if not running:
+                return
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in done:
+                results[running.pop(future)] = future.result()
+    except BaseException as error:  # noqa: B036 (the main thread re-raises it)
+        errors.append(error)
+        queue.clear()
+        _thread.interrupt_main()
 
 
 def _run_parts(out: Path, quick: bool, progress: bool, workers: int, start: float) -> list:
-    """Every part's (sections, time), in the report's order."""
-    n = len(_parts(out, quick, progress, start))
+    """Every part's (sections, time), in the report's order. With ``workers`` > 1 this process
+    runs parts itself (its imports are done) beside ``workers - 1`` spawned worker processes,
+    each taking the next part, longest first, as it becomes free."""
+    parts = _parts(out, quick, progress, start)
+    args = (out, quick, progress, start)
     if workers == 1:
-        return [_run_part(i, out, quick, progress, start) for i in range(n)]
+        return [_run_part(i, *args) for i in range(len(parts))]
+    queue, results, errors = _Queue(longest_first(parts)), {}, []  # type: ignore[var-annotated]
+    first = queue.take()  # this process starts at once: the longest part is its own
     # spawn, not fork: a fork copies locks other threads hold (BLAS, numba, tqdm's monitor), and a
     # forked worker of this run was seen to wait on one forever; a spawned worker imports afresh
     # (a few seconds) and rebuilds its part from the arguments (_run_part)
-    context = multiprocessing.get_context("spawn")
+    slots = min(workers - 1, len(parts) - 1)
     before = set(multiprocessing.active_children())
-    pool = ProcessPoolExecutor(max_workers=min(workers, n), mp_context=context)
+    pool = ProcessPoolExecutor(max_workers=slots, mp_context=multiprocessing.get_context("spawn"))
+    feeder = threading.Thread(target=_feed, args=(pool, slots, queue, args, results, errors), daemon=True)
+    feeder.start()
     try:
-        futures = {i: pool.submit(_run_part, i, out, quick, progress, start) for i in _order(n)}
-        results = [futures[i].result() for i in range(n)]
-    except BaseException:  # a part failed or Ctrl-C: stop the other parts now, not at their end
-        pool.shutdown(wait=False, cancel_futures=True)
-        workers_left = set(multiprocessing.active_children()) - before
-        for child in workers_left:
-            child.terminate()
-        for child in workers_left:  # gone before the staging folder is removed
-            child.join(timeout=10)
-        raise
+        i = first
+        while i is not None:
+            results[i] = _run_part(i, *args)
+            i = queue.take()
+        while feeder.is_alive():  # a timed join: Ctrl-C still reaches this thread
+            feeder.join(0.2)
+        if errors:
+            raise errors[0]
+    except BaseException as error:  # a part failed or Ctrl-C: stop the other parts now, not at their end
+        queue.clear()
+        _stop(pool, set(multiprocessing.active_children()) - before)
+        raise _cause(error, errors) from None
     pool.shutdown()
-    return results
+    return [results[i] for i in range(len(parts))]
+
+
+def _cause(error: BaseException, errors: list) -> BaseException:
+    """What the run stops with: a worker's failed part (the feeder interrupted this process for
+    it), else what stopped this process (Ctrl-C, which also reaches the workers on a terminal and
+    breaks their pool, or a part of its own)."""
+    if errors and not isinstance(errors[0], (KeyboardInterrupt, BrokenProcessPool)):
+        return errors[0]
+    return error
+
+
+def _stop(pool: ProcessPoolExecutor, workers: set) -> None:
+    """Stop the pool's workers now (their parts' results are not needed)."""
+    pool.shutdown(wait=False, cancel_futures=True)
+    for child in workers:
+        child.terminate()
+    for child in workers:  # gone before the staging folder is removed
+        child.join(timeout=10)
 
 
 def _build(out: Path, quick: bool, progress: bool, workers: int) -> None:
     start = time.perf_counter()
+    # the first line as soon as the folder is this run's (always, as the parts' lines)
+    _progress(f"reproduce{' --quick' if quick else ''}: the report's parts on {workers} process(es)", start)
     results = _run_parts(out, quick, progress, workers, start)
     sections = [section for part, _ in results for section in part]
     times = [took for _, took in results]

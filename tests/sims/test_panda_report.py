@@ -18,10 +18,16 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.fixture(scope="module")
-def quick_report(tmp_path_factory):
-    out = tmp_path_factory.mktemp("panda_report")
-    sections = panda_sections(out, quick=True)
-    return out, sections, render("Panda", sections)
+def quick_report(quick_reproduction):
+    """The Panda part of ``fgai reproduce --quick``'s report (tests/sims/conftest.py runs it once
+    for this module and test_reproduce.py): the folder, the part's headings (level, title) and
+    its markdown, from its level-2 heading to the next."""
+    out, report = quick_reproduction
+    start = report.index("\n## Panda (7-DOF) in MuJoCo\n") + 1
+    end = report.find("\n## ", start)
+    md = report[start : None if end < 0 else end + 1]
+    headings = [(len(h), title) for h, title in re.findall(r"^(#+) (.+)$", md, re.M)]
+    return out, headings, md
 
 
 def _links(markdown: str) -> list[str]:
@@ -30,10 +36,28 @@ def _links(markdown: str) -> list[str]:
 
 
 def test_returns_sections_under_one_heading(quick_report):
-    _, sections, md = quick_report
-    assert all(isinstance(s, Section) for s in sections)
-    assert sections[0].level == 2 and all(s.level > 2 for s in sections[1:])
+    _, headings, md = quick_report
+    assert headings[0] == (2, "Panda (7-DOF) in MuJoCo") and len(headings) > 5
+    assert all(level > 2 for level, _ in headings[1:])
     assert "Quick mode" in md
+
+
+def test_panda_sections_returns_sections(tmp_path, monkeypatch):
+    """panda_sections' own return value (the report above renders it): Section objects, one at
+    level 2 first, the rest below it; its experiments here on a stub run (the real ones are
+    read above)."""
+    import factorgraph_ai.sims.panda.reproduction as reproduction
+
+    calls = []
+    monkeypatch.setattr(reproduction, "_tracking_section", lambda r: calls.append(r) or Section("t", 3))
+    monkeypatch.setattr(reproduction, "_interaction_section", lambda r: Section("i", 3))
+    monkeypatch.setattr(reproduction, "_collision_section", lambda r: Section("c", 3))
+    monkeypatch.setattr(reproduction, "_compare_section", lambda r: Section("m", 3))
+    monkeypatch.setattr(reproduction, "_studies_sections", lambda r: [Section("s", 3), Section("x", 4)])
+    sections = panda_sections(tmp_path, quick=True)
+    assert all(isinstance(s, Section) for s in sections) and calls[0].quick is True
+    assert sections[0].level == 2 and all(s.level > 2 for s in sections[1:])
+    assert "Quick mode" in render("Panda", sections)
 
 
 def test_every_linked_file_exists(quick_report):

@@ -10,10 +10,8 @@ from factorgraph_ai.sims.report import anchor
 
 
 @pytest.fixture(scope="module")
-def quick_report(tmp_path_factory):
-    out = tmp_path_factory.mktemp("reproduce")
-    assert main(["reproduce", "--quick", "--out", str(out)]) == 0
-    return out, (out / "report.md").read_text()
+def quick_report(quick_reproduction):
+    return quick_reproduction  # tests/sims/conftest.py: one run for this module and the Panda's
 
 
 @pytest.mark.slow
