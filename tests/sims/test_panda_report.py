@@ -14,6 +14,10 @@ from factorgraph_ai.sims.panda.reproduction import panda_sections
 from factorgraph_ai.sims.panda.studies import STUDIES
 from factorgraph_ai.sims.report import Section, render
 
+# one `fgai reproduce --quick` (tests/sims/conftest.py) for this module and test_reproduce.py: one
+# xdist worker
+pytestmark = pytest.mark.xdist_group("reproduce")
+
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 

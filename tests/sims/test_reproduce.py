@@ -8,6 +8,10 @@ import pytest
 from factorgraph_ai.cli import main
 from factorgraph_ai.sims.report import anchor
 
+# one `fgai reproduce --quick` (tests/sims/conftest.py) for this module and test_panda_report.py: one
+# xdist worker
+pytestmark = pytest.mark.xdist_group("reproduce")
+
 
 @pytest.fixture(scope="module")
 def quick_report(quick_reproduction):

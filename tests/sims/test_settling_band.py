@@ -6,6 +6,9 @@ import pytest
 from factorgraph_ai.sims.arm2dof.table1 import PAPER, ROWS
 from factorgraph_ai.sims.metrics import MetricAccumulator, step_response_info, trial_metrics
 
+# one 100-trial Table I (tests/sims/conftest.py) for this module and test_table1.py: one xdist worker
+pytestmark = pytest.mark.xdist_group("table1")
+
 
 def away_first_response(t):
     """Moves 0.5 away from the goal (step 1) first, then approaches it exponentially."""

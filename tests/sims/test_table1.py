@@ -9,6 +9,9 @@ from factorgraph_ai.cli import main
 from factorgraph_ai.sims.arm2dof.figure import belief_at, run_figure_case
 from factorgraph_ai.sims.arm2dof.table1 import PAPER, ROWS, claims, run_table1
 
+# one 100-trial Table I (tests/sims/conftest.py) for this module and test_settling_band.py: one xdist worker
+pytestmark = pytest.mark.xdist_group("table1")
+
 
 @pytest.fixture(scope="module")
 def table(table1_by_band):
