@@ -57,11 +57,17 @@ def _provenance_section(seconds: float, times: list[PartTime], workers: int) -> 
     long each part took."""
     record = provenance(seed=0)
     return Section("Provenance").add(
-        f"Total time: {seconds:.1f} s on {workers} worker process{'es' if workers > 1 else ''}. "
+        f"Total time: {seconds:.1f} s on {_processes(workers)}, the longest parts first. "
         "Each part (wall clock / CPU time of its process):",
         "\n".join(f"- {t.label}: {t.wall:.1f} s / {t.cpu:.1f} s" for t in times),
         "\n".join(f"- {key}: `{value}`" for key, value in record.items()),
     )
+
+
+def _processes(workers: int) -> str:
+    if workers == 1:
+        return "1 process"
+    return f"{workers} processes (this one and {workers - 1} spawned worker{'s' if workers > 2 else ''})"
 
 
 def default_workers() -> int:
@@ -118,7 +124,7 @@ _COST = {
 }
 
 
-def _parts(out: Path, quick: bool, progress: bool, start: float) -> list[Part]:
+def report_parts(out: Path, quick: bool, progress: bool, start: float) -> list[Part]:
     """Each part of the report (in the report's order)."""
     trials = 10 if quick else 100
 
@@ -171,7 +177,7 @@ def _run_part(
     index: int, out: Path, quick: bool, progress: bool, start: float
 ) -> tuple[list[Section], PartTime]:
     """Run part ``index`` (in a worker process or this one): its flattened sections and its time."""
-    part = _parts(out, quick, progress, start)[index]
+    part = report_parts(out, quick, progress, start)[index]
     _progress(f"start: {part.label}", start)  # always (--no-progress drops the bars, not the parts' lines)
     wall, cpu = time.perf_counter(), time.process_time()
     sections = [flatten(section) for section in part.run()]
@@ -226,7 +232,7 @@ def _run_parts(out: Path, quick: bool, progress: bool, workers: int, start: floa
     """Every part's (sections, time), in the report's order. With ``workers`` > 1 this process
     runs parts itself (its imports are done) beside ``workers - 1`` spawned worker processes,
     each taking the next part, longest first, as it becomes free."""
-    parts = _parts(out, quick, progress, start)
+    parts = report_parts(out, quick, progress, start)
     args = (out, quick, progress, start)
     if workers == 1:
         return [_run_part(i, *args) for i in range(len(parts))]

@@ -2,11 +2,13 @@
 leaves no report behind."""
 
 import re
+from pathlib import Path
 
 import pytest
 
 from factorgraph_ai.cli import main
 from factorgraph_ai.sims.report import anchor
+from factorgraph_ai.sims.reproduce import longest_first, report_parts
 
 # one `fgai reproduce --quick` (tests/sims/conftest.py) for this module and test_panda_report.py: one
 # xdist worker
@@ -25,6 +27,20 @@ def test_reproduce_quick_writes_a_complete_report(quick_report):
         assert (out / link).exists(), f"report links missing {link}"
     assert "collision.png" in report and "table1.csv" in report and "GTSAM" in report
     assert "-0.30" in report  # the AIC belief at 4 s, computed in the run
+    assert "faults_panda.json" in report and "faults_panda_step.json" in report  # quick runs them too
+    timed = re.findall(r"^- (.+): [0-9.]+ s / [0-9.]+ s$", report, re.M)  # Provenance: each part's time
+    parts = report_parts(out, True, False, 0.0)
+    assert timed == [part.label for part in parts]
+    assert "Total time: " in report and "on 2 processes (this one and 1 spawned worker)" in report
+
+
+def test_the_longest_parts_start_first():
+    parts = report_parts(Path("unused"), False, False, 0.0)
+    order = longest_first(parts)
+    assert sorted(order) == list(range(len(parts)))
+    costs = [parts[i].cost for i in order]
+    assert costs == sorted(costs, reverse=True) and all(cost >= 0 for cost in costs)
+    assert parts[order[0]].key.startswith("faults")  # measured: the fault runs are the longest
 
 
 @pytest.mark.slow
