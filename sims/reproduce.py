@@ -236,7 +236,9 @@ def _run_parts(out: Path, quick: bool, progress: bool, workers: int, start: floa
     args = (out, quick, progress, start)
     if workers == 1:
         return [_run_part(i, *args) for i in range(len(parts))]
-    queue, results, errors = _Queue(longest_first(parts)), {}, []  # type: ignore[var-annotated]
+    queue = _Queue(longest_first(parts))
+    results: dict[int, tuple[list[Section], PartTime]] = {}
+    errors: list[BaseException] = []
     first = queue.take()  # this process starts at once: the longest part is its own
     # spawn, not fork: a fork copies locks other threads hold (BLAS, numba, tqdm's monitor), and a
     # forked worker of this run was seen to wait on one forever; a spawned worker imports afresh
