@@ -60,11 +60,15 @@ How this differs from the analytic "blocking" (q stays, q' = 0 exactly):
 
 from __future__ import annotations
 
+import copy
+import functools
+
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike
 
 from ..mujoco_health import CHECK_EVERY, SimulationError, check_torque, check_warnings
+from ..plant import MujocoPort
 from .plant import Q0, Arm2DofParams, SensorNoise
 
 __all__ = ["mjcf_xml", "build_model", "MujocoArm2Dof", "LINK_RADIUS", "OBSTACLE_RADIUS"]
@@ -128,7 +132,18 @@ def mjcf_xml(params: Arm2DofParams | None = None, n_obstacles: int = 4, dt: floa
 def build_model(
     params: Arm2DofParams | None = None, n_obstacles: int = 4, dt: float = 1e-3
 ) -> mujoco.MjModel:
-    """Compile :func:`mjcf_xml` into an ``MjModel``."""
+    """Compile :func:`mjcf_xml` into an ``MjModel`` (a copy of the one compiled for these
+    settings: compiling the XML took a millisecond, a third of a short run's own costs)."""
+    p = params if params is not None else Arm2DofParams()
+    try:
+        hash(p)
+    except TypeError:  # fields given as arrays: compiled each time
+        return mujoco.MjModel.from_xml_string(mjcf_xml(p, n_obstacles, dt))
+    return copy.copy(_compiled(p, int(n_obstacles), float(dt)))  # mj_copyModel: a deep copy
+
+
+@functools.lru_cache(maxsize=16)
+def _compiled(params: Arm2DofParams, n_obstacles: int, dt: float) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_string(mjcf_xml(params, n_obstacles, dt))
 
 
@@ -279,6 +294,46 @@ class MujocoArm2Dof:
             self.q[b] = d.qpos
             self.dq[b] = d.qvel
         self._check_health()
+
+    # -- the loop's fast path (sims/plant.py's MujocoPort) -----------------------------------
+    def port(self) -> MujocoPort | None:
+        """Views of the one trial's qpos, qvel and ctrl and one ``mj_step``, for the loop's fast
+        and compiled paths: a batch of one, MuJoCo's own Euler (not ``explicit_euler``) and no
+        obstacle in place; else None (the loop calls :meth:`sense` and :meth:`step`). Through
+        the port the plant's ``q``, ``dq`` and counters are not kept: :meth:`sync` after the run."""
+        if self.batch != 1 or self.explicit_euler or self._active.any():
+            return None
+        d, joints = self.data[0], np.arange(2)
+        advance = functools.partial(mujoco.mj_step, self.model, d)
+        return MujocoPort(
+            d.qpos[0:2], d.qvel[0:2], d.ctrl[0:2], advance,
+            model=self.model, data=d, addresses=(joints, joints, joints), substeps=1,
+        )  # fmt: skip
+
+    def sensor_noise(self, ticks: int) -> np.ndarray:
+        """The next ``ticks`` ticks' sensor noise of the one trial, [ticks, 2, 2] (position,
+        velocity): what :meth:`sense` would add tick by tick, the same products."""
+        noise = np.zeros((ticks, 2, 2))
+        if self._noise is not None:
+            z = self._noise.take(ticks)[:, 0]
+            noise[:, 0] = self.noise_std[0] * z[:, 0:2]
+            noise[:, 1] = self.noise_std[1] * z[:, 2:4]
+        return noise
+
+    def coast(self, ticks: int) -> None:
+        """``ticks`` control periods of every trial with the controls as they are, one
+        ``mj_step(m, d, nstep)`` call each: MuJoCo alone, the limit `fgai bench panda` measures
+        the arm's closed loop against (``q``, ``dq`` are not kept: :meth:`sync` after)."""
+        for d in self.data:
+            mujoco.mj_step(self.model, d, int(ticks))
+
+    def sync(self, ticks: int) -> None:
+        """After ``ticks`` ticks through the port: ``q``, ``dq`` and the tick count from MuJoCo's
+        memory, then the health checks :meth:`step` makes (finite state, instability counters)."""
+        self.q[0] = self.data[0].qpos
+        self.dq[0] = self.data[0].qvel
+        self._ticks += int(ticks)
+        self.check_health()
 
     @property
     def time(self) -> float:
