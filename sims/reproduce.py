@@ -109,18 +109,18 @@ class Part:
 
 
 #: CPU seconds of each part, (``--quick``, full), measured with ``fgai reproduce [--quick]``
-#: (the "Provenance" section lists them; 2 workers, load 2 to 5, 2026-12-16). Only their
-#: order matters: the longest parts start first and the short ones fill in beside them (so
-#: the last part to finish is a short one).
+#: on main with issue 20's batched fault runs (the "Provenance" section lists them; 2
+#: processes, load 3 to 5, 2026-12-16). Only their order matters: the longest parts start
+#: first and the short ones fill in beside them (so the last part to finish is a short one).
 _COST = {
-    "collision": (2.5, 2.5),
-    "table1": (1.5, 4.3),
-    "drawings": (1.1, 1.1),
-    "gtsam": (0.5, 0.8),
-    "faults-arm": (39.0, 60.0),
-    "faults-panda": (10.0, 120.0),
-    "faults-learning": (0.0, 16.6),
-    "panda": (14.5, 32.0),
+    "collision": (1.2, 1.9),
+    "table1": (0.8, 2.7),
+    "drawings": (0.8, 1.6),
+    "gtsam": (0.3, 0.6),
+    "faults-arm": (11.8, 32.2),
+    "faults-panda": (26.2, 79.5),
+    "faults-learning": (0.0, 14.4),
+    "panda": (11.7, 29.1),
 }
 
 
