@@ -6,7 +6,6 @@ folder while one is under way fails at once with one line."""
 
 from __future__ import annotations
 
-import _thread
 import multiprocessing
 import os
 import threading
@@ -210,8 +209,8 @@ def _feed(
     pool: ProcessPoolExecutor, slots: int, queue: _Queue, args: tuple, results: dict, errors: list
 ) -> None:
     """The feeder thread: keep ``slots`` parts running in the pool's workers, taking the next part
-    from ``queue`` as each one ends; a failed part stops the feeding and interrupts this process's
-    part (the main thread re-raises the part's error)."""
+    from ``queue`` as each one ends; a failed part stops the feeding (this process re-raises its
+    error when its own part ends: an interrupt sent from here could land in its clean-up)."""
     running: dict[Future, int] = {}
     try:
         while True:
@@ -225,7 +224,6 @@ def _feed(
     except BaseException as error:  # noqa: B036 (the main thread re-raises it)
         errors.append(error)
         queue.clear()
-        _thread.interrupt_main()
 
 
 def _run_parts(out: Path, quick: bool, progress: bool, workers: int, start: float) -> list:
@@ -239,18 +237,17 @@ def _run_parts(out: Path, quick: bool, progress: bool, workers: int, start: floa
     queue = _Queue(longest_first(parts))
     results: dict[int, tuple[list[Section], PartTime]] = {}
     errors: list[BaseException] = []
-    first = queue.take()  # this process starts at once: the longest part is its own
     # spawn, not fork: a fork copies locks other threads hold (BLAS, numba, tqdm's monitor), and a
     # forked worker of this run was seen to wait on one forever; a spawned worker imports afresh
     # (a few seconds) and rebuilds its part from the arguments (_run_part)
     slots = min(workers - 1, len(parts) - 1)
     before = set(multiprocessing.active_children())
     pool = ProcessPoolExecutor(max_workers=slots, mp_context=multiprocessing.get_context("spawn"))
-    feeder = threading.Thread(target=_feed, args=(pool, slots, queue, args, results, errors), daemon=True)
-    feeder.start()
     try:
-        i = first
-        while i is not None:
+        i = queue.take()  # this process starts at once: the longest part is its own
+        feeder = threading.Thread(target=_feed, args=(pool, slots, queue, args, results, errors), daemon=True)
+        feeder.start()
+        while i is not None and not errors:
             results[i] = _run_part(i, *args)
             i = queue.take()
         while feeder.is_alive():  # a timed join: Ctrl-C still reaches this thread
@@ -259,24 +256,25 @@ def _run_parts(out: Path, quick: bool, progress: bool, workers: int, start: floa
             raise errors[0]
     except BaseException as error:  # a part failed or Ctrl-C: stop the other parts now, not at their end
         queue.clear()
-        _stop(pool, set(multiprocessing.active_children()) - before)
+        _stop(pool, before)
         raise _cause(error, errors) from None
     pool.shutdown()
     return [results[i] for i in range(len(parts))]
 
 
 def _cause(error: BaseException, errors: list) -> BaseException:
-    """What the run stops with: a worker's failed part (the feeder interrupted this process for
-    it), else what stopped this process (Ctrl-C, which also reaches the workers on a terminal and
-    breaks their pool, or a part of its own)."""
+    """What the run stops with: a worker's failed part, else what stopped this process (Ctrl-C,
+    which on a terminal also reaches the workers and breaks their pool, or a part of its own)."""
     if errors and not isinstance(errors[0], (KeyboardInterrupt, BrokenProcessPool)):
         return errors[0]
     return error
 
 
-def _stop(pool: ProcessPoolExecutor, workers: set) -> None:
-    """Stop the pool's workers now (their parts' results are not needed)."""
+def _stop(pool: ProcessPoolExecutor, before: set) -> None:
+    """Stop the pool's workers now (their parts' results are not needed), all of them: the
+    shutdown waits for a submit under way in the feeder, so its worker is listed after it."""
     pool.shutdown(wait=False, cancel_futures=True)
+    workers = set(multiprocessing.active_children()) - before
     for child in workers:
         child.terminate()
     for child in workers:  # gone before the staging folder is removed
