@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._family import FamilyExpr
-from ._noise import member_precisions, member_whitening
+from ._noise import FamilyNoise, member_precisions, member_whitening
 
 
 @dataclass
@@ -163,14 +163,33 @@ def _nonlinear(factor, coef, part, layout, row0: int, acc=_Coo) -> NonlinearTerm
     )
 
 
-def dense_precision(graph) -> np.ndarray:
-    """The block-diagonal precision P [m, m] (dense: small graphs only)."""
-    blocks = [member_precisions(f.noise, f.members) for f in graph.factors]
+def dense_precision(factors) -> np.ndarray:
+    """The block-diagonal precision P [m, m] of ``factors`` (dense: small graphs only)."""
+    blocks = [member_precisions(f.noise, f.members) for f in factors]
     m = sum(b.shape[0] * b.shape[1] for b in blocks)
     out = np.zeros((m, m))
     i = 0
     for group in blocks:
-        for b in group:
-            out[i : i + b.shape[0], i : i + b.shape[0]] = b
-            i += b.shape[0]
+        members, d = group.shape[:2]
+        idx = i + np.arange(members * d).reshape(members, d)
+        out[idx[:, :, None], idx[:, None, :]] = group  # every member's block in one assignment
+        i += members * d
+    return out
+
+
+def whitened_rows(factors, rows: dict, matrix: np.ndarray) -> np.ndarray:
+    """W @ matrix for the block-diagonal whitening W (W'W = P per member), factor by factor:
+    [m, k] rows of ``matrix`` ([m] for a vector), without forming the m x m precision. A
+    noise shared by a family's members is one product over all of them, not one per member."""
+    out = np.empty_like(matrix)
+    k = 1 if matrix.ndim == 1 else matrix.shape[1]
+    for f in factors:
+        sl, members, d = rows[f.name], f.members, f.dim
+        block = matrix[sl].reshape(members, d, k)
+        if isinstance(f.noise, FamilyNoise):  # one W per member
+            whitened = member_whitening(f.noise, members) @ block
+        else:  # W @ block[t] for every t as one product: block rows as [members*k, d] @ W'
+            flat = np.swapaxes(block, 1, 2).reshape(members * k, d) @ f.noise.whitening.T
+            whitened = np.swapaxes(flat.reshape(members, k, d), 1, 2)
+        out[sl] = whitened.reshape(out[sl].shape)
     return out

@@ -11,7 +11,7 @@ from factorgraph_ai.provenance import stamp
 
 from ..experiment_flags import add_experiment_flags, check_experiment_outputs, command_settings, save_result
 from ..run_scope import run_scope
-from .experiment import PLANTS, format_claims, format_rows, public, run_faults, run_scenario
+from .experiment import PLANTS, format_claims, format_rows, public, run_fault_goals, run_scenario
 from .figures import draw_delay_curve, draw_residuals, draw_window_sweep
 from .rules import RULES
 from .run_files import recorded_traces, render_fault_video
@@ -87,7 +87,7 @@ def _experiment(args: argparse.Namespace) -> dict[str, dict]:
         quick=args.quick, T=args.T, rule=args.rule, duration=args.duration, confirm=args.confirm,
         camera=args.camera,
     )  # fmt: skip
-    runs = {goal: run_faults(args.plant, args.seed, goal=goal, **options) for goal in goals}
+    runs = run_fault_goals(args.plant, args.seed, goals, **options)  # one batch for every goal
     for goal, result in runs.items():
         print(
             f"-- goals: {goal}"
