@@ -108,18 +108,19 @@ class Part:
 
 
 #: CPU seconds of each part, (``--quick``, full), measured with ``fgai reproduce [--quick]``
-#: on main with issue 20's batched fault runs (the "Provenance" section lists them; 2
-#: processes, load 3 to 5, 2026-12-16). Only their order matters: the longest parts start
-#: first and the short ones fill in beside them (so the last part to finish is a short one).
+#: after issue 20's batched fault runs (quick: on main at 5b568ce, load 3; full: with the
+#: issue-20-speed branch merged, load 5; the "Provenance" section lists them). Only their
+#: order matters: the longest parts start first and the short ones fill in beside them (so
+#: the last part to finish is a short one).
 _COST = {
-    "collision": (1.2, 1.9),
-    "table1": (0.8, 2.7),
-    "drawings": (0.8, 1.6),
-    "gtsam": (0.3, 0.6),
-    "faults-arm": (11.8, 32.2),
-    "faults-panda": (26.2, 79.5),
+    "collision": (1.6, 1.9),
+    "table1": (0.9, 2.7),
+    "drawings": (0.9, 1.6),
+    "gtsam": (0.6, 0.6),
+    "faults-arm": (14.1, 32.2),
+    "faults-panda": (44.0, 79.5),
     "faults-learning": (0.0, 14.4),
-    "panda": (11.7, 29.1),
+    "panda": (12.5, 29.1),
 }
 
 
