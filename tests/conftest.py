@@ -16,18 +16,19 @@ def pytest_xdist_make_scheduler(config, log):
 
     class ModulesAndGroups(LoadGroupScheduling):
         """xdist's loadgroup, but a test without a group goes with its module (loadgroup sends
-        each such test on its own, which recomputes module fixtures on every worker)."""
-
-        def add_node_collection(self, node, collection, group_names=None):
-            if group_names is not None:  # the groups first, then the modules in collection order
-                pairs = sorted(zip(collection, group_names), key=lambda pair: pair[1] is None)
-                collection, group_names = [c for c, _ in pairs], [g for _, g in pairs]
-            super().add_node_collection(node, collection, group_names)
+        each such test on its own, which recomputes module fixtures on every worker), and the
+        groups are handed out first (the collection itself keeps its order: the workers are
+        sent indices into it)."""
 
         def _split_scope(self, nodeid: str) -> str:
             if nodeid.rfind("@") > nodeid.rfind("]"):
                 return nodeid.split("@")[-1]
             return nodeid.split("::", 1)[0]
 
-    config.option.loadscopereorder = False  # keep the order above (not by tests per module)
+        def _assign_work_unit(self, node) -> None:
+            for scope in [s for s in self.workqueue if not s.endswith(".py")][::-1]:
+                self.workqueue.move_to_end(scope, last=False)  # a group's scope is its name
+            super()._assign_work_unit(node)
+
+    config.option.loadscopereorder = False  # the modules in collection order, not by size
     return ModulesAndGroups(config, log)
