@@ -203,9 +203,10 @@ def run_faults(
     arm, 2 s on the Panda: the claims are judged on it) or ``"step"`` (Table I's steps: the
     stress test); ``rule``: ``"per-tick"`` or ``"moving-sum"`` (``window`` ticks, default 50);
     ``confirm``: how long an isolation holds before recovery acts (s); ``camera``: CAMERAS."""
-    options = dict(quick=quick, T=T, window=window, rate=rate, variant=variant, rule=rule)
-    options.update(duration=duration, confirm=confirm, camera=camera)
-    return run_fault_goals(plant, seed, (goal,), **options)[goal]
+    results = run_fault_goals(
+        plant, seed, (goal,), quick, T, window, rate, variant, rule, duration, confirm, camera
+    )
+    return results[goal]
 
 
 def run_fault_goals(

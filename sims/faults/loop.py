@@ -324,8 +324,9 @@ class _Loop:
         self.blind: list[int] = []  # candidates no reduced model can leave out (nothing else sees them)
         for k in range(self.K if self.E else 0):
             try:
+                sensor, joint = self.cands[k]
                 self.gates.exclude(
-                    *self.cands[k], rows=np.arange(self.B + k * self.E, self.B + (k + 1) * self.E)
+                    sensor, joint, rows=np.arange(self.B + k * self.E, self.B + (k + 1) * self.E)
                 )
             except ObservabilityError:
                 self.blind.append(k)

@@ -14,6 +14,7 @@ from factorgraph_ai.models import make_controller
 from ..mujoco_health import CHECK_EVERY, check_torque
 from ..panda.model import load_panda
 from ..panda.sim import PandaSim
+from ..plant import MujocoPort
 from ..run_scope import scoped_settings
 from .setup import AUTHORS_CAMERA_HALF_WIDTH, CAMERA_STD, CONTROLLER_NAMES, UAIC_VARIANT, Rig, check_camera
 from .site_camera import site_camera
@@ -45,9 +46,7 @@ class PandaBatch:
         ]
         for sim in self.sims:
             sim.reset(POSE)
-        self.ports = [sim.port() for sim in self.sims]
-        if any(port is None for port in self.ports):
-            raise ValueError("the Panda's joints must have contiguous MuJoCo addresses (PandaSim.port())")
+        self.ports = [_port_of(sim) for sim in self.sims]
         self.batch, self.dt, self.source = batch, self.sims[0].dt, panda.source
         self.ticks = 0
         self._noise = np.empty((0, batch, 2, len(POSE)))
@@ -137,3 +136,11 @@ def panda_rig(camera: str = "planar") -> Rig:
 
 
 __all__ = ["panda_rig", "PandaBatch", "POSE", "UAIC_VARIANT"]
+
+
+def _port_of(sim: PandaSim) -> MujocoPort:
+    """A sim's MuJoCo port (the batch steps through it)."""
+    port = sim.port()
+    if port is None:
+        raise ValueError("the Panda's joints must have contiguous MuJoCo addresses (PandaSim.port())")
+    return port

@@ -7,6 +7,8 @@ row at once by a compiled kernel (_site_kernel.py); a chain with other joints ru
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike
@@ -100,7 +102,7 @@ class _SiteKinematics:
         rows = np.ascontiguousarray(np.reshape(q, (-1, q.shape[-1])), dtype=float)
         if self._q is None or self._q.shape != rows.shape or not np.array_equal(self._q, rows):
             p, j = np.empty((rows.shape[0], 3)), np.empty((rows.shape[0], 3, rows.shape[1]))
-            kernel = _site_kernel.KINEMATICS or _site_kernel.kinematics_numpy
+            kernel: Callable[..., None] = _site_kernel.KINEMATICS or _site_kernel.kinematics_numpy
             kernel(rows, *self.chain, p, j)
             self._q, self._p, self._j = rows.copy(), p, j
         return self._p, self._j
