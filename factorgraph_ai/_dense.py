@@ -56,10 +56,13 @@ class DenseBackend:
             self.maps: AffineMaps | None = None
             if self.is_affine:
                 self.maps = AffineMaps(graph.name, self.A, self.B, self.c, None, self.rows)
-                self.maps.precision_of = lambda: self.P
+                self.maps.precision_of = self._precision  # a bound method: the maps pickle
                 if asm.m > self.WHITENED_GRAM_ABOVE:
                     self.maps.set_latent_maps(self._whitened_gram())
             self.undetermined = self._undetermined(asm)
+
+    def _precision(self) -> np.ndarray:
+        return self.P
 
     @cached_property
     def P(self) -> np.ndarray:

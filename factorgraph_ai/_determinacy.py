@@ -36,6 +36,15 @@ class Factorisation:
         self._solver = solver
         self._selected: Any = None
 
+    def __getstate__(self) -> dict:
+        # qdldl's solver and the selected inverse (a closure) do not pickle: a copy (a
+        # controller sent to a worker, deepcopy) factorises H again, to the same numbers
+        return {**self.__dict__, "_solver": None, "_selected": None}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._solver = qdldl.Solver(self.hessian)
+
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """H^{-1} rhs for rhs [n] or [n, k] (columns as multiple right-hand sides)."""
         if rhs.ndim == 1:

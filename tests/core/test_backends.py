@@ -1,6 +1,8 @@
 """The two backends behind FreeEnergy: the same answers, the controllers' maps on dense affine
 graphs only, the symbolic analysis kept across Gauss-Newton iterations, one BLAS thread."""
 
+import pickle
+
 import numpy as np
 import pytest
 import qdldl
@@ -130,3 +132,17 @@ def test_nonlinear_backends_agree_with_each_other_and_gtsam():
     assert np.allclose(dense.covariance(data)["x"], sparse.covariance(data)["x"], atol=1e-9)
     check = fgai.gtsam_check(sparse, data)
     assert check.max_mode_difference < 1e-6, str(check)
+
+
+@pytest.mark.parametrize("backend", ["dense", "sparse"])
+def test_a_compiled_graph_pickles_with_its_maps_and_gives_the_same_answers(backend):
+    # a controller copied or sent to a worker carries its compiled graph (tests/hostile/test_copies.py)
+    graph = fgai.FactorGraph("affine")
+    x, y = graph.latent("x", 3), graph.observed("y", 3)
+    graph.gaussian(x, mean=np.zeros(3), variance=2.0, name="prior")
+    graph.gaussian(y, mean=2.0 * x, variance=0.5, name="sensor")
+    values = {"y": np.arange(3.0)}
+    fe = graph.compile(backend=backend)
+    copy = pickle.loads(pickle.dumps(fe))
+    assert np.array_equal(copy.mode(values)["x"], fe.mode(values)["x"])
+    assert np.array_equal(copy.covariance(values)["x"], fe.covariance(values)["x"])
