@@ -57,10 +57,13 @@ class DenseBackend:
             self.maps: AffineMaps | None = None
             if self.is_affine:
                 self.maps = AffineMaps(graph.name, self.A, self.B, self.c, None, self.rows)
-                self.maps.precision_of = lambda: self.P
+                self.maps.precision_of = self._precision  # a bound method: the maps pickle
                 if white is not None:
                     self.maps.set_latent_maps(white.maps())
             self.undetermined = self._undetermined(asm)
+
+    def _precision(self) -> np.ndarray:
+        return self.P
 
     @cached_property
     def P(self) -> np.ndarray:
@@ -150,8 +153,7 @@ class DenseBackend:
         of the work of a general inverse."""
         chol, root = self._cholesky  # type: ignore[misc]
         with small_products():
-            inv, info = lapack.dpotri(chol, lower=1, overwrite_c=1)  # the factor is not needed again
-        self._cholesky = None  # overwritten by potri
+            inv, info = lapack.dpotri(chol, lower=1)  # not in place: a copied backend may share it
         inv = mirror_lower(inv)  # the Cholesky factor has zeros above the diagonal (clean=1)
         inv /= root[:, None]  # in place: a fresh nz x nz array is page faults in a cold process
         inv /= root[None, :]
