@@ -16,6 +16,8 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
+from threadpoolctl import threadpool_limits
+
 from factorgraph_ai.files import staged_folder, write_text
 from factorgraph_ai.provenance import provenance
 
@@ -174,13 +176,15 @@ def _faults_arm(out: Path, quick: bool, say: Callable[[str], None]) -> list[Sect
 
 
 def _run_part(
-    index: int, out: Path, quick: bool, progress: bool, start: float
+    index: int, out: Path, quick: bool, progress: bool, start: float, blas_threads: int | None = None
 ) -> tuple[list[Section], PartTime]:
-    """Run part ``index`` (in a worker process or this one): its flattened sections and its time."""
+    """Run part ``index`` (in a worker process or this one): its flattened sections and its time.
+    ``blas_threads``: this process's share of the cores for BLAS (several processes at once)."""
     part = report_parts(out, quick, progress, start)[index]
     _progress(f"start: {part.label}", start)  # always (--no-progress drops the bars, not the parts' lines)
     wall, cpu = time.perf_counter(), time.process_time()
-    sections = [flatten(section) for section in part.run()]
+    with threadpool_limits(limits=blas_threads, user_api="blas"):
+        sections = [flatten(section) for section in part.run()]
     took = PartTime(part.label, time.perf_counter() - wall, time.process_time() - cpu)
     _progress(f"done:  {part.label} ({took.wall:.1f} s, CPU {took.cpu:.1f} s)", start)
     return sections, took
@@ -232,9 +236,12 @@ def _run_parts(out: Path, quick: bool, progress: bool, workers: int, start: floa
     runs parts itself (its imports are done) beside ``workers - 1`` spawned worker processes,
     each taking the next part, longest first, as it becomes free."""
     parts = report_parts(out, quick, progress, start)
-    args = (out, quick, progress, start)
     if workers == 1:
-        return [_run_part(i, *args) for i in range(len(parts))]
+        return [_run_part(i, out, quick, progress, start) for i in range(len(parts))]
+    # each process's BLAS on its share of the cores: OpenBLAS's own threads in two processes on
+    # two cores wait for each other (the Panda's fault part took 60 s of CPU beside another part,
+    # 35 s alone)
+    args = (out, quick, progress, start, max(1, (os.cpu_count() or 1) // workers))
     queue = _Queue(longest_first(parts))
     results: dict[int, tuple[list[Section], PartTime]] = {}
     errors: list[BaseException] = []
