@@ -14,12 +14,12 @@ import time
 
 import numpy as np
 
-#: shape -> steps N; each list brackets auto's limit (FreeEnergy.DENSE_LIMIT = 136 latent
-#: entries: N = 34 / 35 of the 4-D chain, 11 / 12 of the 12-D state; NONLINEAR_DENSE_LIMIT =
+#: shape -> steps N; each list brackets auto's limit (FreeEnergy.DENSE_LIMIT = 168 latent
+#: entries: N = 42 / 43 of the 4-D chain, 14 / 15 of the 12-D state; NONLINEAR_DENSE_LIMIT =
 #: 80: N = 40 / 41 of the 2-D pendulum), so the rows check the pick where it is closest
 SIZES = {
-    "cv chain": (5, 10, 30, 34, 35, 40, 50, 100),
-    "wide state": (5, 10, 11, 12, 14, 20, 50),
+    "cv chain": (5, 10, 30, 40, 42, 43, 50, 100),
+    "wide state": (5, 10, 12, 14, 15, 20, 50),
     "nonlinear": (5, 10, 30, 40, 41, 50, 100),
 }
 SHAPES = tuple(SIZES)

@@ -66,9 +66,10 @@ class FreeEnergy:
 
     #: "auto" compiles dense up to this many packed latent entries, sparse above: where a
     #: one-off declare + compile + mode + marginals costs about the same on both, warm in one
-    #: process (`fgai bench scale`'s backend rows) and cold in fresh processes (a 4-D chain
-    #: at 136 entries: dense 4.07 ms, sparse 3.80; at 160: 4.72 and 3.48), docs/large-graphs.md
-    DENSE_LIMIT = 136
+    #: process (`fgai bench scale`'s backend rows) and cold in fresh processes (after the
+    #: dense path's second pass: a 4-D chain at 160 entries dense 3.98 ms, sparse 4.19; at 180
+    #: 6.01 and 4.35; a 12-D state at 168: 4.63 and 4.62), docs/large-graphs.md
+    DENSE_LIMIT = 168
     #: the same limit for a graph with nonlinear means: dense Gauss-Newton re-forms and solves
     #: the nz x nz Hessian every iteration; on a pendulum chain dense 10.1 ms vs sparse 11.4 at
     #: 80 entries, 15.2 vs 13.7 at 90 (the same backend rows)
