@@ -368,8 +368,9 @@ def collector_paused() -> Iterator[None]:
 
     Compiling a graph declared node by node allocates tens of thousands of small arrays, and
     each collection they trigger walks every object the graph holds (at 1e4 steps, building
-    the Layout alone took 25 or 105 ms by whether a full collection fell inside it). Compile
-    makes no reference cycles, so nothing is left for the collector that it would have freed."""
+    the Layout alone took 25 or 105 ms by whether a full collection fell inside it). The few
+    cycles compile makes (a dense backend and its maps) are collected by the next collection
+    after it, so nothing is lost, only deferred."""
     enabled = gc.isenabled()
     gc.disable()
     try:
