@@ -110,19 +110,19 @@ class Part:
 
 
 #: CPU seconds of each part, (``--quick``, full), measured with ``fgai reproduce [--quick]``
-#: after issue 20's batched fault runs (quick: on main at 5b568ce, load 3; full: with the
-#: issue-20-speed branch merged, load 5; the "Provenance" section lists them). Only their
-#: order matters: the longest parts start first and the short ones fill in beside them (so
-#: the last part to finish is a short one).
+#: on a quiet machine (load 1 to 1.6; the "Provenance" section lists them): full with each
+#: process's BLAS share, quick on the reference goals only. Only their order matters: the
+#: longest parts start first and the short ones fill in beside them (so the last part to
+#: finish is a short one).
 _COST = {
-    "collision": (1.6, 1.9),
-    "table1": (0.9, 2.7),
-    "drawings": (0.9, 1.6),
-    "gtsam": (0.6, 0.6),
-    "faults-arm": (14.1, 32.2),
-    "faults-panda": (44.0, 79.5),
-    "faults-learning": (0.0, 14.4),
-    "panda": (12.5, 29.1),
+    "collision": (1.3, 1.8),
+    "table1": (0.8, 2.5),
+    "drawings": (1.0, 0.8),
+    "gtsam": (0.3, 0.3),
+    "faults-arm": (8.4, 30.3),
+    "faults-panda": (12.1, 35.3),
+    "faults-learning": (0.0, 11.5),
+    "panda": (11.5, 24.4),
 }
 
 
@@ -145,12 +145,14 @@ def report_parts(out: Path, quick: bool, progress: bool, start: float) -> list[P
         ("gtsam", "GTSAM cross-check at ticks of the closed-loop run", lambda: [gtsam_section(out)]),
         (
             "faults-arm",
-            "sensor faults on the 2-DOF arm (reference and step goals)",
+            "sensor faults on the 2-DOF arm (reference and step goals)"
+            + (", quick: reference goals" if quick else ""),
             lambda: _faults_arm(out, quick, say),
         ),
         (
             "faults-panda",
-            "sensor faults on the Panda (reference and step goals)" + (", quick" if quick else ""),
+            "sensor faults on the Panda (reference and step goals)"
+            + (", quick: reference goals" if quick else ""),
             lambda: faults_plant_sections("panda", out, quick, say),
         ),
         (

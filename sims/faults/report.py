@@ -103,12 +103,27 @@ def faults_plant_sections(
     plant: str, out: Path, quick: bool = False, progress: Callable[[str], None] | None = None
 ) -> list[Section]:
     """One plant's fault experiments ("analytic": the 2-DOF arm, "panda"), both goal schedules:
-    their sections (``fgai reproduce`` runs each plant as its own part, with its own label)."""
+    their sections (``fgai reproduce`` runs each plant as its own part, with its own label).
+    ``quick`` runs the reference goals only, where the claims are judged; the step goals'
+    stress test is named as not run (it doubles the runs, the bulk of ``--quick``'s time)."""
     say = progress or (lambda _: None)
     where = "2-DOF" if plant == "analytic" else "Panda"
-    say(f"sensor faults: {where}, reference and step goals (one batch)")
-    results = run_fault_goals(plant, 0, ("reference", "step"), quick=quick)
-    return [_one(result, plant, goal, out, quick, where) for goal, result in results.items()]
+    goals = ("reference",) if quick else ("reference", "step")
+    say(f"sensor faults: {where}, {' and '.join(goals)} goals (one batch)")
+    results = run_fault_goals(plant, 0, goals, quick=quick)
+    sections = [_one(result, plant, goal, out, quick, where) for goal, result in results.items()]
+    if quick:
+        flag = "" if plant == "analytic" else " --plant panda"
+        sections.append(
+            Section(f"{where}, {GOAL_NOTE['step']} (quick)", level=3).add(
+                not_comparable(
+                    f"the {where} fault claims on step goals (the stress test)",
+                    "not run in --quick: `fgai reproduce` (without --quick) or "
+                    f"`fgai faults{flag} --goal step`",
+                )
+            )
+        )
+    return sections
 
 
 def faults_learning_section(
@@ -117,30 +132,3 @@ def faults_learning_section(
     """Precision learning with the paper presets (not run in ``quick``)."""
     (progress or (lambda _: None))("sensor faults: precision learning with the paper presets")
     return _learning_section(out, quick)
-
-
-def faults_section(
-    out: Path,
-    quick: bool = False,
-    progress: Callable[[str], None] | None = None,
-    panda: bool = True,
-    learning: bool = True,
-) -> list[Section]:
-    """Run the fault experiments (2-DOF both schedules; the Panda's without ``quick``) and
-    precision learning, write their JSON and figures into ``out``, return the report's sections;
-    ``progress`` is told each experiment as it starts. ``panda=False`` / ``learning=False``
-    leave those out (``fgai reproduce`` runs them as parts of their own:
-    :func:`faults_plant_sections`, :func:`faults_learning_section`)."""
-    head = Section("Sensor faults (2-DOF arm, encoders + camera; the Panda)" + (" (quick)" if quick else ""))
-    sections = [head.add(INTRO), *faults_plant_sections("analytic", out, quick, progress)]
-    if panda and not quick:
-        sections += faults_plant_sections("panda", out, quick, progress)
-    if quick:
-        head.add(
-            not_comparable(
-                "the fault claims on the Panda", "not run in --quick: `fgai faults --plant panda --goal both`"
-            )
-        )
-    if learning:
-        sections.append(faults_learning_section(out, quick, progress))
-    return sections

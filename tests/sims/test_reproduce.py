@@ -27,7 +27,9 @@ def test_reproduce_quick_writes_a_complete_report(quick_report):
         assert (out / link).exists(), f"report links missing {link}"
     assert "collision.png" in report and "table1.csv" in report and "GTSAM" in report
     assert "-0.30" in report  # the AIC belief at 4 s, computed in the run
-    assert "faults_panda.json" in report and "faults_panda_step.json" in report  # quick runs them too
+    assert "faults_panda.json" in report  # quick runs the Panda's faults too, on reference goals
+    assert "faults_step.json" not in report and "faults_panda_step.json" not in report
+    assert report.count("not run in --quick: `fgai reproduce` (without --quick) or `fgai faults") == 2
     timed = re.findall(r"^- (.+): [0-9.]+ s / [0-9.]+ s$", report, re.M)  # Provenance: each part's time
     parts = report_parts(out, True, False, 0.0)
     assert timed == [part.label for part in parts]
