@@ -183,7 +183,7 @@ def _compile() -> tuple[Callable | None, Callable | None]:
     # without numba's reference counting: a tick allocates nothing, and each of the views it
     # takes of its buffers (a dozen) would pay an atomic incref and decref, a third of the
     # tick's time (0.19 of 0.56 us for the Panda's u-AIC, issue 23); the numbers are the same
-    options: dict[str, Any] = {"cache": True, "nogil": True, "_nrt": False}  # _nrt: not in numba's stubs
+    options: dict[str, Any] = {"cache": True, "nogil": True, "_nrt": False}  # _nrt: untyped in numba
     jit = numba.njit(**options)
     globals()["_fma"] = _fma_intrinsic()
     for name in ("_products", "_inputs", "_command", "_outputs", "_batch_inputs"):

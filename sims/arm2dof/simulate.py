@@ -120,7 +120,7 @@ class Trajectory:
         for k, v in self.extra.items():
             arrays[f"extra__{k}"] = np.asarray(v)
         with atomic_path(path) as tmp, open(tmp, "wb") as handle:
-            # numpy's stub types **kwds as also feeding allow_pickle: bool; these keys are field
+            # numpy's type hints read **kwds as also feeding allow_pickle: bool; these keys are field
             # names, never "allow_pickle"
             np.savez(handle, **arrays)  # type: ignore[arg-type]
         return path

@@ -48,7 +48,7 @@ def test_returns_sections_under_one_heading(quick_report):
 
 def test_panda_sections_returns_sections(tmp_path, monkeypatch):
     """panda_sections' own return value (the report above renders it): Section objects, one at
-    level 2 first, the rest below it; its experiments here on a stub run (the real ones are
+    level 2 first, the rest below it; its experiments here replaced by a small fake run (the real ones are
     read above)."""
     import factorgraph_ai.sims.panda.reproduction as reproduction
 
