@@ -15,6 +15,7 @@ from __future__ import annotations
 import copy
 import pickle
 import types
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -50,31 +51,33 @@ def _locate(arr: np.ndarray, owners: list[np.ndarray]) -> _View | None:
     return None
 
 
-def _encode(value: Any, owners: list[np.ndarray]) -> Any:
-    if isinstance(value, np.ndarray):
-        return _locate(value, owners) or value
+def _rebuild(value: Any, leaf: Callable[[Any], Any]) -> Any:
+    """``value`` with ``leaf`` applied to everything that is not a list, a plain tuple or a
+    plain dict; those are rebuilt around their items (the one walk encode and decode share)."""
     if isinstance(value, list):
-        return [_encode(v, owners) for v in value]
+        return [_rebuild(v, leaf) for v in value]
     if isinstance(value, tuple) and type(value) is tuple:
-        return tuple(_encode(v, owners) for v in value)
+        return tuple(_rebuild(v, leaf) for v in value)
     if isinstance(value, dict) and type(value) is dict:
-        return {k: _encode(v, owners) for k, v in value.items()}
-    return value
+        return {k: _rebuild(v, leaf) for k, v in value.items()}
+    return leaf(value)
+
+
+def _encode(value: Any, owners: list[np.ndarray]) -> Any:
+    """Every array inside ``value`` that is a view into one of ``owners``, as a :class:`_View`."""
+    return _rebuild(value, lambda v: (_locate(v, owners) or v) if isinstance(v, np.ndarray) else v)
 
 
 def _decode(value: Any, owners: list[np.ndarray]) -> Any:
-    if isinstance(value, _View):
-        owner = owners[value.owner]
-        view = np.ndarray(value.shape, owner.dtype, buffer=owner, offset=value.offset, strides=value.strides)
-        view.flags.writeable = value.writeable
-        return view
-    if isinstance(value, list):
-        return [_decode(v, owners) for v in value]
-    if isinstance(value, tuple) and type(value) is tuple:
-        return tuple(_decode(v, owners) for v in value)
-    if isinstance(value, dict) and type(value) is dict:
-        return {k: _decode(v, owners) for k, v in value.items()}
-    return value
+    """:func:`_encode` undone: each :class:`_View` a view into its owner again."""
+    return _rebuild(value, lambda v: _view_in(v, owners) if isinstance(v, _View) else v)
+
+
+def _view_in(where: _View, owners: list[np.ndarray]) -> np.ndarray:
+    owner = owners[where.owner]
+    view = np.ndarray(where.shape, owner.dtype, buffer=owner, offset=where.offset, strides=where.strides)
+    view.flags.writeable = where.writeable
+    return view
 
 
 def _local_function(value: Any, path: str, depth: int, seen: set[int]) -> tuple[str, str] | None:
