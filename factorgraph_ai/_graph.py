@@ -2,23 +2,20 @@
 
 from __future__ import annotations
 
-import functools
 import os
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ._errors import DimensionError, DuplicateNameError, ForeignNodeError, ModelError, UnknownNodeError
-from ._expr import Expr, as_expr, order_label
+from ._expr import Expr, as_expr
 from ._family import Family, FamilyExpr, as_family
+from ._node import Factor, Node
 from ._noise import (
-    FamilyNoise,
-    Noise,
     is_per_member,
+    one_noise,
     parse_family_noise,
     parse_noise_cached,
-    the_one_noise,
 )
 
 if TYPE_CHECKING:  # the compile module imports this one
@@ -27,111 +24,6 @@ if TYPE_CHECKING:  # the compile module imports this one
     from ._compile import FreeEnergy
 
 KINDS = ("latent", "observed", "given")
-
-
-@functools.cache
-def _identity(dim: int) -> np.ndarray:
-    """One read-only identity per dim, shared by every node's coefficient: a graph declared
-    node by node would otherwise allocate (and keep) a fresh np.eye per node."""
-    eye = np.eye(dim)
-    eye.setflags(write=False)
-    return eye
-
-
-@functools.cache
-def _zeros(dim: int) -> np.ndarray:
-    """The shared read-only constant of a node (see _identity)."""
-    zeros = np.zeros(dim)
-    zeros.setflags(write=False)
-    return zeros
-
-
-class Node(Expr):
-    """A variable of the graph. Used in an expression, it stands for its order 0."""
-
-    def __init__(self, graph: FactorGraph, name: str, kind: str, dim: int, orders: int = 1):
-        self.name = name
-        self.kind = kind
-        self.orders = orders
-        super().__init__(graph, dim, {(name, 0): _identity(dim)}, _zeros(dim), (), name, True)
-
-    def _linear_map(self, matrix: np.ndarray, label: str, atomic=True) -> Expr:
-        """matrix @ node: the matrix is its one coefficient (matrix @ I, bit for bit, without
-        the product), and its constant the shared zeros; the hot call of a graph declared
-        node by node (``F @ x_prev``). ``matrix`` is the caller's own copy (see __rmatmul__)."""
-        out = matrix.shape[0]
-        return Expr(self.graph, out, {(self.name, 0): matrix}, _zeros(out), (), label, atomic)
-
-    def d(self, k: int) -> Expr:
-        """The k-th generalised order of a latent (mu, mu', mu'' for k = 0, 1, 2)."""
-        if not isinstance(k, (int, np.integer)) or k < 0:
-            raise ModelError(f"node '{self.name}': d() takes an order 0, 1, 2, ..., not {k!r}")
-        if k >= self.orders:
-            what = (
-                "an input has only order 0"
-                if self.kind != "latent"
-                else f"it was declared with orders={self.orders}"
-            )
-            raise DimensionError(f"node '{self.name}' has no order {k}: {what}")
-        if k == 0:
-            return self
-        return Expr(
-            self.graph,
-            self.dim,
-            {(self.name, k): np.eye(self.dim)},
-            np.zeros(self.dim),
-            (),
-            order_label(self.name, k),
-            True,
-        )
-
-    @property
-    def size(self) -> int:
-        """Entries of this node in a packed vector: dim times orders."""
-        return self.dim * self.orders
-
-    def __repr__(self):
-        extra = f", orders={self.orders}" if self.orders > 1 else ""
-        return f"<{self.kind} node '{self.name}' dim={self.dim}{extra}>"
-
-
-@dataclass(frozen=True)
-class Factor:
-    """A Gaussian factor N(target; mean, Sigma): data, not a subclass.
-
-    A family factor (``count`` set) is ``count`` factors at once, members ``name[t]``, with
-    target and mean FamilyExprs and a shared Noise or a per-member FamilyNoise.
-    """
-
-    name: str
-    target: Expr | FamilyExpr
-    mean: Expr | FamilyExpr
-    noise: Noise | FamilyNoise
-    count: int | None = None
-
-    @functools.cached_property
-    def residual(self) -> Expr | FamilyExpr:
-        """target - mean, formed once (compile and the GTSAM bridge read it several times)."""
-        return self.target - self.mean
-
-    @property
-    def dim(self) -> int:
-        """Rows of one member's residual."""
-        return self.target.dim
-
-    @property
-    def members(self) -> int:
-        return 1 if self.count is None else self.count
-
-    @property
-    def logdet_covariance(self) -> float:
-        """ln|Sigma| summed over the members."""
-        if isinstance(self.noise, FamilyNoise):
-            return self.noise.logdet_covariance
-        return self.members * self.noise.logdet_covariance
-
-    def node_names(self) -> list[str]:
-        return sorted({name for name, _ in self.residual.slots()})
 
 
 class FactorGraph:
@@ -144,6 +36,7 @@ class FactorGraph:
         self._factor_names: set[str] = set()  # a set, so declaring is linear in the graph's size
         self._compiled: dict = {}
         self._noise_cache: dict = {}  # value -> parsed Noise (see _noise.parse_noise_cached)
+        self._coefficients: dict = {}  # (shape, bytes) -> validated read-only matrix (see _node)
 
     # -- nodes -----------------------------------------------------------------------------
     def _add_node(self, name: str, kind: str, dim: int, orders: int = 1, count: int | None = None):
@@ -155,6 +48,9 @@ class FactorGraph:
             )
         if name in self._factor_names:
             raise DuplicateNameError(f"graph '{self.name}' already has a factor named '{name}'")
+        if type(dim) is int and dim > 0 and orders == 1 and type(orders) is int and count is None:
+            node = self.nodes[name] = Node(self, name, kind, dim, 1)  # the common case, checked
+            return node
         if not isinstance(dim, (int, np.integer)) or dim < 1:
             raise DimensionError(f"node '{name}': dim must be a positive integer, got {dim!r}")
         if not isinstance(orders, (int, np.integer)) or orders < 1:
@@ -225,9 +121,7 @@ class FactorGraph:
             raise DuplicateNameError(f"graph '{self.name}' already has a factor or node named '{name}'")
         if isinstance(target, str):
             target = self.node(target)
-        noise = the_one_noise(
-            name, variance=variance, precision=precision, covariance=covariance, sigma=sigma
-        )
+        noise = one_noise(name, variance, precision, covariance, sigma)
         if isinstance(target, FamilyExpr) or isinstance(mean, FamilyExpr):
             factor = self._family_factor(name, target, mean, noise)
         else:
@@ -239,7 +133,8 @@ class FactorGraph:
     def _single_factor(self, name, target, mean, noise_given) -> Factor:
         if not isinstance(target, Expr):  # the message is formed only when it is needed
             target = as_expr(target, what=f"factor '{name}': target")
-        self._check_affine_target(name, target)
+        if target.nonlinear:
+            self._check_affine_target(name, target)
         if not isinstance(mean, Expr):
             mean = as_expr(mean, dim=target.dim, what=f"factor '{name}': mean")
         if mean.dim != target.dim:
@@ -248,7 +143,8 @@ class FactorGraph:
                 f"'{mean.label}' has dim "
                 f"{mean.dim}; slice, stack or multiply by a matrix so they match"
             )
-        self._check_nodes(name, target, mean)
+        if target.graph is not self or mean.graph is not self or mean.nonlinear:
+            self._check_nodes(name, target, mean)  # else: affine, of this graph, so it has nodes
         noise = parse_noise_cached(self._noise_cache, name, target.dim, *noise_given)
         return Factor(name, target, mean, noise)
 

@@ -10,6 +10,7 @@ precision or covariance leaves the float64 range (a variance of 1e-310 has the p
 from __future__ import annotations
 
 import contextlib
+import struct
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -45,6 +46,8 @@ class Noise:
 
 
 KINDS = ("variance", "precision", "covariance", "sigma")
+_F64 = np.dtype(np.float64)
+_pack_double = struct.Struct("=d").pack  # a float's bytes, as np.array(x).tobytes() gives them
 
 
 def the_one_noise(factor: str, **given) -> tuple[str, object]:
@@ -59,16 +62,38 @@ def the_one_noise(factor: str, **given) -> tuple[str, object]:
     return passed[0]
 
 
+def one_noise(factor: str, variance, precision, covariance, sigma) -> tuple[str, object]:
+    """the_one_noise without building keyword dicts: the per-call path of gaussian()."""
+    if (variance is None) + (precision is None) + (covariance is None) + (sigma is None) != 3:
+        the_one_noise(factor, variance=variance, precision=precision, covariance=covariance, sigma=sigma)
+    if covariance is not None:
+        return "covariance", covariance
+    if variance is not None:
+        return "variance", variance
+    if precision is not None:
+        return "precision", precision
+    return "sigma", sigma
+
+
 def parse_noise_cached(cache: dict, factor: str, dim: int, kind: str, value) -> Noise:
     """parse_noise, memoised on the value: a graph declared node by node passes the same Q
     and R to every step, and parsing (symmetry, Cholesky, inverse) was most of the cost of a
     gaussian() call. A cache hit also shares one Noise between the factors, so a long
-    per-node graph keeps fewer objects alive for the garbage collector to walk."""
-    arr = _noise_array(factor, kind, value)  # the type checks first: text is not the number 1.0
-    key = (kind, dim, arr.shape, arr.tobytes())
+    per-node graph keeps fewer objects alive for the garbage collector to walk.
+
+    The key is the value's exact bytes and shape (a float array or a Python float, whose
+    bytes are those of the 0-d array it becomes), so a hit means the same numbers; every
+    other value goes through the type checks first (text is not the number 1.0)."""
+    if type(value) is np.ndarray and value.dtype is _F64:
+        key = (kind, dim, value.shape, value.tobytes())
+    elif type(value) is float:
+        key = (kind, dim, (), _pack_double(value))
+    else:
+        value = _noise_array(factor, kind, value)
+        key = (kind, dim, value.shape, value.tobytes())
     noise = cache.get(key)
     if noise is None:
-        noise = cache[key] = parse_noise(factor, dim, kind, arr)
+        noise = cache[key] = parse_noise(factor, dim, kind, value)
     return noise
 
 
