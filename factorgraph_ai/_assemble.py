@@ -16,6 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._family import FamilyExpr
+from ._node import MappedNode, Node, identity
 from ._noise import FamilyNoise, member_precisions, member_whitening
 
 
@@ -169,20 +170,19 @@ def assemble(graph, layout, dense: bool = False, white: WhitenedGram | None = No
     stacked block (see same_shaped_groups)."""
     acc = _Dense if dense else _Coo
     coo_a, coo_b, coo_w = acc(), acc(), acc()
-    rows, nonlinear = {}, []
-    m = 0
-    for factor in graph.factors:  # every factor's rows first: a group's rows are not contiguous
-        rows[factor.name] = slice(m, m + factor.members * factor.dim)
-        m += factor.members * factor.dim
+    factors, nonlinear = graph.factors, []
+    rows, starts, m, log_norm = _row_ranges(factors)  # every factor's rows first: groups interleave
+    pairs = [node_pair(f) for f in factors]
     c = np.empty(m)
-    for group in same_shaped_groups(graph.factors, layout):
-        factor, members = group[0], len(group) if len(group) > 1 else group[0].members
+    for group in same_shaped_groups(factors, layout, pairs):
+        factor, members = factors[group[0]], len(group) if len(group) > 1 else factors[group[0]].members
         if white is not None:
             white.start(factor.noise, members)
         if len(group) > 1:
-            block, const = _place_group(group, layout, rows, coo_a, coo_b, white)
+            members_of = [factors[i] for i in group], [pairs[i] for i in group]
+            block, const = _place_group(*members_of, starts[group], layout, coo_a, coo_b, white)
         else:
-            row0 = rows[factor.name].start
+            row0 = int(starts[group[0]])
             block = row0 + np.arange(members * factor.dim).reshape(members, factor.dim)
             const = place_affine(factor.residual, members, layout, row0, coo_a, coo_b, white)
             for coef, part in factor.residual.nonlinear:
@@ -201,55 +201,125 @@ def assemble(graph, layout, dense: bool = False, white: WhitenedGram | None = No
         c,
         None if dense else coo_w.matrix((m, m)),
         rows,
-        0.5 * sum(f.logdet_covariance for f in graph.factors),
+        log_norm,
         nonlinear,
     )
 
 
-def same_shaped_groups(factors, layout) -> list[list]:
-    """The factors in groups, in the order each group first appears: affine single-node factors
-    with the same noise object and the same term shapes (a graph declared node by node shares
-    one Noise between its steps) form one group, placed as one stacked block like a family's
-    members; every other factor is a group of its own. Each (row, column) entry still gets its
-    contributions in the same order, so A, B, c and W are the same numbers, bit for bit."""
-    groups: list[list] = []
-    index: dict = {}
+def _row_ranges(factors) -> tuple[dict, np.ndarray, int, float]:
+    """(factor name -> slice of its rows, the first row of each factor, the row count, and
+    1/2 sum ln|Sigma|, summed in declaration order)."""
+    rows, starts, m, logdet = {}, [], 0, 0.0
     for factor in factors:
-        residual = factor.residual
-        if factor.count is not None or residual.nonlinear or isinstance(residual, FamilyExpr):
-            groups.append([factor])
+        size = factor.size
+        rows[factor.name] = slice(m, m + size)
+        starts.append(m)
+        m += size
+        logdet += factor.logdet_covariance
+    return rows, np.array(starts, dtype=np.int64), m, 0.5 * logdet
+
+
+def same_shaped_groups(factors, layout, pairs: list) -> list[list[int]]:
+    """The factors' positions in groups, in the order each group first appears: affine
+    single-node factors with the same noise object and the same term shapes (a graph declared
+    node by node shares one Noise between its steps) form one group, placed as one stacked
+    block like a family's members; every other factor is a group of its own. ``pairs`` holds
+    each factor's node_pair. Each (row, column) entry still gets its contributions in the
+    same order, so A, B, c and W are the same numbers, bit for bit."""
+    groups: list[list[int]] = []
+    index: dict = {}
+    latent = layout.z_slices
+    for i, (factor, pair) in enumerate(zip(factors, pairs)):
+        if pair is not None:  # target and mean of two nodes: the key without forming target - mean
+            target, other, coef = pair
+            dim = target.dim
+            shapes: tuple = ((target.name in latent, (dim, dim)), (other.name in latent, coef.shape))
+        elif factor.count is not None or not factor.is_affine or isinstance(factor.target, FamilyExpr):
+            groups.append([i])
             continue
-        shapes = tuple((layout.is_latent_slot(slot), coef.shape) for slot, coef in residual.terms.items())
-        key = (factor.dim, id(factor.noise), shapes)
-        if key in index:
-            groups[index[key]].append(factor)
         else:
+            dim = factor.dim
+            items = factor.residual.terms.items()
+            shapes = tuple((layout.is_latent_slot(slot), coef.shape) for slot, coef in items)
+        key = (dim, id(factor.noise), shapes)
+        position = index.get(key)
+        if position is None:
             index[key] = len(groups)
-            groups.append([factor])
+            groups.append([i])
+        else:
+            groups[position].append(i)
     return groups
 
 
-def _place_group(group, layout, rows, coo_z: _Coo, coo_w: _Coo, white: WhitenedGram | None):
-    """Place same-shaped single-node factors as one block of len(group) members: returns their
-    rows [K, dim] and constants [K, dim]."""
-    dim, count = group[0].dim, len(group)
-    block = np.array([rows[f.name].start for f in group])[:, None] + np.arange(dim)  # [K, dim]
+def node_pair(factor):
+    """(target node, mean node, the mean's coefficient) of ``node ~ N(M @ other, ...)`` or
+    ``node ~ N(other, ...)`` over two different single nodes, whose residual is
+    ``I @ node - M @ other`` with a zero constant; None for every other factor."""
+    target, mean = factor.target, factor.mean
+    if type(target) is not Node:
+        return None
+    if type(mean) is MappedNode:
+        other, coef = mean.node, mean.matrix
+    elif type(mean) is Node:
+        other, coef = mean, identity(mean.dim)
+    else:
+        return None
+    return None if other.name == target.name else (target, other, coef)
+
+
+def _place_group(group, pairs, first_rows, layout, coo_z: _Coo, coo_w: _Coo, white: WhitenedGram | None):
+    """Place same-shaped single-node factors (their node_pairs, their first rows [K]) as one
+    block of len(group) members: returns their rows [K, dim] and constants [K, dim]."""
+    dim = group[0].dim
+    block = first_rows[:, None] + np.arange(dim)  # [K, dim]
     row3 = block[:, :, None]
-    terms = [list(f.residual.terms.items()) for f in group]
-    for position, (slot, coef) in enumerate(terms[0]):
-        starts = np.array([layout.slot_start(items[position][0]) for items in terms])
-        cols = starts[:, None, None] + np.arange(coef.shape[1])  # [K, 1, k]
-        vals = np.stack([items[position][1] for items in terms])  # [K, dim, k]
-        latent = layout.is_latent_slot(slot)
-        (coo_z if latent else coo_w).add(row3, cols, vals)
+    placed = _node_pair_terms(pairs, layout)
+    if placed is None:
+        placed = _stacked_terms(group, layout)
+    for latent, starts, coef in placed[0]:
+        cols = starts[:, None, None] + np.arange(coef.shape[-1])  # [K, 1, k]
+        (coo_z if latent else coo_w).add(row3, cols, coef)
         if white is not None:
-            white.term(row3, cols, vals, latent)
-    const = np.empty((count, dim))
-    for t, factor in enumerate(group):
-        const[t] = factor.residual.const
+            white.term(row3, cols, coef, latent)
+    const = placed[1]
     if white is not None:
         white.const(row3, const)
     return block, const
+
+
+def _stacked_terms(group, layout) -> tuple[list, np.ndarray]:
+    """(latent, column starts [K], coefficients [K, dim, k]) of each term position, and the
+    constants [K, dim], from each factor's residual."""
+    terms = [list(f.residual.terms.items()) for f in group]
+    placed = []
+    for position, (slot, _) in enumerate(terms[0]):
+        starts = np.array([layout.slot_start(items[position][0]) for items in terms])
+        vals = np.stack([items[position][1] for items in terms])  # [K, dim, k]
+        placed.append((layout.is_latent_slot(slot), starts, vals))
+    const = np.empty((len(group), group[0].dim))
+    for t, factor in enumerate(group):
+        const[t] = factor.residual.const
+    return placed, const
+
+
+def _node_pair_terms(pairs, layout):
+    """_stacked_terms of a group of node pairs sharing one coefficient object (the graph's memo
+    gives every ``F @ x`` with the same numbers the same matrix): the terms I and -M broadcast
+    as [1, dim, k], the same numbers as each residual's, with no residual formed; None when the
+    group is not of that kind."""
+    first = pairs[0]
+    if first is None or any(p is None or p[2] is not first[2] for p in pairs):
+        return None
+    target, other, coef = first
+    placed = [
+        (
+            target.name in layout.z_slices,
+            layout.starts([p[0].name for p in pairs]),
+            identity(target.dim)[None],
+        ),
+        (other.name in layout.z_slices, layout.starts([p[1].name for p in pairs]), (-coef)[None]),
+    ]
+    return placed, np.zeros((len(pairs), target.dim))
 
 
 def _nonlinear(factor, coef, part, layout, row0: int, acc=_Coo) -> NonlinearTerm:

@@ -87,7 +87,7 @@ class FreeEnergy:
         self.graph = graph
         self.layout = layout = Layout(graph)
         if backend == "auto":
-            affine = all(not f.residual.nonlinear for f in graph.factors)
+            affine = all(f.is_affine for f in graph.factors)
             limit = self.DENSE_LIMIT if affine else self.NONLINEAR_DENSE_LIMIT
             backend = "dense" if layout.nz <= limit else "sparse"
         self.backend = backend

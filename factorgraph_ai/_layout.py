@@ -15,6 +15,8 @@ from ._errors import DataError, DimensionError
 from ._expr import order_label
 from .values import float_array
 
+_F64 = np.dtype(np.float64)
+
 
 class Layout:
     def __init__(self, graph):
@@ -24,25 +26,43 @@ class Layout:
         self.nodes = {n.name: n for n in graph.nodes.values()}
         self.z_slices: dict[str, slice] = {}
         self.slot_slices: dict[tuple[str, int], slice] = {}  # single nodes only
+        self.nz = self._place_latents()
+        self.w_slices: dict[str, slice] = {}
+        offset = 0
+        for node in self.inputs:
+            width = node.dim * _count(node)
+            self.w_slices[node.name] = sl = slice(offset, offset + width)
+            if not node.is_family:
+                self.slot_slices[(node.name, 0)] = sl
+            offset += width
+        self.nw = offset
+        self.latent_names = [n.name for n in self.latents]
+        self._starts = {name: sl.start for name, sl in self.w_slices.items()}
+        self._starts.update((name, sl.start) for name, sl in self.z_slices.items())
+
+    def starts(self, names: list) -> np.ndarray:
+        """The first entry of z (latents) or w (inputs) of each named node, as one int array:
+        the column starts of a stacked block of single-node factors (see _assemble)."""
+        return np.fromiter(map(self._starts.__getitem__, names), dtype=np.int64, count=len(names))
+
+    def _place_latents(self) -> int:
+        """z_slices and the single latents' slot_slices; returns nz. A single node of one order
+        (every node of a graph declared node by node) shares one slice object between both."""
         offset = 0
         for node in self.latents:
-            self.z_slices[node.name] = slice(offset, offset + node.size * _count(node))
-            if _count(node) == 1 and not node.is_family:
+            width = node.size * _count(node)
+            self.z_slices[node.name] = sl = slice(offset, offset + width)
+            if node.is_family:
+                pass
+            elif node.orders == 1:
+                self.slot_slices[(node.name, 0)] = sl
+            else:
                 for k in range(node.orders):
                     self.slot_slices[(node.name, k)] = slice(
                         offset + k * node.dim, offset + (k + 1) * node.dim
                     )
-            offset += node.size * _count(node)
-        self.nz = offset
-        self.w_slices: dict[str, slice] = {}
-        offset = 0
-        for node in self.inputs:
-            self.w_slices[node.name] = slice(offset, offset + node.dim * _count(node))
-            if not node.is_family:
-                self.slot_slices[(node.name, 0)] = slice(offset, offset + node.dim)
-            offset += node.dim * _count(node)
-        self.nw = offset
-        self.latent_names = [n.name for n in self.latents]
+            offset += width
+        return offset
 
     def is_latent_slot(self, slot) -> bool:
         return slot[0] in self.z_slices
@@ -101,7 +121,12 @@ class Layout:
         arrays = []
         batch = None
         for node in nodes:
-            arr = float_array(values[node.name], f"{what}['{node.name}']")
+            arr = values[node.name]
+            if type(arr) is np.ndarray and arr.dtype is _F64 and arr.ndim == 1 and not node.is_family:
+                if arr.shape[0] == node.size:  # a float vector of the right length: what float_array
+                    arrays.append(arr)  # would return (concatenate copies it; finiteness below)
+                    continue
+            arr = float_array(arr, f"{what}['{node.name}']")
             if node.is_family:
                 arr = _flatten_family(arr, node, what)
             elif arr.ndim == 0 and node.size == 1:

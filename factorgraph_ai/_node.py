@@ -182,6 +182,11 @@ class Factor:
         return self._residual
 
     @property
+    def is_affine(self) -> bool:
+        """No nonlinear part in target or mean (read without forming the residual)."""
+        return not (self._target.nonlinear or self._mean.nonlinear)
+
+    @property
     def dim(self) -> int:
         """Rows of one member's residual."""
         return self.target.dim
@@ -191,11 +196,19 @@ class Factor:
         return 1 if self.count is None else self.count
 
     @property
+    def size(self) -> int:
+        """Rows of all members' residuals."""
+        return self._target.dim if self._count is None else self._count * self._target.dim
+
+    @property
     def logdet_covariance(self) -> float:
         """ln|Sigma| summed over the members."""
-        if isinstance(self.noise, FamilyNoise):
-            return self.noise.logdet_covariance
-        return self.members * self.noise.logdet_covariance
+        noise = self._noise
+        if self._count is None:
+            return noise.logdet_covariance  # one factor's Noise (1 * ln|Sigma|, exactly)
+        if isinstance(noise, FamilyNoise):
+            return noise.logdet_covariance
+        return self._count * noise.logdet_covariance
 
     def node_names(self) -> list[str]:
         return sorted({name for name, _ in self.residual.slots()})
