@@ -174,7 +174,7 @@ def assemble(graph, layout, dense: bool = False, white: WhitenedGram | None = No
     rows, starts, m, log_norm = _row_ranges(factors)  # every factor's rows first: groups interleave
     pairs = [node_pair(f) for f in factors]
     c = np.empty(m)
-    for group in same_shaped_groups(factors, layout, pairs):
+    for group in same_shaped_groups(factors, layout.z_slices, pairs):
         factor, members = factors[group[0]], len(group) if len(group) > 1 else factors[group[0]].members
         if white is not None:
             white.start(factor.noise, members)
@@ -219,29 +219,33 @@ def _row_ranges(factors) -> tuple[dict, np.ndarray, int, float]:
     return rows, np.array(starts, dtype=np.int64), m, 0.5 * logdet
 
 
-def same_shaped_groups(factors, layout, pairs: list) -> list[list[int]]:
+def same_shaped_groups(factors, latent: dict, pairs: list) -> list[list[int]]:
     """The factors' positions in groups, in the order each group first appears: affine
     single-node factors with the same noise object and the same term shapes (a graph declared
     node by node shares one Noise between its steps) form one group, placed as one stacked
-    block like a family's members; every other factor is a group of its own. ``pairs`` holds
-    each factor's node_pair. Each (row, column) entry still gets its contributions in the
-    same order, so A, B, c and W are the same numbers, bit for bit."""
+    block like a family's members; every other factor is a group of its own. ``latent`` holds
+    the latents' names (Layout.z_slices), ``pairs`` each factor's node_pair. Each (row,
+    column) entry still gets its contributions in the same order, so A, B, c and W are the
+    same numbers, bit for bit."""
     groups: list[list[int]] = []
     index: dict = {}
-    latent = layout.z_slices
+    pair_keys: dict = {}  # (noise, coefficient, node names' kinds) -> key: a node pair's key, built once
     for i, (factor, pair) in enumerate(zip(factors, pairs)):
         if pair is not None:  # target and mean of two nodes: the key without forming target - mean
             target, other, coef = pair
-            dim = target.dim
-            shapes: tuple = ((target.name in latent, (dim, dim)), (other.name in latent, coef.shape))
+            noise = factor.noise
+            short = (id(noise), id(coef), target.name in latent, other.name in latent)
+            key = pair_keys.get(short)
+            if key is None:
+                dim = target.dim
+                shapes = ((short[2], (dim, dim)), (short[3], coef.shape))
+                key = pair_keys[short] = (dim, id(noise), shapes)
         elif factor.count is not None or not factor.is_affine or isinstance(factor.target, FamilyExpr):
             groups.append([i])
             continue
         else:
-            dim = factor.dim
             items = factor.residual.terms.items()
-            shapes = tuple((layout.is_latent_slot(slot), coef.shape) for slot, coef in items)
-        key = (dim, id(factor.noise), shapes)
+            key = (factor.dim, id(factor.noise), tuple((slot[0] in latent, c.shape) for slot, c in items))
         position = index.get(key)
         if position is None:
             index[key] = len(groups)

@@ -23,44 +23,40 @@ class Layout:
         self.graph_name = graph.name
         self.latents = graph.latents
         self.inputs = graph.inputs
-        self.nodes = {n.name: n for n in graph.nodes.values()}
+        self.nodes = dict(graph.nodes)
         self.z_slices: dict[str, slice] = {}
-        self.slot_slices: dict[tuple[str, int], slice] = {}  # single nodes only
-        self.nz = self._place_latents()
         self.w_slices: dict[str, slice] = {}
-        offset = 0
-        for node in self.inputs:
-            width = node.dim * _count(node)
-            self.w_slices[node.name] = sl = slice(offset, offset + width)
-            if not node.is_family:
-                self.slot_slices[(node.name, 0)] = sl
-            offset += width
-        self.nw = offset
+        self.slot_slices: dict[tuple[str, int], slice] = {}  # single nodes only
+        self._starts: dict[str, int] = {}  # node name -> its first entry of z or w
+        self._name_sets: dict[str, frozenset] = {}  # which -> the names pack expects (see _names)
+        self.nz = self._place(self.latents, self.z_slices, latent=True)
+        self.nw = self._place(self.inputs, self.w_slices, latent=False)
         self.latent_names = [n.name for n in self.latents]
-        self._starts = {name: sl.start for name, sl in self.w_slices.items()}
-        self._starts.update((name, sl.start) for name, sl in self.z_slices.items())
 
     def starts(self, names: list) -> np.ndarray:
         """The first entry of z (latents) or w (inputs) of each named node, as one int array:
         the column starts of a stacked block of single-node factors (see _assemble)."""
         return np.fromiter(map(self._starts.__getitem__, names), dtype=np.int64, count=len(names))
 
-    def _place_latents(self) -> int:
-        """z_slices and the single latents' slot_slices; returns nz. A single node of one order
-        (every node of a graph declared node by node) shares one slice object between both."""
-        offset = 0
-        for node in self.latents:
-            width = node.size * _count(node)
-            self.z_slices[node.name] = sl = slice(offset, offset + width)
+    def _place(self, nodes: list, slices: dict, latent: bool) -> int:
+        """The slices of ``nodes`` one after another (a latent with all its orders, an input
+        with order 0; a family member-major) and their single nodes' slot_slices; returns the
+        width. A single node of one order (every node of a graph declared node by node) shares
+        one slice object between both."""
+        offset, slots, starts = 0, self.slot_slices, self._starts
+        for node in nodes:
+            name, dim = node.name, node.dim
+            orders = node.orders if latent else 1
+            width = dim * orders * (node.count if node.is_family else 1)
+            slices[name] = sl = slice(offset, offset + width)
+            starts[name] = offset
             if node.is_family:
                 pass
-            elif node.orders == 1:
-                self.slot_slices[(node.name, 0)] = sl
+            elif orders == 1:
+                slots[(name, 0)] = sl
             else:
-                for k in range(node.orders):
-                    self.slot_slices[(node.name, k)] = slice(
-                        offset + k * node.dim, offset + (k + 1) * node.dim
-                    )
+                for k in range(orders):
+                    slots[(name, k)] = slice(offset + k * dim, offset + (k + 1) * dim)
             offset += width
         return offset
 
@@ -103,21 +99,8 @@ class Layout:
         what = "beliefs" if which == "beliefs" else "data"
         if not isinstance(values, dict):
             raise DataError(f"{what} must be a dict from node name to array, got {type(values).__name__}")
-        names = {n.name for n in nodes}
-        missing = [n.name for n in nodes if n.name not in values]
-        extra = [k for k in values if k not in names]
-        if missing:
-            raise DataError(
-                f"{what} for graph '{self.graph_name}' miss {', '.join(repr(m) for m in missing)}; "
-                f"expected keys: {', '.join(repr(n) for n in names) or 'none'}"
-            )
-        if extra:
-            kinds = "latents" if which == "beliefs" else "observed or given inputs"
-            raise DataError(
-                f"{what} for graph '{self.graph_name}' have unknown key(s) "
-                f"{', '.join(repr(e) for e in extra)}; "
-                f"its {kinds} are: {', '.join(repr(n) for n in names) or 'none'}"
-            )
+        if values.keys() != self._names(which, nodes):  # one set comparison in C when the keys are right
+            self._refuse_keys(values, nodes, what, which)
         arrays = []
         batch = None
         for node in nodes:
@@ -154,6 +137,30 @@ class Layout:
             raise DataError(self.describe_nonfinite(packed, which))
         return packed, batch
 
+    def _names(self, which: str, nodes: list) -> frozenset:
+        """The names ``pack`` expects for ``which``, as a set formed once per layout."""
+        names = self._name_sets.get(which)
+        if names is None:
+            names = self._name_sets[which] = frozenset(n.name for n in nodes)
+        return names
+
+    def _refuse_keys(self, values: dict, nodes: list, what: str, which: str) -> None:
+        """The DataError naming the missing or unknown keys of ``values``."""
+        names = {n.name for n in nodes}
+        missing = [n.name for n in nodes if n.name not in values]
+        extra = [k for k in values if k not in names]
+        if missing:
+            raise DataError(
+                f"{what} for graph '{self.graph_name}' miss {', '.join(repr(m) for m in missing)}; "
+                f"expected keys: {', '.join(repr(n) for n in names) or 'none'}"
+            )
+        kinds = "latents" if which == "beliefs" else "observed or given inputs"
+        raise DataError(
+            f"{what} for graph '{self.graph_name}' have unknown key(s) "
+            f"{', '.join(repr(e) for e in extra)}; "
+            f"its {kinds} are: {', '.join(repr(n) for n in names) or 'none'}"
+        )
+
     def describe_nonfinite(self, packed: np.ndarray, which: str) -> str:
         slices = self.z_slices if which == "beliefs" else self.w_slices
         what = "beliefs" if which == "beliefs" else "data"
@@ -176,9 +183,12 @@ class Layout:
         """Named arrays from packed z or w: [size] per node, [count, size] per family."""
         slices = self.z_slices if which == "beliefs" else self.w_slices
         out = {}
+        # unbatched: one copy of z and each node's entries a contiguous view of it (a copy per
+        # node cost most of unpacking a graph declared node by node); no caller sees z itself
+        private = z.copy() if z.ndim == 1 else None
         for name, sl in slices.items():
             node = self.nodes[name]
-            part = z[..., sl].copy()
+            part = private[sl] if private is not None else z[..., sl].copy()
             if node.is_family:
                 width = node.size if which == "beliefs" else node.dim
                 part = part.reshape(z.shape[:-1] + (node.count, width))

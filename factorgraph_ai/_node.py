@@ -146,29 +146,25 @@ class MappedNode(Expr):
 
 
 class Factor:
-    """A Gaussian factor N(target; mean, Sigma): data, not a subclass (its fields are read-only).
+    """A Gaussian factor N(target; mean, Sigma): data, not a subclass (its fields are read, not rewritten).
 
     A family factor (``count`` set) is ``count`` factors at once, members ``name[t]``, with
     target and mean FamilyExprs and a shared Noise or a per-member FamilyNoise.
     """
 
-    # private slots behind read-only properties: a record cheap to create (a frozen
-    # dataclass's object.__setattr__ per field cost 0.7 us of a 3 us gaussian() call)
-    __slots__ = ("_name", "_target", "_mean", "_noise", "_count", "_residual")
+    # plain slots: declaring 10^4 factors one call at a time, and compiling them, read and
+    # write these a few times each (a frozen dataclass's object.__setattr__ per field cost
+    # 0.7 us of a 3 us gaussian() call, a read-only property 60 ns per read). Treat them as
+    # read-only: compile() caches its result by the graph's node and factor counts.
+    __slots__ = ("name", "target", "mean", "noise", "count", "_residual")
 
     def __init__(self, name: str, target, mean, noise, count: int | None = None):
-        self._name = name
-        self._target = target
-        self._mean = mean
-        self._noise = noise
-        self._count = count
+        self.name = name
+        self.target = target
+        self.mean = mean
+        self.noise = noise
+        self.count = count
         self._residual = None
-
-    name = property(lambda self: self._name, doc="The factor's name (members name[t] in a family).")
-    target = property(lambda self: self._target, doc="The Expr or FamilyExpr the Gaussian is over.")
-    mean = property(lambda self: self._mean, doc="Its mean: an Expr, FamilyExpr or Nonlinear.")
-    noise = property(lambda self: self._noise, doc="A shared Noise, or a per-member FamilyNoise.")
-    count = property(lambda self: self._count, doc="Members of a family factor; None for one factor.")
 
     def __repr__(self):
         members = "" if self.count is None else f", count={self.count}"
@@ -178,13 +174,13 @@ class Factor:
     def residual(self):
         """target - mean, formed once (compile and the GTSAM bridge read it several times)."""
         if self._residual is None:
-            self._residual = self._target - self._mean
+            self._residual = self.target - self.mean
         return self._residual
 
     @property
     def is_affine(self) -> bool:
         """No nonlinear part in target or mean (read without forming the residual)."""
-        return not (self._target.nonlinear or self._mean.nonlinear)
+        return not (self.target.nonlinear or self.mean.nonlinear)
 
     @property
     def dim(self) -> int:
@@ -198,17 +194,17 @@ class Factor:
     @property
     def size(self) -> int:
         """Rows of all members' residuals."""
-        return self._target.dim if self._count is None else self._count * self._target.dim
+        return self.target.dim if self.count is None else self.count * self.target.dim
 
     @property
     def logdet_covariance(self) -> float:
         """ln|Sigma| summed over the members."""
-        noise = self._noise
-        if self._count is None:
+        noise = self.noise
+        if self.count is None:
             return noise.logdet_covariance  # one factor's Noise (1 * ln|Sigma|, exactly)
         if isinstance(noise, FamilyNoise):
             return noise.logdet_covariance
-        return self._count * noise.logdet_covariance
+        return self.count * noise.logdet_covariance
 
     def node_names(self) -> list[str]:
         return sorted({name for name, _ in self.residual.slots()})
