@@ -9,6 +9,7 @@ the residual into rw = W r and the free energy into 1/2 |rw|^2 + 1/2 sum ln|Sigm
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -16,8 +17,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._family import FamilyExpr
-from ._node import MappedNode, Node, identity
+from ._node import identity
 from ._noise import FamilyNoise, member_precisions, member_whitening
+from ._ranges import Ranges
 
 
 @dataclass
@@ -39,7 +41,7 @@ class Assembly:
     B: sp.csr_matrix  # [m, nw]
     c: np.ndarray  # [m]
     W: sp.csr_matrix | None  # [m, m] block-diagonal whitening (None when assembled dense)
-    rows: dict  # factor name -> slice of its rows (all members)
+    rows: Mapping  # factor name -> slice of its rows (all members), see _ranges.Ranges
     log_norm: float
     nonlinear: list = field(default_factory=list)
 
@@ -172,7 +174,7 @@ def assemble(graph, layout, dense: bool = False, white: WhitenedGram | None = No
     coo_a, coo_b, coo_w = acc(), acc(), acc()
     factors, nonlinear = graph.factors, []
     rows, starts, m, log_norm = _row_ranges(factors)  # every factor's rows first: groups interleave
-    pairs = [node_pair(f) for f in factors]
+    pairs = [f.node_pair() for f in factors]
     c = np.empty(m)
     for group in same_shaped_groups(factors, layout.z_slices, pairs):
         factor, members = factors[group[0]], len(group) if len(group) > 1 else factors[group[0]].members
@@ -206,17 +208,17 @@ def assemble(graph, layout, dense: bool = False, white: WhitenedGram | None = No
     )
 
 
-def _row_ranges(factors) -> tuple[dict, np.ndarray, int, float]:
-    """(factor name -> slice of its rows, the first row of each factor, the row count, and
-    1/2 sum ln|Sigma|, summed in declaration order)."""
-    rows, starts, m, logdet = {}, [], 0, 0.0
-    for factor in factors:
-        size = factor.size
-        rows[factor.name] = slice(m, m + size)
-        starts.append(m)
-        m += size
+def _row_ranges(factors) -> tuple[Ranges, np.ndarray, int, float]:
+    """(the factors' row Ranges, the first row of each factor, the row count, and 1/2 sum
+    ln|Sigma|, summed in declaration order)."""
+    index, bounds, m, logdet = {}, [0], 0, 0.0
+    for i, factor in enumerate(factors):
+        index[factor.name] = i
+        m += factor.size
+        bounds.append(m)
         logdet += factor.logdet_covariance
-    return rows, np.array(starts, dtype=np.int64), m, 0.5 * logdet
+    bounds_array = np.array(bounds, dtype=np.int64)
+    return Ranges(index, bounds), bounds_array[:-1], m, 0.5 * logdet
 
 
 def same_shaped_groups(factors, latent: dict, pairs: list) -> list[list[int]]:
@@ -224,7 +226,7 @@ def same_shaped_groups(factors, latent: dict, pairs: list) -> list[list[int]]:
     single-node factors with the same noise object and the same term shapes (a graph declared
     node by node shares one Noise between its steps) form one group, placed as one stacked
     block like a family's members; every other factor is a group of its own. ``latent`` holds
-    the latents' names (Layout.z_slices), ``pairs`` each factor's node_pair. Each (row,
+    the latents' names (Layout.z_slices), ``pairs`` each factor's Factor.node_pair(). Each (row,
     column) entry still gets its contributions in the same order, so A, B, c and W are the
     same numbers, bit for bit."""
     groups: list[list[int]] = []
@@ -255,24 +257,8 @@ def same_shaped_groups(factors, latent: dict, pairs: list) -> list[list[int]]:
     return groups
 
 
-def node_pair(factor):
-    """(target node, mean node, the mean's coefficient) of ``node ~ N(M @ other, ...)`` or
-    ``node ~ N(other, ...)`` over two different single nodes, whose residual is
-    ``I @ node - M @ other`` with a zero constant; None for every other factor."""
-    target, mean = factor.target, factor.mean
-    if type(target) is not Node:
-        return None
-    if type(mean) is MappedNode:
-        other, coef = mean.node, mean.matrix
-    elif type(mean) is Node:
-        other, coef = mean, identity(mean.dim)
-    else:
-        return None
-    return None if other.name == target.name else (target, other, coef)
-
-
 def _place_group(group, pairs, first_rows, layout, coo_z: _Coo, coo_w: _Coo, white: WhitenedGram | None):
-    """Place same-shaped single-node factors (their node_pairs, their first rows [K]) as one
+    """Place same-shaped single-node factors (their Factor.node_pair()s, their first rows [K]) as one
     block of len(group) members: returns their rows [K, dim] and constants [K, dim]."""
     dim = group[0].dim
     block = first_rows[:, None] + np.arange(dim)  # [K, dim]

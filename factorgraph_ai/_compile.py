@@ -94,15 +94,23 @@ class FreeEnergy:
         self.engine: DenseBackend | SparseBackend = (
             DenseBackend(graph, layout) if backend == "dense" else SparseBackend(graph, layout)
         )
-        self.terms = [(factor, self.engine.rows[factor.name]) for factor in graph.factors]
+        self._factor_count = len(graph.factors)  # the factors compiled (a graph only appends)
         self.is_affine = self.engine.is_affine
         self.log_norm = self.engine.log_norm
         self.undetermined = self.engine.undetermined
 
+    @cached_property
+    def terms(self) -> list:
+        """(factor, slice of its rows) of every compiled factor, formed when first read (printing,
+        the GTSAM bridge): 10^4 tuples kept from compile would each be walked by every later
+        garbage collection."""
+        rows = self.engine.rows
+        return [(factor, rows[factor.name]) for factor in self.graph.factors[: self._factor_count]]
+
     @property
     def m(self) -> int:
         """Rows of the stacked residual."""
-        return sum(sl.stop - sl.start for _, sl in self.terms)
+        return self.engine.assembly.m if self.is_sparse else sum(sl.stop - sl.start for _, sl in self.terms)
 
     @property
     def is_sparse(self) -> bool:

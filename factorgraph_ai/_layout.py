@@ -13,6 +13,7 @@ import scipy.sparse as sp
 
 from ._errors import DataError, DimensionError
 from ._expr import order_label
+from ._ranges import Ranges, SlotRanges
 from .values import float_array
 
 _F64 = np.dtype(np.float64)
@@ -24,13 +25,13 @@ class Layout:
         self.latents = graph.latents
         self.inputs = graph.inputs
         self.nodes = dict(graph.nodes)
-        self.z_slices: dict[str, slice] = {}
-        self.w_slices: dict[str, slice] = {}
-        self.slot_slices: dict[tuple[str, int], slice] = {}  # single nodes only
         self._starts: dict[str, int] = {}  # node name -> its first entry of z or w
         self._name_sets: dict[str, frozenset] = {}  # which -> the names pack expects (see _names)
-        self.nz = self._place(self.latents, self.z_slices, latent=True)
-        self.nw = self._place(self.inputs, self.w_slices, latent=False)
+        self.z_slices = self._place(self.latents, latent=True)
+        self.w_slices = self._place(self.inputs, latent=False)
+        self.nz, self.nw = self.z_slices.total, self.w_slices.total
+        # (node name, order) -> slice, single nodes only
+        self.slot_slices = SlotRanges((self.z_slices, self.w_slices), self.nodes)
         self.latent_names = [n.name for n in self.latents]
 
     def starts(self, names: list) -> np.ndarray:
@@ -38,27 +39,17 @@ class Layout:
         the column starts of a stacked block of single-node factors (see _assemble)."""
         return np.fromiter(map(self._starts.__getitem__, names), dtype=np.int64, count=len(names))
 
-    def _place(self, nodes: list, slices: dict, latent: bool) -> int:
-        """The slices of ``nodes`` one after another (a latent with all its orders, an input
-        with order 0; a family member-major) and their single nodes' slot_slices; returns the
-        width. A single node of one order (every node of a graph declared node by node) shares
-        one slice object between both."""
-        offset, slots, starts = 0, self.slot_slices, self._starts
-        for node in nodes:
-            name, dim = node.name, node.dim
-            orders = node.orders if latent else 1
-            width = dim * orders * (node.count if node.is_family else 1)
-            slices[name] = sl = slice(offset, offset + width)
+    def _place(self, nodes: list, latent: bool) -> Ranges:
+        """The ranges of ``nodes`` one after another (a latent with all its orders, an input
+        with order 0; a family member-major)."""
+        index, bounds, offset, starts = {}, [0], 0, self._starts
+        for i, node in enumerate(nodes):
+            name = node.name
+            index[name] = i
             starts[name] = offset
-            if node.is_family:
-                pass
-            elif orders == 1:
-                slots[(name, 0)] = sl
-            else:
-                for k in range(orders):
-                    slots[(name, k)] = slice(offset + k * dim, offset + (k + 1) * dim)
-            offset += width
-        return offset
+            offset += node.dim * (node.orders if latent else 1) * (node.count if node.is_family else 1)
+            bounds.append(offset)
+        return Ranges(index, bounds)
 
     def is_latent_slot(self, slot) -> bool:
         return slot[0] in self.z_slices

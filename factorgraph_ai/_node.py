@@ -156,15 +156,40 @@ class Factor:
     # write these a few times each (a frozen dataclass's object.__setattr__ per field cost
     # 0.7 us of a 3 us gaussian() call, a read-only property 60 ns per read). Treat them as
     # read-only: compile() caches its result by the graph's node and factor counts.
-    __slots__ = ("name", "target", "mean", "noise", "count", "_residual")
+    __slots__ = ("name", "target", "_mean", "noise", "count", "_residual")
 
     def __init__(self, name: str, target, mean, noise, count: int | None = None):
         self.name = name
         self.target = target
-        self.mean = mean
+        if type(mean) is MappedNode and mean.graph is target.graph:
+            mean = (mean.node.name, mean.matrix)  # str and array: no object for the collector to walk
+        self._mean = mean
         self.noise = noise
         self.count = count
         self._residual = None
+
+    @property
+    def mean(self):
+        """The mean: an Expr, FamilyExpr or Nonlinear (``M @ node`` is rebuilt from its parts)."""
+        mean = self._mean
+        if type(mean) is tuple:
+            return MappedNode(self.target.graph.nodes[mean[0]], mean[1])
+        return mean
+
+    def node_pair(self):
+        """(target node, mean node, the mean's coefficient) of ``node ~ N(M @ other, ...)`` or
+        ``node ~ N(other, ...)`` over two different single nodes, whose residual is
+        ``I @ node - M @ other`` with a zero constant; None for every other factor."""
+        target, mean = self.target, self._mean
+        if type(target) is not Node:
+            return None
+        if type(mean) is tuple:
+            other, coef = target.graph.nodes[mean[0]], mean[1]
+        elif type(mean) is Node:
+            other, coef = mean, identity(mean.dim)
+        else:
+            return None
+        return None if other.name == target.name else (target, other, coef)
 
     def __repr__(self):
         members = "" if self.count is None else f", count={self.count}"
@@ -180,7 +205,8 @@ class Factor:
     @property
     def is_affine(self) -> bool:
         """No nonlinear part in target or mean (read without forming the residual)."""
-        return not (self.target.nonlinear or self.mean.nonlinear)
+        mean = self._mean
+        return not (self.target.nonlinear or (type(mean) is not tuple and mean.nonlinear))
 
     @property
     def dim(self) -> int:
