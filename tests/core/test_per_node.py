@@ -16,8 +16,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import factorgraph_ai as fgai
-from factorgraph_ai.benchmarks.scale_declaration import per_node
 from factorgraph_ai.benchmarks.bench_scale import problem
+from factorgraph_ai.benchmarks.scale_declaration import per_node
 
 
 def _chain(seed: int, steps: int, general: bool, shared: bool):
