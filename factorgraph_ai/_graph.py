@@ -10,7 +10,7 @@ import numpy as np
 from ._errors import DimensionError, DuplicateNameError, ForeignNodeError, ModelError, UnknownNodeError
 from ._expr import Expr, as_expr
 from ._family import Family, FamilyExpr, as_family
-from ._node import Factor, Node
+from ._node import Factor, MappedNode, Node
 from ._noise import (
     is_per_member,
     one_noise,
@@ -24,6 +24,7 @@ if TYPE_CHECKING:  # the compile module imports this one
     from ._compile import FreeEnergy
 
 KINDS = ("latent", "observed", "given")
+_NODE_MEANS = (Node, MappedNode)  # the means of gaussian()'s hot path (a graph declared node by node)
 
 
 class FactorGraph:
@@ -122,7 +123,16 @@ class FactorGraph:
         if isinstance(target, str):
             target = self.node(target)
         noise = one_noise(name, variance, precision, covariance, sigma)
-        if isinstance(target, FamilyExpr) or isinstance(mean, FamilyExpr):
+        if (
+            type(target) is Node
+            and type(mean) in _NODE_MEANS
+            and target.graph is self
+            and mean.graph is self
+            and mean.dim == target.dim
+        ):  # node ~ N(M @ node) of this graph, affine and of matching dims: nothing else to check
+            parsed = parse_noise_cached(self._noise_cache, name, target.dim, *noise)
+            factor = Factor(name, target, mean, parsed)
+        elif isinstance(target, FamilyExpr) or isinstance(mean, FamilyExpr):
             factor = self._family_factor(name, target, mean, noise)
         else:
             factor = self._single_factor(name, target, mean, noise)
