@@ -176,7 +176,7 @@ def assemble(graph, layout, dense: bool = False, white: WhitenedGram | None = No
     rows, starts, m, log_norm = _row_ranges(factors)  # every factor's rows first: groups interleave
     pairs = [f.node_pair() for f in factors]
     c = np.empty(m)
-    for group in same_shaped_groups(factors, layout.z_slices, pairs):
+    for group in same_shaped_groups(factors, layout.z_slices.names, pairs):
         factor, members = factors[group[0]], len(group) if len(group) > 1 else factors[group[0]].members
         if white is not None:
             white.start(factor.noise, members)
@@ -226,7 +226,7 @@ def same_shaped_groups(factors, latent: dict, pairs: list) -> list[list[int]]:
     single-node factors with the same noise object and the same term shapes (a graph declared
     node by node shares one Noise between its steps) form one group, placed as one stacked
     block like a family's members; every other factor is a group of its own. ``latent`` holds
-    the latents' names (Layout.z_slices), ``pairs`` each factor's Factor.node_pair(). Each (row,
+    the latents' names (Layout.z_slices.names), ``pairs`` each factor's Factor.node_pair(). Each (row,
     column) entry still gets its contributions in the same order, so A, B, c and W are the
     same numbers, bit for bit."""
     groups: list[list[int]] = []

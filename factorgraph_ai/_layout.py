@@ -52,13 +52,12 @@ class Layout:
         return Ranges(index, bounds)
 
     def is_latent_slot(self, slot) -> bool:
-        return slot[0] in self.z_slices
+        return slot[0] in self.z_slices.names
 
     def slot_start(self, slot) -> int:
         """The first entry of z (latent slot) or w (input slot) of a single node's ``slot``."""
         name, k = slot
-        start = (self.z_slices if name in self.z_slices else self.w_slices)[name].start
-        return start + k * self.nodes[name].dim
+        return self._starts[name] + k * self.nodes[name].dim
 
     def slot_columns(self, slot, index) -> np.ndarray:
         """Entries of z (latent slot) or w (input slot) of ``slot`` for each member in ``index``.
@@ -66,8 +65,7 @@ class Layout:
         Returns [len(index), dim], or [1, dim] for a single node (``index`` None)."""
         name, k = slot
         node = self.nodes[name]
-        start = (self.z_slices if name in self.z_slices else self.w_slices)[name].start
-        base = start + k * node.dim + np.arange(node.dim)
+        base = self._starts[name] + k * node.dim + np.arange(node.dim)
         if index is None:
             return base[None, :]
         return (np.asarray(index) * node.size)[:, None] + base

@@ -30,6 +30,12 @@ class Ranges(Mapping):
         return self._bounds[self._index[name]]
 
     @property
+    def names(self) -> dict:
+        """name -> position (read it, do not change it): membership tests at C speed, where
+        ``name in ranges`` goes through Mapping's Python-level __contains__."""
+        return self._index
+
+    @property
     def total(self) -> int:
         """The end of the last range (the packed width)."""
         return self._bounds[-1]

@@ -30,7 +30,7 @@ def block_pattern(layout) -> sp.coo_matrix:
     node has thousands of single latents, and per-node index arrays were most of the cost."""
     starts: dict[int, list] = {}  # block size -> first entries of its blocks (arrays, ints)
     for node in layout.latents:
-        start = layout.z_slices[node.name].start
+        start = layout.z_slices.start(node.name)
         if node.is_family:
             starts.setdefault(node.size, []).append(start + node.size * np.arange(node.count))
         else:
@@ -60,7 +60,7 @@ def gauss_newton_hessian(jac_w: sp.csr_matrix, layout, extra: sp.coo_matrix | No
 def member_blocks(layout, node) -> tuple[np.ndarray, np.ndarray, tuple]:
     """Row and column indices of every member's [size, size] block of the packed covariance."""
     members = node.count if node.is_family else 1
-    start = layout.z_slices[node.name].start
+    start = layout.z_slices.start(node.name)
     idx = start + np.arange(members * node.size).reshape(members, node.size)
     rows = np.broadcast_to(idx[:, :, None], (members, node.size, node.size))
     cols = np.broadcast_to(idx[:, None, :], (members, node.size, node.size))
@@ -82,7 +82,7 @@ def marginals(factorisation, layout) -> dict:
         else:
             singles.setdefault(node.size, []).append(node)
     for size, nodes in singles.items():
-        idx = np.array([layout.z_slices[n.name].start for n in nodes])[:, None] + np.arange(size)
+        idx = layout.starts([n.name for n in nodes])[:, None] + np.arange(size)
         rows, cols = np.repeat(idx, size, axis=1).ravel(), np.tile(idx, (1, size)).ravel()
         blocks = factorisation.inverse_entries(rows, cols).reshape(len(nodes), size, size)
         for node, block in zip(nodes, blocks):
