@@ -43,6 +43,11 @@ class Ranges(Mapping):
     def __contains__(self, name) -> bool:
         return name in self._index
 
+    def items(self):  # type: ignore[override]
+        """(name, slice) in order, without a lookup per name (what unpacking 10^4 nodes reads)."""
+        bounds = self._bounds
+        return zip(self._index, map(slice, bounds, bounds[1:]))
+
     def __iter__(self):
         return iter(self._index)
 

@@ -84,9 +84,8 @@ def marginals(factorisation, layout) -> dict:
     for size, nodes in singles.items():
         idx = layout.starts([n.name for n in nodes])[:, None] + np.arange(size)
         rows, cols = np.repeat(idx, size, axis=1).ravel(), np.tile(idx, (1, size)).ravel()
-        blocks = factorisation.inverse_entries(rows, cols).reshape(len(nodes), size, size)
-        for node, block in zip(nodes, blocks):
-            out[node.name] = block.copy()  # each its own array, as before
+        blocks = factorisation.inverse_entries(rows, cols).reshape(len(nodes), size, size).copy()
+        out.update(zip([n.name for n in nodes], blocks))  # views of this one private copy
     return out
 
 
