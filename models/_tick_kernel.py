@@ -38,16 +38,21 @@ def _products(v: np.ndarray, out: np.ndarray, ptr: np.ndarray, idx: np.ndarray, 
     ``idx``, ``vals``) dotted with [v, 1], into out[dest[j]]. A column sums its nonzero rows
     in order; ``fused``: with fused multiply-adds, as the BLAS kernel of a batch's matmul does
     (bit for bit, checked by the pinned Table I run). t0, the last row, comes last: 1 * t0 + s
-    is the rounded s + t0 of ``v @ T + t0``."""
+    is the rounded s + t0 of ``v @ T + t0``.
+
+    Every index is read as unsigned (``_at``): a signed one makes numba wrap negative indices
+    around, a compare and select per access that halved the product's speed (0.23 -> 0.12 us
+    for the Panda's u-AIC, issue 23); the indices are never negative, the sums the same."""
     for j in range(columns):
         s = 0.0
+        start, stop = _at(ptr[j]), _at(ptr[j + 1])
         if fused:
-            for k in range(ptr[j], ptr[j + 1]):
-                s = _fma(v[idx[k]], vals[k], s)
+            for k in range(start, stop):
+                s = _fma(v[_at(idx[k])], vals[k], s)
         else:
-            for k in range(ptr[j], ptr[j + 1]):
-                s += v[idx[k]] * vals[k]
-        out[dest[j]] = s
+            for k in range(start, stop):
+                s += v[_at(idx[k])] * vals[k]
+        out[_at(dest[j])] = s
 
 
 def _inputs(now: np.ndarray, last: np.ndarray, p: np.ndarray, y_q: np.ndarray, y_dq: np.ndarray,
@@ -55,18 +60,18 @@ def _inputs(now: np.ndarray, last: np.ndarray, p: np.ndarray, y_q: np.ndarray, y
     """This tick's inputs into ``now``, then the clamped integral I = (I_last + goal) - mu."""
     nz, n = p[0], p[2]
     for j in range(n):
-        now[nz + p[3] + j] = y_q[j]
-        now[nz + p[4] + j] = y_dq[j]
-        now[nz + p[5] + j] = goal[j]
+        now[_at(nz + p[3] + j)] = y_q[j]
+        now[_at(nz + p[4] + j)] = y_dq[j]
+        now[_at(nz + p[5] + j)] = goal[j]
         if p[6] >= 0:
-            now[nz + p[6] + j] = gv[j]
+            now[_at(nz + p[6] + j)] = gv[j]
         if p[7] >= 0:
-            x = (last[nz + p[7] + j] + goal[j]) - now[p[8] + j]
+            x = (last[_at(nz + p[7] + j)] + goal[j]) - now[_at(p[8] + j)]
             if p[9] >= 1 and x > clamp[j]:
                 x = clamp[j]
             if p[9] == 2 and x < -clamp[j]:
                 x = -clamp[j]
-            now[nz + p[7] + j] = x
+            now[_at(nz + p[7] + j)] = x
 
 
 def _command(now: np.ndarray, nxt: np.ndarray, p: np.ndarray, limits: np.ndarray) -> None:
@@ -74,18 +79,18 @@ def _command(now: np.ndarray, nxt: np.ndarray, p: np.ndarray, limits: np.ndarray
     nz, n, ne, scratch, u_out, u_from = p[0], p[2], p[11], p[12], p[17], p[19]
     if ne > 0:
         for j in range(nz):
-            nxt[j] = nxt[scratch + j]
+            nxt[j] = nxt[_at(scratch + j)]
     if p[10] == 0 and p[20] == 0:
         return  # u is mu_u itself
     for j in range(n):
         if p[10] == 1:
-            u = now[u_out + j] + nxt[scratch + nz + u_from + j]
+            u = now[_at(u_out + j)] + nxt[_at(scratch + nz + u_from + j)]
         else:
-            u = nxt[u_from + j]
+            u = nxt[_at(u_from + j)]
         if p[20] == 1:
             u = min(u, limits[j])  # finite here: the check has passed
             u = max(u, -limits[j])
-        nxt[u_out + j] = u
+        nxt[_at(u_out + j)] = u
 
 
 def _outputs(now: np.ndarray, nxt: np.ndarray, p: np.ndarray, ptr: np.ndarray, idx: np.ndarray,
@@ -95,14 +100,14 @@ def _outputs(now: np.ndarray, nxt: np.ndarray, p: np.ndarray, ptr: np.ndarray, i
     _products(now, nxt, ptr, idx, vals, dest, dest.shape[0], False)
     f = 0.0
     for j in range(nrw):
-        f += nxt[rw + j] * nxt[rw + j]
+        f += nxt[_at(rw + j)] * nxt[_at(rw + j)]
     spe = 0.0
     for j in range(p[15], p[16]):
-        spe += nxt[rw + j] * nxt[rw + j]
-    if not math.isfinite(f + nxt[rw + nrw]):
+        spe += nxt[_at(rw + j)] * nxt[_at(rw + j)]
+    if not math.isfinite(f + nxt[_at(rw + nrw)]):
         return False  # NaN or inf in v, or a product that overflowed: nothing is committed
-    nxt[p[18]] = 0.5 * f + log_norm
-    nxt[p[18] + 1] = spe
+    nxt[_at(p[18])] = 0.5 * f + log_norm
+    nxt[_at(p[18] + 1)] = spe
     _command(now, nxt, p, limits)
     return True
 
@@ -170,6 +175,11 @@ def _fma_intrinsic() -> Callable:
     return fma
 
 
+def _at(i: int) -> int:
+    """An index read as unsigned (numba then skips the wrap-around of negative indices)."""
+    return np.uint64(i)  # type: ignore[return-value]
+
+
 def _fma(x: float, y: float, z: float) -> float:
     """x * y + z (numpy fallback, never called on the hot path: numba replaces it)."""
     return x * y + z
@@ -186,7 +196,7 @@ def _compile() -> tuple[Callable | None, Callable | None]:
     options: dict[str, Any] = {"cache": True, "nogil": True, "_nrt": False}  # _nrt: untyped in numba
     jit = numba.njit(**options)
     globals()["_fma"] = _fma_intrinsic()
-    for name in ("_products", "_inputs", "_command", "_outputs", "_batch_inputs"):
+    for name in ("_at", "_products", "_inputs", "_command", "_outputs", "_batch_inputs"):
         globals()[name] = jit(globals()[name])
     return jit(_tick), jit(_tick_batch)
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 from typing import Any
 
 import numba
+import numpy as np
 from llvmlite import ir
 from numba import carray, types
 from numba.extending import intrinsic
@@ -58,15 +59,25 @@ _longs = _pointer_to(types.int64)
 
 
 @numba.njit(cache=True, nogil=True)
+def _at(i: int) -> int:
+    """An index read as unsigned: numba then skips the wrap-around of negative indices (a
+    compare and select per access; the indices here are never negative)."""
+    return np.uint64(i)  # type: ignore[return-value]
+
+
+@numba.njit(cache=True, nogil=True)
 def _read_state(h: Any, k: int, n: int, N: int) -> None:
     """(q, q') into the recording, and the readings y = (q, q') + this tick's noise."""
     qpos, qvel = carray(_doubles(h[QPOS]), h[NQ]), carray(_doubles(h[QVEL]), h[NV])
     qadr, dadr = carray(_longs(h[QADR]), n), carray(_longs(h[DADR]), n)
     S, Y = carray(_doubles(h[REC_S]), (2, N, n)), carray(_doubles(h[REC_Y]), (2, N, n))
     noise = carray(_doubles(h[NOISE]), (N, 2, n))
-    for j in range(n):
-        S[0, k, j], S[1, k, j] = qpos[qadr[j]], qvel[dadr[j]]
-        Y[0, k, j], Y[1, k, j] = S[0, k, j] + noise[k, 0, j], S[1, k, j] + noise[k, 1, j]
+    k = _at(k)
+    for i in range(n):
+        j = _at(i)
+        q, dq = qpos[_at(qadr[j])], qvel[_at(dadr[j])]
+        S[0, k, j], S[1, k, j] = q, dq
+        Y[0, k, j], Y[1, k, j] = q + noise[k, 0, j], dq + noise[k, 1, j]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -76,16 +87,19 @@ def _record_command(h: Any, buffers: Any, turn: int, k: int, n: int, N: int) -> 
     tick's (``u0`` [n] before the first), the one-tick actuation delay of the 2-DOF protocol."""
     ctrl = carray(_doubles(h[CTRL]), h[NU])
     U, aadr = carray(_doubles(h[REC_U]), (N, n)), carray(_longs(h[AADR]), n)
-    u0 = carray(_doubles(h[U0]), n) if h[DELAY] != 0 else U[k]
-    for j in range(n):
-        U[k, j] = buffers[turn, h[U_AT] + j]
+    u0 = carray(_doubles(h[U0]), n) if h[DELAY] != 0 else U[_at(k)]
+    row, at = _at(turn), h[U_AT]
+    for i in range(n):
+        j = _at(i)
+        u = buffers[row, _at(at + i)]
+        U[_at(k), j] = u
         if h[DELAY] == 0:
-            ctrl[aadr[j]] = U[k, j]
+            ctrl[_at(aadr[j])] = u
         else:
-            ctrl[aadr[j]] = u0[j] if k == 0 else U[k - 1, j]
+            ctrl[_at(aadr[j])] = u0[j] if k == 0 else U[_at(k - 1), j]
     if h[MONITOR] != 0:
-        carray(_doubles(h[REC_FE]), N)[k] = buffers[turn, h[FE_AT]]
-        carray(_doubles(h[REC_SPE]), N)[k] = buffers[turn, h[FE_AT] + 1]
+        carray(_doubles(h[REC_FE]), N)[_at(k)] = buffers[row, _at(h[FE_AT])]
+        carray(_doubles(h[REC_SPE]), N)[_at(k)] = buffers[row, _at(h[FE_AT] + 1)]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -103,15 +117,17 @@ def control_tick(h: Any) -> None:
     _read_state(h, k, n, N)
     buffers, turn = carray(_doubles(h[BUFFERS]), (3, h[WIDTH])), h[TURN]
     mu, mu_p = carray(_doubles(h[REC_MU]), (N, n)), carray(_doubles(h[REC_MUP]), (N, n))
-    for j in range(n):  # the belief held when the sensors are read, before this tick's update
-        mu[k, j], mu_p[k, j] = buffers[turn, h[MU] + j], buffers[turn, h[MU_P] + j]
-    last = (turn + 2) % 3  # the program's carry: inputs copied from the last row (x_hat)
-    for j in range(h[CARRY_N]):
-        buffers[turn, h[CARRY_TO] + j] = buffers[last, h[CARRY_FROM] + j]
+    row, at_mu, at_mu_p = _at(turn), h[MU], h[MU_P]
+    for i in range(n):  # the belief held when the sensors are read, before this tick's update
+        j = _at(i)
+        mu[_at(k), j], mu_p[_at(k), j] = buffers[row, _at(at_mu + i)], buffers[row, _at(at_mu_p + i)]
+    last = _at((turn + 2) % 3)  # the program's carry: inputs copied from the last row (x_hat)
+    for i in range(h[CARRY_N]):
+        buffers[row, _at(h[CARRY_TO] + i)] = buffers[last, _at(h[CARRY_FROM] + i)]
     Y, goal = carray(_doubles(h[REC_Y]), (2, N, n)), carray(_doubles(h[GOAL]), (N, n))
     goal_v = carray(_doubles(h[GOAL_V]), (N, n)) if h[GOAL_V] != 0 else goal
     ints, floats = carray(_longs(h[INTS]), h[NINTS]), carray(_doubles(h[FLOATS]), h[NFLOATS])
-    if not TICK_KERNEL(buffers, turn, Y[0, k], Y[1, k], goal[k], goal_v[k], ints, floats):
+    if not TICK_KERNEL(buffers, turn, Y[0, _at(k)], Y[1, _at(k)], goal[_at(k)], goal_v[_at(k)], ints, floats):
         h[STATUS] = 1
         return
     turn = (turn + 1) % 3
