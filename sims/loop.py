@@ -187,7 +187,9 @@ class Tape:
     ``noise`` [N, 2, n], every tick's sensor noise drawn before the run, is the fast path's: with
     a plant that offers a :class:`~factorgraph_ai.sims.plant.MujocoPort` the readings are the
     state read from MuJoCo's memory plus this noise; without a port (None) the loop records what
-    ``plant.sense()`` returns."""
+    ``plant.sense()`` returns. ``noise_ready(k)``, when given, blocks until the noise of the
+    first k ticks is drawn (noise drawn ahead on a helper thread, sims/_noise_ahead.py): the
+    loop calls it before it reads those rows."""
 
     state: np.ndarray
     reading: np.ndarray
@@ -197,14 +199,23 @@ class Tape:
     free_energy: np.ndarray | None = None
     spe: np.ndarray | None = None
     noise: np.ndarray | None = None
+    noise_ready: Callable[[int], None] | None = None
 
     @classmethod
-    def empty(cls, ticks: int, n: int, monitor: bool = True, noise: np.ndarray | None = None) -> Tape:
+    def empty(
+        cls,
+        ticks: int,
+        n: int,
+        monitor: bool = True,
+        noise: np.ndarray | None = None,
+        noise_ready: Callable[[int], None] | None = None,
+    ) -> Tape:
         """Preallocated rows for ``ticks`` ticks of ``n`` joints (free energy and SPE NaN until read)."""
         ticks, n = whole_number(ticks, "Tape.empty: ticks", 0), whole_number(n, "Tape.empty: n", 1)
         fe, spe = (np.full(ticks, np.nan), np.full(ticks, np.nan)) if monitor else (None, None)
         pair, one = np.empty((2, ticks, n)), np.empty((ticks, n))
-        return cls(pair, np.empty_like(pair), one, np.empty_like(one), np.empty_like(one), fe, spe, noise)
+        empty_like = np.empty_like
+        return cls(pair, empty_like(pair), one, empty_like(one), empty_like(one), fe, spe, noise, noise_ready)
 
     def rows(self) -> tuple[list, ...]:
         """Per-tick row views, built once (indexing a list is cheaper than indexing an array)."""
@@ -320,6 +331,8 @@ class ClosedLoop:
             qv, dv, ctrl, advance = port.qpos, port.qvel, port.ctrl, port.advance
         read_outs = False
         if tape is not None:
+            if tape.noise_ready is not None:
+                tape.noise_ready(ticks)  # every tick's noise, before its rows are read
             s_rows, y_rows, noise_rows, yq_rows, ydq_rows = tape.rows()
             MU, MUP, U = tape.mu, tape.mu_p, tape.u
             read_outs = tape.free_energy is not None and tape.spe is not None

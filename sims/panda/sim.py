@@ -11,6 +11,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .._noise_ahead import NoiseAhead
 from ..mujoco_health import CHECK_EVERY, check_torque, check_warnings
 from ..plant import MujocoPort
 from .model import (
@@ -119,6 +120,12 @@ class PandaSim:
         noise = self.rng.standard_normal((ticks, 2, self.n))
         noise *= np.stack([self.noise_q, self.noise_dq])  # one pass: the same products as two
         return noise
+
+    def sensor_noise_ahead(self, ticks: int) -> NoiseAhead:
+        """:meth:`sensor_noise` drawn ahead on a helper thread while the run ticks (its ``noise``
+        and ``ready(k)``, sims/_noise_ahead.py): the same numbers; nothing else may draw from
+        this sim's generator until its ``close()``."""
+        return NoiseAhead(self.rng, np.stack([self.noise_q, self.noise_dq]), ticks)
 
     def port(self) -> MujocoPort | None:
         """Views of the joints' qpos, qvel and ctrl and one control period of ``mj_step`` (with
