@@ -75,6 +75,21 @@ def _joint_mask(joints: int | Sequence[int]) -> np.ndarray:
     return mask
 
 
+def _per_joint(base: np.ndarray | None, column: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """[N, 7]: base[j] + column * mask[j] (or column * mask[j] without a base), joint by joint.
+
+    The numbers of ``base + column[:, None] * mask``, a column at a time: numpy's broadcast over
+    a row of 7 runs its inner loop 7 long, 5000 times for a 5 s run (0.33 ms against 0.08 ms
+    for the tracking reference, issue 23)."""
+    out = np.empty((len(column), len(mask)))
+    for j, m in enumerate(mask):
+        if base is None:
+            np.multiply(column, m, out=out[:, j])
+        else:
+            np.add(base[j], column * m, out=out[:, j])
+    return out
+
+
 def _smoothstep(s: float | np.ndarray) -> np.ndarray:
     s = np.clip(s, 0.0, 1.0)
     return s * s * (3.0 - 2.0 * s)
@@ -98,10 +113,9 @@ def tracking_experiment(
     base = np.asarray(base_pose, float)
 
     def reference(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        t = np.asarray(t, float)[:, None]
-        return base + amplitude * np.cos(frequency * t) * mask, -amplitude * frequency * np.sin(
-            frequency * t
-        ) * mask
+        t = np.asarray(t, float)
+        wave, slope = amplitude * np.cos(frequency * t), -amplitude * frequency * np.sin(frequency * t)
+        return _per_joint(base, wave, mask), _per_joint(None, slope, mask)
 
     q0 = base + amplitude * mask
     return Experiment(
