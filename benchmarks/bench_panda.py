@@ -17,7 +17,9 @@ compiled=False)``), the loop they had before, side by side. The 2-DOF MuJoCo arm
 (``"arm2dof"`` in the JSON) are the same measurement for one arm trial through ``simulate``.
 ``--clock cpu`` times every row by the CPU time of the calling thread instead of the wall
 clock: on a machine other jobs share, the wall clock mostly measures the share of a core
-the process gets.
+the process gets. A Panda run with a spare core draws its sensor noise on a helper thread
+(sims/_noise_ahead.py), which ``cpu`` does not count; ``--clock process`` counts every thread
+of the process.
 
 Controllers come from the registry (:func:`factorgraph_ai.models.make_controller`) with
 their Panda tunings, e.g. ``uaic`` is ``UAIC(preset="paper-panda")``.
@@ -63,7 +65,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--clock",
         choices=tuple(CLOCKS),
         default="wall",
-        help="time by the wall clock (default) or by the CPU time of this thread (a loaded machine)",
+        help="time by the wall clock (default), the CPU time of this thread (a loaded machine) or "
+        "of the whole process (its helper threads counted)",
     )
     parser.add_argument(
         "--no-monitor",
@@ -74,8 +77,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 #: ``--clock``: wall-clock seconds, or the CPU seconds of the calling thread (on a loaded
 #: machine the share of a core a process gets; every run here ticks on the calling thread,
-#: its physics inside ``mj_step`` included)
-CLOCKS: dict[str, Callable[[], float]] = {"wall": time.perf_counter, "cpu": time.thread_time}
+#: its physics inside ``mj_step`` included), or of every thread of the process (the noise
+#: drawn ahead on a helper thread counted too)
+CLOCKS: dict[str, Callable[[], float]] = {
+    "wall": time.perf_counter,
+    "cpu": time.thread_time,
+    "process": time.process_time,
+}
 
 
 def _one_run(
@@ -209,8 +217,9 @@ def run(args: argparse.Namespace) -> int:
     every = rows_of(factors)
     rows = {name: every[name] for name in names}
     python_loop = {name: every[f"{name} (python loop)"] for name in PYTHON_LOOP}
-    if clock_name == "cpu":
-        print("timed by this thread's CPU time (--clock cpu), not the wall clock")
+    if clock_name != "wall":
+        whose = "this thread's" if clock_name == "cpu" else "the whole process's"
+        print(f"timed by {whose} CPU time (--clock {clock_name}), not the wall clock")
     _print_rows(every, factors["limit"], seconds, repeat, monitor)
     arm = arm_factors(seconds, repeat, clock)
     arm_rows = {

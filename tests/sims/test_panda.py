@@ -402,14 +402,16 @@ def test_bench_panda_writes_its_figures(tmp_path):
         )
 
 
-def test_bench_panda_times_by_cpu_when_asked(tmp_path):
+@pytest.mark.parametrize("clock", ["cpu", "process"])
+def test_bench_panda_times_by_cpu_when_asked(tmp_path, clock, capsys):
     from factorgraph_ai.benchmarks import bench_panda
 
     out = tmp_path / "panda.json"
-    args = types.SimpleNamespace(controller=None, seconds=0.05, repeat=1, json=str(out), clock="cpu")
+    args = types.SimpleNamespace(controller=None, seconds=0.05, repeat=1, json=str(out), clock=clock)
     assert bench_panda.run(args) == 0
+    assert f"CPU time (--clock {clock})" in capsys.readouterr().out
     figures = json.loads(out.read_text())
-    assert figures["clock"] == "cpu" and figures["limit"]["realtime_factor"] > 0
+    assert figures["clock"] == clock and figures["limit"]["realtime_factor"] > 0
     assert all(row["realtime_factor"] > 0 for row in figures["rows"].values())
 
 
