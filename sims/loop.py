@@ -5,7 +5,8 @@ One tick k (t_k = k dt), in this order:
 1. **sense**: the plant's readings ``y_q, y_dq = plant.sense()``; on the fast path (a plant with
    a :class:`~factorgraph_ai.sims.plant.MujocoPort` and a :class:`Tape` with noise) the state is
    copied from MuJoCo's memory into the tape's row k and the readings are that row plus the
-   tick's noise, drawn up front (the same stream ``sense()`` would draw);
+   tick's noise, drawn before the run or ahead of it on a helper thread (``Tape.noise_ready``;
+   the same stream ``sense()`` would draw);
 2. ``hooks.readings(k, y_q, y_dq) -> (y_q, y_dq)``: what the controller is given (faults
    injected, an unbatched run's row 0, extra sensors read);
 3. ``hooks.disturbance(k)``: pushes, holds, obstacles acting on the plant;

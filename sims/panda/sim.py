@@ -31,7 +31,8 @@ class PandaSim:
     :class:`~factorgraph_ai.sims.plant.Plant` with ``batch`` None: arrays [7]).
 
     The loop's fast path: :meth:`port` (views of MuJoCo's joint memory and ``mj_step`` with the
-    model's substeps) and :meth:`sensor_noise` (a run's noise drawn in one call).
+    model's substeps), :meth:`sensor_noise` (a run's noise drawn in one call) and
+    :meth:`sensor_noise_ahead` (the same numbers drawn on a helper thread while the run ticks).
 
     Disturbances: ``apply_force`` (a force/torque on a link's centre of mass through
     ``xfrc_applied``, kept until changed), ``hold``/``release`` (joint equality constraints
