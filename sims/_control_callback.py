@@ -43,6 +43,9 @@ CHUNK = 1024
 SLOTS = 64
 
 _lock = threading.Lock()
+#: numba on (decided at import, as every kernel's compile is; kernels.jit() builds a decorator
+#: per call, a tenth of a millisecond of each run's set-up)
+_COMPILED = kernels.jit() is not None
 _registry = np.zeros((SLOTS, 2), dtype=np.int64)  # (MjData address, header address); 0: free
 _state: dict[str, Any] = {"callback": None, "pointer": None, "active": 0}
 
@@ -60,7 +63,7 @@ if hasattr(os, "register_at_fork"):
 def available(model: mujoco.MjModel) -> bool:
     """Whether runs of ``model`` can go through the callback: numba on, one control call per
     step (not RK4, which calls it at every stage), and no foreign control callback installed."""
-    if kernels.jit() is None:
+    if not _COMPILED:
         return False
     if int(model.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_RK4):
         return False
@@ -205,6 +208,6 @@ def run_ticks(
 
 def prepare() -> None:
     """Compile the callback now (before forking workers, so that they inherit it), if it can run."""
-    if kernels.jit() is not None:
+    if _COMPILED:
         with _lock:
             _callback()
