@@ -10,11 +10,11 @@ reads. The numbers are those of one call ``rng.standard_normal((N, 2, n)) * scal
 generator's float64 normals are one sequence, however it is split into calls.
 
 Short runs (fewer than :data:`AHEAD_FROM` ticks) draw in the calling thread: starting a thread
-would cost more than it hides; so do runs on a machine without a spare core (:func:`spare_core`:
-the helper would only take turns with the run, measured 4.22 against 4.05 us a Panda tick by
-the wall clock at load 4 on 2 cores). The helper always draws to the end (a few milliseconds at most),
-and :meth:`NoiseAhead.close` waits for it, so that the generator's state after a run is the
-same whether it stopped early (an error, Ctrl-C) or not.
+would cost more than it hides; so do a batch's runs and runs on a machine without a spare core
+(:func:`spare_core`: the helper would only take turns with the run, measured 4.22 against
+4.05 us a Panda tick by the wall clock at load 4 on 2 cores). :meth:`NoiseAhead.close` draws
+what is left and waits for the helper (a few milliseconds at most), so that the generator's
+state after a run is the same whether it stopped early (an error, Ctrl-C) or not.
 """
 
 from __future__ import annotations
@@ -33,10 +33,26 @@ CHUNK = 1024
 AHEAD_FROM = 2 * CHUNK
 
 
+#: set in a forked child: a batch's worker (sims/batch.py) shares the cores with its siblings
+_forked = {"child": False}
+
+
+def _mark_child() -> None:
+    _forked["child"] = True
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_mark_child)
+
+
 def spare_core() -> bool:
-    """Whether a helper thread can be expected to run beside this one: the last minute's load
-    average (this run's own thread counts about one) at least half a core below the cores this
-    process may use (2 cores: below 1.5, i.e. nothing else running)."""
+    """Whether a helper thread can be expected to run beside this one: a run on the main thread
+    of a process that is not a forked worker (the runs of a batch, on threads or in forks, keep
+    the cores busy themselves; the load average lags them by a minute), with the last minute's
+    load average (this run's own thread counts about one) at least half a core below the cores
+    this process may use (2 cores: below 1.5, i.e. nothing else running)."""
+    if _forked["child"] or threading.current_thread() is not threading.main_thread():
+        return False
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux

@@ -3,6 +3,7 @@ array one call of the generator draws, and leaves the generator where that call 
 whichever thread draws which chunk; a Panda run that draws ahead records what the Python loop
 records, bit for bit."""
 
+import os
 import threading
 
 import numpy as np
@@ -64,6 +65,24 @@ def test_short_runs_and_busy_machines_draw_in_the_calling_thread(monkeypatch):
     assert NoiseAhead(np.random.default_rng(0), SCALE, 10 * CHUNK)._thread is None
     monkeypatch.setattr(_noise_ahead.os, "getloadavg", lambda: (64.0, 64.0, 64.0))
     assert not _noise_ahead.spare_core()
+
+
+def test_a_batchs_runs_on_threads_or_in_forks_draw_in_their_own_thread(monkeypatch):
+    monkeypatch.setattr(_noise_ahead.os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    monkeypatch.setattr(_noise_ahead.os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    assert _noise_ahead.spare_core()  # an idle machine, the main thread
+    seen = []
+    worker = threading.Thread(target=lambda: seen.append(_noise_ahead.spare_core()))
+    worker.start()
+    worker.join()
+    assert seen == [False]
+    read, write = os.pipe()
+    child = os.fork()
+    if child == 0:  # a forked worker: reports, then leaves without running pytest's exit
+        os.write(write, b"1" if _noise_ahead.spare_core() else b"0")
+        os._exit(0)
+    os.waitpid(child, 0)
+    assert os.read(read, 1) == b"0"
 
 
 @pytest.mark.parametrize("name", ["uaic", "aic"])
