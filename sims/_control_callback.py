@@ -43,6 +43,9 @@ CHUNK = 1024
 SLOTS = 64
 
 _lock = threading.Lock()
+#: numba on (decided at import, as every kernel's compile is; kernels.jit() builds a decorator
+#: per call, a tenth of a millisecond of each run's set-up)
+_COMPILED = kernels.jit() is not None
 _registry = np.zeros((SLOTS, 2), dtype=np.int64)  # (MjData address, header address); 0: free
 _state: dict[str, Any] = {"callback": None, "pointer": None, "active": 0}
 
@@ -60,7 +63,7 @@ if hasattr(os, "register_at_fork"):
 def available(model: mujoco.MjModel) -> bool:
     """Whether runs of ``model`` can go through the callback: numba on, one control call per
     step (not RK4, which calls it at every stage), and no foreign control callback installed."""
-    if kernels.jit() is None:
+    if not _COMPILED:
         return False
     if int(model.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_RK4):
         return False
@@ -168,7 +171,8 @@ def run_ticks(
     indices [n] each) and ``substeps`` per tick; ``program``: the controller's
     :class:`~factorgraph_ai.models.TickProgram`; ``tape``: the recording, ``state`` and
     ``reading`` [2, N, n], ``mu``, ``mu_p``, ``u`` [N, n], ``free_energy`` and ``spe`` [N] (or
-    None: not read) and the drawn ``noise`` [N, 2, n]; ``goal``, ``goal_velocity`` (or None)
+    None: not read), the drawn ``noise`` [N, 2, n] and ``noise_ready`` (None, or called with
+    the ticks a chunk will have read before that chunk runs); ``goal``, ``goal_velocity`` (or None)
     [N, n]. ``between(k)`` is called after each chunk with the ticks done so far. ``u0`` [n]:
     the one-tick actuation delay (each tick applies the previous tick's command, ``u0`` first);
     None: each tick applies its own.
@@ -188,7 +192,10 @@ def run_ticks(
         if slot is None:
             return -1
         while header[K] < N and header[STATUS] == 0:
-            mujoco.mj_step(port.model, port.data, min(CHUNK, N - int(header[K])) * nsub)
+            chunk = min(CHUNK, N - int(header[K]))
+            if tape.noise_ready is not None:  # noise drawn ahead: this chunk's rows
+                tape.noise_ready(int(header[K]) + chunk)
+            mujoco.mj_step(port.model, port.data, chunk * nsub)
             if between is not None and header[STATUS] == 0:
                 between(int(header[K]))
     finally:
@@ -201,6 +208,6 @@ def run_ticks(
 
 def prepare() -> None:
     """Compile the callback now (before forking workers, so that they inherit it), if it can run."""
-    if kernels.jit() is not None:
+    if _COMPILED:
         with _lock:
             _callback()
