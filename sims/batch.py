@@ -31,6 +31,8 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
+from factorgraph_ai.threads import small_products
+
 __all__ = ["map_runs", "KINDS"]
 
 KINDS = ("threads", "processes")
@@ -117,9 +119,10 @@ def map_runs(fn: Callable[[int], Any], count: int, workers: int = 1, kind: str =
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
     workers = min(int(workers), count)
-    if workers <= 1:
-        return [fn(i) for i in range(count)]
-    if kind == "processes" and "fork" in multiprocessing.get_all_start_methods():
-        return _on_processes(fn, count, workers)
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(fn, range(count)))
+    with small_products():
+        if workers <= 1:
+            return [fn(i) for i in range(count)]
+        if kind == "processes" and "fork" in multiprocessing.get_all_start_methods():
+            return _on_processes(fn, count, workers)
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            return list(pool.map(fn, range(count)))
