@@ -7,14 +7,23 @@ computed one after the other, on ``workers`` threads, or in ``workers`` forked p
   disturbance script) its control loop inside ``mj_step``, which releases the GIL; the
   Python around a run (building the controller and the simulator, the metrics) holds it, so
   threads pay off for long runs of compiled loops;
-- ``"processes"``: ``workers - 1`` forks of this process each run a contiguous block of the
-  runs while this process runs the first block itself (a fork inherits ``fn`` with
-  everything it refers to, the imported modules and the compiled kernels: nothing is pickled
-  but the results, sent back through a pipe), so every part of a run is parallel and a
-  batch pays one fork per extra core (an empty batch of two took 92-121 ms on a
-  ``multiprocessing`` pool under load, 28-54 ms with one fork). Only where ``fork`` exists
-  (Linux, macOS); elsewhere the batch runs on threads. An error in a fork is raised here;
-  Ctrl-C stops this process and its forks.
+- ``"processes"``: ``workers - 1`` forks of this process and this process itself claim the
+  runs from a pipe of tokens, a run (or a block of runs) at a time, until it is empty, so a
+  worker that gets less of a core (another job on it, longer runs) takes fewer runs and all
+  finish together. A fork inherits ``fn`` with everything it refers to, the imported modules
+  and the compiled kernels: nothing is pickled but the results, sent back through a pipe;
+  every part of a run is parallel and a batch pays one fork per extra core (an empty batch
+  of two took 92-121 ms on a ``multiprocessing`` pool under load, 28-54 ms with one fork).
+  Only where ``fork`` exists (Linux, macOS); elsewhere the batch runs on threads. Ctrl-C
+  stops this process and its forks.
+
+Either way the batch raises the error of its first failing run (by index), as one worker
+would: claims are taken in order, and a failure stops the claiming.
+
+A batch holds BLAS at one thread per worker (:func:`factorgraph_ai.threads.small_products`):
+the workers fill the cores. Without it two threads raced each other's one-thread blocks and
+left OpenBLAS's threaded LAPACK spinning (potri of a 21 x 21, once a run, for the belief's std): a Panda run on two threads
+took twice the CPU of one on its own (issue 23).
 
 Every run computes the same numbers wherever it runs (each draws its noise from its own
 seed), so the three give identical results; the tests check it.
@@ -23,10 +32,12 @@ seed), so the three give identical results; the tests check it.
 from __future__ import annotations
 
 import contextlib
+import functools
 import multiprocessing
 import os
 import pickle
 import signal
+import struct
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
@@ -45,61 +56,103 @@ def _warm_up() -> None:
     _control_callback.prepare()
 
 
-def _run_block(fn: Callable[[int], Any], block: range, out: int) -> None:
-    """In a fork: the block's results (or the error that stopped it) pickled into ``out``, then
-    exit at once (no cleanup of the parent's state: atexit handlers, buffered files, threads)."""
+#: at most this many claims (4-byte tokens) in a batch's token pipe: written at once (4096
+#: bytes, PIPE_BUF: one atomic write that a pipe always holds, whatever its size), before forking
+MAX_TOKENS = 1024
+
+
+def _token_pipe(count: int) -> tuple[int, int]:
+    """A pipe holding the batch's claims, the first run of each block of ``size`` runs (one a
+    run up to MAX_TOKENS runs), its writing end closed: once it is empty a read gives b"".
+    Returns (the reading end, size)."""
+    size = -(-count // MAX_TOKENS)
+    read, write = os.pipe()
     try:
-        payload: tuple = ("ok", [fn(i) for i in block])
-    except BaseException as error:  # Ctrl-C too: the parent raises it (or its own) and waits
-        payload = ("error", error)
+        os.write(write, struct.pack(f"<{-(-count // size)}I", *range(0, count, size)))
+    finally:
+        os.close(write)
+    return read, size
+
+
+def _claim_and_run(fn: Callable[[int], Any], tokens: int, size: int, count: int) -> tuple[dict, tuple | None]:
+    """Run the blocks this worker claims from the token pipe until it is empty or a run fails:
+    ({index: result}, None) or (..., (index, error)); a failure empties the pipe, so that the
+    other workers stop after their run in progress. Claims are taken in order, so every run
+    before a claimed one is run: the batch can raise the error of its first failing run."""
+    done: dict = {}
+    while len(raw := os.read(tokens, 4)) == 4:
+        first = struct.unpack("<I", raw)[0]
+        for i in range(first, min(first + size, count)):
+            try:
+                done[i] = fn(i)
+            except Exception as error:
+                while os.read(tokens, 4096):  # the rest of the claims: nobody starts another run
+                    pass
+                return done, (i, error)
+    return done, None
+
+
+def _run_claims(fn: Callable[[int], Any], tokens: int, size: int, count: int, out: int) -> None:
+    """In a fork: its results and failure (see :func:`_claim_and_run`; a Ctrl-C as the failure
+    of run -1, raised before any run's error) pickled into ``out``, then exit at once (no
+    cleanup of the parent's state: atexit handlers, buffered files, threads)."""
+    try:
+        outcome: tuple[dict, tuple | None] = _claim_and_run(fn, tokens, size, count)
+    except BaseException as error:  # Ctrl-C: the parent raises it (or its own) and waits
+        outcome = ({}, (-1, error))
     try:
         with os.fdopen(out, "wb") as pipe:
             try:
-                pickle.dump(payload, pipe, protocol=pickle.HIGHEST_PROTOCOL)
+                pickle.dump(outcome, pipe, protocol=pickle.HIGHEST_PROTOCOL)
             except Exception as error:  # an unpicklable result or error: say what it was
-                pickle.dump(("error", RuntimeError(f"a forked run failed: {payload[1]!r} ({error})")), pipe)
+                done, failed = outcome
+                what = repr(failed[1]) if failed is not None else "its results"
+                first = min([*done, *(failed[:1] if failed is not None else ())])
+                pickle.dump(({}, (first, RuntimeError(f"a forked run failed: {what} ({error})"))), pipe)
     finally:
         os._exit(0)
 
 
-def _fork(fn: Callable[[int], Any], block: range) -> tuple[int, int]:
-    """A fork running ``block`` (see :func:`_run_block`): (its pid, the pipe's reading end)."""
+def _fork(child: Callable[[int], None]) -> tuple[int, int]:
+    """A fork running ``child(write end of its result pipe)``: (its pid, the pipe's reading end)."""
     read, write = os.pipe()
     pid = os.fork()
     if pid == 0:  # the child
         os.close(read)
-        _run_block(fn, block, write)
+        child(write)
     os.close(write)
     return pid, read
 
 
-def _collect(pid: int, read: int) -> list:
-    """A fork's results (its error raised here), once it has exited."""
+def _collect(pid: int, read: int) -> tuple[dict, tuple | None]:
+    """A fork's results and failure, once it has exited."""
     with os.fdopen(read, "rb") as pipe:
         data = pipe.read()  # before waiting: a large result fills the pipe until read
     os.waitpid(pid, 0)
     if not data:
         raise RuntimeError(f"a forked worker (pid {pid}) exited without its results")
-    status, value = pickle.loads(data)
-    if status == "error":
-        raise value
-    return value
+    return pickle.loads(data)
 
 
 def _on_processes(fn: Callable[[int], Any], count: int, workers: int) -> list:
     _warm_up()
-    bounds = [count * w // workers for w in range(workers + 1)]
-    blocks = [range(bounds[w], bounds[w + 1]) for w in range(workers)]
+    tokens, size = _token_pipe(count)
     forks: list[tuple[int, int]] = []
     try:
-        forks = [_fork(fn, block) for block in blocks[1:]]
-        results = [fn(i) for i in blocks[0]]
+        child = functools.partial(_run_claims, fn, tokens, size, count)
+        forks = [_fork(child) for _ in range(workers - 1)]
+        results, failed = _claim_and_run(fn, tokens, size, count)
+        failures = [failed] if failed is not None else []
         while forks:
-            pid, read = forks[0]
-            results += _collect(pid, read)
+            done, failed = _collect(*forks[0])
             forks.pop(0)
-        return results
+            results.update(done)
+            failures += [failed] if failed is not None else []
+        if failures:
+            raise min(failures, key=lambda f: f[0])[1]
+        return [results[i] for i in range(count)]
     finally:
+        os.close(tokens)
         for pid, read in forks:  # stopped early (an error, Ctrl-C): stop the forks still running
             _stop(pid, read)
 
