@@ -14,16 +14,17 @@ computed one after the other, on ``workers`` threads, or in ``workers`` forked p
   and the compiled kernels: nothing is pickled but the results, sent back through a pipe;
   every part of a run is parallel and a batch pays one fork per extra core (an empty batch
   of two took 92-121 ms on a ``multiprocessing`` pool under load, 28-54 ms with one fork).
-  Only where ``fork`` exists (Linux, macOS); elsewhere the batch runs on threads. Ctrl-C
-  stops this process and its forks.
+  A result that pickle cannot send fails the batch whichever worker ran it (this process
+  checks its own). Only where ``fork`` exists (Linux, macOS); elsewhere the batch runs on
+  threads. Ctrl-C stops this process and its forks.
 
 Either way the batch raises the error of its first failing run (by index), as one worker
 would: claims are taken in order, and a failure stops the claiming.
 
 A batch holds BLAS at one thread per worker (:func:`factorgraph_ai.threads.small_products`):
 the workers fill the cores. Without it two threads raced each other's one-thread blocks and
-left OpenBLAS's threaded LAPACK spinning (potri of a 21 x 21, once a run, for the belief's std): a Panda run on two threads
-took twice the CPU of one on its own (issue 23).
+left OpenBLAS's threaded LAPACK spinning (a potri of 21 x 21 once a run, for the belief's
+std): a Panda run on two threads took twice the CPU of one on its own (issue 23).
 
 Every run computes the same numbers wherever it runs (each draws its noise from its own
 seed), so the three give identical results; the tests check it.
@@ -92,6 +93,37 @@ def _claim_and_run(fn: Callable[[int], Any], tokens: int, size: int, count: int)
     return done, None
 
 
+def _unsendable(done: dict) -> tuple | None:
+    """(index, error) of the first run whose result pickle cannot send, or None. The caller
+    checks its own runs' results too, so that which runs a fork happened to claim never
+    decides whether a batch fails."""
+    for i in sorted(done):
+        try:
+            pickle.dumps(done[i], protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception as error:
+            return i, RuntimeError(
+                f"a forked run failed: run {i}'s result cannot be pickled ({error}); "
+                "return numbers, arrays, strings, or lists and dicts of them"
+            )
+    return None
+
+
+def _sendable(outcome: tuple[dict, tuple | None]) -> bytes:
+    """A fork's outcome pickled whole (a pickle that fails half-way writes nothing), or, when
+    a result or the error cannot be pickled, the first such failure named."""
+    try:
+        return pickle.dumps(outcome, protocol=pickle.HIGHEST_PROTOCOL)
+    except Exception:
+        done, failed = outcome
+        failures = [f for f in (_unsendable(done),) if f is not None]
+        if failed is not None:
+            try:
+                failures.append((failed[0], pickle.loads(pickle.dumps(failed[1]))))
+            except Exception as error:
+                failures.append((failed[0], RuntimeError(f"a forked run failed: {failed[1]!r} ({error})")))
+        return pickle.dumps(({}, min(failures, key=lambda f: f[0])))
+
+
 def _run_claims(fn: Callable[[int], Any], tokens: int, size: int, count: int, out: int) -> None:
     """In a fork: its results and failure (see :func:`_claim_and_run`; a Ctrl-C as the failure
     of run -1, raised before any run's error) pickled into ``out``, then exit at once (no
@@ -102,13 +134,7 @@ def _run_claims(fn: Callable[[int], Any], tokens: int, size: int, count: int, ou
         outcome = ({}, (-1, error))
     try:
         with os.fdopen(out, "wb") as pipe:
-            try:
-                pickle.dump(outcome, pipe, protocol=pickle.HIGHEST_PROTOCOL)
-            except Exception as error:  # an unpicklable result or error: say what it was
-                done, failed = outcome
-                what = repr(failed[1]) if failed is not None else "its results"
-                first = min([*done, *(failed[:1] if failed is not None else ())])
-                pickle.dump(({}, (first, RuntimeError(f"a forked run failed: {what} ({error})"))), pipe)
+            pipe.write(_sendable(outcome))
     finally:
         os._exit(0)
 
@@ -142,7 +168,7 @@ def _on_processes(fn: Callable[[int], Any], count: int, workers: int) -> list:
         child = functools.partial(_run_claims, fn, tokens, size, count)
         forks = [_fork(child) for _ in range(workers - 1)]
         results, failed = _claim_and_run(fn, tokens, size, count)
-        failures = [failed] if failed is not None else []
+        failures = [f for f in (failed, _unsendable(results)) if f is not None]
         while forks:
             done, failed = _collect(*forks[0])
             forks.pop(0)
