@@ -19,13 +19,15 @@ same whether it stopped early (an error, Ctrl-C) or not.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 
-__all__ = ["NoiseAhead", "AHEAD_FROM", "CHUNK", "spare_core"]
+__all__ = ["NoiseAhead", "AHEAD_FROM", "CHUNK", "spare_core", "workers_beside"]
 
 #: rows drawn per call (the compiled loop's chunk of ticks: one wait per mj_step call)
 CHUNK = 1024
@@ -33,8 +35,27 @@ CHUNK = 1024
 AHEAD_FROM = 2 * CHUNK
 
 
+_beside = [0]  # workers of a batch running beside this run (sims/batch.py), one core each
+_beside_lock = threading.Lock()
+
+
+@contextlib.contextmanager
+def workers_beside(count: int) -> Iterator[None]:
+    """Within the block, ``count`` more workers (a batch's, sims/batch.py) run beside each run,
+    each on a core of its own: a helper thread needs a core beyond those (the last minute's
+    load average trails a batch that has just begun)."""
+    with _beside_lock:
+        _beside[0] += count
+    try:
+        yield
+    finally:
+        with _beside_lock:
+            _beside[0] -= count
+
+
 def spare_core() -> bool:
-    """Whether a helper thread can be expected to run beside this one: the last minute's load
+    """Whether a helper thread can be expected to run beside this one: a core left beside the
+    run and a batch's other workers (:func:`workers_beside`), and the last minute's load
     average (this run's own thread counts about one) at least half a core below the cores this
     process may use (2 cores: below 1.5, i.e. nothing else running)."""
     try:
@@ -45,7 +66,8 @@ def spare_core() -> bool:
         load = os.getloadavg()[0]
     except OSError:
         return False
-    return cores >= 2 and load + 0.5 < cores
+    beside = _beside[0]
+    return cores >= 2 + beside and load + 0.5 + beside < cores
 
 
 class NoiseAhead:
