@@ -313,11 +313,10 @@ class MujocoArm2Dof:
     def sensor_noise(self, ticks: int) -> np.ndarray:
         """The next ``ticks`` ticks' sensor noise of the one trial, [ticks, 2, 2] (position,
         velocity): what :meth:`sense` would add tick by tick, the same products."""
-        noise = np.zeros((ticks, 2, 2))
-        if self._noise is not None:
-            z = self._noise.take(ticks)[:, 0]
-            noise[:, 0] = self.noise_std[0] * z[:, 0:2]
-            noise[:, 1] = self.noise_std[1] * z[:, 2:4]
+        if self._noise is None:
+            return np.zeros((ticks, 2, 2))
+        noise = self._noise.take(ticks).reshape(ticks, 2, 2)  # a tick's (q1, q2), then (q'1, q'2)
+        noise *= np.array(self.noise_std)[:, None]  # in place: one pass instead of a copy and two
         return noise
 
     def coast(self, ticks: int) -> None:
