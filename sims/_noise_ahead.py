@@ -19,13 +19,15 @@ state after a run is the same whether it stopped early (an error, Ctrl-C) or not
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 
-__all__ = ["NoiseAhead", "AHEAD_FROM", "CHUNK", "spare_core"]
+__all__ = ["NoiseAhead", "AHEAD_FROM", "CHUNK", "spare_core", "workers_beside"]
 
 #: rows drawn per call (the compiled loop's chunk of ticks: one wait per mj_step call)
 CHUNK = 1024
@@ -35,6 +37,10 @@ AHEAD_FROM = 2 * CHUNK
 
 #: set in a forked child: a batch's worker (sims/batch.py) shares the cores with its siblings
 _forked = {"child": False}
+#: workers of a batch running beside this process's runs (sims/batch.py), one core each: a
+#: forked batch's caller runs its share on its main thread, beside the forks
+_beside = [0]
+_beside_lock = threading.Lock()
 
 
 def _mark_child() -> None:
@@ -45,12 +51,27 @@ if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_mark_child)
 
 
+@contextlib.contextmanager
+def workers_beside(count: int) -> Iterator[None]:
+    """Within the block, ``count`` more workers (a batch's, sims/batch.py) run beside each run,
+    each on a core of its own: a helper thread needs a core beyond those (the last minute's
+    load average trails a batch that has just begun)."""
+    with _beside_lock:
+        _beside[0] += count
+    try:
+        yield
+    finally:
+        with _beside_lock:
+            _beside[0] -= count
+
+
 def spare_core() -> bool:
     """Whether a helper thread can be expected to run beside this one: a run on the main thread
     of a process that is not a forked worker (the runs of a batch, on threads or in forks, keep
-    the cores busy themselves; the load average lags them by a minute), with the last minute's
-    load average (this run's own thread counts about one) at least half a core below the cores
-    this process may use (2 cores: below 1.5, i.e. nothing else running)."""
+    the cores busy themselves; the load average lags them by a minute), with a core left beside
+    a batch's other workers (:func:`workers_beside`) and the last minute's load average (this
+    run's own thread counts about one) at least half a core below the cores this process may
+    use (2 cores: below 1.5, i.e. nothing else running)."""
     if _forked["child"] or threading.current_thread() is not threading.main_thread():
         return False
     try:
@@ -61,7 +82,8 @@ def spare_core() -> bool:
         load = os.getloadavg()[0]
     except OSError:
         return False
-    return cores >= 2 and load + 0.5 < cores
+    beside = _beside[0]
+    return cores >= 2 + beside and load + 0.5 + beside < cores
 
 
 class NoiseAhead:
