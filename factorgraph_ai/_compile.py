@@ -110,7 +110,9 @@ class FreeEnergy:
     @property
     def m(self) -> int:
         """Rows of the stacked residual."""
-        return self.engine.assembly.m if self.is_sparse else sum(sl.stop - sl.start for _, sl in self.terms)
+        if isinstance(self.engine, SparseBackend):
+            return self.engine.assembly.m
+        return sum(sl.stop - sl.start for _, sl in self.terms)
 
     @property
     def is_sparse(self) -> bool:

@@ -50,8 +50,8 @@ class FactorGraph:
         if name in self._factor_names:
             raise DuplicateNameError(f"graph '{self.name}' already has a factor named '{name}'")
         if type(dim) is int and dim > 0 and orders == 1 and type(orders) is int and count is None:
-            node = self.nodes[name] = Node(self, name, kind, dim, 1)  # the common case, checked
-            return node
+            single = self.nodes[name] = Node(self, name, kind, dim, 1)  # the common case, checked
+            return single
         if not isinstance(dim, (int, np.integer)) or dim < 1:
             raise DimensionError(f"node '{name}': dim must be a positive integer, got {dim!r}")
         if not isinstance(orders, (int, np.integer)) or orders < 1:

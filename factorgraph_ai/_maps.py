@@ -8,7 +8,7 @@ use and cached, so a one-off ``mode`` or ``covariance`` never pays for them.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,7 +32,13 @@ class AffineMaps:
     """Gradient maps and whitened residual maps of all terms of F or of named factors."""
 
     def __init__(
-        self, graph_name: str, a: np.ndarray, b: np.ndarray, c: np.ndarray, p: np.ndarray | None, rows: dict
+        self,
+        graph_name: str,
+        a: np.ndarray,
+        b: np.ndarray,
+        c: np.ndarray,
+        p: np.ndarray | None,
+        rows: Mapping,
     ):
         self.graph_name = graph_name
         self.A, self.B, self.c = a, b, c

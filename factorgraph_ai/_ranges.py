@@ -67,7 +67,9 @@ class SlotRanges(Mapping):
         name, k = slot
         node = self._nodes.get(name)
         z, w = self._ranges
-        orders = 0 if node is None or node.is_family else (node.orders if name in z else 1)
+        if node is None or node.is_family:
+            raise KeyError(slot)
+        orders = node.orders if name in z else 1
         if not isinstance(k, (int, np.integer)) or not 0 <= k < orders:
             raise KeyError(slot)
         start = (z if name in z else w).start(name) + k * node.dim
