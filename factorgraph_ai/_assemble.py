@@ -173,8 +173,7 @@ def assemble(graph, layout, dense: bool = False, white: WhitenedGram | None = No
     acc = _Dense if dense else _Coo
     coo_a, coo_b, coo_w = acc(), acc(), acc()
     factors, nonlinear = graph.factors, []
-    rows, starts, m, log_norm = _row_ranges(factors)  # every factor's rows first: groups interleave
-    pairs = [f.node_pair() for f in factors]
+    rows, starts, m, log_norm, pairs = _row_ranges(factors)  # every factor's rows first: groups interleave
     c = np.empty(m)
     for group in same_shaped_groups(factors, layout.z_slices.names, pairs):
         factor, members = factors[group[0]], len(group) if len(group) > 1 else factors[group[0]].members
@@ -208,17 +207,19 @@ def assemble(graph, layout, dense: bool = False, white: WhitenedGram | None = No
     )
 
 
-def _row_ranges(factors) -> tuple[Ranges, np.ndarray, int, float]:
-    """(the factors' row Ranges, the first row of each factor, the row count, and 1/2 sum
-    ln|Sigma|, summed in declaration order)."""
-    index, bounds, m, logdet = {}, [0], 0, 0.0
+def _row_ranges(factors) -> tuple[Ranges, np.ndarray, int, float, list]:
+    """(the factors' row Ranges, the first row of each factor, the row count, 1/2 sum
+    ln|Sigma| summed in declaration order, and each factor's Factor.node_pair()): one pass,
+    since a graph declared node by node has 10^4 factors."""
+    index, bounds, pairs, m, logdet = {}, [0], [], 0, 0.0
     for i, factor in enumerate(factors):
         index[factor.name] = i
         m += factor.size
         bounds.append(m)
         logdet += factor.logdet_covariance
+        pairs.append(factor.node_pair())
     bounds_array = np.array(bounds, dtype=np.int64)
-    return Ranges(index, bounds), bounds_array[:-1], m, 0.5 * logdet
+    return Ranges(index, bounds), bounds_array[:-1], m, 0.5 * logdet, pairs
 
 
 def same_shaped_groups(factors, latent: dict, pairs: list) -> list[list[int]]:
