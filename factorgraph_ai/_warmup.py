@@ -1,11 +1,20 @@
-"""One tiny solve at import, so a process's first real solve does not pay numpy's first calls.
+"""A few tiny solves at import, so a process's first real solve does not pay first calls.
 
 numpy's linear-algebra and reduction functions cost 0.1 to 0.2 ms each on their first call
 in a process (np.allclose 0.2 ms, cholesky 0.2 ms, eigh 0.2 ms, against 0.01 to 0.03 ms
 after), and a small graph's declare + compile + mode + marginals makes a dozen such
-calls: cold, that doubled a 5-step smoother's cost (issue 19; docs/performance.md). A
-two-step smoother is declared, compiled on both backends and solved here instead, once,
-while the toolkit is imported (about 3 ms beside an import of about a second).
+calls: cold, that doubled a 5-step smoother's cost (issue 19; docs/performance.md).
+
+One round is not enough: CPython (3.11+) specialises a function's bytecode only after it
+has run several times, and a function run once at import still runs unspecialised in the
+user's first call. With one round, the first 5-step declare + compile + mode + marginals
+after import cost twice the second (1.45 against 0.72 ms); with ``ROUNDS`` rounds it costs
+about what the second did. Each round declares, compiles and solves two small smoothers:
+one of a few rows (the dense backend's products through P), one above
+DenseBackend.WHITENED_GRAM_ABOVE rows (its whitened Gram path), with full, diagonal and
+scalar noise; the sparse backend's path runs in the first ``SPARSE_ROUNDS`` rounds (its
+first calls are in scipy.sparse and qdldl, which need no specialising). About 1 ms per
+round, beside an import of about a second.
 """
 
 from __future__ import annotations
@@ -14,20 +23,31 @@ import numpy as np
 
 from ._graph import FactorGraph
 
+#: rounds of the dense path at import, and of them the rounds that also run the sparse path
+ROUNDS = 6
+SPARSE_ROUNDS = 2
 
-def warm_up(rounds: int = 1) -> None:
-    for _ in range(rounds):
-        _solve_once()
+
+def warm_up(rounds: int = ROUNDS, sparse_rounds: int = SPARSE_ROUNDS) -> None:
+    for k in range(rounds):
+        backends = ("dense", "sparse") if k < sparse_rounds else ("dense",)
+        for steps in (2, 24):  # 6 and 72 residual rows: both sides of WHITENED_GRAM_ABOVE
+            _solve_once(steps, backends)
 
 
-def _solve_once() -> None:
+def _smoother(steps: int) -> FactorGraph:
+    """A 2-D chain of ``steps`` steps, 1-D observations: 3 * steps residual rows."""
     g = FactorGraph("warm-up")
-    x, y = g.latent("x", 2, count=2), g.observed("y", 1, count=2)
+    x, y = g.latent("x", 2, count=steps), g.observed("y", 1, count=steps)
     g.gaussian(x[0], mean=np.zeros(2), covariance=np.array([[1.0, 0.1], [0.1, 1.0]]), name="prior")
     g.gaussian(x[1:], mean=np.eye(2) @ x[:-1], variance=np.ones(2), name="dyn")
     g.gaussian(y, mean=np.ones((1, 2)) @ x, sigma=1.0, name="obs")
-    data = {"y": np.zeros((2, 1))}
-    for backend in ("dense", "sparse"):
-        fe = g.compile(backend=backend)
+    return g
+
+
+def _solve_once(steps: int, backends) -> None:
+    data = {"y": np.zeros((steps, 1))}
+    for backend in backends:
+        fe = _smoother(steps).compile(backend=backend)
         fe.mode(data)
         fe.covariance(data)
