@@ -6,15 +6,17 @@ after), and a small graph's declare + compile + mode + marginals makes a dozen s
 calls: cold, that doubled a 5-step smoother's cost (issue 19; docs/performance.md).
 
 One round is not enough: CPython (3.11+) specialises a function's bytecode only after it
-has run several times, and a function run once at import still runs unspecialised in the
-user's first call. With one round, the first 5-step declare + compile + mode + marginals
-after import cost twice the second (1.45 against 0.72 ms); with ``ROUNDS`` rounds it costs
-about what the second did. Each round declares, compiles and solves two small smoothers:
-one of a few rows (the dense backend's products through P), one above
-DenseBackend.WHITENED_GRAM_ABOVE rows (its whitened Gram path), with full, diagonal and
-scalar noise; the sparse backend's path runs in the first ``SPARSE_ROUNDS`` rounds (its
-first calls are in scipy.sparse and qdldl, which need no specialising). About 1 ms per
-round, beside an import of about a second.
+has run several times, so a function run once at import still runs unspecialised in the
+user's first call. Measured in fresh processes (best of 8, load about 4), the first
+declare + compile + mode + marginals of the `fgai bench scale` smoother after import:
+N = 5 1.03 ms after one round of the 2-step graph, 0.77 ms after ``ROUNDS`` = 4 rounds
+(no gain from 6 or 10); N = 30 2.09 ms and 1.67 ms, and 1.96 ms with 4 rounds of the
+2-step graph alone, so each round also solves a graph above
+DenseBackend.WHITENED_GRAM_ABOVE rows (the dense backend's whitened-Gram path). The
+sparse path runs in the first ``SPARSE_ROUNDS`` rounds only: more rounds of it gained
+nothing at N = 100 (its first calls are in scipy.sparse and qdldl). The rounds add about
+8 ms to an import of about a second (the package's own import time, best of 7: 7.0 ->
+15.4 ms).
 """
 
 from __future__ import annotations
@@ -24,8 +26,8 @@ import numpy as np
 from ._graph import FactorGraph
 
 #: rounds of the dense path at import, and of them the rounds that also run the sparse path
-ROUNDS = 6
-SPARSE_ROUNDS = 2
+ROUNDS = 4
+SPARSE_ROUNDS = 1
 
 
 def warm_up(rounds: int = ROUNDS, sparse_rounds: int = SPARSE_ROUNDS) -> None:
