@@ -79,6 +79,11 @@ def run_gtsam(n: int) -> dict:
     import gtsam
 
     f, c, q, r, m0, p0, ys = problem(n)
+    # numpy's first inv and cholesky in a process cost 0.1 to 0.2 ms each: paid here, before the
+    # clock, as the toolkit's import-time warm-up pays its own (the whitening below is this
+    # benchmark's, not GTSAM's; until issue 19 this side imported the toolkit, whose warm-up
+    # made these first calls for it)
+    np.linalg.cholesky(np.linalg.inv(np.eye(2))).T @ np.ones(2)
     start, cpu = time.perf_counter(), time.process_time()
     wq, wr, wp = (np.linalg.cholesky(np.linalg.inv(s)).T for s in (q, r, p0))  # whitening, W'W = inverse
     unit4, unit2 = gtsam.noiseModel.Unit.Create(4), gtsam.noiseModel.Unit.Create(2)
