@@ -4,10 +4,10 @@ The child imports numpy and its side's library only (``factorgraph_ai``, whose i
 with its warm-up, or ``gtsam``) and then starts the clock. It is a script beside the
 benchmarks package, not a module of it: importing ``factorgraph_ai.benchmarks`` imports
 every benchmark (the panda's MuJoCo, OpenGL, gymnasium, networkx: about a second of
-imports and a few hundred MB), and that import fell between the toolkit's warm-up and
+imports and about 45 MB), and that import fell between the toolkit's warm-up and
 its clock but before GTSAM's import, so it evicted the toolkit's code and data from the
-CPU caches and not GTSAM's (issue 19: a 5-step first call measured 1.38 ms after it,
-0.80 ms without it). Nothing here imports the benchmarks package; ``bench_scale``
+CPU caches and not GTSAM's (issue 19: a 5-step first call measured 1.46 ms after it,
+1.04 ms without it). Nothing here imports the benchmarks package; ``bench_scale``
 re-exports ``problem`` and ``declare``.
 """
 
