@@ -9,6 +9,7 @@ the residual into rw = W r and the free energy into 1/2 |rw|^2 + 1/2 sum ln|Sigm
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -16,7 +17,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._family import FamilyExpr
+from ._node import identity
 from ._noise import FamilyNoise, member_precisions, member_whitening
+from ._ranges import Ranges
 
 
 @dataclass
@@ -38,7 +41,7 @@ class Assembly:
     B: sp.csr_matrix  # [m, nw]
     c: np.ndarray  # [m]
     W: sp.csr_matrix | None  # [m, m] block-diagonal whitening (None when assembled dense)
-    rows: dict  # factor name -> slice of its rows (all members)
+    rows: Mapping  # factor name -> slice of its rows (all members), see _ranges.Ranges
     log_norm: float
     nonlinear: list = field(default_factory=list)
 
@@ -169,20 +172,19 @@ def assemble(graph, layout, dense: bool = False, white: WhitenedGram | None = No
     stacked block (see same_shaped_groups)."""
     acc = _Dense if dense else _Coo
     coo_a, coo_b, coo_w = acc(), acc(), acc()
-    rows, nonlinear = {}, []
-    m = 0
-    for factor in graph.factors:  # every factor's rows first: a group's rows are not contiguous
-        rows[factor.name] = slice(m, m + factor.members * factor.dim)
-        m += factor.members * factor.dim
+    factors, nonlinear = graph.factors, []
+    rows, starts, m, log_norm = _row_ranges(factors)  # every factor's rows first: groups interleave
+    pairs = [f.node_pair() for f in factors]
     c = np.empty(m)
-    for group in same_shaped_groups(graph.factors, layout):
-        factor, members = group[0], len(group) if len(group) > 1 else group[0].members
+    for group in same_shaped_groups(factors, layout.z_slices.names, pairs):
+        factor, members = factors[group[0]], len(group) if len(group) > 1 else factors[group[0]].members
         if white is not None:
             white.start(factor.noise, members)
         if len(group) > 1:
-            block, const = _place_group(group, layout, rows, coo_a, coo_b, white)
+            members_of = [factors[i] for i in group], [pairs[i] for i in group]
+            block, const = _place_group(*members_of, starts[group], layout, coo_a, coo_b, white)
         else:
-            row0 = rows[factor.name].start
+            row0 = int(starts[group[0]])
             block = row0 + np.arange(members * factor.dim).reshape(members, factor.dim)
             const = place_affine(factor.residual, members, layout, row0, coo_a, coo_b, white)
             for coef, part in factor.residual.nonlinear:
@@ -201,55 +203,113 @@ def assemble(graph, layout, dense: bool = False, white: WhitenedGram | None = No
         c,
         None if dense else coo_w.matrix((m, m)),
         rows,
-        0.5 * sum(f.logdet_covariance for f in graph.factors),
+        log_norm,
         nonlinear,
     )
 
 
-def same_shaped_groups(factors, layout) -> list[list]:
-    """The factors in groups, in the order each group first appears: affine single-node factors
-    with the same noise object and the same term shapes (a graph declared node by node shares
-    one Noise between its steps) form one group, placed as one stacked block like a family's
-    members; every other factor is a group of its own. Each (row, column) entry still gets its
-    contributions in the same order, so A, B, c and W are the same numbers, bit for bit."""
-    groups: list[list] = []
+def _row_ranges(factors) -> tuple[Ranges, np.ndarray, int, float]:
+    """(the factors' row Ranges, the first row of each factor, the row count, and 1/2 sum
+    ln|Sigma|, summed in declaration order)."""
+    index, bounds, m, logdet = {}, [0], 0, 0.0
+    for i, factor in enumerate(factors):
+        index[factor.name] = i
+        m += factor.size
+        bounds.append(m)
+        logdet += factor.logdet_covariance
+    bounds_array = np.array(bounds, dtype=np.int64)
+    return Ranges(index, bounds), bounds_array[:-1], m, 0.5 * logdet
+
+
+def same_shaped_groups(factors, latent: dict, pairs: list) -> list[list[int]]:
+    """The factors' positions in groups, in the order each group first appears: affine
+    single-node factors with the same noise object and the same term shapes (a graph declared
+    node by node shares one Noise between its steps) form one group, placed as one stacked
+    block like a family's members; every other factor is a group of its own. ``latent`` holds
+    the latents' names (Layout.z_slices.names), ``pairs`` each factor's Factor.node_pair(). Each (row,
+    column) entry still gets its contributions in the same order, so A, B, c and W are the
+    same numbers, bit for bit."""
+    groups: list[list[int]] = []
     index: dict = {}
-    for factor in factors:
-        residual = factor.residual
-        if factor.count is not None or residual.nonlinear or isinstance(residual, FamilyExpr):
-            groups.append([factor])
+    pair_keys: dict = {}  # (noise, coefficient, node names' kinds) -> key: a node pair's key, built once
+    for i, (factor, pair) in enumerate(zip(factors, pairs)):
+        if pair is not None:  # target and mean of two nodes: the key without forming target - mean
+            target, other, coef = pair
+            noise = factor.noise
+            short = (id(noise), id(coef), target.name in latent, other.name in latent)
+            key = pair_keys.get(short)
+            if key is None:
+                dim = target.dim
+                shapes = ((short[2], (dim, dim)), (short[3], coef.shape))
+                key = pair_keys[short] = (dim, id(noise), shapes)
+        elif factor.count is not None or not factor.is_affine or isinstance(factor.target, FamilyExpr):
+            groups.append([i])
             continue
-        shapes = tuple((layout.is_latent_slot(slot), coef.shape) for slot, coef in residual.terms.items())
-        key = (factor.dim, id(factor.noise), shapes)
-        if key in index:
-            groups[index[key]].append(factor)
         else:
+            items = factor.residual.terms.items()
+            key = (factor.dim, id(factor.noise), tuple((slot[0] in latent, c.shape) for slot, c in items))
+        position = index.get(key)
+        if position is None:
             index[key] = len(groups)
-            groups.append([factor])
+            groups.append([i])
+        else:
+            groups[position].append(i)
     return groups
 
 
-def _place_group(group, layout, rows, coo_z: _Coo, coo_w: _Coo, white: WhitenedGram | None):
-    """Place same-shaped single-node factors as one block of len(group) members: returns their
-    rows [K, dim] and constants [K, dim]."""
-    dim, count = group[0].dim, len(group)
-    block = np.array([rows[f.name].start for f in group])[:, None] + np.arange(dim)  # [K, dim]
+def _place_group(group, pairs, first_rows, layout, coo_z: _Coo, coo_w: _Coo, white: WhitenedGram | None):
+    """Place same-shaped single-node factors (their Factor.node_pair()s, their first rows [K]) as one
+    block of len(group) members: returns their rows [K, dim] and constants [K, dim]."""
+    dim = group[0].dim
+    block = first_rows[:, None] + np.arange(dim)  # [K, dim]
     row3 = block[:, :, None]
-    terms = [list(f.residual.terms.items()) for f in group]
-    for position, (slot, coef) in enumerate(terms[0]):
-        starts = np.array([layout.slot_start(items[position][0]) for items in terms])
-        cols = starts[:, None, None] + np.arange(coef.shape[1])  # [K, 1, k]
-        vals = np.stack([items[position][1] for items in terms])  # [K, dim, k]
-        latent = layout.is_latent_slot(slot)
-        (coo_z if latent else coo_w).add(row3, cols, vals)
+    placed = _node_pair_terms(pairs, layout)
+    if placed is None:
+        placed = _stacked_terms(group, layout)
+    for latent, starts, coef in placed[0]:
+        cols = starts[:, None, None] + np.arange(coef.shape[-1])  # [K, 1, k]
+        (coo_z if latent else coo_w).add(row3, cols, coef)
         if white is not None:
-            white.term(row3, cols, vals, latent)
-    const = np.empty((count, dim))
-    for t, factor in enumerate(group):
-        const[t] = factor.residual.const
+            white.term(row3, cols, coef, latent)
+    const = placed[1]
     if white is not None:
         white.const(row3, const)
     return block, const
+
+
+def _stacked_terms(group, layout) -> tuple[list, np.ndarray]:
+    """(latent, column starts [K], coefficients [K, dim, k]) of each term position, and the
+    constants [K, dim], from each factor's residual."""
+    terms = [list(f.residual.terms.items()) for f in group]
+    placed = []
+    for position, (slot, _) in enumerate(terms[0]):
+        starts = np.array([layout.slot_start(items[position][0]) for items in terms])
+        vals = np.stack([items[position][1] for items in terms])  # [K, dim, k]
+        placed.append((layout.is_latent_slot(slot), starts, vals))
+    const = np.empty((len(group), group[0].dim))
+    for t, factor in enumerate(group):
+        const[t] = factor.residual.const
+    return placed, const
+
+
+def _node_pair_terms(pairs, layout):
+    """_stacked_terms of a group of node pairs sharing one coefficient object (the graph's memo
+    gives every ``F @ x`` with the same numbers the same matrix): the terms I and -M broadcast
+    as [1, dim, k], the same numbers as each residual's, with no residual formed; None when the
+    group is not of that kind."""
+    first = pairs[0]
+    if first is None or any(p is None or p[2] is not first[2] for p in pairs):
+        return None
+    target, other, coef = first
+    placed = [
+        (
+            target.name in layout.z_slices,
+            layout.starts([p[0].name for p in pairs]),
+            identity(target.dim)[None],
+        ),
+        (other.name in layout.z_slices, layout.starts([p[1].name for p in pairs]), (-coef)[None]),
+    ]
+    return placed, np.zeros((len(pairs), target.dim))
 
 
 def _nonlinear(factor, coef, part, layout, row0: int, acc=_Coo) -> NonlinearTerm:
