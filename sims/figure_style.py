@@ -46,7 +46,10 @@ STYLE: dict[RcKeyType, float] = {
     "legend.fontsize": 8.0,
     "figure.titlesize": 11.0,
     "axes.formatter.useoffset": True,
-    "axes.formatter.use_mathtext": True,
+    # plain tick labels: with mathtext every tick label went through matplotlib's mathtext
+    # parser (its cache holds 50 strings), a fifth of a fault figure's drawing time; the offset
+    # of free_energy() keeps its own mathtext formatter
+    "axes.formatter.use_mathtext": False,
 }
 
 #: One colour per controller in every figure (matched on the name's start, most specific first).

@@ -24,7 +24,7 @@ from factorgraph_ai.provenance import provenance
 from .arm2dof.reproduction import collision_section, drawings_section, gtsam_section, table1_section
 from .faults.report import INTRO as FAULTS_INTRO
 from .faults.report import faults_learning_section, faults_plant_sections
-from .panda.reproduction import panda_sections
+from .panda.reproduction import panda_experiment_sections, panda_study_sections
 from .report import Section, flatten, render
 
 TITLE = "factorgraph-ai: reproduction report"
@@ -122,7 +122,10 @@ _COST = {
     "faults-arm": (8.4, 30.3),
     "faults-panda": (12.1, 35.3),
     "faults-learning": (0.0, 11.5),
-    "panda": (11.5, 24.4),
+    # the Panda experiments' part split in two (the experiments, the studies): their quiet total
+    # shared as measured apart under load 5.5 (quick 7.1 / 6.0 s, full 14.9 / 13.9 s)
+    "panda": (6.2, 12.6),
+    "panda-studies": (5.3, 11.8),
 }
 
 
@@ -164,7 +167,12 @@ def report_parts(out: Path, quick: bool, progress: bool, start: float) -> list[P
         (
             "panda",
             "Panda experiments" + (", quick" if quick else ""),
-            lambda: panda_sections(out, quick=quick),
+            lambda: panda_experiment_sections(out, quick=quick),
+        ),
+        (
+            "panda-studies",
+            "Panda studies" + (", quick" if quick else ""),
+            lambda: panda_study_sections(out, quick=quick),
         ),
     ]
     return [Part(key, label, run, _COST[key][0 if quick else 1]) for key, label, run in runs]

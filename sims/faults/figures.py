@@ -48,6 +48,8 @@ def _residual_key(ax: object) -> None:
 @styled
 def draw_residuals(result: dict, path: str | os.PathLike, prefix: str = "bias encoder joint 1") -> Path:
     """Residual / threshold per sensor (log scale, threshold at 1), then belief vs truth."""
+    from matplotlib.ticker import NullLocator
+
     b = _first_fault_row(result, prefix)
     onset = result["_onset"][b]
     labels = list(result["threshold"]["values"])
@@ -59,6 +61,7 @@ def draw_residuals(result: dict, path: str | os.PathLike, prefix: str = "bias en
             ax = axes[k, col]
             ratio = np.maximum(tr["ratio"][:, b, k], 1e-3)
             ax.semilogy(t, ratio, lw=0.8, color=controller_color(kind))
+            ax.yaxis.set_minor_locator(NullLocator())  # a decade's 8 minor ticks: 40 % of the drawing
             ax.axhline(1.0, color="k", ls="--", lw=0.8)
             ax.axvline(onset, color="tab:red", lw=0.8)
             alarm = ratio > 1.0

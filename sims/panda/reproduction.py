@@ -66,7 +66,7 @@ from .studies import STUDIES
 from .tables import collision_table, interaction_table, tracking_table
 from .video import render_video
 
-__all__ = ["panda_sections", "FULL", "QUICK", "QUICK_COMPARE_CONTROLLERS"]
+__all__ = ["panda_sections", "panda_experiment_sections", "panda_study_sections", "FULL", "QUICK", "QUICK_COMPARE_CONTROLLERS"]
 
 QUICK_COMPARE_CONTROLLERS = ("uaic", "uaic-smooth", "uaic-cc")
 
@@ -154,14 +154,45 @@ class _ReportRun:
 
 def panda_sections(out: Path, quick: bool = False) -> list[Section]:
     """Run the Panda experiments, write their files into ``out`` and return the report's sections."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    report = _ReportRun(out, quick, _controllers())
-    sections = [_intro_section(quick)]
-    sections += [_tracking_section(report), _interaction_section(report), _collision_section(report)]
-    sections += [_compare_section(report), *_studies_sections(report), _closing_section(report)]
+    report = _report_run(out, quick)
+    sections = [*_experiment_sections(report), *_studies_sections(report)]
+    sections.append(_closing_section(report, "the experiments and the studies"))
     report.progress("done")
     return sections
+
+
+def panda_experiment_sections(out: Path, quick: bool = False) -> list[Section]:
+    """The first half of :func:`panda_sections` (its heading, tracking, interaction, collision and
+    the comparison), so that ``fgai reproduce`` can run the halves side by side."""
+    report = _report_run(out, quick)
+    sections = _experiment_sections(report)
+    report.progress("done: the experiments")
+    return sections
+
+
+def panda_study_sections(out: Path, quick: bool = False) -> list[Section]:
+    """The second half of :func:`panda_sections`: the studies and the files' links."""
+    report = _report_run(out, quick)
+    sections = _studies_sections(report)
+    sections.append(_closing_section(report, "the studies (the experiments ran as a part of their own)"))
+    report.progress("done: the studies")
+    return sections
+
+
+def _report_run(out: Path, quick: bool) -> _ReportRun:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    return _ReportRun(out, quick, _controllers())
+
+
+def _experiment_sections(report: _ReportRun) -> list[Section]:
+    return [
+        _intro_section(report.quick),
+        _tracking_section(report),
+        _interaction_section(report),
+        _collision_section(report),
+        _compare_section(report),
+    ]
 
 
 def _intro_section(quick: bool) -> Section:
@@ -416,12 +447,12 @@ def _studies_sections(report: _ReportRun) -> list[Section]:
     return sections
 
 
-def _closing_section(report: _ReportRun) -> Section:
-    """Links to the files the section wrote, and how long it took."""
+def _closing_section(report: _ReportRun, what: str) -> Section:
+    """Links to the files the section wrote, and how long ``what`` took."""
     return Section("Panda files", 3).add(
         "Files: [panda_tracking.json](panda_tracking.json), "
         "[panda_interaction.json](panda_interaction.json), "
         "[panda_collision.json](panda_collision.json), [panda_compare.csv](panda_compare.csv), "
         "[panda_compare.json](panda_compare.json).",
-        f"Panda time: {time.perf_counter() - report.start:.1f} s.",
+        f"Panda time: {time.perf_counter() - report.start:.1f} s for {what}.",
     )
