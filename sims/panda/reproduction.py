@@ -66,7 +66,14 @@ from .studies import STUDIES
 from .tables import collision_table, interaction_table, tracking_table
 from .video import render_video
 
-__all__ = ["panda_sections", "panda_experiment_sections", "panda_study_sections", "FULL", "QUICK", "QUICK_COMPARE_CONTROLLERS"]
+__all__ = [
+    "panda_sections",
+    "panda_experiment_sections",
+    "panda_study_sections",
+    "FULL",
+    "QUICK",
+    "QUICK_COMPARE_CONTROLLERS",
+]
 
 QUICK_COMPARE_CONTROLLERS = ("uaic", "uaic-smooth", "uaic-cc")
 
