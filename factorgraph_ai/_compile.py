@@ -87,22 +87,30 @@ class FreeEnergy:
         self.graph = graph
         self.layout = layout = Layout(graph)
         if backend == "auto":
-            affine = all(not f.residual.nonlinear for f in graph.factors)
+            affine = all(f.is_affine for f in graph.factors)
             limit = self.DENSE_LIMIT if affine else self.NONLINEAR_DENSE_LIMIT
             backend = "dense" if layout.nz <= limit else "sparse"
         self.backend = backend
         self.engine: DenseBackend | SparseBackend = (
             DenseBackend(graph, layout) if backend == "dense" else SparseBackend(graph, layout)
         )
-        self.terms = [(factor, self.engine.rows[factor.name]) for factor in graph.factors]
+        self._factor_count = len(graph.factors)  # the factors compiled (a graph only appends)
         self.is_affine = self.engine.is_affine
         self.log_norm = self.engine.log_norm
         self.undetermined = self.engine.undetermined
 
+    @cached_property
+    def terms(self) -> list:
+        """(factor, slice of its rows) of every compiled factor, formed when first read (printing,
+        the GTSAM bridge): 10^4 tuples kept from compile would each be walked by every later
+        garbage collection."""
+        rows = self.engine.rows
+        return [(factor, rows[factor.name]) for factor in self.graph.factors[: self._factor_count]]
+
     @property
     def m(self) -> int:
         """Rows of the stacked residual."""
-        return sum(sl.stop - sl.start for _, sl in self.terms)
+        return self.engine.assembly.m if self.is_sparse else sum(sl.stop - sl.start for _, sl in self.terms)
 
     @property
     def is_sparse(self) -> bool:

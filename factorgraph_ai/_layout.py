@@ -13,7 +13,10 @@ import scipy.sparse as sp
 
 from ._errors import DataError, DimensionError
 from ._expr import order_label
+from ._ranges import Ranges, SlotRanges
 from .values import float_array
+
+_F64 = np.dtype(np.float64)
 
 
 class Layout:
@@ -21,37 +24,40 @@ class Layout:
         self.graph_name = graph.name
         self.latents = graph.latents
         self.inputs = graph.inputs
-        self.nodes = {n.name: n for n in graph.nodes.values()}
-        self.z_slices: dict[str, slice] = {}
-        self.slot_slices: dict[tuple[str, int], slice] = {}  # single nodes only
-        offset = 0
-        for node in self.latents:
-            self.z_slices[node.name] = slice(offset, offset + node.size * _count(node))
-            if _count(node) == 1 and not node.is_family:
-                for k in range(node.orders):
-                    self.slot_slices[(node.name, k)] = slice(
-                        offset + k * node.dim, offset + (k + 1) * node.dim
-                    )
-            offset += node.size * _count(node)
-        self.nz = offset
-        self.w_slices: dict[str, slice] = {}
-        offset = 0
-        for node in self.inputs:
-            self.w_slices[node.name] = slice(offset, offset + node.dim * _count(node))
-            if not node.is_family:
-                self.slot_slices[(node.name, 0)] = slice(offset, offset + node.dim)
-            offset += node.dim * _count(node)
-        self.nw = offset
+        self.nodes = dict(graph.nodes)
+        self._starts: dict[str, int] = {}  # node name -> its first entry of z or w
+        self._name_sets: dict[str, frozenset] = {}  # which -> the names pack expects (see _names)
+        self.z_slices = self._place(self.latents, latent=True)
+        self.w_slices = self._place(self.inputs, latent=False)
+        self.nz, self.nw = self.z_slices.total, self.w_slices.total
+        # (node name, order) -> slice, single nodes only
+        self.slot_slices = SlotRanges((self.z_slices, self.w_slices), self.nodes)
         self.latent_names = [n.name for n in self.latents]
 
+    def starts(self, names: list) -> np.ndarray:
+        """The first entry of z (latents) or w (inputs) of each named node, as one int array:
+        the column starts of a stacked block of single-node factors (see _assemble)."""
+        return np.fromiter(map(self._starts.__getitem__, names), dtype=np.int64, count=len(names))
+
+    def _place(self, nodes: list, latent: bool) -> Ranges:
+        """The ranges of ``nodes`` one after another (a latent with all its orders, an input
+        with order 0; a family member-major)."""
+        index, bounds, offset, starts = {}, [0], 0, self._starts
+        for i, node in enumerate(nodes):
+            name = node.name
+            index[name] = i
+            starts[name] = offset
+            offset += node.dim * (node.orders if latent else 1) * (node.count if node.is_family else 1)
+            bounds.append(offset)
+        return Ranges(index, bounds)
+
     def is_latent_slot(self, slot) -> bool:
-        return slot[0] in self.z_slices
+        return slot[0] in self.z_slices.names
 
     def slot_start(self, slot) -> int:
         """The first entry of z (latent slot) or w (input slot) of a single node's ``slot``."""
         name, k = slot
-        start = (self.z_slices if name in self.z_slices else self.w_slices)[name].start
-        return start + k * self.nodes[name].dim
+        return self._starts[name] + k * self.nodes[name].dim
 
     def slot_columns(self, slot, index) -> np.ndarray:
         """Entries of z (latent slot) or w (input slot) of ``slot`` for each member in ``index``.
@@ -59,8 +65,7 @@ class Layout:
         Returns [len(index), dim], or [1, dim] for a single node (``index`` None)."""
         name, k = slot
         node = self.nodes[name]
-        start = (self.z_slices if name in self.z_slices else self.w_slices)[name].start
-        base = start + k * node.dim + np.arange(node.dim)
+        base = self._starts[name] + k * node.dim + np.arange(node.dim)
         if index is None:
             return base[None, :]
         return (np.asarray(index) * node.size)[:, None] + base
@@ -83,25 +88,17 @@ class Layout:
         what = "beliefs" if which == "beliefs" else "data"
         if not isinstance(values, dict):
             raise DataError(f"{what} must be a dict from node name to array, got {type(values).__name__}")
-        names = {n.name for n in nodes}
-        missing = [n.name for n in nodes if n.name not in values]
-        extra = [k for k in values if k not in names]
-        if missing:
-            raise DataError(
-                f"{what} for graph '{self.graph_name}' miss {', '.join(repr(m) for m in missing)}; "
-                f"expected keys: {', '.join(repr(n) for n in names) or 'none'}"
-            )
-        if extra:
-            kinds = "latents" if which == "beliefs" else "observed or given inputs"
-            raise DataError(
-                f"{what} for graph '{self.graph_name}' have unknown key(s) "
-                f"{', '.join(repr(e) for e in extra)}; "
-                f"its {kinds} are: {', '.join(repr(n) for n in names) or 'none'}"
-            )
+        if values.keys() != self._names(which, nodes):  # one set comparison in C when the keys are right
+            self._refuse_keys(values, nodes, what, which)
         arrays = []
         batch = None
         for node in nodes:
-            arr = float_array(values[node.name], f"{what}['{node.name}']")
+            arr = values[node.name]
+            if type(arr) is np.ndarray and arr.dtype is _F64 and arr.ndim == 1 and not node.is_family:
+                if arr.shape[0] == node.size:  # a float vector of the right length: what float_array
+                    arrays.append(arr)  # would return (concatenate copies it; finiteness below)
+                    continue
+            arr = float_array(arr, f"{what}['{node.name}']")
             if node.is_family:
                 arr = _flatten_family(arr, node, what)
             elif arr.ndim == 0 and node.size == 1:
@@ -129,6 +126,30 @@ class Layout:
             raise DataError(self.describe_nonfinite(packed, which))
         return packed, batch
 
+    def _names(self, which: str, nodes: list) -> frozenset:
+        """The names ``pack`` expects for ``which``, as a set formed once per layout."""
+        names = self._name_sets.get(which)
+        if names is None:
+            names = self._name_sets[which] = frozenset(n.name for n in nodes)
+        return names
+
+    def _refuse_keys(self, values: dict, nodes: list, what: str, which: str) -> None:
+        """The DataError naming the missing or unknown keys of ``values``."""
+        names = {n.name for n in nodes}
+        missing = [n.name for n in nodes if n.name not in values]
+        extra = [k for k in values if k not in names]
+        if missing:
+            raise DataError(
+                f"{what} for graph '{self.graph_name}' miss {', '.join(repr(m) for m in missing)}; "
+                f"expected keys: {', '.join(repr(n) for n in names) or 'none'}"
+            )
+        kinds = "latents" if which == "beliefs" else "observed or given inputs"
+        raise DataError(
+            f"{what} for graph '{self.graph_name}' have unknown key(s) "
+            f"{', '.join(repr(e) for e in extra)}; "
+            f"its {kinds} are: {', '.join(repr(n) for n in names) or 'none'}"
+        )
+
     def describe_nonfinite(self, packed: np.ndarray, which: str) -> str:
         slices = self.z_slices if which == "beliefs" else self.w_slices
         what = "beliefs" if which == "beliefs" else "data"
@@ -151,9 +172,12 @@ class Layout:
         """Named arrays from packed z or w: [size] per node, [count, size] per family."""
         slices = self.z_slices if which == "beliefs" else self.w_slices
         out = {}
+        # unbatched: one copy of z and each node's entries a contiguous view of it (a copy per
+        # node cost most of unpacking a graph declared node by node); no caller sees z itself
+        private = z.copy() if z.ndim == 1 else None
         for name, sl in slices.items():
             node = self.nodes[name]
-            part = z[..., sl].copy()
+            part = private[sl] if private is not None else z[..., sl].copy()
             if node.is_family:
                 width = node.size if which == "beliefs" else node.dim
                 part = part.reshape(z.shape[:-1] + (node.count, width))
