@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import gc
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from functools import cached_property
 from typing import Protocol
 
@@ -45,7 +45,7 @@ class Backend(Protocol):
     layout: Layout
     is_affine: bool
     log_norm: float
-    rows: dict
+    rows: Mapping[str, slice]  # factor name -> its rows (a lazily formed name -> slice map)
     undetermined: list[str]
 
     @property
