@@ -70,18 +70,22 @@ class Sensor:
         """A camera seeing a planar 2-link arm's end effector: p = forward kinematics of q."""
         l1, l2 = (float(v) for v in lengths)
 
+        # written into preallocated arrays rather than np.stack'ed: the same products, the same
+        # numbers, at a fraction of the per-call cost (the fault runs call these every tick)
         def position(q: np.ndarray) -> np.ndarray:
             q1, q12 = q[..., 0], q[..., 0] + q[..., 1]
-            return np.stack([l1 * np.cos(q1) + l2 * np.cos(q12), l1 * np.sin(q1) + l2 * np.sin(q12)], -1)
+            out = np.empty(q.shape[:-1] + (2,))
+            out[..., 0] = l1 * np.cos(q1) + l2 * np.cos(q12)
+            out[..., 1] = l1 * np.sin(q1) + l2 * np.sin(q12)
+            return out
 
         def jacobian(q: np.ndarray) -> np.ndarray:
             q1, q12 = q[..., 0], q[..., 0] + q[..., 1]
             s1, c1, s12, c12 = np.sin(q1), np.cos(q1), np.sin(q12), np.cos(q12)
-            rows = [
-                np.stack([-l1 * s1 - l2 * s12, -l2 * s12], -1),
-                np.stack([l1 * c1 + l2 * c12, l2 * c12], -1),
-            ]
-            return np.stack(rows, -2)
+            out = np.empty(q.shape[:-1] + (2, 2))
+            out[..., 0, 0], out[..., 0, 1] = -l1 * s1 - l2 * s12, -l2 * s12
+            out[..., 1, 0], out[..., 1, 1] = l1 * c1 + l2 * c12, l2 * c12
+            return out
 
         return cls.nonlinear(name, position, jacobian, 2, variance)
 

@@ -44,23 +44,36 @@ class Gates:
         ``observable()`` on these rows alone (each row's eigen-decomposition is its own). Where
         every encoder's gated precision is at least twice the tolerance, the information matrix
         (the encoders' diagonal plus the extra sensors' positive semi-definite terms) has no
-        direction below it, so those rows are observable without one."""
+        direction below it, so those rows are observable without one; of the others, those whose
+        matrix provably has no eigenvalue near the tolerance (:func:`surely_definite`) too."""
         floor = 2.0 * self.TOLERANCE * np.max(self.pi_encoder)
         seen = np.min(self.c.gate_encoder[rows] * self.pi_encoder, axis=-1) >= floor
         out = np.ones((len(rows), self.c.n), bool)
         if not seen.all():
-            out[~seen] = self._observable(np.asarray(rows)[~seen])
+            unseen = np.asarray(rows)[~seen]
+            info = self._information(unseen)
+            doubt = ~surely_definite(info, self.TOLERANCE * np.max(self.pi_encoder))
+            if doubt.any():
+                where = np.flatnonzero(~seen)[doubt]
+                out[where] = self._seen_joints(info[doubt])
         return out
 
-    def _observable(self, rows: np.ndarray) -> np.ndarray:
-        """MultiSensor.observable's test on ``rows``: no direction of the gated information
-        matrix sum_s g_s J_s' Pi_s J_s (encoders included) without information that moves a joint."""
+    def _information(self, rows: np.ndarray) -> np.ndarray:
+        """The gated information matrix sum_s g_s J_s' Pi_s J_s (encoders included) of ``rows``."""
         c, pi_e = self.c, self.pi_encoder
         info = c.bank.information(c.mu[rows], c.gate_sensors[rows])
-        info = info + np.einsum("...n,nm->...nm", c.gate_encoder[rows] * pi_e, np.eye(c.n))
+        return info + np.einsum("...n,nm->...nm", c.gate_encoder[rows] * pi_e, np.eye(c.n))
+
+    def _seen_joints(self, info: np.ndarray) -> np.ndarray:
+        """MultiSensor.observable's test: no direction of ``info`` without information that moves
+        a joint."""
         values, vectors = np.linalg.eigh(info)
-        blind = values < self.TOLERANCE * np.max(pi_e)
+        blind = values < self.TOLERANCE * np.max(self.pi_encoder)
         return ~np.any((np.abs(vectors) > 0.1) & blind[..., None, :], axis=-1)
+
+    def _observable(self, rows: np.ndarray) -> np.ndarray:
+        """MultiSensor.observable's test on ``rows`` (always by the eigen-decomposition)."""
+        return self._seen_joints(self._information(rows))
 
     def _set(self, sensor: str, joint: int | None, rows: np.ndarray, value: Any, what: str) -> None:
         """Gates of ``rows`` to ``value``; a lost joint position in these rows restores them and
@@ -92,6 +105,31 @@ class Gates:
 
     def _rows(self, rows: np.ndarray | None) -> np.ndarray:
         return np.arange(self.c.gate_encoder.shape[0]) if rows is None else np.asarray(rows)
+
+
+#: how far beyond rounding the bound of :func:`surely_definite` must clear the tolerance
+_MARGIN = 2.0
+
+
+def surely_definite(info: np.ndarray, tolerance: float) -> np.ndarray:
+    """Per matrix of ``info`` [..., n, n] (symmetric): True where its smallest eigenvalue is
+    provably at least twice ``tolerance``, so that the eigen-decomposition's test (an
+    eigenvalue below ``tolerance``) cannot find a blind direction: LAPACK's eigenvalues are
+    within a few n eps ||A|| of the exact ones, far inside the margin (checked below). Only
+    2 x 2 matrices (the 2-DOF arm) are bounded, by lambda_min = det / lambda_max >= det / trace
+    (both eigenvalues positive when det and trace are), det computed with its rounding error
+    taken off; False everywhere else (the eigen-decomposition decides)."""
+    sure = np.zeros(info.shape[:-2], bool)
+    if info.shape[-2:] != (2, 2):
+        return sure
+    # the lower triangle, as eigh (UPLO="L") reads the matrix
+    a, c, d = info[..., 0, 0], info[..., 1, 0], info[..., 1, 1]
+    eps = np.finfo(float).eps
+    trace = a + d
+    det = a * d - c * c - 8.0 * eps * (np.abs(a * d) + c * c)
+    # the eigen-decomposition's own error (~n eps ||A|| <= n eps trace) far below the tolerance
+    accurate = trace * 1e-9 < tolerance
+    return (det > 0.0) & (trace > 0.0) & accurate & (det >= _MARGIN * tolerance * trace * (1.0 + 1e-9))
 
 
 class StackedPlant:
@@ -143,4 +181,4 @@ class StackedPlant:
             plant.check_health()
 
 
-__all__ = ["Gates", "StackedPlant"]
+__all__ = ["Gates", "StackedPlant", "surely_definite"]

@@ -96,10 +96,11 @@ def _decide(
     bank, unique = np.full(B, -1), np.zeros(B, bool)
     if E == 0:
         return bank, unique
-    consistency = np.empty((K, E))
-    for k in range(K):
-        kept = [s for s in range(K) if s != k]
-        consistency[k] = ratio[B + k * E : B + (k + 1) * E][:, kept].max(axis=1)
+    # group k's largest ratio over the sensors it keeps: its own column k masked out (-inf), all
+    # groups in one max (a max picks one of its inputs, so the numbers are the loop's exactly)
+    groups = ratio[B : B + K * E].reshape(K, E, K).copy()
+    groups[np.arange(K), :, np.arange(K)] = -np.inf
+    consistency = groups.max(axis=2)
     consistency[list(blind)] = np.inf  # the Panda's joint 7: the flange camera cannot replace it
     bank[:E], unique[:E] = isolate(consistency), np.sum(consistency < 1.0, axis=0) == 1
     return bank, unique
@@ -137,7 +138,10 @@ def _learn(gates: Gates, loop: _Loop, stats: np.ndarray) -> None:
     gates.set_precision_scale("encoder", scale[:, :n], rows=rows)
     gates.set_precision_scale("camera", scale[:, n], rows=rows)
     # every sensor of a joint faded out: that row has lost the joint's position and stops
-    loop.sup.unobservable[rows] |= ~gates.observable(rows).all(axis=-1)
+    # (a row that lost it stays stopped: only the others are tested again)
+    watched = rows[~loop.sup.unobservable[rows]]
+    if watched.size:
+        loop.sup.unobservable[watched] = ~gates.observable(watched).all(axis=-1)
 
 
 def _monitor(loop: _Loop, ratio: np.ndarray, parity, t: float) -> None:
