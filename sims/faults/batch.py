@@ -79,17 +79,19 @@ class Gates:
         """Gates of ``rows`` to ``value``; a lost joint position in these rows restores them and
         raises ObservabilityError, as the controller's own methods do."""
         gates, column = self._gates(sensor, joint)
+        if not np.any(np.asarray(value) == 0.0):  # no gate closes: nothing to check or restore
+            gates[rows, column] = value
+            return
         before = gates[rows, column].copy()
         gates[rows, column] = value
-        if np.any(np.asarray(value) == 0.0):
-            lost = ~self._observable(rows)
-            if np.any(lost):
-                gates[rows, column] = before
-                joints = sorted(set((np.argwhere(lost)[:, -1] + 1).tolist()))
-                raise ObservabilityError(
-                    f"{what} loses the position of joint(s) {joints}; no sensor left sees them, so the "
-                    "controller must stop rather than drive on its prior (the gates are unchanged)"
-                )
+        lost = ~self._observable(rows)
+        if np.any(lost):
+            gates[rows, column] = before
+            joints = sorted(set((np.argwhere(lost)[:, -1] + 1).tolist()))
+            raise ObservabilityError(
+                f"{what} loses the position of joint(s) {joints}; no sensor left sees them, so the "
+                "controller must stop rather than drive on its prior (the gates are unchanged)"
+            )
 
     def exclude(self, sensor: str, joint: int | None = None, rows: np.ndarray | None = None) -> None:
         """Leave a sensor (an encoder: one joint, 0-based) out of ``rows`` (ObservabilityError:

@@ -1,0 +1,135 @@
+"""The fault loop's per-tick shortcuts give the numbers of the plain steps they replace: the
+faults injected all at once against one by one, the 2 x 2 observability bound against the
+eigen-decomposition, the bank's consistency in one max against its loop, and the planar
+camera's preallocated kinematics against its np.stack form."""
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from factorgraph_ai.models.sensors import Sensor
+from factorgraph_ai.sims.faults import Fault, FaultInjector
+from factorgraph_ai.sims.faults.batch import surely_definite
+from factorgraph_ai.sims.faults.loop import _decide
+
+NOISE = {"encoder": np.array([0.01, 0.02]), "camera": 0.003}
+_ENCODER = ("stuck", "dropout", "bias", "drift", "noise")
+_CAMERA = ("occlusion", "dropout", "bias", "drift", "noise")
+
+
+@st.composite
+def _faults(draw) -> list:
+    rows: list[list[Fault]] = [[] for _ in range(3)]
+    for _ in range(draw(st.integers(1, 6))):
+        camera = draw(st.booleans())
+        kind = draw(st.sampled_from(_CAMERA if camera else _ENCODER))
+        joint = None if camera else draw(st.integers(1, 2))
+        at = draw(st.floats(0.0005, 0.012))
+        size = draw(st.one_of(st.none(), st.floats(0.5, 60.0)))
+        rows[draw(st.integers(0, 2))].append(Fault("camera" if camera else "encoder", joint, kind, at, size))
+    return rows
+
+
+def _one_by_one(injector: FaultInjector, t: float, readings: dict) -> None:
+    """The reference: FaultInjector's fault-by-fault path (each on what the ones before left)."""
+    previous, injector._previous = injector._previous, {k: v.copy() for k, v in readings.items()}
+    injector._apply_each(t, readings, previous)
+
+
+@settings(max_examples=60, deadline=None)
+@given(_faults(), st.integers(0, 2**16))
+def test_the_faults_injected_at_once_are_the_faults_one_by_one(faults, seed):
+    together, alone = FaultInjector(faults, NOISE, seed), FaultInjector(faults, NOISE, seed)
+    rng = np.random.default_rng(seed)
+    for k in range(16):
+        readings = {"encoder": rng.standard_normal((3, 2)), "camera": rng.standard_normal((3, 3))}
+        reference = {name: value.copy() for name, value in readings.items()}
+        together.apply(k * 1e-3, readings)
+        _one_by_one(alone, k * 1e-3, reference)
+        for name in readings:
+            np.testing.assert_array_equal(readings[name], reference[name])
+
+
+def test_a_burst_beside_other_faults_draws_the_same_noise_in_the_same_order():
+    faults = [
+        [Fault("encoder", 2, "noise", 0.001), Fault("camera", None, "noise", 0.002, 20.0)],
+        [Fault("encoder", 1, "noise", 0.001, 5.0), Fault("encoder", 2, "drift", 0.003)],
+    ]
+    together, alone = FaultInjector(faults, NOISE, 7), FaultInjector(faults, NOISE, 7)
+    for k in range(6):
+        readings = {"encoder": np.full((2, 2), 0.1 * k), "camera": np.full((2, 3), -0.2 * k)}
+        reference = {name: value.copy() for name, value in readings.items()}
+        together.apply(k * 1e-3, readings)
+        _one_by_one(alone, k * 1e-3, reference)
+        for name in readings:
+            np.testing.assert_array_equal(readings[name], reference[name])
+    assert not together._elements.overlap  # the at-once path ran
+    assert np.any(readings["encoder"] != 0.5)  # and the bursts drew noise
+
+
+def _eigen_blind(info: np.ndarray, tolerance: float) -> np.ndarray:
+    return np.linalg.eigvalsh(info).min(axis=-1) < tolerance
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.floats(-8.0, 2.0),
+    st.floats(-8.0, 2.0),
+    st.floats(-3.0, 3.0),
+    st.floats(-1.0, 1.0),
+)
+def test_the_2x2_bound_never_passes_a_matrix_the_eigen_test_finds_blind(log_a, log_d, angle, corr):
+    """surely_definite is only a shortcut: where it says yes, the eigenvalues clear twice the
+    tolerance, so the eigen-decomposition's test could not have found a blind direction."""
+    tolerance = 1e-6
+    values = np.array([10.0**log_a, 10.0**log_d])
+    rotation = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    info = rotation @ np.diag(values) @ rotation.T + corr * 1e-7 * np.ones((2, 2))
+    sure = surely_definite(info[None], tolerance)[0]
+    if sure:
+        assert np.linalg.eigvalsh(info).min() >= 2.0 * tolerance * (1 - 1e-6)
+        assert not _eigen_blind(info, tolerance)
+    if np.linalg.eigvalsh(info).min() >= 3.0 * tolerance and values.max() < 1e2:
+        assert sure  # and it is not useless: a well-conditioned definite matrix passes
+
+
+def test_the_bound_leaves_larger_matrices_to_the_eigen_decomposition():
+    assert not surely_definite(np.eye(3)[None] * 5.0, 1e-6).any()
+    assert surely_definite(np.eye(2)[None] * 5.0, 1e-6).all()
+    assert not surely_definite(np.array([[[1.0, 1.0], [1.0, 1.0]]]), 1e-6).any()  # singular
+
+
+def _decide_by_loop(ratio, B, E, K, blind=()):
+    consistency = np.empty((K, E))
+    for k in range(K):
+        kept = [s for s in range(K) if s != k]
+        consistency[k] = ratio[B + k * E : B + (k + 1) * E][:, kept].max(axis=1)
+    consistency[list(blind)] = np.inf
+    bank, unique = np.full(B, -1), np.zeros(B, bool)
+    bank[:E], unique[:E] = np.argmin(consistency, axis=0), np.sum(consistency < 1.0, axis=0) == 1
+    return bank, unique
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(2, 8), st.integers(1, 5), st.integers(0, 4), st.integers(0, 2**16))
+def test_the_banks_consistency_in_one_max_is_the_loops(K, E, extra, seed):
+    B = E + extra
+    ratio = np.random.default_rng(seed).uniform(0.0, 2.0, (B + K * E, K))
+    blind = [K - 1] if seed % 2 else []
+    for got, want in zip(_decide(ratio, B, E, K, blind), _decide_by_loop(ratio, B, E, K, blind)):
+        np.testing.assert_array_equal(got, want)
+
+
+def test_the_planar_camera_is_its_stacked_kinematics():
+    l1, l2 = 0.5, 0.35
+    camera = Sensor.planar_camera((l1, l2), 1e-4)
+    q = np.random.default_rng(3).uniform(-3, 3, (5, 4, 2))
+    q1, q12 = q[..., 0], q[..., 0] + q[..., 1]
+    position = np.stack([l1 * np.cos(q1) + l2 * np.cos(q12), l1 * np.sin(q1) + l2 * np.sin(q12)], -1)
+    s1, c1, s12, c12 = np.sin(q1), np.cos(q1), np.sin(q12), np.cos(q12)
+    jacobian = np.stack(
+        [np.stack([-l1 * s1 - l2 * s12, -l2 * s12], -1), np.stack([l1 * c1 + l2 * c12, l2 * c12], -1)], -2
+    )
+    np.testing.assert_array_equal(camera.mean(q), position)
+    assert camera.jacobian is not None
+    np.testing.assert_array_equal(camera.jacobian(q), jacobian)
