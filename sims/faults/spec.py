@@ -70,33 +70,6 @@ def check_fault(fault: Fault, sensors: Mapping[str, int], n_joints: int, T: floa
         raise FaultError(f"fault onset at={fault.at!r} s is outside the run (0, {T}) s; give 0 < at < T")
 
 
-_CODES = {"stuck": 0, "occlusion": 0, "dropout": 1, "bias": 2, "drift": 3, "noise": 4}
-
-
-class _Elements:
-    """Every fault's reading entries (row, column) as flat arrays in the faults' order, each
-    with its fault's kind code, onset, size and (from its onset) last healthy value and noise
-    sigma, so that one tick applies them all at once. ``overlap``: two faults share an entry
-    (the later must see the earlier's output: :class:`FaultInjector` applies them one by one)."""
-
-    def __init__(self, rows: Sequence[tuple[int, Fault]], readings: Mapping[str, np.ndarray]) -> None:
-        entries = []
-        for index, (b, f) in enumerate(rows):
-            columns = range(readings[f.sensor].shape[1]) if f.joint is None else [f.joint - 1]
-            entries += [(index, f.sensor, b, c, f) for c in columns]
-        self.index = np.array([e[0] for e in entries], dtype=int)
-        self.sensor = [e[1] for e in entries]
-        self.row, self.col = (np.array([e[k] for e in entries], dtype=int) for k in (2, 3))
-        self.code = np.array([_CODES[e[4].kind] for e in entries], dtype=int)
-        self.at = np.array([e[4].at for e in entries], dtype=float)
-        self.size = np.array([e[4].magnitude for e in entries], dtype=float)
-        self.last, self.sigma = np.zeros(len(entries)), np.zeros(len(entries))
-        self.started = np.zeros(len(entries), bool)
-        self.overlap = len(set(zip(self.sensor, self.row.tolist(), self.col.tolist()))) < len(entries)
-        self.sensors = sorted(set(self.sensor))
-        self.of_sensor = {k: np.array([s == k for s in self.sensor], bool) for k in self.sensors}
-
-
 class FaultInjector:
     """Applies each batch row's faults to that row's readings, tick by tick (vectorised over rows).
 
@@ -112,62 +85,10 @@ class FaultInjector:
         self._sigma: dict[int, np.ndarray] = {}
         self._previous: dict[str, np.ndarray] = {}
         self._plan: list | None = None
-        self._elements: _Elements | None = None
 
     def apply(self, t: float, readings: dict[str, np.ndarray]) -> None:
         """Change ``readings`` ([B, dim] per sensor) in place for the faults active at t."""
         previous, self._previous = self._previous, {k: v.copy() for k, v in readings.items()}
-        if self._elements is None:
-            self._elements = _Elements(self.rows, readings)
-        if self._elements.overlap:
-            self._apply_each(t, readings, previous)
-        else:
-            self._apply_all(t, readings, previous, self._elements)
-
-    def _apply_all(self, t: float, readings: dict, previous: dict, e: _Elements) -> None:
-        """Every active fault's entries at once: the same operations on the same numbers as
-        :meth:`_apply_each` (the noise bursts' draws in the faults' order, as one draw)."""
-        active = t >= e.at
-        if not active.any():
-            return
-        for sensor in e.sensors:  # the onset: the last healthy reading is the previous tick's
-            new = active & ~e.started & e.of_sensor[sensor]
-            if new.any():
-                before = previous.get(sensor, readings[sensor])
-                e.last[new] = before[e.row[new], e.col[new]]
-                std = np.broadcast_to(np.asarray(self.noise_std[sensor], dtype=float), before.shape[1:])
-                e.sigma[new] = std[e.col[new]]
-                e.started |= new
-        noisy = active & (e.code == 4)
-        draws = self._rng.standard_normal(int(noisy.sum())) if noisy.any() else None
-        for sensor in e.sensors:
-            on = active & e.of_sensor[sensor]
-            if on.any():
-                y = readings[sensor]
-                y[e.row[on], e.col[on]] = self._faulty_entries(
-                    e, on, y[e.row[on], e.col[on]], t, noisy, draws
-                )
-
-    @staticmethod
-    def _faulty_entries(e: _Elements, on: np.ndarray, y: np.ndarray, t: float, noisy: np.ndarray,
-                        draws: np.ndarray | None) -> np.ndarray:  # fmt: skip
-        """:meth:`_faulty` on the entries ``on`` (their readings ``y``), elementwise."""
-        code, size, out = e.code[on], e.size[on], y.copy()
-        out[code == 0] = e.last[on][code == 0]
-        out[code == 1] = 0.0
-        out[code == 2] = y[code == 2] + size[code == 2]
-        drift = code == 3
-        out[drift] = y[drift] + size[drift] * (t - e.at[on][drift])
-        burst = code == 4
-        if burst.any():
-            assert draws is not None  # drawn for every active burst entry, in the entries' order
-            extra = np.sqrt(np.maximum(size[burst] ** 2 - 1.0, 0.0)) * e.sigma[on][burst]
-            order = np.cumsum(noisy) - 1  # each active burst entry's place among the draws
-            out[burst] = y[burst] + extra * draws[order[on][burst]]
-        return out
-
-    def _apply_each(self, t: float, readings: dict[str, np.ndarray], previous: dict) -> None:
-        """The faults one by one, each on the readings the ones before it left."""
         if self._plan is None:  # per fault, once: its onset, row, reading columns and sensor
             self._plan = [
                 (index, f.at, b, f, f.sensor, slice(None) if f.joint is None else slice(f.joint - 1, f.joint))

@@ -1,70 +1,14 @@
 """The fault loop's per-tick shortcuts give the numbers of the plain steps they replace: the
-faults injected all at once against one by one, the 2 x 2 observability bound against the
-eigen-decomposition, the bank's consistency in one max against its loop, and the planar
-camera's preallocated kinematics against its np.stack form."""
+2 x 2 observability bound against the eigen-decomposition, the bank's consistency in one max
+against its loop, and the planar camera's preallocated kinematics against its np.stack form."""
 
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from factorgraph_ai.models.sensors import Sensor
-from factorgraph_ai.sims.faults import Fault, FaultInjector
 from factorgraph_ai.sims.faults.batch import surely_definite
 from factorgraph_ai.sims.faults.loop import _decide
-
-NOISE = {"encoder": np.array([0.01, 0.02]), "camera": 0.003}
-_ENCODER = ("stuck", "dropout", "bias", "drift", "noise")
-_CAMERA = ("occlusion", "dropout", "bias", "drift", "noise")
-
-
-@st.composite
-def _faults(draw) -> list:
-    rows: list[list[Fault]] = [[] for _ in range(3)]
-    for _ in range(draw(st.integers(1, 6))):
-        camera = draw(st.booleans())
-        kind = draw(st.sampled_from(_CAMERA if camera else _ENCODER))
-        joint = None if camera else draw(st.integers(1, 2))
-        at = draw(st.floats(0.0005, 0.012))
-        size = draw(st.one_of(st.none(), st.floats(0.5, 60.0)))
-        rows[draw(st.integers(0, 2))].append(Fault("camera" if camera else "encoder", joint, kind, at, size))
-    return rows
-
-
-def _one_by_one(injector: FaultInjector, t: float, readings: dict) -> None:
-    """The reference: FaultInjector's fault-by-fault path (each on what the ones before left)."""
-    previous, injector._previous = injector._previous, {k: v.copy() for k, v in readings.items()}
-    injector._apply_each(t, readings, previous)
-
-
-@settings(max_examples=60, deadline=None)
-@given(_faults(), st.integers(0, 2**16))
-def test_the_faults_injected_at_once_are_the_faults_one_by_one(faults, seed):
-    together, alone = FaultInjector(faults, NOISE, seed), FaultInjector(faults, NOISE, seed)
-    rng = np.random.default_rng(seed)
-    for k in range(16):
-        readings = {"encoder": rng.standard_normal((3, 2)), "camera": rng.standard_normal((3, 3))}
-        reference = {name: value.copy() for name, value in readings.items()}
-        together.apply(k * 1e-3, readings)
-        _one_by_one(alone, k * 1e-3, reference)
-        for name in readings:
-            np.testing.assert_array_equal(readings[name], reference[name])
-
-
-def test_a_burst_beside_other_faults_draws_the_same_noise_in_the_same_order():
-    faults = [
-        [Fault("encoder", 2, "noise", 0.001), Fault("camera", None, "noise", 0.002, 20.0)],
-        [Fault("encoder", 1, "noise", 0.001, 5.0), Fault("encoder", 2, "drift", 0.003)],
-    ]
-    together, alone = FaultInjector(faults, NOISE, 7), FaultInjector(faults, NOISE, 7)
-    for k in range(6):
-        readings = {"encoder": np.full((2, 2), 0.1 * k), "camera": np.full((2, 3), -0.2 * k)}
-        reference = {name: value.copy() for name, value in readings.items()}
-        together.apply(k * 1e-3, readings)
-        _one_by_one(alone, k * 1e-3, reference)
-        for name in readings:
-            np.testing.assert_array_equal(readings[name], reference[name])
-    assert not together._elements.overlap  # the at-once path ran
-    assert np.any(readings["encoder"] != 0.5)  # and the bursts drew noise
 
 
 def _eigen_blind(info: np.ndarray, tolerance: float) -> np.ndarray:
