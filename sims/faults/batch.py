@@ -114,24 +114,30 @@ _MARGIN = 2.0
 
 
 def surely_definite(info: np.ndarray, tolerance: float) -> np.ndarray:
-    """Per matrix of ``info`` [..., n, n] (symmetric): True where its smallest eigenvalue is
-    provably at least twice ``tolerance``, so that the eigen-decomposition's test (an
-    eigenvalue below ``tolerance``) cannot find a blind direction: LAPACK's eigenvalues are
-    within a few n eps ||A|| of the exact ones, far inside the margin (checked below). Only
-    2 x 2 matrices (the 2-DOF arm) are bounded, by lambda_min = det / lambda_max >= det / trace
-    (both eigenvalues positive when det and trace are), det computed with its rounding error
-    taken off; False everywhere else (the eigen-decomposition decides)."""
-    sure = np.zeros(info.shape[:-2], bool)
-    if info.shape[-2:] != (2, 2):
-        return sure
-    # the lower triangle, as eigh (UPLO="L") reads the matrix
-    a, c, d = info[..., 0, 0], info[..., 1, 0], info[..., 1, 1]
-    eps = np.finfo(float).eps
-    trace = a + d
-    det = a * d - c * c - 8.0 * eps * (np.abs(a * d) + c * c)
+    """Per matrix of ``info`` [..., n, n] (symmetric, its lower triangle read as eigh reads it):
+    True where its smallest eigenvalue is provably at least twice ``tolerance``, so that the
+    eigen-decomposition's test (an eigenvalue below ``tolerance``) cannot find a blind
+    direction: LAPACK's eigenvalues are within a few n eps ||A|| of the exact ones, far inside
+    the margin (``accurate`` below). 2 x 2 matrices (the 2-DOF arm) row by row, by
+    lambda_min = det / lambda_max >= det / trace (both eigenvalues positive when det and trace
+    are), det taken with its rounding error off; larger ones (the Panda) all at once, by a
+    Cholesky factorisation of info - 2 tolerance I, which completes only if that matrix is
+    positive definite up to n eps ||A||. False: the eigen-decomposition decides."""
+    trace = np.trace(info, axis1=-2, axis2=-1)
     # the eigen-decomposition's own error (~n eps ||A|| <= n eps trace) far below the tolerance
-    accurate = trace * 1e-9 < tolerance
-    return (det > 0.0) & (trace > 0.0) & accurate & (det >= _MARGIN * tolerance * trace * (1.0 + 1e-9))
+    accurate = (trace > 0.0) & (trace * 1e-9 < tolerance)
+    if info.shape[-2:] == (2, 2):
+        a, c, d = info[..., 0, 0], info[..., 1, 0], info[..., 1, 1]
+        det = a * d - c * c - 8.0 * np.finfo(float).eps * (np.abs(a * d) + c * c)
+        return accurate & (det > 0.0) & (det >= _MARGIN * tolerance * trace * (1.0 + 1e-9))
+    sure = np.zeros(info.shape[:-2], bool)
+    if not accurate.all():
+        return sure
+    try:
+        np.linalg.cholesky(info - _MARGIN * tolerance * (1.0 + 1e-9) * np.eye(info.shape[-1]))
+    except np.linalg.LinAlgError:  # some matrix is not (or hardly) definite: eigh decides
+        return sure
+    return ~sure
 
 
 class StackedPlant:

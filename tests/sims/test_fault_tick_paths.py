@@ -37,10 +37,26 @@ def test_the_2x2_bound_never_passes_a_matrix_the_eigen_test_finds_blind(log_a, l
         assert sure  # and it is not useless: a well-conditioned definite matrix passes
 
 
-def test_the_bound_leaves_larger_matrices_to_the_eigen_decomposition():
-    assert not surely_definite(np.eye(3)[None] * 5.0, 1e-6).any()
+def test_the_bound_on_larger_matrices_is_all_or_nothing():
+    assert surely_definite(np.eye(3)[None] * 5.0, 1e-6).all()
     assert surely_definite(np.eye(2)[None] * 5.0, 1e-6).all()
     assert not surely_definite(np.array([[[1.0, 1.0], [1.0, 1.0]]]), 1e-6).any()  # singular
+    nearly_blind = np.stack([np.eye(7), np.diag([1.0] * 6 + [1.5e-6])])
+    assert not surely_definite(nearly_blind, 1e-6).any()  # one doubtful matrix: eigh for all
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.floats(-7.0, 2.0), min_size=7, max_size=7), st.integers(0, 2**16))
+def test_the_7x7_bound_never_passes_a_matrix_the_eigen_test_finds_blind(log_values, seed):
+    tolerance = 1e-6
+    rotation, _ = np.linalg.qr(np.random.default_rng(seed).standard_normal((7, 7)))
+    info = rotation @ np.diag(10.0 ** np.array(log_values)) @ rotation.T
+    sure = surely_definite(info[None], tolerance)[0]
+    if sure:
+        assert np.linalg.eigvalsh(info).min() >= 2.0 * tolerance * (1 - 1e-6)
+        assert not _eigen_blind(info, tolerance)
+    if min(log_values) >= np.log10(3.0 * tolerance):
+        assert sure
 
 
 def _decide_by_loop(ratio, B, E, K, blind=()):
