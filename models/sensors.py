@@ -138,6 +138,10 @@ class SensorBank:
             g = fgai.FactorGraph(f"sensor {sensor.name}")
             factor = _declare(g, g.latent("q", self.n), sensor)
             self._fe.append((g.compile(), factor))
+        # each sensor's precision, formed once (its variance is compiled into its graph here
+        # too): the ticks read it several times each (gradients, residuals, information)
+        self._diagonal = tuple(_diagonal_precision(s) for s in self.sensors)
+        self._precision = tuple(_precision(s) for s in self.sensors)
         self.readings: dict[str, np.ndarray] = {}
 
     def read(self, readings: dict) -> None:
@@ -166,9 +170,9 @@ class SensorBank:
     def gradients(self, q: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per sensor, from its compiled free energy: (dF_s/dq [..., n], (dy_s/dq)' dF_s/dy_s [..., n])."""
         out = []
-        for sensor, (fe, _) in zip(self.sensors, self._fe):
+        for sensor, (fe, _), diagonal in zip(self.sensors, self._fe, self._diagonal):
             y = self._reading(sensor.name)
-            fast = self._nonlinear_gradients(sensor, q, y)
+            fast = self._nonlinear_gradients(sensor, q, y, diagonal)
             if fast is not None:
                 out.append(fast)
                 continue
@@ -179,14 +183,14 @@ class SensorBank:
 
     @staticmethod
     def _nonlinear_gradients(
-        sensor: Sensor, q: np.ndarray, y: np.ndarray
+        sensor: Sensor, q: np.ndarray, y: np.ndarray, precision: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray] | None:
         """The compiled gradient's own steps for a nonlinear sensor with a diagonal precision, at
         one evaluation of h_s and its Jacobian: e = (y - h_s(q)) pi (the compiled residual times
         the precision, whose zero entries add nothing), dF/dq = e' (-J), (dy/dq)' dF/dy = J' e:
         the same products in the same order, so the same numbers. None (the compiled graph
-        answers, with its own errors) for other sensors or a non-finite result."""
-        precision = _diagonal_precision(sensor)
+        answers, with its own errors) for other sensors or a non-finite result; ``precision``:
+        the sensor's :func:`_diagonal_precision`."""
         if sensor.fn is None or sensor.jacobian is None or precision is None:
             return None
         jac = np.asarray(sensor.jacobian(q), dtype=float)
@@ -208,9 +212,8 @@ class SensorBank:
     def residuals(self, q: np.ndarray) -> dict[str, np.ndarray]:
         """Each sensor's whitened SPE eps' Pi eps at beliefs q [..., n]: its own term of F."""
         out = {}
-        for sensor, (fe, factor) in zip(self.sensors, self._fe):
+        for sensor, (fe, factor), precision in zip(self.sensors, self._fe, self._diagonal):
             y = self._reading(sensor.name)
-            precision = _diagonal_precision(sensor)
             if sensor.fn is not None and precision is not None:  # the compiled term's own steps
                 r = y - np.asarray(sensor.fn(q), dtype=float)
                 out[sensor.name] = np.sum((r * precision) * r, axis=-1)
@@ -222,11 +225,9 @@ class SensorBank:
     def information(self, q: np.ndarray, gates: np.ndarray) -> np.ndarray:
         """sum_s gate_s J_s' Pi_s J_s [..., n, n]: what the extra sensors tell about q."""
         total = np.zeros(q.shape[:-1] + (self.n, self.n))
-        for k, sensor in enumerate(self.sensors):
+        for k, (sensor, precision) in enumerate(zip(self.sensors, self._precision)):
             jac = self.jacobian(sensor, q)
-            total += gates[..., k, None, None] * np.einsum(
-                "...dn,de,...em->...nm", jac, _precision(sensor), jac
-            )
+            total += gates[..., k, None, None] * np.einsum("...dn,de,...em->...nm", jac, precision, jac)
         return total
 
 
