@@ -6,7 +6,8 @@ computed one after the other, on ``workers`` threads, or in ``workers`` forked p
 - ``"threads"``: a run spends its physics and (for the u-AIC and the AIC without a
   disturbance script) its control loop inside ``mj_step``, which releases the GIL; the
   Python around a run (building the controller and the simulator, the metrics) holds it, so
-  threads pay off for long runs of compiled loops;
+  threads pay off for long runs of compiled loops; while they run, the GIL's switch interval
+  is short (THREAD_SWITCH_S), so that a run back from ``mj_step`` soon gets the GIL;
 - ``"processes"``: ``workers - 1`` forks of this process and this process itself claim the
   runs from a pipe of tokens, a run (or a block of runs) at a time, until it is empty, so a
   worker that gets less of a core (another job on it, longer runs) takes fewer runs and all
@@ -41,7 +42,9 @@ import os
 import pickle
 import signal
 import struct
-from collections.abc import Callable
+import sys
+import threading
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -196,6 +199,36 @@ def _stop(pid: int, read: int) -> None:
         os.close(read)
 
 
+#: the GIL's switch interval while a batch runs on threads (Python's default is 5 ms). A run
+#: coming back from ``mj_step`` (its physics and compiled ticks, without the GIL) waits for the
+#: GIL while the other thread runs its Python (set-up, metrics); the holder is asked to let go
+#: only after the interval, so with 5 ms a thread lost up to 5 ms at each of its run's ten
+#: returns. Under load, 32 Panda runs of 10 s on 2 threads went 1.19x -> 1.39x against one
+#: thread (issue 23, benchmarks/bench_sweep.py). Results do not depend on it.
+THREAD_SWITCH_S = 2e-4
+
+_switch = {"batches": 0, "saved": 0.0}
+_switch_lock = threading.Lock()
+
+
+@contextlib.contextmanager
+def _short_switches() -> Iterator[None]:
+    """Within the block, the GIL's switch interval at most THREAD_SWITCH_S; the setting before
+    the first of any concurrent batches comes back when the last one ends."""
+    with _switch_lock:
+        if _switch["batches"] == 0:
+            _switch["saved"] = sys.getswitchinterval()
+            sys.setswitchinterval(min(THREAD_SWITCH_S, _switch["saved"]))
+        _switch["batches"] += 1
+    try:
+        yield
+    finally:
+        with _switch_lock:
+            _switch["batches"] -= 1
+            if _switch["batches"] == 0:
+                sys.setswitchinterval(_switch["saved"])
+
+
 def map_runs(fn: Callable[[int], Any], count: int, workers: int = 1, kind: str = "threads") -> list:
     """``[fn(0), ..., fn(count - 1)]``, on ``workers`` threads or forked processes (see the module
     docstring); one worker, or one run, runs here."""
@@ -207,5 +240,5 @@ def map_runs(fn: Callable[[int], Any], count: int, workers: int = 1, kind: str =
             return [fn(i) for i in range(count)]
         if kind == "processes" and "fork" in multiprocessing.get_all_start_methods():
             return _on_processes(fn, count, workers)
-        with ThreadPoolExecutor(max_workers=workers) as pool:
+        with _short_switches(), ThreadPoolExecutor(max_workers=workers) as pool:
             return list(pool.map(fn, range(count)))
