@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import pickle
+import threading
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -20,6 +22,7 @@ from ..batch import map_runs
 from ..panda import (
     TRACKING_BASE_POSE,
     PandaModel,
+    PandaSim,
     collision_experiment,
     collision_metrics,
     interaction_experiment,
@@ -123,11 +126,51 @@ def panda_trial(
             apply(row, s)
     model = perturbed_panda(s.mass, s.inertia, s.damping)
     exp = _experiment(experiment, s, model, duration)
-    ctrl = panda_controller(controller, **options) if template is None else copy.deepcopy(template)
+    ctrl = panda_controller(controller, **options) if template is None else _copy_of(template)
     # the run's noise stream from (seed, trial): the same trial draws the same noise in any chunk
     noise_seed = int(np.random.SeedSequence(seed, spawn_key=(int(trial_id),)).generate_state(1)[0])
-    traj = run(ctrl, exp, seed=noise_seed, monitor=False)
+    traj = run(ctrl, exp, seed=noise_seed, monitor=False, sim=_reused_sim(exp))
     return _scalars(experiment, traj, exp)
+
+
+#: the last controller template and its pickle (None: it cannot be pickled, copies are deep)
+_pickled: dict[str, Any] = {"template": None, "blob": None}
+_pickled_lock = threading.Lock()
+
+
+def _copy_of(template: Any) -> Any:
+    """A fresh copy of the controller ``template``: unpickled from the template's pickle, made
+    once (0.20 ms a copy of the u-AIC against 0.56 ms for copy.deepcopy, all of it holding the
+    GIL: issue 23); a template that pickle refuses (a lambda in it) is deep-copied. Pickle
+    stores every array whole and every shared reference once, as deepcopy does: the same
+    controller."""
+    with _pickled_lock:
+        if _pickled["template"] is not template:
+            try:
+                blob = pickle.dumps(template, protocol=pickle.HIGHEST_PROTOCOL)
+            except Exception:  # noqa: BLE001 -- any refusal of pickle: the deep copy still works
+                blob = None
+            _pickled.update(template=template, blob=blob)
+        blob = _pickled["blob"]
+    return copy.deepcopy(template) if blob is None else pickle.loads(blob)
+
+
+#: each thread's simulator of the nominal Panda, kept for its next run
+_sims = threading.local()
+
+
+def _reused_sim(exp: Any) -> PandaSim | None:
+    """This thread's simulator for ``exp`` when a run can reuse it (run() resets it and gives it
+    the run's noise and seed: 0.2 ms against 1.0-1.5 ms to build one, holding the GIL); None
+    (run() builds one) for a model other than the one it simulates, or for experiments with a
+    disturbance script or a set-up, which may change the simulator's model (holds, the
+    obstacle's size) beyond what a reset restores."""
+    if exp.disturbance is not None or exp.setup is not None or not isinstance(exp.model, PandaModel):
+        return None
+    sim = getattr(_sims, "sim", None)
+    if sim is None or sim.panda is not exp.model:
+        sim = _sims.sim = PandaSim(exp.model, noise_q=exp.noise_q, noise_dq=exp.noise_dq)
+    return sim
 
 
 def map_threads(fn: Callable[[int], dict], count: int, threads: int, kind: str = "threads") -> list[dict]:
