@@ -6,6 +6,7 @@ import os
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -46,6 +47,23 @@ def test_the_runs_see_one_blas_thread_and_the_setting_comes_back(kind):
     assert batch.map_runs(lambda i: _blas_threads(), 4, workers=2, kind=kind) == [1, 1, 1, 1]
     assert batch.map_runs(lambda i: _blas_threads(), 2) == [1, 1]  # one worker too: the same runs
     assert _blas_threads() == before
+
+
+def test_a_threaded_batch_runs_with_a_short_gil_switch_interval_and_restores_it():
+    import sys
+    import threading
+
+    before = sys.getswitchinterval()
+    inner = threading.Barrier(2)
+
+    def nested(i: int) -> list[float]:  # two batches at once: the setting stays until both end
+        inner.wait(timeout=60)
+        return batch.map_runs(lambda j: sys.getswitchinterval(), 2, workers=2) + [sys.getswitchinterval()]
+
+    seen = batch.map_runs(nested, 2, workers=2)
+    assert np.allclose(seen, batch.THREAD_SWITCH_S, rtol=1e-6, atol=0)  # kept in microseconds
+    assert sys.getswitchinterval() == before
+    assert batch.map_runs(lambda i: sys.getswitchinterval(), 2) == [before] * 2  # one worker: untouched
 
 
 @forks

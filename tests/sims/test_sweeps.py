@@ -194,6 +194,34 @@ def test_panda_runs_on_threads_equal_the_sequential_runs():
     assert np.ptp(seq["mass_error_pct"]) > 0 and np.all(np.isfinite(seq["e_ss"]))
 
 
+def test_panda_runs_on_reused_simulators_and_unpickled_controllers_equal_fresh_ones(monkeypatch):
+    """A chunk's runs reuse their thread's simulator (where nothing can change its model beyond
+    a reset) and copy the controller by unpickling: the numbers of a controller deep-copied and
+    a simulator built for every run, here with a run of another experiment (a disturbance
+    script: never reused) and a perturbed model in between, on one thread and on two."""
+    import copy
+
+    from factorgraph_ai.sims.sweeps import panda_runs
+
+    noise, mass = {"noise": {"scale": 1.0}}, {"model_error": {"mass": 20}}
+
+    def chunks(threads: int) -> list[dict]:
+        return [
+            run_panda_chunk(noise, "tracking", "uaic", {}, 1, np.arange(3), 4.3, threads),
+            run_panda_chunk(noise, "interaction", "aic", {}, 2, np.arange(2), 1.5, threads),
+            run_panda_chunk(mass, "tracking", "uaic", {}, 3, np.arange(2), 4.3, threads),
+            run_panda_chunk(noise, "tracking", "uaic", {}, 4, np.arange(3), 4.3, threads),
+        ]
+
+    reused = chunks(1) + chunks(2)
+    monkeypatch.setattr(panda_runs, "_copy_of", copy.deepcopy)
+    monkeypatch.setattr(panda_runs, "_reused_sim", lambda exp: None)
+    fresh = chunks(1)
+    for i, arrays in enumerate(reused):
+        for k in fresh[i % 4]:
+            np.testing.assert_array_equal(arrays[k], fresh[i % 4][k], err_msg=f"chunk {i}, {k}")
+
+
 @pytest.mark.parametrize(
     "change, field",
     [
