@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 
+from factorgraph_ai.sims.batch import reap_forks
 from factorgraph_ai.sims.sweeps import EngineOptions, open_engine, plan_chunks, sweep_spec
 from factorgraph_ai.sims.sweeps.panda_runs import run_panda_chunk
 from factorgraph_ai.sims.sweeps.sweep import chunk_call, collect
@@ -112,6 +113,7 @@ def _panda_rates(runs: int, seconds: float, workers: int, repeat: int = 2) -> di
             start, used = time.perf_counter(), _cpu_seconds()
             out = run_panda_chunk({"noise": {"scale": 1.0}}, "tracking", "uaic", {}, 0, ids, seconds, n, kind)
             best[name] = min(best[name], time.perf_counter() - start)
+            reap_forks()  # the forks' CPU counts once they are reaped (after the batch returned)
             cpu[name] = min(cpu[name], (_cpu_seconds() - used) / runs)
             results[name] = out
     rates = {name: runs / wall for name, wall in best.items()}

@@ -35,6 +35,7 @@ seed), so the three give identical results; the tests check it.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import functools
 import multiprocessing
@@ -52,7 +53,7 @@ from factorgraph_ai.threads import small_products
 
 from ._noise_ahead import workers_beside
 
-__all__ = ["map_runs", "KINDS"]
+__all__ = ["map_runs", "reap_forks", "KINDS"]
 
 KINDS = ("threads", "processes")
 
@@ -158,13 +159,39 @@ def _fork(child: Callable[[int], None]) -> tuple[int, int]:
 
 
 def _collect(pid: int, read: int) -> tuple[dict, tuple | None]:
-    """A fork's results and failure, once it has exited."""
+    """A fork's results and failure, once it has closed its pipe. It exits next: a thread
+    waits for it (see :func:`reap_forks`), as the exit of a fork of a large process (unmapping
+    its copy of a few hundred MB) took 3-14 ms during which the batch had nothing to wait for."""
     with os.fdopen(read, "rb") as pipe:
         data = pipe.read()  # before waiting: a large result fills the pipe until read
-    os.waitpid(pid, 0)
     if not data:
+        os.waitpid(pid, 0)
         raise RuntimeError(f"a forked worker (pid {pid}) exited without its results")
+    _reap_later(pid)
     return pickle.loads(data)
+
+
+_reapers: list[threading.Thread] = []
+_reapers_lock = threading.Lock()
+
+
+def _reap_later(pid: int) -> None:
+    reaper = threading.Thread(target=os.waitpid, args=(pid, 0), name=f"reap fork {pid}", daemon=True)
+    reaper.start()
+    with _reapers_lock:
+        _reapers[:] = [r for r in _reapers if r.is_alive()] + [reaper]
+
+
+def reap_forks() -> None:
+    """Return once every fork of the batches so far has exited and been reaped (a batch returns
+    as soon as it has the forks' results; their CPU time counts in ``RUSAGE_CHILDREN`` from now)."""
+    with _reapers_lock:
+        reapers, _reapers[:] = list(_reapers), []
+    for reaper in reapers:
+        reaper.join()
+
+
+atexit.register(reap_forks)  # no fork outlives this process unreaped (its CPU counted by `time`)
 
 
 def _on_processes(fn: Callable[[int], Any], count: int, workers: int) -> list:

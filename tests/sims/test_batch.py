@@ -67,6 +67,25 @@ def test_a_threaded_batch_runs_with_a_short_gil_switch_interval_and_restores_it(
 
 
 @forks
+def test_a_forked_batch_returns_before_its_forks_exit_and_every_fork_is_reaped():
+    import threading
+
+    def one(i: int) -> tuple[int, int]:
+        time.sleep(0.2)  # long enough that every worker claims a run
+        return i, os.getpid()
+
+    results = batch.map_runs(one, 6, workers=3, kind="processes")
+    assert [r[0] for r in results] == list(range(6))
+    forked = {pid for _, pid in results} - {os.getpid()}
+    assert forked
+    batch.reap_forks()
+    assert not [t for t in threading.enumerate() if t.name.startswith("reap fork")]
+    for pid in forked:  # reaped: no such child of ours any more
+        with pytest.raises(ChildProcessError):
+            os.waitpid(pid, os.WNOHANG)
+
+
+@forks
 def test_a_forked_batch_gives_its_runs_to_the_worker_that_is_free(tmp_path):
     """Run 0 waits until run 7 is done: the other worker takes every other run (with blocks
     fixed in advance, the worker of run 0 would hold runs 1-3 back until then)."""
