@@ -37,6 +37,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--panda-seconds", type=float, default=5.0, help="seconds per Panda tracking run, > 4 (default 5)"
     )
+    parser.add_argument(
+        "--panda-repeat",
+        type=int,
+        default=3,
+        help="batches of each way taken in turn, the best counts (default 3)",
+    )
 
 
 def _spec(args: argparse.Namespace):
@@ -88,7 +94,7 @@ def _cpu_seconds() -> float:
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
-def _panda_rates(runs: int, seconds: float, workers: int, repeat: int = 2) -> dict:
+def _panda_rates(runs: int, seconds: float, workers: int, repeat: int = 3) -> dict:
     """Panda tracking runs (the u-AIC, noise on) per second: one after the other, on ``workers``
     threads and on ``workers`` forked processes (sims/batch.py), each the best of ``repeat``
     batches taken in turn; and whether the three gave the same numbers.
@@ -135,7 +141,9 @@ def run(args: argparse.Namespace) -> int:
     t1, one, _ = _timed_sweep(spec, EngineOptions(workers=1))
     tn, many, workers = _timed_sweep(spec, EngineOptions(workers=args.workers))
     print(f"2-DOF: direct {t_direct:.2f} s, 1 worker {t1:.2f} s, {workers} workers {tn:.2f} s", flush=True)
-    panda = _panda_rates(args.panda_runs, args.panda_seconds, args.workers)
+    if args.panda_repeat < 1:
+        raise ValueError(f"--panda-repeat must be at least 1, got {args.panda_repeat}")
+    panda = _panda_rates(args.panda_runs, args.panda_seconds, args.workers, args.panda_repeat)
     seq, thr, proc = (panda["runs_per_s"][k] for k in ("sequential", "threads", "processes"))
     payload = {
         "workers": workers,
@@ -157,6 +165,7 @@ def run(args: argparse.Namespace) -> int:
             "process_cpu_bound_speedup": panda["process_cpu_bound"],
             "runs": args.panda_runs,
             "seconds_per_run": args.panda_seconds,
+            "repeat": args.panda_repeat,
         },
         "load": os.getloadavg() if hasattr(os, "getloadavg") else None,
     }
