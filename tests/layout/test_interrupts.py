@@ -154,8 +154,10 @@ def test_sigint_during_reproduce_leaves_the_previous_folder_whole(tmp_path):
 def test_two_reproduce_runs_into_one_folder_never_mix(tmp_path):
     out = tmp_path / "results"
     before = _previous_reproduce_folder(out)
+    # the first run on one process: it only has to hold the lock while the second tries (a spawned
+    # worker would burn a core on parts that the interrupt throws away)
     first = subprocess.Popen(
-        [*FGAI, "reproduce", "--quick", "--no-progress", "--out", str(out)],
+        [*FGAI, "reproduce", "--quick", "--no-progress", "--workers", "1", "--out", str(out)],
         env=ENV,
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,

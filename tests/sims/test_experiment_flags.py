@@ -146,7 +146,8 @@ def test_compare_names_a_bad_key(capsys, monkeypatch):
 def fault_runs(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("faults")
     (tmp / "uaic.toml").write_text('controller = "uaic"\nplant = "arm2dof"\n[options]\nkappa_mu = 1e-4\n')
-    base = ["faults", "--fault", "encoder:1:stuck:1.0", "--T", "2", "--json"]
+    # 1.5 s runs (the fault at 1 s): the flags' plumbing, not the numbers, is under test
+    base = ["faults", "--fault", "encoder:1:stuck:1.0", "--T", "1.5", "--json"]
     files = ["--save", str(tmp / "run.npz"), "--video", str(tmp / "run.gif")]
     assert main([*base, str(tmp / "preset.json"), *files]) == 0
     assert main([*base, str(tmp / "set.json"), "--set", "uaic.kappa_mu=1e-4"]) == 0
@@ -164,9 +165,9 @@ def test_faults_set_changes_the_uaic_only_and_config_gives_the_same(fault_runs):
 def test_faults_save_the_traces_and_render_the_faulty_run(fault_runs):
     preset = _json(fault_runs / "preset.json")
     with np.load(fault_runs / "run.npz") as z:
-        assert z["u-AIC/exclude/q"].shape == (2000, 1, 2) and z["AIC/exclude/t"].shape == (2000,)
+        assert z["u-AIC/exclude/q"].shape == (1500, 1, 2) and z["AIC/exclude/t"].shape == (1500,)
         assert float(z["result/rows/u-AIC/rmse_after_fault"]) == preset["rows"]["u-AIC"]["rmse_after_fault"]
-    assert _frames(fault_runs / "run.gif") == 60  # the 2 s run at real time, 30 fps
+    assert _frames(fault_runs / "run.gif") == 45  # the 1.5 s run at real time, 30 fps
 
 
 def test_faults_name_a_bad_key_before_running(capsys, monkeypatch):
@@ -182,7 +183,8 @@ def test_faults_name_a_bad_key_before_running(capsys, monkeypatch):
 # ---- the 2-DOF commands
 
 
-def test_figure_collision_set_json_video(tmp_path):
+def test_figure_collision_set_json_video(tmp_path, monkeypatch):
+    import factorgraph_ai.sims.cli as cli
     from factorgraph_ai.sims.arm2dof.figure import belief_at, run_figure_case
 
     argv = ["figure", "collision", "--out", str(tmp_path / "res"), "--set", "uaic.kappa_mu=50"]
@@ -193,6 +195,9 @@ def test_figure_collision_set_json_video(tmp_path):
     assert data["belief_mu1_at_4s"]["u-AIC"] == belief_at(runs["u-AIC"], 4.0)
     assert data["belief_mu1_at_4s"]["AIC"] == belief_at(runs["AIC"], 4.0)
     assert _frames(tmp_path / "f.gif") == 300  # 10 s at 30 fps
+    assert (tmp_path / "res" / "collision.png").read_bytes()[:4] == b"\x89PNG"
+    # --config is checked by its JSON: the figure, drawn above, is not drawn a second time
+    monkeypatch.setattr(cli, "draw_collision_figure", lambda runs, path: path)
     (tmp_path / "u.toml").write_text('controller = "uaic"\nplant = "arm2dof"\n[options]\nkappa_mu = 50\n')
     argv = ["figure", "collision", "--out", str(tmp_path / "res2"), "--config", str(tmp_path / "u.toml")]
     assert main([*argv, "--json", str(tmp_path / "g.json")]) == 0

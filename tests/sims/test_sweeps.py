@@ -74,7 +74,8 @@ def cluster():
 def test_a_sweep_on_two_workers_equals_the_in_process_run(cluster, tmp_path):
     spec = sweep_spec(ARM)
     here = run_sweep(spec, tmp_path / "inline", INLINE)
-    there = run_sweep(spec, tmp_path / "cluster", EngineOptions(scheduler=cluster))
+    # the figures are drawn once (in-process, checked below): the cluster's run is checked by numbers
+    there = run_sweep(spec, tmp_path / "cluster", EngineOptions(scheduler=cluster), figures=False)
     _same(here.trials, there.trials)
     assert list(here.trials["controller"]) == ["aic"] * 6 + ["uaic"] * 6
     assert set(here.files) == {"trials", "summary", "summary_md", "distributions", "model_error"}
@@ -149,7 +150,9 @@ def _toml(spec: dict) -> str:
 
 
 def test_resume_after_a_killed_fgai_sweep(tmp_path):
-    spec = {**ARM, "controllers": ["uaic"], "trials": 12, "chunk": 1, "duration": 4.0}
+    # 2 s trials: the test is about whole chunks and the resume, not the numbers; 12 one-trial
+    # chunks of 2 s still outlast the first chunk the kill waits for
+    spec = {**ARM, "controllers": ["uaic"], "trials": 12, "chunk": 1, "duration": 2.0}
     path = tmp_path / "spec.toml"
     path.write_text(_toml(spec))
     out = tmp_path / "run"
