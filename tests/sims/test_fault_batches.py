@@ -47,9 +47,11 @@ def test_runs_in_one_batch_give_each_run_the_numbers_it_has_alone(kind):
         for schedule in schedules
         for rec in ("none", "exclude", "precision-learning")
     ]
-    shared = run_batches(kind, parts, T=0.7, confirm=0.05)
+    # 0.5 s (was 0.7): the faults start at 0.3-0.35 s, and by 0.5 s "exclude" has excluded a
+    # sensor in each faulty run, so the batch still carries recoveries that act (asserted below)
+    shared = run_batches(kind, parts, T=0.5, confirm=0.05)
     for part, result in zip(parts, shared):
-        alone = run_batch(kind, part.scenarios, T=0.7, recovery=part.recovery, schedule=part.schedule,
+        alone = run_batch(kind, part.scenarios, T=0.5, recovery=part.recovery, schedule=part.schedule,
                           record=part.record, confirm=0.05)  # fmt: skip
         _same(result, alone)
     assert any(np.any(r.excluded >= 0) for r in shared)  # recovery acted, so the test can fail
