@@ -84,7 +84,7 @@ def test_integral_carried_between_trials_is_what_matches_the_paper(table):
     assert reset["os"] < carried["os"] - 1.0
 
 
-@pytest.mark.parametrize("trials", [1, 2])  # 2: rows that average several trials, with and without collision
+@pytest.mark.parametrize("trials", [1, 4])
 def test_both_bands_from_one_run_equal_one_run_per_band(trials):
     """run_table1_bands reads one run under both bands; each band's rows equal run_table1's
     with that band exactly (the report and the tests use the shared run)."""
