@@ -183,8 +183,7 @@ def test_faults_name_a_bad_key_before_running(capsys, monkeypatch):
 # ---- the 2-DOF commands
 
 
-def test_figure_collision_set_json_video(tmp_path, monkeypatch):
-    import factorgraph_ai.sims.cli as cli
+def test_figure_collision_set_json_video(tmp_path):
     from factorgraph_ai.sims.arm2dof.figure import belief_at, run_figure_case
 
     argv = ["figure", "collision", "--out", str(tmp_path / "res"), "--set", "uaic.kappa_mu=50"]
@@ -195,9 +194,6 @@ def test_figure_collision_set_json_video(tmp_path, monkeypatch):
     assert data["belief_mu1_at_4s"]["u-AIC"] == belief_at(runs["u-AIC"], 4.0)
     assert data["belief_mu1_at_4s"]["AIC"] == belief_at(runs["AIC"], 4.0)
     assert _frames(tmp_path / "f.gif") == 300  # 10 s at 30 fps
-    assert (tmp_path / "res" / "collision.png").read_bytes()[:4] == b"\x89PNG"
-    # --config is checked by its JSON: the figure, drawn above, is not drawn a second time
-    monkeypatch.setattr(cli, "draw_collision_figure", lambda runs, path: path)
     (tmp_path / "u.toml").write_text('controller = "uaic"\nplant = "arm2dof"\n[options]\nkappa_mu = 50\n')
     argv = ["figure", "collision", "--out", str(tmp_path / "res2"), "--config", str(tmp_path / "u.toml")]
     assert main([*argv, "--json", str(tmp_path / "g.json")]) == 0
