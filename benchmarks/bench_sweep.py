@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 
+from factorgraph_ai.sims.batch import reap_forks
 from factorgraph_ai.sims.sweeps import EngineOptions, open_engine, plan_chunks, sweep_spec
 from factorgraph_ai.sims.sweeps.panda_runs import run_panda_chunk
 from factorgraph_ai.sims.sweeps.sweep import chunk_call, collect
@@ -35,6 +36,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--panda-runs", type=int, default=16, help="Panda runs per measurement (default 16)")
     parser.add_argument(
         "--panda-seconds", type=float, default=5.0, help="seconds per Panda tracking run, > 4 (default 5)"
+    )
+    parser.add_argument(
+        "--panda-repeat",
+        type=int,
+        default=3,
+        help="batches of each way taken in turn, the best counts (default 3)",
     )
 
 
@@ -87,7 +94,7 @@ def _cpu_seconds() -> float:
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
-def _panda_rates(runs: int, seconds: float, workers: int, repeat: int = 2) -> dict:
+def _panda_rates(runs: int, seconds: float, workers: int, repeat: int = 3) -> dict:
     """Panda tracking runs (the u-AIC, noise on) per second: one after the other, on ``workers``
     threads and on ``workers`` forked processes (sims/batch.py), each the best of ``repeat``
     batches taken in turn; and whether the three gave the same numbers.
@@ -112,6 +119,7 @@ def _panda_rates(runs: int, seconds: float, workers: int, repeat: int = 2) -> di
             start, used = time.perf_counter(), _cpu_seconds()
             out = run_panda_chunk({"noise": {"scale": 1.0}}, "tracking", "uaic", {}, 0, ids, seconds, n, kind)
             best[name] = min(best[name], time.perf_counter() - start)
+            reap_forks()  # the forks' CPU counts once they are reaped (after the batch returned)
             cpu[name] = min(cpu[name], (_cpu_seconds() - used) / runs)
             results[name] = out
     rates = {name: runs / wall for name, wall in best.items()}
@@ -133,7 +141,9 @@ def run(args: argparse.Namespace) -> int:
     t1, one, _ = _timed_sweep(spec, EngineOptions(workers=1))
     tn, many, workers = _timed_sweep(spec, EngineOptions(workers=args.workers))
     print(f"2-DOF: direct {t_direct:.2f} s, 1 worker {t1:.2f} s, {workers} workers {tn:.2f} s", flush=True)
-    panda = _panda_rates(args.panda_runs, args.panda_seconds, args.workers)
+    if args.panda_repeat < 1:
+        raise ValueError(f"--panda-repeat must be at least 1, got {args.panda_repeat}")
+    panda = _panda_rates(args.panda_runs, args.panda_seconds, args.workers, args.panda_repeat)
     seq, thr, proc = (panda["runs_per_s"][k] for k in ("sequential", "threads", "processes"))
     payload = {
         "workers": workers,
@@ -155,6 +165,7 @@ def run(args: argparse.Namespace) -> int:
             "process_cpu_bound_speedup": panda["process_cpu_bound"],
             "runs": args.panda_runs,
             "seconds_per_run": args.panda_seconds,
+            "repeat": args.panda_repeat,
         },
         "load": os.getloadavg() if hasattr(os, "getloadavg") else None,
     }
