@@ -17,7 +17,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._family import FamilyExpr
-from ._node import identity
+from ._node import Node, identity
 from ._noise import FamilyNoise, member_precisions, member_whitening
 from ._ranges import Ranges
 
@@ -169,19 +169,19 @@ def assemble(graph, layout, dense: bool = False, white: WhitenedGram | None = No
     ``dense=True`` gives dense arrays A, B, the placements and input maps (small graphs), and
     no whitening W (the dense backend keeps the precision P instead); ``white`` also gathers
     A'PA, A'PB and A'Pc (affine graphs). Single-node factors of one shape are placed as one
-    stacked block (see same_shaped_groups)."""
+    stacked block (see rows_and_groups)."""
     acc = _Dense if dense else _Coo
     coo_a, coo_b, coo_w = acc(), acc(), acc()
     factors, nonlinear = graph.factors, []
-    rows, starts, m, log_norm, pairs = _row_ranges(factors)  # every factor's rows first: groups interleave
+    # every factor's rows first: groups interleave
+    rows, starts, m, log_norm, groups = rows_and_groups(factors, layout.z_slices.names)
     c = np.empty(m)
-    for group in same_shaped_groups(factors, layout.z_slices.names, pairs):
+    for group, pair in zip(groups.members, groups.pairs):
         factor, members = factors[group[0]], len(group) if len(group) > 1 else factors[group[0]].members
         if white is not None:
             white.start(factor.noise, members)
         if len(group) > 1:
-            members_of = [factors[i] for i in group], [pairs[i] for i in group]
-            block, const = _place_group(*members_of, starts[group], layout, coo_a, coo_b, white)
+            block, const = _place_group(factors, group, pair, starts[group], layout, coo_a, coo_b, white)
         else:
             row0 = int(starts[group[0]])
             block = row0 + np.arange(members * factor.dim).reshape(members, factor.dim)
@@ -207,66 +207,108 @@ def assemble(graph, layout, dense: bool = False, white: WhitenedGram | None = No
     )
 
 
-def _row_ranges(factors) -> tuple[Ranges, np.ndarray, int, float, list]:
+class Groups:
+    """The factors' positions in groups (see rows_and_groups), and for each group whose members
+    are all ``node ~ N(M @ other)`` with one shared M: (target names, other names, M)."""
+
+    def __init__(self):
+        self.members: list[list[int]] = []
+        self.pairs: list = []  # per group: [target names, other names, M], or None
+        self._position: dict = {}  # group key -> its position
+
+    def add(self, i: int, key, pair) -> None:
+        """Factor ``i`` into the group of ``key``; ``pair`` is (target name, other name, M) or None."""
+        position = self._position.get(key)
+        if position is None:
+            self._position[key] = len(self.members)
+            self.members.append([i])
+            self.pairs.append(None if pair is None else [[pair[0]], [pair[1]], pair[2]])
+            return
+        self.members[position].append(i)
+        names = self.pairs[position]
+        if names is not None:
+            if pair is None or pair[2] is not names[2]:
+                self.pairs[position] = None
+            else:
+                names[0].append(pair[0])
+                names[1].append(pair[1])
+
+    def alone(self, i: int) -> None:
+        """Factor ``i`` as a group of its own."""
+        self.members.append([i])
+        self.pairs.append(None)
+
+
+def rows_and_groups(factors, latent: dict) -> tuple[Ranges, np.ndarray, int, float, Groups]:
     """(the factors' row Ranges, the first row of each factor, the row count, 1/2 sum
-    ln|Sigma| summed in declaration order, and each factor's Factor.node_pair()): one pass,
-    since a graph declared node by node has 10^4 factors."""
-    index, bounds, pairs, m, logdet = {}, [0], [], 0, 0.0
+    ln|Sigma| summed in declaration order, and the factors' Groups), in one pass: a graph
+    declared node by node has 10^4 factors, and each method or property call per factor
+    cost more than the rest of the loop body.
+
+    Groups, in the order each first appears: affine single-node factors with the same noise
+    object and the same term shapes (a graph declared node by node shares one Noise between
+    its steps) form one group, placed as one stacked block like a family's members; every
+    other factor is a group of its own. ``latent`` holds the latents' names
+    (Layout.z_slices.names). Each (row, column) entry still gets its contributions in the same
+    order, so A, B, c and W are the same numbers, bit for bit."""
+    index, bounds, m, logdet, groups = {}, [0], 0, 0.0, Groups()
+    pair_keys: dict = {}  # (noise, M, kinds) -> group key of ``node ~ N(M @ other)``, built once
     for i, factor in enumerate(factors):
         index[factor.name] = i
-        m += factor.size
+        target, mean, noise = factor.target, factor._mean, factor.noise
+        if factor.count is None:
+            m += target.dim
+            logdet += noise.logdet_covariance  # what Factor.logdet_covariance gives a single factor
+        else:
+            m += factor.size
+            logdet += factor.logdet_covariance
         bounds.append(m)
-        logdet += factor.logdet_covariance
-        pairs.append(factor.node_pair())
-    bounds_array = np.array(bounds, dtype=np.int64)
-    return Ranges(index, bounds), bounds_array[:-1], m, 0.5 * logdet, pairs
-
-
-def same_shaped_groups(factors, latent: dict, pairs: list) -> list[list[int]]:
-    """The factors' positions in groups, in the order each group first appears: affine
-    single-node factors with the same noise object and the same term shapes (a graph declared
-    node by node shares one Noise between its steps) form one group, placed as one stacked
-    block like a family's members; every other factor is a group of its own. ``latent`` holds
-    the latents' names (Layout.z_slices.names), ``pairs`` each factor's Factor.node_pair(). Each (row,
-    column) entry still gets its contributions in the same order, so A, B, c and W are the
-    same numbers, bit for bit."""
-    groups: list[list[int]] = []
-    index: dict = {}
-    pair_keys: dict = {}  # (noise, coefficient, node names' kinds) -> key: a node pair's key, built once
-    for i, (factor, pair) in enumerate(zip(factors, pairs)):
-        if pair is not None:  # target and mean of two nodes: the key without forming target - mean
-            target, other, coef = pair
-            noise = factor.noise
-            short = (id(noise), id(coef), target.name in latent, other.name in latent)
+        if type(mean) is tuple and type(target) is Node and mean[0] != target.name:
+            other, coef = mean  # node ~ N(M @ other), as Factor.node_pair() reads it
+            short = (id(noise), id(coef), target.name in latent, other in latent)
             key = pair_keys.get(short)
             if key is None:
-                dim = target.dim
-                shapes = ((short[2], (dim, dim)), (short[3], coef.shape))
-                key = pair_keys[short] = (dim, id(noise), shapes)
-        elif factor.count is not None or not factor.is_affine or isinstance(factor.target, FamilyExpr):
-            groups.append([i])
-            continue
+                key = pair_keys[short] = _pair_key(target.dim, noise, coef, short)
+            groups.add(i, key, (target.name, other, coef))
         else:
-            items = factor.residual.terms.items()
-            key = (factor.dim, id(factor.noise), tuple((slot[0] in latent, c.shape) for slot, c in items))
-        position = index.get(key)
-        if position is None:
-            index[key] = len(groups)
-            groups.append([i])
-        else:
-            groups[position].append(i)
-    return groups
+            _group_other(groups, i, factor, latent)
+    bounds_array = np.array(bounds, dtype=np.int64)
+    return Ranges(index, bounds), bounds_array[:-1], m, 0.5 * logdet, groups
 
 
-def _place_group(group, pairs, first_rows, layout, coo_z: _Coo, coo_w: _Coo, white: WhitenedGram | None):
-    """Place same-shaped single-node factors (their Factor.node_pair()s, their first rows [K]) as one
-    block of len(group) members: returns their rows [K, dim] and constants [K, dim]."""
-    dim = group[0].dim
-    block = first_rows[:, None] + np.arange(dim)  # [K, dim]
+def _pair_key(dim: int, noise, coef, short: tuple) -> tuple:
+    """The group key of ``node ~ N(M @ other)``: that of its residual's terms I and -M."""
+    return (dim, id(noise), ((short[2], (dim, dim)), (short[3], coef.shape)))
+
+
+def _group_other(groups: Groups, i: int, factor, latent: dict) -> None:
+    """rows_and_groups for every factor but the ``node ~ N(M @ other)`` of gaussian()'s hot path."""
+    pair = factor.node_pair()
+    if pair is not None:  # node ~ N(other): the key without forming target - mean
+        target, other, coef = pair
+        short = (id(factor.noise), id(coef), target.name in latent, other.name in latent)
+        groups.add(i, _pair_key(target.dim, factor.noise, coef, short), (target.name, other.name, coef))
+    elif factor.count is not None or not factor.is_affine or isinstance(factor.target, FamilyExpr):
+        groups.alone(i)
+    else:
+        items = factor.residual.terms.items()
+        key = (factor.dim, id(factor.noise), tuple((slot[0] in latent, c.shape) for slot, c in items))
+        groups.add(i, key, None)
+
+
+def _place_group(
+    factors, group, pair, first_rows, layout, coo_z: _Coo, coo_w: _Coo, white: WhitenedGram | None
+):
+    """Place the same-shaped single-node factors at positions ``group`` (their first rows [K];
+    ``pair`` as in Groups.pairs) as one block of K members: returns their rows [K, dim] and
+    constants [K, dim]."""
+    first = factors[group[0]]
+    block = first_rows[:, None] + np.arange(first.dim)  # [K, dim]
     row3 = block[:, :, None]
-    placed = _node_pair_terms(pairs, layout)
-    if placed is None:
-        placed = _stacked_terms(group, layout)
+    if pair is None:
+        placed = _stacked_terms([factors[i] for i in group], layout)
+    else:
+        placed = _node_pair_terms(*pair, first, layout)
     for latent, starts, coef in placed[0]:
         cols = starts[:, None, None] + np.arange(coef.shape[-1])  # [K, 1, k]
         (coo_z if latent else coo_w).add(row3, cols, coef)
@@ -293,24 +335,17 @@ def _stacked_terms(group, layout) -> tuple[list, np.ndarray]:
     return placed, const
 
 
-def _node_pair_terms(pairs, layout):
-    """_stacked_terms of a group of node pairs sharing one coefficient object (the graph's memo
-    gives every ``F @ x`` with the same numbers the same matrix): the terms I and -M broadcast
-    as [1, dim, k], the same numbers as each residual's, with no residual formed; None when the
-    group is not of that kind."""
-    first = pairs[0]
-    if first is None or any(p is None or p[2] is not first[2] for p in pairs):
-        return None
-    target, other, coef = first
+def _node_pair_terms(targets: list, others: list, coef: np.ndarray, first, layout):
+    """_stacked_terms of a group of ``node ~ N(M @ other)`` sharing one M (the graph's memo gives
+    every ``F @ x`` with the same numbers the same matrix), from the nodes' names: the terms I
+    and -M broadcast as [1, dim, k], the same numbers as each residual's, with no residual
+    formed. ``first`` is the group's first factor."""
+    dim = first.dim
     placed = [
-        (
-            target.name in layout.z_slices,
-            layout.starts([p[0].name for p in pairs]),
-            identity(target.dim)[None],
-        ),
-        (other.name in layout.z_slices, layout.starts([p[1].name for p in pairs]), (-coef)[None]),
+        (targets[0] in layout.z_slices.names, layout.starts(targets), identity(dim)[None]),
+        (others[0] in layout.z_slices.names, layout.starts(others), (-coef)[None]),
     ]
-    return placed, np.zeros((len(pairs), target.dim))
+    return placed, np.zeros((len(targets), dim))
 
 
 def _nonlinear(factor, coef, part, layout, row0: int, acc=_Coo) -> NonlinearTerm:

@@ -8,6 +8,8 @@ and its data array ``[N, d]`` (or ``[B, N, d]``) is a reshape, not a copy.
 
 from __future__ import annotations
 
+from operator import attrgetter
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -17,6 +19,7 @@ from ._ranges import Ranges, SlotRanges
 from .values import float_array
 
 _F64 = np.dtype(np.float64)
+_DTYPE, _NDIM = attrgetter("dtype"), attrgetter("ndim")
 
 
 class Layout:
@@ -33,6 +36,7 @@ class Layout:
         # (node name, order) -> slice, single nodes only
         self.slot_slices = SlotRanges((self.z_slices, self.w_slices), self.nodes)
         self.latent_names = [n.name for n in self.latents]
+        self._vector_sizes: dict[bool, list] = {}  # see _sizes
 
     def starts(self, names: list) -> np.ndarray:
         """The first entry of z (latents) or w (inputs) of each named node, as one int array:
@@ -90,6 +94,12 @@ class Layout:
             raise DataError(f"{what} must be a dict from node name to array, got {type(values).__name__}")
         if values.keys() != self._names(which, nodes):  # one set comparison in C when the keys are right
             self._refuse_keys(values, nodes, what, which)
+        arrays = self._single_vectors(values, which, nodes)
+        if arrays is not None:  # every entry a float vector of its node's length, as read below
+            packed = np.concatenate(arrays) if arrays else np.zeros(width)
+            if not np.all(np.isfinite(packed)):
+                raise DataError(self.describe_nonfinite(packed, which))
+            return packed, None
         arrays = []
         batch = None
         for node in nodes:
@@ -125,6 +135,28 @@ class Layout:
         if not np.all(np.isfinite(packed)):
             raise DataError(self.describe_nonfinite(packed, which))
         return packed, batch
+
+    def _single_vectors(self, values: dict, which: str, nodes: list) -> list | None:
+        """The entries of ``values`` in the nodes' order when every one is a float64 vector of
+        its single node's length (checked with a few C-level passes over 10^4 entries, not a
+        loop body per node); None otherwise, and pack's per-node loop checks and converts."""
+        sizes = self._sizes(which == "beliefs")
+        if not sizes:
+            return None
+        arrays = [values[node.name] for node in nodes]
+        if set(map(type, arrays)) != {np.ndarray} or set(map(_DTYPE, arrays)) != {_F64}:
+            return None
+        return arrays if set(map(_NDIM, arrays)) == {1} and list(map(len, arrays)) == sizes else None
+
+    def _sizes(self, latent: bool) -> list:
+        """Each latent's (or input's) packed length when none is a family, else []: what the
+        C-level paths of pack and unpack need, formed on their first call."""
+        sizes = self._vector_sizes.get(latent)
+        if sizes is None:
+            nodes = self.latents if latent else self.inputs
+            single = not any(node.is_family for node in nodes)
+            sizes = self._vector_sizes[latent] = [n.dim * n.orders for n in nodes] if single else []
+        return sizes
 
     def _names(self, which: str, nodes: list) -> frozenset:
         """The names ``pack`` expects for ``which``, as a set formed once per layout."""
@@ -175,6 +207,8 @@ class Layout:
         # unbatched: one copy of z and each node's entries a contiguous view of it (a copy per
         # node cost most of unpacking a graph declared node by node); no caller sees z itself
         private = z.copy() if z.ndim == 1 else None
+        if private is not None and self._sizes(which == "beliefs"):  # views zipped in C
+            return dict(zip(slices, map(private.__getitem__, slices.slice_list())))
         for name, sl in slices.items():
             node = self.nodes[name]
             part = private[sl] if private is not None else z[..., sl].copy()

@@ -48,6 +48,11 @@ class Ranges(Mapping):
         bounds = self._bounds
         return zip(self._index, map(slice, bounds, bounds[1:]))
 
+    def slice_list(self) -> list:
+        """Every range's slice, in order (formed in C: 10^4 nodes are unpacked per call)."""
+        bounds = self._bounds
+        return list(map(slice, bounds, bounds[1:]))
+
     def __iter__(self):
         return iter(self._index)
 
