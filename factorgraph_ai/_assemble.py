@@ -11,6 +11,9 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import reduce
+from itertools import accumulate, count
+from operator import add, attrgetter
 from typing import Any
 
 import numpy as np
@@ -216,22 +219,26 @@ class Groups:
         self.pairs: list = []  # per group: [target names, other names, M], or None
         self._position: dict = {}  # group key -> its position
 
-    def add(self, i: int, key, pair) -> None:
-        """Factor ``i`` into the group of ``key``; ``pair`` is (target name, other name, M) or None."""
+    def add(self, i: int, key, pair) -> tuple:
+        """Factor ``i`` into the group of ``key``; ``pair`` is (target name, other name, M) or None.
+
+        Returns the appends (of positions, target names, other names) by which further
+        factors of ``pair``'s kind (same noise, M and node kinds) join this group directly."""
         position = self._position.get(key)
         if position is None:
-            self._position[key] = len(self.members)
-            self.members.append([i])
-            self.pairs.append(None if pair is None else [[pair[0]], [pair[1]], pair[2]])
-            return
-        self.members[position].append(i)
+            position = self._position[key] = len(self.members)
+            self.members.append([])
+            self.pairs.append(None if pair is None else [[], [], pair[2]])
         names = self.pairs[position]
-        if names is not None:
-            if pair is None or pair[2] is not names[2]:
-                self.pairs[position] = None
-            else:
-                names[0].append(pair[0])
-                names[1].append(pair[1])
+        if names is not None and (pair is None or pair[2] is not names[2]):
+            names = self.pairs[position] = None  # mixed: placed from each residual (_stacked_terms)
+        targets, others = ([], []) if names is None else names[:2]  # discarded lists when mixed
+        appends = (self.members[position].append, targets.append, others.append)
+        appends[0](i)
+        if pair is not None:
+            appends[1](pair[0])
+            appends[2](pair[1])
+        return appends
 
     def alone(self, i: int) -> None:
         """Factor ``i`` as a group of its own."""
@@ -241,9 +248,9 @@ class Groups:
 
 def rows_and_groups(factors, latent: dict) -> tuple[Ranges, np.ndarray, int, float, Groups]:
     """(the factors' row Ranges, the first row of each factor, the row count, 1/2 sum
-    ln|Sigma| summed in declaration order, and the factors' Groups), in one pass: a graph
-    declared node by node has 10^4 factors, and each method or property call per factor
-    cost more than the rest of the loop body.
+    ln|Sigma| summed in declaration order, and the factors' Groups): a graph declared node by
+    node has 10^4 factors, and each method or property call per factor cost more than the
+    rest of the loop body, so rows are zipped in C and one loop forms the groups.
 
     Groups, in the order each first appears: affine single-node factors with the same noise
     object and the same term shapes (a graph declared node by node shares one Noise between
@@ -251,29 +258,44 @@ def rows_and_groups(factors, latent: dict) -> tuple[Ranges, np.ndarray, int, flo
     other factor is a group of its own. ``latent`` holds the latents' names
     (Layout.z_slices.names). Each (row, column) entry still gets its contributions in the same
     order, so A, B, c and W are the same numbers, bit for bit."""
-    index, bounds, m, logdet, groups = {}, [0], 0, 0.0, Groups()
-    pair_keys: dict = {}  # (noise, M, kinds) -> group key of ``node ~ N(M @ other)``, built once
-    for i, factor in enumerate(factors):
-        index[factor.name] = i
-        target, mean, noise = factor.target, factor._mean, factor.noise
-        if factor.count is None:
-            m += target.dim
-            logdet += noise.logdet_covariance  # what Factor.logdet_covariance gives a single factor
-        else:
-            m += factor.size
-            logdet += factor.logdet_covariance
-        bounds.append(m)
+    index = dict(zip(map(_NAME, factors), range(len(factors))))
+    bounds, logdet = _bounds_and_logdet(factors)
+    groups, joins = Groups(), {}  # joins: (noise, M, node kinds) -> Groups.add's appends
+    for i, target, mean, noise in zip(
+        count(), map(_TARGET, factors), map(_MEAN, factors), map(_NOISE, factors)
+    ):
         if type(mean) is tuple and type(target) is Node and mean[0] != target.name:
             other, coef = mean  # node ~ N(M @ other), as Factor.node_pair() reads it
-            short = (id(noise), id(coef), target.name in latent, other in latent)
-            key = pair_keys.get(short)
-            if key is None:
-                key = pair_keys[short] = _pair_key(target.dim, noise, coef, short)
-            groups.add(i, key, (target.name, other, coef))
+            name = target.name
+            short = (id(noise), id(coef), name in latent, other in latent)
+            appends = joins.get(short)
+            if appends is None:
+                key = _pair_key(target.dim, noise, coef, short)
+                joins[short] = groups.add(i, key, (name, other, coef))
+            else:
+                appends[0](i)
+                appends[1](name)
+                appends[2](other)
         else:
-            _group_other(groups, i, factor, latent)
-    bounds_array = np.array(bounds, dtype=np.int64)
-    return Ranges(index, bounds), bounds_array[:-1], m, 0.5 * logdet, groups
+            _group_other(groups, i, factors[i], latent)
+    return Ranges(index, bounds), np.array(bounds[:-1], dtype=np.int64), bounds[-1], 0.5 * logdet, groups
+
+
+def _bounds_and_logdet(factors) -> tuple[list, float]:
+    """Each factor's first row and the row count ([len + 1]), and sum ln|Sigma| in declaration
+    order (reduce adds left to right, as a loop's += does)."""
+    if list(map(_COUNT, factors)).count(None) == len(factors):  # single factors: zipped in C
+        bounds = list(accumulate(map(_TARGET_DIM, factors), initial=0))
+        return bounds, reduce(add, map(_LOGDET, factors), 0.0)
+    bounds, logdet = [0], 0.0
+    for factor in factors:
+        bounds.append(bounds[-1] + factor.size)
+        logdet += factor.logdet_covariance
+    return bounds, logdet
+
+
+_NAME, _TARGET, _MEAN, _NOISE, _COUNT = (attrgetter(a) for a in ("name", "target", "_mean", "noise", "count"))
+_TARGET_DIM, _LOGDET = attrgetter("target.dim"), attrgetter("noise.logdet_covariance")
 
 
 def _pair_key(dim: int, noise, coef, short: tuple) -> tuple:
