@@ -261,12 +261,10 @@ def rows_and_groups(factors, latent: dict) -> tuple[Ranges, np.ndarray, int, flo
     index = dict(zip(map(_NAME, factors), range(len(factors))))
     bounds, logdet = _bounds_and_logdet(factors)
     groups, joins = Groups(), {}  # joins: (noise, M, node kinds) -> Groups.add's appends
-    for i, target, mean, noise in zip(
-        count(), map(_TARGET, factors), map(_MEAN, factors), map(_NOISE, factors)
-    ):
-        if type(mean) is tuple and type(target) is Node and mean[0] != target.name:
-            other, coef = mean  # node ~ N(M @ other), as Factor.node_pair() reads it
-            name = target.name
+    parts = zip(count(), *(map(get, factors) for get in (_TARGET, _MEAN, _COEF, _NOISE)))
+    for i, target, other, coef, noise in parts:
+        if type(other) is str and type(target) is Node and other != target.name:
+            name = target.name  # node ~ N(M @ other), as Factor.node_pair() reads it
             short = (id(noise), id(coef), name in latent, other in latent)
             appends = joins.get(short)
             if appends is None:
@@ -294,7 +292,9 @@ def _bounds_and_logdet(factors) -> tuple[list, float]:
     return bounds, logdet
 
 
-_NAME, _TARGET, _MEAN, _NOISE, _COUNT = (attrgetter(a) for a in ("name", "target", "_mean", "noise", "count"))
+_NAME, _TARGET, _MEAN, _COEF, _NOISE, _COUNT = (
+    attrgetter(a) for a in ("name", "target", "_mean", "_coef", "noise", "count")
+)
 _TARGET_DIM, _LOGDET = attrgetter("target.dim"), attrgetter("noise.logdet_covariance")
 
 

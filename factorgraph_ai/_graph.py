@@ -12,6 +12,7 @@ from ._expr import Expr, as_expr
 from ._family import Family, FamilyExpr, as_family
 from ._node import Factor, MappedNode, Node
 from ._noise import (
+    Noise,
     is_per_member,
     one_noise,
     parse_family_noise,
@@ -24,6 +25,7 @@ if TYPE_CHECKING:  # the compile module imports this one
     from ._compile import FreeEnergy
 
 KINDS = ("latent", "observed", "given")
+_F64 = np.dtype(np.float64)
 _NODE_MEANS = (Node, MappedNode)  # the means of gaussian()'s hot path (a graph declared node by node)
 
 
@@ -120,9 +122,6 @@ class FactorGraph:
             name = f"f{len(self.factors)}"
         if name in self._factor_names or name in self.nodes:
             raise DuplicateNameError(f"graph '{self.name}' already has a factor or node named '{name}'")
-        if isinstance(target, str):
-            target = self.node(target)
-        noise = one_noise(name, variance, precision, covariance, sigma)
         if (
             type(target) is Node
             and type(mean) in _NODE_MEANS
@@ -130,15 +129,39 @@ class FactorGraph:
             and mean.graph is self
             and mean.dim == target.dim
         ):  # node ~ N(M @ node) of this graph, affine and of matching dims: nothing else to check
-            parsed = parse_noise_cached(self._noise_cache, name, target.dim, *noise)
-            factor = Factor(name, target, mean, parsed)
-        elif isinstance(target, FamilyExpr) or isinstance(mean, FamilyExpr):
-            factor = self._family_factor(name, target, mean, noise)
+            noise = self._node_noise(name, target.dim, variance, precision, covariance, sigma)
+            factor = Factor(name, target, mean, noise)
         else:
-            factor = self._single_factor(name, target, mean, noise)
+            factor = self._checked_factor(name, target, mean, (variance, precision, covariance, sigma))
         self.factors.append(factor)
         self._factor_names.add(name)
         return factor
+
+    def _node_noise(self, name: str, dim: int, variance, precision, covariance, sigma) -> Noise:
+        """parse_noise_cached for gaussian()'s hot path (a graph declared node by node passes
+        the same Q and R at every step): one float64 array given as covariance= or variance= is
+        looked up by parse_noise_cached's own key, without its call chain."""
+        if covariance is not None and variance is None and precision is None and sigma is None:
+            kind, value = "covariance", covariance
+        elif variance is not None and covariance is None and precision is None and sigma is None:
+            kind, value = "variance", variance
+        else:
+            kind, value = one_noise(name, variance, precision, covariance, sigma)
+        if type(value) is np.ndarray and value.dtype is _F64:
+            noise = self._noise_cache.get((kind, dim, value.shape, value.tobytes()))
+            if noise is not None:
+                return noise
+        return parse_noise_cached(self._noise_cache, name, dim, kind, value)
+
+    def _checked_factor(self, name: str, target, mean, given: tuple) -> Factor:
+        """Every factor but gaussian()'s hot path: a node named by a string, an expression,
+        a constant, a family or a nonlinear mean, checked before anything is added."""
+        if isinstance(target, str):
+            target = self.node(target)
+        noise = one_noise(name, *given)
+        if isinstance(target, FamilyExpr) or isinstance(mean, FamilyExpr):
+            return self._family_factor(name, target, mean, noise)
+        return self._single_factor(name, target, mean, noise)
 
     def _single_factor(self, name, target, mean, noise_given) -> Factor:
         if not isinstance(target, Expr):  # the message is formed only when it is needed

@@ -156,14 +156,18 @@ class Factor:
     # write these a few times each (a frozen dataclass's object.__setattr__ per field cost
     # 0.7 us of a 3 us gaussian() call, a read-only property 60 ns per read). Treat them as
     # read-only: compile() caches its result by the graph's node and factor counts.
-    __slots__ = ("name", "target", "_mean", "noise", "count", "_residual")
+    __slots__ = ("name", "target", "_mean", "_coef", "noise", "count", "_residual")
 
     def __init__(self, name: str, target, mean, noise, count: int | None = None):
         self.name = name
         self.target = target
         if type(mean) is MappedNode and mean.graph is target.graph:
-            mean = (mean.node.name, mean.matrix)  # str and array: no object for the collector to walk
-        self._mean = mean
+            # ``M @ node`` kept as the node's name and M: a str and an array, which the cyclic
+            # collector does not track (a (name, M) tuple was tracked until a collection
+            # untracked it, and counted towards triggering one: 6 such objects a step, now 4)
+            self._mean, self._coef = mean.node.name, mean.matrix
+        else:
+            self._mean, self._coef = mean, None
         self.noise = noise
         self.count = count
         self._residual = None
@@ -172,8 +176,8 @@ class Factor:
     def mean(self):
         """The mean: an Expr, FamilyExpr or Nonlinear (``M @ node`` is rebuilt from its parts)."""
         mean = self._mean
-        if type(mean) is tuple:
-            return MappedNode(self.target.graph.nodes[mean[0]], mean[1])
+        if type(mean) is str:
+            return MappedNode(self.target.graph.nodes[mean], self._coef)
         return mean
 
     def node_pair(self):
@@ -183,8 +187,8 @@ class Factor:
         target, mean = self.target, self._mean
         if type(target) is not Node:
             return None
-        if type(mean) is tuple:
-            other, coef = target.graph.nodes[mean[0]], mean[1]
+        if type(mean) is str:
+            other, coef = target.graph.nodes[mean], self._coef
         elif type(mean) is Node:
             other, coef = mean, identity(mean.dim)
         else:
@@ -206,7 +210,7 @@ class Factor:
     def is_affine(self) -> bool:
         """No nonlinear part in target or mean (read without forming the residual)."""
         mean = self._mean
-        return not (self.target.nonlinear or (type(mean) is not tuple and mean.nonlinear))
+        return not (self.target.nonlinear or (type(mean) is not str and mean.nonlinear))
 
     @property
     def dim(self) -> int:
