@@ -20,6 +20,7 @@ import contextlib
 import gc
 from collections.abc import Iterator, Mapping
 from functools import cached_property
+from operator import attrgetter
 from typing import Protocol
 
 import numpy as np
@@ -33,6 +34,8 @@ from ._layout import Layout
 from ._maps import AffineMaps, GradientMaps
 from ._sparse import byte_size, check_full_size
 from ._sparse_backend import SparseBackend
+
+_IS_AFFINE = attrgetter("is_affine")
 
 BACKENDS = ("auto", "dense", "sparse")
 __all__ = ["FreeEnergy", "GradientMaps", "AffineMaps", "Backend", "BACKENDS"]
@@ -87,7 +90,7 @@ class FreeEnergy:
         self.graph = graph
         self.layout = layout = Layout(graph)
         if backend == "auto":
-            affine = all(f.is_affine for f in graph.factors)
+            affine = all(map(_IS_AFFINE, graph.factors))  # read from C: 10^4 factors node by node
             limit = self.DENSE_LIMIT if affine else self.NONLINEAR_DENSE_LIMIT
             backend = "dense" if layout.nz <= limit else "sparse"
         self.backend = backend

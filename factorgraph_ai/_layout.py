@@ -19,7 +19,7 @@ from ._ranges import Ranges, SlotRanges
 from .values import float_array
 
 _F64 = np.dtype(np.float64)
-_DTYPE, _NDIM = attrgetter("dtype"), attrgetter("ndim")
+_DTYPE, _NDIM, _IS_FAMILY = attrgetter("dtype"), attrgetter("ndim"), attrgetter("is_family")
 
 
 class Layout:
@@ -37,6 +37,7 @@ class Layout:
         self.slot_slices = SlotRanges((self.z_slices, self.w_slices), self.nodes)
         self.latent_names = [n.name for n in self.latents]
         self._vector_sizes: dict[bool, list] = {}  # see _sizes
+        self._single_latents: tuple | None = None  # see single_latents
 
     def starts(self, names: list) -> np.ndarray:
         """The first entry of z (latents) or w (inputs) of each named node, as one int array:
@@ -54,6 +55,22 @@ class Layout:
             offset += node.dim * (node.orders if latent else 1) * (node.count if node.is_family else 1)
             bounds.append(offset)
         return Ranges(index, bounds)
+
+    def single_latents(self) -> tuple[dict, list]:
+        """({block size: (names, first entries [K])} of the single latents, in declaration
+        order; the family latents), formed once: the sparse marginals and their block pattern
+        read them, and a graph declared node by node has 10^4 single latents."""
+        if self._single_latents is None:
+            names: dict[int, list] = {}
+            families = []
+            for node in self.latents:
+                if node.is_family:
+                    families.append(node)
+                else:
+                    names.setdefault(node.dim * node.orders, []).append(node.name)
+            singles = {size: (group, self.starts(group)) for size, group in names.items()}
+            self._single_latents = (singles, families)
+        return self._single_latents
 
     def is_latent_slot(self, slot) -> bool:
         return slot[0] in self.z_slices.names
@@ -154,7 +171,7 @@ class Layout:
         sizes = self._vector_sizes.get(latent)
         if sizes is None:
             nodes = self.latents if latent else self.inputs
-            single = not any(node.is_family for node in nodes)
+            single = not any(map(_IS_FAMILY, nodes))
             sizes = self._vector_sizes[latent] = [n.dim * n.orders for n in nodes] if single else []
         return sizes
 

@@ -28,18 +28,14 @@ def block_pattern(layout) -> sp.coo_matrix:
     it, each member's whole marginal block is there even where H's block is diagonal. The
     blocks are gathered by size, one set of index arrays per size: a graph declared node by
     node has thousands of single latents, and per-node index arrays were most of the cost."""
-    starts: dict[int, list] = {}  # block size -> first entries of its blocks (arrays, ints)
-    for node in layout.latents:
+    singles, families = layout.single_latents()
+    starts: dict[int, list] = {size: [firsts] for size, (_, firsts) in singles.items()}
+    for node in families:  # block size -> first entries of its blocks, singles' first
         start = layout.z_slices.start(node.name)
-        if node.is_family:
-            starts.setdefault(node.size, []).append(start + node.size * np.arange(node.count))
-        else:
-            starts.setdefault(node.size, []).append(start)
+        starts.setdefault(node.size, []).append(start + node.size * np.arange(node.count))
     rows, cols = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
-    for size, firsts in starts.items():
-        singles = np.asarray([f for f in firsts if isinstance(f, int)], dtype=np.int64)
-        first = np.concatenate([singles] + [f for f in firsts if not isinstance(f, int)])
-        idx = first[:, None] + np.arange(size)
+    for size, firsts in starts.items():  # the pattern's entries are zeros: their order is free
+        idx = np.concatenate(firsts)[:, None] + np.arange(size)
         rows.append(np.repeat(idx, size, axis=1).ravel())  # idx[:, :, None] broadcast over columns
         cols.append(np.tile(idx, (1, size)).ravel())
     r, c = np.concatenate(rows), np.concatenate(cols)
@@ -73,19 +69,16 @@ def marginals(factorisation, layout) -> dict:
 
     Single latents of one size are looked up together (one call for a graph declared node by
     node, not one per node); each entry is the same lookup, so the same numbers."""
-    out: dict = {node.name: None for node in layout.latents}  # in the latents' order
-    singles: dict[int, list] = {}
-    for node in layout.latents:
-        if node.is_family:
-            rows, cols, shape = member_blocks(layout, node)
-            out[node.name] = factorisation.inverse_entries(rows, cols).reshape(shape)
-        else:
-            singles.setdefault(node.size, []).append(node)
-    for size, nodes in singles.items():
-        idx = layout.starts([n.name for n in nodes])[:, None] + np.arange(size)
+    out: dict = dict.fromkeys(layout.latent_names)  # in the latents' order
+    singles, families = layout.single_latents()
+    for node in families:
+        rows, cols, shape = member_blocks(layout, node)
+        out[node.name] = factorisation.inverse_entries(rows, cols).reshape(shape)
+    for size, (names, firsts) in singles.items():
+        idx = firsts[:, None] + np.arange(size)
         rows, cols = np.repeat(idx, size, axis=1).ravel(), np.tile(idx, (1, size)).ravel()
-        blocks = factorisation.inverse_entries(rows, cols).reshape(len(nodes), size, size).copy()
-        out.update(zip([n.name for n in nodes], blocks))  # views of this one private copy
+        blocks = factorisation.inverse_entries(rows, cols).reshape(len(names), size, size).copy()
+        out.update(zip(names, blocks))  # views of this one private copy
     return out
 
 
