@@ -179,7 +179,7 @@ def assemble(graph, layout, dense: bool = False, white: WhitenedGram | None = No
     # every factor's rows first: groups interleave
     rows, starts, m, log_norm, groups = rows_and_groups(factors, layout.z_slices.names)
     c = np.empty(m)
-    for group, pair in zip(groups.members, groups.pairs):
+    for group, pair in zip(groups.members, groups.shared):
         factor, members = factors[group[0]], len(group) if len(group) > 1 else factors[group[0]].members
         if white is not None:
             white.start(factor.noise, members)
@@ -212,38 +212,32 @@ def assemble(graph, layout, dense: bool = False, white: WhitenedGram | None = No
 
 class Groups:
     """The factors' positions in groups (see rows_and_groups), and for each group whose members
-    are all ``node ~ N(M @ other)`` with one shared M: (target names, other names, M)."""
+    are all ``node ~ N(M @ other)`` with one shared M, that M."""
 
     def __init__(self):
         self.members: list[list[int]] = []
-        self.pairs: list = []  # per group: [target names, other names, M], or None
+        self.shared: list = []  # per group: the M all its members share, or None
         self._position: dict = {}  # group key -> its position
 
-    def add(self, i: int, key, pair) -> tuple:
-        """Factor ``i`` into the group of ``key``; ``pair`` is (target name, other name, M) or None.
-
-        Returns the appends (of positions, target names, other names) by which further
-        factors of ``pair``'s kind (same noise, M and node kinds) join this group directly."""
+    def add(self, i: int, key, coef):
+        """Factor ``i`` into the group of ``key``; ``coef`` is its M (``node ~ N(M @ other)``)
+        or None. Returns the append by which further factors of the same noise, M and node
+        kinds join this group directly."""
         position = self._position.get(key)
         if position is None:
             position = self._position[key] = len(self.members)
             self.members.append([])
-            self.pairs.append(None if pair is None else [[], [], pair[2]])
-        names = self.pairs[position]
-        if names is not None and (pair is None or pair[2] is not names[2]):
-            names = self.pairs[position] = None  # mixed: placed from each residual (_stacked_terms)
-        targets, others = ([], []) if names is None else names[:2]  # discarded lists when mixed
-        appends = (self.members[position].append, targets.append, others.append)
-        appends[0](i)
-        if pair is not None:
-            appends[1](pair[0])
-            appends[2](pair[1])
-        return appends
+            self.shared.append(coef)
+        elif coef is None or coef is not self.shared[position]:
+            self.shared[position] = None  # mixed: placed from each residual (_stacked_terms)
+        append = self.members[position].append
+        append(i)
+        return append
 
     def alone(self, i: int) -> None:
         """Factor ``i`` as a group of its own."""
         self.members.append([i])
-        self.pairs.append(None)
+        self.shared.append(None)
 
 
 def rows_and_groups(factors, latent: dict) -> tuple[Ranges, np.ndarray, int, float, Groups]:
@@ -260,20 +254,17 @@ def rows_and_groups(factors, latent: dict) -> tuple[Ranges, np.ndarray, int, flo
     order, so A, B, c and W are the same numbers, bit for bit."""
     index = dict(zip(map(_NAME, factors), range(len(factors))))
     bounds, logdet = _bounds_and_logdet(factors)
-    groups, joins = Groups(), {}  # joins: (noise, M, node kinds) -> Groups.add's appends
+    groups, joins = Groups(), {}  # joins: (noise, M, node kinds) -> Groups.add's append
     parts = zip(count(), *(map(get, factors) for get in (_TARGET, _MEAN, _COEF, _NOISE)))
     for i, target, other, coef, noise in parts:
         if type(other) is str and type(target) is Node and other != target.name:
             name = target.name  # node ~ N(M @ other), as Factor.node_pair() reads it
             short = (id(noise), id(coef), name in latent, other in latent)
-            appends = joins.get(short)
-            if appends is None:
-                key = _pair_key(target.dim, noise, coef, short)
-                joins[short] = groups.add(i, key, (name, other, coef))
+            append = joins.get(short)
+            if append is None:
+                joins[short] = groups.add(i, _pair_key(target.dim, noise, coef, short), coef)
             else:
-                appends[0](i)
-                appends[1](name)
-                appends[2](other)
+                append(i)
         else:
             _group_other(groups, i, factors[i], latent)
     return Ranges(index, bounds), np.array(bounds[:-1], dtype=np.int64), bounds[-1], 0.5 * logdet, groups
@@ -295,7 +286,8 @@ def _bounds_and_logdet(factors) -> tuple[list, float]:
 _NAME, _TARGET, _MEAN, _COEF, _NOISE, _COUNT = (
     attrgetter(a) for a in ("name", "target", "_mean", "_coef", "noise", "count")
 )
-_TARGET_DIM, _LOGDET = attrgetter("target.dim"), attrgetter("noise.logdet_covariance")
+_TARGET_DIM, _TARGET_NAME = attrgetter("target.dim"), attrgetter("target.name")
+_LOGDET = attrgetter("noise.logdet_covariance")
 
 
 def _pair_key(dim: int, noise, coef, short: tuple) -> tuple:
@@ -309,7 +301,7 @@ def _group_other(groups: Groups, i: int, factor, latent: dict) -> None:
     if pair is not None:  # node ~ N(other): the key without forming target - mean
         target, other, coef = pair
         short = (id(factor.noise), id(coef), target.name in latent, other.name in latent)
-        groups.add(i, _pair_key(target.dim, factor.noise, coef, short), (target.name, other.name, coef))
+        groups.add(i, _pair_key(target.dim, factor.noise, coef, short), coef)
     elif factor.count is not None or not factor.is_affine or isinstance(factor.target, FamilyExpr):
         groups.alone(i)
     else:
@@ -322,15 +314,15 @@ def _place_group(
     factors, group, pair, first_rows, layout, coo_z: _Coo, coo_w: _Coo, white: WhitenedGram | None
 ):
     """Place the same-shaped single-node factors at positions ``group`` (their first rows [K];
-    ``pair`` as in Groups.pairs) as one block of K members: returns their rows [K, dim] and
-    constants [K, dim]."""
+    ``pair`` the M they share, as in Groups.shared) as one block of K members: returns their
+    rows [K, dim] and constants [K, dim]."""
     first = factors[group[0]]
     block = first_rows[:, None] + np.arange(first.dim)  # [K, dim]
     row3 = block[:, :, None]
     if pair is None:
-        placed = _stacked_terms([factors[i] for i in group], layout)
+        placed = _stacked_terms(list(map(factors.__getitem__, group)), layout)
     else:
-        placed = _node_pair_terms(*pair, first, layout)
+        placed = _node_pair_terms(list(map(factors.__getitem__, group)), pair, layout)
     for latent, starts, coef in placed[0]:
         cols = starts[:, None, None] + np.arange(coef.shape[-1])  # [K, 1, k]
         (coo_z if latent else coo_w).add(row3, cols, coef)
@@ -357,12 +349,15 @@ def _stacked_terms(group, layout) -> tuple[list, np.ndarray]:
     return placed, const
 
 
-def _node_pair_terms(targets: list, others: list, coef: np.ndarray, first, layout):
+def _node_pair_terms(group: list, coef: np.ndarray, layout):
     """_stacked_terms of a group of ``node ~ N(M @ other)`` sharing one M (the graph's memo gives
-    every ``F @ x`` with the same numbers the same matrix), from the nodes' names: the terms I
-    and -M broadcast as [1, dim, k], the same numbers as each residual's, with no residual
-    formed. ``first`` is the group's first factor."""
-    dim = first.dim
+    every ``F @ x`` with the same numbers the same matrix), from the nodes' names (read in C):
+    the terms I and -M broadcast as [1, dim, k], the same numbers as each residual's, with no
+    residual formed."""
+    targets, others = list(map(_TARGET_NAME, group)), list(map(_MEAN, group))
+    if set(map(type, others)) != {str}:  # some ``node ~ N(other)``: their mean is the node
+        others = [other if type(other) is str else other.name for other in others]
+    dim = group[0].dim
     placed = [
         (targets[0] in layout.z_slices.names, layout.starts(targets), identity(dim)[None]),
         (others[0] in layout.z_slices.names, layout.starts(others), (-coef)[None]),
