@@ -176,3 +176,41 @@ def test_a_factor_rebuilds_its_mapped_mean_and_pickles():
     fe, fe2 = g.compile(), again.compile()
     data = {"y": np.array([1.0, 2.0])}
     assert np.array_equal(fe.mode(data)["x"], fe2.mode(data)["x"])
+
+
+def test_a_per_node_step_allocates_four_tracked_objects():
+    """Node x2 and Factor x2 and nothing else the collector tracks, even for a moment: a
+    (name, M) tuple per factor was untracked only by the next collection, but counted towards
+    triggering it (6 tracked allocations a step made collections 1.5x as frequent)."""
+    numbers = problem(2000)
+    per_node(5, numbers)
+    gc.collect()
+    gc.disable()
+    try:
+        before = gc.get_count()[0]
+        per_node(2000, numbers)
+        per_step = (gc.get_count()[0] - before) / 2000
+    finally:
+        gc.enable()
+    assert per_step <= 4.05, per_step
+
+
+@pytest.mark.parametrize("backend", ["dense", "sparse"])
+def test_packing_float_vectors_in_c_gives_the_per_node_loops_numbers(backend):
+    """pack's C-level path (every entry a float64 vector of its node's length) against its
+    per-node loop, which lists, big-endian arrays and a batch take; and a NaN is still named."""
+    graph, data = _chain(7, 12, general=False, shared=True)
+    fe = graph.compile(backend)
+    fast = fe.mode(data)
+    as_lists = fe.mode({k: v.tolist() for k, v in data.items()})
+    big_endian = fe.mode({k: v.astype(">f8") for k, v in data.items()})
+    batch = fe.mode({k: v[None] for k, v in data.items()})
+    for name, value in fast.items():
+        assert np.array_equal(as_lists[name], value) and np.array_equal(big_endian[name], value)
+        assert np.array_equal(batch[name][0], value)
+    assert list(fast) == [n.name for n in graph.latents]
+    fast["x0"][0] = 99.0  # views of one private copy: the next call is not affected
+    assert np.array_equal(fe.mode(data)["x1"], as_lists["x1"])
+    bad = dict(data, y3=np.array([0.0, np.nan]))
+    with pytest.raises(fgai.DataError, match=r"data\['y3'\] contains NaN"):
+        fe.mode(bad)
