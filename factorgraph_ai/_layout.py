@@ -160,7 +160,8 @@ class Layout:
         sizes = self._sizes(which == "beliefs")
         if not sizes:
             return None
-        arrays = [values[node.name] for node in nodes]
+        slices = self.z_slices if which == "beliefs" else self.w_slices
+        arrays = list(map(values.__getitem__, slices.names))  # the nodes' order, looked up in C
         if set(map(type, arrays)) != {np.ndarray} or set(map(_DTYPE, arrays)) != {_F64}:
             return None
         return arrays if set(map(_NDIM, arrays)) == {1} and list(map(len, arrays)) == sizes else None
@@ -224,7 +225,10 @@ class Layout:
         # unbatched: one copy of z and each node's entries a contiguous view of it (a copy per
         # node cost most of unpacking a graph declared node by node); no caller sees z itself
         private = z.copy() if z.ndim == 1 else None
-        if private is not None and self._sizes(which == "beliefs"):  # views zipped in C
+        sizes = self._sizes(which == "beliefs") if private is not None else []
+        if sizes and sizes.count(sizes[0]) == len(sizes):  # one size: the rows of [K, size], in C
+            return dict(zip(slices, private.reshape(len(sizes), sizes[0])))
+        if sizes:  # views zipped in C
             return dict(zip(slices, map(private.__getitem__, slices.slice_list())))
         for name, sl in slices.items():
             node = self.nodes[name]
