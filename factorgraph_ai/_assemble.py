@@ -254,7 +254,7 @@ def rows_and_groups(factors, latent: dict) -> tuple[Ranges, np.ndarray, int, flo
     order, so A, B, c and W are the same numbers, bit for bit."""
     index = dict(zip(map(_NAME, factors), range(len(factors))))
     bounds, logdet = _bounds_and_logdet(factors)
-    groups, joins = Groups(), {}  # joins: (noise, M, node kinds) -> Groups.add's append
+    groups, joins = Groups(), dict[tuple, Any]()  # (noise, M, node kinds) -> Groups.add's append
     parts = zip(count(), *(map(get, factors) for get in (_TARGET, _MEAN, _COEF, _NOISE)))
     for i, target, other, coef, noise in parts:
         if type(other) is str and type(target) is Node and other != target.name:

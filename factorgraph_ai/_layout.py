@@ -226,9 +226,9 @@ class Layout:
         # node cost most of unpacking a graph declared node by node); no caller sees z itself
         private = z.copy() if z.ndim == 1 else None
         sizes = self._sizes(which == "beliefs") if private is not None else []
-        if sizes and sizes.count(sizes[0]) == len(sizes):  # one size: the rows of [K, size], in C
-            return dict(zip(slices, private.reshape(len(sizes), sizes[0])))
-        if sizes:  # views zipped in C
+        if private is not None and sizes and sizes.count(sizes[0]) == len(sizes):
+            return dict(zip(slices, private.reshape(len(sizes), sizes[0])))  # one size: [K, size]'s rows
+        if private is not None and sizes:  # views zipped in C
             return dict(zip(slices, map(private.__getitem__, slices.slice_list())))
         for name, sl in slices.items():
             node = self.nodes[name]

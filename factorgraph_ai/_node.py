@@ -157,6 +157,7 @@ class Factor:
     # 0.7 us of a 3 us gaussian() call, a read-only property 60 ns per read). Treat them as
     # read-only: compile() caches its result by the graph's node and factor counts.
     __slots__ = ("name", "target", "_mean", "_coef", "noise", "count", "_residual")
+    _coef: np.ndarray | None  # M of ``M @ node`` when _mean is that node's name, else None
 
     def __init__(self, name: str, target, mean, noise, count: int | None = None):
         self.name = name
@@ -210,7 +211,7 @@ class Factor:
     def is_affine(self) -> bool:
         """No nonlinear part in target or mean (read without forming the residual)."""
         mean = self._mean
-        return not (self.target.nonlinear or (type(mean) is not str and mean.nonlinear))
+        return not (self.target.nonlinear or (not isinstance(mean, str) and mean.nonlinear))
 
     @property
     def dim(self) -> int:
