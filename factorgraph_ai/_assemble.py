@@ -11,13 +11,16 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import reduce
+from itertools import accumulate, count
+from operator import add, attrgetter
 from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
 from ._family import FamilyExpr
-from ._node import identity
+from ._node import Node, identity
 from ._noise import FamilyNoise, member_precisions, member_whitening
 from ._ranges import Ranges
 
@@ -169,19 +172,19 @@ def assemble(graph, layout, dense: bool = False, white: WhitenedGram | None = No
     ``dense=True`` gives dense arrays A, B, the placements and input maps (small graphs), and
     no whitening W (the dense backend keeps the precision P instead); ``white`` also gathers
     A'PA, A'PB and A'Pc (affine graphs). Single-node factors of one shape are placed as one
-    stacked block (see same_shaped_groups)."""
+    stacked block (see rows_and_groups)."""
     acc = _Dense if dense else _Coo
     coo_a, coo_b, coo_w = acc(), acc(), acc()
     factors, nonlinear = graph.factors, []
-    rows, starts, m, log_norm, pairs = _row_ranges(factors)  # every factor's rows first: groups interleave
+    # every factor's rows first: groups interleave
+    rows, starts, m, log_norm, groups = rows_and_groups(factors, layout.z_slices.names)
     c = np.empty(m)
-    for group in same_shaped_groups(factors, layout.z_slices.names, pairs):
+    for group, pair in zip(groups.members, groups.shared):
         factor, members = factors[group[0]], len(group) if len(group) > 1 else factors[group[0]].members
         if white is not None:
             white.start(factor.noise, members)
         if len(group) > 1:
-            members_of = [factors[i] for i in group], [pairs[i] for i in group]
-            block, const = _place_group(*members_of, starts[group], layout, coo_a, coo_b, white)
+            block, const = _place_group(factors, group, pair, starts[group], layout, coo_a, coo_b, white)
         else:
             row0 = int(starts[group[0]])
             block = row0 + np.arange(members * factor.dim).reshape(members, factor.dim)
@@ -207,66 +210,119 @@ def assemble(graph, layout, dense: bool = False, white: WhitenedGram | None = No
     )
 
 
-def _row_ranges(factors) -> tuple[Ranges, np.ndarray, int, float, list]:
-    """(the factors' row Ranges, the first row of each factor, the row count, 1/2 sum
-    ln|Sigma| summed in declaration order, and each factor's Factor.node_pair()): one pass,
-    since a graph declared node by node has 10^4 factors."""
-    index, bounds, pairs, m, logdet = {}, [0], [], 0, 0.0
-    for i, factor in enumerate(factors):
-        index[factor.name] = i
-        m += factor.size
-        bounds.append(m)
-        logdet += factor.logdet_covariance
-        pairs.append(factor.node_pair())
-    bounds_array = np.array(bounds, dtype=np.int64)
-    return Ranges(index, bounds), bounds_array[:-1], m, 0.5 * logdet, pairs
+class Groups:
+    """The factors' positions in groups (see rows_and_groups), and for each group whose members
+    are all ``node ~ N(M @ other)`` with one shared M, that M."""
 
+    def __init__(self):
+        self.members: list[list[int]] = []
+        self.shared: list = []  # per group: the M all its members share, or None
+        self._position: dict = {}  # group key -> its position
 
-def same_shaped_groups(factors, latent: dict, pairs: list) -> list[list[int]]:
-    """The factors' positions in groups, in the order each group first appears: affine
-    single-node factors with the same noise object and the same term shapes (a graph declared
-    node by node shares one Noise between its steps) form one group, placed as one stacked
-    block like a family's members; every other factor is a group of its own. ``latent`` holds
-    the latents' names (Layout.z_slices.names), ``pairs`` each factor's Factor.node_pair(). Each (row,
-    column) entry still gets its contributions in the same order, so A, B, c and W are the
-    same numbers, bit for bit."""
-    groups: list[list[int]] = []
-    index: dict = {}
-    pair_keys: dict = {}  # (noise, coefficient, node names' kinds) -> key: a node pair's key, built once
-    for i, (factor, pair) in enumerate(zip(factors, pairs)):
-        if pair is not None:  # target and mean of two nodes: the key without forming target - mean
-            target, other, coef = pair
-            noise = factor.noise
-            short = (id(noise), id(coef), target.name in latent, other.name in latent)
-            key = pair_keys.get(short)
-            if key is None:
-                dim = target.dim
-                shapes = ((short[2], (dim, dim)), (short[3], coef.shape))
-                key = pair_keys[short] = (dim, id(noise), shapes)
-        elif factor.count is not None or not factor.is_affine or isinstance(factor.target, FamilyExpr):
-            groups.append([i])
-            continue
-        else:
-            items = factor.residual.terms.items()
-            key = (factor.dim, id(factor.noise), tuple((slot[0] in latent, c.shape) for slot, c in items))
-        position = index.get(key)
+    def add(self, i: int, key, coef):
+        """Factor ``i`` into the group of ``key``; ``coef`` is its M (``node ~ N(M @ other)``)
+        or None. Returns the append by which further factors of the same noise, M and node
+        kinds join this group directly."""
+        position = self._position.get(key)
         if position is None:
-            index[key] = len(groups)
-            groups.append([i])
+            position = self._position[key] = len(self.members)
+            self.members.append([])
+            self.shared.append(coef)
+        elif coef is None or coef is not self.shared[position]:
+            self.shared[position] = None  # mixed: placed from each residual (_stacked_terms)
+        append = self.members[position].append
+        append(i)
+        return append
+
+    def alone(self, i: int) -> None:
+        """Factor ``i`` as a group of its own."""
+        self.members.append([i])
+        self.shared.append(None)
+
+
+def rows_and_groups(factors, latent: dict) -> tuple[Ranges, np.ndarray, int, float, Groups]:
+    """(the factors' row Ranges, the first row of each factor, the row count, 1/2 sum
+    ln|Sigma| summed in declaration order, and the factors' Groups): a graph declared node by
+    node has 10^4 factors, and each method or property call per factor cost more than the
+    rest of the loop body, so rows are zipped in C and one loop forms the groups.
+
+    Groups, in the order each first appears: affine single-node factors with the same noise
+    object and the same term shapes (a graph declared node by node shares one Noise between
+    its steps) form one group, placed as one stacked block like a family's members; every
+    other factor is a group of its own. ``latent`` holds the latents' names
+    (Layout.z_slices.names). Each (row, column) entry still gets its contributions in the same
+    order, so A, B, c and W are the same numbers, bit for bit."""
+    index = dict(zip(map(_NAME, factors), range(len(factors))))
+    bounds, logdet = _bounds_and_logdet(factors)
+    groups, joins = Groups(), dict[tuple, Any]()  # (noise, M, node kinds) -> Groups.add's append
+    parts = zip(count(), *(map(get, factors) for get in (_TARGET, _MEAN, _COEF, _NOISE)))
+    for i, target, other, coef, noise in parts:
+        if type(other) is str and type(target) is Node and other != target.name:
+            name = target.name  # node ~ N(M @ other), as Factor.node_pair() reads it
+            short = (id(noise), id(coef), name in latent, other in latent)
+            append = joins.get(short)
+            if append is None:
+                joins[short] = groups.add(i, _pair_key(target.dim, noise, coef, short), coef)
+            else:
+                append(i)
         else:
-            groups[position].append(i)
-    return groups
+            _group_other(groups, i, factors[i], latent)
+    return Ranges(index, bounds), np.array(bounds[:-1], dtype=np.int64), bounds[-1], 0.5 * logdet, groups
 
 
-def _place_group(group, pairs, first_rows, layout, coo_z: _Coo, coo_w: _Coo, white: WhitenedGram | None):
-    """Place same-shaped single-node factors (their Factor.node_pair()s, their first rows [K]) as one
-    block of len(group) members: returns their rows [K, dim] and constants [K, dim]."""
-    dim = group[0].dim
-    block = first_rows[:, None] + np.arange(dim)  # [K, dim]
+def _bounds_and_logdet(factors) -> tuple[list, float]:
+    """Each factor's first row and the row count ([len + 1]), and sum ln|Sigma| in declaration
+    order (reduce adds left to right, as a loop's += does)."""
+    if list(map(_COUNT, factors)).count(None) == len(factors):  # single factors: zipped in C
+        bounds = list(accumulate(map(_TARGET_DIM, factors), initial=0))
+        return bounds, reduce(add, map(_LOGDET, factors), 0.0)
+    bounds, logdet = [0], 0.0
+    for factor in factors:
+        bounds.append(bounds[-1] + factor.size)
+        logdet += factor.logdet_covariance
+    return bounds, logdet
+
+
+_NAME, _TARGET, _MEAN, _COEF, _NOISE, _COUNT = (
+    attrgetter(a) for a in ("name", "target", "_mean", "_coef", "noise", "count")
+)
+_TARGET_DIM, _TARGET_NAME = attrgetter("target.dim"), attrgetter("target.name")
+_LOGDET = attrgetter("noise.logdet_covariance")
+
+
+def _pair_key(dim: int, noise, coef, short: tuple) -> tuple:
+    """The group key of ``node ~ N(M @ other)``: that of its residual's terms I and -M."""
+    return (dim, id(noise), ((short[2], (dim, dim)), (short[3], coef.shape)))
+
+
+def _group_other(groups: Groups, i: int, factor, latent: dict) -> None:
+    """rows_and_groups for every factor but the ``node ~ N(M @ other)`` of gaussian()'s hot path."""
+    pair = factor.node_pair()
+    if pair is not None:  # node ~ N(other): the key without forming target - mean
+        target, other, coef = pair
+        short = (id(factor.noise), id(coef), target.name in latent, other.name in latent)
+        groups.add(i, _pair_key(target.dim, factor.noise, coef, short), coef)
+    elif factor.count is not None or not factor.is_affine or isinstance(factor.target, FamilyExpr):
+        groups.alone(i)
+    else:
+        items = factor.residual.terms.items()
+        key = (factor.dim, id(factor.noise), tuple((slot[0] in latent, c.shape) for slot, c in items))
+        groups.add(i, key, None)
+
+
+def _place_group(
+    factors, group, pair, first_rows, layout, coo_z: _Coo, coo_w: _Coo, white: WhitenedGram | None
+):
+    """Place the same-shaped single-node factors at positions ``group`` (their first rows [K];
+    ``pair`` the M they share, as in Groups.shared) as one block of K members: returns their
+    rows [K, dim] and constants [K, dim]."""
+    first = factors[group[0]]
+    block = first_rows[:, None] + np.arange(first.dim)  # [K, dim]
     row3 = block[:, :, None]
-    placed = _node_pair_terms(pairs, layout)
-    if placed is None:
-        placed = _stacked_terms(group, layout)
+    if pair is None:
+        placed = _stacked_terms(list(map(factors.__getitem__, group)), layout)
+    else:
+        placed = _node_pair_terms(list(map(factors.__getitem__, group)), pair, layout)
     for latent, starts, coef in placed[0]:
         cols = starts[:, None, None] + np.arange(coef.shape[-1])  # [K, 1, k]
         (coo_z if latent else coo_w).add(row3, cols, coef)
@@ -293,24 +349,20 @@ def _stacked_terms(group, layout) -> tuple[list, np.ndarray]:
     return placed, const
 
 
-def _node_pair_terms(pairs, layout):
-    """_stacked_terms of a group of node pairs sharing one coefficient object (the graph's memo
-    gives every ``F @ x`` with the same numbers the same matrix): the terms I and -M broadcast
-    as [1, dim, k], the same numbers as each residual's, with no residual formed; None when the
-    group is not of that kind."""
-    first = pairs[0]
-    if first is None or any(p is None or p[2] is not first[2] for p in pairs):
-        return None
-    target, other, coef = first
+def _node_pair_terms(group: list, coef: np.ndarray, layout):
+    """_stacked_terms of a group of ``node ~ N(M @ other)`` sharing one M (the graph's memo gives
+    every ``F @ x`` with the same numbers the same matrix), from the nodes' names (read in C):
+    the terms I and -M broadcast as [1, dim, k], the same numbers as each residual's, with no
+    residual formed."""
+    targets, others = list(map(_TARGET_NAME, group)), list(map(_MEAN, group))
+    if set(map(type, others)) != {str}:  # some ``node ~ N(other)``: their mean is the node
+        others = [other if type(other) is str else other.name for other in others]
+    dim = group[0].dim
     placed = [
-        (
-            target.name in layout.z_slices,
-            layout.starts([p[0].name for p in pairs]),
-            identity(target.dim)[None],
-        ),
-        (other.name in layout.z_slices, layout.starts([p[1].name for p in pairs]), (-coef)[None]),
+        (targets[0] in layout.z_slices.names, layout.starts(targets), identity(dim)[None]),
+        (others[0] in layout.z_slices.names, layout.starts(others), (-coef)[None]),
     ]
-    return placed, np.zeros((len(pairs), target.dim))
+    return placed, np.zeros((len(targets), dim))
 
 
 def _nonlinear(factor, coef, part, layout, row0: int, acc=_Coo) -> NonlinearTerm:
