@@ -17,9 +17,8 @@ compiled=False)``), the loop they had before, side by side. The 2-DOF MuJoCo arm
 (``"arm2dof"`` in the JSON) are the same measurement for one arm trial through ``simulate``.
 ``--clock cpu`` times every row by the CPU time of the calling thread instead of the wall
 clock: on a machine other jobs share, the wall clock mostly measures the share of a core
-the process gets. A Panda run with a spare core draws its sensor noise on a helper thread
-(sims/_noise_ahead.py), which ``cpu`` does not count; ``--clock process`` counts every thread
-of the process.
+the process gets. ``--clock process`` counts every thread of the process (MuJoCo's and
+BLAS's threads, if any).
 
 Controllers come from the registry (:func:`factorgraph_ai.models.make_controller`) with
 their Panda tunings, e.g. ``uaic`` is ``UAIC(preset="paper-panda")``.
@@ -77,8 +76,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 #: ``--clock``: wall-clock seconds, or the CPU seconds of the calling thread (on a loaded
 #: machine the share of a core a process gets; every run here ticks on the calling thread,
-#: its physics inside ``mj_step`` included), or of every thread of the process (the noise
-#: drawn ahead on a helper thread counted too)
+#: its physics inside ``mj_step`` included), or of every thread of the process
 CLOCKS: dict[str, Callable[[], float]] = {
     "wall": time.perf_counter,
     "cpu": time.thread_time,

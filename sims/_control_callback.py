@@ -171,8 +171,7 @@ def run_ticks(
     indices [n] each) and ``substeps`` per tick; ``program``: the controller's
     :class:`~factorgraph_ai.models.TickProgram`; ``tape``: the recording, ``state`` and
     ``reading`` [2, N, n], ``mu``, ``mu_p``, ``u`` [N, n], ``free_energy`` and ``spe`` [N] (or
-    None: not read), the drawn ``noise`` [N, 2, n] and ``noise_ready`` (None, or called with
-    the ticks a chunk will have read before that chunk runs); ``goal``, ``goal_velocity`` (or None)
+    None: not read) and the drawn ``noise`` [N, 2, n]; ``goal``, ``goal_velocity`` (or None)
     [N, n]. ``between(k)`` is called after each chunk with the ticks done so far. ``u0`` [n]:
     the one-tick actuation delay (each tick applies the previous tick's command, ``u0`` first);
     None: each tick applies its own.
@@ -192,10 +191,7 @@ def run_ticks(
         if slot is None:
             return -1
         while header[K] < N and header[STATUS] == 0:
-            chunk = min(CHUNK, N - int(header[K]))
-            if tape.noise_ready is not None:  # noise drawn ahead: this chunk's rows
-                tape.noise_ready(int(header[K]) + chunk)
-            mujoco.mj_step(port.model, port.data, chunk * nsub)
+            mujoco.mj_step(port.model, port.data, min(CHUNK, N - int(header[K])) * nsub)
             if between is not None and header[STATUS] == 0:
                 between(int(header[K]))
     finally:

@@ -25,9 +25,7 @@ would: claims are taken in order, and a failure stops the claiming.
 A batch holds BLAS at one thread per worker (:func:`factorgraph_ai.threads.small_products`):
 the workers fill the cores. Without it two threads raced each other's one-thread blocks and
 left OpenBLAS's threaded LAPACK spinning (a potri of 21 x 21 once a run, for the belief's
-std): a Panda run on two threads took twice the CPU of one on its own (issue 23). For the
-same reason a run in a batch of several workers starts no helper thread for its noise
-(sims/_noise_ahead.py) unless a core is left beside the workers.
+std): a Panda run on two threads took twice the CPU of one on its own (issue 23).
 
 Every run computes the same numbers wherever it runs (each draws its noise from its own
 seed), so the three give identical results; the tests check it.
@@ -50,8 +48,6 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 from factorgraph_ai.threads import small_products
-
-from ._noise_ahead import workers_beside
 
 __all__ = ["map_runs", "reap_forks", "KINDS"]
 
@@ -262,7 +258,7 @@ def map_runs(fn: Callable[[int], Any], count: int, workers: int = 1, kind: str =
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
     workers = min(int(workers), count)
-    with small_products(), workers_beside(max(workers, 1) - 1):
+    with small_products():
         if workers <= 1:
             return [fn(i) for i in range(count)]
         if kind == "processes" and "fork" in multiprocessing.get_all_start_methods():

@@ -5,8 +5,7 @@ One tick k (t_k = k dt), in this order:
 1. **sense**: the plant's readings ``y_q, y_dq = plant.sense()``; on the fast path (a plant with
    a :class:`~factorgraph_ai.sims.plant.MujocoPort` and a :class:`Tape` with noise) the state is
    copied from MuJoCo's memory into the tape's row k and the readings are that row plus the
-   tick's noise, drawn before the run or ahead of it on a helper thread (``Tape.noise_ready``;
-   the same stream ``sense()`` would draw);
+   tick's noise, drawn up front (the same stream ``sense()`` would draw);
 2. ``hooks.readings(k, y_q, y_dq) -> (y_q, y_dq)``: what the controller is given (faults
    injected, an unbatched run's row 0, extra sensors read);
 3. ``hooks.disturbance(k)``: pushes, holds, obstacles acting on the plant;
@@ -188,9 +187,7 @@ class Tape:
     ``noise`` [N, 2, n], every tick's sensor noise drawn before the run, is the fast path's: with
     a plant that offers a :class:`~factorgraph_ai.sims.plant.MujocoPort` the readings are the
     state read from MuJoCo's memory plus this noise; without a port (None) the loop records what
-    ``plant.sense()`` returns. ``noise_ready(k)``, when given, blocks until the noise of the
-    first k ticks is drawn (noise drawn ahead on a helper thread, sims/_noise_ahead.py): the
-    loop calls it before it reads those rows."""
+    ``plant.sense()`` returns."""
 
     state: np.ndarray
     reading: np.ndarray
@@ -200,23 +197,14 @@ class Tape:
     free_energy: np.ndarray | None = None
     spe: np.ndarray | None = None
     noise: np.ndarray | None = None
-    noise_ready: Callable[[int], None] | None = None
 
     @classmethod
-    def empty(
-        cls,
-        ticks: int,
-        n: int,
-        monitor: bool = True,
-        noise: np.ndarray | None = None,
-        noise_ready: Callable[[int], None] | None = None,
-    ) -> Tape:
+    def empty(cls, ticks: int, n: int, monitor: bool = True, noise: np.ndarray | None = None) -> Tape:
         """Preallocated rows for ``ticks`` ticks of ``n`` joints (free energy and SPE NaN until read)."""
         ticks, n = whole_number(ticks, "Tape.empty: ticks", 0), whole_number(n, "Tape.empty: n", 1)
         fe, spe = (np.full(ticks, np.nan), np.full(ticks, np.nan)) if monitor else (None, None)
         pair, one = np.empty((2, ticks, n)), np.empty((ticks, n))
-        empty_like = np.empty_like
-        return cls(pair, empty_like(pair), one, empty_like(one), empty_like(one), fe, spe, noise, noise_ready)
+        return cls(pair, np.empty_like(pair), one, np.empty_like(one), np.empty_like(one), fe, spe, noise)
 
     def rows(self) -> tuple[list, ...]:
         """Per-tick row views, built once (indexing a list is cheaper than indexing an array)."""
@@ -332,8 +320,6 @@ class ClosedLoop:
             qv, dv, ctrl, advance = port.qpos, port.qvel, port.ctrl, port.advance
         read_outs = False
         if tape is not None:
-            if tape.noise_ready is not None:
-                tape.noise_ready(ticks)  # every tick's noise, before its rows are read
             s_rows, y_rows, noise_rows, yq_rows, ydq_rows = tape.rows()
             MU, MUP, U = tape.mu, tape.mu_p, tape.u
             read_outs = tape.free_energy is not None and tape.spe is not None

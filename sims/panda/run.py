@@ -17,7 +17,6 @@ from typing import Any
 
 import numpy as np
 
-from .._noise_ahead import NoiseAhead
 from ..loop import ClosedLoop, Goals, Hooks, Tape
 from ..mujoco_health import SimulationError
 from ..run_scope import offer_run
@@ -100,19 +99,12 @@ def run(
     sim = _prepare_sim(sim, exp, seed)
     N = int(round(T / sim.dt))
     _reset(sim, controller, exp)
-    # the fast path's noise, drawn on a helper thread while the set-up and the ticks go on (the
-    # same numbers as drawn here); without a port sim.sense() draws it tick by tick
-    noise = sim.sensor_noise_ahead(N) if sim.port() is not None else None
-    try:
-        t = np.arange(N) * sim.dt
-        goal, goal_v = exp.references(t)
-        # a controller without a velocity reference (the AIC) is given goal_velocity=None
-        passed_v = goal_v if getattr(controller, "uses_velocity_reference", True) else None
-        goals = Goals.arrays(goal, passed_v)
-        tape = _tick_loop(sim, controller, exp.disturbance, goals, N, monitor, compiled, noise)
-    finally:
-        if noise is not None:
-            noise.close()
+    t = np.arange(N) * sim.dt
+    goal, goal_v = exp.references(t)
+    # a controller without a velocity reference (the AIC) is given goal_velocity=None
+    passed_v = goal_v if getattr(controller, "uses_velocity_reference", True) else None
+    goals = Goals.arrays(goal, passed_v)
+    tape = _tick_loop(sim, controller, exp.disturbance, goals, N, monitor, compiled)
     _check_finite(tape.u, exp.name, sim.dt)
     sim.check_health()  # MuJoCo's instability counters, read once after the loop
     traj = {**_trajectory(sim, exp, seed, t, tape, goal, goal_v), **_expand_events(sim, N)}
@@ -156,19 +148,16 @@ def _tick_loop(
     N: int,
     monitor: bool,
     compiled: bool = True,
-    noise: NoiseAhead | None = None,
 ) -> Tape:
     """Run the ticks through the one closed loop, each written into the loop's tape.
 
     The fast path (the benchmark's subject): preallocated rows written by the loop itself, views
-    of MuJoCo's qpos/qvel/ctrl (:meth:`PandaSim.port`), the run's ``noise`` (drawn ahead), and no
+    of MuJoCo's qpos/qvel/ctrl (:meth:`PandaSim.port`), the run's noise drawn in one call, and no
     per-tick clipping in Python; the applied torque and the time at the limit are computed from
     the commands after the loop. ``disturb(sim, t)`` runs with the sim's tick set (its events
     are logged by tick)."""
-    if noise is None:
-        tape = Tape.empty(N, sim.n, monitor)  # no port: the loop records what sim.sense() draws
-    else:
-        tape = Tape.empty(N, sim.n, monitor, noise.noise, noise.ready)
+    noise = sim.sensor_noise(N) if sim.port() is not None else None  # else sim.sense() draws it
+    tape = Tape.empty(N, sim.n, monitor, noise)
     hooks = Hooks()
     if disturb is not None:
         dt = sim.dt

@@ -11,7 +11,6 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._noise_ahead import NoiseAhead
 from ..mujoco_health import CHECK_EVERY, check_torque, check_warnings
 from ..plant import MujocoPort
 from .model import (
@@ -31,8 +30,7 @@ class PandaSim:
     :class:`~factorgraph_ai.sims.plant.Plant` with ``batch`` None: arrays [7]).
 
     The loop's fast path: :meth:`port` (views of MuJoCo's joint memory and ``mj_step`` with the
-    model's substeps), :meth:`sensor_noise` (a run's noise drawn in one call) and
-    :meth:`sensor_noise_ahead` (the same numbers drawn on a helper thread while the run ticks).
+    model's substeps) and :meth:`sensor_noise` (a run's noise drawn in one call).
 
     Disturbances: ``apply_force`` (a force/torque on a link's centre of mass through
     ``xfrc_applied``, kept until changed), ``hold``/``release`` (joint equality constraints
@@ -121,12 +119,6 @@ class PandaSim:
         noise = self.rng.standard_normal((ticks, 2, self.n))
         noise *= np.stack([self.noise_q, self.noise_dq])  # one pass: the same products as two
         return noise
-
-    def sensor_noise_ahead(self, ticks: int) -> NoiseAhead:
-        """:meth:`sensor_noise` drawn ahead on a helper thread while the run ticks (its ``noise``
-        and ``ready(k)``, sims/_noise_ahead.py): the same numbers; nothing else may draw from
-        this sim's generator until its ``close()``."""
-        return NoiseAhead(self.rng, np.stack([self.noise_q, self.noise_dq]), ticks)
 
     def port(self) -> MujocoPort | None:
         """Views of the joints' qpos, qvel and ctrl and one control period of ``mj_step`` (with

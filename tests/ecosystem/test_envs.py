@@ -48,9 +48,10 @@ def test_record_video_writes_an_mp4_of_the_panda(tmp_path):
     pytest.importorskip("moviepy")
     from gymnasium.wrappers import RecordVideo
 
+    folder = tmp_path / "videos"  # a new folder: RecordVideo warns when it would overwrite one
     env = RecordVideo(
         gym.make("fgai/Panda-v0", render_mode="rgb_array", width=160, height=120, max_episode_steps=60),
-        str(tmp_path),
+        str(folder),
         episode_trigger=lambda i: True,
         disable_logger=True,
     )
@@ -59,7 +60,7 @@ def test_record_video_writes_an_mp4_of_the_panda(tmp_path):
     while not truncated:
         _, _, _, truncated, _ = env.step(np.zeros(7))
     env.close()
-    videos = list(tmp_path.glob("*.mp4"))
+    videos = list(folder.glob("*.mp4"))
     assert len(videos) == 1 and videos[0].stat().st_size > 1000
 
 

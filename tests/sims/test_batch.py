@@ -152,17 +152,3 @@ def test_ctrl_c_in_the_caller_stops_the_forks(tmp_path):
     (child,) = (int(p.name.split("-")[1]) for p in tmp_path.glob("pid-*"))
     with pytest.raises(ProcessLookupError):  # killed and reaped, not left running
         os.kill(child, 0)
-
-
-@pytest.mark.parametrize("kind", batch.KINDS)
-def test_runs_of_a_batch_that_fills_the_cores_start_no_noise_helper(monkeypatch, kind):
-    """On 2 idle cores a lone run draws its noise on a helper thread; the runs of a batch of 2
-    do not, however low the load average (it trails a batch that has just begun)."""
-    from factorgraph_ai.sims import _noise_ahead
-
-    monkeypatch.setattr(os, "getloadavg", lambda: (0.0, 0.0, 0.0))
-    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
-    assert _noise_ahead.spare_core()
-    assert batch.map_runs(lambda i: _noise_ahead.spare_core(), 2) == [True, True]
-    assert batch.map_runs(lambda i: _noise_ahead.spare_core(), 4, workers=2, kind=kind) == [False] * 4
-    assert _noise_ahead.spare_core()
